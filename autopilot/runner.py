@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.control.lateral import LateralGains, lateral_hold
+from autopilot.control.kernel import lateral_law
+from autopilot.control.lateral import LateralGains
 from autopilot.control.params import params_for
 from autopilot.control.reference import (
     LongitudinalReference,
@@ -225,7 +226,8 @@ class Flight:
         self.plant = FlywingPlant(self.params, dt_s=self.dt_s)
         self.ic = initial_state(mission)
         self.scheme = Scheme(controller, self.params, self.config, self.dt_s)
-        self.lateral_gains = LateralGains()
+        self._lateral = LateralGains()
+        self._lateral_vec = self._lateral.vector()
         self.envelope = envelope or Envelope()
         self.rng = np.random.default_rng(mission.seed if seed is None else seed)
         self.heading_ref_rad = (math.radians(mission.heading_deg)
@@ -234,7 +236,10 @@ class Flight:
         self.events: list[tuple[float, str, str]] = []
         self._announced: set[object] = set()
         self._wind_now: tuple[float, tuple[float, float, float]] | None = None
+        self._wind_varies = any(w.kind == "sine" for w in mission.wind)
+        self._next_wind_s = 0.0  # the next wind step to announce (0: look at the first tick)
         self._faults_now = (1.0, 1.0)
+        self._next_fault_s = min((f.at_s for f in mission.faults), default=math.inf)
         self.measurement = self.plant.reset(self.ic, headwind_mps=self._headwind(0.0),
                                             wind_ned_mps=self._wind_ned(0.0))
         for w in mission.wind:
@@ -262,12 +267,24 @@ class Flight:
         self.longest_sat_ticks = 0
 
     @property
+    def lateral_gains(self) -> LateralGains:
+        """The lateral hold's gains (assign a new LateralGains to change them)."""
+        return self._lateral
+
+    @lateral_gains.setter
+    def lateral_gains(self, gains: LateralGains) -> None:
+        self._lateral, self._lateral_vec = gains, gains.vector()
+
+    @property
     def t_s(self) -> float:
         """Simulated time of the current tick (s)."""
         return self.k * self.dt_s
 
     def _headwind(self, t: float) -> float:
-        return sum(w.headwind(t) for w in self.mission.wind)
+        h = 0.0
+        for w in self.mission.wind:
+            h += w.headwind(t)
+        return h
 
     def _wind_ned(self, t: float) -> tuple[float, float, float]:
         n = e = d = 0.0
@@ -281,18 +298,26 @@ class Flight:
         self.events.append((self.t_s, text, level))
 
     def _apply_disturbances(self, t: float) -> None:
-        """Write the mission's wind and faults at t to the plant (only what changed)."""
+        """Write the mission's wind and faults at t to the plant (only what changed).
+
+        A sine wind changes every tick; steps and faults only at their times, so
+        those are looked at only when t reaches the next of them.
+        """
         ms = self.mission
-        if ms.wind:
-            for i, w in enumerate(ms.wind):
-                if w.kind == "step" and t >= w.at_s and ("wind", i) not in self._announced:
-                    self._announced.add(("wind", i))
-                    self.event(f"wind step: headwind {w.headwind_mps:g} m/s, NED {w.ned_mps} m/s")
+        if ms.wind and (self._wind_varies or t >= self._next_wind_s):
+            if t >= self._next_wind_s:
+                for i, w in enumerate(ms.wind):
+                    if w.kind == "step" and t >= w.at_s and ("wind", i) not in self._announced:
+                        self._announced.add(("wind", i))
+                        self.event(f"wind step: headwind {w.headwind_mps:g} m/s, "
+                                   f"NED {w.ned_mps} m/s")
+                self._next_wind_s = min((w.at_s for w in ms.wind if w.kind == "step"
+                                         and w.at_s > t), default=math.inf)
             wind = (self._headwind(t), self._wind_ned(t))
             if wind != self._wind_now:
                 self.plant.set_wind(wind[0], None, wind[1])
                 self._wind_now = wind
-        if not ms.faults:
+        if t < self._next_fault_s:
             return
         eff = {"elevator": 1.0, "throttle": 1.0}
         for i, f in enumerate(ms.faults):
@@ -302,6 +327,7 @@ class Flight:
                     self._announced.add(i)
                     self.event(f"{f.surface} fault: {100 * (1 - f.effectiveness):.0f} % "
                                "effectiveness lost", "warn")
+        self._next_fault_s = min((f.at_s for f in ms.faults if f.at_s > t), default=math.inf)
         faults = (eff["elevator"], eff["throttle"])
         if faults != self._faults_now:
             self.plant.set_faults(elevator_eff=faults[0], throttle_eff=faults[1])
@@ -328,15 +354,14 @@ class Flight:
         m_true = self.measurement
         ref = self.ref  # the reference at t (sampled when the state at t was reached)
         cmd, diag = self.scheme.update(self._noisy(m_true), ref)
-        try:
-            lat = lateral_hold(
-                self.lateral_gains, phi_rad=m_true.phi_rad, p_radps=m_true.p_radps,
-                r_radps=m_true.r_radps, v_mps=m_true.v_mps, psi_rad=m_true.psi_rad,
-                heading_cmd_rad=self.heading_ref_rad, beta_rad=m_true.beta_rad,
-                theta_rad=m_true.theta_rad,
-            )
-            a, r = lat.aileron_rad, lat.rudder_rad
-        except ValueError:
+        mt = m_true
+        if math.isfinite(mt.phi_rad + mt.p_radps + mt.r_radps + mt.v_mps + mt.psi_rad
+                         + mt.beta_rad + mt.theta_rad):
+            # autopilot.control.lateral.lateral_hold without its object wrapping
+            a, r, _, _, _, _ = lateral_law(
+                mt.phi_rad, mt.p_radps, mt.r_radps, mt.v_mps, mt.psi_rad, True,
+                self.heading_ref_rad, mt.beta_rad, mt.theta_rad, self._lateral_vec)
+        else:  # hold the last lateral command
             a, r = self.command.aileron_rad, self.command.rudder_rad
         cmd = Command(cmd.elevator_rad, cmd.throttle, a, r)
         self.command, self.diag = cmd, diag

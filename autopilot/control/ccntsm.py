@@ -40,8 +40,11 @@ guard is active the applied inverse is not G⁻¹, so s ≠ u_n even with
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
 
 from autopilot.control.gains import (
     FLYWING_GUARD,
@@ -53,6 +56,7 @@ from autopilot.control.gains import (
     LawInputs,
     LawOutput,
 )
+from autopilot.control.kernel import CCNTSM_SIZE, ccntsm_compute
 
 __all__ = [
     "FLYWING_CCNTSM",
@@ -62,6 +66,7 @@ __all__ = [
     "CcntsmConfig",
     "CcntsmState",
     "SlidingEval",
+    "ccntsm_params",
 ]
 
 SlidingEval = Literal["previous_control", "current_control"]
@@ -117,13 +122,16 @@ class CcntsmState:
     u_vn_mps3: float = 0.0
 
 
-def _sign(x: float) -> float:
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
-
-
-def _pushes(delta: float, side: int) -> bool:
-    """True when a change ``delta`` of a command moves it further into the limit ``side``."""
-    return side != 0 and delta * side > 0.0
+def ccntsm_params(gains: CcntsmGains, config: CcntsmConfig) -> NDArray[np.float64]:
+    """The law's parameters in the layout :func:`autopilot.control.kernel.ccntsm_compute` reads."""
+    v = np.array([
+        *gains.a_h, *gains.c_h, *gains.a_v, *gains.c_v, gains.eta_h, gains.eta_v,
+        1.0 if config.sliding_eval == "previous_control" else 0.0,
+        1.0 if config.conditional_integration else 0.0,
+        config.u_hn_max_mps4, config.u_vn_max_mps3, *config.guard.vector(),
+    ])
+    assert v.shape == (CCNTSM_SIZE,)
+    return v
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +140,10 @@ class Ccntsm:
 
     gains: CcntsmGains = PAPER_CCNTSM_GAINS
     config: CcntsmConfig = FLYWING_CCNTSM
+    _vector: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_vector", ccntsm_params(self.gains, self.config))
 
     @property
     def name(self) -> str:
@@ -145,55 +157,21 @@ class Ccntsm:
     def compute(self, inputs: LawInputs, state: CcntsmState) -> tuple[LawOutput, CcntsmState]:
         """This tick's δe (rad) and δt (-), before actuator limits, and the next state."""
         inputs.check()
-        g, cfg = self.gains, self.config
-        ah0, ah1, ah2, ah3 = g.a_h
-        ch0, ch1, ch2, ch3 = g.c_h
-        av0, av1, av2 = g.a_v
-        cv0, cv1, cv2 = g.c_v
-        cs = math.copysign
         x = inputs
-        u_heq = (ch0 * cs(abs(x.e_h_m) ** ah0, x.e_h_m)
-                 + ch1 * cs(abs(x.e_h_dot_mps) ** ah1, x.e_h_dot_mps)
-                 + ch2 * cs(abs(x.e_h_ddot_mps2) ** ah2, x.e_h_ddot_mps2)
-                 + ch3 * cs(abs(x.e_h_dddot_mps3) ** ah3, x.e_h_dddot_mps3)
-                 + x.f1_mps4 + x.d_h_hat_mps4)
-        u_veq = (cv0 * cs(abs(x.e_v_mps) ** av0, x.e_v_mps)
-                 + cv1 * cs(abs(x.e_v_dot_mps2) ** av1, x.e_v_dot_mps2)
-                 + cv2 * cs(abs(x.e_v_ddot_mps3) ** av2, x.e_v_ddot_mps3)
-                 + x.f2_mps3 + x.d_v_hat_mps3)
-        k = cfg.guard.gain(x.g11, x.g12, x.g21, x.g22)
-        u_hn, u_vn = state.u_hn_mps4, state.u_vn_mps3
-        r_h = -u_heq + u_hn
-        r_v = -u_veq + u_vn
-        de = k.k11 * r_h + k.k12 * r_v
-        dt_cmd = k.k21 * r_h + k.k22 * r_v
-
-        if cfg.sliding_eval == "previous_control" and x.prev_elevator_rad is not None \
-                and x.prev_throttle is not None:
-            ue, ut = x.prev_elevator_rad, x.prev_throttle
-        else:
-            ue, ut = de, dt_cmd
-        s_h = u_heq + x.g11 * ue + x.g12 * ut
-        s_v = u_veq + x.g21 * ue + x.g22 * ut
-
-        du_h = -g.eta_h * _sign(s_h) * x.dt_s
-        du_v = -g.eta_v * _sign(s_v) * x.dt_s
-        hold_h = hold_v = False
-        if cfg.conditional_integration:
-            if _pushes(k.k11 * du_h, x.elevator_sat) or _pushes(k.k21 * du_h, x.throttle_sat):
-                du_h, hold_h = 0.0, True
-            if _pushes(k.k12 * du_v, x.elevator_sat) or _pushes(k.k22 * du_v, x.throttle_sat):
-                du_v, hold_v = 0.0, True
-        new_h = u_hn + du_h
-        new_v = u_vn + du_v
-        if abs(new_h) > cfg.u_hn_max_mps4:
-            new_h, hold_h = math.copysign(cfg.u_hn_max_mps4, new_h), True
-        if abs(new_v) > cfg.u_vn_max_mps3:
-            new_v, hold_v = math.copysign(cfg.u_vn_max_mps3, new_v), True
-
+        pe, pt = x.prev_elevator_rad, x.prev_throttle
+        has_prev = pe is not None and pt is not None
+        (de, dt_cmd, s_h, s_v, u_heq, u_veq, det_g, det_m, guard, hold_h, hold_v, new_h,
+         new_v) = ccntsm_compute(
+            x.e_h_m, x.e_h_dot_mps, x.e_h_ddot_mps2, x.e_h_dddot_mps3, x.e_v_mps,
+            x.e_v_dot_mps2, x.e_v_ddot_mps3, x.f1_mps4, x.f2_mps3, x.g11, x.g12, x.g21, x.g22,
+            x.d_h_hat_mps4, x.d_v_hat_mps3, x.dt_s, has_prev,
+            pe if pe is not None else 0.0, pt if pt is not None else 0.0,
+            float(x.elevator_sat), float(x.throttle_sat), state.u_hn_mps4, state.u_vn_mps3,
+            self._vector,
+        )
         diag = LawDiagnostics(
-            s_h=s_h, s_v=s_v, u_heq=u_heq, u_veq=u_veq, u_hn=u_hn, u_vn=u_vn,
-            det_g=k.det_g, det_scaled=k.det_scaled, guard_active=k.guard_active,
+            s_h=s_h, s_v=s_v, u_heq=u_heq, u_veq=u_veq, u_hn=state.u_hn_mps4,
+            u_vn=state.u_vn_mps3, det_g=det_g, det_scaled=det_m, guard_active=guard,
             hold_h=hold_h, hold_v=hold_v,
         )
         return LawOutput(de, dt_cmd, diag), CcntsmState(new_h, new_v)

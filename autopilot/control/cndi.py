@@ -13,7 +13,10 @@ diagnostics u_heq / u_veq are f + D̂ + u_1, and s and u_n are 0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
 
 from autopilot.control.gains import (
     FLYWING_GUARD,
@@ -24,8 +27,9 @@ from autopilot.control.gains import (
     LawInputs,
     LawOutput,
 )
+from autopilot.control.kernel import CNDI_SIZE, cndi_compute
 
-__all__ = ["Cndi", "CndiState"]
+__all__ = ["Cndi", "CndiState", "cndi_params"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,12 +40,23 @@ class CndiState:
 _NO_STATE = CndiState()
 
 
+def cndi_params(gains: CndiGains, guard: InversionGuard) -> NDArray[np.float64]:
+    """The law's parameters in the layout :func:`autopilot.control.kernel.cndi_compute` reads."""
+    v = np.array([*gains.k_h, *gains.k_v, *guard.vector()])
+    assert v.shape == (CNDI_SIZE,)
+    return v
+
+
 @dataclass(frozen=True, slots=True)
 class Cndi:
     """The CNDI law: :meth:`compute` maps (inputs, state) to (commands, the same empty state)."""
 
     gains: CndiGains = PAPER_CNDI_GAINS
     guard: InversionGuard = FLYWING_GUARD
+    _vector: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_vector", cndi_params(self.gains, self.guard))
 
     @property
     def name(self) -> str:
@@ -56,17 +71,13 @@ class Cndi:
         """This tick's δe (rad) and δt (-), before actuator limits."""
         inputs.check()
         x = inputs
-        kh0, kh1, kh2, kh3 = self.gains.k_h
-        kv0, kv1, kv2 = self.gains.k_v
-        u_h1 = kh0 * x.e_h_m + kh1 * x.e_h_dot_mps + kh2 * x.e_h_ddot_mps2 + kh3 * x.e_h_dddot_mps3
-        u_v1 = kv0 * x.e_v_mps + kv1 * x.e_v_dot_mps2 + kv2 * x.e_v_ddot_mps3
-        u_heq = x.f1_mps4 + x.d_h_hat_mps4 + u_h1
-        u_veq = x.f2_mps3 + x.d_v_hat_mps3 + u_v1
-        k = self.guard.gain(x.g11, x.g12, x.g21, x.g22)
-        de = -(k.k11 * u_heq + k.k12 * u_veq)
-        dt_cmd = -(k.k21 * u_heq + k.k22 * u_veq)
+        de, dt_cmd, u_heq, u_veq, det_g, det_m, guard = cndi_compute(
+            x.e_h_m, x.e_h_dot_mps, x.e_h_ddot_mps2, x.e_h_dddot_mps3, x.e_v_mps,
+            x.e_v_dot_mps2, x.e_v_ddot_mps3, x.f1_mps4, x.f2_mps3, x.g11, x.g12, x.g21, x.g22,
+            x.d_h_hat_mps4, x.d_v_hat_mps3, self._vector,
+        )
         diag = LawDiagnostics(
             s_h=0.0, s_v=0.0, u_heq=u_heq, u_veq=u_veq, u_hn=0.0, u_vn=0.0,
-            det_g=k.det_g, det_scaled=k.det_scaled, guard_active=k.guard_active,
+            det_g=det_g, det_scaled=det_m, guard_active=guard,
         )
         return LawOutput(de, dt_cmd, diag), state

@@ -24,9 +24,11 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.linalg import expm
 
 from autopilot.control.hsmo import ObserverDivergedError
+from autopilot.control.kernel import eso_step
 from autopilot.control.observer import ChainObserver, check_positive_gains
 
 EsoMethod = Literal["euler", "zoh"]
@@ -88,22 +90,53 @@ ESO_ALT_PAPER = EsoParams((100.0, 4000.0, 8.0e4, 8.0e5, 3.2e6))
 ESO_VEL_PAPER = EsoParams((80.0, 2400.0, 32000.0, 160000.0))
 
 
+def eso_block(params: EsoParams, dt_s: float) -> NDArray[np.float64]:
+    """The parameter block :func:`autopilot.control.kernel.eso_step` reads, for a call of ``dt_s``.
+
+    Layout (n = order): gains l [n], the zero-order-hold matrices Φ [n·n, row-major],
+    Γ_y [n], Γ_u [n] (zeros for Euler), method index.
+    """
+    n = params.order
+    gains = np.asarray(params.gains, dtype=float)
+    phi, gam_y, gam_u = np.zeros((n, n)), np.zeros(n), np.zeros(n)
+    kind = ESO_METHODS.index(params.method)
+    if kind == 1:
+        a, l_vec, b = continuous_matrices(params)
+        aug = np.zeros((n + 2, n + 2))
+        aug[:n, :n] = a
+        aug[:n, n] = l_vec
+        aug[:n, n + 1] = b
+        e = expm(aug * dt_s)
+        phi, gam_y, gam_u = e[:n, :n], e[:n, n], e[:n, n + 1]
+    return np.concatenate([gains, phi.ravel(), gam_y, gam_u, [float(kind)]])
+
+
+def continuous_matrices(params: EsoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A − l·c₁ᵀ, l, b) of ż = (A − l c₁ᵀ) z + l·y + b·u_known."""
+    n = params.order
+    a = np.zeros((n, n))
+    a[np.arange(n - 1), np.arange(1, n)] = 1.0
+    gains = np.asarray(params.gains, dtype=float)
+    a[:, 0] -= gains
+    b = np.zeros(n)
+    b[n - 2] = 1.0
+    return a, gains.copy(), b
+
+
 class Eso(ChainObserver):
     """One ESO channel with explicit state; same interface as :class:`~autopilot.control.hsmo.Hsmo`.
 
-    ``z`` is (ê, ê̇, …, ê⁽ⁿ⁻²⁾, D̂).
+    ``z`` is (ê, ê̇, …, ê⁽ⁿ⁻²⁾, D̂).  The step is :func:`autopilot.control.kernel.eso_step`.
     """
 
-    __slots__ = ("_gains", "_kind", "_mat", "_mat_dt")
+    __slots__ = ("_block", "_block_dt")
 
     def __init__(self, params: EsoParams, y0: float = 0.0, derivs: Sequence[float] = ()) -> None:
         if not isinstance(params, EsoParams):
             raise TypeError(f"params must be EsoParams, got {type(params).__name__}")
         super().__init__(params, params.order)
-        self._gains = list(params.gains)
-        self._kind = ESO_METHODS.index(params.method)
-        self._mat: tuple[list[list[float]], list[float], list[float]] | None = None
-        self._mat_dt = -1.0
+        self._block: NDArray[np.float64] | None = None
+        self._block_dt = -1.0
         self.reset(y0, derivs)
 
     @property
@@ -113,27 +146,7 @@ class Eso(ChainObserver):
 
     def continuous_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A − l·c₁ᵀ, l, b) of ż = (A − l c₁ᵀ) z + l·y + b·u_known."""
-        n = self._n
-        a = np.zeros((n, n))
-        a[np.arange(n - 1), np.arange(1, n)] = 1.0
-        gains = np.asarray(self._gains)
-        a[:, 0] -= gains
-        b = np.zeros(n)
-        b[n - 2] = 1.0
-        return a, gains.copy(), b
-
-    def _zoh(self, dt_s: float) -> tuple[list[list[float]], list[float], list[float]]:
-        if self._mat is None or dt_s != self._mat_dt:
-            n = self._n
-            a, l_vec, b = self.continuous_matrices()
-            aug = np.zeros((n + 2, n + 2))
-            aug[:n, :n] = a
-            aug[:n, n] = l_vec
-            aug[:n, n + 1] = b
-            e = expm(aug * dt_s)
-            self._mat = (e[:n, :n].tolist(), e[:n, n].tolist(), e[:n, n + 1].tolist())
-            self._mat_dt = dt_s
-        return self._mat
+        return continuous_matrices(self._params)
 
     def update(self, y: float, u_known: float, dt_s: float) -> None:
         """Advance by ``dt_s`` seconds with measurement ``y`` and known input ``u_known``.
@@ -145,27 +158,15 @@ class Eso(ChainObserver):
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
         if not (math.isfinite(y) and math.isfinite(u_known)):
             raise ValueError(f"y and u_known must be finite, got y={y!r}, u_known={u_known!r}")
-        z = self._z
-        new = self._new
-        n = self._n
-        if self._kind == 0:
-            err = z[0] - y
-            gains = self._gains
-            for k in range(n - 1):
-                new[k] = z[k] + dt_s * (z[k + 1] - gains[k] * err)
-            new[n - 2] += dt_s * u_known
-            new[n - 1] = z[n - 1] - dt_s * gains[n - 1] * err
-        else:
-            phi, gam_y, gam_u = self._zoh(dt_s)
-            for k in range(n):
-                row = phi[k]
-                acc = gam_y[k] * y + gam_u[k] * u_known
-                for j in range(n):
-                    acc += row[j] * z[j]
-                new[k] = acc
-        if not all(map(math.isfinite, new)):
+        if self._block is None or dt_s != self._block_dt:
+            self._block = eso_block(self._params, dt_s)
+            self._block_dt = dt_s
+        n, b = self._n, self._block
+        nn = n * n
+        if not eso_step(self._z, self._new, float(y), float(u_known), float(dt_s), b[:n],
+                        b[n:n + nn], b[n + nn:2 * n + nn], b[2 * n + nn:3 * n + nn],
+                        int(b[3 * n + nn])):
             raise ObserverDivergedError(
-                f"ESO (order {n}) state would become non-finite from z={tuple(z)} "
+                f"ESO (order {n}) state would become non-finite from z={self.z} "
                 f"with y={y}, u_known={u_known}, dt_s={dt_s}"
             )
-        self._z, self._new = new, z

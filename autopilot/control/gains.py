@@ -32,6 +32,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol, TypeVar
 
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.control.kernel import guard_gain
+
 __all__ = [
     "FLYWING_GUARD",
     "PAPER_A_H",
@@ -322,35 +327,15 @@ class InversionGuard:
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
 
+    def vector(self) -> NDArray[np.float64]:
+        """The parameters in the layout :func:`autopilot.control.kernel.guard_gain` reads."""
+        return np.array([self.det_min, self.damping, self.elevator_scale_rad,
+                         self.throttle_scale, self.h_scale_mps4, self.v_scale_mps3])
+
     def gain(self, g11: float, g12: float, g21: float, g22: float) -> InverseGain:
-        """The inverse map K for this G (plain floats, no numpy: it runs every tick)."""
-        det = g11 * g22 - g12 * g21
-        we, wt = self.elevator_scale_rad, self.throttle_scale
-        nh, nv = 1.0 / self.h_scale_mps4, 1.0 / self.v_scale_mps3
-        m11, m12, m21, m22 = nh * g11 * we, nh * g12 * wt, nv * g21 * we, nv * g22 * wt
-        det_m = m11 * m22 - m12 * m21
-        ad = abs(det_m)
-        if ad >= self.det_min and det != 0.0:
-            inv = 1.0 / det
-            k11, k12, k21, k22 = g22 * inv, -g12 * inv, -g21 * inv, g11 * inv
-            if math.isfinite(abs(k11) + abs(k12) + abs(k21) + abs(k22)):
-                return InverseGain(k11, k12, k21, k22, det, det_m, False)
-            lam2 = self.damping * self.damping
-        else:
-            ratio = ad / self.det_min if self.det_min > 0.0 else 0.0
-            lam2 = self.damping * self.damping * (1.0 - ratio * ratio)  # > 0: ratio < 1
-        # Damped least squares: ũ = Mᵀ A⁻¹ r̃, A = M Mᵀ + λ² I (symmetric 2×2).
-        a11 = m11 * m11 + m12 * m12 + lam2
-        a12 = m11 * m21 + m12 * m22
-        a22 = m21 * m21 + m22 * m22 + lam2
-        inv_a = 1.0 / (a11 * a22 - a12 * a12)  # ≥ λ⁴ > 0
-        b11, b12, b22 = a22 * inv_a, -a12 * inv_a, a11 * inv_a
-        # K = W Mᵀ A⁻¹ N
-        k11 = we * (m11 * b11 + m21 * b12) * nh
-        k12 = we * (m11 * b12 + m21 * b22) * nv
-        k21 = wt * (m12 * b11 + m22 * b12) * nh
-        k22 = wt * (m12 * b12 + m22 * b22) * nv
-        return InverseGain(k11, k12, k21, k22, det_g=det, det_scaled=det_m, guard_active=True)
+        """The inverse map K for this G (:func:`autopilot.control.kernel.guard_gain`)."""
+        return InverseGain(*guard_gain(float(g11), float(g12), float(g21), float(g22),
+                                       self.vector()))
 
 
 #: The paper's gains (§5) as ready-made objects.

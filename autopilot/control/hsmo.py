@@ -46,6 +46,10 @@ from dataclasses import dataclass
 from numbers import Real
 from typing import Literal
 
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.control.kernel import hsmo_step
 from autopilot.control.observer import ChainObserver, check_positive_gains
 
 HsmoMethod = Literal["euler", "taylor", "taylor_full"]
@@ -142,41 +146,44 @@ HSMO_ALT_PAPER = HsmoParams(order=5, lipschitz=50.0, gains=(8.0, 5.0, 3.0, 1.5, 
 HSMO_VEL_PAPER = HsmoParams(order=4, lipschitz=150.0, gains=(5.0, 3.0, 1.5, 1.1))
 
 
+def hsmo_block(params: HsmoParams, dt_s: float) -> NDArray[np.float64]:
+    """The parameter block :func:`autopilot.control.kernel.hsmo_step` reads, for a call of ``dt_s``.
+
+    Layout (n = order): λ_k L^(1/(n−k)) [n], exponents (n−k−1)/(n−k) [n],
+    τˢ/s! for s = 0 … n with τ = dt_s / substeps [n + 1], method index, substeps.
+    """
+    n = params.order
+    tau = dt_s / params.substeps
+    return np.array(
+        [params.gains[k] * params.lipschitz ** (1.0 / (n - k)) for k in range(n)]
+        + [(n - k - 1) / (n - k) for k in range(n)]
+        + [tau**s / math.factorial(s) for s in range(n + 1)]
+        + [float(HSMO_METHODS.index(params.method)), float(params.substeps)]
+    )
+
+
 class Hsmo(ChainObserver):
     """One HSMO channel with explicit state; ``update`` once per control tick.
 
-    ``z`` is (ê, ê̇, …, ê⁽ⁿ⁻²⁾, D̂). The state is plain Python floats: a tick is
-    a few microseconds (docs/observers.md).
+    ``z`` is (ê, ê̇, …, ê⁽ⁿ⁻²⁾, D̂).  The step is :func:`autopilot.control.kernel.hsmo_step`
+    (compiled), the one implementation the schemes use too.
     """
 
-    __slots__ = ("_c", "_coef", "_coef_dt", "_exps", "_kind", "_lam")
+    __slots__ = ("_block", "_block_dt", "_c")
 
     def __init__(self, params: HsmoParams, y0: float = 0.0, derivs: Sequence[float] = ()) -> None:
         if not isinstance(params, HsmoParams):
             raise TypeError(f"params must be HsmoParams, got {type(params).__name__}")
-        n = params.order
-        super().__init__(params, n)
-        # λ_k L^(1/(n−k)) and exponent (n−k−1)/(n−k) for 0-based k = 0 … n−2.
-        self._lam = [params.gains[k] * params.lipschitz ** (1.0 / (n - k)) for k in range(n)]
-        self._exps = [(n - k - 1) / (n - k) for k in range(n)]
-        self._kind = HSMO_METHODS.index(params.method)
-        self._c = [0.0] * n
-        self._coef: list[float] = [1.0] * (n + 1)
-        self._coef_dt = -1.0
+        super().__init__(params, params.order)
+        self._c = np.zeros(params.order)
+        self._block = hsmo_block(params, 1.0)
+        self._block_dt = 1.0
         self.reset(y0, derivs)
 
     @property
     def params(self) -> HsmoParams:
         """The parameters this observer was built with."""
         return self._params
-
-    def _coefficients(self, dt_s: float) -> list[float]:
-        """τˢ/s! for s = 0 … n with τ = dt_s / substeps (cached for the last dt_s)."""
-        if dt_s != self._coef_dt:
-            tau = dt_s / self._params.substeps
-            self._coef = [tau**s / math.factorial(s) for s in range(self._n + 1)]
-            self._coef_dt = dt_s
-        return self._coef
 
     def update(self, y: float, u_known: float, dt_s: float) -> None:
         """Advance by ``dt_s`` seconds with measurement ``y`` and known input ``u_known``.
@@ -189,55 +196,13 @@ class Hsmo(ChainObserver):
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
         if not (math.isfinite(y) and math.isfinite(u_known)):
             raise ValueError(f"y and u_known must be finite, got y={y!r}, u_known={u_known!r}")
-        coef = self._coefficients(dt_s)
-        n = self._n
-        nm1 = n - 1
-        lam = self._lam
-        exps = self._exps
-        c = self._c
-        kind = self._kind
-        z = self._z
-        new = self._new
-        new[:] = z
-        for _ in range(self._params.substeps):
-            # Injection terms c_k (v_k = z_(k+1) + c_k); v_(k-1) is the previous v.
-            v = y
-            for k in range(nm1):
-                s = new[k] - v
-                if s > 0.0:
-                    ck = -lam[k] * s ** exps[k]
-                elif s < 0.0:
-                    ck = lam[k] * (-s) ** exps[k]
-                else:
-                    ck = 0.0
-                c[k] = ck
-                v = new[k + 1] + ck
-            s = new[nm1] - v
-            c[nm1] = -lam[nm1] if s > 0.0 else (lam[nm1] if s < 0.0 else 0.0)
-            tau = coef[1]
-            if kind == 0:  # euler
-                for k in range(nm1 - 1):
-                    new[k] += tau * (new[k + 1] + c[k])
-                new[nm1 - 1] += tau * (new[nm1] + u_known + c[nm1 - 1])
-                new[nm1] += tau * c[nm1]
-            else:
-                # Ascending k reads only not-yet-updated higher states.
-                top = new[nm1] + u_known  # estimate of e^(n−1)
-                full = kind == 2
-                for k in range(nm1):
-                    acc = new[k] + tau * c[k]
-                    for s_ord in range(1, nm1 - k):
-                        acc += coef[s_ord] * new[k + s_ord]
-                        if full:
-                            acc += coef[s_ord + 1] * c[k + s_ord]
-                    acc += coef[nm1 - k] * top
-                    if full:
-                        acc += coef[n - k] * c[nm1]
-                    new[k] = acc
-                new[nm1] += tau * c[nm1]
-        if not all(map(math.isfinite, new)):
+        if dt_s != self._block_dt:
+            self._block = hsmo_block(self._params, dt_s)
+            self._block_dt = dt_s
+        n, b = self._n, self._block
+        if not hsmo_step(self._z, self._new, self._c, float(y), float(u_known), b[:n],
+                         b[n:2 * n], b[2 * n:3 * n + 1], int(b[3 * n + 1]), int(b[3 * n + 2])):
             raise ObserverDivergedError(
                 f"HSMO (order {n}, L={self._params.lipschitz}) state would become non-finite "
-                f"from z={tuple(z)} with y={y}, u_known={u_known}, dt_s={dt_s}"
+                f"from z={self.z} with y={y}, u_known={u_known}, dt_s={dt_s}"
             )
-        self._z, self._new = new, z

@@ -1,7 +1,8 @@
 """A simple lateral-directional hold for the 6-DoF plant (not part of the paper).
 
 The paper controls only the longitudinal motion; on JSBSim the wing must also
-be kept level or on a heading.  Three small loops, plain floats:
+be kept level or on a heading.  Three small loops
+(compiled: :func:`autopilot.control.kernel.lateral_law`):
 
     heading → bank:  φ_cmd = clamp(k_psi·wrap(ψ_cmd − ψ), ±bank_limit)      (ψ_cmd None: φ_cmd = 0)
     roll PD:         δa = k_phi·(φ_cmd − φ) − k_p·p
@@ -28,12 +29,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.control.kernel import LATERAL_SIZE, lateral_law, wrap_pi
+
 __all__ = ["LateralGains", "LateralOutput", "lateral_hold", "wrap_pi"]
-
-
-def wrap_pi(angle_rad: float) -> float:
-    """The angle in [−π, π)."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,6 +79,14 @@ class LateralGains:
             if not 0.0 < v <= math.radians(60.0):
                 raise ValueError(f"{name} must lie in (0, 60°] (rad), got {v!r}")
 
+    def vector(self) -> NDArray[np.float64]:
+        """The gains in the layout :func:`autopilot.control.kernel.lateral_law` reads."""
+        v = np.array([self.k_phi, self.k_p_s, self.k_psi, self.bank_limit_rad, self.k_r_s,
+                      self.k_beta, self.aileron_limit_rad, self.rudder_limit_rad,
+                      self.v_min_mps, self.g_mps2], dtype=float)
+        assert v.shape == (LATERAL_SIZE,)
+        return v
+
 
 @dataclass(frozen=True, slots=True)
 class LateralOutput:
@@ -93,14 +102,6 @@ class LateralOutput:
     heading_error_rad: float
     aileron_saturated: bool
     rudder_saturated: bool
-
-
-def _clamp(x: float, lim: float) -> tuple[float, bool]:
-    if x > lim:
-        return lim, True
-    if x < -lim:
-        return -lim, True
-    return x, False
 
 
 def lateral_hold(
@@ -125,16 +126,8 @@ def lateral_hold(
     ):
         raise ValueError(f"lateral_hold inputs must be finite, got {vals!r}, "
                          f"heading_cmd_rad={heading_cmd_rad!r}")
-    if heading_cmd_rad is None:
-        err = 0.0
-        phi_cmd = 0.0
-    else:
-        err = wrap_pi(heading_cmd_rad - psi_rad)
-        phi_cmd, _ = _clamp(gains.k_psi * err, gains.bank_limit_rad)
-    aileron, a_sat = _clamp(gains.k_phi * (phi_cmd - phi_rad) - gains.k_p_s * p_radps,
-                            gains.aileron_limit_rad)
-    v = max(v_mps, gains.v_min_mps)
-    r_turn = gains.g_mps2 * math.sin(phi_rad) * math.cos(theta_rad) / v
-    rudder, r_sat = _clamp(gains.k_r_s * (r_radps - r_turn) - gains.k_beta * beta_rad,
-                           gains.rudder_limit_rad)
-    return LateralOutput(aileron, rudder, phi_cmd, err, a_sat, r_sat)
+    out = lateral_law(float(phi_rad), float(p_radps), float(r_radps), float(v_mps),
+                      float(psi_rad), heading_cmd_rad is not None,
+                      float(heading_cmd_rad) if heading_cmd_rad is not None else 0.0,
+                      float(beta_rad), float(theta_rad), gains.vector())
+    return LateralOutput(*out)

@@ -12,6 +12,8 @@ from collections.abc import Sequence
 from numbers import Real
 from typing import Any
 
+import numpy as np
+
 
 def check_finite(name: str, value: float) -> None:
     """Raise ValueError naming ``name`` unless ``value`` is finite."""
@@ -41,8 +43,8 @@ class ChainObserver:
     def __init__(self, params: Any, order: int) -> None:
         self._params = params
         self._n = order
-        self._z = [0.0] * order
-        self._new = [0.0] * order
+        self._z = np.zeros(order)  # float64 arrays: the compiled steps work on them in place
+        self._new = np.zeros(order)
 
     @property
     def params(self) -> Any:
@@ -57,23 +59,23 @@ class ChainObserver:
     @property
     def z(self) -> tuple[float, ...]:
         """The state (ê, ê̇, …, ê⁽ⁿ⁻²⁾, D̂)."""
-        return tuple(self._z)
+        return tuple(self._z.tolist())
 
     @property
     def e_hat(self) -> float:
         """ê, the filtered measurement (units of e)."""
-        return self._z[0]
+        return float(self._z[0])
 
     @property
     def d_hat(self) -> float:
         """D̂, the lumped-disturbance estimate (units of e per sⁿ⁻¹)."""
-        return self._z[-1]
+        return float(self._z[-1])
 
     def derivative(self, i: int) -> float:
         """ê⁽ⁱ⁾ for 0 ≤ i ≤ n−2 (units of e per sⁱ)."""
         if not 0 <= i <= self._n - 2:
             raise IndexError(f"derivative index must be in [0, {self._n - 2}], got {i}")
-        return self._z[i]
+        return float(self._z[i])
 
     def reset(self, y0: float, derivs: Sequence[float] = ()) -> None:
         """Set ê = y0 and (ê̇, …, D̂) to ``derivs`` (missing entries 0)."""

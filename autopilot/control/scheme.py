@@ -32,10 +32,18 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any
 
-from autopilot.control._lie_generated import lie_terms
-from autopilot.control.ccntsm import FLYWING_CCNTSM, PAPER_EXACT_CCNTSM, Ccntsm, CcntsmConfig
-from autopilot.control.cndi import Cndi
-from autopilot.control.eso import ESO_ALT_PAPER, ESO_VEL_PAPER, Eso, EsoParams
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.control import kernel
+from autopilot.control.ccntsm import (
+    FLYWING_CCNTSM,
+    PAPER_EXACT_CCNTSM,
+    CcntsmConfig,
+    ccntsm_params,
+)
+from autopilot.control.cndi import cndi_params
+from autopilot.control.eso import ESO_ALT_PAPER, ESO_VEL_PAPER, EsoParams, eso_block
 from autopilot.control.gains import (
     FLYWING_GUARD,
     PAPER_CCNTSM_GAINS,
@@ -44,9 +52,9 @@ from autopilot.control.gains import (
     CcntsmGains,
     CndiGains,
     InversionGuard,
-    LawInputs,
 )
-from autopilot.control.hsmo import HSMO_ALT_PAPER, HSMO_VEL_PAPER, Hsmo, HsmoParams
+from autopilot.control.hsmo import HSMO_ALT_PAPER, HSMO_VEL_PAPER, HsmoParams, hsmo_block
+from autopilot.control.kernel import scheme_tick
 from autopilot.control.lie import error_dynamics, param_constants
 from autopilot.control.params import AircraftParams
 from autopilot.control.reference import LongitudinalReference
@@ -241,19 +249,50 @@ def _check_against_airframe(config: SchemeConfig, params: AircraftParams) -> Non
         )
 
 
-def _clip(x: float, lo: float | None, hi: float | None) -> tuple[float, int]:
-    if hi is not None and x > hi:
-        return hi, 1
-    if lo is not None and x < lo:
-        return lo, -1
-    return x, 0
+def scheme_params(
+    name: str, params: AircraftParams, config: SchemeConfig, dt_s: float
+) -> NDArray[np.float64]:
+    """The parameter vector :func:`autopilot.control.kernel.scheme_tick` reads (layout there)."""
+    law_name, obs_name = name.split("-")
+    c = config
+    prm = np.zeros(kernel.PARAMS_SIZE)
+    prm[kernel.P_CONSTS:kernel.P_CONSTS + 17] = param_constants(params)
+    prm[kernel.P_LAW] = 0.0 if law_name == "ccntsm" else 1.0
+    prm[kernel.P_OBS] = 0.0 if obs_name == "hsmo" else 1.0
+    prm[kernel.P_DT] = dt_s
+    lim = c.elevator_limit_rad
+    prm[kernel.P_ELEV_LIM] = lim if lim else math.inf
+    prm[kernel.P_THR_MIN] = c.throttle_min if c.throttle_min is not None else -math.inf
+    prm[kernel.P_THR_MAX] = c.throttle_max if c.throttle_max is not None else math.inf
+    prm[kernel.P_CCNTSM:kernel.P_CCNTSM + kernel.CCNTSM_SIZE] = ccntsm_params(
+        c.ccntsm_gains, c.ccntsm)
+    prm[kernel.P_CNDI:kernel.P_CNDI + kernel.CNDI_SIZE] = cndi_params(c.cndi_gains, c.cndi_guard)
+    if obs_name == "hsmo":
+        blocks = (hsmo_block(c.hsmo_h, dt_s), hsmo_block(c.hsmo_v, dt_s))
+    else:
+        blocks = (eso_block(c.eso_h, dt_s), eso_block(c.eso_v, dt_s))
+    for off, blk in zip((kernel.P_OBS_H, kernel.P_OBS_V), blocks, strict=True):
+        prm[off:off + blk.size] = blk
+    return prm
+
+
+def _check_orders(config: SchemeConfig) -> None:
+    """The relative degrees fix the observers' orders: 5 for altitude, 4 for airspeed."""
+    for label, n, want in (("hsmo_h", config.hsmo_h.order, kernel.N_H),
+                           ("hsmo_v", config.hsmo_v.order, kernel.N_V),
+                           ("eso_h", config.eso_h.order, kernel.N_H),
+                           ("eso_v", config.eso_v.order, kernel.N_V)):
+        if n != want:
+            raise ValueError(f"{label} must have order {want} (e⁽{want - 1}⁾ = f + G·u + D), "
+                             f"got {n}")
 
 
 class Scheme:
     """Observer + law for altitude and airspeed: one of the paper's four schemes.
 
-    ``update`` is the whole tick; the object holds only the observers' and the
-    law's explicit state and the last applied command.
+    ``update`` is the whole tick, one call of the compiled
+    :func:`autopilot.control.kernel.scheme_tick`; the object holds the observers'
+    and the law's explicit state in one vector and the last applied command.
     """
 
     def __init__(
@@ -266,113 +305,77 @@ class Scheme:
         self.name = name
         self.params = params
         _check_against_airframe(config, params)
+        _check_orders(config)
         self.config = config
         self.dt_s = dt_s
-        law_name, obs_name = name.split("-")
-        self._law: Ccntsm | Cndi = (
-            Ccntsm(config.ccntsm_gains, config.ccntsm)
-            if law_name == "ccntsm" else Cndi(config.cndi_gains, config.cndi_guard)
-        )
-        self._obs_kind = obs_name
-        self._obs_h: Hsmo | Eso
-        self._obs_v: Hsmo | Eso
-        self._make_observers()
-        self._law_state: Any = self._law.initial_state()
-        self._consts = param_constants(params)
+        self._law_name, self._obs_kind = name.split("-")
+        self._prm = scheme_params(name, params, config, dt_s)
+        self._st = np.zeros(kernel.STATE_SIZE)
+        self._out = np.zeros(kernel.OUT_SIZE)
         self._last: Command | None = None
-        self._last_sat = (0, 0)
         self._initialised = False
-
-    def _make_observers(self) -> None:
-        c = self.config
-        if self._obs_kind == "hsmo":
-            self._obs_h, self._obs_v = Hsmo(c.hsmo_h), Hsmo(c.hsmo_v)
-        else:
-            self._obs_h, self._obs_v = Eso(c.eso_h), Eso(c.eso_v)
 
     @property
     def law_name(self) -> str:
         """'ccntsm' or 'cndi'."""
-        return self._law.name
+        return self._law_name
+
+    @property
+    def observer_states(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(altitude, airspeed) observer states (ê, ê̇, …, D̂) as they stand now."""
+        st = self._st
+        return (tuple(st[kernel.S_ZH:kernel.S_ZH + kernel.N_H].tolist()),
+                tuple(st[kernel.S_ZV:kernel.S_ZV + kernel.N_V].tolist()))
+
+    @property
+    def switching_integrators(self) -> tuple[float, float]:
+        """CCNTSM's (u_hn m/s⁴, u_vn m/s³) for the next tick (0 for CNDI)."""
+        return float(self._st[kernel.S_UHN]), float(self._st[kernel.S_UVN])
 
     def reconfigure(self, config: SchemeConfig) -> None:
         """Swap gains/limits at the next tick; observer and integrator states are kept."""
         _check_against_airframe(config, self.params)
+        _check_orders(config)
+        self._prm = scheme_params(self.name, self.params, config, self.dt_s)
         self.config = config
-        self._law = (
-            Ccntsm(config.ccntsm_gains, config.ccntsm)
-            if self.law_name == "ccntsm" else Cndi(config.cndi_gains, config.cndi_guard)
-        )
-        for obs, p in ((self._obs_h, config.hsmo_h if self._obs_kind == "hsmo" else config.eso_h),
-                       (self._obs_v, config.hsmo_v if self._obs_kind == "hsmo" else config.eso_v)):
-            z = obs.z
-            obs.__init__(p, z[0], z[1:])  # type: ignore[misc]
 
     def _init_observers(self, m: Measurement, ref: LongitudinalReference) -> None:
         """Start the observers at the measured errors with the derivatives the model gives."""
         ed = error_dynamics(_state(m), self.params, m.rho_kgm3)
-        self._obs_h.reset(m.h_m - ref.h_m, (ed.h_dot - ref.h_dot_mps, ed.h_ddot - ref.h_ddot_mps2,
-                                            ed.h_dddot - ref.h_dddot_mps3, 0.0))
-        self._obs_v.reset(m.v_mps - ref.v_mps, (ed.v_dot - ref.v_dot_mps2,
-                                                ed.v_ddot - ref.v_ddot_mps3, 0.0))
+        st = self._st
+        st[kernel.S_ZH:kernel.S_ZH + kernel.N_H] = (
+            m.h_m - ref.h_m, ed.h_dot - ref.h_dot_mps, ed.h_ddot - ref.h_ddot_mps2,
+            ed.h_dddot - ref.h_dddot_mps3, 0.0)
+        st[kernel.S_ZV:kernel.S_ZV + kernel.N_V] = (
+            m.v_mps - ref.v_mps, ed.v_dot - ref.v_dot_mps2, ed.v_ddot - ref.v_ddot_mps3, 0.0)
         self._initialised = True
 
     def update(self, m: Measurement, ref: LongitudinalReference) -> tuple[Command, TickDiagnostics]:
         """One control tick: the command to apply over the next ``dt_s`` and diagnostics."""
-        rho = m.rho_kgm3
-        v = m.v_mps
-        if not (math.isfinite(m.h_m + v + m.gamma_rad + m.alpha_rad + m.q_radps
-                              + m.throttle_pos + m.throttle_rate_ps + rho) and v > 1.0
-                and rho > 0.0):
-            return self._hold(), TickDiagnostics(bad_measurement=True)
         if not self._initialised:
+            v, rho = m.v_mps, m.rho_kgm3
+            if not (math.isfinite(m.h_m + v + m.gamma_rad + m.alpha_rad + m.q_radps
+                                  + m.throttle_pos + m.throttle_rate_ps + rho) and v > 1.0
+                    and rho > 0.0):
+                return self._hold(), TickDiagnostics(bad_measurement=True)
             self._init_observers(m, ref)
-        # f1, f2, G from the generated Lie derivatives (autopilot.control.lie), called
-        # directly: the inputs were checked just above.
-        _, _, _, f1, g11, g12, _, _, f2, g21, g22 = lie_terms(
-            v, m.gamma_rad, m.alpha_rad, m.q_radps, m.throttle_pos, m.throttle_rate_ps, rho,
-            self._consts,
+        status = scheme_tick(
+            m.h_m, m.v_mps, m.gamma_rad, m.alpha_rad, m.q_radps, m.throttle_pos,
+            m.throttle_rate_ps, m.rho_kgm3, ref.h_m, ref.h_dot_mps, ref.h_ddot_mps2,
+            ref.h_dddot_mps3, ref.h_d4_mps4, ref.v_mps, ref.v_dot_mps2, ref.v_ddot_mps3,
+            ref.v_d3_mps4, self._st, self._prm, self._out,
         )
-        e_h, e_v = m.h_m - ref.h_m, v - ref.v_mps
-        f1 -= ref.h_d4_mps4
-        f2 -= ref.v_d3_mps4
-        prev = self._last
-        dt = self.dt_s
-        # The observers' state is their estimate for this tick (predicted over the
-        # last tick); they are advanced below with this tick's measurement and the
-        # command actually applied over the coming tick.
-        zh, zv = self._obs_h.z, self._obs_v.z
-        inp = LawInputs(
-            e_h, zh[1], zh[2], zh[3], e_v, zv[1], zv[2], f1, f2, g11, g12, g21, g22,
-            zh[4], zv[3], dt,
-            prev.elevator_rad if prev else None, prev.throttle if prev else None,
-            self._last_sat[0], self._last_sat[1],
-        )
-        out, new_state = self._law.compute(inp, self._law_state)
-        c = self.config
-        lim = c.elevator_limit_rad
-        de, sat_e = _clip(out.elevator_rad, -lim if lim else None, lim)
-        dth, sat_t = _clip(out.throttle, c.throttle_min, c.throttle_max)
-        if not (math.isfinite(de) and math.isfinite(dth)):
+        if status != kernel.TICK_OK:
+            if status == kernel.TICK_OBSERVER_FAILED:  # start the observers afresh next tick
+                self._st[:kernel.S_UHN] = 0.0
+                self._initialised = False
             return self._hold(), TickDiagnostics(bad_measurement=True)
-        u_h = f1 + g11 * de + g12 * dth
-        u_v = f2 + g21 * de + g22 * dth
-        try:
-            self._obs_h.update(e_h, u_h, dt)
-            self._obs_v.update(e_v, u_v, dt)
-        except (ArithmeticError, ValueError):
-            self._make_observers()
-            self._initialised = False
-            return self._hold(), TickDiagnostics(bad_measurement=True)
-        self._law_state = new_state
-        cmd = Command(de, dth)
-        self._last, self._last_sat = cmd, (sat_e, sat_t)
-        ld = out.diagnostics
+        o = self._out.tolist()
+        cmd = self._last = Command(o[0], o[1])
         return cmd, TickDiagnostics(
-            e_h, e_v, zh[1], zh[2], zh[3], zh[4], zv[1], zv[2], zv[3],
-            ld.s_h, ld.s_v, ld.u_heq, ld.u_veq, ld.u_hn, ld.u_vn, ld.det_g,
-            out.elevator_rad, out.throttle, sat_e != 0, sat_t != 0, ld.guard_active, False,
-            u_h, u_v,
+            o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9], o[10], o[11], o[12], o[13], o[14],
+            o[15], o[16], o[17], o[18], o[19], o[20] != 0.0, o[21] != 0.0, o[22] != 0.0, False,
+            o[24], o[25],
         )
 
     def _hold(self) -> Command:

@@ -138,7 +138,7 @@ class FlywingPlant:
         self._root = Path(root_dir) if root_dir is not None else find_root_dir()
         self._verbose = verbose
         self._load()
-        self._wind_azimuth_rad = 0.0
+        self._set_azimuth(0.0)
         self._home = (0.0, 0.0, 0.0)
         self._initialised = False
 
@@ -166,6 +166,8 @@ class FlywingPlant:
         self._meas_getters = tuple(self._node[p.name].get_double_value for p in _MEASURED)
         self._cmd_setters = tuple(self._node[p.name].set_double_value for p in
                                   (P.ELEVATOR_CMD, P.THROTTLE_CMD, P.AILERON_CMD, P.RUDDER_CMD))
+        self._wind_setters = tuple(self._node[p.name].set_double_value for p in
+                                   (P.WIND_N, P.WIND_E, P.WIND_D))
 
     # -- small helpers --------------------------------------------------------
     def _get(self, p: P.Prop) -> float:
@@ -222,7 +224,7 @@ class FlywingPlant:
         # The IC is given as attitude + body-axis *ground* velocity, computed here from
         # the air-relative state and the wind: JSBSim's own IC wind setters depend on
         # the previous IC and ignore vertical wind, so they are not used.
-        self._wind_azimuth_rad = ic.heading_rad
+        self._set_azimuth(ic.heading_rad)
         wn, we, wd = self._wind_ned(headwind_mps, wind_ned_mps)
         theta, psi, gam, v = ic.gamma_rad + ic.alpha_rad, ic.heading_rad, ic.gamma_rad, ic.v_mps
         gn = v * math.cos(gam) * math.cos(psi) + wn  # ground velocity, NED
@@ -310,11 +312,17 @@ class FlywingPlant:
         the paper's ``V = V_n + d_w``.
         """
         if azimuth_rad is not None:
-            self._wind_azimuth_rad = _finite("azimuth_rad", azimuth_rad)
+            self._set_azimuth(_finite("azimuth_rad", azimuth_rad))
         wn, we, wd = self._wind_ned(headwind_mps, ned_mps)
-        self._set(P.WIND_N, wn * M_TO_FT)
-        self._set(P.WIND_E, we * M_TO_FT)
-        self._set(P.WIND_D, wd * M_TO_FT)
+        sn, se, sd = self._wind_setters
+        sn(wn * M_TO_FT)
+        se(we * M_TO_FT)
+        sd(wd * M_TO_FT)
+
+    def _set_azimuth(self, azimuth_rad: float) -> None:
+        """The direction a headwind is taken against (rad), with its cosine and sine."""
+        self._wind_azimuth_rad = azimuth_rad
+        self._az_cos, self._az_sin = math.cos(azimuth_rad), math.sin(azimuth_rad)
 
     def _wind_ned(
         self, headwind_mps: float, ned_mps: tuple[float, float, float]
@@ -331,8 +339,7 @@ class FlywingPlant:
             for i, v in enumerate(ned_mps):
                 _in_range(f"ned_mps[{i}]", v, -60.0, 60.0)
         w = float(w)
-        az = self._wind_azimuth_rad
-        return (-w * math.cos(az) + e[0], -w * math.sin(az) + e[1], e[2])
+        return (-w * self._az_cos + e[0], -w * self._az_sin + e[1], e[2])
 
     def set_turbulence(
         self, severity: int = 0, wind_at_6m_mps: float = 0.0, seed: int | None = None
