@@ -1,0 +1,70 @@
+"""The compiled kernel (autopilot/control/kernel.py) against the same source run interpreted.
+
+numba compiles the per-tick functions; with NUMBA_DISABLE_JIT=1 the very same
+Python source runs in CPython.  Flying a mission both ways must give the same
+flight — bit for bit, since the kernel keeps IEEE arithmetic (no fast-math)
+and the operations' order — and the compiled path must really be the one in use
+(a silent fallback to Python would cost ~8× the tick, not correctness).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autopilot.control import kernel
+from autopilot.mission import load_mission
+from autopilot.runner import fly
+
+REPO = Path(__file__).resolve().parents[1]
+
+_FLY = """
+import json, sys
+from dataclasses import replace
+from autopilot.control import kernel
+from autopilot.mission import load_mission
+from autopilot.runner import fly
+ms = replace(load_mission(sys.argv[1]), duration_s=float(sys.argv[3]))
+r = fly(ms, sys.argv[2], log_rate_hz=100.0)
+print(json.dumps({"compiled": hasattr(kernel.scheme_tick, "py_func"),
+                  "rows": [list(row) for row in r.rows]}))
+"""
+
+
+def _fly_interpreted(mission: str, controller: str, duration_s: float) -> tuple[bool, np.ndarray]:
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run([sys.executable, "-c", _FLY, mission, controller, str(duration_s)],
+                         cwd=REPO, env=env, capture_output=True, text=True, timeout=300,
+                         check=True)
+    data = json.loads(out.stdout)
+    return bool(data["compiled"]), np.array(data["rows"])
+
+
+def test_the_compiled_path_is_in_use() -> None:
+    assert kernel.JIT_AVAILABLE, "numba is a dependency: pip install -e ."
+    for fn in (kernel.scheme_tick, kernel.hsmo_step, kernel.eso_step, kernel.ccntsm_compute,
+               kernel.cndi_compute, kernel.guard_gain, kernel.lie_terms, kernel.lateral_law):
+        assert hasattr(fn, "py_func"), f"{fn} is not a numba dispatcher"
+
+
+@pytest.mark.parametrize(("controller", "duration_s"), [
+    ("ccntsm-hsmo", 16.0),  # through the throttle fault at 15 s
+    ("cndi-eso", 3.0),
+])
+def test_compiled_flight_equals_interpreted_flight(controller: str, duration_s: float) -> None:
+    mission = "missions/paper.toml"
+    compiled_flag, interpreted = _fly_interpreted(mission, controller, duration_s)
+    assert not compiled_flag, "NUMBA_DISABLE_JIT=1 should have left plain Python functions"
+    ms = replace(load_mission(REPO / mission), duration_s=duration_s)
+    compiled = np.array(fly(ms, controller, log_rate_hz=100.0).rows)
+    assert compiled.shape == interpreted.shape
+    assert compiled.shape[0] == round(duration_s * 100) + 1
+    # JSON carries floats exactly (repr round-trips), so equality here is bit equality.
+    np.testing.assert_array_equal(compiled, interpreted)
