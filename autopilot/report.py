@@ -16,7 +16,7 @@ import numpy as np
 import autopilot
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import EXPECT_KEYS, Mission
-from autopilot.runner import COLUMNS, FlightResult, csv_cells
+from autopilot.runner import COLUMNS, CSV_HEADER, FlightResult, csv_line
 
 
 def code_version() -> str:
@@ -36,10 +36,9 @@ def code_version() -> str:
 def write_csv(path: Path, result: FlightResult) -> None:
     """One row per logged tick, SI units and radians, fixed 9-significant-digit format."""
     with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(COLUMNS)
+        fh.write(CSV_HEADER)
         for r in result.rows:
-            w.writerow(csv_cells(r))
+            fh.write(csv_line(r))
 
 
 def _rms(x: np.ndarray) -> float:

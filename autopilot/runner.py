@@ -9,7 +9,6 @@ reported with its time and cause; everything logged up to then is kept.
 
 from __future__ import annotations
 
-import csv
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -230,6 +229,7 @@ class Flight:
         self._lateral_vec = self._lateral.vector()
         self.envelope = envelope or Envelope()
         self.rng = np.random.default_rng(mission.seed if seed is None else seed)
+        self._noise = any(a > 0.0 for a in mission.noise.amplitude.values())
         self.heading_ref_rad = (math.radians(mission.heading_deg)
                                 if mission.heading_deg is not None else self.ic.heading_rad)
         self.k = 0
@@ -349,11 +349,11 @@ class Flight:
         """One tick; False once the flight has diverged (then nothing more is stepped)."""
         if self.diverged is not None:
             return False
-        t = self.t_s
+        t = self.k * self.dt_s
         self._apply_disturbances(t)
         m_true = self.measurement
         ref = self.ref  # the reference at t (sampled when the state at t was reached)
-        cmd, diag = self.scheme.update(self._noisy(m_true), ref)
+        cmd, diag = self.scheme.update(self._noisy(m_true) if self._noise else m_true, ref)
         mt = m_true
         if math.isfinite(mt.phi_rad + mt.p_radps + mt.r_radps + mt.v_mps + mt.psi_rad
                          + mt.beta_rad + mt.theta_rad):
@@ -366,7 +366,7 @@ class Flight:
         cmd = Command(cmd.elevator_rad, cmd.throttle, a, r)
         self.command, self.diag = cmd, diag
         self._truth_derivatives(m_true, ref)
-        if diag.saturated:
+        if diag.elevator_saturated or diag.throttle_saturated:
             self.saturated_ticks += 1
             self._sat_run += 1
             self.longest_sat_ticks = max(self.longest_sat_ticks, self._sat_run)
@@ -454,9 +454,15 @@ class Flight:
         )
 
 
-def csv_cells(row: tuple[float, ...]) -> list[str]:
-    """A row as CSV cells: 9 significant digits (the one format of every timeseries.csv)."""
-    return [format(v, ".9g") for v in row]
+#: The CSV header line and the format of a row: 9 significant digits per value, the one format
+#: of every timeseries.csv (one ``%`` per row: a third of the cost of the csv module's cells).
+CSV_HEADER = ",".join(COLUMNS) + "\n"
+_CSV_ROW = ",".join(["%.9g"] * len(COLUMNS)) + "\n"
+
+
+def csv_line(row: tuple[float, ...]) -> str:
+    """A row of :data:`COLUMNS` as one CSV line (with its newline)."""
+    return _CSV_ROW % row
 
 
 def _clean(row: tuple[float, ...]) -> tuple[float, ...]:
@@ -503,17 +509,15 @@ def fly(
     first = _clean(fl.row())
     rows: list[tuple[float, ...]] = [first] if keep_rows else []
     fh = None
-    writer = None
     if csv_path is not None:
         fh = Path(csv_path).open("w", newline="", encoding="utf-8")  # noqa: SIM115 - closed below
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(COLUMNS)
-        writer.writerow(csv_cells(first))
+        fh.write(CSV_HEADER)
+        fh.write(csv_line(first))
     t_wall0 = time.perf_counter()
     for s in sinks:
         s.log_tick(dict(zip(COLUMNS, first, strict=True)))
     try:
-        _loop(fl, n_ticks, every, keep_rows, rows, writer, sinks, on_tick, speed, progress,
+        _loop(fl, n_ticks, every, keep_rows, rows, fh, sinks, on_tick, speed, progress,
               t_wall0)
     finally:
         if fh is not None:
@@ -542,7 +546,7 @@ def fly(
 
 def _loop(
     fl: Flight, n_ticks: int, every: int, keep_rows: bool, rows: list[tuple[float, ...]],
-    writer: Any, sinks: Sequence[Sink], on_tick: TickHook | None, speed: float | None,
+    fh: Any, sinks: Sequence[Sink], on_tick: TickHook | None, speed: float | None,
     progress: Callable[[float], None] | None, t_wall0: float,
 ) -> None:
     """The lockstep loop of :func:`fly` (tick, log, pace) until the end or a divergence."""
@@ -555,8 +559,8 @@ def _loop(
             r = _clean(fl.row())
             if keep_rows:
                 rows.append(r)
-            if writer is not None:
-                writer.writerow(csv_cells(r))
+            if fh is not None:
+                fh.write(csv_line(r))
             if sinks:
                 d = dict(zip(COLUMNS, r, strict=True))
                 for s in sinks:

@@ -208,18 +208,20 @@ class TelemetryStreamer:
         self._vehicle: FlightVehicle | None = None
         self._flight: Flight | None = None
         self._events = 0
+        self._every = 1  # bridge ticks every this many control ticks
 
     def on_tick(self, fl: Flight, m: Measurement, c: Command) -> None:
         """Runner hook, called after every tick."""
         if self._flight is not fl:
             self._flight, self._events = fl, 0
+            self._every = max(1, round(self.period_s / fl.dt_s))
             self._vehicle = FlightVehicle(fl, scripted=True)
             if self._bridge is None:
                 self._bridge = MavlinkBridge(self._vehicle, self.urls, tlog_path=self.tlog_path)
             else:
                 self._bridge._vehicle = self._vehicle
         assert self._bridge is not None and self._vehicle is not None
-        if fl.k % max(1, round(self.period_s / fl.dt_s)) and fl.diverged is None:
+        if fl.k % self._every and fl.diverged is None:
             return
         _forward_events(self._bridge, fl, self)
         self._bridge.tick(telemetry(fl, self._vehicle))

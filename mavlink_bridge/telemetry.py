@@ -327,11 +327,13 @@ class StreamSchedule:
     def __init__(self) -> None:
         self.interval_s: dict[int, float | None] = {k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
         self._next_s: dict[int, float] = {}
+        self._earliest_s = -math.inf  # no stream is due before this time
 
     def set_rate(self, msg_id: int, rate_hz: float | None) -> None:
         """Rate in Hz, None or 0 = off; the next send happens at once."""
         self.interval_s[msg_id] = 1.0 / rate_hz if rate_hz else None
         self._next_s.pop(msg_id, None)
+        self._earliest_s = -math.inf
 
     def reset_default(self, msg_id: int) -> None:
         self.set_rate(msg_id, DEFAULT_RATES_HZ[msg_id])
@@ -339,10 +341,14 @@ class StreamSchedule:
     def restart(self) -> None:
         """Forget the timing (simulated time went backwards: a new run)."""
         self._next_s.clear()
+        self._earliest_s = -math.inf
 
     def due(self, time_s: float) -> list[int]:
         """Message ids due at ``time_s``; advances their next due time."""
+        if time_s < self._earliest_s:
+            return []  # the common case at a 100 Hz bridge tick: nothing is due
         out = []
+        earliest = math.inf
         for msg_id, interval in self.interval_s.items():
             if interval is None:
                 continue
@@ -351,5 +357,7 @@ class StreamSchedule:
                 out.append(msg_id)
                 # Keep the phase when on time; after a stall, restart from now.
                 base = nxt if nxt is not None and time_s - nxt < interval else time_s
-                self._next_s[msg_id] = base + interval
+                nxt = self._next_s[msg_id] = base + interval
+            earliest = min(earliest, nxt)
+        self._earliest_s = earliest
         return out

@@ -38,12 +38,15 @@ class Severity(IntEnum):
     DEBUG = 7
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class VehicleTelemetry:
     """What the vehicle reports at one tick; SI units, radians, MSL altitudes.
 
     The bridge converts these to MAVLink's scaled integers.  Every MAVLink
-    timestamp the bridge sends is derived from ``time_s``.
+    timestamp the bridge sends is derived from ``time_s``.  Slotted but not
+    frozen (one is built every bridge tick; a frozen dataclass of this size
+    costs about 3 µs more to build): treat it as immutable, make a new one
+    with ``dataclasses.replace``.
     """
 
     time_s: float  # simulated time since boot
