@@ -39,6 +39,9 @@ DEFAULT_ENDPOINT = "udpout:127.0.0.1:14550"
 #: a command waits at most 10 ms, while a 1 kHz flight does not pay for MAVLink 1000
 #: times a second.
 BRIDGE_PERIOD_S = 0.01
+#: ``fly --mavlink`` (a scripted flight: setpoints are refused) ticks its bridge when something
+#: is due and otherwise looks for ground-station requests every 50 ms of simulated time.
+STREAMER_POLL_S = 0.05
 SIGNING_ENV = "FLYWING_MAVLINK_KEY"
 
 
@@ -208,13 +211,15 @@ class TelemetryStreamer:
         self._vehicle: FlightVehicle | None = None
         self._flight: Flight | None = None
         self._events = 0
-        self._every = 1  # bridge ticks every this many control ticks
+        self._every = 1  # the bridge may tick every this many control ticks …
+        self._poll_every = 1  # … and does at least every this many (to read requests)
 
     def on_tick(self, fl: Flight, m: Measurement, c: Command) -> None:
         """Runner hook, called after every tick."""
         if self._flight is not fl:
             self._flight, self._events = fl, 0
             self._every = max(1, round(self.period_s / fl.dt_s))
+            self._poll_every = self._every * max(1, round(STREAMER_POLL_S / self.period_s))
             self._vehicle = FlightVehicle(fl, scripted=True)
             if self._bridge is None:
                 self._bridge = MavlinkBridge(self._vehicle, self.urls, tlog_path=self.tlog_path)
@@ -224,6 +229,9 @@ class TelemetryStreamer:
         if fl.k % self._every and fl.diverged is None:
             return
         _forward_events(self._bridge, fl, self)
+        if (fl.diverged is None and fl.k % self._poll_every
+                and not self._bridge.busy(fl.k * fl.dt_s)):
+            return  # nothing to send: build the telemetry only when it goes out, or to poll
         self._bridge.tick(telemetry(fl, self._vehicle))
 
     def close(self) -> None:

@@ -1,10 +1,11 @@
 """The paper mission flown end to end with ccntsm-hsmo: real-time factor and overhead on JSBSim.
 
-    python benchmarks/bench_flight.py [--repeats 2] [--duration S] [--profile 25]
+    python benchmarks/bench_flight.py [--repeats 2] [--duration S] [--log-rate 100] [--profile 25]
 
 Variants, each a full ``autopilot.runner.fly`` of missions/paper.toml
-(plant + observers + law + reference + lateral hold, rows kept at the
-control rate as ``flywing fly`` does):
+(plant + observers + law + reference + lateral hold), rows streamed to a
+temporary CSV at ``--log-rate`` (default 100 Hz, as ``flywing fly --log-rate 100``;
+logging's own cost per row is in bench_parts.py):
 
 * ``plain``: nothing else;
 * ``telemetry``: ``autopilot.serve.TelemetryStreamer`` hooked in as ``on_tick``,
@@ -12,7 +13,9 @@ control rate as ``flywing fly`` does):
   datagrams (reported ``"unavailable"`` with the reason while that module
   cannot be imported: no figure is made up);
 * ``rrd``: a ``RerunSink("save", <temp>.rrd)`` at the CLI's default 50 Hz, as
-  ``flywing fly --rrd`` (rerun itself is imported before any timing).
+  ``flywing fly --rrd`` (rerun itself is imported before any timing);
+* ``telemetry_rows_at_control_rate``: telemetry, with a CSV row every tick
+  (``flywing fly --mavlink URL`` with the CLI's default log rate).
 
 The variants are flown interleaved, ``--repeats`` times each, and the least
 disturbed repeat (lowest CPU time per tick) is reported with all repeats' figures.
@@ -112,12 +115,25 @@ class _LoopClock:
         return (w1 - w0) / 1e3 / ticks, (c1 - c0) / 1e3 / ticks, ticks
 
 
+#: Rows per simulated second written to the CSV (set from --log-rate in main).
+LOG_RATE_HZ: list[float | None] = [100.0]
+
+
 def fly_timed(mission: Mission, bare: FlywingPlant, sinks: list[Any] | None = None,
-              on_tick: Any = None) -> tuple[FlightResult, dict[str, Any]]:
-    """Fly once and return the result and its timing figures (with the interleaved bare step)."""
+              on_tick: Any = None, log_rate_hz: float | None = -1.0
+              ) -> tuple[FlightResult, dict[str, Any]]:
+    """Fly once and return the result and its timing figures (with the interleaved bare step).
+
+    Rows are streamed to a temporary CSV, as ``flywing fly --log-rate R`` does
+    (R = ``log_rate_hz``; None = every tick, -1 = the --log-rate option).
+    """
+    rate = LOG_RATE_HZ[0] if log_rate_hz == -1.0 else log_rate_hz
     clock = _LoopClock(bare, initial_state(mission))
+    tmp = temp_dir("bench-csv")
     w0, c0 = now_ns()
-    result = fly(mission, CONTROLLER, sinks=sinks or (), on_tick=on_tick, progress=clock)
+    with tmp as d:
+        result = fly(mission, CONTROLLER, sinks=sinks or (), on_tick=on_tick, progress=clock,
+                     log_rate_hz=rate, csv_path=Path(d) / "timeseries.csv", keep_rows=False)
     for s in sinks or ():
         s.close()
     w1, c1 = now_ns()
@@ -142,7 +158,7 @@ def fly_timed(mission: Mission, bare: FlywingPlant, sinks: list[Any] | None = No
         "total_cpu_s": round((c1 - c0) / 1e9, 3),
         "sim_time_s": result.sim_time_s,
         "diverged": result.diverged,
-        "rows": len(result.rows),
+        "log_rate_hz": rate if rate is not None else round(1.0 / mission.dt_s),
     }
     return result, fig
 
@@ -157,7 +173,8 @@ def best(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def fly_telemetry(mission: Mission, bare: FlywingPlant, cls: Any) -> dict[str, Any]:
+def fly_telemetry(mission: Mission, bare: FlywingPlant, cls: Any,
+                  log_rate_hz: float | None = -1.0) -> dict[str, Any]:
     """One flight with a TelemetryStreamer streaming to a loopback receiver process."""
     rx = LoopbackReceiver()
     w0, _ = now_ns()
@@ -169,7 +186,7 @@ def fly_telemetry(mission: Mission, bare: FlywingPlant, cls: Any) -> dict[str, A
                 "reason": f"TelemetryStreamer([{rx.url!r}]) failed: {exc!r}"}
     try:
         setup_s = (now_ns()[0] - w0) / 1e9
-        _, fig = fly_timed(mission, bare, on_tick=streamer.on_tick)
+        _, fig = fly_timed(mission, bare, on_tick=streamer.on_tick, log_rate_hz=log_rate_hz)
         fig["setup_wall_s"] = round(setup_s, 4)
         fig["total_wall_s"] = round(fig["total_wall_s"] + setup_s, 3)
     finally:
@@ -198,7 +215,7 @@ def profile(mission: Mission, top: int) -> list[dict[str, Any]]:
     """cProfile one plain flight; print the top ``top`` by own time to stderr and return them."""
     prof = cProfile.Profile()
     prof.enable()
-    fly(mission, CONTROLLER)
+    fly(mission, CONTROLLER, log_rate_hz=LOG_RATE_HZ[0], keep_rows=False)
     prof.disable()
     buf = io.StringIO()
     stats = pstats.Stats(prof, stream=buf).sort_stats("tottime")
@@ -220,9 +237,16 @@ def main() -> None:
                     help="fly only the first S seconds of the mission (default: all 65 s)")
     ap.add_argument("--profile", type=int, default=0, metavar="N",
                     help="also profile one plain flight and list the top N by own time")
+    ap.add_argument("--log-rate", type=float, default=100.0, metavar="HZ",
+                    help="CSV rows per simulated second in the flights (default 100, as "
+                         "`flywing fly --log-rate 100`; the telemetry flight is also flown "
+                         "with rows at the control rate, the CLI's default)")
     args = ap.parse_args()
     if args.repeats < 1:
         ap.error("--repeats must be ≥ 1")
+    if not args.log_rate > 0.0:
+        ap.error("--log-rate must be > 0")
+    LOG_RATE_HZ[0] = args.log_rate
     load0 = load_average()
     mission = load_mission(PAPER_MISSION)
     if args.duration is not None:
@@ -240,7 +264,8 @@ def main() -> None:
 
     rerun_import_s = (now_ns()[0] - w0) / 1e9
     streamer_cls, why = telemetry_streamer()
-    runs: dict[str, list[dict[str, Any]]] = {"plain": [], "telemetry": [], "rrd": []}
+    runs: dict[str, list[dict[str, Any]]] = {"plain": [], "telemetry": [], "rrd": [],
+                                             "telemetry_rows_at_control_rate": []}
     unavailable: dict[str, Any] = {"telemetry": "unavailable", "reason": why}
     with temp_dir("bench-rrd") as d:
         for i in range(args.repeats):  # interleaved, so that load changes hit every variant
@@ -253,6 +278,10 @@ def main() -> None:
                     unavailable, streamer_cls = fig, None
                 else:
                     runs["telemetry"].append(fig)
+                    say(f"bench_flight: repeat {i + 1}/{args.repeats}: telemetry, rows at the "
+                        "control rate")
+                    runs["telemetry_rows_at_control_rate"].append(
+                        fly_telemetry(mission, bare, streamer_cls, log_rate_hz=None))
             say(f"bench_flight: repeat {i + 1}/{args.repeats}: rrd")
             runs["rrd"].append(fly_rrd(mission, bare, d, i))
     variants: dict[str, Any] = {k: best(v) for k, v in runs.items() if v}
@@ -279,6 +308,10 @@ def main() -> None:
     tel = variants["telemetry"]
     if "tick_us" in tel:
         figures["telemetry_cost_ratio"] = round(tel["tick_cpu_us"] / plain["tick_cpu_us"], 3)
+        figures["goal_met"] = {
+            "x_realtime_with_telemetry": tel["x_realtime"] >= 40.0,
+            "overhead_vs_bare_with_telemetry": tel["overhead_vs_bare"] <= 3.0,
+        }
     if args.profile:
         say("bench_flight: profiling one plain flight")
         figures["profile_top_by_tottime"] = profile(mission, args.profile)
@@ -289,7 +322,8 @@ def main() -> None:
         "(x_realtime_cpu per CPU s), overhead_vs_bare = CPU tick time ÷ CPU bare "
         "plant.advance step time sampled during the same flight (200 steps on a second plant "
         "every 1000 ticks, taken out of the flight's time), for: "
-        "plain, MAVLink telemetry to a loopback endpoint, --rrd (RerunSink save, 50 Hz). "
+        "plain, MAVLink telemetry to a loopback endpoint, --rrd (RerunSink save, 50 Hz), "
+        "each with CSV rows at log_rate_hz, and telemetry with rows at the control rate. "
         "rrd_cost_ratio.total_wall = whole fly()+close() wall with rrd ÷ without.",
         figures,
         load0,

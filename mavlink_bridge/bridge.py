@@ -345,6 +345,17 @@ class MavlinkBridge:
         if self._tlog is not None:
             self._tlog.maybe_flush()
 
+    def busy(self, time_s: float) -> bool:
+        """Whether a tick at ``time_s`` has something to send besides answers to new input.
+
+        True when a stream is due, a STATUSTEXT or a parameter list is waiting,
+        or a mission upload is in progress.  A caller may skip a tick (and
+        building its telemetry) when this is False and it does not need to look
+        for ground-station traffic yet.
+        """
+        return (bool(self._statustexts) or bool(self._param_streams) or self._mission.busy
+                or time_s >= self._schedule.next_due_s())
+
     def statustext(self, text: str, severity: Severity | int = Severity.INFO) -> None:
         """Queue an event for the ground stations (sent at the end of the tick).
 

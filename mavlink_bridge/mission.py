@@ -209,6 +209,11 @@ class MissionServer:
     def on_partial_list(self, origin: Origin, msg: Any) -> None:
         self._ack(origin, M.MAV_MISSION_UNSUPPORTED, getattr(msg, "mission_type", _MISSION))
 
+    @property
+    def busy(self) -> bool:
+        """An upload is in progress (``tick`` may have to re-ask for an item)."""
+        return self._upload is not None
+
     def tick(self) -> None:
         """Re-ask for the awaited item after a timeout; give up after a few tries."""
         up = self._upload

@@ -343,6 +343,10 @@ class StreamSchedule:
         self._next_s.clear()
         self._earliest_s = -math.inf
 
+    def next_due_s(self) -> float:
+        """Simulated time before which no stream is due (−inf: unknown, ask ``due``)."""
+        return self._earliest_s
+
     def due(self, time_s: float) -> list[int]:
         """Message ids due at ``time_s``; advances their next due time."""
         if time_s < self._earliest_s:
