@@ -3,8 +3,9 @@
     python benchmarks/bench_memory.py [--all] [--tracemalloc]
 
 Each case runs in its own Python process (so that peaks do not mix): it
-imports the flight stack, builds and drops one Flight (JSBSim's model and
-libraries loaded), reads its resident set size as the baseline, flies
+imports the flight stack, builds one Flight and flies it 10 ticks (JSBSim's
+model and libraries and the compiled kernel loaded), drops it, reads its
+resident set size as the baseline, flies
 missions/paper.toml (or a copy with a longer ``duration_s``) with ccntsm-hsmo
 through ``autopilot.runner.fly`` and reads the peak RSS
 (``resource.getrusage(RUSAGE_SELF).ru_maxrss``).  ``growth_mb`` = peak −
@@ -68,7 +69,10 @@ def child(mission_path: str, log_rate_hz: float | None, trace: bool, streamed: b
     from autopilot.runner import Flight, fly
 
     mission = load_mission(mission_path)
-    Flight(mission, CONTROLLER)  # loads JSBSim's model and libraries, then is dropped
+    warm = Flight(mission, CONTROLLER)  # loads JSBSim's model and libraries …
+    for _ in range(10):
+        warm.step()  # … and the compiled kernel (numba loads it at the first tick, ~40 MB)
+    del warm
     base = rss_mb()
     if trace:
         tracemalloc.start()
@@ -157,13 +161,14 @@ def main() -> None:
     figures: dict[str, Any] = {
         **cases,
         "growth_mb_per_100_simulated_s": per_100s,
-        "grows_with_mission_length_at_100Hz":
-            cases["130s_log_100Hz"]["growth_mb"] > 1.5 * cases["65s_log_100Hz"]["growth_mb"],
+        # more than 1 MB per 100 simulated seconds (the measurement's resolution is ~0.1 MB)
+        "grows_with_mission_length": {k: v > 1.0 for k, v in per_100s.items()},
     }
     emit(
         "bench_memory",
         "peak RSS (ru_maxrss) of one fly() of missions/paper.toml with ccntsm-hsmo, each case "
-        "in a fresh process; growth_mb = peak − RSS after imports and one Flight built; "
+        "in a fresh process; growth_mb = peak − RSS after imports and one Flight built and "
+        "flown 10 ticks; "
         "rows_mb = memory of FlightResult.rows (sys.getsizeof of list, tuples, floats); "
         "65 s and 130 s (a copy with duration_s = 130), rows at 1 kHz (the default, every "
         "tick) and at 100 Hz (log_rate_hz=100). growth_mb_per_100_simulated_s from the "

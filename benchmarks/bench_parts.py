@@ -25,7 +25,11 @@ scheme keeps every tick's measurement and reference.  Then:
     streaming to a loopback receiver process, per control tick (it builds the
     telemetry and ticks the bridge every 10 ms of simulated time);
 ``logging`` — one row (``Flight.row`` + ``_clean`` + the CSV line), and per
-    control tick with rows at 1 kHz (the CLI's default) and at 100 Hz.
+    control tick with rows at 1 kHz (the CLI's default) and at 100 Hz;
+``floor`` — an experiment, not flywing's tick: JSBSim's ``run()``, the 22
+    property reads, one compiled ``scheme_tick`` call and the 4 command writes,
+    nothing else, against the bare step in the same run — the least a tick
+    driven through JSBSim's Python API can cost.
 
 Every figure is the least disturbed of ``--repeats`` (CPU time; other load only
 adds time), with the spread.  Parts timed alone run with warm caches, so they
@@ -330,6 +334,57 @@ def time_plant_and_runner(mission: Mission, repeats: int) -> dict[str, Any]:
     return out
 
 
+def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
+    """The least a tick driven from Python can cost, against the bare step, in one run.
+
+    ``floor_loop``: JSBSim's ``run()``, the 22 property reads a measurement
+    needs, one call of the compiled ``scheme_tick`` and the 4 command writes —
+    nothing else (no reference, lateral hold, metrics, events, logging).  Not
+    flywing's tick: an experiment that bounds what any design keeping
+    JSBSim's Python API could reach.  ``bare``: ``run()`` alone, interleaved.
+    """
+    fl = Flight(mission, CONTROLLER)
+    for _ in range(10):
+        fl.step()
+    plant, scheme, ref = fl.plant, fl.scheme, fl.ref
+    gets = plant._meas_getters
+    se, st_, sa, sr = plant._cmd_setters
+    run = plant._fdm.run
+    stv, prm, out = scheme._st, scheme._prm, scheme._out
+    tick = kernel.scheme_tick
+    ft, slug = 0.3048, 515.378818
+    h_ref, v_ref = ref.h_m, ref.v_mps
+    n = 5000
+
+    def floor() -> int:
+        for _ in range(n):
+            (_t, h, vt, _vn, _ve, _vd, _wn, _we, _wd, alpha, q, thr, thr_rate, _th, _phi, _psi,
+             _p, _r, _beta, rho, _lat, _lon) = [g() for g in gets]
+            tick(h * ft, vt * ft, 0.0, alpha, q, thr, thr_rate, rho * slug, h_ref, 0.0, 0.0,
+                 0.0, 0.0, v_ref, 0.0, 0.0, 0.0, stv, prm, out)
+            se(out[0])
+            st_(out[1])
+            sa(0.0)
+            sr(0.0)
+            run()
+        return n
+
+    def bare() -> int:
+        for _ in range(n):
+            run()
+        return n
+
+    f_runs, b_runs = [], []
+    for _ in range(repeats):  # interleaved, and the aircraft re-trimmed so it stays airborne
+        plant.reset(fl.ic)
+        f_runs.append(per_call_us(floor, 1, warmup=0)["cpu_min_us"])
+        plant.reset(fl.ic)
+        b_runs.append(per_call_us(bare, 1, warmup=0)["cpu_min_us"])
+    f, b = min(f_runs), min(b_runs)
+    return {"floor_loop_cpu_us": round(f, 3), "bare_step_cpu_us": round(b, 3),
+            "floor_vs_bare": round(f / b, 2)}
+
+
 def time_bridge(mission: Mission) -> dict[str, Any]:
     """TelemetryStreamer.on_tick per control tick, inside a real flight (10 s)."""
     streamer_cls, why = telemetry_streamer()
@@ -387,6 +442,8 @@ def main() -> None:
     boundary = time_python_boundary(fl, log, a.repeats, a.record_s)
     say("bench_parts: plant and runner …")
     plant_runner = time_plant_and_runner(mission, a.repeats)
+    say("bench_parts: the floor of a Python-driven tick …")
+    floor = time_floor(mission, a.repeats)
     say("bench_parts: bridge …")
     bridge = time_bridge(mission)
     say("bench_parts: logging …")
@@ -398,6 +455,7 @@ def main() -> None:
         "compiled": compiled,
         "python_boundary": boundary,
         **plant_runner,
+        "floor": floor,
         "bridge": bridge,
         "logging": logging,
         "glue_cpu_us": round(tick - alone, 3),

@@ -50,16 +50,18 @@ def _fly_interpreted(mission: str, controller: str, duration_s: float) -> tuple[
 def test_the_compiled_path_is_in_use() -> None:
     assert kernel.JIT_AVAILABLE, "numba is a dependency: pip install -e ."
     for fn in (kernel.scheme_tick, kernel.hsmo_step, kernel.eso_step, kernel.ccntsm_compute,
-               kernel.cndi_compute, kernel.guard_gain, kernel.lie_terms, kernel.lateral_law):
+               kernel.cndi_compute, kernel.guard_gain, kernel.lie_terms, kernel.lateral_law,
+               kernel.shaper_axis_step):
         assert hasattr(fn, "py_func"), f"{fn} is not a numba dispatcher"
 
 
-@pytest.mark.parametrize(("controller", "duration_s"), [
-    ("ccntsm-hsmo", 16.0),  # through the throttle fault at 15 s
-    ("cndi-eso", 3.0),
+@pytest.mark.parametrize(("mission", "controller", "duration_s"), [
+    ("missions/paper.toml", "ccntsm-hsmo", 16.0),  # through the throttle fault at 15 s
+    ("missions/paper.toml", "cndi-eso", 3.0),
+    ("missions/calm_steps.toml", "ccntsm-hsmo", 8.0),  # the shaped altitude step at 5 s
 ])
-def test_compiled_flight_equals_interpreted_flight(controller: str, duration_s: float) -> None:
-    mission = "missions/paper.toml"
+def test_compiled_flight_equals_interpreted_flight(mission: str, controller: str,
+                                                   duration_s: float) -> None:
     compiled_flag, interpreted = _fly_interpreted(mission, controller, duration_s)
     assert not compiled_flag, "NUMBA_DISABLE_JIT=1 should have left plain Python functions"
     ms = replace(load_mission(REPO / mission), duration_s=duration_s)

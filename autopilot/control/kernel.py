@@ -287,6 +287,33 @@ def cndi_compute(
 
 
 # ---------------------------------------------------------------------------------------------
+# Reference shaping (autopilot.control.reference)
+
+
+@_compile
+def shaper_axis_step(r: float, y: Vec, target: float, dt_s: float, phi: NDArray[np.float64],
+                     gamma: Vec, rate_limit: float, y_new: Vec) -> float:
+    """One step of a reference axis: rate limiter, then the (s + p)ⁿ prefilter held over dt_s.
+
+    z = [r, y, y′, …, y⁽ⁿ⁻¹⁾] advances as z⁺ = Φz + Γw with the limited rate w;
+    writes the new outputs to ``y_new`` and returns the new r (see
+    :func:`autopilot.control.reference.axis_step`; inputs are not checked here).
+    """
+    w = (target - r) / dt_s
+    limited = abs(w) > rate_limit
+    if limited:
+        w = math.copysign(rate_limit, w)
+    n = y.shape[0]
+    for i in range(n):
+        row = phi[i + 1]
+        acc = 0.0 + row[0] * r
+        for j in range(n):
+            acc += row[j + 1] * y[j]
+        y_new[i] = acc + gamma[i + 1] * w
+    return r + w * dt_s if limited else target  # land exactly on a reachable target
+
+
+# ---------------------------------------------------------------------------------------------
 # Lateral hold (not part of the paper; autopilot.control.lateral)
 
 #: Layout of the lateral gains (LateralGains.vector): k_phi, k_p_s, k_psi, bank_limit_rad,

@@ -60,6 +60,8 @@ from numpy.polynomial import Polynomial
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
+from autopilot.control.kernel import shaper_axis_step
+
 __all__ = [
     "PAPER_PROFILE_END_S",
     "REFERENCE_MODES",
@@ -168,6 +170,17 @@ def _discretisation(n: int, p: float, dt: float) -> tuple[tuple[tuple[float, ...
     return phi, gamma
 
 
+@lru_cache(maxsize=64)
+def _discretisation_arrays(n: int, p: float, dt: float
+                           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_discretisation` as read-only float64 arrays, for the compiled step."""
+    phi, gamma = _discretisation(n, p, dt)
+    a, g = np.array(phi), np.array(gamma)
+    a.flags.writeable = False
+    g.flags.writeable = False
+    return a, g
+
+
 # ---------------------------------------------------------------------------------------------
 # (b) The shaper
 
@@ -251,17 +264,11 @@ def axis_step(config: AxisShaperConfig, state: AxisShaperState, target: float,
         raise ValueError(f"{config.name}: target must be finite, got {target!r}")
     if not (math.isfinite(dt_s) and dt_s > 0.0):
         raise ValueError(f"{config.name}: dt_s must be a finite number > 0, got {dt_s!r}")
-    vr = config.rate_limit
-    w = (target - state.r) / dt_s
-    limited = abs(w) > vr
-    if limited:
-        w = math.copysign(vr, w)
-    phi, gamma = _discretisation(config.order, config.bandwidth_radps, dt_s)
-    z = (state.r, *state.y)
-    y = tuple([sum([a * b for a, b in zip(row, z, strict=True)]) + g * w
-               for row, g in zip(phi[1:], gamma[1:], strict=True)])
-    r = state.r + w * dt_s if limited else target  # land exactly on a reachable target
-    return AxisShaperState(r=r, y=y)
+    phi, gamma = _discretisation_arrays(config.order, config.bandwidth_radps, dt_s)
+    y = np.empty(config.order)
+    r = shaper_axis_step(float(state.r), np.array(state.y, dtype=float), float(target),
+                         float(dt_s), phi, gamma, config.rate_limit, y)
+    return AxisShaperState(r=r, y=tuple(y.tolist()))
 
 
 def top_derivative(config: AxisShaperConfig, state: AxisShaperState) -> float:
@@ -281,17 +288,25 @@ class AxisShaper:
     ValueError and leaves the state unchanged.
     """
 
-    __slots__ = ("_state", "config")
+    __slots__ = ("_dt", "_gamma", "_phi", "_r", "_y", "_y_new", "config")
 
     def __init__(self, config: AxisShaperConfig, initial_value: float,
                  initial_rate: float = 0.0) -> None:
         self.config = config
-        self._state = steady_state(config, initial_value, initial_rate)
+        self._dt = -1.0
+        self._phi = self._gamma = np.zeros(0)
+        self._set(steady_state(config, initial_value, initial_rate))
+
+    def _set(self, state: AxisShaperState) -> None:
+        # Held as a float and arrays the compiled step works on in place.
+        self._r = float(state.r)
+        self._y = np.array(state.y, dtype=float)
+        self._y_new = np.empty_like(self._y)
 
     @property
     def state(self) -> AxisShaperState:
-        """The current state (immutable)."""
-        return self._state
+        """The current state (an immutable copy)."""
+        return AxisShaperState(r=self._r, y=tuple(self._y.tolist()))
 
     @state.setter
     def state(self, value: AxisShaperState) -> None:
@@ -300,20 +315,35 @@ class AxisShaper:
         ):
             raise ValueError(f"{self.config.name}: state must hold {self.config.order} finite "
                              "outputs and a finite r")
-        self._state = value
+        self._set(value)
 
     def output(self) -> tuple[float, ...]:
         """(y, y′, …, y⁽ⁿ⁻¹⁾) now."""
-        return self._state.y
+        return tuple(self._y.tolist())
 
     def reset(self, value: float, rate: float = 0.0) -> None:
         """Jump to the steady ramp through ``value`` at ``rate`` (|rate| ≤ rate_limit)."""
-        self._state = steady_state(self.config, value, rate)
+        self._set(steady_state(self.config, value, rate))
 
     def update(self, target: float, dt_s: float) -> tuple[float, ...]:
-        """Advance by dt_s towards target; return (y, y′, …, y⁽ⁿ⁻¹⁾) at the end of the step."""
-        self._state = axis_step(self.config, self._state, target, dt_s)
-        return self._state.y
+        """Advance by dt_s towards target; return (y, y′, …, y⁽ⁿ⁻¹⁾) at the end of the step.
+
+        The same step as :func:`axis_step` (:func:`autopilot.control.kernel.shaper_axis_step`).
+        """
+        if not math.isfinite(target):
+            raise ValueError(f"{self.config.name}: target must be finite, got {target!r}")
+        if not (math.isfinite(dt_s) and dt_s > 0.0):
+            raise ValueError(f"{self.config.name}: dt_s must be a finite number > 0, got "
+                             f"{dt_s!r}")
+        if dt_s != self._dt:
+            cfg = self.config
+            self._phi, self._gamma = _discretisation_arrays(cfg.order, cfg.bandwidth_radps,
+                                                            dt_s)
+            self._dt = dt_s
+        self._r = shaper_axis_step(self._r, self._y, float(target), float(dt_s), self._phi,
+                                   self._gamma, self.config.rate_limit, self._y_new)
+        self._y, self._y_new = self._y_new, self._y
+        return tuple(self._y.tolist())
 
 
 @dataclass(frozen=True, slots=True)
