@@ -87,9 +87,13 @@ ReferenceMode = Literal["paper-exact", "paper-smoothed"]
 REFERENCE_MODES: tuple[str, ...] = ("paper-exact", "paper-smoothed")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class LongitudinalReference:
-    """H_d (m) with four derivatives and V_d (m/s) with three, at one instant."""
+    """H_d (m) with four derivatives and V_d (m/s) with three, at one instant.
+
+    A per-tick message: slotted, not frozen (see :mod:`autopilot.messages`); treat it as
+    immutable.
+    """
 
     h_m: float
     h_dot_mps: float
