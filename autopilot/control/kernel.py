@@ -61,6 +61,18 @@ lie_terms = _compile(_lie_terms_py)
 
 
 @_compile
+def _commit_if_finite(z: Vec, new: Vec) -> bool:
+    """Copy ``new`` into ``z`` if every entry is finite; else leave z and return False."""
+    n = z.shape[0]
+    for i in range(n):
+        if not math.isfinite(new[i]):
+            return False
+    for i in range(n):
+        z[i] = new[i]
+    return True
+
+
+@_compile
 def hsmo_step(z: Vec, new: Vec, c: Vec, y: float, u_known: float, lam: Vec, exps: Vec,
               coef: Vec, kind: int, substeps: int) -> bool:
     """One HSMO update (see :mod:`autopilot.control.hsmo` for the equations).
@@ -110,12 +122,7 @@ def hsmo_step(z: Vec, new: Vec, c: Vec, y: float, u_known: float, lam: Vec, exps
                     acc += coef[n - k] * c[nm1]
                 new[k] = acc
             new[nm1] += tau * c[nm1]
-    for i in range(n):
-        if not math.isfinite(new[i]):
-            return False
-    for i in range(n):
-        z[i] = new[i]
-    return True
+    return _commit_if_finite(z, new)
 
 
 @_compile
@@ -140,12 +147,7 @@ def eso_step(z: Vec, new: Vec, y: float, u_known: float, dt_s: float, gains: Vec
             for j in range(n):
                 acc += phi[k * n + j] * z[j]
             new[k] = acc
-    for i in range(n):
-        if not math.isfinite(new[i]):
-            return False
-    for i in range(n):
-        z[i] = new[i]
-    return True
+    return _commit_if_finite(z, new)
 
 
 # ---------------------------------------------------------------------------------------------
