@@ -1,0 +1,117 @@
+"""``flywing fly --mavlink`` (autopilot.serve.TelemetryStreamer) over real UDP.
+
+The streamer ticks its bridge only when something is due (``MavlinkBridge.busy``)
+and otherwise polls for ground-station requests every ``STREAMER_POLL_S`` of
+simulated time.  Checked against the streamer ticking the bridge at every
+bridge period (the poll set to the bridge period): the same messages go out,
+and a request is answered within one poll.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+from collections import Counter
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink
+
+import autopilot.serve as serve
+from autopilot.mission import load_mission
+from autopilot.runner import Flight, fly
+from mavlink_bridge import telemetry as tm
+
+REPO = Path(__file__).resolve().parents[1]
+REQUEST_AT_TICK = 1503  # a request sent between two polls (t = 1.503 s)
+
+
+def _fly_streaming(duration_s: float) -> tuple[Counter[str], dict[str, Any]]:
+    """Fly the paper mission's first seconds streaming to a local socket; count what arrives.
+
+    At REQUEST_AT_TICK the "ground station" asks for parameter L_OH; the tick at which
+    its PARAM_VALUE arrives is returned with the counts.
+    """
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.setblocking(False)
+    streamer = serve.TelemetryStreamer([f"udpout:127.0.0.1:{gcs.getsockname()[1]}"])
+    parser = mavlink.MAVLink(None)
+    asker = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    counts: Counter[str] = Counter()
+    seen: dict[str, Any] = {"answered_at_tick": None}
+
+    def hook(fl: Flight, m: Any, c: Any) -> None:
+        streamer.on_tick(fl, m, c)
+        assert streamer._bridge is not None
+        vehicle = streamer._bridge.local_addresses[0]
+        if fl.k == 1:  # ATTITUDE at 40 Hz: a period the 50 ms poll does not divide
+            cmd = asker.command_long_encode(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                            mavlink.MAVLINK_MSG_ID_ATTITUDE, 25_000, 0, 0, 0,
+                                            0, 0)
+            gcs.sendto(cmd.pack(asker), vehicle)
+        if fl.k == REQUEST_AT_TICK:
+            req = asker.param_request_read_encode(1, 1, b"L_OH", -1)
+            gcs.sendto(req.pack(asker), vehicle)
+        while True:
+            try:
+                data = gcs.recv(65536)
+            except BlockingIOError:
+                break
+            for msg in parser.parse_buffer(data) or []:
+                counts[msg.get_type()] += 1
+                if (msg.get_type() == "PARAM_VALUE" and msg.param_id == "L_OH"
+                        and seen["answered_at_tick"] is None):
+                    seen["answered_at_tick"] = fl.k
+                    seen["value"] = msg.param_value
+
+    ms = replace(load_mission(REPO / "missions" / "paper.toml"), duration_s=duration_s)
+    try:
+        fly(ms, "ccntsm-hsmo", keep_rows=False, on_tick=hook)
+    finally:
+        streamer.close()
+        gcs.close()
+    return counts, seen
+
+
+def test_skipping_idle_bridge_ticks_sends_the_same_streams(monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    lazy, _ = _fly_streaming(3.0)
+    monkeypatch.setattr(serve, "STREAMER_POLL_S", serve.BRIDGE_PERIOD_S)
+    every, every_seen = _fly_streaming(3.0)
+    streams = {mavlink.mavlink_map[i].msgname for i in tm.DEFAULT_RATES_HZ}
+    assert {k: lazy[k] for k in streams} == {k: every[k] for k in streams}
+    # the default 1 Hz heartbeat, and ATTITUDE at the 40 Hz asked for (from the first poll
+    # at 50 ms on; on the 10 ms bridge grid the 25 ms period comes out 40 per second)
+    assert lazy["HEARTBEAT"] in (3, 4)
+    assert 110 <= lazy["ATTITUDE"] <= 121
+    assert every_seen["answered_at_tick"] is not None
+    assert every_seen["answered_at_tick"] - REQUEST_AT_TICK <= 10  # the next bridge period
+
+
+def test_a_request_is_answered_within_one_poll() -> None:
+    _, seen = _fly_streaming(2.0)
+    tick = seen["answered_at_tick"]
+    assert tick is not None, "the L_OH request was never answered"
+    poll_ticks = round(serve.STREAMER_POLL_S / 0.001)
+    assert 0 <= tick - REQUEST_AT_TICK <= poll_ticks
+    assert math.isclose(seen["value"], 2000.0)  # the default configuration's L_oh
+
+
+def test_busy_says_when_a_tick_has_something_to_send() -> None:
+    sched = tm.StreamSchedule()
+    assert sched.next_due_s() == -math.inf  # nothing known yet: tick
+    first = sched.due(0.0)
+    assert len(first) == len(tm.DEFAULT_RATES_HZ)
+    nxt = sched.next_due_s()
+    assert nxt == pytest.approx(min(1.0 / r for r in tm.DEFAULT_RATES_HZ.values()))
+    # nothing is due strictly before next_due_s, and something is at it
+    assert all(sched.due(t) == [] for t in (0.01, 0.05, nxt * 0.999))
+    assert sched.due(nxt) != []
+    sched.set_rate(mavlink.MAVLINK_MSG_ID_ATTITUDE, 50.0)
+    assert sched.next_due_s() == -math.inf  # a new rate: look again at once
