@@ -297,6 +297,27 @@ def test_non_finite_measurement_before_any_good_one_gives_a_finite_safe_command(
     assert math.isfinite(cmd.elevator_rad) and 0.0 <= cmd.throttle <= 1.0
 
 
+def test_observer_states_are_the_estimates_the_next_tick_uses() -> None:
+    """observer_states / switching_integrators read the kernel's state vector: what they say
+    between two ticks is what the second tick reports having used (its diagnostics)."""
+    p = _params()
+    x0 = trim(p, 25.0)
+    scheme = make_scheme("ccntsm-hsmo", p, "default", DT_S)
+    ref = PaperReference("paper-exact")
+    m = Measurement(t_s=0.0, h_m=15.2, v_mps=25.1, gamma_rad=0.0, alpha_rad=x0.alpha_rad,
+                    q_radps=0.0, throttle_pos=x0.throttle, throttle_rate_ps=0.0)
+    for k in range(50):
+        scheme.update(dataclasses.replace(m, t_s=k * DT_S), ref.update(k * DT_S))
+    zh, zv = scheme.observer_states
+    u_hn, u_vn = scheme.switching_integrators
+    _, d = scheme.update(dataclasses.replace(m, t_s=50 * DT_S), ref.update(50 * DT_S))
+    assert (d.e_h_dot_hat, d.e_h_ddot_hat, d.e_h_dddot_hat, d.d_h_hat) == zh[1:]
+    assert (d.e_v_dot_hat, d.e_v_ddot_hat, d.d_v_hat) == zv[1:]
+    assert (d.u_hn, d.u_vn) == (u_hn, u_vn)
+    assert len(zh) == 5 and len(zv) == 4
+    assert any(v != 0.0 for v in (*zh[1:], *zv[1:], u_hn, u_vn))  # they did move
+
+
 # ---------------------------------------------------------------------------------------------
 # Gain overrides
 
