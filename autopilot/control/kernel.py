@@ -1,12 +1,15 @@
-"""The per-tick arithmetic of the observers and the laws, compiled once with numba.
+"""The per-tick arithmetic of the control code, compiled once with numba.
 
 This module is the *only* implementation of the HSMO and ESO steps, the
-guarded inversion of G and the CCNTSM and CNDI laws: the classes in
-:mod:`~autopilot.control.hsmo`, :mod:`~autopilot.control.eso`,
-:mod:`~autopilot.control.gains`, :mod:`~autopilot.control.ccntsm` and
-:mod:`~autopilot.control.cndi` validate their inputs and call these
-functions, and :func:`scheme_tick` composes the same functions into one call
-per control tick for :class:`~autopilot.control.scheme.Scheme`.
+guarded inversion of G, the CCNTSM and CNDI laws, the lateral hold and the
+reference shaper's step (and it compiles the generated f/G unchanged): the
+classes and functions in :mod:`~autopilot.control.hsmo`,
+:mod:`~autopilot.control.eso`, :mod:`~autopilot.control.gains`,
+:mod:`~autopilot.control.ccntsm`, :mod:`~autopilot.control.cndi`,
+:mod:`~autopilot.control.lateral` and :mod:`~autopilot.control.reference`
+validate their inputs and call these functions, and :func:`scheme_tick`
+composes them into one call per control tick for
+:class:`~autopilot.control.scheme.Scheme`.
 
 Why compiled: in CPython the arithmetic of one tick (the generated f/G, two
 observers, the law) is about 18 µs of float operations, four JSBSim steps;
@@ -375,7 +378,7 @@ P_CNDI = P_CCNTSM + CCNTSM_SIZE
 P_OBS_H = P_CNDI + CNDI_SIZE
 N_H = 5  # altitude observer order: e_h⁽⁴⁾ = f1 + G₁·u + D_h
 N_V = 4  # airspeed observer order: e_v⁽³⁾ = f2 + G₂·u + D_v
-OBS_BLOCK = N_H * N_H + 3 * N_H + 3  # room for either observer's block (layouts: Scheme)
+OBS_BLOCK = N_H * N_H + 3 * N_H + 3  # room for an hsmo_block or an eso_block of order ≤ N_H
 P_OBS_V = P_OBS_H + OBS_BLOCK
 PARAMS_SIZE = P_OBS_V + OBS_BLOCK
 
