@@ -341,7 +341,9 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
     needs, one call of the compiled ``scheme_tick`` and the 4 command writes —
     nothing else (no reference, lateral hold, metrics, events, logging).  Not
     flywing's tick: an experiment that bounds what any design keeping
-    JSBSim's Python API could reach.  ``bare``: ``run()`` alone, interleaved.
+    JSBSim's Python API could reach.  ``floor_with_bridge``: the same with the
+    MAVLink bridge ticked as ``fly --mavlink`` does (the goal is with telemetry).
+    ``bare``: ``run()`` alone, interleaved.
     """
     fl = Flight(mission, CONTROLLER)
     for _ in range(10):
@@ -374,15 +376,47 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
             run()
         return n
 
-    f_runs, b_runs = [], []
+    streamer_cls, _why = telemetry_streamer()
+    rx = LoopbackReceiver() if streamer_cls is not None else None
+    streamer = streamer_cls([rx.url]) if streamer_cls is not None and rx is not None else None
+
+    def floor_with_bridge() -> int:
+        """The floor plus the bridge as fly --mavlink runs it (fl.k advanced by hand)."""
+        assert streamer is not None
+        on_tick, m, c = streamer.on_tick, fl.measurement, fl.command
+        for _ in range(n):
+            (_t, h, vt, _vn, _ve, _vd, _wn, _we, _wd, alpha, q, thr, thr_rate, _th, _phi, _psi,
+             _p, _r, _beta, rho, _lat, _lon) = [g() for g in gets]
+            tick(h * ft, vt * ft, 0.0, alpha, q, thr, thr_rate, rho * slug, h_ref, 0.0, 0.0,
+                 0.0, 0.0, v_ref, 0.0, 0.0, 0.0, stv, prm, out)
+            se(out[0])
+            st_(out[1])
+            sa(0.0)
+            sr(0.0)
+            run()
+            fl.k += 1
+            on_tick(fl, m, c)
+        return n
+
+    f_runs, fb_runs, b_runs = [], [], []
     for _ in range(repeats):  # interleaved, and the aircraft re-trimmed so it stays airborne
         plant.reset(fl.ic)
         f_runs.append(per_call_us(floor, 1, warmup=0)["cpu_min_us"])
+        if streamer is not None:
+            plant.reset(fl.ic)
+            fb_runs.append(per_call_us(floor_with_bridge, 1, warmup=0)["cpu_min_us"])
         plant.reset(fl.ic)
         b_runs.append(per_call_us(bare, 1, warmup=0)["cpu_min_us"])
+    if streamer is not None and rx is not None:
+        streamer.close()
+        rx.stop()
     f, b = min(f_runs), min(b_runs)
-    return {"floor_loop_cpu_us": round(f, 3), "bare_step_cpu_us": round(b, 3),
-            "floor_vs_bare": round(f / b, 2)}
+    out_: dict[str, Any] = {"floor_loop_cpu_us": round(f, 3), "bare_step_cpu_us": round(b, 3),
+                            "floor_vs_bare": round(f / b, 2)}
+    if fb_runs:
+        out_["floor_with_bridge_cpu_us"] = round(min(fb_runs), 3)
+        out_["floor_with_bridge_vs_bare"] = round(min(fb_runs) / b, 2)
+    return out_
 
 
 def time_bridge(mission: Mission) -> dict[str, Any]:
