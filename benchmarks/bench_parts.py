@@ -358,19 +358,6 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
     h_ref, v_ref = ref.h_m, ref.v_mps
     n = 5000
 
-    def floor() -> int:
-        for _ in range(n):
-            (_t, h, vt, _vn, _ve, _vd, _wn, _we, _wd, alpha, q, thr, thr_rate, _th, _phi, _psi,
-             _p, _r, _beta, rho, _lat, _lon) = [g() for g in gets]
-            tick(h * ft, vt * ft, 0.0, alpha, q, thr, thr_rate, rho * slug, h_ref, 0.0, 0.0,
-                 0.0, 0.0, v_ref, 0.0, 0.0, 0.0, stv, prm, out)
-            se(out[0])
-            st_(out[1])
-            sa(0.0)
-            sr(0.0)
-            run()
-        return n
-
     def bare() -> int:
         for _ in range(n):
             run()
@@ -380,23 +367,29 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
     rx = LoopbackReceiver() if streamer_cls is not None else None
     streamer = streamer_cls([rx.url]) if streamer_cls is not None and rx is not None else None
 
-    def floor_with_bridge() -> int:
-        """The floor plus the bridge as fly --mavlink runs it (fl.k advanced by hand)."""
-        assert streamer is not None
-        on_tick, m, c = streamer.on_tick, fl.measurement, fl.command
-        for _ in range(n):
-            (_t, h, vt, _vn, _ve, _vd, _wn, _we, _wd, alpha, q, thr, thr_rate, _th, _phi, _psi,
-             _p, _r, _beta, rho, _lat, _lon) = [g() for g in gets]
-            tick(h * ft, vt * ft, 0.0, alpha, q, thr, thr_rate, rho * slug, h_ref, 0.0, 0.0,
-                 0.0, 0.0, v_ref, 0.0, 0.0, 0.0, stv, prm, out)
-            se(out[0])
-            st_(out[1])
-            sa(0.0)
-            sr(0.0)
-            run()
-            fl.k += 1
-            on_tick(fl, m, c)
-        return n
+    def loop(with_bridge: bool) -> Any:
+        """The floor loop; with_bridge: plus the bridge as fly --mavlink ticks it."""
+        on_tick = streamer.on_tick if streamer is not None else None
+        m, c = fl.measurement, fl.command
+
+        def batch() -> int:
+            for _ in range(n):
+                (_t, h, vt, _vn, _ve, _vd, _wn, _we, _wd, alpha, q, thr, thr_rate, _th, _phi,
+                 _psi, _p, _r, _beta, rho, _lat, _lon) = [g() for g in gets]
+                tick(h * ft, vt * ft, 0.0, alpha, q, thr, thr_rate, rho * slug, h_ref, 0.0,
+                     0.0, 0.0, 0.0, v_ref, 0.0, 0.0, 0.0, stv, prm, out)
+                se(out[0])
+                st_(out[1])
+                sa(0.0)
+                sr(0.0)
+                run()
+                if with_bridge and on_tick is not None:
+                    fl.k += 1  # the streamer ticks the bridge by the flight's tick count
+                    on_tick(fl, m, c)
+            return n
+        return batch
+
+    floor, floor_with_bridge = loop(False), loop(True)
 
     f_runs, fb_runs, b_runs = [], [], []
     for _ in range(repeats):  # interleaved, and the aircraft re-trimmed so it stays airborne
