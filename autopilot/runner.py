@@ -13,6 +13,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -206,6 +207,22 @@ def initial_state(mission: Mission) -> InitialState:
 TickHook = Callable[["Flight", Measurement, Command], None]
 
 
+@cache
+def warm_up_kernel() -> None:
+    """Compile the control kernel (or load it from numba's cache) once per process.
+
+    numba compiles on the first call; without this the first tick of the first
+    flight would stall for that (~4 s on a machine that has not compiled it yet,
+    ~0.2 s to load it from the cache), inside a paced or served flight.  Each
+    compiled function is called once here with the argument types a flight uses.
+    """
+    p = params_for("printed")
+    ref = LongitudinalShaper(ShaperParams(), 100.0, 25.0).update(100.0, 25.0, 0.001)
+    m = Measurement(0.0, 100.0, 25.0, 0.0, 0.08, 0.0, 0.54, 0.0)
+    Scheme("ccntsm-hsmo", p, config_named("default"), 0.001).update(m, ref)
+    lateral_law(0.0, 0.0, 0.0, 25.0, 0.0, True, 0.0, 0.0, 0.0, LateralGains().vector())
+
+
 class Flight:
     """One controller flying one mission, stepped tick by tick (``fly`` and ``serve`` share it)."""
 
@@ -217,6 +234,7 @@ class Flight:
         seed: int | None = None,
         envelope: Envelope | None = None,
     ) -> None:
+        warm_up_kernel()
         self.mission = mission
         self.controller = controller
         self.params = params_for(mission.drag)  # type: ignore[arg-type]
@@ -230,8 +248,9 @@ class Flight:
         self.envelope = envelope or Envelope()
         self.rng = np.random.default_rng(mission.seed if seed is None else seed)
         self._noise = any(a > 0.0 for a in mission.noise.amplitude.values())
-        self.heading_ref_rad = (math.radians(mission.heading_deg)
-                                if mission.heading_deg is not None else self.ic.heading_rad)
+        self.heading_ref_rad: float | None = (
+            math.radians(mission.heading_deg) if mission.heading_deg is not None
+            else self.ic.heading_rad)
         self.k = 0
         self.events: list[tuple[float, str, str]] = []
         self._announced: set[object] = set()
@@ -355,12 +374,13 @@ class Flight:
         ref = self.ref  # the reference at t (sampled when the state at t was reached)
         cmd, diag = self.scheme.update(self._noisy(m_true) if self._noise else m_true, ref)
         mt = m_true
+        hdg = self.heading_ref_rad  # None: hold the wings level
         if math.isfinite(mt.phi_rad + mt.p_radps + mt.r_radps + mt.v_mps + mt.psi_rad
-                         + mt.beta_rad + mt.theta_rad):
+                         + mt.beta_rad + mt.theta_rad + (hdg if hdg is not None else 0.0)):
             # autopilot.control.lateral.lateral_hold without its object wrapping
             a, r, _, _, _, _ = lateral_law(
-                mt.phi_rad, mt.p_radps, mt.r_radps, mt.v_mps, mt.psi_rad, True,
-                self.heading_ref_rad, mt.beta_rad, mt.theta_rad, self._lateral_vec)
+                mt.phi_rad, mt.p_radps, mt.r_radps, mt.v_mps, mt.psi_rad, hdg is not None,
+                hdg if hdg is not None else 0.0, mt.beta_rad, mt.theta_rad, self._lateral_vec)
         else:  # hold the last lateral command
             a, r = self.command.aileron_rad, self.command.rudder_rad
         cmd = Command(cmd.elevator_rad, cmd.throttle, a, r)

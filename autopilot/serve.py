@@ -34,10 +34,11 @@ from mavlink_bridge import (
 )
 
 DEFAULT_ENDPOINT = "udpout:127.0.0.1:14550"
-#: The bridge is ticked every this many simulated seconds: twice the fastest stream
-#: rate a ground station may ask for (50 Hz), so every message goes out on time and
-#: a command waits at most 10 ms, while a 1 kHz flight does not pay for MAVLink 1000
-#: times a second.
+#: The bridge may tick every this many simulated seconds: twice the fastest stream
+#: rate a ground station may ask for (50 Hz), so every message goes out on time, while a
+#: 1 kHz flight does not pay for MAVLink 1000 times a second.  ``serve`` ticks it every
+#: period (a command waits at most 10 ms); ``fly --mavlink`` only when something is due
+#: and otherwise every STREAMER_POLL_S.
 BRIDGE_PERIOD_S = 0.01
 #: ``fly --mavlink`` (a scripted flight: setpoints are refused) ticks its bridge when something
 #: is due and otherwise looks for ground-station requests every 50 ms of simulated time.
@@ -216,7 +217,8 @@ class TelemetryStreamer:
 
     def on_tick(self, fl: Flight, m: Measurement, c: Command) -> None:
         """Runner hook, called after every tick."""
-        if self._flight is not fl:
+        new_flight = self._flight is not fl
+        if new_flight:
             self._flight, self._events = fl, 0
             self._every = max(1, round(self.period_s / fl.dt_s))
             self._poll_every = self._every * max(1, round(STREAMER_POLL_S / self.period_s))
@@ -226,10 +228,10 @@ class TelemetryStreamer:
             else:
                 self._bridge._vehicle = self._vehicle
         assert self._bridge is not None and self._vehicle is not None
-        if fl.k % self._every and fl.diverged is None:
+        if fl.k % self._every and fl.diverged is None and not new_flight:
             return
         _forward_events(self._bridge, fl, self)
-        if (fl.diverged is None and fl.k % self._poll_every
+        if (not new_flight and fl.diverged is None and fl.k % self._poll_every
                 and not self._bridge.busy(fl.k * fl.dt_s)):
             return  # nothing to send: build the telemetry only when it goes out, or to poll
         self._bridge.tick(telemetry(fl, self._vehicle))

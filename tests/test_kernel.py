@@ -9,6 +9,7 @@ and the operations' order — and the compiled path must really be the one in us
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -19,18 +20,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import autopilot.control.reference as reference_mod
+import autopilot.control.scheme as scheme_mod
+import autopilot.runner as runner_mod
 from autopilot.control import kernel
 from autopilot.mission import load_mission
-from autopilot.runner import fly
+from autopilot.runner import Flight, fly
 
 REPO = Path(__file__).resolve().parents[1]
 
 _FLY = """
 import json, sys
 from dataclasses import replace
+import autopilot.control.reference as reference_mod
+import autopilot.control.scheme as scheme_mod
+import autopilot.runner as runner_mod
 from autopilot.control import kernel
 from autopilot.mission import load_mission
-from autopilot.runner import fly
+from autopilot.runner import Flight, fly
 ms = replace(load_mission(sys.argv[1]), duration_s=float(sys.argv[3]))
 r = fly(ms, sys.argv[2], log_rate_hz=100.0)
 print(json.dumps({"compiled": hasattr(kernel.scheme_tick, "py_func"),
@@ -53,6 +60,21 @@ def test_the_compiled_path_is_in_use() -> None:
                kernel.cndi_compute, kernel.guard_gain, kernel.lie_terms, kernel.lateral_law,
                kernel.shaper_axis_step):
         assert hasattr(fn, "py_func"), f"{fn} is not a numba dispatcher"
+    # the flight calls these very dispatchers, and a Flight has compiled them before it flies
+    assert scheme_mod.scheme_tick is kernel.scheme_tick
+    assert runner_mod.lateral_law is kernel.lateral_law
+    assert reference_mod.shaper_axis_step is kernel.shaper_axis_step
+    Flight(load_mission(REPO / "missions" / "calm_steps.toml"), "ccntsm-hsmo")
+    for fn in (kernel.scheme_tick, kernel.lateral_law, kernel.shaper_axis_step):
+        assert fn.signatures, f"{fn.py_func.__name__} was not compiled by the warm-up"
+
+
+def test_the_cache_key_follows_the_generated_lie_terms() -> None:
+    """numba's cache of kernel.py is keyed on kernel.py alone: the hash line ties it to
+    _lie_generated.py, whose code scheme_tick compiles in."""
+    src = (REPO / "autopilot" / "control" / "_lie_generated.py").read_bytes()
+    assert hashlib.sha256(src).hexdigest() == kernel.LIE_GENERATED_SHA256, (
+        "run python tools/gen_lie.py (it rewrites the hash in kernel.py)")
 
 
 @pytest.mark.parametrize(("mission", "controller", "duration_s"), [

@@ -318,6 +318,36 @@ def test_observer_states_are_the_estimates_the_next_tick_uses() -> None:
     assert any(v != 0.0 for v in (*zh[1:], *zv[1:], u_hn, u_vn))  # they did move
 
 
+@pytest.mark.parametrize("field", ["h_m", "h_d4_mps4", "v_dot_mps2"])
+@pytest.mark.parametrize("first_tick", [True, False])
+def test_non_finite_reference_is_refused_and_leaves_the_scheme_as_it_was(
+        field: str, first_tick: bool) -> None:
+    """A NaN reference is the caller's error: ValueError naming it, on the first tick (before
+    the observers start from it) or any later one; the next good tick flies as if the bad
+    call had not been made."""
+    p = _params()
+    x0 = trim(p, 25.0)
+    ref = PaperReference("paper-exact")
+    m = Measurement(t_s=0.0, h_m=15.2, v_mps=25.1, gamma_rad=0.0, alpha_rad=x0.alpha_rad,
+                    q_radps=0.0, throttle_pos=x0.throttle, throttle_rate_ps=0.0)
+    a = make_scheme("ccntsm-hsmo", p, "default", DT_S)
+    b = make_scheme("ccntsm-hsmo", p, "default", DT_S)
+    k0 = 0 if first_tick else 20
+    for k in range(k0):
+        a.update(m, ref.update(k * DT_S))
+    ref2 = PaperReference("paper-exact")
+    for k in range(k0):
+        b.update(m, ref2.update(k * DT_S))
+    good = ref.update(k0 * DT_S)
+    ref2.update(k0 * DT_S)
+    with pytest.raises(ValueError, match=f"reference {field} must be finite"):
+        a.update(m, dataclasses.replace(good, **{field: math.nan}))
+    ca, da = a.update(m, good)
+    cb, db = b.update(m, good)
+    assert (ca.elevator_rad, ca.throttle) == (cb.elevator_rad, cb.throttle)
+    assert da == db and not da.bad_measurement
+
+
 # ---------------------------------------------------------------------------------------------
 # Gain overrides
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from bridge_client import FakeVehicle
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
@@ -25,6 +26,7 @@ from pymavlink.dialects.v20 import common as mavlink
 import autopilot.serve as serve
 from autopilot.mission import load_mission
 from autopilot.runner import Flight, fly
+from mavlink_bridge import BridgeConfig, MavlinkBridge, Severity
 from mavlink_bridge import telemetry as tm
 
 REPO = Path(__file__).resolve().parents[1]
@@ -50,7 +52,8 @@ def _fly_streaming(duration_s: float) -> tuple[Counter[str], dict[str, Any]]:
         streamer.on_tick(fl, m, c)
         assert streamer._bridge is not None
         vehicle = streamer._bridge.local_addresses[0]
-        if fl.k == 1:  # ATTITUDE at 40 Hz: a period the 50 ms poll does not divide
+        if fl.k == 49:  # ATTITUDE at 40 Hz, a period the 50 ms poll does not divide, asked
+            # for just before a tick that polls in both modes (t = 50 ms)
             cmd = asker.command_long_encode(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                             mavlink.MAVLINK_MSG_ID_ATTITUDE, 25_000, 0, 0, 0,
                                             0, 0)
@@ -86,8 +89,8 @@ def test_skipping_idle_bridge_ticks_sends_the_same_streams(monkeypatch: pytest.M
     every, every_seen = _fly_streaming(3.0)
     streams = {mavlink.mavlink_map[i].msgname for i in tm.DEFAULT_RATES_HZ}
     assert {k: lazy[k] for k in streams} == {k: every[k] for k in streams}
-    # the default 1 Hz heartbeat, and ATTITUDE at the 40 Hz asked for (from the first poll
-    # at 50 ms on; on the 10 ms bridge grid the 25 ms period comes out 40 per second)
+    # the default 1 Hz heartbeat, and ATTITUDE at 10 Hz until t = 50 ms, then at the 40 Hz
+    # asked for (on the 10 ms bridge grid the 25 ms period comes out 40 per second)
     assert lazy["HEARTBEAT"] in (3, 4)
     assert 110 <= lazy["ATTITUDE"] <= 121
     assert every_seen["answered_at_tick"] is not None
@@ -115,3 +118,50 @@ def test_busy_says_when_a_tick_has_something_to_send() -> None:
     assert sched.due(nxt) != []
     sched.set_rate(mavlink.MAVLINK_MSG_ID_ATTITUDE, 50.0)
     assert sched.next_due_s() == -math.inf  # a new rate: look again at once
+
+
+def test_busy_names_every_reason_a_tick_has_to_send() -> None:
+    """MavlinkBridge.busy: a queued STATUSTEXT, a parameter list being sent, a mission
+    upload waiting for its items, or a stream due — and nothing else."""
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    vehicle = FakeVehicle()
+    bridge = MavlinkBridge(vehicle, [f"udpout:127.0.0.1:{gcs.getsockname()[1]}"],
+                           config=BridgeConfig(param_values_per_tick=2))
+    asker = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    to_vehicle = bridge.local_addresses[0]
+    t = [0.0]
+
+    def tick() -> None:
+        vehicle.step(0.01)
+        t[0] += 0.01
+        bridge.tick(replace(vehicle.telemetry(), time_s=t[0]))
+
+    def idle() -> None:  # tick until nothing is left to send, then stand between two streams
+        for _ in range(200):
+            tick()
+            if not bridge.busy(t[0] + 0.001):
+                return
+        raise AssertionError("the bridge never went idle")
+
+    try:
+        tick()  # every stream is due at the first tick
+        idle()
+        assert not bridge.busy(t[0] + 0.001)
+        assert bridge.busy(t[0] + 5.0)  # by then the 1 Hz streams are due again
+
+        bridge.statustext("hello", Severity.INFO)
+        assert bridge.busy(t[0] + 0.001)
+        idle()
+
+        gcs.sendto(asker.param_request_list_encode(1, 1).pack(asker), to_vehicle)
+        tick()  # received: the list goes out 2 values a tick
+        assert bridge.busy(t[0] + 0.001)
+        idle()
+
+        gcs.sendto(asker.mission_count_encode(1, 1, 2).pack(asker), to_vehicle)
+        tick()  # an upload of 2 items starts: the bridge waits for item 0
+        assert bridge.busy(t[0] + 0.001)
+    finally:
+        bridge.close()
+        gcs.close()

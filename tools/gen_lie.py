@@ -22,6 +22,8 @@ through ``sympy.cse`` as one function using only the ``math`` module.
 from __future__ import annotations
 
 import argparse
+import hashlib
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -32,6 +34,10 @@ from sympy.printing.pycode import PythonCodePrinter
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET = ROOT / "autopilot" / "control" / "_lie_generated.py"
+#: Holds the generated file's SHA-256, so that numba's cache of the compiled kernel (keyed on
+#: kernel.py alone) is invalidated when the generated code changes.
+KERNEL = ROOT / "autopilot" / "control" / "kernel.py"
+_HASH_LINE = re.compile(r'^LIE_GENERATED_SHA256 = "[0-9a-f]*"$', re.MULTILINE)
 
 #: AircraftParams fields used by the longitudinal model, in the order of the constants tuple.
 PARAM_FIELDS: tuple[str, ...] = (
@@ -166,19 +172,33 @@ def generate_source() -> str:
     return "\n".join(lines) + "\n"
 
 
+def kernel_with_hash(kernel_src: str, generated_src: str) -> str:
+    """kernel.py's text with LIE_GENERATED_SHA256 set to the hash of ``generated_src``."""
+    digest = hashlib.sha256(generated_src.encode("utf-8")).hexdigest()
+    out, n = _HASH_LINE.subn(f'LIE_GENERATED_SHA256 = "{digest}"', kernel_src)
+    if n != 1:
+        raise RuntimeError(f"{KERNEL.relative_to(ROOT)} has no single LIE_GENERATED_SHA256 line")
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="only compare, do not write")
     ns = ap.parse_args(argv)
     src = generate_source()
+    kernel_src = KERNEL.read_text(encoding="utf-8")
+    kernel_new = kernel_with_hash(kernel_src, src)
     if ns.check:
         current = TARGET.read_text(encoding="utf-8") if TARGET.exists() else ""
-        if current != src:
-            print(f"{TARGET.relative_to(ROOT)} is out of date: run python tools/gen_lie.py")
+        if current != src or kernel_src != kernel_new:
+            print(f"{TARGET.relative_to(ROOT)} or the hash in {KERNEL.relative_to(ROOT)} is out "
+                  "of date: run python tools/gen_lie.py")
             return 1
         print(f"{TARGET.relative_to(ROOT)} is up to date")
         return 0
     TARGET.write_text(src, encoding="utf-8")
+    if kernel_new != kernel_src:
+        KERNEL.write_text(kernel_new, encoding="utf-8")
     print(f"wrote {TARGET.relative_to(ROOT)} ({len(src.splitlines())} lines)")
     return 0
 

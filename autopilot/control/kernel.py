@@ -23,7 +23,10 @@ few seconds, later processes load the cache.
 
 Operations are written in the same order as the interpreted code they
 replaced and numba's default (IEEE, no fast-math) is kept, so the compiled
-and interpreted results are bit-for-bit the same on this machine.
+and interpreted results are bit-for-bit the same on this machine, and the
+same as the pure-Python code before the kernel on CPython 3.11 (from 3.12
+that code's ``sum()`` of floats was compensated; the kernel adds term by term
+on any version).
 """
 
 from __future__ import annotations
@@ -57,6 +60,12 @@ Vec = NDArray[np.float64]
 
 #: The generated Lie terms (autopilot.control._lie_generated), compiled unchanged.
 lie_terms = _compile(_lie_terms_py)
+
+#: SHA-256 of _lie_generated.py.  numba's on-disk cache of the functions here is keyed on
+#: this file alone, so a compiled scheme_tick would keep an old f/G after _lie_generated.py
+#: changed; this line changes with it (tools/gen_lie.py rewrites it, tests/test_kernel.py
+#: checks it), which invalidates the cache.
+LIE_GENERATED_SHA256 = "f44407243b93a30381797d3aeab8ee4e0d87eac79ff455040f41457ee2a72f17"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -398,7 +407,7 @@ STATE_SIZE = S_UHN + 7
 OUT_SIZE = 2 + 24
 
 #: scheme_tick's return values.
-TICK_OK, TICK_BAD_INPUT, TICK_OBSERVER_FAILED = 0, 1, 2
+TICK_OK, TICK_BAD_INPUT, TICK_OBSERVER_FAILED, TICK_BAD_REFERENCE = 0, 1, 2, 3
 
 
 @_compile
@@ -435,14 +444,20 @@ def scheme_tick(
 
     Reads the measurement and the reference (SI), the state ``st`` and the
     parameters ``prm`` (layouts above); writes the command and the diagnostics
-    to ``out`` and advances ``st`` — only when it returns TICK_OK.  TICK_BAD_INPUT:
-    a non-finite or implausible measurement or result (nothing changed);
-    TICK_OBSERVER_FAILED: an observer would have become non-finite (the
-    caller restarts the observers).
+    to ``out`` and advances ``st``.  Returns TICK_OK, or without changing
+    anything: TICK_BAD_INPUT (a non-finite or implausible measurement, or
+    non-finite f/G from it: the caller holds its last command),
+    TICK_BAD_REFERENCE (a non-finite reference: a caller's error); or
+    TICK_OBSERVER_FAILED: an observer state is or would become non-finite —
+    ``out`` may already hold this tick's command and the altitude observer may
+    have advanced, and the caller restarts the observers.
     """
     if not (math.isfinite(h_m + v_mps + gamma_rad + alpha_rad + q_radps + throttle_pos
                           + throttle_rate_ps + rho_kgm3) and v_mps > 1.0 and rho_kgm3 > 0.0):
         return TICK_BAD_INPUT
+    if not math.isfinite(ref_h + ref_h1 + ref_h2 + ref_h3 + ref_h4 + ref_v + ref_v1 + ref_v2
+                         + ref_v3):
+        return TICK_BAD_REFERENCE
     c = prm[P_CONSTS:P_CONSTS + 17]
     consts = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12],
               c[13], c[14], c[15], c[16])
@@ -456,8 +471,9 @@ def scheme_tick(
     # they are advanced below with this tick's measurement and the applied command.
     zh = st[S_ZH:S_ZH + N_H]
     zv = st[S_ZV:S_ZV + N_V]
-    if not math.isfinite(e_h + e_v + f1 + f2 + g11 + g12 + g21 + g22 + zh[1] + zh[2] + zh[3]
-                         + zh[4] + zv[1] + zv[2] + zv[3]):
+    if not math.isfinite(zh[0] + zh[1] + zh[2] + zh[3] + zh[4] + zv[0] + zv[1] + zv[2] + zv[3]):
+        return TICK_OBSERVER_FAILED  # started from non-finite values: start them again
+    if not math.isfinite(e_h + e_v + f1 + f2 + g11 + g12 + g21 + g22):
         return TICK_BAD_INPUT
     u_hn, u_vn = st[S_UHN], st[S_UVN]
     if prm[P_LAW] == 0.0:

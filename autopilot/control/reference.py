@@ -261,13 +261,26 @@ def steady_state(config: AxisShaperConfig, value: float, rate: float = 0.0) -> A
     return AxisShaperState(r=value + rate * config.delay_s, y=y)
 
 
+def _check_state(config: AxisShaperConfig, state: AxisShaperState) -> None:
+    if len(state.y) != config.order or not all(
+        math.isfinite(v) for v in (state.r, *state.y)
+    ):
+        raise ValueError(f"{config.name}: state must hold {config.order} finite outputs and a "
+                         f"finite r, got {state!r}")
+
+
 def axis_step(config: AxisShaperConfig, state: AxisShaperState, target: float,
               dt_s: float) -> AxisShaperState:
-    """Advance one axis by dt_s towards ``target``; pure.  ValueError on NaN/inf or dt ≤ 0."""
+    """Advance one axis by dt_s towards ``target``; pure.
+
+    ValueError on a NaN/inf target, dt ≤ 0, or a state that is not ``config.order``
+    finite outputs and a finite r.
+    """
     if not math.isfinite(target):
         raise ValueError(f"{config.name}: target must be finite, got {target!r}")
     if not (math.isfinite(dt_s) and dt_s > 0.0):
         raise ValueError(f"{config.name}: dt_s must be a finite number > 0, got {dt_s!r}")
+    _check_state(config, state)
     phi, gamma = _discretisation_arrays(config.order, config.bandwidth_radps, dt_s)
     y = np.empty(config.order)
     r = shaper_axis_step(float(state.r), np.array(state.y, dtype=float), float(target),
@@ -314,11 +327,7 @@ class AxisShaper:
 
     @state.setter
     def state(self, value: AxisShaperState) -> None:
-        if len(value.y) != self.config.order or not all(
-            math.isfinite(v) for v in (value.r, *value.y)
-        ):
-            raise ValueError(f"{self.config.name}: state must hold {self.config.order} finite "
-                             "outputs and a finite r")
+        _check_state(self.config, value)
         self._set(value)
 
     def output(self) -> tuple[float, ...]:

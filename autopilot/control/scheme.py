@@ -276,12 +276,11 @@ def scheme_params(
     return prm
 
 
-def _check_orders(config: SchemeConfig) -> None:
+def _check_orders(config: SchemeConfig, obs_kind: str) -> None:
     """The relative degrees fix the observers' orders: 5 for altitude, 4 for airspeed."""
-    for label, n, want in (("hsmo_h", config.hsmo_h.order, kernel.N_H),
-                           ("hsmo_v", config.hsmo_v.order, kernel.N_V),
-                           ("eso_h", config.eso_h.order, kernel.N_H),
-                           ("eso_v", config.eso_v.order, kernel.N_V)):
+    h, v = (config.hsmo_h, config.hsmo_v) if obs_kind == "hsmo" else (config.eso_h, config.eso_v)
+    for label, n, want in ((f"{obs_kind}_h", h.order, kernel.N_H),
+                           (f"{obs_kind}_v", v.order, kernel.N_V)):
         if n != want:
             raise ValueError(f"{label} must have order {want} (e⁽{want - 1}⁾ = f + G·u + D), "
                              f"got {n}")
@@ -305,10 +304,10 @@ class Scheme:
         self.name = name
         self.params = params
         _check_against_airframe(config, params)
-        _check_orders(config)
+        self._law_name, self._obs_kind = name.split("-")
+        _check_orders(config, self._obs_kind)
         self.config = config
         self.dt_s = dt_s
-        self._law_name, self._obs_kind = name.split("-")
         self._prm = scheme_params(name, params, config, dt_s)
         self._st = np.zeros(kernel.STATE_SIZE)
         self._out = np.zeros(kernel.OUT_SIZE)
@@ -335,7 +334,7 @@ class Scheme:
     def reconfigure(self, config: SchemeConfig) -> None:
         """Swap gains/limits at the next tick; observer and integrator states are kept."""
         _check_against_airframe(config, self.params)
-        _check_orders(config)
+        _check_orders(config, self._obs_kind)
         self._prm = scheme_params(self.name, self.params, config, self.dt_s)
         self.config = config
 
@@ -351,13 +350,18 @@ class Scheme:
         self._initialised = True
 
     def update(self, m: Measurement, ref: LongitudinalReference) -> tuple[Command, TickDiagnostics]:
-        """One control tick: the command to apply over the next ``dt_s`` and diagnostics."""
+        """One control tick: the command to apply over the next ``dt_s`` and diagnostics.
+
+        A bad measurement holds the last command (``bad_measurement``); a
+        non-finite reference is the caller's error and raises ValueError.
+        """
         if not self._initialised:
             v, rho = m.v_mps, m.rho_kgm3
             if not (math.isfinite(m.h_m + v + m.gamma_rad + m.alpha_rad + m.q_radps
                                   + m.throttle_pos + m.throttle_rate_ps + rho) and v > 1.0
                     and rho > 0.0):
                 return self._hold(), TickDiagnostics(bad_measurement=True)
+            _check_reference(ref)
             self._init_observers(m, ref)
         status = scheme_tick(
             m.h_m, m.v_mps, m.gamma_rad, m.alpha_rad, m.q_radps, m.throttle_pos,
@@ -366,6 +370,9 @@ class Scheme:
             ref.v_d3_mps4, self._st, self._prm, self._out,
         )
         if status != kernel.TICK_OK:
+            if status == kernel.TICK_BAD_REFERENCE:
+                _check_reference(ref)
+                raise ValueError(f"reference values too large (their sum overflows): {ref}")
             if status == kernel.TICK_OBSERVER_FAILED:  # start the observers afresh next tick
                 self._st[:kernel.S_UHN] = 0.0
                 self._initialised = False
@@ -382,6 +389,14 @@ class Scheme:
         if self._last is not None:
             return self._last
         return Command(elevator_rad=0.0, throttle=0.5)
+
+
+def _check_reference(ref: LongitudinalReference) -> None:
+    """Raise ValueError naming the first non-finite field of the reference."""
+    for name in ref.__slots__:
+        value = getattr(ref, name)
+        if not math.isfinite(value):
+            raise ValueError(f"reference {name} must be finite, got {value!r}")
 
 
 def _state(m: Measurement) -> tuple[float, float, float, float, float, float, float]:
