@@ -115,17 +115,10 @@ def tick_arguments(log: list[tuple[Measurement, Any]]) -> np.ndarray:
 
 
 @njit(cache=True)
-def _consts(prm: np.ndarray) -> tuple[float, ...]:
-    c = prm[kernel.P_CONSTS:kernel.P_CONSTS + 17]
-    return (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12],
-            c[13], c[14], c[15], c[16])
-
-
-@njit(cache=True)
 def _replay(args: np.ndarray, st: np.ndarray, prm: np.ndarray, out: np.ndarray,
             law_in: np.ndarray, obs_in: np.ndarray, z0: np.ndarray) -> int:
     """Run scheme_tick over ``args``; keep the law's inputs and the observers' (y, u) per tick."""
-    consts = _consts(prm)
+    consts = kernel.lie_constants(prm)
     z0[:] = st[:kernel.S_UHN]
     n = args.shape[0]
     for i in range(n):
@@ -152,7 +145,7 @@ def _replay(args: np.ndarray, st: np.ndarray, prm: np.ndarray, out: np.ndarray,
 
 @njit(cache=True)
 def _loop_lie(args: np.ndarray, prm: np.ndarray) -> float:
-    consts = _consts(prm)
+    consts = kernel.lie_constants(prm)
     acc = 0.0
     for i in range(args.shape[0]):
         a = args[i]
@@ -165,10 +158,8 @@ def _loop_hsmo(z0: np.ndarray, ys: np.ndarray, us: np.ndarray, blk: np.ndarray, 
                ) -> float:
     n = z0.shape[0]
     z, new, c = z0.copy(), np.empty(n), np.empty(n)
-    lam, exps, coef = blk[0:n], blk[n:2 * n], blk[2 * n:3 * n + 1]
-    kind, sub = int(blk[3 * n + 1]), int(blk[3 * n + 2])
     for i in range(ys.shape[0]):
-        kernel.hsmo_step(z, new, c, ys[i], us[i], lam, exps, coef, kind, sub)
+        kernel.observer_step(z, new, c, ys[i], us[i], dt, 0.0, blk)
     return z[0]
 
 

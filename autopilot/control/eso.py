@@ -27,8 +27,6 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
-from autopilot.control.hsmo import ObserverDivergedError
-from autopilot.control.kernel import eso_step
 from autopilot.control.observer import ChainObserver, check_positive_gains
 
 EsoMethod = Literal["euler", "zoh"]
@@ -129,14 +127,13 @@ class Eso(ChainObserver):
     ``z`` is (ê, ê̇, …, ê⁽ⁿ⁻²⁾, D̂).  The step is :func:`autopilot.control.kernel.eso_step`.
     """
 
-    __slots__ = ("_block", "_block_dt")
+    __slots__ = ()
+    _KIND = 1.0
 
     def __init__(self, params: EsoParams, y0: float = 0.0, derivs: Sequence[float] = ()) -> None:
         if not isinstance(params, EsoParams):
             raise TypeError(f"params must be EsoParams, got {type(params).__name__}")
         super().__init__(params, params.order)
-        self._block: NDArray[np.float64] | None = None
-        self._block_dt = -1.0
         self.reset(y0, derivs)
 
     @property
@@ -148,25 +145,8 @@ class Eso(ChainObserver):
         """(A − l·c₁ᵀ, l, b) of ż = (A − l c₁ᵀ) z + l·y + b·u_known."""
         return continuous_matrices(self._params)
 
-    def update(self, y: float, u_known: float, dt_s: float) -> None:
-        """Advance by ``dt_s`` seconds with measurement ``y`` and known input ``u_known``.
+    def _build_block(self, dt_s: float) -> NDArray[np.float64]:
+        return eso_block(self._params, dt_s)
 
-        Raises ValueError on a non-finite input or dt_s ≤ 0, ObserverDivergedError
-        (state unchanged) if the new state would not be finite.
-        """
-        if not (dt_s > 0.0 and math.isfinite(dt_s)):
-            raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
-        if not (math.isfinite(y) and math.isfinite(u_known)):
-            raise ValueError(f"y and u_known must be finite, got y={y!r}, u_known={u_known!r}")
-        if self._block is None or dt_s != self._block_dt:
-            self._block = eso_block(self._params, dt_s)
-            self._block_dt = dt_s
-        n, b = self._n, self._block
-        nn = n * n
-        if not eso_step(self._z, self._new, float(y), float(u_known), float(dt_s), b[:n],
-                        b[n:n + nn], b[n + nn:2 * n + nn], b[2 * n + nn:3 * n + nn],
-                        int(b[3 * n + nn])):
-            raise ObserverDivergedError(
-                f"ESO (order {n}) state would become non-finite from z={self.z} "
-                f"with y={y}, u_known={u_known}, dt_s={dt_s}"
-            )
+    def _describe(self) -> str:
+        return f"ESO (order {self._n})"

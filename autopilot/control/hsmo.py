@@ -49,8 +49,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.control.kernel import hsmo_step
 from autopilot.control.observer import ChainObserver, check_positive_gains
+from autopilot.control.observer import ObserverDivergedError as ObserverDivergedError
 
 HsmoMethod = Literal["euler", "taylor", "taylor_full"]
 HSMO_METHODS: tuple[HsmoMethod, ...] = ("euler", "taylor", "taylor_full")
@@ -63,10 +63,6 @@ DEFAULT_HSMO_METHOD: HsmoMethod = "taylor"
 _LEVANT_GAINS_LAST_FIRST = (1.1, 1.5, 3.0, 5.0, 8.0, 12.0)
 _MAX_ORDER = 12
 _MAX_SUBSTEPS = 1000
-
-
-class ObserverDivergedError(ArithmeticError):
-    """An observer's state would have become non-finite; the state is left as it was."""
 
 
 def levant_gains(order: int) -> tuple[float, ...]:
@@ -169,15 +165,13 @@ class Hsmo(ChainObserver):
     (compiled), the one implementation the schemes use too.
     """
 
-    __slots__ = ("_block", "_block_dt", "_c")
+    __slots__ = ()
+    _KIND = 0.0
 
     def __init__(self, params: HsmoParams, y0: float = 0.0, derivs: Sequence[float] = ()) -> None:
         if not isinstance(params, HsmoParams):
             raise TypeError(f"params must be HsmoParams, got {type(params).__name__}")
         super().__init__(params, params.order)
-        self._c = np.zeros(params.order)
-        self._block = hsmo_block(params, 1.0)
-        self._block_dt = 1.0
         self.reset(y0, derivs)
 
     @property
@@ -185,24 +179,8 @@ class Hsmo(ChainObserver):
         """The parameters this observer was built with."""
         return self._params
 
-    def update(self, y: float, u_known: float, dt_s: float) -> None:
-        """Advance by ``dt_s`` seconds with measurement ``y`` and known input ``u_known``.
+    def _build_block(self, dt_s: float) -> NDArray[np.float64]:
+        return hsmo_block(self._params, dt_s)
 
-        ``u_known`` = f + g·u, in units of e per sⁿ⁻¹. Raises ValueError on a
-        non-finite input or dt_s ≤ 0, ObserverDivergedError (state unchanged)
-        if the new state would not be finite.
-        """
-        if not (dt_s > 0.0 and math.isfinite(dt_s)):
-            raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
-        if not (math.isfinite(y) and math.isfinite(u_known)):
-            raise ValueError(f"y and u_known must be finite, got y={y!r}, u_known={u_known!r}")
-        if dt_s != self._block_dt:
-            self._block = hsmo_block(self._params, dt_s)
-            self._block_dt = dt_s
-        n, b = self._n, self._block
-        if not hsmo_step(self._z, self._new, self._c, float(y), float(u_known), b[:n],
-                         b[n:2 * n], b[2 * n:3 * n + 1], int(b[3 * n + 1]), int(b[3 * n + 2])):
-            raise ObserverDivergedError(
-                f"HSMO (order {n}, L={self._params.lipschitz}) state would become non-finite "
-                f"from z={self.z} with y={y}, u_known={u_known}, dt_s={dt_s}"
-            )
+    def _describe(self) -> str:
+        return f"HSMO (order {self._n}, L={self._params.lipschitz})"

@@ -342,12 +342,13 @@ def wrap_pi(angle_rad: float) -> float:
 
 
 @_compile
-def _clamp(x: float, lim: float) -> tuple[float, bool]:
-    if x > lim:
-        return lim, True
-    if x < -lim:
-        return -lim, True
-    return x, False
+def _clip(x: float, lo: float, hi: float) -> tuple[float, float]:
+    """x within [lo, hi], and the side it was clipped at (+1.0, −1.0, 0.0)."""
+    if x > hi:
+        return hi, 1.0
+    if x < lo:
+        return lo, -1.0
+    return x, 0.0
 
 
 @_compile
@@ -363,12 +364,12 @@ def lateral_law(phi_rad: float, p_radps: float, r_radps: float, v_mps: float, ps
         phi_cmd = 0.0
     else:
         err = wrap_pi(heading_cmd_rad - psi_rad)
-        phi_cmd, _sat = _clamp(lg[2] * err, lg[3])
-    aileron, a_sat = _clamp(lg[0] * (phi_cmd - phi_rad) - lg[1] * p_radps, lg[6])
+        phi_cmd, _side = _clip(lg[2] * err, -lg[3], lg[3])
+    aileron, a_side = _clip(lg[0] * (phi_cmd - phi_rad) - lg[1] * p_radps, -lg[6], lg[6])
     v = max(v_mps, lg[8])
     r_turn = lg[9] * math.sin(phi_rad) * math.cos(theta_rad) / v
-    rudder, r_sat = _clamp(lg[4] * (r_radps - r_turn) - lg[5] * beta_rad, lg[7])
-    return aileron, rudder, phi_cmd, err, a_sat, r_sat
+    rudder, r_side = _clip(lg[4] * (r_radps - r_turn) - lg[5] * beta_rad, -lg[7], lg[7])
+    return aileron, rudder, phi_cmd, err, a_side != 0.0, r_side != 0.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -411,9 +412,24 @@ TICK_OK, TICK_BAD_INPUT, TICK_OBSERVER_FAILED, TICK_BAD_REFERENCE = 0, 1, 2, 3
 
 
 @_compile
-def _observer_step(z: Vec, scratch1: Vec, scratch2: Vec, y: float, u_known: float, dt_s: float,
-                   kind: float, blk: Vec) -> bool:
-    """Advance one observer of a scheme with its parameter block (layout: Scheme)."""
+def lie_constants(prm: Vec) -> tuple[float, ...]:
+    """The AircraftParams values lie_terms takes, as the tuple it unpacks, from a scheme's
+    parameter vector."""
+    c = prm[P_CONSTS:P_CONSTS + 17]
+    return (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12],
+            c[13], c[14], c[15], c[16])
+
+
+@_compile
+def observer_step(z: Vec, scratch1: Vec, scratch2: Vec, y: float, u_known: float, dt_s: float,
+                  kind: float, blk: Vec) -> bool:
+    """Advance one observer, kind 0.0 an HSMO, 1.0 an ESO, with its parameter block.
+
+    blk: :func:`autopilot.control.hsmo.hsmo_block` or
+    :func:`autopilot.control.eso.eso_block` (at least as long as they are); scratch1,
+    scratch2: length n (the ESO uses only the first).  Returns False, z unchanged, if
+    the new state would not be finite.
+    """
     n = z.shape[0]
     if kind == 0.0:
         return hsmo_step(z, scratch1, scratch2, y, u_known, blk[0:n], blk[n:2 * n],
@@ -421,15 +437,6 @@ def _observer_step(z: Vec, scratch1: Vec, scratch2: Vec, y: float, u_known: floa
     nn = n * n
     return eso_step(z, scratch1, y, u_known, dt_s, blk[0:n], blk[n:n + nn],
                     blk[n + nn:2 * n + nn], blk[2 * n + nn:3 * n + nn], int(blk[3 * n + nn]))
-
-
-@_compile
-def _clip(x: float, lo: float, hi: float) -> tuple[float, float]:
-    if x > hi:
-        return hi, 1.0
-    if x < lo:
-        return lo, -1.0
-    return x, 0.0
 
 
 @_compile
@@ -458,11 +465,9 @@ def scheme_tick(
     if not math.isfinite(ref_h + ref_h1 + ref_h2 + ref_h3 + ref_h4 + ref_v + ref_v1 + ref_v2
                          + ref_v3):
         return TICK_BAD_REFERENCE
-    c = prm[P_CONSTS:P_CONSTS + 17]
-    consts = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12],
-              c[13], c[14], c[15], c[16])
     _, _, _, f1, g11, g12, _, _, f2, g21, g22 = lie_terms(
-        v_mps, gamma_rad, alpha_rad, q_radps, throttle_pos, throttle_rate_ps, rho_kgm3, consts)
+        v_mps, gamma_rad, alpha_rad, q_radps, throttle_pos, throttle_rate_ps, rho_kgm3,
+        lie_constants(prm))
     e_h, e_v = h_m - ref_h, v_mps - ref_v
     f1 -= ref_h4
     f2 -= ref_v3
@@ -506,10 +511,10 @@ def scheme_tick(
     if not (math.isfinite(u_h + u_v)):
         return TICK_OBSERVER_FAILED
     obs = prm[P_OBS]
-    if not _observer_step(zh, st[S_ZH + N_H:S_ZH + 2 * N_H], st[S_ZH + 2 * N_H:S_ZH + 3 * N_H],
+    if not observer_step(zh, st[S_ZH + N_H:S_ZH + 2 * N_H], st[S_ZH + 2 * N_H:S_ZH + 3 * N_H],
                           e_h, u_h, dt, obs, prm[P_OBS_H:P_OBS_H + OBS_BLOCK]):
         return TICK_OBSERVER_FAILED
-    if not _observer_step(zv, st[S_ZV + N_V:S_ZV + 2 * N_V], st[S_ZV + 2 * N_V:S_ZV + 3 * N_V],
+    if not observer_step(zv, st[S_ZV + N_V:S_ZV + 2 * N_V], st[S_ZV + 2 * N_V:S_ZV + 3 * N_V],
                           e_v, u_v, dt, obs, prm[P_OBS_V:P_OBS_V + OBS_BLOCK]):
         return TICK_OBSERVER_FAILED
     st[S_UHN], st[S_UVN] = new_h, new_v

@@ -10,9 +10,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from numbers import Real
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.control.kernel import observer_step
+
+
+class ObserverDivergedError(ArithmeticError):
+    """An observer's state would have become non-finite; the state is left as it was."""
 
 
 def check_finite(name: str, value: float) -> None:
@@ -36,15 +43,32 @@ def check_positive_gains(owner: str, symbol: str, gains: tuple[object, ...]) -> 
 
 
 class ChainObserver:
-    """State and accessors of an order-n observer; subclasses implement ``update``."""
+    """State, accessors and the update of an order-n observer.
 
-    __slots__ = ("_n", "_new", "_params", "_z")
+    Subclasses say which step they are (``_KIND``, as :func:`autopilot.control.kernel.observer_step`
+    reads it), build its parameter block for a step (``_build_block``) and describe
+    themselves in errors (``_describe``).
+    """
+
+    __slots__ = ("_block", "_block_dt", "_c", "_n", "_new", "_params", "_z")
+    _KIND: ClassVar[float]
 
     def __init__(self, params: Any, order: int) -> None:
         self._params = params
         self._n = order
         self._z = np.zeros(order)  # float64 arrays: the compiled steps work on them in place
         self._new = np.zeros(order)
+        self._c = np.zeros(order)
+        self._block: NDArray[np.float64] | None = None  # built for the dt of the first update
+        self._block_dt = -1.0
+
+    def _build_block(self, dt_s: float) -> NDArray[np.float64]:
+        """The parameter block for a step of dt_s (subclasses)."""
+        raise NotImplementedError
+
+    def _describe(self) -> str:
+        """The observer in an error message (subclasses)."""
+        raise NotImplementedError
 
     @property
     def params(self) -> Any:
@@ -93,5 +117,22 @@ class ChainObserver:
             z[k] = float(derivs[k - 1]) if k - 1 < len(derivs) else 0.0
 
     def update(self, y: float, u_known: float, dt_s: float) -> None:
-        """Advance by dt_s with measurement y and known input u_known (subclasses)."""
-        raise NotImplementedError
+        """Advance by ``dt_s`` seconds with measurement ``y`` and known input ``u_known``.
+
+        ``u_known`` = f + g·u, in units of e per sⁿ⁻¹. Raises ValueError on a
+        non-finite input or dt_s ≤ 0, ObserverDivergedError (state unchanged)
+        if the new state would not be finite.
+        """
+        if not (dt_s > 0.0 and math.isfinite(dt_s)):
+            raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+        if not (math.isfinite(y) and math.isfinite(u_known)):
+            raise ValueError(f"y and u_known must be finite, got y={y!r}, u_known={u_known!r}")
+        if self._block is None or dt_s != self._block_dt:
+            self._block = self._build_block(dt_s)
+            self._block_dt = dt_s
+        if not observer_step(self._z, self._new, self._c, float(y), float(u_known), float(dt_s),
+                             self._KIND, self._block):
+            raise ObserverDivergedError(
+                f"{self._describe()} state would become non-finite from z={self.z} "
+                f"with y={y}, u_known={u_known}, dt_s={dt_s}"
+            )
