@@ -261,6 +261,13 @@ def steady_state(config: AxisShaperConfig, value: float, rate: float = 0.0) -> A
     return AxisShaperState(r=value + rate * config.delay_s, y=y)
 
 
+def _check_step(config: AxisShaperConfig, target: float, dt_s: float) -> None:
+    if not math.isfinite(target):
+        raise ValueError(f"{config.name}: target must be finite, got {target!r}")
+    if not (math.isfinite(dt_s) and dt_s > 0.0):
+        raise ValueError(f"{config.name}: dt_s must be a finite number > 0, got {dt_s!r}")
+
+
 def _check_state(config: AxisShaperConfig, state: AxisShaperState) -> None:
     if len(state.y) != config.order or not all(
         math.isfinite(v) for v in (state.r, *state.y)
@@ -276,10 +283,7 @@ def axis_step(config: AxisShaperConfig, state: AxisShaperState, target: float,
     ValueError on a NaN/inf target, dt ≤ 0, or a state that is not ``config.order``
     finite outputs and a finite r.
     """
-    if not math.isfinite(target):
-        raise ValueError(f"{config.name}: target must be finite, got {target!r}")
-    if not (math.isfinite(dt_s) and dt_s > 0.0):
-        raise ValueError(f"{config.name}: dt_s must be a finite number > 0, got {dt_s!r}")
+    _check_step(config, target, dt_s)
     _check_state(config, state)
     phi, gamma = _discretisation_arrays(config.order, config.bandwidth_radps, dt_s)
     y = np.empty(config.order)
@@ -343,11 +347,7 @@ class AxisShaper:
 
         The same step as :func:`axis_step` (:func:`autopilot.control.kernel.shaper_axis_step`).
         """
-        if not math.isfinite(target):
-            raise ValueError(f"{self.config.name}: target must be finite, got {target!r}")
-        if not (math.isfinite(dt_s) and dt_s > 0.0):
-            raise ValueError(f"{self.config.name}: dt_s must be a finite number > 0, got "
-                             f"{dt_s!r}")
+        _check_step(self.config, target, dt_s)
         if dt_s != self._dt:
             cfg = self.config
             self._phi, self._gamma = _discretisation_arrays(cfg.order, cfg.bandwidth_radps,
