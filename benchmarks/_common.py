@@ -150,16 +150,7 @@ def per_call_us(batch: Callable[[], int], repeats: int = 7, warmup: int = 1) -> 
     are the median, min and max over repeats (wall) and the CPU median and min.  The loop's own
     cost is included (see :func:`loop_overhead_us`).
     """
-    for _ in range(warmup):
-        batch()
-    wall, cpu = [], []
-    for _ in range(repeats):
-        w0, c0 = now_ns()
-        n = batch()
-        w1, c1 = now_ns()
-        wall.append((w1 - w0) / 1e3 / n)
-        cpu.append((c1 - c0) / 1e3 / n)
-    return spread(wall, cpu)
+    return per_call_us_fresh(lambda: batch, repeats, warmup)
 
 
 def per_call_us_fresh(make_batch: Callable[[], Callable[[], int]], repeats: int = 5,
