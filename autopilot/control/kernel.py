@@ -440,6 +440,14 @@ def observer_step(z: Vec, scratch1: Vec, scratch2: Vec, y: float, u_known: float
 
 
 @_compile
+def measurement_ok(h_m: float, v_mps: float, gamma_rad: float, alpha_rad: float, q_radps: float,
+                   throttle_pos: float, throttle_rate_ps: float, rho_kgm3: float) -> bool:
+    """A measurement a scheme can use: all finite, airspeed above 1 m/s, density above 0."""
+    return (math.isfinite(h_m + v_mps + gamma_rad + alpha_rad + q_radps + throttle_pos
+                          + throttle_rate_ps + rho_kgm3) and v_mps > 1.0 and rho_kgm3 > 0.0)
+
+
+@_compile
 def scheme_tick(
     h_m: float, v_mps: float, gamma_rad: float, alpha_rad: float, q_radps: float,
     throttle_pos: float, throttle_rate_ps: float, rho_kgm3: float,
@@ -459,8 +467,8 @@ def scheme_tick(
     ``out`` may already hold this tick's command and the altitude observer may
     have advanced, and the caller restarts the observers.
     """
-    if not (math.isfinite(h_m + v_mps + gamma_rad + alpha_rad + q_radps + throttle_pos
-                          + throttle_rate_ps + rho_kgm3) and v_mps > 1.0 and rho_kgm3 > 0.0):
+    if not measurement_ok(h_m, v_mps, gamma_rad, alpha_rad, q_radps, throttle_pos,
+                          throttle_rate_ps, rho_kgm3):
         return TICK_BAD_INPUT
     if not math.isfinite(ref_h + ref_h1 + ref_h2 + ref_h3 + ref_h4 + ref_v + ref_v1 + ref_v2
                          + ref_v3):

@@ -356,10 +356,8 @@ class Scheme:
         non-finite reference is the caller's error and raises ValueError.
         """
         if not self._initialised:
-            v, rho = m.v_mps, m.rho_kgm3
-            if not (math.isfinite(m.h_m + v + m.gamma_rad + m.alpha_rad + m.q_radps
-                                  + m.throttle_pos + m.throttle_rate_ps + rho) and v > 1.0
-                    and rho > 0.0):
+            if not kernel.measurement_ok(m.h_m, m.v_mps, m.gamma_rad, m.alpha_rad, m.q_radps,
+                                         m.throttle_pos, m.throttle_rate_ps, m.rho_kgm3):
                 return self._hold(), TickDiagnostics(bad_measurement=True)
             _check_reference(ref)
             self._init_observers(m, ref)
