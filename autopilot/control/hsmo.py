@@ -55,7 +55,7 @@ from autopilot.control.observer import ObserverDivergedError as ObserverDiverged
 HsmoMethod = Literal["euler", "taylor", "taylor_full"]
 HSMO_METHODS: tuple[HsmoMethod, ...] = ("euler", "taylor", "taylor_full")
 #: Chosen by measurement (docs/observers.md): Levant's accuracy asymptotics, for a
-#: compiled step of about 0.15 µs a tick (benchmarks/bench_parts.py).
+#: compiled step of about 0.2 µs a tick (benchmarks/bench_parts.py).
 DEFAULT_HSMO_METHOD: HsmoMethod = "taylor"
 
 #: Levant's recommended recursive-form gains λ for the last state first
