@@ -9,7 +9,9 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from autopilot.mission import CONFIGS, CONTROLLERS, MissionError, load_mission
+from autopilot import controllers
+from autopilot.mission import CONFIGS, MissionError, load_mission
+from autopilot.sinks.factory import viewer_sinks
 
 
 def _speed(args: argparse.Namespace) -> float | None:
@@ -43,18 +45,11 @@ def _add_viewer_args(p: argparse.ArgumentParser) -> None:
                    help="Rerun logging rate in simulated Hz (default 50)")
 
 
-def _rerun_sinks(args: argparse.Namespace) -> list[object]:
-    if not (args.rerun or args.rerun_connect or args.rrd):
-        return []
-    if not (math.isfinite(args.rerun_rate) and args.rerun_rate > 0):
-        raise SystemExit(f"flywing: --rerun-rate must be > 0 Hz, got {args.rerun_rate}")
-    from autopilot.sinks.rerun_sink import RerunSink  # imports rerun only here
-
-    if args.rerun:
-        return [RerunSink("spawn", decimate_hz=args.rerun_rate)]
-    if args.rerun_connect:
-        return [RerunSink("connect", args.rerun_connect, decimate_hz=args.rerun_rate)]
-    return [RerunSink("save", args.rrd, decimate_hz=args.rerun_rate)]
+def _viewer_sinks(args: argparse.Namespace) -> list[object]:
+    try:
+        return list(viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate))
+    except ValueError as exc:
+        raise SystemExit(f"flywing: {exc}") from None
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
@@ -68,11 +63,11 @@ def cmd_fly(args: argparse.Namespace) -> int:
         print(f"flywing: {exc}", file=sys.stderr)
         return 2
     if args.controller == "all":
-        controllers: Sequence[str] = CONTROLLERS
+        flown: Sequence[str] = controllers.names()
     elif args.controller:
-        controllers = [args.controller]
+        flown = [args.controller]
     else:
-        controllers = mission.controllers
+        flown = mission.controllers
     out = args.out or Path("runs") / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     if args.seed is not None and args.seed < 0:
         print(f"flywing: --seed must be an integer ≥ 0, got {args.seed}", file=sys.stderr)
@@ -80,7 +75,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     if args.log_rate is not None and not (math.isfinite(args.log_rate) and args.log_rate > 0):
         print(f"flywing: --log-rate must be > 0 Hz, got {args.log_rate}", file=sys.stderr)
         return 2
-    sinks = _rerun_sinks(args)
+    sinks = _viewer_sinks(args)
     bridge_hook = None
     bridge = None
     if args.mavlink:
@@ -90,7 +85,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
         bridge_hook = bridge.on_tick
     results = []
     try:
-        for c in controllers:
+        for c in flown:
             progress = _progress_printer(f"{mission.name} / {c}")
             (Path(out) / c).mkdir(parents=True, exist_ok=True)
             r = fly(mission, c, config=args.config, log_rate_hz=args.log_rate, seed=args.seed,
@@ -133,8 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     f = sub.add_parser("fly", help="fly a scripted mission headless")
     f.add_argument("mission", type=Path)
-    f.add_argument("--controller", choices=[*CONTROLLERS, "all"],
-                   help="scheme to fly, or 'all' four (default: the mission's)")
+    f.add_argument("--controller", choices=[*controllers.names(), "all"],
+                   help="controller to fly, or 'all' registered (default: the mission's)")
     f.add_argument("--config", choices=CONFIGS,
                    help="'default' (flywing, safe) or 'paper-exact' (default: the mission's)")
     f.add_argument("--out", type=Path, help="output folder (default: a new one under runs/)")
@@ -156,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("mission", type=Path, nargs="?", help="start state, wind and faults")
     s.add_argument("--mavlink", action="append", metavar="URL",
                    help="MAVLink endpoint (repeatable; default udpout:127.0.0.1:14550)")
-    s.add_argument("--controller", choices=CONTROLLERS, default="ccntsm-hsmo")
+    s.add_argument("--controller", choices=controllers.names(), default="ccntsm-hsmo")
     s.add_argument("--config", choices=CONFIGS)
     s.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="pace to X times the wall clock (default 1)")
@@ -164,6 +159,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--signing-key", metavar="FILE", type=Path,
                    help="MAVLink 2 signing key file (or the FLYWING_MAVLINK_KEY variable)")
     s.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
+    s.add_argument("--follow-mission", action="store_true",
+                   help="fly the mission's own altitude/airspeed profile until a ground station "
+                        "sends a setpoint (default: hold the start state)")
     _add_viewer_args(s)
     s.set_defaults(func=cmd_serve)
     return ap

@@ -14,6 +14,10 @@ mutates a message after building it; make a new one (``dataclasses.replace``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from autopilot.control.reference import LongitudinalReference
 
 
 @dataclass(slots=True)
@@ -65,10 +69,14 @@ class Command:
     rudder_rad: float = 0.0  # positive: trailing edge left (yaw left)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Setpoint:
-    """Commanded altitude (m, MSL), airspeed (m/s) and heading (rad, None = hold wings level)."""
+    """What the autopilot is asked to do at one tick.
 
-    h_m: float
-    v_mps: float
+    reference: the longitudinal reference H_d, V_d and their derivatives (SI), already
+    shaped by the flight's :class:`~autopilot.guidance.ReferenceSource`;
+    heading_rad: the heading to hold (rad, true, 0 = north), None = hold the wings level.
+    """
+
+    reference: LongitudinalReference
     heading_rad: float | None = None

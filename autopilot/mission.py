@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-CONTROLLERS = ("ccntsm-hsmo", "ccntsm-eso", "cndi-hsmo", "cndi-eso")
 CONFIGS = ("default", "paper-exact")
 DRAGS = ("printed", "book")
 NOISE_SIGNALS = (
@@ -267,11 +266,15 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     config = m.get("config", "default")
     if config not in CONFIGS:
         raise _err(p, "mission.config", f"must be one of {CONFIGS}, got {config!r}")
+    from autopilot import controllers as registry  # late import: the registry loads the laws
+
+    known = registry.names()
     ctrls = m.get("controllers", ["ccntsm-hsmo"])
     if isinstance(ctrls, str):
-        ctrls = list(CONTROLLERS) if ctrls == "all" else [ctrls]
-    if not isinstance(ctrls, list) or not ctrls or any(c not in CONTROLLERS for c in ctrls):
-        raise _err(p, "mission.controllers", f"must be 'all' or a list from {CONTROLLERS}")
+        ctrls = list(known) if ctrls == "all" else [ctrls]
+    if (not isinstance(ctrls, list) or not ctrls
+            or any(not isinstance(c, str) or c not in known for c in ctrls)):
+        raise _err(p, "mission.controllers", f"must be 'all' or a list from {known}")
     seed = m.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _err(p, "mission.seed", f"must be an integer ≥ 0, got {seed!r}")
@@ -371,26 +374,27 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     gains = raw.get("controller", {})
     if not isinstance(gains, dict):
         raise _err(p, "controller", "must be a table of gain overrides")
-    from autopilot.control.scheme import GAIN_KEYS  # late import: keeps this module light
-
-    _check_keys(p, "controller", gains, set(GAIN_KEYS))
+    specs = [registry.get(c) for c in ctrls]
+    tunable = {name for s in specs for name in s.parameters.names}
+    _check_keys(p, "controller", gains, tunable)
     gains_v = {k: _num(p, f"controller.{k}", v) for k, v in gains.items()}
 
     exp = raw.get("expect", {})
     if not isinstance(exp, dict):
         raise _err(p, "expect", "must be a table")
-    _check_keys(p, "expect", exp, set(EXPECT_KEYS) | set(CONTROLLERS))
+    _check_keys(p, "expect", exp, set(EXPECT_KEYS) | set(known))
     expect = _expect_table(p, "expect", {k: v for k, v in exp.items() if k in EXPECT_KEYS})
     expect_per = {
-        c: _expect_table(p, f"expect.{c}", exp[c]) for c in CONTROLLERS if c in exp
+        c: _expect_table(p, f"expect.{c}", exp[c]) for c in known if c in exp
     }
-    if gains_v:  # refused now, by the parameter objects' own rules, not mid-flight
-        from autopilot.control.scheme import config_named, with_gains
-
+    for spec in specs:  # refused now, by each controller's parameter rules, not mid-flight
+        own = {k: v for k, v in gains_v.items() if k in spec.parameters}
+        if not own:
+            continue
         try:
-            with_gains(config_named(config), gains_v)
+            spec.make_config(config, own)
         except ValueError as exc:
-            bad = next((k for k in gains_v if k in str(exc)), "")
+            bad = next((k for k in own if k in str(exc)), "")
             raise _err(p, f"controller.{bad}" if bad else "controller", str(exc)) from exc
 
     return Mission(

@@ -16,7 +16,7 @@ import numpy as np
 import autopilot
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import EXPECT_KEYS, Mission
-from autopilot.runner import COLUMNS, CSV_HEADER, FlightResult, csv_line
+from autopilot.runner import FlightResult
 
 
 def code_version() -> str:
@@ -36,9 +36,9 @@ def code_version() -> str:
 def write_csv(path: Path, result: FlightResult) -> None:
     """One row per logged tick, SI units and radians, fixed 9-significant-digit format."""
     with path.open("w", newline="", encoding="utf-8") as fh:
-        fh.write(CSV_HEADER)
+        fh.write(result.schema.csv_header)
         for r in result.rows:
-            fh.write(csv_line(r))
+            fh.write(result.schema.csv_line(r))
 
 
 def _rms(x: np.ndarray) -> float:
@@ -219,8 +219,10 @@ TRUTH_OF = {"e_h_dot_hat": "e_h_dot_true", "e_h_ddot_hat": "e_h_ddot_true",
 MAX_PLOT_POINTS = 20000
 
 
-def _plot_columns(r: FlightResult, names: Sequence[str]) -> dict[str, np.ndarray]:
-    """The named columns, at most MAX_PLOT_POINTS rows, from memory or the streamed CSV."""
+def _plot_columns(r: FlightResult, wanted: Sequence[str]) -> dict[str, np.ndarray]:
+    """The named columns the flight logged (a controller without observers has no
+    ``*_hat``), at most MAX_PLOT_POINTS rows, from memory or the streamed CSV."""
+    names = [n for n in wanted if n in r.schema]
     if r.rows:
         stride = max(1, -(-len(r.rows) // MAX_PLOT_POINTS))
         return {n: r.column(n)[::stride] for n in names}
@@ -229,7 +231,7 @@ def _plot_columns(r: FlightResult, names: Sequence[str]) -> dict[str, np.ndarray
     with Path(r.csv_path).open(encoding="utf-8") as fh:
         n_rows = sum(1 for _ in fh) - 1
     stride = max(1, -(-n_rows // MAX_PLOT_POINTS))
-    idx = [COLUMNS.index(n) for n in names]
+    idx = [r.schema.index(n) for n in names]
     out: list[list[float]] = [[] for _ in names]
     with Path(r.csv_path).open(encoding="utf-8") as fh:
         rd = csv.reader(fh)
@@ -257,6 +259,8 @@ def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult]
         for ax, (col, label) in zip(axes, panels, strict=True):
             for r in results:
                 cols = data[r.controller]
+                if col not in cols:
+                    continue
                 t = cols["t_s"]
                 (line,) = ax.plot(t, cols[col], lw=0.9, label=r.controller)
                 if col in TRUTH_OF:

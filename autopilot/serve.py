@@ -15,14 +15,16 @@ import signal
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from autopilot.control.scheme import GAIN_KEYS, gain_values, with_gains
+from autopilot.envelope import FlightEnvelope
+from autopilot.loop import EventLog, ExitStatus, Flight, run
 from autopilot.messages import Command, Measurement
 from autopilot.mission import MissionError, load_mission, parse_mission
-from autopilot.runner import Flight
+from autopilot.parameters import ENVELOPE_PARAMS
+from autopilot.sinks.factory import viewer_sinks
 from mavlink_bridge import (
     MavlinkBridge,
     ParamInfo,
@@ -46,53 +48,12 @@ STREAMER_POLL_S = 0.05
 SIGNING_ENV = "FLYWING_MAVLINK_KEY"
 
 
-@dataclass(frozen=True, slots=True)
-class FlightEnvelope:
-    """What a ground station may ask for (SI): altitude band above home and airspeed band."""
-
-    alt_floor_agl_m: float = 20.0
-    alt_ceiling_agl_m: float = 1000.0
-    airspeed_min_mps: float = 18.0  # stall margin for this wing
-    airspeed_max_mps: float = 35.0
-
-    def __post_init__(self) -> None:
-        vals = (self.alt_floor_agl_m, self.alt_ceiling_agl_m, self.airspeed_min_mps,
-                self.airspeed_max_mps)
-        if not all(math.isfinite(v) for v in vals):
-            raise ValueError(f"envelope values must be finite, got {vals}")
-        if not 5.0 <= self.alt_floor_agl_m < self.alt_ceiling_agl_m <= 4000.0:
-            raise ValueError("need 5 m ≤ altitude floor < ceiling ≤ 4000 m above home, got "
-                             f"{self.alt_floor_agl_m}, {self.alt_ceiling_agl_m}")
-        if not 15.0 <= self.airspeed_min_mps < self.airspeed_max_mps <= 45.0:
-            raise ValueError("need 15 ≤ airspeed min < max ≤ 45 m/s (stall margin and "
-                             f"structural limit), got {self.airspeed_min_mps}, "
-                             f"{self.airspeed_max_mps}")
-
-
-    def check(self, h_msl_m: float | None, v_mps: float | None, home_m: float) -> str | None:
-        """None if acceptable, else the reason."""
-        if h_msl_m is not None:
-            if not math.isfinite(h_msl_m):
-                return "altitude is not a finite number"
-            lo, hi = home_m + self.alt_floor_agl_m, home_m + self.alt_ceiling_agl_m
-            if not lo <= h_msl_m <= hi:
-                return (f"altitude {h_msl_m:.1f} m MSL outside the envelope "
-                        f"[{lo:.0f}, {hi:.0f}] m")
-        if v_mps is not None:
-            if not math.isfinite(v_mps):
-                return "airspeed is not a finite number"
-            if not self.airspeed_min_mps <= v_mps <= self.airspeed_max_mps:
-                return (f"airspeed {v_mps:.1f} m/s outside the envelope "
-                        f"[{self.airspeed_min_mps:g}, {self.airspeed_max_mps:g}] m/s")
-        return None
-
-
-#: Envelope parameters over MAVLink: name → (FlightEnvelope field, doc).
-ENVELOPE_KEYS: dict[str, tuple[str, str]] = {
-    "ENV_ALT_MIN_M": ("alt_floor_agl_m", "lowest altitude setpoint above home (m)"),
-    "ENV_ALT_MAX_M": ("alt_ceiling_agl_m", "highest altitude setpoint above home (m)"),
-    "ENV_SPD_MIN": ("airspeed_min_mps", "lowest airspeed setpoint (m/s, stall margin)"),
-    "ENV_SPD_MAX": ("airspeed_max_mps", "highest airspeed setpoint (m/s)"),
+#: Envelope parameters over MAVLink: name → FlightEnvelope field.
+ENVELOPE_FIELDS: dict[str, str] = {
+    "ENV_ALT_MIN_M": "alt_floor_agl_m",
+    "ENV_ALT_MAX_M": "alt_ceiling_agl_m",
+    "ENV_SPD_MIN": "airspeed_min_mps",
+    "ENV_SPD_MAX": "airspeed_max_mps",
 }
 
 
@@ -100,14 +61,16 @@ class FlightVehicle:
     """The :class:`mavlink_bridge.Vehicle` protocol on top of a flight."""
 
     def __init__(self, flight: Flight, scripted: bool = False,
-                 envelope: FlightEnvelope | None = None) -> None:
+                 envelope: FlightEnvelope | None = None, follow_mission: bool = False) -> None:
         self.flight = flight
         self.scripted = scripted
         self.envelope = envelope or FlightEnvelope()
         self.armed = True
         h0 = flight.measurement.h_m
         self.setpoint = (h0, flight.measurement.v_mps)
-        if not scripted:
+        #: Flying the mission's own reference until a ground station sends a setpoint.
+        self.following = scripted or follow_mission
+        if not self.following:
             flight.reference.set_target(*self.setpoint)
 
     def request_setpoint(self, request: SetpointRequest) -> Result:
@@ -121,36 +84,39 @@ class FlightVehicle:
         h = request.altitude_msl_m if request.altitude_msl_m is not None else self.setpoint[0]
         v = request.airspeed_mps if request.airspeed_mps is not None else self.setpoint[1]
         self.setpoint = (h, v)
+        self.following = False
         self.flight.reference.set_target(h, v)
         self.flight.event(f"setpoint accepted ({request.source}): {h:.1f} m, {v:.1f} m/s")
         return Result(True)
 
     def params(self) -> Sequence[ParamInfo]:
-        vals = gain_values(self.flight.config)
+        spec = self.flight.spec
+        vals = spec.param_values(self.flight.config)
         env = self.envelope
-        return [ParamInfo(k, vals[k], False, GAIN_KEYS[k]) for k in GAIN_KEYS] + [
-            ParamInfo(k, getattr(env, f), False, ENVELOPE_KEYS[k][1])
-            for k, f in ((k, ENVELOPE_KEYS[k][0]) for k in ENVELOPE_KEYS)
+        return [ParamInfo(p.name, vals[p.name], False, _doc(p)) for p in spec.parameters] + [
+            ParamInfo(p.name, getattr(env, ENVELOPE_FIELDS[p.name]), False, _doc(p))
+            for p in ENVELOPE_PARAMS
         ]
 
     def set_param(self, name: str, value: float) -> Result:
-        if name in ENVELOPE_KEYS:
-            field = ENVELOPE_KEYS[name][0]
+        spec = self.flight.spec
+        if name in ENVELOPE_PARAMS:
             try:
-                env = replace(self.envelope, **{field: float(value)})
+                ENVELOPE_PARAMS.get(name).check(value)
+                env = replace(self.envelope, **{ENVELOPE_FIELDS[name]: float(value)})
             except ValueError as exc:
-                return Result(False, f"{name}: {exc}")
+                return Result(False, f"{name}: {exc}" if not str(exc).startswith(name)
+                              else str(exc))
             self.envelope = env
             self.flight.event(f"parameter {name} = {value:g}")
             return Result(True)
-        if name not in GAIN_KEYS:
+        if name not in spec.parameters:
             return Result(False, f"unknown parameter {name!r}")
         try:
-            cfg = with_gains(self.flight.config, {name: float(value)})
-            self.flight.scheme.reconfigure(cfg)
+            cfg = spec.with_params(self.flight.config, {name: float(value)})
+            self.flight.reconfigure(cfg)
         except ValueError as exc:
             return Result(False, str(exc))
-        self.flight.config = cfg
         self.flight.event(f"parameter {name} = {value:g}")
         return Result(True)
 
@@ -175,12 +141,12 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
     tr = fl.plant.truth()
     lat0, lon0, h_home = fl.plant.home
     d = fl.diag
-    h_sp, v_sp = vehicle.setpoint if not vehicle.scripted else (fl.ref.h_m, fl.ref.v_mps)
+    h_sp, v_sp = vehicle.setpoint if not vehicle.following else (fl.ref.h_m, fl.ref.v_mps)
     named: dict[str, float] = {}
     if d is not None:
-        named = {"e_h_dot": d.e_h_dot_hat, "e_h_ddot": d.e_h_ddot_hat, "d_h_hat": d.d_h_hat,
-                 "e_v_dot": d.e_v_dot_hat, "d_v_hat": d.d_v_hat, "s_h": d.s_h, "s_v": d.s_v}
-        named = {k: (v if math.isfinite(v) else 0.0) for k, v in named.items()}
+        values = fl.spec.diag_values(d)
+        named = {s.mavlink: (v if math.isfinite(v) else 0.0)
+                 for s, v in zip(fl.spec.signals, values, strict=True) if s.mavlink}
     healthy = d is None or not (d.guard_active or d.bad_measurement)
     return VehicleTelemetry(
         time_s=fl.t_s, lat_rad=m.lat_rad, lon_rad=m.lon_rad, alt_msl_m=m.h_m,
@@ -200,6 +166,22 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
 _LEVEL = {"info": Severity.INFO, "warn": Severity.WARNING, "error": Severity.ERROR}
 
 
+class EventForwarder:
+    """Sends a flight's events as STATUSTEXT, each once, in order."""
+
+    def __init__(self) -> None:
+        self._log: EventLog | None = None
+        self._cursor = 0
+
+    def forward(self, bridge: MavlinkBridge, fl: Flight) -> None:
+        """Send the events ``fl`` recorded since the last call (a new flight starts over)."""
+        if self._log is not fl.log:
+            self._log, self._cursor = fl.log, 0
+        new, self._cursor = fl.log.since(self._cursor)
+        for _, text, level in new:
+            bridge.statustext(text[:200], _LEVEL.get(level, Severity.INFO))
+
+
 class TelemetryStreamer:
     """``fly --mavlink``: stream the scripted flight's telemetry (setpoints refused)."""
 
@@ -211,26 +193,31 @@ class TelemetryStreamer:
         self._bridge: MavlinkBridge | None = None
         self._vehicle: FlightVehicle | None = None
         self._flight: Flight | None = None
-        self._events = 0
+        self._events = EventForwarder()
         self._every = 1  # the bridge may tick every this many control ticks …
         self._poll_every = 1  # … and does at least every this many (to read requests)
 
-    def on_tick(self, fl: Flight, m: Measurement, c: Command) -> None:
-        """Runner hook, called after every tick."""
+    @property
+    def bridge(self) -> MavlinkBridge | None:
+        """The bridge (None before the first tick)."""
+        return self._bridge
+
+    def on_tick(self, fl: Flight) -> None:
+        """Loop hook, called after every tick."""
         new_flight = self._flight is not fl
         if new_flight:
-            self._flight, self._events = fl, 0
+            self._flight = fl
             self._every = max(1, round(self.period_s / fl.dt_s))
             self._poll_every = self._every * max(1, round(STREAMER_POLL_S / self.period_s))
             self._vehicle = FlightVehicle(fl, scripted=True)
             if self._bridge is None:
                 self._bridge = MavlinkBridge(self._vehicle, self.urls, tlog_path=self.tlog_path)
             else:
-                self._bridge._vehicle = self._vehicle
+                self._bridge.vehicle = self._vehicle
         assert self._bridge is not None and self._vehicle is not None
         if fl.k % self._every and fl.diverged is None and not new_flight:
             return
-        _forward_events(self._bridge, fl, self)
+        self._events.forward(self._bridge, fl)
         if (not new_flight and fl.diverged is None and fl.k % self._poll_every
                 and not self._bridge.busy(fl.k * fl.dt_s)):
             return  # nothing to send: build the telemetry only when it goes out, or to poll
@@ -240,13 +227,6 @@ class TelemetryStreamer:
         """Close the sockets and the tlog."""
         if self._bridge is not None:
             self._bridge.close()
-
-
-def _forward_events(bridge: MavlinkBridge, fl: Flight, holder: Any) -> None:
-    while holder._events < len(fl.events):
-        _, text, level = fl.events[holder._events]
-        bridge.statustext(text[:200], _LEVEL.get(level, Severity.INFO))
-        holder._events += 1
 
 
 SERVE_DEFAULT = {
@@ -261,31 +241,43 @@ SERVE_DEFAULT = {
 
 
 class Server:
-    """A flight held on ground-station setpoints, with its bridge (used by ``serve`` and tests)."""
+    """A flight held on ground-station setpoints, with its bridge (used by ``serve`` and tests).
+
+    :meth:`on_tick` is the loop hook (MAVLink every BRIDGE_PERIOD_S); :meth:`step` is one
+    tick of flight and hook, for tests that drive it by hand.
+    """
 
     def __init__(self, mission_path: Path | None, endpoints: Sequence[str], controller: str,
                  config: str | None = None, tlog_path: str | Path | None = None,
-                 signing_key: bytes | None = None) -> None:
+                 signing_key: bytes | None = None, follow_mission: bool = False) -> None:
         mission = (load_mission(mission_path) if mission_path is not None
                    else parse_mission(SERVE_DEFAULT, Path("<serve default>")))
         self.flight = Flight(mission, controller, config)
-        self.vehicle = FlightVehicle(self.flight)
+        self.vehicle = FlightVehicle(self.flight, follow_mission=follow_mission)
         self.bridge = MavlinkBridge(self.vehicle, list(endpoints), tlog_path=tlog_path,
                                     signing_key=signing_key)
-        self._events = 0
+        self._events = EventForwarder()
         self._every = max(1, round(BRIDGE_PERIOD_S / self.flight.dt_s))
+
+    def on_tick(self, fl: Flight) -> None:
+        """After each tick of the flight: MAVLink in and out every BRIDGE_PERIOD_S."""
+        if fl.k % self._every == 0 or fl.diverged is not None:
+            self._events.forward(self.bridge, fl)
+            self.bridge.tick(telemetry(fl, self.vehicle))
 
     def step(self) -> bool:
         """One tick of flight (and of MAVLink every BRIDGE_PERIOD_S); False once diverged."""
         alive = self.flight.step()
-        if self.flight.k % self._every == 0 or not alive:
-            _forward_events(self.bridge, self.flight, self)
-            self.bridge.tick(telemetry(self.flight, self.vehicle))
+        self.on_tick(self.flight)
         return alive
 
     def close(self) -> None:
         """Close sockets and files."""
         self.bridge.close()
+
+
+#: Rows per simulated second that ``serve`` hands its viewer sinks.
+SERVE_SINK_RATE_HZ = 50.0
 
 
 def serve(args: argparse.Namespace) -> int:
@@ -303,16 +295,20 @@ def serve(args: argparse.Namespace) -> int:
     Path(tlog).parent.mkdir(parents=True, exist_ok=True)
     try:
         srv = Server(args.mission, args.mavlink or [DEFAULT_ENDPOINT], args.controller,
-                     args.config, tlog, key)
+                     args.config, tlog, key,
+                     follow_mission=bool(getattr(args, "follow_mission", False)))
     except (MissionError, ValueError, OSError) as exc:
         print(f"flywing: {exc}", file=sys.stderr)
         return 2
-    from autopilot.cli import _rerun_sinks
-
+    fl = srv.flight
     try:
-        sinks = _rerun_sinks(args)
+        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate)
         for s in sinks:
-            s.begin(srv.flight.controller, {"mission": "serve"})  # type: ignore[attr-defined]
+            s.begin(fl.controller, {"mission": "serve"})
+    except ValueError as exc:
+        srv.close()
+        print(f"flywing: {exc}", file=sys.stderr)
+        return 2
     except BaseException:
         srv.close()
         raise
@@ -323,41 +319,35 @@ def serve(args: argparse.Namespace) -> int:
 
     old_int = signal.signal(signal.SIGINT, on_signal)
     old_term = signal.signal(signal.SIGTERM, on_signal)
-    print(f"flywing serve: {srv.flight.controller} ({srv.flight.config.label}), MAVLink "
+    print(f"flywing serve: {fl.controller} ({fl.spec.config_label(fl.config)}), MAVLink "
           f"{', '.join(args.mavlink or [DEFAULT_ENDPOINT])}, tlog {tlog}; Ctrl-C stops",
           file=sys.stderr)
-    t0 = time.perf_counter()
-    from autopilot.runner import COLUMNS, _clean
-
-    every = max(1, round(1.0 / (srv.flight.dt_s * 50.0)))
+    n_ticks = (math.ceil(args.duration / fl.dt_s - 1e-9) if args.duration is not None
+               else None)
+    every = max(1, round(1.0 / (fl.dt_s * SERVE_SINK_RATE_HZ)))
     try:
-        while not stop["now"]:
-            if not srv.step():
-                print(f"flywing serve: flight ended: {srv.flight.diverged}", file=sys.stderr)
-                break
-            fl = srv.flight
-            if sinks and fl.k % every == 0:
-                row = dict(zip(COLUMNS, _clean(fl.row()), strict=True))
-                for s in sinks:
-                    s.log_tick(row)  # type: ignore[attr-defined]
-            if args.duration is not None and fl.t_s >= args.duration:
-                break
-            lag = fl.t_s / speed - (time.perf_counter() - t0)
-            if lag > 0.002:
-                time.sleep(lag)
+        outcome = run(fl, n_ticks, every, sinks=sinks, on_tick=srv.on_tick, speed=speed,
+                      stop=lambda: stop["now"])
+        if outcome.status is ExitStatus.DIVERGED:
+            print(f"flywing serve: flight ended: {outcome.reason}", file=sys.stderr)
     finally:
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
         srv.close()
         for s in sinks:
-            s.end()  # type: ignore[attr-defined]
-            s.close()  # type: ignore[attr-defined]
+            s.end()
+            s.close()
     c = srv.bridge.counters
-    print(f"flywing serve: stopped at t = {srv.flight.t_s:.1f} s; {c.packets_received} packets "
+    print(f"flywing serve: stopped at t = {fl.t_s:.1f} s; {c.packets_received} packets "
           f"in, {c.bad_datagrams} bad datagrams dropped, {c.acks_sent} acks", file=sys.stderr)
-    return 1 if srv.flight.diverged is not None else 0
+    return 1 if fl.diverged is not None else 0
+
+
+def _doc(p: Any) -> str:
+    """A parameter's description with its unit, for the ground station."""
+    unit = f" ({p.unit})" if p.unit not in ("", "1") else ""
+    return f"{p.description}{unit}"
 
 
 __all__ = ["FlightEnvelope", "FlightVehicle", "Server", "TelemetryStreamer", "serve",
            "telemetry"]
-

@@ -65,7 +65,8 @@ from autopilot.control.params import params_for
 from autopilot.messages import Command
 from autopilot.mission import Mission, load_mission
 from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
-from autopilot.runner import FlightResult, fly, initial_state
+from autopilot.runner import FlightResult, fly
+from autopilot.sim import initial_state
 from autopilot.sinks.rerun_sink import RerunSink
 
 

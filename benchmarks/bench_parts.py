@@ -24,7 +24,7 @@ scheme keeps every tick's measurement and reference.  Then:
 ``bridge`` — ``TelemetryStreamer.on_tick`` timed inside a real flight,
     streaming to a loopback receiver process, per control tick (it builds the
     telemetry and ticks the bridge every 10 ms of simulated time);
-``logging`` — one row (``Flight.row`` + ``_clean`` + the CSV line), and per
+``logging`` — one row (``Flight.row`` + ``clean_row`` + the CSV line), and per
     control tick with rows at 1 kHz (the CLI's default) and at 100 Hz;
 ``floor`` — an experiment, not flywing's tick: JSBSim's ``run()``, the 22
     property reads, one compiled ``scheme_tick`` call and the 4 command writes,
@@ -64,9 +64,10 @@ from numba import njit
 
 from autopilot.control import kernel
 from autopilot.control.scheme import Scheme
+from autopilot.loop import Flight
 from autopilot.messages import Measurement
 from autopilot.mission import Mission, load_mission
-from autopilot.runner import Flight, _clean, csv_line
+from autopilot.signals import clean_row
 
 # --------------------------------------------------------------------------- recording
 
@@ -361,7 +362,6 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
     def loop(with_bridge: bool) -> Any:
         """The floor loop; with_bridge: plus the bridge as fly --mavlink ticks it."""
         on_tick = streamer.on_tick if streamer is not None else None
-        m, c = fl.measurement, fl.command
 
         def batch() -> int:
             for _ in range(n):
@@ -375,8 +375,8 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
                 sr(0.0)
                 run()
                 if with_bridge and on_tick is not None:
-                    fl.k += 1  # the streamer ticks the bridge by the flight's tick count
-                    on_tick(fl, m, c)
+                    fl.sim.k += 1  # the streamer ticks the bridge by the flight's tick count
+                    on_tick(fl)
             return n
         return batch
 
@@ -415,9 +415,9 @@ def time_bridge(mission: Mission) -> dict[str, Any]:
     spent = [0, 0]
     pc = time.process_time_ns
 
-    def hook(f: Flight, m: Measurement, c: Any) -> None:
+    def hook(f: Flight) -> None:
         t0 = pc()
-        ts.on_tick(f, m, c)
+        ts.on_tick(f)
         spent[0] += pc() - t0
         spent[1] += 1
 
@@ -430,10 +430,12 @@ def time_bridge(mission: Mission) -> dict[str, Any]:
 
 
 def time_logging(fl: Flight, repeats: int) -> dict[str, Any]:
-    """One logged row (row + _clean + CSV line) and its cost per tick at 1 kHz and 100 Hz."""
+    """One logged row (row + clean_row + CSV line) and its cost per tick at 1 kHz and 100 Hz."""
+    line = fl.schema.csv_line
+
     def batch() -> int:
         for _ in range(5000):
-            csv_line(_clean(fl.row()))
+            line(clean_row(fl.row()))
         return 5000
 
     row = per_call_us(batch, repeats)

@@ -92,7 +92,8 @@ def main() -> None:
     ap.add_argument("--reference", choices=REFERENCE_MODES, default="paper-exact")
     ap.add_argument("--duration", type=float, default=65.0, help="simulated seconds")
     ap.add_argument("--no-actuator-limits", action="store_true",
-                    help="no travel limits or δT hard stop (the MODEL.md §7 reading)")
+                    help="no travel limits or δT hard stop (the reading of "
+                         "docs/model.md#op-actuators)")
     ap.add_argument("--schemes", default=",".join(SCHEMES))
     ap.add_argument("--configs", default="default,paper-exact")
     a = ap.parse_args()

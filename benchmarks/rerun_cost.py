@@ -2,7 +2,8 @@
 
     python benchmarks/rerun_cost.py [--seconds 60] [--tick-hz 1000] [--decimate-hz 50]
 
-Synthetic ticks carry every key of the runner's rows (``autopilot.runner.COLUMNS``);
+Synthetic ticks carry every key of the runner's rows (the schema of a ``ccntsm-hsmo``
+flight, :mod:`autopilot.signals`);
 two controllers are flown into ``.rrd`` files in a temporary directory.  As in a
 mission, the second flies the same commands, wind and faults, which the sink logs
 once (under ``/truth``); a last line gives the cost when they differ (each
@@ -21,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.runner import COLUMNS
+from autopilot import controllers
+from autopilot.signals import flight_schema
 from autopilot.sinks.rerun_sink import (
     SERIES,
     TIMELINE,
@@ -30,6 +32,7 @@ from autopilot.sinks.rerun_sink import (
     series_path,
 )
 
+COLUMNS = flight_schema(controllers.get("ccntsm-hsmo").signals).names
 SHARED_KEYS = frozenset(s.key for s in SERIES if s.shared)
 
 

@@ -345,6 +345,16 @@ class MavlinkBridge:
         if self._tlog is not None:
             self._tlog.maybe_flush()
 
+    @property
+    def vehicle(self) -> Vehicle:
+        """The vehicle the bridge answers for."""
+        return self._vehicle
+
+    @vehicle.setter
+    def vehicle(self, vehicle: Vehicle) -> None:
+        """Answer for another vehicle from now on (a new flight behind the same links)."""
+        self._vehicle = vehicle
+
     def busy(self, time_s: float) -> bool:
         """Whether a tick at ``time_s`` has something to send besides answers to new input.
 

@@ -6,7 +6,8 @@ One tick at ``t_k = k·dt``: the full state is handed to the scheme as a
 command it returns is held over ``[t_k, t_k + dt]`` (zero-order hold, as in the JSBSim
 plant) while the state is advanced by one classical RK4 step of ``model.rhs``.
 
-Disturbances of the paper's scenario (MODEL.md §5, §6), each a field of :class:`OdeScenario`:
+Disturbances of the paper's scenario (docs/model.md#op-wind-faults, #scenario), each a
+field of :class:`OdeScenario`:
 
 * Along-path headwind ``w(t) = A sin(ω t)``.  The plant state V is airspeed (as V is in the
   paper), so the wind does not appear as an airspeed offset: it enters only through the
@@ -45,7 +46,7 @@ from autopilot.control.reference import LongitudinalReference, LongitudinalShape
 from autopilot.control.scheme import Scheme, TickDiagnostics
 from autopilot.messages import Command, Measurement
 
-#: The paper's initial state (MODEL.md §6): [H, V, γ, α, q, δT, δ̇T].
+#: The paper's initial state (docs/model.md#scenario): [H, V, γ, α, q, δT, δ̇T].
 PAPER_X0: tuple[float, ...] = (15.0, 25.0, math.radians(5.0), 0.0, 0.0, 0.4, 0.0)
 
 ReferenceFn = Callable[[float], LongitudinalReference]
@@ -67,7 +68,7 @@ class OdeScenario:
     x0: initial state [H m, V m/s, γ rad, α rad, q rad/s, δT, δ̇T 1/s].
     v_min_mps, v_max_mps, gamma_max_rad: envelope; leaving it ends the run.
     actuator_limits: travel limits and the δT hard stop as in the plant (False: none, as in
-    the MODEL.md §7 reading).
+    the docs/model.md#op-actuators reading).
     """
 
     duration_s: float = 65.0

@@ -266,7 +266,8 @@ def test_noise_error_has_levants_exponents() -> None:
 
 
 def test_held_measurement_substeps_make_it_worse() -> None:
-    """MODEL.md §7: sub-steps with the measurement held differentiate a staircase."""
+    """Sub-steps with the measurement held differentiate a staircase
+    (docs/model.md#op-discretisation)."""
     sig = sines(HSMO_VEL_PAPER.order, HSMO_VEL_PAPER.lipschitz)
     one = tail_errors(HSMO_VEL_PAPER, sig, 1e-3, run_s=3.0)
     five = tail_errors(replace(HSMO_VEL_PAPER, substeps=5), sig, 1e-3, run_s=3.0)

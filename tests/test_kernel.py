@@ -22,7 +22,7 @@ import pytest
 
 import autopilot.control.reference as reference_mod
 import autopilot.control.scheme as scheme_mod
-import autopilot.runner as runner_mod
+import autopilot.core as core_mod
 from autopilot.control import kernel
 from autopilot.mission import load_mission
 from autopilot.runner import Flight, fly
@@ -34,7 +34,7 @@ import json, sys
 from dataclasses import replace
 import autopilot.control.reference as reference_mod
 import autopilot.control.scheme as scheme_mod
-import autopilot.runner as runner_mod
+import autopilot.core as core_mod
 from autopilot.control import kernel
 from autopilot.mission import load_mission
 from autopilot.runner import Flight, fly
@@ -62,7 +62,7 @@ def test_the_compiled_path_is_in_use() -> None:
         assert hasattr(fn, "py_func"), f"{fn} is not a numba dispatcher"
     # the flight calls these very dispatchers, and a Flight has compiled them before it flies
     assert scheme_mod.scheme_tick is kernel.scheme_tick
-    assert runner_mod.lateral_law is kernel.lateral_law
+    assert core_mod.lateral_law is kernel.lateral_law
     assert reference_mod.shaper_axis_step is kernel.shaper_axis_step
     Flight(load_mission(REPO / "missions" / "calm_steps.toml"), "ccntsm-hsmo")
     for fn in (kernel.scheme_tick, kernel.lateral_law, kernel.shaper_axis_step):

@@ -194,7 +194,7 @@ def test_inputs_do_not_reach_below_the_relative_degree(
 
 
 def closed_forms(x: NDArray[np.float64], p: AircraftParams, rho: float) -> dict[str, float]:
-    """G derived by hand (MODEL.md §1): independent of the generator.
+    """G derived by hand (docs/model.md#plant): independent of the generator.
 
     L_f²H = [T sin(α+γ) + L cos γ − D sin γ]/m − g, so g12 = ωn²·∂(L_f²H)/∂δT and
     g11 = (q̄Sc·Cm_δe/Iyy)·∂(L_f²H)/∂α; likewise with L_f V = V̇ for g22 and g21.

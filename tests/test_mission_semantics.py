@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from autopilot.control.params import AircraftParams
-from autopilot.control.scheme import Scheme, default_config, with_gains
+from autopilot.control.scheme import Scheme, default_config
+from autopilot.controllers.paper import with_gains
 from autopilot.mission import MissionError, load_mission
 from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
 from autopilot.runner import Flight
@@ -87,7 +90,9 @@ def test_a_ground_station_target_on_an_unshaped_schedule_starts_where_the_refere
 
 
 def test_controller_cannot_plan_more_elevator_than_the_airframe_has() -> None:
-    cfg = with_gains(default_config(), {"ELEV_LIM_DEG": 40.0})
+    with pytest.raises(ValueError, match=r"ELEV_LIM_DEG must be in \[1, 25\]"):
+        with_gains(default_config(), {"ELEV_LIM_DEG": 40.0})
+    cfg = replace(default_config(), elevator_limit_rad=math.radians(40.0))  # built by hand
     with pytest.raises(ValueError, match="airframe"):
         Scheme("ccntsm-hsmo", AircraftParams(), cfg, 0.001)
 

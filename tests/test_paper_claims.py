@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.mission import CONTROLLERS, load_mission
+from autopilot.control.scheme import SCHEMES
+from autopilot.mission import load_mission
 from autopilot.runner import FlightResult, fly
 
 PAPER = Path(__file__).resolve().parent.parent / "missions" / "paper.toml"
@@ -23,7 +24,7 @@ QUIET = ((5.0, 10.0), (20.0, 35.0), (40.0, 50.0), (56.0, 65.0))
 @pytest.fixture(scope="module")
 def runs() -> dict[str, FlightResult]:
     mission = load_mission(PAPER)
-    return {c: fly(mission, c) for c in CONTROLLERS}
+    return {c: fly(mission, c) for c in SCHEMES}
 
 
 def _rms(r: FlightResult, col: str, lo: float, hi: float = np.inf) -> float:

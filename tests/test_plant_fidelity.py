@@ -176,7 +176,7 @@ def test_trim_holds_level_flight(reading: str) -> None:
 
 
 def test_trim_values_of_both_readings() -> None:
-    """The printed drag needs far more throttle than the book form (MODEL.md §5)."""
+    """The printed drag needs far more throttle than the book form (docs/model.md#op-drag)."""
     printed = trim(params_for("printed"), 25.0)
     book = trim(params_for("book"), 25.0)
     assert 0.5 < printed.throttle < 0.6
@@ -287,8 +287,8 @@ def test_reset_in_wind_starts_at_the_air_relative_state(
         for _ in range(50):
             m = plant.step()
         # In a steady horizontal wind the air-relative motion is the calm-air one
-        # (MODEL.md §5).  A vertical wind is not handed to JSBSim's IC, which primes its
-        # integrators without it: a ~2 mm/s offset per 1 m/s of downdraft remains.
+        # (docs/model.md#op-wind-faults).  A vertical wind is not handed to JSBSim's IC,
+        # which primes its integrators without it: a ~2 mm/s offset per 1 m/s of downdraft remains.
         tol = 1e-6 if ned[2] == 0.0 else 3e-3 * abs(ned[2])
         assert (m.v_mps, m.gamma_rad, m.alpha_rad) == pytest.approx(
             (calm.v_mps, calm.gamma_rad, calm.alpha_rad), abs=tol)

@@ -23,12 +23,15 @@ import pytest
 from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
-from autopilot.runner import COLUMNS
+from autopilot import controllers
+from autopilot.signals import flight_schema
 from autopilot.sinks import ROW_KEYS, RerunSink, Sink
 from autopilot.sinks import rerun_sink as rs
 
 REPO = Path(__file__).resolve().parents[1]
 CONTROLLERS = ("ccntsm-hsmo", "cndi-eso")
+#: Every column a flight of the paper's scheme logs.
+COLUMNS = flight_schema(controllers.get("ccntsm-hsmo").signals).names
 
 
 def synthetic_row(t_s: float, k: int) -> dict[str, float]:

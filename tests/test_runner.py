@@ -2,7 +2,7 @@
 
 Short missions written to ``tmp_path`` keep this file quick; the one long-ish
 flight is the paper scenario cut to 17 s, flown paper-exact, which diverges
-after the 15 s throttle fault (MODEL.md §7).
+after the 15 s throttle fault (docs/model.md#throttle-fault-hazard).
 """
 
 from __future__ import annotations
@@ -17,11 +17,13 @@ from pathlib import Path
 
 import pytest
 
+from autopilot import controllers
 from autopilot.cli import main
+from autopilot.envelope import Envelope
 from autopilot.messages import Measurement
-from autopilot.mission import CONFIGS, CONTROLLERS, load_mission, parse_mission
+from autopilot.mission import CONFIGS, load_mission, parse_mission
 from autopilot.report import write_run
-from autopilot.runner import Envelope, fly
+from autopilot.runner import fly
 
 REPO = Path(__file__).resolve().parents[1]
 MISSIONS = REPO / "missions"
@@ -227,9 +229,9 @@ def test_controller_all_writes_every_file(tmp_path: Path) -> None:
     out = tmp_path / "all"
     assert _fly_cli(str(_short(tmp_path, 0.6)), "--controller", "all", "--out", str(out)) == 0
     run = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    assert set(run["controllers"]) == set(CONTROLLERS)
+    assert set(run["controllers"]) == set(controllers.names())
     md = (out / "comparison.md").read_text(encoding="utf-8")
-    for c in CONTROLLERS:
+    for c in controllers.names():
         assert (out / c / "timeseries.csv").stat().st_size > 0
         s = json.loads((out / c / "summary.json").read_text(encoding="utf-8"))
         assert s == run["controllers"][c]

@@ -24,14 +24,8 @@ from odesim import OdeRun, OdeScenario, simulate, step_reference
 from autopilot.control.model import trim
 from autopilot.control.params import AircraftParams, params_for
 from autopilot.control.reference import PaperReference
-from autopilot.control.scheme import (
-    GAIN_KEYS,
-    SCHEMES,
-    default_config,
-    gain_values,
-    make_scheme,
-    with_gains,
-)
+from autopilot.control.scheme import SCHEMES, default_config, make_scheme
+from autopilot.controllers.paper import PAPER_PARAMS, gain_values, with_gains
 from autopilot.messages import Measurement
 
 DT_S = 0.001
@@ -174,7 +168,7 @@ def test_ccntsm_hsmo_command_steps_shrink_with_the_tick() -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# paper-exact: what the paper's equations really do (MODEL.md §7)
+# paper-exact: what the paper's equations really do (docs/model.md#configurations)
 
 
 @pytest.mark.parametrize("name", ["ccntsm-hsmo", "cndi-hsmo"])
@@ -198,8 +192,9 @@ def test_paper_exact_hsmo_schemes_diverge_after_the_throttle_fault(name: str) ->
 
 
 def test_paper_exact_without_actuator_limits_diverges_within_a_fifth_of_a_second() -> None:
-    """MODEL.md §7's reading (no actuator limits at all): ccntsm-hsmo diverges within about
-    0.2 s of the throttle fault — measured 15.18 s, V leaving [8, 60] m/s in one tick."""
+    """The reading of docs/model.md#throttle-fault-hazard (no actuator limits at all):
+    ccntsm-hsmo diverges within about 0.2 s of the throttle fault — measured 15.18 s, V
+    leaving [8, 60] m/s in one tick."""
     run = _paper_run("ccntsm-hsmo", "paper-exact", duration_s=16.0, actuator_limits=False)
     t = run.divergence_time_s
     assert run.diverged and t is not None and 15.0 < t < 15.4, (
@@ -353,14 +348,16 @@ def test_non_finite_reference_is_refused_and_leaves_the_scheme_as_it_was(
 
 
 @pytest.mark.parametrize(("key", "value", "expect"), [
-    ("L_OH", -1.0, "lipschitz"),
-    ("L_OV", math.nan, "lipschitz"),
+    # refused by the parameter table's range (named in the message) ...
+    ("L_OH", -1.0, "(0, 1e+06]"),
+    ("L_OV", math.nan, "finite"),
+    # ... or in range, by the gain records' own rules
     ("C_H1", 1.0, "c_h"),  # s⁴ + 8s³ + 24s² + s + 16 is not Hurwitz
     ("C_V0", 1000.0, "c_v"),  # s³ + 12s² + 48s + 1000: 12·48 < 1000
-    ("K_H3", -8.0, "k_h"),
-    ("ETA_V", 0.0, "eta_v"),
-    ("THR_MIN", 1.5, "throttle_min"),
-    ("ELEV_LIM_DEG", -3.0, "elevator_limit_rad"),
+    ("K_H3", -8.0, "(0, 1e+06]"),
+    ("ETA_V", 0.0, "(0, 1e+06]"),
+    ("THR_MIN", 1.5, "(0, 0.5] or 0 (none)"),
+    ("ELEV_LIM_DEG", -3.0, "[1, 25] or 0 (none) deg"),
 ])
 def test_with_gains_refuses_a_broken_gain_and_the_old_config_still_flies(
         key: str, value: float, expect: str) -> None:
@@ -377,11 +374,11 @@ def test_with_gains_refuses_a_broken_gain_and_the_old_config_still_flies(
                    PaperReference("paper-exact").update, OdeScenario(duration_s=1.0))
     assert not run.diverged and run.max_abs("e_h_m", 0.0, 1.0) < 1.0
     # and a valid override of the same key on it works
-    ok = before[key] * 1.01
+    ok = before[key] * 0.99  # (×1.01 would take ELEV_LIM_DEG past the airframe's 25°)
     assert gain_values(with_gains(cfg, {key: ok}))[key] == pytest.approx(ok)
 
 
 def test_with_gains_refuses_unknown_keys() -> None:
     with pytest.raises(ValueError, match="NOT_A_GAIN"):
         with_gains(default_config(), {"NOT_A_GAIN": 1.0})
-    assert "L_OH" in GAIN_KEYS
+    assert "L_OH" in PAPER_PARAMS

@@ -50,7 +50,7 @@ def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
         console.send("param set L_OH 1500")
         console.expect(r"parameter L_OH = 1500")
         console.send("param set L_OH -3")
-        console.expect(r"L_OH refused")
+        console.expect(r"L_OH -3 refused: L_OH must be in \(0, 1e\+06\]")
         console.send("setspeed 28")
         console.expect(r"Got COMMAND_ACK: DO_CHANGE_SPEED: ACCEPTED")
         console.send("changealt 120")  # 120 m above home

@@ -41,7 +41,8 @@ from mavsdk.plugins.param import Param, ParamError, ParamResult  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 
 from autopilot.control.reference import ShaperParams  # noqa: E402
-from autopilot.control.scheme import default_config, gain_values  # noqa: E402
+from autopilot.control.scheme import default_config  # noqa: E402
+from autopilot.controllers.paper import gain_values  # noqa: E402
 
 M = mavutil.mavlink
 REPO = Path(__file__).resolve().parent.parent

@@ -48,10 +48,10 @@ def _fly_streaming(duration_s: float) -> tuple[Counter[str], dict[str, Any]]:
     counts: Counter[str] = Counter()
     seen: dict[str, Any] = {"answered_at_tick": None}
 
-    def hook(fl: Flight, m: Any, c: Any) -> None:
-        streamer.on_tick(fl, m, c)
-        assert streamer._bridge is not None
-        vehicle = streamer._bridge.local_addresses[0]
+    def hook(fl: Flight) -> None:
+        streamer.on_tick(fl)
+        assert streamer.bridge is not None
+        vehicle = streamer.bridge.local_addresses[0]
         if fl.k == 49:  # ATTITUDE at 40 Hz, a period the 50 ms poll does not divide, asked
             # for just before a tick that polls in both modes (t = 50 ms)
             cmd = asker.command_long_encode(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,

@@ -5,7 +5,7 @@ Run from the repository root::
     python tools/gen_lie.py            # rewrites autopilot/control/_lie_generated.py
     python tools/gen_lie.py --check    # exits 1 if the committed file is out of date
 
-The nominal vector field (MODEL.md §1 with d = 0 and healthy actuators) is built
+The nominal vector field (docs/model.md#plant with d = 0 and healthy actuators) is built
 with every longitudinal :class:`~autopilot.control.params.AircraftParams` field
 and the air density ρ as symbols.  With ẋ = f(x) + g_e(x)·δe + g_t(x)·δt,
 

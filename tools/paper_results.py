@@ -26,8 +26,13 @@ sys.path.insert(0, str(REPO))
 from autopilot.cli import main as cli_main  # noqa: E402
 from autopilot.control.ccntsm import PAPER_EXACT_CCNTSM  # noqa: E402
 from autopilot.control.gains import FLYWING_GUARD, PAPER_EXACT_GUARD  # noqa: E402
-from autopilot.control.scheme import SchemeConfig, default_config, paper_exact_config  # noqa: E402
-from autopilot.mission import CONTROLLERS, load_mission  # noqa: E402
+from autopilot.control.scheme import (  # noqa: E402
+    SCHEMES,
+    SchemeConfig,
+    default_config,
+    paper_exact_config,
+)
+from autopilot.mission import load_mission  # noqa: E402
 from autopilot.runner import FlightResult, fly  # noqa: E402
 
 WINDOWS = ((5.0, 10.0), (20.0, 35.0), (40.0, 50.0), (56.0, 65.0))
@@ -40,7 +45,7 @@ def windows_table(out: Path) -> str:
         f"e_v {a:g}–{b:g} s (m/s)" for a, b in WINDOWS) + " |",
         "|---|---|" + "---|" * (2 * len(WINDOWS))]
     for cfg in ("paper-default", "paper-exact"):
-        for c in CONTROLLERS:
+        for c in SCHEMES:
             path = out / cfg / c / "timeseries.csv"
             a = np.genfromtxt(path, delimiter=",", names=True)
             cells_h, cells_v = [], []

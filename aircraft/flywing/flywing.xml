@@ -2,7 +2,7 @@
 <!--
   flywing: the small flying wing of Wang & Zhao (2025), "Composite Continuous
   High-Order Nonsingular Terminal Sliding Mode Control for Flying Wing UAVs",
-  Mathematics 13, 2375, as restated in shared/spec/MODEL.md.
+  Mathematics 13, 2375, as restated in docs/model.md.
 
   Longitudinal model = the paper's eq. 1-3 exactly:
     L = qbar S CL, D = qbar S CD, M = qbar S c CM,

@@ -1,4 +1,5 @@
-"""Linear extended-state observer (ESO), the paper's comparison observer (eq. 30, MODEL.md §3).
+"""Linear extended-state observer (ESO), the paper's comparison observer (eq. 30,
+docs/model.md#observers).
 
 For a tracking error with e⁽ⁿ⁻¹⁾ = u_known + D, an ESO of order n has the
 states z1 … zn (ê, ê̇, …, ê⁽ⁿ⁻²⁾, D̂) and
@@ -9,7 +10,7 @@ states z1 … zn (ê, ê̇, …, ê⁽ⁿ⁻²⁾, D̂) and
 
 Its error dynamics have the characteristic polynomial sⁿ + l1 sⁿ⁻¹ + … + ln,
 which must be Hurwitz. The paper's altitude gains are the coefficients of
-(s + 20)⁵; the velocity channel uses (s + 20)⁴ (MODEL.md §3).
+(s + 20)⁵; the velocity channel uses (s + 20)⁴ (docs/model.md#observers).
 
 Discretisation (``EsoParams.method``), measurement and input held over a call:
 ``"euler"`` is z ← z + τ ż; ``"zoh"`` is the exact solution of the linear ODE

@@ -1,4 +1,4 @@
-"""Gains of the two longitudinal laws and the interface they share (MODEL.md §4).
+"""Gains of the two longitudinal laws and the interface they share (docs/model.md#laws).
 
 This module is the laws' plain data: the validated gain objects of CCNTSM
 (:class:`CcntsmGains`, paper eq. 9-12) and CNDI (:class:`CndiGains`, paper
@@ -285,7 +285,7 @@ class InverseGain:
 class InversionGuard:
     """How both laws invert G = [[g11, g12], [g21, g22]] (m/s⁴ per rad, m/s⁴; m/s³ per rad, m/s³).
 
-    G is singular where δT → 0 (g12, g22 ∝ δT, MODEL.md §2), where the exact
+    G is singular where δT → 0 (g12, g22 ∝ δT, docs/model.md#error-dynamics), where the exact
     inverse asks for unbounded δt.  The guard works on the scaled matrix
 
         M = N·G·W,  N = diag(1/h_scale, 1/v_scale),  W = diag(elevator_scale, throttle_scale),
@@ -465,9 +465,13 @@ StateT = TypeVar("StateT")
 
 
 class LongitudinalLaw(Protocol[StateT]):
-    """One page of interface: what the runner needs from CCNTSM, CNDI or any baseline.
+    """The object form of CCNTSM's and CNDI's law step, for tests and analysis.
 
-    ``compute`` is pure: the same inputs and state give the same output and new state.
+    Not the controller interface: a controller that flies is registered in
+    :mod:`autopilot.controllers` (see :mod:`autopilot.controllers.base`); the paper's
+    schemes fly through the compiled :func:`autopilot.control.kernel.scheme_tick`,
+    which these objects call step for step.  ``compute`` is pure: the same inputs
+    and state give the same output and new state.
     """
 
     @property

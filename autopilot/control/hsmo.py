@@ -1,4 +1,4 @@
-"""Higher-order sliding-mode observer (HSMO), paper eq. 6-7, MODEL.md §3.
+"""Higher-order sliding-mode observer (HSMO), paper eq. 6-7, docs/model.md#observers.
 
 Levant's arbitrary-order robust exact differentiator in recursive form, with a
 known input. For a tracking error ``e`` whose dynamics are
@@ -80,7 +80,8 @@ class HsmoParams:
     lipschitz: L > 0, the assumed bound on |Ḋ| (units of e per sⁿ).
     gains: (λ1, …, λn), all > 0; λ1 multiplies the output-error term.
     substeps: integration sub-steps per ``update`` call (≥ 1). The measurement is
-        held over the call, so sub-steps differentiate a staircase (MODEL.md §7).
+        held over the call, so sub-steps differentiate a staircase
+        (docs/model.md#op-discretisation).
     method: ``"euler"``, ``"taylor"`` or ``"taylor_full"`` (module docstring).
     """
 

@@ -15,7 +15,7 @@ Aerosonde set), so a yaw rate above the coordinated-turn rate r_turn is damped
 with positive rudder, and positive sideslip (wind from the right; Cn_β > 0
 already weathervanes the nose right) is helped with negative rudder.
 
-Default gains for the Aerosonde lateral data at 25 m/s (MODEL.md §1): the
+Default gains for the Aerosonde lateral data at 25 m/s (docs/model.md#parameters): the
 roll mode is ṗ ≈ −11.5·p + 61·δa (L_p = q̄Sb·Cl_p·b/(2V)/Jx, L_δa = q̄Sb·Cl_δa/Jx),
 so k_phi = 0.5 gives φ̈ + 12.7 φ̇ + 31 φ ≈ 0 (ω ≈ 5.5 rad/s, ζ ≈ 1.1: the roll damping
 of the airframe already suffices, k_p is small).  The heading loop ψ̇ ≈ (g/V)·φ

@@ -1,4 +1,5 @@
-"""The paper's tracking-error dynamics (eq. 4, MODEL.md §2), derived from the nominal model.
+"""The paper's tracking-error dynamics (eq. 4, docs/model.md#error-dynamics), derived from the
+nominal model.
 
 With e_h = H − H_d and e_v = V − V_d,
 

@@ -1,4 +1,4 @@
-"""The paper's longitudinal model (eq. 1-3, MODEL.md §1), written plainly.
+"""The paper's longitudinal model (eq. 1-3, docs/model.md#plant), written plainly.
 
 State ``x = [H, V, γ, α, q, δT, δ̇T]`` (m, m/s, rad, rad, rad/s, -, 1/s), inputs
 ``u = [δe, δt]`` (rad, -).  V is airspeed and γ the air-relative flight-path

@@ -1,4 +1,4 @@
-"""Physical parameters of the paper's flying wing (MODEL.md §1), in SI units.
+"""Physical parameters of the paper's flying wing (docs/model.md#plant), in SI units.
 
 One frozen, validated object shared by the reference ODE, the error dynamics,
 the controllers and the tests that compare the JSBSim XML against it.  Vary it
@@ -14,7 +14,7 @@ from typing import Literal
 
 DragReading = Literal["printed", "book"]
 
-#: The paper prints CD = 0.0437 + CL²/0.43 (MODEL.md §5).
+#: The paper prints CD = 0.0437 + CL²/0.43 (docs/model.md#op-drag).
 K_IND_PRINTED = 0.43
 #: Aerosonde book form CL²/(π·e·AR), e = 0.9, AR = b²/S.
 OSWALD_E = 0.9
@@ -55,7 +55,7 @@ class AircraftParams:
     cm0: float = -0.02338
     cm_alpha: float = -0.38  # per rad
     cm_de: float = -0.5  # per rad of elevator
-    # Engine lag δ̈T = −2ξωn δ̇T − ωn² δT + ωn² δt  (MODEL.md §1: a choice, keep as parameters)
+    # Engine lag δ̈T = −2ξωn δ̇T − ωn² δT + ωn² δt  (docs/model.md#op-lag: a choice)
     zeta: float = 0.7
     omega_n_radps: float = 20.0
     # Lateral-directional (Aerosonde), rates non-dimensionalised with b/2V

@@ -1,4 +1,5 @@
-"""Reference shaping: H_d with four and V_d with three continuous derivatives (MODEL.md §2, §6).
+"""Reference shaping: H_d with four and V_d with three continuous derivatives
+(docs/model.md#error-dynamics, #scenario).
 
 The laws need H_d⁽⁴⁾ and V_d⁽³⁾ (they enter f1 and f2), so a setpoint must be
 turned into a reference smooth to that order.  Three sources:

@@ -6,7 +6,7 @@ air density) → the observers' estimates for this tick → law → actuator
 limits → command; then the observers advance with this tick's measurement and
 the known input f + G·u of the command actually applied over the next tick.
 
-Two configurations (MODEL.md §7), every difference named in
+Two configurations (docs/model.md#configurations), every difference named in
 :class:`SchemeConfig` and switchable one by one:
 
 ``paper-exact``
@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,7 +59,14 @@ from autopilot.control.params import AircraftParams
 from autopilot.control.reference import LongitudinalReference
 from autopilot.messages import Command, Measurement
 
-SCHEMES = ("ccntsm-hsmo", "ccntsm-eso", "cndi-hsmo", "cndi-eso")
+#: The paper's four schemes: name → (law, observer).  The controller registry
+#: (:mod:`autopilot.controllers.paper`) registers each under its name.
+SCHEMES: dict[str, tuple[str, str]] = {
+    "ccntsm-hsmo": ("ccntsm", "hsmo"),
+    "ccntsm-eso": ("ccntsm", "eso"),
+    "cndi-hsmo": ("cndi", "hsmo"),
+    "cndi-eso": ("cndi", "eso"),
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,83 +133,6 @@ def config_named(name: str) -> SchemeConfig:
     raise ValueError(f"configuration must be 'default' or 'paper-exact', got {name!r}")
 
 
-#: Tunable gains by short name (≤ 16 characters: also the MAVLink parameter names).
-GAIN_KEYS: dict[str, str] = {
-    "L_OH": "HSMO altitude Lipschitz gain L_oh (m/s^5)",
-    "L_OV": "HSMO airspeed Lipschitz gain L_ov (m/s^4)",
-    "ETA_H": "CCNTSM switching gain eta_h (m/s^5)",
-    "ETA_V": "CCNTSM switching gain eta_v (m/s^4)",
-    "C_H0": "CCNTSM altitude c_h0", "C_H1": "CCNTSM altitude c_h1",
-    "C_H2": "CCNTSM altitude c_h2", "C_H3": "CCNTSM altitude c_h3",
-    "C_V0": "CCNTSM airspeed c_v0", "C_V1": "CCNTSM airspeed c_v1", "C_V2": "CCNTSM airspeed c_v2",
-    "K_H0": "CNDI altitude k_h0", "K_H1": "CNDI altitude k_h1",
-    "K_H2": "CNDI altitude k_h2", "K_H3": "CNDI altitude k_h3",
-    "K_V0": "CNDI airspeed k_v0", "K_V1": "CNDI airspeed k_v1", "K_V2": "CNDI airspeed k_v2",
-    "THR_MIN": "controller throttle floor, 0..1 (0 = none)",
-    "ELEV_LIM_DEG": "controller elevator travel, deg (0 = none)",
-}
-
-
-def gain_values(cfg: SchemeConfig) -> dict[str, float]:
-    """The current value of every key of :data:`GAIN_KEYS`."""
-    g, k = cfg.ccntsm_gains, cfg.cndi_gains
-    out = {
-        "L_OH": cfg.hsmo_h.lipschitz, "L_OV": cfg.hsmo_v.lipschitz,
-        "ETA_H": g.eta_h, "ETA_V": g.eta_v,
-        "THR_MIN": cfg.throttle_min if cfg.throttle_min is not None else 0.0,
-        "ELEV_LIM_DEG": math.degrees(cfg.elevator_limit_rad)
-        if cfg.elevator_limit_rad is not None else 0.0,
-    }
-    out.update({f"C_H{i}": v for i, v in enumerate(g.c_h)})
-    out.update({f"C_V{i}": v for i, v in enumerate(g.c_v)})
-    out.update({f"K_H{i}": v for i, v in enumerate(k.k_h)})
-    out.update({f"K_V{i}": v for i, v in enumerate(k.k_v)})
-    return out
-
-
-def with_gains(cfg: SchemeConfig, overrides: dict[str, float]) -> SchemeConfig:
-    """A new config with gain overrides, validated by the parameter objects' own rules.
-
-    Raises ValueError naming the key and the broken condition; ``cfg`` is unchanged.
-    """
-    unknown = sorted(set(overrides) - set(GAIN_KEYS))
-    if unknown:
-        raise ValueError(f"unknown gain(s) {unknown}; known: {sorted(GAIN_KEYS)}")
-    o = dict(overrides)
-
-    def build(keys: str, make: Any) -> Any:
-        try:
-            return make()
-        except (ValueError, TypeError) as exc:
-            raise ValueError(f"gain override {keys} refused: {exc}") from exc
-
-    hsmo_h = (build("L_OH", lambda: replace(cfg.hsmo_h, lipschitz=o["L_OH"]))
-              if "L_OH" in o else cfg.hsmo_h)
-    hsmo_v = (build("L_OV", lambda: replace(cfg.hsmo_v, lipschitz=o["L_OV"]))
-              if "L_OV" in o else cfg.hsmo_v)
-    g = cfg.ccntsm_gains
-    ccntsm_keys = ", ".join(k for k in o if k[:2] in ("C_", "ET")) or "-"
-    g2 = build(ccntsm_keys, lambda: replace(
-        g, c_h=tuple(o.get(f"C_H{i}", v) for i, v in enumerate(g.c_h)),
-        c_v=tuple(o.get(f"C_V{i}", v) for i, v in enumerate(g.c_v)),
-        eta_h=o.get("ETA_H", g.eta_h), eta_v=o.get("ETA_V", g.eta_v)))
-    k = cfg.cndi_gains
-    cndi_keys = ", ".join(key for key in o if key.startswith("K_")) or "-"
-    k2 = build(cndi_keys, lambda: replace(
-        k, k_h=tuple(o.get(f"K_H{i}", v) for i, v in enumerate(k.k_h)),
-        k_v=tuple(o.get(f"K_V{i}", v) for i, v in enumerate(k.k_v))))
-    thr_min = o.get("THR_MIN", cfg.throttle_min)
-    elev = cfg.elevator_limit_rad
-    if "ELEV_LIM_DEG" in o:
-        elev = math.radians(o["ELEV_LIM_DEG"]) if o["ELEV_LIM_DEG"] != 0.0 else None
-    if thr_min == 0.0:
-        thr_min = None
-    limit_keys = ", ".join(key for key in o if key in ("THR_MIN", "ELEV_LIM_DEG")) or "-"
-    return build(limit_keys, lambda: replace(
-        cfg, hsmo_h=hsmo_h, hsmo_v=hsmo_v, ccntsm_gains=g2, cndi_gains=k2,
-        throttle_min=thr_min, elevator_limit_rad=elev))
-
-
 @dataclass(slots=True)
 class TickDiagnostics:
     """Per-tick diagnostics (SI): estimates, sliding variables, flags."""
@@ -253,7 +182,7 @@ def scheme_params(
     name: str, params: AircraftParams, config: SchemeConfig, dt_s: float
 ) -> NDArray[np.float64]:
     """The parameter vector :func:`autopilot.control.kernel.scheme_tick` reads (layout there)."""
-    law_name, obs_name = name.split("-")
+    law_name, obs_name = SCHEMES[name]
     c = config
     prm = np.zeros(kernel.PARAMS_SIZE)
     prm[kernel.P_CONSTS:kernel.P_CONSTS + 17] = param_constants(params)
@@ -298,13 +227,13 @@ class Scheme:
         self, name: str, params: AircraftParams, config: SchemeConfig, dt_s: float
     ) -> None:
         if name not in SCHEMES:
-            raise ValueError(f"controller must be one of {SCHEMES}, got {name!r}")
+            raise ValueError(f"controller must be one of {tuple(SCHEMES)}, got {name!r}")
         if not (math.isfinite(dt_s) and 0.0 < dt_s <= 0.05):
             raise ValueError(f"dt_s must be in (0, 0.05] s, got {dt_s}")
         self.name = name
         self.params = params
         _check_against_airframe(config, params)
-        self._law_name, self._obs_kind = name.split("-")
+        self._law_name, self._obs_kind = SCHEMES[name]
         _check_orders(config, self._obs_kind)
         self.config = config
         self.dt_s = dt_s

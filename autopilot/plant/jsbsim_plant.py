@@ -7,7 +7,7 @@ is called) and hands back one :class:`~autopilot.messages.Measurement` in SI
 units, with the disturbance/fault :class:`~autopilot.messages.Truth` apart.
 
 Default step: 1 ms.  The paper's observers need about a millisecond or less
-(MODEL.md §3), the throttle lag has ωn·dt = 0.02 at ωn = 20 rad/s, and the
+(docs/model.md#op-discretisation), the throttle lag has ωn·dt = 0.02 at ωn = 20 rad/s, and the
 fastest longitudinal mode of the airframe (short period, ~10 rad/s) is
 resolved a hundred times over; JSBSim costs a few µs per step at this size.
 

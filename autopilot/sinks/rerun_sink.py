@@ -44,6 +44,9 @@ from typing import TYPE_CHECKING, Final, Literal
 import numpy as np
 import numpy.typing as npt
 
+from autopilot import controllers
+from autopilot import signals as sig
+from autopilot.controllers import paper as _paper
 from autopilot.sinks.base import check_level
 
 if TYPE_CHECKING:
@@ -89,48 +92,22 @@ class _Series:
     color: tuple[int, int, int] | None = None  # a shared series' colour (default: light grey)
 
 
-def _s(group: str, role: Role, *pairs: tuple[str, str], shared: bool = False,
-       colors: Sequence[tuple[int, int, int]] = ()) -> tuple[_Series, ...]:
+def _series_of(signals: Sequence[sig.Signal]) -> tuple[_Series, ...]:
+    """The plotted signals of a schema (those declared with a plot), as series."""
     return tuple(
-        _Series(key, group, label, role, shared, colors[i] if i < len(colors) else None)
-        for i, (key, label) in enumerate(pairs)
+        _Series(s.name, s.plot.group, s.plot.label, s.plot.role, s.plot.shared, s.plot.color)
+        for s in signals if s.plot is not None
     )
 
 
 #: The colour of a shared series (a command, a truth the controllers' estimates are drawn on).
-_SHARED_GREY: Final = (200, 200, 200)
-#: Colours of shared truths plotted together (none is one of the first four controllers').
-_SHARED_COLORS: Final = (_SHARED_GREY, (188, 189, 34), (23, 190, 207), (227, 119, 194))
+_SHARED_GREY: Final = sig.SHARED_GREY
 
-SERIES: Final[tuple[_Series, ...]] = (
-    *_s("altitude", "value", ("h_m", "H")),
-    *_s("altitude", "command", ("h_ref_m", "H_d"), shared=True),
-    *_s("airspeed", "value", ("v_mps", "V")),
-    *_s("airspeed", "command", ("v_ref_mps", "V_d"), shared=True),
-    *_s("tracking", "value", ("e_h_m", "e_h"), ("e_v_mps", "e_v")),
-    *_s("controls", "value", ("elevator_cmd_rad", "δe"), ("throttle_cmd", "δt"),
-        ("throttle_pos", "δT"), ("throttle_rate_ps", "dδT/dt"),
-        ("aileron_cmd_rad", "δa"), ("rudder_cmd_rad", "δr")),
-    *_s("observer_h", "estimate", ("e_h_dot_hat", "ė_h est."), ("e_h_ddot_hat", "ë_h est."),
-        ("e_h_dddot_hat", "d³e_h/dt³ est.")),
-    *_s("observer_h", "truth", ("e_h_dot_true", "ė_h true"), ("e_h_ddot_true", "ë_h true"),
-        ("e_h_dddot_true", "d³e_h/dt³ true")),
-    *_s("observer_v", "estimate", ("e_v_dot_hat", "ė_v est."), ("e_v_ddot_hat", "ë_v est.")),
-    *_s("observer_v", "truth", ("e_v_dot_true", "ė_v true"), ("e_v_ddot_true", "ë_v true")),
-    *_s("disturbance", "estimate", ("d_h_hat", "D_h est."), ("d_v_hat", "D_v est.")),
-    *_s("disturbance", "truth", ("d_h_true", "D_h true"), ("d_v_true", "D_v true"), shared=True),
-    *_s("sliding", "value", ("s_h", "s_h"), ("s_v", "s_v")),
-    *_s("switching", "value", ("u_hn", "u_hn"), ("u_vn", "u_vn")),
-    *_s("inversion", "value", ("det_g", "det G")),
-    *_s("attitude", "value", ("gamma_rad", "γ"), ("alpha_rad", "α"), ("theta_rad", "θ"),
-        ("q_radps", "q"), ("phi_rad", "φ"), ("psi_rad", "ψ")),
-    *_s("position", "value", ("x_n_m", "x north"), ("y_e_m", "y east")),
-    *_s("environment", "truth", ("wind_along_mps", "headwind"), ("wind_n_mps", "wind N"),
-        ("wind_e_mps", "wind E"), ("wind_d_mps", "wind D"), shared=True, colors=_SHARED_COLORS),
-    *_s("environment", "truth", ("elevator_eff", "elevator eff."),
-        ("throttle_eff", "throttle eff."), shared=True, colors=_SHARED_COLORS[1:]),
-    *_s("status", "flag", ("saturated", "saturated"), ("guard", "guard")),
-)
+#: Every series of the base schema and of the paper's schemes (from :mod:`autopilot.signals`
+#: and the controllers' declarations); a controller registered later brings its own at begin().
+SERIES: Final[tuple[_Series, ...]] = _series_of(
+    (*sig.STATE_SIGNALS, *_paper.OBSERVER_SIGNALS, *_paper.SLIDING_SIGNALS, _paper.DET_G_SIGNAL,
+     *sig.TRUTH_SIGNALS, *sig.FLAG_SIGNALS))
 _BY_KEY: Final[dict[str, _Series]] = {s.key: s for s in SERIES}
 #: Root of the shared series (a controller may not be called this).
 SHARED_ROOT: Final = "truth"
@@ -477,6 +454,9 @@ class RerunSink:
                     f"controller {controller!r} would share the subtree /{segment} with "
                     f"{flight.name!r}: give each controller flown a distinct name"
                 )
+        if controller in controllers.names():  # a registered controller's own signals
+            for s in _series_of(controllers.get(controller).signals):
+                _BY_KEY.setdefault(s.key, s)
         color = _PALETTE[len(self._flights) % len(_PALETTE)]
         flight = _Flight(controller, segment, color, rows=[], styled=set())
         self._flights[controller] = flight

@@ -7,7 +7,7 @@
   with rho the local air density, V the true airspeed and dT the throttle
   position from the lag in flywing-fcs.xml.  Computed in SI here and converted
   to pounds for the external force declared in flywing.xml.
-    Sp = 0.2027 m^2, Cp = 1.0, KT = 80 m/s  (Aerosonde; MODEL.md section 1)
+    Sp = 0.2027 m^2, Cp = 1.0, KT = 80 m/s  (Aerosonde; docs/model.md#plant)
 -->
 <system name="flywing-propulsion">
   <property value="0.2027">propulsion/flywing/prop-area-m2</property>

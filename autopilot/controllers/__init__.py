@@ -1,0 +1,22 @@
+"""Longitudinal controllers behind one interface, and the registry that names them.
+
+``from autopilot import controllers; controllers.get("ccntsm-hsmo")`` gives a
+:class:`~autopilot.controllers.base.ControllerSpec`; :func:`names` lists every
+registered controller (the CLI's choices, ``--controller all``).  The paper's
+four schemes are registered by :mod:`autopilot.controllers.paper`; see
+:mod:`autopilot.controllers.base` for how to add one.
+"""
+
+from autopilot.controllers import paper as _paper  # noqa: F401  (registers the paper's schemes)
+from autopilot.controllers.base import (
+    ControllerSpec,
+    Diagnostics,
+    LongitudinalController,
+    get,
+    names,
+    register,
+    unregister,
+)
+
+__all__ = ["ControllerSpec", "Diagnostics", "LongitudinalController", "get", "names",
+           "register", "unregister"]

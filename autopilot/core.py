@@ -1,0 +1,61 @@
+"""The autopilot core: one tick from (measurement, setpoint) to actuator commands.
+
+    measurement ─┬─▶ longitudinal controller (registered: CCNTSM+HSMO, …) ─▶ δe, δt
+    setpoint ────┤
+                 └─▶ guidance (heading hold; path following) ─▶ lateral loop ─▶ δa, δr
+
+No JSBSim, no MAVLink, no clock: everything it uses arrives in the two
+messages (SI units, radians) or is its own explicit state.  The simulation
+(:mod:`autopilot.sim`) and the loop (:mod:`autopilot.loop`) feed it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from autopilot.control.kernel import lateral_law
+from autopilot.control.lateral import LateralGains
+from autopilot.controllers.base import LongitudinalController
+from autopilot.guidance.heading import HeadingHold
+from autopilot.messages import Command, Measurement, Setpoint
+
+
+class Autopilot:
+    """Guidance → a registered longitudinal controller → the lateral loop.
+
+    ``step`` returns the command to hold over the next tick and the
+    longitudinal controller's diagnostics record for this tick.  A lateral
+    input that is not finite holds the last lateral command.
+    """
+
+    def __init__(self, controller: LongitudinalController,
+                 lateral: LateralGains | None = None,
+                 guidance: HeadingHold | None = None) -> None:
+        self.controller = controller
+        self.guidance = guidance or HeadingHold()
+        self.lateral_gains = lateral or LateralGains()
+        self._last_lateral = (0.0, 0.0)
+
+    @property
+    def lateral_gains(self) -> LateralGains:
+        """The lateral loop's gains (assign a new LateralGains to change them)."""
+        return self._lateral
+
+    @lateral_gains.setter
+    def lateral_gains(self, gains: LateralGains) -> None:
+        self._lateral, self._lateral_vec = gains, gains.vector()
+
+    def step(self, m: Measurement, sp: Setpoint) -> tuple[Command, Any]:
+        """One control tick (see the class docstring)."""
+        lon, diag = self.controller.update(m, sp.reference)
+        hdg = self.guidance.heading_command(m, sp)  # None: hold the wings level
+        if math.isfinite(m.phi_rad + m.p_radps + m.r_radps + m.v_mps + m.psi_rad
+                         + m.beta_rad + m.theta_rad + (hdg if hdg is not None else 0.0)):
+            a, r, _, _, _, _ = lateral_law(
+                m.phi_rad, m.p_radps, m.r_radps, m.v_mps, m.psi_rad, hdg is not None,
+                hdg if hdg is not None else 0.0, m.beta_rad, m.theta_rad, self._lateral_vec)
+            self._last_lateral = (a, r)
+        else:
+            a, r = self._last_lateral
+        return Command(lon.elevator_rad, lon.throttle, a, r), diag

@@ -1,0 +1,97 @@
+"""The generated parts of the documentation: parameter and signal tables, from the
+declarations in :mod:`autopilot.parameters`, :mod:`autopilot.signals` and the controller
+registry.  ``python tools/gen_docs.py`` writes them; a test fails when they drift."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from autopilot import controllers
+from autopilot.parameters import ENVELOPE_PARAMS, ParamTable
+from autopilot.signals import FLAG_SIGNALS, STATE_SIGNALS, TRUTH_SIGNALS, markdown_table
+
+REPO = Path(__file__).resolve().parents[1]
+BEGIN, END = "<!-- generated: parameters (python tools/gen_docs.py) -->", "<!-- end generated -->"
+
+
+def _tables() -> list[tuple[str, list[str], ParamTable]]:
+    """(title, controllers, table) for each distinct parameter table, then the envelope."""
+    seen: dict[int, tuple[str, list[str], ParamTable]] = {}
+    for name in controllers.names():
+        spec = controllers.get(name)
+        key = id(spec.parameters)
+        if key not in seen:
+            seen[key] = ("", [], spec.parameters)
+        seen[key][1].append(name)
+    out = [(f"Controllers {', '.join(f'`{n}`' for n in names)}", names, table)
+           for _, names, table in seen.values()]
+    out.append(("Vehicle: the setpoint envelope a ground station may ask for", [],
+                ENVELOPE_PARAMS))
+    return out
+
+
+def parameters_markdown() -> str:
+    """Every parameter table, with a heading per table (for README and docs/parameters.md)."""
+    parts = []
+    for title, _, table in _tables():
+        parts.append(f"**{title}**\n\n{table.markdown()}")
+    return "\n".join(parts)
+
+
+def parameters_doc() -> str:
+    """The whole of docs/parameters.md."""
+    return (
+        "# Parameters\n\n"
+        "Generated from the declarations in the code (`autopilot/parameters.py` and each\n"
+        "controller's module) by `python tools/gen_docs.py`; a test fails when this file\n"
+        "drifts from them. These are the names ground stations see (PARAM_VALUE, PARAM_SET:\n"
+        "at most 16 characters) and the keys of a mission's `[controller]` table. A value\n"
+        "outside its range is refused with the range in the message, and the old value is\n"
+        "kept; the controllers' own rules (Hurwitz conditions, exponents) then apply too.\n"
+        "`default` is flywing's configuration, `paper-exact` the paper's.\n\n"
+        + parameters_markdown()
+    )
+
+
+def signals_doc() -> str:
+    """The whole of docs/signals.md: every logged column, the base ones and each controller's."""
+    parts = [
+        "# Logged signals\n\n"
+        "Generated from `autopilot/signals.py` and the controllers' declarations by\n"
+        "`python tools/gen_docs.py`. A flight's `timeseries.csv` has the state columns,\n"
+        "then its controller's own, then the truth and the flags, in this order; the\n"
+        "state `h_m`, `v_mps`, … is the true state.\n\n",
+        "## State, reference, commands, scenario\n\n" + markdown_table(STATE_SIGNALS),
+    ]
+    seen: dict[tuple[str, ...], list[str]] = {}
+    sigs = {}
+    for name in controllers.names():
+        spec = controllers.get(name)
+        key = tuple(s.name for s in spec.signals)
+        seen.setdefault(key, []).append(name)
+        sigs[key] = spec.signals
+    for key, names in seen.items():
+        parts.append(f"## Controllers {', '.join(f'`{n}`' for n in names)}\n\n"
+                     + markdown_table(sigs[key]))
+    parts.append("## Truth (never fed back)\n\n" + markdown_table(TRUTH_SIGNALS))
+    parts.append("## Flags\n\n" + markdown_table(FLAG_SIGNALS))
+    return "\n".join(parts)
+
+
+def readme_with_parameters(readme: str) -> str:
+    """``readme`` with the text between the generated-parameters markers replaced."""
+    if BEGIN not in readme or END not in readme:
+        raise ValueError(f"README has no generated parameter section ({BEGIN} … {END})")
+    head, rest = readme.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{BEGIN}\n\n{parameters_markdown()}\n{END}{tail}"
+
+
+def generated_files() -> dict[Path, str]:
+    """Every generated file and the text it must have."""
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    return {
+        REPO / "docs" / "parameters.md": parameters_doc(),
+        REPO / "docs" / "signals.md": signals_doc(),
+        REPO / "README.md": readme_with_parameters(readme),
+    }

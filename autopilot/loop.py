@@ -1,0 +1,343 @@
+"""The one loop: sense → autopilot → actuate → plant step → log, paced or as fast as the CPU
+allows.  ``flywing fly``, ``flywing serve`` and batch runs all call :func:`run`.
+
+A :class:`Flight` is one controller flying one mission: the simulation
+(:mod:`autopilot.sim`), the autopilot core (:mod:`autopilot.core`), the
+flight's reference, its events, online metrics and saturation statistics.
+Nothing advances unless the loop steps it; simulated time is the one clock
+everything is stamped with.  A flight that leaves the envelope or produces
+non-finite values stops cleanly at that tick with its time and cause.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import cache
+from typing import Any, Protocol
+
+from autopilot import controllers
+from autopilot.control.kernel import lateral_law
+from autopilot.control.lateral import LateralGains
+from autopilot.control.params import params_for
+from autopilot.control.reference import LongitudinalShaper, ShaperParams
+from autopilot.controllers.base import ControllerSpec
+from autopilot.core import Autopilot
+from autopilot.envelope import Envelope
+from autopilot.guidance.reference import ReferenceSource
+from autopilot.messages import Command, Measurement, Setpoint
+from autopilot.metrics import OnlineMetrics
+from autopilot.mission import Mission
+from autopilot.sensors.base import SensorModel
+from autopilot.signals import Schema, clean_row, flight_schema
+from autopilot.sim import Simulation
+from autopilot.sinks.base import Sink
+
+
+class ExitStatus(enum.Enum):
+    """How a flight ended."""
+
+    COMPLETED = "completed"  # flew to the end of its mission (or its duration)
+    DIVERGED = "diverged"  # left the envelope (the reason says how)
+    STOPPED = "stopped"  # stopped from outside (Ctrl-C, a stop request) before its end
+
+
+@dataclass(frozen=True, slots=True)
+class Outcome:
+    """The exit status of a flight, with the reason and time for a divergence."""
+
+    status: ExitStatus
+    reason: str | None = None
+    t_s: float | None = None
+
+
+class EventLog:
+    """A flight's events (t_s, text, level), in order; readers keep their own cursor."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[float, str, str]] = []
+
+    def add(self, t_s: float, text: str, level: str = "info") -> None:
+        """Record an event at simulated time ``t_s``."""
+        self.items.append((t_s, text, level))
+
+    def since(self, cursor: int) -> tuple[list[tuple[float, str, str]], int]:
+        """The events after ``cursor`` and the cursor to pass next time."""
+        n = len(self.items)
+        return (self.items[cursor:n] if cursor < n else []), n
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+
+@cache
+def warm_up_kernel() -> None:
+    """Compile the control kernel (or load it from numba's cache) once per process.
+
+    numba compiles on the first call; without this the first tick of the first
+    flight would stall for that (~4 s on a machine that has not compiled it yet,
+    ~0.2 s to load it from the cache), inside a paced or served flight.  Each
+    compiled function is called once here with the argument types a flight uses.
+    """
+    from autopilot.control.scheme import Scheme, config_named
+
+    p = params_for("printed")
+    ref = LongitudinalShaper(ShaperParams(), 100.0, 25.0).update(100.0, 25.0, 0.001)
+    m = Measurement(0.0, 100.0, 25.0, 0.0, 0.08, 0.0, 0.54, 0.0)
+    Scheme("ccntsm-hsmo", p, config_named("default"), 0.001).update(m, ref)
+    lateral_law(0.0, 0.0, 0.0, 25.0, 0.0, True, 0.0, 0.0, 0.0, LateralGains().vector())
+
+
+class Flight:
+    """One controller flying one mission, stepped tick by tick.
+
+    controller: a registered name (:func:`autopilot.controllers.names`);
+    config: a configuration name ('default' / 'paper-exact', default: the
+    mission's) or the controller's own configuration record (used as it is);
+    sensors: a sensor model in place of the mission's.
+    """
+
+    def __init__(
+        self,
+        mission: Mission,
+        controller: str,
+        config: Any = None,
+        seed: int | None = None,
+        envelope: Envelope | None = None,
+        sensors: SensorModel | None = None,
+    ) -> None:
+        warm_up_kernel()
+        self.spec: ControllerSpec = controllers.get(controller)
+        self.mission = mission
+        self.controller = controller
+        self.params = params_for(mission.drag)  # type: ignore[arg-type]
+        own = {k: v for k, v in mission.gains.items() if k in self.spec.parameters}
+        self.config = self.spec.config_for(config or mission.config, own)
+        self.dt_s = mission.dt_s
+        self.log = EventLog()
+        self.sim = Simulation(mission, self.params, seed, sensors, envelope,
+                              event=self._scenario_event)
+        self.autopilot = Autopilot(self.spec.build(self.params, self.config, self.dt_s))
+        self.schema: Schema = flight_schema(self.spec.signals)
+        self._diag_values = self.spec.diag_values
+        self.heading_ref_rad: float | None = (
+            math.radians(mission.heading_deg) if mission.heading_deg is not None
+            else self.sim.ic.heading_rad)
+        m0 = self.sim.state
+        self.reference = ReferenceSource(mission, m0.h_m, m0.v_mps)
+        self.ref = self.reference.sample(0.0, 0.0)
+        after_s = float(mission.expect_for(controller).get("after_s", mission.score_from_s))
+        self.metrics = OnlineMetrics(
+            [mission.score_from_s, after_s, *(te for te, _ in mission.events())],
+            mission.settle_band_h_m, mission.settle_band_v_mps,
+        )
+        self.metrics.add(0.0, m0.h_m - self.ref.h_m, m0.v_mps - self.ref.v_mps, 0.0, 0.0,
+                         commanded=False)
+        self.command = Command(0.0, self.sim.ic.throttle_pos)
+        self.diag: Any = None
+        self.diverged: str | None = None
+        self.saturated_ticks = 0
+        self.guard_ticks = 0
+        self._sat_run = 0
+        self.longest_sat_ticks = 0
+
+    # -- what the rest of the program reads ------------------------------------------------
+    @property
+    def k(self) -> int:
+        """Index of the current tick."""
+        return self.sim.k
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time of the current tick (s)."""
+        return self.sim.k * self.dt_s
+
+    @property
+    def measurement(self) -> Measurement:
+        """The true state at the current tick."""
+        return self.sim.state
+
+    @property
+    def plant(self) -> Any:
+        """The JSBSim plant (tests and the MAVLink adapter read its home and truth)."""
+        return self.sim.plant
+
+    @property
+    def ic(self) -> Any:
+        """The initial state the plant started from."""
+        return self.sim.ic
+
+    @property
+    def envelope(self) -> Envelope:
+        """The divergence envelope."""
+        return self.sim.envelope
+
+    @property
+    def scheme(self) -> Any:
+        """The longitudinal controller instance flying."""
+        return self.autopilot.controller
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        """Every event so far: (t_s, text, level)."""
+        return self.log.items
+
+    @property
+    def truth_derivs(self) -> tuple[float, ...]:
+        """(ė_h, ë_h, e_h⁽³⁾, ė_v, ë_v, D_h, D_v) true, of the last tick."""
+        return self.sim.truth_derivs.values
+
+    @property
+    def lateral_gains(self) -> LateralGains:
+        """The lateral loop's gains (assign a new LateralGains to change them)."""
+        return self.autopilot.lateral_gains
+
+    @lateral_gains.setter
+    def lateral_gains(self, gains: LateralGains) -> None:
+        self.autopilot.lateral_gains = gains
+
+    def outcome(self, stopped: bool = False) -> Outcome:
+        """The flight's exit status as it stands."""
+        if self.diverged is not None:
+            return Outcome(ExitStatus.DIVERGED, self.diverged, self.t_s)
+        return Outcome(ExitStatus.STOPPED if stopped else ExitStatus.COMPLETED)
+
+    def event(self, text: str, level: str = "info") -> None:
+        """Record a mission/ground-station event at the current simulated time."""
+        self.log.add(self.sim.k * self.dt_s, text, level)
+
+    def _scenario_event(self, text: str, level: str) -> None:
+        self.event(text, level)
+
+    def reconfigure(self, config: Any) -> None:
+        """Fly with a new configuration record of the controller from the next tick on."""
+        self.autopilot.controller.reconfigure(config)
+        self.config = config
+
+    # -- one tick ---------------------------------------------------------------------------
+    def step(self) -> bool:
+        """One tick; False once the flight has diverged (then nothing more is stepped)."""
+        if self.diverged is not None:
+            return False
+        sim = self.sim
+        sim.apply_scenario()
+        m_true = sim.state
+        ref = self.ref  # the reference at t (sampled when the state at t was reached)
+        cmd, diag = self.autopilot.step(sim.sense(), Setpoint(ref, self.heading_ref_rad))
+        self.command, self.diag = cmd, diag
+        sim.truth_derivs.update(m_true, ref, (diag.u_h_known, diag.u_v_known))
+        if diag.elevator_saturated or diag.throttle_saturated:
+            self.saturated_ticks += 1
+            self._sat_run += 1
+            self.longest_sat_ticks = max(self.longest_sat_ticks, self._sat_run)
+        else:
+            self._sat_run = 0
+        if diag.guard_active:
+            self.guard_ticks += 1
+        if diag.bad_measurement:
+            self.event("non-finite measurement or estimate: last good command held", "warn")
+        m = sim.step(cmd)
+        t = sim.k * self.dt_s
+        ref = self.ref = self.reference.sample(t, self.dt_s)
+        self.metrics.add(t, m.h_m - ref.h_m, m.v_mps - ref.v_mps, cmd.elevator_rad,
+                         cmd.throttle)
+        cause = sim.violation()
+        if cause is not None:
+            self.diverged = cause
+            self.event(f"diverged: {cause}", "error")
+            return False
+        return True
+
+    def row(self) -> tuple[float, ...]:
+        """The current time t as a row of :attr:`schema` (non-finite values not yet cleaned).
+
+        State and reference are those at t; the commands, wind, faults, controller
+        diagnostics and true derivatives are those of the tick that produced this
+        state (set or computed at t − dt, acting over the step).
+        """
+        m, ref, c, d = self.sim.state, self.ref, self.command, self.diag
+        tr = self.sim.plant.truth()
+        x_n, y_e = self.sim.position_ne(m)
+        sat = (1.0 if d.saturated else 0.0) if d is not None else 0.0
+        guard = (1.0 if d.guard_active else 0.0) if d is not None else 0.0
+        return (
+            self.t_s, m.h_m, ref.h_m, m.v_mps, ref.v_mps, m.gamma_rad, m.alpha_rad, m.q_radps,
+            m.theta_rad, m.phi_rad, m.psi_rad, x_n, y_e, m.throttle_pos, m.throttle_rate_ps,
+            c.elevator_rad, c.throttle, c.aileron_rad, c.rudder_rad, tr.elevator_eff,
+            tr.throttle_eff, tr.wind_along_mps, tr.wind_n_mps, tr.wind_e_mps, tr.wind_d_mps,
+            m.h_m - ref.h_m, m.v_mps - ref.v_mps, *self._diag_values(d),
+            *self.sim.truth_derivs.values, sat, guard,
+        )
+
+
+#: Called after every tick (the MAVLink bridge hooks in here).
+TickHook = Callable[[Flight], None]
+
+
+class RowWriter(Protocol):
+    """Where logged rows go (a CSV file, a list): one call per row, in time order."""
+
+    def write(self, row: tuple[float, ...]) -> None:
+        """Take one cleaned row of the flight's schema."""
+        ...
+
+
+def run(
+    fl: Flight,
+    n_ticks: int | None,
+    log_every: int = 1,
+    writers: Sequence[RowWriter] = (),
+    sinks: Sequence[Sink] = (),
+    on_tick: TickHook | None = None,
+    speed: float | None = None,
+    progress: Callable[[float], None] | None = None,
+    stop: Callable[[], bool] | None = None,
+) -> Outcome:
+    """Step ``fl`` until ``n_ticks`` (None: until stopped or diverged).
+
+    Every ``log_every``-th tick (and the last) becomes a row for ``writers`` and
+    ``sinks``; events go to the sinks as they happen; ``on_tick`` runs after every
+    tick; ``speed`` paces to that many times the wall clock (None: as fast as
+    possible); ``stop`` is asked after every tick and ends the flight as STOPPED.
+    The first row (the initial state) is the caller's to log.
+    """
+    if log_every < 1:
+        raise ValueError(f"log_every must be ≥ 1, got {log_every}")
+    n_events = 0
+    t_wall0 = time.perf_counter()
+    end = n_ticks if n_ticks is not None else -1
+    logging = bool(writers or sinks)
+    names = fl.schema.names
+    stopped = False
+    while fl.k != end:
+        alive = fl.step()
+        if on_tick is not None:
+            on_tick(fl)
+        if logging and (fl.k % log_every == 0 or not alive):
+            r = clean_row(fl.row())
+            for w in writers:
+                w.write(r)
+            if sinks:
+                d = dict(zip(names, r, strict=True))
+                for s in sinks:
+                    s.log_tick(d)
+        if sinks and n_events < len(fl.log):
+            new, n_events = fl.log.since(n_events)
+            for t_e, text, level in new:
+                for s in sinks:
+                    s.log_event(t_e, text, level)
+        if speed is not None:
+            lag = fl.t_s / speed - (time.perf_counter() - t_wall0)
+            if lag > 0.0:
+                time.sleep(lag)
+        if progress is not None and n_ticks and fl.k % 1000 == 0:
+            progress(fl.k / n_ticks)
+        if not alive:
+            break
+        if stop is not None and stop():
+            stopped = True
+            break
+    return fl.outcome(stopped=stopped and fl.k != end)

@@ -1,0 +1,155 @@
+"""Every tunable parameter declared once, with its metadata — as ArduPilot keeps
+``@Param/@Units/@Range`` beside each of its parameters.
+
+A :class:`Param` carries the name a ground station sees (≤ 16 characters, the
+MAVLink limit), its unit, its allowed range, the flywing default and the
+paper-exact value, and a description.  From these declarations come:
+
+* the MAVLink parameter list (PARAM_VALUE) and the checks of PARAM_SET,
+* the checks of a mission's ``[controller]`` overrides,
+* the validation messages ("L_OH = -1 refused: must be in (0, 1e+06] m/s^5"),
+* the parameter tables of ``docs/parameters.md`` (``python tools/gen_docs.py``;
+  a test fails when the file drifts from the code).
+
+The controllers declare their own parameters (:mod:`autopilot.controllers`);
+this module holds the type, the checks and the vehicle-level parameters.
+A parameter's range is a first check; the controller's own records still
+apply their rules (a Hurwitz condition, an exponent bound) when built.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
+
+#: MAVLink's PARAM_VALUE carries names of at most 16 characters.
+NAME_MAX = 16
+
+
+@dataclass(frozen=True, slots=True)
+class Param:
+    """One tunable value.
+
+    lo, hi: the allowed range; ``lo_open`` excludes ``lo`` itself ("> 0").
+    default: flywing's default value; paper: the paper-exact configuration's
+    value (None where the paper has no such parameter).  ``none_value``: a
+    value that switches the feature off (e.g. 0 = no controller-side limit),
+    accepted outside the range.
+    """
+
+    name: str
+    unit: str
+    lo: float
+    hi: float
+    default: float
+    description: str
+    paper: float | None = None
+    lo_open: bool = False
+    none_value: float | None = None
+    group: str = ""
+
+    def __post_init__(self) -> None:
+        if not (0 < len(self.name) <= NAME_MAX and self.name.isascii()
+                and self.name.replace("_", "").isalnum() and self.name.upper() == self.name):
+            raise ValueError(f"parameter name {self.name!r}: upper-case ASCII, ≤ {NAME_MAX} "
+                             "characters")
+        if not self.lo < self.hi:
+            raise ValueError(f"{self.name}: need lo < hi, got {self.lo}, {self.hi}")
+        for label, v in (("default", self.default), ("paper", self.paper)):
+            if v is not None and self.problem(v) is not None:
+                raise ValueError(f"{self.name}: {label} value {v} outside its own range")
+
+    @property
+    def range_text(self) -> str:
+        """The range in interval notation, e.g. ``(0, 1e+06]``."""
+        text = f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]"
+        if self.none_value is not None:
+            text += f" or {self.none_value:g} (none)"
+        return text
+
+    def problem(self, value: float) -> str | None:
+        """None if ``value`` is allowed, else what is wrong with it (one line)."""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return f"must be a number, got {value!r}"
+        if not math.isfinite(value):
+            return f"must be a finite number, got {value!r}"
+        if self.none_value is not None and value == self.none_value:
+            return None
+        below = value <= self.lo if self.lo_open else value < self.lo
+        if below or value > self.hi:
+            unit = f" {self.unit}" if self.unit not in ("", "1") else ""
+            return f"must be in {self.range_text}{unit}, got {value:g}"
+        return None
+
+    def check(self, value: float) -> float:
+        """``value`` as a float, or ValueError naming the parameter, its range and unit."""
+        msg = self.problem(value)
+        if msg is not None:
+            raise ValueError(f"{self.name} {msg}")
+        return float(value)
+
+
+class ParamTable:
+    """An ordered set of parameters, looked up by name."""
+
+    def __init__(self, params: Iterable[Param]) -> None:
+        self.params: tuple[Param, ...] = tuple(params)
+        self._by_name: dict[str, Param] = {}
+        for p in self.params:
+            if p.name in self._by_name:
+                raise ValueError(f"parameter {p.name} declared twice")
+            self._by_name[p.name] = p
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._by_name
+
+    def __iter__(self) -> Iterator[Param]:
+        return iter(self.params)
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Parameter names in declaration order."""
+        return tuple(p.name for p in self.params)
+
+    def get(self, name: str) -> Param:
+        """The parameter called ``name`` (KeyError saying which names exist)."""
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise KeyError(f"unknown parameter {name!r}; known: {', '.join(self.names)}") from None
+
+    def check(self, values: Mapping[str, float]) -> dict[str, float]:
+        """Every value checked against its range; ValueError names the first bad one."""
+        unknown = sorted(set(values) - set(self._by_name))
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(self._by_name)}")
+        return {k: self._by_name[k].check(v) for k, v in values.items()}
+
+    def markdown(self) -> str:
+        """The table as Markdown: name, unit, range, default, paper-exact, description."""
+        lines = ["| name | unit | range | default | paper-exact | description |",
+                 "|---|---|---|---|---|---|"]
+        for p in self.params:
+            paper = "—" if p.paper is None else f"{p.paper:g}"
+            lines.append(f"| `{p.name}` | {p.unit or '—'} | {p.range_text} | {p.default:g} | "
+                         f"{paper} | {p.description} |")
+        return "\n".join(lines) + "\n"
+
+
+#: What a ground station may ask for: the setpoint envelope (the vehicle's, not a controller's).
+ENVELOPE_PARAMS = ParamTable((
+    Param("ENV_ALT_MIN_M", "m", 5.0, 4000.0, 20.0,
+          "lowest altitude setpoint above home a ground station may send", paper=20.0,
+          group="envelope"),
+    Param("ENV_ALT_MAX_M", "m", 5.0, 4000.0, 1000.0,
+          "highest altitude setpoint above home a ground station may send", paper=1000.0,
+          group="envelope"),
+    Param("ENV_SPD_MIN", "m/s", 15.0, 45.0, 18.0,
+          "lowest airspeed setpoint (stall margin)", paper=18.0, group="envelope"),
+    Param("ENV_SPD_MAX", "m/s", 15.0, 45.0, 35.0,
+          "highest airspeed setpoint (structural limit)", paper=35.0, group="envelope"),
+))

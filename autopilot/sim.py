@@ -1,0 +1,160 @@
+"""The simulated world of one flight: the JSBSim plant, the mission's scenario, the sensors,
+the truth, and the envelope past which the flight counts as diverged.
+
+The autopilot never sees this object: it receives :meth:`Simulation.sense`'s
+measurement, and its commands come back through :meth:`Simulation.step`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from autopilot.control.params import AircraftParams
+from autopilot.control.reference import LongitudinalReference
+from autopilot.envelope import Envelope
+from autopilot.messages import Command, Measurement, Truth
+from autopilot.mission import Mission
+from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
+from autopilot.scenario import EventFn, Scenario
+from autopilot.sensors.base import SensorModel, sensor_model_for
+
+EARTH_R_M = 6371000.0  # the flywing planet's radius (aircraft/flywing/flywing-planet.xml)
+
+
+def initial_state(mission: Mission) -> InitialState:
+    """The mission's [initial] table as a plant initial state (paper §5.1 by default)."""
+    ini = mission.initial
+    base = InitialState()
+    return replace(
+        base,
+        h_m=ini.get("h_m", base.h_m),
+        v_mps=ini.get("v_mps", base.v_mps),
+        gamma_rad=math.radians(ini["gamma_deg"]) if "gamma_deg" in ini else base.gamma_rad,
+        alpha_rad=math.radians(ini["alpha_deg"]) if "alpha_deg" in ini else base.alpha_rad,
+        q_radps=ini.get("q_radps", base.q_radps),
+        throttle_pos=ini.get("throttle_pos", base.throttle_pos),
+        throttle_rate_ps=ini.get("throttle_rate_ps", base.throttle_rate_ps),
+        heading_rad=math.radians(ini.get("heading_deg", 0.0)),
+    )
+
+
+class TruthDerivatives:
+    """True ė_h … e_h⁽³⁾, ė_v, ë_v and the lumped disturbances D_h, D_v, tick by tick.
+
+    Backward differences of the true Ḣ (−v_down) and V at the control rate
+    (each difference lags half a tick), minus the reference's derivatives;
+    D = e⁽ⁿ⁾ − (f − ref⁽ⁿ⁾ + g·u), with the known input the observers were
+    given one tick earlier (where the differences are centred).  For plots
+    and tests against D̂; the controller never sees them.
+    """
+
+    def __init__(self, dt_s: float) -> None:
+        self._inv = 1.0 / dt_s
+        self._prev: tuple[float, ...] | None = None
+        self._known_prev = (0.0, 0.0)
+        self._n = 0
+        #: (ė_h, ë_h, e_h⁽³⁾, ė_v, ë_v, D_h, D_v) of the last update.
+        self.values: tuple[float, ...] = (0.0,) * 7
+
+    def update(self, m: Measurement, ref: LongitudinalReference,
+               known_now: tuple[float, float]) -> None:
+        """Add the true state of one tick, its reference, and the known input (u_h, u_v)
+        the controller computed this tick."""
+        hd, v = -m.vd_mps, m.v_mps  # Ḣ is the inertial climb rate (vertical wind moves γ_air)
+        prev = self._prev
+        inv = self._inv
+        if prev is None:
+            raw = (hd, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0)
+        else:
+            h2 = (hd - prev[0]) * inv
+            h3 = (h2 - prev[1]) * inv
+            h4 = (h3 - prev[2]) * inv
+            v1 = (v - prev[4]) * inv
+            v2 = (v1 - prev[5]) * inv
+            v3 = (v2 - prev[6]) * inv
+            raw = (hd, h2, h3, h4, v, v1, v2, v3)
+        self._prev = raw
+        u_h, u_v = self._known_prev
+        self._known_prev = known_now
+        k = self._n
+        self._n += 1
+        if k < 4:  # the difference chain is not filled yet
+            self.values = (hd - ref.h_dot_mps, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            return
+        e_h4 = raw[3] - ref.h_d4_mps4
+        e_v3 = raw[7] - ref.v_d3_mps4
+        self.values = (
+            hd - ref.h_dot_mps, raw[1] - ref.h_ddot_mps2, raw[2] - ref.h_dddot_mps3,
+            raw[5] - ref.v_dot_mps2, raw[6] - ref.v_ddot_mps3, e_h4 - u_h, e_v3 - u_v,
+        )
+
+
+class Simulation:
+    """Plant + scenario + sensors + truth for one mission, stepped in lockstep.
+
+    sensors: the sensor model (default: the mission's, :func:`sensor_model_for`)
+    seed: seeds the sensor noise and JSBSim's turbulence (default: the mission's).
+    """
+
+    def __init__(self, mission: Mission, params: AircraftParams, seed: int | None = None,
+                 sensors: SensorModel | None = None, envelope: Envelope | None = None,
+                 event: EventFn | None = None) -> None:
+        self.mission = mission
+        self.params = params
+        self.dt_s = mission.dt_s
+        self.seed = mission.seed if seed is None else seed
+        self.rng = np.random.default_rng(self.seed)
+        self.sensors: SensorModel = sensors or sensor_model_for(mission, self.rng)
+        self.envelope = envelope or Envelope()
+        self.ic = initial_state(mission)
+        self.scenario = Scenario(mission)
+        self._event: EventFn = event or (lambda _text, _level: None)
+        self.plant = FlywingPlant(params, dt_s=self.dt_s)
+        #: The true state at the current tick.
+        self.state: Measurement = self.plant.reset(
+            self.ic, headwind_mps=self.scenario.headwind(0.0),
+            wind_ned_mps=self.scenario.wind_ned(0.0))
+        self.scenario.start(self.plant, self.seed)
+        self.truth_derivs = TruthDerivatives(self.dt_s)
+        self.k = 0
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time of the current tick (s)."""
+        return self.k * self.dt_s
+
+    def apply_scenario(self) -> None:
+        """Write the scenario's wind and faults at the current time to the plant."""
+        self.scenario.apply(self.k * self.dt_s, self.plant, self._event)
+
+    def sense(self) -> Measurement:
+        """What the autopilot measures now (the sensor model applied to the true state)."""
+        return self.sensors.measure(self.state)
+
+    def step(self, cmd: Command) -> Measurement:
+        """Hold ``cmd`` over one control tick; the true state at the new tick."""
+        self.state = self.plant.step(cmd)
+        self.k += 1
+        return self.state
+
+    def violation(self) -> str | None:
+        """None while the true state is inside the envelope, else the cause in words."""
+        return self.envelope.violation(self.state, self.ic.terrain_m)
+
+    def truth(self) -> Truth:
+        """Disturbance and fault truth at the current tick (never given to the controller)."""
+        return self.plant.truth()
+
+    @property
+    def home(self) -> tuple[float, float, float]:
+        """(lat rad, lon rad, alt MSL m) of home (the terrain under the start)."""
+        return self.plant.home
+
+    def position_ne(self, m: Measurement) -> tuple[float, float]:
+        """Position north and east of home (m), flat-earth about home on the planet's sphere."""
+        lat0, lon0, _ = self.plant.home
+        return ((m.lat_rad - lat0) * EARTH_R_M,
+                (m.lon_rad - lon0) * EARTH_R_M * math.cos(lat0))

@@ -1,0 +1,112 @@
+"""The simulation's seams: one sensor model feeds every loop of the autopilot (lateral
+included), and ``fly`` and ``serve`` step the same flight through the same loop."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from autopilot.loop import ExitStatus, Flight, run
+from autopilot.messages import Measurement
+from autopilot.mission import parse_mission
+from autopilot.runner import ListWriter, fly
+from autopilot.serve import Server
+
+HOLD = {  # level flight held at the start state, with a wind step and a throttle fault
+    "mission": {"name": "hold", "duration_s": 3.0, "dt_s": 0.001, "drag": "printed",
+                "controllers": ["ccntsm-hsmo"]},
+    "initial": {"h_m": 100.0, "v_mps": 25.0, "gamma_deg": 0.0, "alpha_deg": 4.5,
+                "throttle_pos": 0.54, "heading_deg": 10.0},
+    "reference": {"kind": "schedule", "shaped": True, "altitude": {"points": [[0.0, 100.0]]},
+                  "airspeed": {"points": [[0.0, 25.0]]}, "heading_deg": 0.0},
+    "wind": [{"kind": "step", "at_s": 1.0, "headwind_mps": 2.0}],
+    "fault": [{"surface": "throttle", "at_s": 2.0, "effectiveness": 0.9}],
+}
+
+
+class RollBias:
+    """A sensor model that reads 5° more roll than there is, and nothing else."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def measure(self, truth: Measurement) -> Measurement:
+        self.calls += 1
+        return replace(truth, phi_rad=truth.phi_rad + 0.0873)
+
+
+def _mission(tmp_path: Path) -> object:
+    return parse_mission(HOLD, tmp_path / "hold.toml")
+
+
+def test_a_sensor_model_swapped_in_one_place_reaches_the_lateral_loop(tmp_path: Path) -> None:
+    mission = _mission(tmp_path)
+    ideal = fly(mission, "ccntsm-hsmo")  # type: ignore[arg-type]
+    model = RollBias()
+    biased = fly(mission, "ccntsm-hsmo", sensors=model)  # type: ignore[arg-type]
+    assert model.calls == round(3.0 / 0.001)  # once per tick
+    phi_i, phi_b = ideal.column("phi_rad"), biased.column("phi_rad")
+    ail_i, ail_b = ideal.column("aileron_cmd_rad"), biased.column("aileron_cmd_rad")
+    # the lateral loop acted on the biased roll: its fast roll loop brings the *measured*
+    # roll to the bank it commands, so the true roll sits 5° below the ideal flight's until
+    # the slower heading loop takes the bias out
+    assert ail_b[1] != ail_i[1]
+    for t_s in (0.5, 1.0):
+        i = round(t_s / 0.001)
+        assert phi_b[i] - phi_i[i] == pytest.approx(-0.0873, abs=0.01)
+
+
+def test_fly_and_serve_run_the_same_loop_and_give_the_same_rows(tmp_path: Path) -> None:
+    mission = _mission(tmp_path)
+    flown = fly(mission, "ccntsm-hsmo")  # type: ignore[arg-type]
+    path = tmp_path / "hold.toml"
+    path.write_text(_toml(HOLD), encoding="utf-8")
+    srv = Server(path, ["udpout:127.0.0.1:9"], "ccntsm-hsmo", tlog_path=tmp_path / "s.tlog",
+                 follow_mission=True)
+    try:
+        rows: list[tuple[float, ...]] = []
+        fl = srv.flight
+        from autopilot.signals import clean_row
+
+        rows.append(clean_row(fl.row()))
+        outcome = run(fl, round(3.0 / 0.001), 1, [ListWriter(rows)], on_tick=srv.on_tick)
+    finally:
+        srv.close()
+    assert outcome.status is ExitStatus.COMPLETED
+    assert fl.schema.names == flown.schema.names
+    assert len(rows) == len(flown.rows)
+    assert rows == flown.rows  # bit for bit, with the bridge ticking every 10 ms
+
+
+def test_a_stop_request_ends_the_loop_as_stopped(tmp_path: Path) -> None:
+    fl = Flight(_mission(tmp_path), "ccntsm-hsmo")  # type: ignore[arg-type]
+    out = run(fl, None, stop=lambda: fl.k >= 250)
+    assert out.status is ExitStatus.STOPPED and fl.k == 250
+
+
+def _toml(doc: dict[str, object]) -> str:
+    """A small TOML writer for the test's mission (tables, arrays of tables, scalars)."""
+    lines: list[str] = []
+
+    def val(v: object) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return f'"{v}"'
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
+        return repr(v)
+
+    for table, body in doc.items():
+        if isinstance(body, list):
+            for item in body:
+                lines.append(f"[[{table}]]")
+                lines += [f"{k} = {val(v)}" for k, v in item.items()]
+        else:
+            lines.append(f"[{table}]")
+            lines += [f"{k} = {val(v)}" for k, v in body.items()]  # type: ignore[union-attr]
+    return "\n".join(lines) + "\n"
