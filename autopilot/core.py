@@ -38,6 +38,24 @@ class Autopilot:
         self._last_lateral = (0.0, 0.0)
 
     @property
+    def controller(self) -> LongitudinalController:
+        """The longitudinal controller flying."""
+        return self._controller
+
+    @controller.setter
+    def controller(self, controller: LongitudinalController) -> None:
+        self._controller, self._update = controller, controller.update  # bound once a flight
+
+    @property
+    def guidance(self) -> HeadingHold:
+        """The lateral guidance stage."""
+        return self._guidance
+
+    @guidance.setter
+    def guidance(self, guidance: HeadingHold) -> None:
+        self._guidance, self._heading_command = guidance, guidance.heading_command
+
+    @property
     def lateral_gains(self) -> LateralGains:
         """The lateral loop's gains (assign a new LateralGains to change them)."""
         return self._lateral
@@ -48,8 +66,8 @@ class Autopilot:
 
     def step(self, m: Measurement, sp: Setpoint) -> tuple[Command, Any]:
         """One control tick (see the class docstring)."""
-        lon, diag = self.controller.update(m, sp.reference)
-        hdg = self.guidance.heading_command(m, sp)  # None: hold the wings level
+        lon, diag = self._update(m, sp.reference)
+        hdg = self._heading_command(m, sp)  # None: hold the wings level
         if math.isfinite(m.phi_rad + m.p_radps + m.r_radps + m.v_mps + m.psi_rad
                          + m.beta_rad + m.theta_rad + (hdg if hdg is not None else 0.0)):
             a, r, _, _, _, _ = lateral_law(

@@ -31,7 +31,7 @@ from autopilot.guidance.reference import ReferenceSource
 from autopilot.messages import Command, Measurement, Setpoint
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import Mission
-from autopilot.sensors.base import SensorModel
+from autopilot.sensors.base import IdealSensors, SensorModel
 from autopilot.signals import Schema, clean_row, flight_schema
 from autopilot.sim import Simulation
 from autopilot.sinks.base import Sink
@@ -121,6 +121,8 @@ class Flight:
         self.sim = Simulation(mission, self.params, seed, sensors, envelope,
                               event=self._scenario_event)
         self.autopilot = Autopilot(self.spec.build(self.params, self.config, self.dt_s))
+        self._autopilot_step = self.autopilot.step
+        self._ideal_sensors = isinstance(self.sim.sensors, IdealSensors)
         self.schema: Schema = flight_schema(self.spec.signals)
         self._diag_values = self.spec.diag_values
         self.heading_ref_rad: float | None = (
@@ -226,7 +228,8 @@ class Flight:
         sim.apply_scenario()
         m_true = sim.state
         ref = self.ref  # the reference at t (sampled when the state at t was reached)
-        cmd, diag = self.autopilot.step(sim.sense(), Setpoint(ref, self.heading_ref_rad))
+        m = m_true if self._ideal_sensors else sim.sensors.measure(m_true)
+        cmd, diag = self._autopilot_step(m, Setpoint(ref, self.heading_ref_rad))
         self.command, self.diag = cmd, diag
         sim.truth_derivs.update(m_true, ref, (diag.u_h_known, diag.u_v_known))
         if diag.elevator_saturated or diag.throttle_saturated:
@@ -258,18 +261,19 @@ class Flight:
         diagnostics and true derivatives are those of the tick that produced this
         state (set or computed at t − dt, acting over the step).
         """
-        m, ref, c, d = self.sim.state, self.ref, self.command, self.diag
-        tr = self.sim.plant.truth()
-        x_n, y_e = self.sim.position_ne(m)
+        sim = self.sim
+        m, ref, c, d = sim.state, self.ref, self.command, self.diag
+        tr = sim.plant.truth()
+        x_n, y_e = sim.position_ne(m)
         sat = (1.0 if d.saturated else 0.0) if d is not None else 0.0
         guard = (1.0 if d.guard_active else 0.0) if d is not None else 0.0
         return (
-            self.t_s, m.h_m, ref.h_m, m.v_mps, ref.v_mps, m.gamma_rad, m.alpha_rad, m.q_radps,
-            m.theta_rad, m.phi_rad, m.psi_rad, x_n, y_e, m.throttle_pos, m.throttle_rate_ps,
-            c.elevator_rad, c.throttle, c.aileron_rad, c.rudder_rad, tr.elevator_eff,
-            tr.throttle_eff, tr.wind_along_mps, tr.wind_n_mps, tr.wind_e_mps, tr.wind_d_mps,
-            m.h_m - ref.h_m, m.v_mps - ref.v_mps, *self._diag_values(d),
-            *self.sim.truth_derivs.values, sat, guard,
+            sim.k * self.dt_s, m.h_m, ref.h_m, m.v_mps, ref.v_mps, m.gamma_rad, m.alpha_rad,
+            m.q_radps, m.theta_rad, m.phi_rad, m.psi_rad, x_n, y_e, m.throttle_pos,
+            m.throttle_rate_ps, c.elevator_rad, c.throttle, c.aileron_rad, c.rudder_rad,
+            tr.elevator_eff, tr.throttle_eff, tr.wind_along_mps, tr.wind_n_mps, tr.wind_e_mps,
+            tr.wind_d_mps, m.h_m - ref.h_m, m.v_mps - ref.v_mps, *self._diag_values(d),
+            *sim.truth_derivs.values, sat, guard,
         )
 
 
@@ -312,11 +316,12 @@ def run(
     logging = bool(writers or sinks)
     names = fl.schema.names
     stopped = False
-    while fl.k != end:
+    sim = fl.sim  # its k is the flight's tick (read here without the property's call)
+    while sim.k != end:
         alive = fl.step()
         if on_tick is not None:
             on_tick(fl)
-        if logging and (fl.k % log_every == 0 or not alive):
+        if logging and (sim.k % log_every == 0 or not alive):
             r = clean_row(fl.row())
             for w in writers:
                 w.write(r)
@@ -330,14 +335,14 @@ def run(
                 for s in sinks:
                     s.log_event(t_e, text, level)
         if speed is not None:
-            lag = fl.t_s / speed - (time.perf_counter() - t_wall0)
+            lag = sim.k * fl.dt_s / speed - (time.perf_counter() - t_wall0)
             if lag > 0.0:
                 time.sleep(lag)
-        if progress is not None and n_ticks and fl.k % 1000 == 0:
-            progress(fl.k / n_ticks)
+        if progress is not None and n_ticks and sim.k % 1000 == 0:
+            progress(sim.k / n_ticks)
         if not alive:
             break
         if stop is not None and stop():
             stopped = True
             break
-    return fl.outcome(stopped=stopped and fl.k != end)
+    return fl.outcome(stopped=stopped and sim.k != end)

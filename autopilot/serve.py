@@ -215,11 +215,12 @@ class TelemetryStreamer:
             else:
                 self._bridge.vehicle = self._vehicle
         assert self._bridge is not None and self._vehicle is not None
-        if fl.k % self._every and fl.diverged is None and not new_flight:
+        k = fl.sim.k
+        if k % self._every and fl.diverged is None and not new_flight:
             return
         self._events.forward(self._bridge, fl)
-        if (not new_flight and fl.diverged is None and fl.k % self._poll_every
-                and not self._bridge.busy(fl.k * fl.dt_s)):
+        if (not new_flight and fl.diverged is None and k % self._poll_every
+                and not self._bridge.busy(k * fl.dt_s)):
             return  # nothing to send: build the telemetry only when it goes out, or to poll
         self._bridge.tick(telemetry(fl, self._vehicle))
 
@@ -261,7 +262,7 @@ class Server:
 
     def on_tick(self, fl: Flight) -> None:
         """After each tick of the flight: MAVLink in and out every BRIDGE_PERIOD_S."""
-        if fl.k % self._every == 0 or fl.diverged is not None:
+        if fl.sim.k % self._every == 0 or fl.diverged is not None:
             self._events.forward(self.bridge, fl)
             self.bridge.tick(telemetry(fl, self.vehicle))
 

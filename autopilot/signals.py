@@ -183,9 +183,9 @@ class Schema:
     def __contains__(self, name: object) -> bool:
         return name in self._index
 
-    def csv_line(self, row: Sequence[float]) -> str:
+    def csv_line(self, row: tuple[float, ...]) -> str:
         """A row as one CSV line (with its newline)."""
-        return self._row_format % tuple(row)
+        return self._row_format % row
 
     def as_dict(self, row: Sequence[float]) -> dict[str, float]:
         """A row as {column: value} (what sinks receive)."""

@@ -178,3 +178,16 @@ def test_a_name_taken_or_unknown_is_refused() -> None:
         controllers.register(replace(SPEC, name="ccntsm-hsmo"))
     with pytest.raises(ValueError, match="unknown controller 'nope'; registered: ccntsm-hsmo"):
         controllers.get("nope")
+
+
+def test_each_scheme_logs_its_own_columns(tmp_path: Path) -> None:
+    """CCNTSM's sliding variables and switching terms are columns only where CCNTSM flies."""
+    from autopilot.runner import fly
+
+    ms = replace(load_mission(MISSIONS / "calm_steps.toml"), duration_s=0.05)
+    for name, has_sliding in (("ccntsm-hsmo", True), ("cndi-eso", False)):
+        r = fly(ms, name)
+        names = r.schema.names
+        assert ("s_h" in names and "u_vn" in names) is has_sliding
+        assert "d_h_hat" in names and "det_g" in names  # both laws have observers and G
+        assert len(r.rows[-1]) == len(names)

@@ -165,7 +165,7 @@ DET_G_SIGNAL = signal("det_g", "1", "det G of the input matrix at the measured s
                       "inversion", "det G")
 
 _CCNTSM_SIGNALS = (*OBSERVER_SIGNALS, *SLIDING_SIGNALS, DET_G_SIGNAL)
-_CNDI_SIGNALS = (*OBSERVER_SIGNALS, *SLIDING_SIGNALS, DET_G_SIGNAL)
+_CNDI_SIGNALS = (*OBSERVER_SIGNALS, DET_G_SIGNAL)  # CNDI has no sliding variables
 
 
 def _values_for(signals: tuple[Signal, ...]) -> Callable[[Any], tuple[float, ...]]:
