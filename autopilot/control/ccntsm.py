@@ -56,7 +56,7 @@ from autopilot.control.gains import (
     LawInputs,
     LawOutput,
 )
-from autopilot.control.kernel import CCNTSM_SIZE, ccntsm_compute
+from autopilot.control.kernel import CCNTSM, ccntsm_compute
 
 __all__ = [
     "FLYWING_CCNTSM",
@@ -124,14 +124,13 @@ class CcntsmState:
 
 def ccntsm_params(gains: CcntsmGains, config: CcntsmConfig) -> NDArray[np.float64]:
     """The law's parameters in the layout :func:`autopilot.control.kernel.ccntsm_compute` reads."""
-    v = np.array([
-        *gains.a_h, *gains.c_h, *gains.a_v, *gains.c_v, gains.eta_h, gains.eta_v,
-        1.0 if config.sliding_eval == "previous_control" else 0.0,
-        1.0 if config.conditional_integration else 0.0,
-        config.u_hn_max_mps4, config.u_vn_max_mps3, *config.guard.vector(),
-    ])
-    assert v.shape == (CCNTSM_SIZE,)
-    return v
+    return CCNTSM.pack(
+        a_h=gains.a_h, c_h=gains.c_h, a_v=gains.a_v, c_v=gains.c_v, eta_h=gains.eta_h,
+        eta_v=gains.eta_v,
+        sliding_previous=1.0 if config.sliding_eval == "previous_control" else 0.0,
+        conditional_integration=1.0 if config.conditional_integration else 0.0,
+        u_hn_max_mps4=config.u_hn_max_mps4, u_vn_max_mps3=config.u_vn_max_mps3,
+        guard=config.guard.vector())
 
 
 @dataclass(frozen=True, slots=True)

@@ -27,7 +27,7 @@ from autopilot.control.gains import (
     LawInputs,
     LawOutput,
 )
-from autopilot.control.kernel import CNDI_SIZE, cndi_compute
+from autopilot.control.kernel import CNDI, cndi_compute
 
 __all__ = ["Cndi", "CndiState", "cndi_params"]
 
@@ -42,9 +42,7 @@ _NO_STATE = CndiState()
 
 def cndi_params(gains: CndiGains, guard: InversionGuard) -> NDArray[np.float64]:
     """The law's parameters in the layout :func:`autopilot.control.kernel.cndi_compute` reads."""
-    v = np.array([*gains.k_h, *gains.k_v, *guard.vector()])
-    assert v.shape == (CNDI_SIZE,)
-    return v
+    return CNDI.pack(k_h=gains.k_h, k_v=gains.k_v, guard=guard.vector())
 
 
 @dataclass(frozen=True, slots=True)

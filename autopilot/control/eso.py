@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
+from autopilot.control.kernel import OBS_ESO
 from autopilot.control.observer import ChainObserver, check_positive_gains
 
 EsoMethod = Literal["euler", "zoh"]
@@ -129,7 +130,7 @@ class Eso(ChainObserver):
     """
 
     __slots__ = ()
-    _KIND = 1.0
+    _KIND = OBS_ESO
 
     def __init__(self, params: EsoParams, y0: float = 0.0, derivs: Sequence[float] = ()) -> None:
         if not isinstance(params, EsoParams):

@@ -35,7 +35,7 @@ from typing import Protocol, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.control.kernel import guard_gain
+from autopilot.control.kernel import GUARD, guard_gain
 
 __all__ = [
     "FLYWING_GUARD",
@@ -329,8 +329,7 @@ class InversionGuard:
 
     def vector(self) -> NDArray[np.float64]:
         """The parameters in the layout :func:`autopilot.control.kernel.guard_gain` reads."""
-        return np.array([self.det_min, self.damping, self.elevator_scale_rad,
-                         self.throttle_scale, self.h_scale_mps4, self.v_scale_mps3])
+        return GUARD.pack(**{name: getattr(self, name) for name in GUARD.offset})
 
     def gain(self, g11: float, g12: float, g21: float, g22: float) -> InverseGain:
         """The inverse map K for this G (:func:`autopilot.control.kernel.guard_gain`)."""

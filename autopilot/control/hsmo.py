@@ -49,6 +49,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from autopilot.control.kernel import OBS_HSMO
 from autopilot.control.observer import ChainObserver, check_positive_gains
 from autopilot.control.observer import ObserverDivergedError as ObserverDivergedError
 
@@ -167,7 +168,7 @@ class Hsmo(ChainObserver):
     """
 
     __slots__ = ()
-    _KIND = 0.0
+    _KIND = OBS_HSMO
 
     def __init__(self, params: HsmoParams, y0: float = 0.0, derivs: Sequence[float] = ()) -> None:
         if not isinstance(params, HsmoParams):

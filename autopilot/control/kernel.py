@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.control._lie_generated import lie_terms as _lie_terms_py
+from autopilot.control.layout import Layout
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -165,8 +166,12 @@ def eso_step(z: Vec, new: Vec, y: float, u_known: float, dt_s: float, gains: Vec
 # ---------------------------------------------------------------------------------------------
 # Guarded inversion of G and the two laws
 
-#: Layout of a guard's parameters (:func:`guard_params`).
-GUARD_SIZE = 6
+#: A guard's parameters (:meth:`autopilot.control.gains.InversionGuard.vector`).
+GUARD = Layout("guard", (("det_min", 1), ("damping", 1), ("elevator_scale_rad", 1),
+                         ("throttle_scale", 1), ("h_scale_mps4", 1), ("v_scale_mps3", 1)))
+GUARD_SIZE = GUARD.size
+_G_DET_MIN, _G_DAMPING, _G_WE = GUARD["det_min"], GUARD["damping"], GUARD["elevator_scale_rad"]
+_G_WT, _G_NH, _G_NV = GUARD["throttle_scale"], GUARD["h_scale_mps4"], GUARD["v_scale_mps3"]
 
 
 @_compile
@@ -175,11 +180,11 @@ def guard_gain(g11: float, g12: float, g21: float, g22: float, gp: Vec
     """(k11, k12, k21, k22, det G, det M, guard active): see
     :class:`~autopilot.control.gains.InversionGuard`.
 
-    gp = (det_min, damping, elevator_scale_rad, throttle_scale, h_scale_mps4, v_scale_mps3).
+    gp: the :data:`GUARD` layout.
     """
-    det_min, damping, we, wt = gp[0], gp[1], gp[2], gp[3]
+    det_min, damping, we, wt = gp[_G_DET_MIN], gp[_G_DAMPING], gp[_G_WE], gp[_G_WT]
     det = g11 * g22 - g12 * g21
-    nh, nv = 1.0 / gp[4], 1.0 / gp[5]
+    nh, nv = 1.0 / gp[_G_NH], 1.0 / gp[_G_NV]
     m11, m12, m21, m22 = nh * g11 * we, nh * g12 * wt, nv * g21 * we, nv * g22 * wt
     det_m = m11 * m22 - m12 * m21
     ad = abs(det_m)
@@ -217,10 +222,19 @@ def _pushes(delta: float, side: float) -> bool:
     return side != 0.0 and delta * side > 0.0
 
 
-#: Layout of CCNTSM's parameters (:func:`ccntsm_params`): a_h[4], c_h[4], a_v[3], c_v[3],
-#: eta_h, eta_v, sliding with the previous control (1/0), conditional integration (1/0),
-#: u_hn_max, u_vn_max, then the guard.
-CCNTSM_SIZE = 20 + GUARD_SIZE
+#: CCNTSM's parameters (:func:`autopilot.control.ccntsm.ccntsm_params`): exponents and gains of
+#: both channels, switching gains, sliding evaluated with the previous control (1/0),
+#: conditional integration (1/0), the u_n bounds, then the guard.
+CCNTSM = Layout("ccntsm", (
+    ("a_h", 4), ("c_h", 4), ("a_v", 3), ("c_v", 3), ("eta_h", 1), ("eta_v", 1),
+    ("sliding_previous", 1), ("conditional_integration", 1), ("u_hn_max_mps4", 1),
+    ("u_vn_max_mps3", 1), ("guard", GUARD.size)))
+CCNTSM_SIZE = CCNTSM.size
+_C_AH, _C_CH, _C_AV, _C_CV = CCNTSM["a_h"], CCNTSM["c_h"], CCNTSM["a_v"], CCNTSM["c_v"]
+_C_ETA_H, _C_ETA_V = CCNTSM["eta_h"], CCNTSM["eta_v"]
+_C_PREV, _C_COND = CCNTSM["sliding_previous"], CCNTSM["conditional_integration"]
+_C_UHN_MAX, _C_UVN_MAX = CCNTSM["u_hn_max_mps4"], CCNTSM["u_vn_max_mps3"]
+_C_GUARD = CCNTSM["guard"]
 
 
 @_compile
@@ -237,47 +251,51 @@ def ccntsm_compute(
     hold_v, next u_hn, next u_vn).
     """
     cs = math.copysign
-    u_heq = (lp[4] * cs(abs(e_h) ** lp[0], e_h)
-             + lp[5] * cs(abs(eh1) ** lp[1], eh1)
-             + lp[6] * cs(abs(eh2) ** lp[2], eh2)
-             + lp[7] * cs(abs(eh3) ** lp[3], eh3)
+    a, c = _C_AH, _C_CH
+    u_heq = (lp[c] * cs(abs(e_h) ** lp[a], e_h)
+             + lp[c + 1] * cs(abs(eh1) ** lp[a + 1], eh1)
+             + lp[c + 2] * cs(abs(eh2) ** lp[a + 2], eh2)
+             + lp[c + 3] * cs(abs(eh3) ** lp[a + 3], eh3)
              + f1 + d_h)
-    u_veq = (lp[11] * cs(abs(e_v) ** lp[8], e_v)
-             + lp[12] * cs(abs(ev1) ** lp[9], ev1)
-             + lp[13] * cs(abs(ev2) ** lp[10], ev2)
+    a, c = _C_AV, _C_CV
+    u_veq = (lp[c] * cs(abs(e_v) ** lp[a], e_v)
+             + lp[c + 1] * cs(abs(ev1) ** lp[a + 1], ev1)
+             + lp[c + 2] * cs(abs(ev2) ** lp[a + 2], ev2)
              + f2 + d_v)
-    k11, k12, k21, k22, det_g, det_m, guard = guard_gain(g11, g12, g21, g22, lp[20:])
+    k11, k12, k21, k22, det_g, det_m, guard = guard_gain(g11, g12, g21, g22, lp[_C_GUARD:])
     r_h = -u_heq + u_hn
     r_v = -u_veq + u_vn
     de = k11 * r_h + k12 * r_v
     dt_cmd = k21 * r_h + k22 * r_v
 
-    if lp[16] != 0.0 and has_prev:
+    if lp[_C_PREV] != 0.0 and has_prev:
         ue, ut = prev_e, prev_t
     else:
         ue, ut = de, dt_cmd
     s_h = u_heq + g11 * ue + g12 * ut
     s_v = u_veq + g21 * ue + g22 * ut
 
-    du_h = -lp[14] * _sign(s_h) * dt_s
-    du_v = -lp[15] * _sign(s_v) * dt_s
+    du_h = -lp[_C_ETA_H] * _sign(s_h) * dt_s
+    du_v = -lp[_C_ETA_V] * _sign(s_v) * dt_s
     hold_h = hold_v = False
-    if lp[17] != 0.0:
+    if lp[_C_COND] != 0.0:
         if _pushes(k11 * du_h, sat_e) or _pushes(k21 * du_h, sat_t):
             du_h, hold_h = 0.0, True
         if _pushes(k12 * du_v, sat_e) or _pushes(k22 * du_v, sat_t):
             du_v, hold_v = 0.0, True
     new_h = u_hn + du_h
     new_v = u_vn + du_v
-    if abs(new_h) > lp[18]:
-        new_h, hold_h = math.copysign(lp[18], new_h), True
-    if abs(new_v) > lp[19]:
-        new_v, hold_v = math.copysign(lp[19], new_v), True
+    if abs(new_h) > lp[_C_UHN_MAX]:
+        new_h, hold_h = math.copysign(lp[_C_UHN_MAX], new_h), True
+    if abs(new_v) > lp[_C_UVN_MAX]:
+        new_v, hold_v = math.copysign(lp[_C_UVN_MAX], new_v), True
     return de, dt_cmd, s_h, s_v, u_heq, u_veq, det_g, det_m, guard, hold_h, hold_v, new_h, new_v
 
 
-#: Layout of CNDI's parameters (:func:`cndi_params`): k_h[4], k_v[3], then the guard.
-CNDI_SIZE = 7 + GUARD_SIZE
+#: CNDI's parameters (:func:`autopilot.control.cndi.cndi_params`): gains, then the guard.
+CNDI = Layout("cndi", (("k_h", 4), ("k_v", 3), ("guard", GUARD.size)))
+CNDI_SIZE = CNDI.size
+_K_H, _K_V, _K_GUARD = CNDI["k_h"], CNDI["k_v"], CNDI["guard"]
 
 
 @_compile
@@ -290,11 +308,12 @@ def cndi_compute(
 
     Returns (δe, δt, u_heq, u_veq, det G, det M, guard active).
     """
-    u_h1 = kp[0] * e_h + kp[1] * eh1 + kp[2] * eh2 + kp[3] * eh3
-    u_v1 = kp[4] * e_v + kp[5] * ev1 + kp[6] * ev2
+    h, v = _K_H, _K_V
+    u_h1 = kp[h] * e_h + kp[h + 1] * eh1 + kp[h + 2] * eh2 + kp[h + 3] * eh3
+    u_v1 = kp[v] * e_v + kp[v + 1] * ev1 + kp[v + 2] * ev2
     u_heq = f1 + d_h + u_h1
     u_veq = f2 + d_v + u_v1
-    k11, k12, k21, k22, det_g, det_m, guard = guard_gain(g11, g12, g21, g22, kp[7:])
+    k11, k12, k21, k22, det_g, det_m, guard = guard_gain(g11, g12, g21, g22, kp[_K_GUARD:])
     de = -(k11 * u_heq + k12 * u_veq)
     dt_cmd = -(k21 * u_heq + k22 * u_veq)
     return de, dt_cmd, u_heq, u_veq, det_g, det_m, guard
@@ -330,9 +349,16 @@ def shaper_axis_step(r: float, y: Vec, target: float, dt_s: float, phi: NDArray[
 # ---------------------------------------------------------------------------------------------
 # Lateral hold (not part of the paper; autopilot.control.lateral)
 
-#: Layout of the lateral gains (LateralGains.vector): k_phi, k_p_s, k_psi, bank_limit_rad,
-#: k_r_s, k_beta, aileron_limit_rad, rudder_limit_rad, v_min_mps, g_mps2.
-LATERAL_SIZE = 10
+#: The lateral hold's gains (:meth:`autopilot.control.lateral.LateralGains.vector`).
+LATERAL = Layout("lateral", tuple((name, 1) for name in (
+    "k_phi", "k_p_s", "k_psi", "bank_limit_rad", "k_r_s", "k_beta", "aileron_limit_rad",
+    "rudder_limit_rad", "v_min_mps", "g_mps2")))
+LATERAL_SIZE = LATERAL.size
+_L_K_PHI, _L_K_P, _L_K_PSI, _L_BANK = (LATERAL["k_phi"], LATERAL["k_p_s"], LATERAL["k_psi"],
+                                       LATERAL["bank_limit_rad"])
+_L_K_R, _L_K_BETA, _L_AIL, _L_RUD = (LATERAL["k_r_s"], LATERAL["k_beta"],
+                                     LATERAL["aileron_limit_rad"], LATERAL["rudder_limit_rad"])
+_L_V_MIN, _L_G = LATERAL["v_min_mps"], LATERAL["g_mps2"]
 
 
 @_compile
@@ -364,48 +390,86 @@ def lateral_law(phi_rad: float, p_radps: float, r_radps: float, v_mps: float, ps
         phi_cmd = 0.0
     else:
         err = wrap_pi(heading_cmd_rad - psi_rad)
-        phi_cmd, _side = _clip(lg[2] * err, -lg[3], lg[3])
-    aileron, a_side = _clip(lg[0] * (phi_cmd - phi_rad) - lg[1] * p_radps, -lg[6], lg[6])
-    v = max(v_mps, lg[8])
-    r_turn = lg[9] * math.sin(phi_rad) * math.cos(theta_rad) / v
-    rudder, r_side = _clip(lg[4] * (r_radps - r_turn) - lg[5] * beta_rad, -lg[7], lg[7])
+        phi_cmd, _side = _clip(lg[_L_K_PSI] * err, -lg[_L_BANK], lg[_L_BANK])
+    aileron, a_side = _clip(lg[_L_K_PHI] * (phi_cmd - phi_rad) - lg[_L_K_P] * p_radps,
+                            -lg[_L_AIL], lg[_L_AIL])
+    v = max(v_mps, lg[_L_V_MIN])
+    r_turn = lg[_L_G] * math.sin(phi_rad) * math.cos(theta_rad) / v
+    rudder, r_side = _clip(lg[_L_K_R] * (r_radps - r_turn) - lg[_L_K_BETA] * beta_rad,
+                           -lg[_L_RUD], lg[_L_RUD])
     return aileron, rudder, phi_cmd, err, a_side != 0.0, r_side != 0.0
 
 
 # ---------------------------------------------------------------------------------------------
 # One tick of a scheme
 
-# Offsets into a scheme's parameter vector (Scheme builds it; see scheme_params there).
-P_CONSTS = 0  # the 17 AircraftParams values of _lie_generated.PARAM_FIELDS
-P_LAW = 17  # 0 ccntsm, 1 cndi
-P_OBS = 18  # 0 hsmo, 1 eso
-P_DT = 19
-P_ELEV_LIM = 20  # controller elevator limit (rad, inf = none)
-P_THR_MIN = 21  # (−inf = none)
-P_THR_MAX = 22  # (inf = none)
-P_CCNTSM = 23
-P_CNDI = P_CCNTSM + CCNTSM_SIZE
-P_OBS_H = P_CNDI + CNDI_SIZE
 N_H = 5  # altitude observer order: e_h⁽⁴⁾ = f1 + G₁·u + D_h
 N_V = 4  # airspeed observer order: e_v⁽³⁾ = f2 + G₂·u + D_v
 OBS_BLOCK = N_H * N_H + 3 * N_H + 3  # room for an hsmo_block or an eso_block of order ≤ N_H
-P_OBS_V = P_OBS_H + OBS_BLOCK
-PARAMS_SIZE = P_OBS_V + OBS_BLOCK
+#: Values of a scheme's "law" and "observer" fields.
+LAW_CCNTSM, LAW_CNDI = 0.0, 1.0
+OBS_HSMO, OBS_ESO = 0.0, 1.0
 
-# Offsets into a scheme's state vector.
-S_ZH = 0  # the altitude observer's states (N_H), then two scratch blocks
-S_ZV = 3 * N_H  # the airspeed observer's states (N_V), then two scratch blocks
-S_UHN = S_ZV + 3 * N_V  # CCNTSM's u_hn, u_vn
-S_UVN = S_UHN + 1
-S_HAS_PREV = S_UHN + 2  # 1 once a command has been applied
-S_PREV_E = S_UHN + 3  # the command applied over the last tick (after limits)
-S_PREV_T = S_UHN + 4
-S_SAT_E = S_UHN + 5  # its saturation sides (+1, −1, 0)
-S_SAT_T = S_UHN + 6
-STATE_SIZE = S_UHN + 7
+#: A scheme's parameters (:func:`autopilot.control.scheme.scheme_params` packs it by name).
+SCHEME_PARAMS = Layout("scheme parameters", (
+    ("consts", 17),  # the AircraftParams values of _lie_generated.PARAM_FIELDS
+    ("law", 1),  # LAW_CCNTSM or LAW_CNDI
+    ("observer", 1),  # OBS_HSMO or OBS_ESO
+    ("dt_s", 1),
+    ("elevator_limit_rad", 1),  # controller elevator limit (inf = none)
+    ("throttle_min", 1),  # (−inf = none)
+    ("throttle_max", 1),  # (inf = none)
+    ("ccntsm", CCNTSM.size),
+    ("cndi", CNDI.size),
+    ("observer_h", OBS_BLOCK),  # an hsmo_block or eso_block of order N_H
+    ("observer_v", OBS_BLOCK),  # of order N_V
+))
+P_CONSTS, P_LAW, P_OBS, P_DT = (SCHEME_PARAMS["consts"], SCHEME_PARAMS["law"],
+                                SCHEME_PARAMS["observer"], SCHEME_PARAMS["dt_s"])
+P_ELEV_LIM, P_THR_MIN, P_THR_MAX = (SCHEME_PARAMS["elevator_limit_rad"],
+                                    SCHEME_PARAMS["throttle_min"], SCHEME_PARAMS["throttle_max"])
+P_CCNTSM, P_CNDI = SCHEME_PARAMS["ccntsm"], SCHEME_PARAMS["cndi"]
+P_OBS_H, P_OBS_V = SCHEME_PARAMS["observer_h"], SCHEME_PARAMS["observer_v"]
+PARAMS_SIZE = SCHEME_PARAMS.size
 
-# The output vector: the command, then TickDiagnostics' fields in their order.
-OUT_SIZE = 2 + 24
+#: A scheme's state.
+SCHEME_STATE = Layout("scheme state", (
+    ("z_h", N_H), ("z_h_scratch", 2 * N_H),  # the altitude observer's states, scratch
+    ("z_v", N_V), ("z_v_scratch", 2 * N_V),  # the airspeed observer's
+    ("u_hn", 1), ("u_vn", 1),  # CCNTSM's switching integrators
+    ("has_prev", 1),  # 1 once a command has been applied
+    ("prev_elevator", 1), ("prev_throttle", 1),  # the command applied over the last tick
+    ("sat_elevator", 1), ("sat_throttle", 1),  # its saturation sides (+1, −1, 0)
+))
+S_ZH, S_ZV = SCHEME_STATE["z_h"], SCHEME_STATE["z_v"]
+S_UHN, S_UVN, S_HAS_PREV = SCHEME_STATE["u_hn"], SCHEME_STATE["u_vn"], SCHEME_STATE["has_prev"]
+S_PREV_E, S_PREV_T = SCHEME_STATE["prev_elevator"], SCHEME_STATE["prev_throttle"]
+S_SAT_E, S_SAT_T = SCHEME_STATE["sat_elevator"], SCHEME_STATE["sat_throttle"]
+STATE_SIZE = SCHEME_STATE.size
+
+#: The diagnostics a tick writes after its command, in this order: the fields of
+#: :class:`autopilot.control.scheme.TickDiagnostics` (it checks that it has these).
+DIAG_FIELDS = (
+    "e_h_m", "e_v_mps", "e_h_dot_hat", "e_h_ddot_hat", "e_h_dddot_hat", "d_h_hat",
+    "e_v_dot_hat", "e_v_ddot_hat", "d_v_hat", "s_h", "s_v", "u_heq", "u_veq", "u_hn", "u_vn",
+    "det_g", "elevator_raw_rad", "throttle_raw", "elevator_saturated", "throttle_saturated",
+    "guard_active", "bad_measurement", "u_h_known", "u_v_known",
+)
+#: A tick's output: the command, then the diagnostics.
+SCHEME_OUT = Layout("scheme output", (("elevator_rad", 1), ("throttle", 1),
+                                      *((name, 1) for name in DIAG_FIELDS)))
+OUT_SIZE = SCHEME_OUT.size
+_O = SCHEME_OUT.offset
+_O_DE, _O_DT, _O_EH, _O_EV = _O["elevator_rad"], _O["throttle"], _O["e_h_m"], _O["e_v_mps"]
+_O_EH1, _O_EH2, _O_EH3, _O_DH = (_O["e_h_dot_hat"], _O["e_h_ddot_hat"], _O["e_h_dddot_hat"],
+                                 _O["d_h_hat"])
+_O_EV1, _O_EV2, _O_DV = _O["e_v_dot_hat"], _O["e_v_ddot_hat"], _O["d_v_hat"]
+_O_SH, _O_SV, _O_UHEQ, _O_UVEQ = _O["s_h"], _O["s_v"], _O["u_heq"], _O["u_veq"]
+_O_UHN, _O_UVN, _O_DETG = _O["u_hn"], _O["u_vn"], _O["det_g"]
+_O_DE_RAW, _O_DT_RAW = _O["elevator_raw_rad"], _O["throttle_raw"]
+_O_SAT_E, _O_SAT_T = _O["elevator_saturated"], _O["throttle_saturated"]
+_O_GUARD, _O_BAD = _O["guard_active"], _O["bad_measurement"]
+_O_UH, _O_UV = _O["u_h_known"], _O["u_v_known"]
 
 #: scheme_tick's return values.
 TICK_OK, TICK_BAD_INPUT, TICK_OBSERVER_FAILED, TICK_BAD_REFERENCE = 0, 1, 2, 3
@@ -431,7 +495,7 @@ def observer_step(z: Vec, scratch1: Vec, scratch2: Vec, y: float, u_known: float
     the new state would not be finite.
     """
     n = z.shape[0]
-    if kind == 0.0:
+    if kind == OBS_HSMO:
         return hsmo_step(z, scratch1, scratch2, y, u_known, blk[0:n], blk[n:2 * n],
                          blk[2 * n:3 * n + 1], int(blk[3 * n + 1]), int(blk[3 * n + 2]))
     nn = n * n
@@ -489,7 +553,7 @@ def scheme_tick(
     if not math.isfinite(e_h + e_v + f1 + f2 + g11 + g12 + g21 + g22):
         return TICK_BAD_INPUT
     u_hn, u_vn = st[S_UHN], st[S_UVN]
-    if prm[P_LAW] == 0.0:
+    if prm[P_LAW] == LAW_CCNTSM:
         (de_raw, dth_raw, s_h, s_v, u_heq, u_veq, det_g, _det_m, guard, _hold_h, _hold_v,
          new_h, new_v) = ccntsm_compute(
             e_h, zh[1], zh[2], zh[3], e_v, zv[1], zv[2], f1, f2, g11, g12, g21, g22, zh[4],
@@ -507,15 +571,16 @@ def scheme_tick(
         return TICK_BAD_INPUT
     u_h = f1 + g11 * de + g12 * dth
     u_v = f2 + g21 * de + g22 * dth
-    out[0], out[1] = de, dth
-    out[2], out[3] = e_h, e_v
-    out[4], out[5], out[6], out[7] = zh[1], zh[2], zh[3], zh[4]
-    out[8], out[9], out[10] = zv[1], zv[2], zv[3]
-    out[11], out[12], out[13], out[14], out[15], out[16] = s_h, s_v, u_heq, u_veq, u_hn, u_vn
-    out[17], out[18], out[19] = det_g, de_raw, dth_raw
-    out[20], out[21] = sat_e != 0.0, sat_t != 0.0
-    out[22], out[23] = guard, 0.0
-    out[24], out[25] = u_h, u_v
+    out[_O_DE], out[_O_DT] = de, dth
+    out[_O_EH], out[_O_EV] = e_h, e_v
+    out[_O_EH1], out[_O_EH2], out[_O_EH3], out[_O_DH] = zh[1], zh[2], zh[3], zh[4]
+    out[_O_EV1], out[_O_EV2], out[_O_DV] = zv[1], zv[2], zv[3]
+    out[_O_SH], out[_O_SV], out[_O_UHEQ], out[_O_UVEQ] = s_h, s_v, u_heq, u_veq
+    out[_O_UHN], out[_O_UVN] = u_hn, u_vn
+    out[_O_DETG], out[_O_DE_RAW], out[_O_DT_RAW] = det_g, de_raw, dth_raw
+    out[_O_SAT_E], out[_O_SAT_T] = sat_e != 0.0, sat_t != 0.0
+    out[_O_GUARD], out[_O_BAD] = guard, 0.0
+    out[_O_UH], out[_O_UV] = u_h, u_v
     if not (math.isfinite(u_h + u_v)):
         return TICK_OBSERVER_FAILED
     obs = prm[P_OBS]

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.control.kernel import LATERAL_SIZE, lateral_law, wrap_pi
+from autopilot.control.kernel import LATERAL, lateral_law, wrap_pi
 
 __all__ = ["LateralGains", "LateralOutput", "lateral_hold", "wrap_pi"]
 
@@ -81,11 +81,7 @@ class LateralGains:
 
     def vector(self) -> NDArray[np.float64]:
         """The gains in the layout :func:`autopilot.control.kernel.lateral_law` reads."""
-        v = np.array([self.k_phi, self.k_p_s, self.k_psi, self.bank_limit_rad, self.k_r_s,
-                      self.k_beta, self.aileron_limit_rad, self.rudder_limit_rad,
-                      self.v_min_mps, self.g_mps2], dtype=float)
-        assert v.shape == (LATERAL_SIZE,)
-        return v
+        return LATERAL.pack(**{name: getattr(self, name) for name in LATERAL.offset})
 
 
 @dataclass(frozen=True, slots=True)

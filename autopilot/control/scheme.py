@@ -29,7 +29,8 @@ Never NaN: a non-finite measurement holds the last good command and raises
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -168,6 +169,15 @@ class TickDiagnostics:
         return self.elevator_saturated or self.throttle_saturated
 
 
+if tuple(f.name for f in fields(TickDiagnostics)) != kernel.DIAG_FIELDS:  # pragma: no cover
+    raise ImportError("TickDiagnostics' fields differ from kernel.DIAG_FIELDS, the order "
+                      "scheme_tick writes them in: change both together")
+_OUT_DE, _OUT_DT = kernel.SCHEME_OUT["elevator_rad"], kernel.SCHEME_OUT["throttle"]
+_OUT_DIAG = kernel.SCHEME_OUT[kernel.DIAG_FIELDS[0]]
+_OUT_FLAGS = tuple(kernel.SCHEME_OUT[f.name] for f in fields(TickDiagnostics)
+                   if f.type in ("bool", bool))
+
+
 def _check_against_airframe(config: SchemeConfig, params: AircraftParams) -> None:
     """The controller may not plan with more elevator travel than the airframe has."""
     lim = config.elevator_limit_rad
@@ -181,28 +191,28 @@ def _check_against_airframe(config: SchemeConfig, params: AircraftParams) -> Non
 def scheme_params(
     name: str, params: AircraftParams, config: SchemeConfig, dt_s: float
 ) -> NDArray[np.float64]:
-    """The parameter vector :func:`autopilot.control.kernel.scheme_tick` reads (layout there)."""
+    """The parameter vector :func:`autopilot.control.kernel.scheme_tick` reads
+    (:data:`autopilot.control.kernel.SCHEME_PARAMS`, packed by name)."""
     law_name, obs_name = SCHEMES[name]
     c = config
-    prm = np.zeros(kernel.PARAMS_SIZE)
-    prm[kernel.P_CONSTS:kernel.P_CONSTS + 17] = param_constants(params)
-    prm[kernel.P_LAW] = 0.0 if law_name == "ccntsm" else 1.0
-    prm[kernel.P_OBS] = 0.0 if obs_name == "hsmo" else 1.0
-    prm[kernel.P_DT] = dt_s
-    lim = c.elevator_limit_rad
-    prm[kernel.P_ELEV_LIM] = lim if lim else math.inf
-    prm[kernel.P_THR_MIN] = c.throttle_min if c.throttle_min is not None else -math.inf
-    prm[kernel.P_THR_MAX] = c.throttle_max if c.throttle_max is not None else math.inf
-    prm[kernel.P_CCNTSM:kernel.P_CCNTSM + kernel.CCNTSM_SIZE] = ccntsm_params(
-        c.ccntsm_gains, c.ccntsm)
-    prm[kernel.P_CNDI:kernel.P_CNDI + kernel.CNDI_SIZE] = cndi_params(c.cndi_gains, c.cndi_guard)
     if obs_name == "hsmo":
         blocks = (hsmo_block(c.hsmo_h, dt_s), hsmo_block(c.hsmo_v, dt_s))
     else:
         blocks = (eso_block(c.eso_h, dt_s), eso_block(c.eso_v, dt_s))
-    for off, blk in zip((kernel.P_OBS_H, kernel.P_OBS_V), blocks, strict=True):
-        prm[off:off + blk.size] = blk
-    return prm
+    obs_h, obs_v = (np.pad(b, (0, kernel.OBS_BLOCK - b.size)) for b in blocks)
+    lim = c.elevator_limit_rad
+    return kernel.SCHEME_PARAMS.pack(
+        consts=param_constants(params),
+        law=kernel.LAW_CCNTSM if law_name == "ccntsm" else kernel.LAW_CNDI,
+        observer=kernel.OBS_HSMO if obs_name == "hsmo" else kernel.OBS_ESO,
+        dt_s=dt_s,
+        elevator_limit_rad=lim if lim else math.inf,
+        throttle_min=c.throttle_min if c.throttle_min is not None else -math.inf,
+        throttle_max=c.throttle_max if c.throttle_max is not None else math.inf,
+        ccntsm=ccntsm_params(c.ccntsm_gains, c.ccntsm),
+        cndi=cndi_params(c.cndi_gains, c.cndi_guard),
+        observer_h=obs_h, observer_v=obs_v,
+    )
 
 
 def _check_orders(config: SchemeConfig, obs_kind: str) -> None:
@@ -304,13 +314,11 @@ class Scheme:
                 self._st[:kernel.S_UHN] = 0.0
                 self._initialised = False
             return self._hold(), TickDiagnostics(bad_measurement=True)
-        o = self._out.tolist()
-        cmd = self._last = Command(o[0], o[1])
-        return cmd, TickDiagnostics(
-            o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9], o[10], o[11], o[12], o[13], o[14],
-            o[15], o[16], o[17], o[18], o[19], o[20] != 0.0, o[21] != 0.0, o[22] != 0.0, False,
-            o[24], o[25],
-        )
+        o: list[Any] = self._out.tolist()
+        cmd = self._last = Command(o[_OUT_DE], o[_OUT_DT])
+        for i in _OUT_FLAGS:
+            o[i] = o[i] != 0.0
+        return cmd, TickDiagnostics(*o[_OUT_DIAG:])  # the fields in kernel.DIAG_FIELDS' order
 
     def _hold(self) -> Command:
         if self._last is not None:
