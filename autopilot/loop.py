@@ -113,7 +113,7 @@ class Flight:
         self.spec: ControllerSpec = controllers.get(controller)
         self.mission = mission
         self.controller = controller
-        self.params = params_for(mission.drag)  # type: ignore[arg-type]
+        self.params = params_for(mission.drag, mission.prop_area)  # type: ignore[arg-type]
         own = {k: v for k, v in mission.gains.items() if k in self.spec.parameters}
         self.config = self.spec.config_for(config or mission.config, own)
         self.dt_s = mission.dt_s

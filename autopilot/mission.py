@@ -18,6 +18,7 @@ from typing import Any
 
 CONFIGS = ("default", "paper-exact")
 DRAGS = ("printed", "book")
+PROP_AREAS = ("printed", "aerosonde")
 NOISE_SIGNALS = (
     "h_m", "v_mps", "gamma_rad", "alpha_rad", "q_radps", "throttle_pos", "throttle_rate_ps",
 )
@@ -141,6 +142,8 @@ class Mission:
     settle_band_h_m: float
     settle_band_v_mps: float
     expect_per_controller: Mapping[str, Mapping[str, float | bool]] = field(default_factory=dict)
+    #: Propeller disc area: the paper's printed 0.20 m² or the Aerosonde 0.2027 m².
+    prop_area: str = "printed"
 
     def expect_for(self, controller: str) -> dict[str, float | bool]:
         """The [expect] criteria of one controller: the common ones, overridden by its own."""
@@ -252,7 +255,8 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     if not isinstance(m, dict):
         raise _err(p, "mission", "a [mission] table is required")
     _check_keys(p, "mission", m, {
-        "name", "description", "duration_s", "dt_s", "drag", "config", "controllers", "seed",
+        "name", "description", "duration_s", "dt_s", "drag", "prop_area", "config", "controllers",
+        "seed",
         "score_from_s", "settle_band_h_m", "settle_band_v_mps",
     })
     name = m.get("name", p.stem)
@@ -263,6 +267,9 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     drag = m.get("drag", "printed")
     if drag not in DRAGS:
         raise _err(p, "mission.drag", f"must be one of {DRAGS}, got {drag!r}")
+    prop_area = m.get("prop_area", "printed")
+    if prop_area not in PROP_AREAS:
+        raise _err(p, "mission.prop_area", f"must be one of {PROP_AREAS}, got {prop_area!r}")
     config = m.get("config", "default")
     if config not in CONFIGS:
         raise _err(p, "mission.config", f"must be one of {CONFIGS}, got {config!r}")
@@ -399,7 +406,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
 
     return Mission(
         path=p, name=name, description=str(m.get("description", "")), duration_s=duration,
-        dt_s=dt, drag=drag, config=config, controllers=tuple(ctrls), seed=seed,
+        dt_s=dt, drag=drag, prop_area=prop_area, config=config, controllers=tuple(ctrls), seed=seed,
         score_from_s=score_from, initial=initial, reference_kind=rkind, shaped=shaped,
         altitude=alt, airspeed=spd, heading_deg=heading, wind=tuple(winds),
         faults=tuple(sorted(faults, key=lambda f: f.at_s)), noise=Noise(nkind, amps),

@@ -130,7 +130,7 @@ def fly(
     every = log_every_for(log_rate_hz, fl.dt_s)
     n_ticks = round(mission.duration_s / fl.dt_s)
     meta = {"mission": mission.name, "config": fl.spec.config_label(fl.config),
-            "drag": mission.drag, "dt_s": fl.dt_s}
+            "drag": mission.drag, "prop_area": mission.prop_area, "dt_s": fl.dt_s}
     for s in sinks:
         s.begin(controller, meta)
     first = clean_row(fl.row())

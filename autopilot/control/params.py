@@ -13,11 +13,16 @@ from dataclasses import dataclass, fields
 from typing import Literal
 
 DragReading = Literal["printed", "book"]
+PropArea = Literal["printed", "aerosonde"]
 
 #: The paper prints CD = 0.0437 + CL²/0.43 (docs/model.md#op-drag).
 K_IND_PRINTED = 0.43
 #: Aerosonde book form CL²/(π·e·AR), e = 0.9, AR = b²/S.
 OSWALD_E = 0.9
+#: Propeller disc area S_p as the paper's Table 1 prints it (m²) ...
+PROP_AREA_PRINTED_M2 = 0.20
+#: ... and the Aerosonde value it rounds (m²): 1.35 % more thrust (docs/model.md#op-prop-area).
+PROP_AREA_AEROSONDE_M2 = 0.2027
 
 
 def _positive(name: str, value: float) -> None:
@@ -42,7 +47,7 @@ class AircraftParams:
     wing_area_m2: float = 0.55  # S
     chord_m: float = 0.18994  # mean aerodynamic chord c
     span_m: float = 2.8956  # b (Aerosonde)
-    prop_area_m2: float = 0.2027  # Sp, propeller disc area
+    prop_area_m2: float = PROP_AREA_PRINTED_M2  # Sp, propeller disc area, paper Table 1
     c_prop: float = 1.0  # Cp, thrust coefficient (paper's C_T)
     k_motor_mps: float = 80.0  # KT, motor constant: KT·δT is a speed in m/s
     rho_kgm3: float = 1.2682  # paper's constant air density
@@ -122,10 +127,16 @@ def book_k_ind(p: AircraftParams | None = None) -> float:
     return math.pi * OSWALD_E * p.aspect_ratio
 
 
-def params_for(reading: DragReading = "printed", **overrides: float) -> AircraftParams:
-    """Parameters with the chosen induced-drag reading ('printed' 0.43 or 'book' π·e·AR)."""
+def params_for(reading: DragReading = "printed", prop_area: PropArea = "printed",
+               **overrides: float) -> AircraftParams:
+    """Parameters with the chosen induced-drag reading ('printed' 0.43 or 'book' π·e·AR) and
+    propeller disc area ('printed' 0.20 m² or 'aerosonde' 0.2027 m²)."""
     if reading not in ("printed", "book"):
         raise ValueError(f"drag reading must be 'printed' or 'book', got {reading!r}")
+    if prop_area not in ("printed", "aerosonde"):
+        raise ValueError(f"prop_area must be 'printed' or 'aerosonde', got {prop_area!r}")
+    if prop_area == "aerosonde":
+        overrides = {"prop_area_m2": PROP_AREA_AEROSONDE_M2, **overrides}
     base = AircraftParams(**overrides)
     if reading == "book":
         from dataclasses import replace

@@ -164,6 +164,9 @@ class FlywingPlant:
         # Bound getters for the per-tick measurement, in the order measure() reads them:
         # one C call per value, no dictionary look-up or property name on the hot path.
         self._meas_getters = tuple(self._node[p.name].get_double_value for p in _MEASURED)
+        self._truth_getters = tuple(self._node[p.name].get_double_value for p in (
+            P.TOTAL_WIND_N, P.TOTAL_WIND_E, P.TOTAL_WIND_D, P.PSI, P.ELEVATOR_EFF,
+            P.THROTTLE_EFF, P.GRAVITY))
         self._cmd_setters = tuple(self._node[p.name].set_double_value for p in
                                   (P.ELEVATOR_CMD, P.THROTTLE_CMD, P.AILERON_CMD, P.RUDDER_CMD))
         self._wind_setters = tuple(self._node[p.name].set_double_value for p in
@@ -179,6 +182,7 @@ class FlywingPlant:
     def _apply_params(self) -> None:
         p = self.params
         self._set(P.INDUCED_DRAG_K, p.k_ind)
+        self._set(P.PROP_AREA, p.prop_area_m2)
         self._set(P.LAG_ZETA, p.zeta)
         self._set(P.LAG_WN, p.omega_n_radps)
 
@@ -393,20 +397,11 @@ class FlywingPlant:
 
     def truth(self) -> Truth:
         """Wind, faults and local gravity (for logging and tests only)."""
-        g = self._get
-        wn, we, wd = (
-            g(P.TOTAL_WIND_N) * FT_TO_M, g(P.TOTAL_WIND_E) * FT_TO_M, g(P.TOTAL_WIND_D) * FT_TO_M,
-        )
-        psi = g(P.PSI)
-        return Truth(
-            wind_n_mps=wn,
-            wind_e_mps=we,
-            wind_d_mps=wd,
-            wind_along_mps=-(wn * math.cos(psi) + we * math.sin(psi)),
-            elevator_eff=g(P.ELEVATOR_EFF),
-            throttle_eff=g(P.THROTTLE_EFF),
-            gravity_mps2=g(P.GRAVITY) * FT_TO_M,
-        )
+        wn, we, wd, psi, e_eff, t_eff, grav = [g() for g in self._truth_getters]
+        wn, we, wd = wn * FT_TO_M, we * FT_TO_M, wd * FT_TO_M
+        # positional, in Truth's field order: one is built for every logged row
+        return Truth(wn, we, wd, -(wn * math.cos(psi) + we * math.sin(psi)), e_eff, t_eff,
+                     grav * FT_TO_M)
 
     def state_vector(self, m: Measurement | None = None) -> NDArray[np.float64]:
         """The paper's state [H, V, γ, α, q, δT, δ̇T] (SI) at the current time."""

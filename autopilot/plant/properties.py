@@ -32,6 +32,7 @@ RUDDER_CMD = Prop("fcs/rudder-cmd-rad", "rad", True, "rudder command, + yaws lef
 ELEVATOR_EFF = Prop("fcs/elevator-effectiveness", "-", True, "1 healthy, 0.8 = 20 % loss")
 THROTTLE_EFF = Prop("fcs/throttle-effectiveness", "-", True, "1 healthy, 0.8 = 20 % loss")
 INDUCED_DRAG_K = Prop("aero/flywing/induced-drag-k", "-", True, "CD = cd0 + CL^2/k")
+PROP_AREA = Prop("propulsion/flywing/prop-area-m2", "m2", True, "propeller disc area Sp")
 LAG_ZETA = Prop("fcs/flywing/throttle-lag-zeta", "-", True, "throttle lag damping ratio")
 LAG_WN = Prop("fcs/flywing/throttle-lag-wn-rad_sec", "rad/s", True, "throttle lag natural freq.")
 WIND_N = Prop("atmosphere/wind-north-fps", "ft/s", True, "steady wind towards north")

@@ -7,10 +7,11 @@
   with rho the local air density, V the true airspeed and dT the throttle
   position from the lag in flywing-fcs.xml.  Computed in SI here and converted
   to pounds for the external force declared in flywing.xml.
-    Sp = 0.2027 m^2, Cp = 1.0, KT = 80 m/s  (Aerosonde; docs/model.md#plant)
+    Sp = 0.20 m^2 (the paper's Table 1; the plant writes 0.2027, the Aerosonde value it
+    rounds, for prop_area = "aerosonde"), Cp = 1.0, KT = 80 m/s  (docs/model.md#op-prop-area)
 -->
 <system name="flywing-propulsion">
-  <property value="0.2027">propulsion/flywing/prop-area-m2</property>
+  <property value="0.20">propulsion/flywing/prop-area-m2</property>
   <property value="1.0">propulsion/flywing/c-prop</property>
   <property value="80.0">propulsion/flywing/k-motor-mps</property>
 
