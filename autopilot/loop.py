@@ -24,13 +24,14 @@ from autopilot.control.kernel import lateral_law
 from autopilot.control.lateral import LateralGains
 from autopilot.control.params import params_for
 from autopilot.control.reference import LongitudinalShaper, ShaperParams
-from autopilot.controllers.base import ControllerSpec
+from autopilot.controllers.base import ControllerSpec, LongitudinalController
 from autopilot.core import Autopilot
 from autopilot.envelope import Envelope
 from autopilot.guidance.reference import ReferenceSource
 from autopilot.messages import Command, Measurement, Setpoint
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import Mission
+from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
 from autopilot.sensors.base import IdealSensors, SensorModel
 from autopilot.signals import Schema, clean_row, flight_schema
 from autopilot.sim import Simulation
@@ -116,13 +117,14 @@ class Flight:
         self.params = params_for(mission.drag, mission.prop_area)  # type: ignore[arg-type]
         own = {k: v for k, v in mission.gains.items() if k in self.spec.parameters}
         self.config = self.spec.config_for(config or mission.config, own)
+        self._ignored = sorted(set(mission.gains) - set(own))
         self.dt_s = mission.dt_s
         self.log = EventLog()
-        self.sim = Simulation(mission, self.params, seed, sensors, envelope,
-                              event=self._scenario_event)
+        self.sim = Simulation(mission, self.params, seed, sensors, envelope, event=self.event)
         self.autopilot = Autopilot(self.spec.build(self.params, self.config, self.dt_s))
         self._autopilot_step = self.autopilot.step
-        self._ideal_sensors = isinstance(self.sim.sensors, IdealSensors)
+        # the ideal model returns the truth itself: skip its call on the hot path
+        self._ideal_sensors = type(self.sim.sensors) is IdealSensors
         self.schema: Schema = flight_schema(self.spec.signals)
         self._diag_values = self.spec.diag_values
         self.heading_ref_rad: float | None = (
@@ -141,6 +143,9 @@ class Flight:
         self.command = Command(0.0, self.sim.ic.throttle_pos)
         self.diag: Any = None
         self.diverged: str | None = None
+        if self._ignored:
+            self.event(f"[controller] {', '.join(self._ignored)} not parameters of {controller}: "
+                       "ignored", "warn")
         self.saturated_ticks = 0
         self.guard_ticks = 0
         self._sat_run = 0
@@ -163,12 +168,12 @@ class Flight:
         return self.sim.state
 
     @property
-    def plant(self) -> Any:
+    def plant(self) -> FlywingPlant:
         """The JSBSim plant (tests and the MAVLink adapter read its home and truth)."""
         return self.sim.plant
 
     @property
-    def ic(self) -> Any:
+    def ic(self) -> InitialState:
         """The initial state the plant started from."""
         return self.sim.ic
 
@@ -178,7 +183,7 @@ class Flight:
         return self.sim.envelope
 
     @property
-    def scheme(self) -> Any:
+    def scheme(self) -> LongitudinalController:
         """The longitudinal controller instance flying."""
         return self.autopilot.controller
 
@@ -211,9 +216,6 @@ class Flight:
         """Record a mission/ground-station event at the current simulated time."""
         self.log.add(self.sim.k * self.dt_s, text, level)
 
-    def _scenario_event(self, text: str, level: str) -> None:
-        self.event(text, level)
-
     def reconfigure(self, config: Any) -> None:
         """Fly with a new configuration record of the controller from the next tick on."""
         self.autopilot.controller.reconfigure(config)
@@ -228,7 +230,7 @@ class Flight:
         sim.apply_scenario()
         m_true = sim.state
         ref = self.ref  # the reference at t (sampled when the state at t was reached)
-        m = m_true if self._ideal_sensors else sim.sensors.measure(m_true)
+        m = m_true if self._ideal_sensors else sim.sense()
         cmd, diag = self._autopilot_step(m, Setpoint(ref, self.heading_ref_rad))
         self.command, self.diag = cmd, diag
         sim.truth_derivs.update(m_true, ref, (diag.u_h_known, diag.u_v_known))
@@ -265,7 +267,8 @@ class Flight:
         m, ref, c, d = sim.state, self.ref, self.command, self.diag
         tr = sim.plant.truth()
         x_n, y_e = sim.position_ne(m)
-        sat = (1.0 if d.saturated else 0.0) if d is not None else 0.0
+        sat = ((1.0 if d.elevator_saturated or d.throttle_saturated else 0.0) if d is not None
+               else 0.0)
         guard = (1.0 if d.guard_active else 0.0) if d is not None else 0.0
         return (
             sim.k * self.dt_s, m.h_m, ref.h_m, m.v_mps, ref.v_mps, m.gamma_rad, m.alpha_rad,
@@ -299,25 +302,27 @@ def run(
     speed: float | None = None,
     progress: Callable[[float], None] | None = None,
     stop: Callable[[], bool] | None = None,
+    min_sleep_s: float = 0.0,
 ) -> Outcome:
     """Step ``fl`` until ``n_ticks`` (None: until stopped or diverged).
 
     Every ``log_every``-th tick (and the last) becomes a row for ``writers`` and
     ``sinks``; events go to the sinks as they happen; ``on_tick`` runs after every
     tick; ``speed`` paces to that many times the wall clock (None: as fast as
-    possible); ``stop`` is asked after every tick and ends the flight as STOPPED.
+    possible; it sleeps only when ahead by more than ``min_sleep_s``); ``stop`` is asked after
+    every tick and ends the flight as STOPPED.
     The first row (the initial state) is the caller's to log.
     """
     if log_every < 1:
         raise ValueError(f"log_every must be ≥ 1, got {log_every}")
     n_events = 0
     t_wall0 = time.perf_counter()
-    end = n_ticks if n_ticks is not None else -1
+    end = n_ticks if n_ticks is not None else math.inf
     logging = bool(writers or sinks)
     names = fl.schema.names
     stopped = False
     sim = fl.sim  # its k is the flight's tick (read here without the property's call)
-    while sim.k != end:
+    while sim.k < end:
         alive = fl.step()
         if on_tick is not None:
             on_tick(fl)
@@ -336,7 +341,7 @@ def run(
                     s.log_event(t_e, text, level)
         if speed is not None:
             lag = sim.k * fl.dt_s / speed - (time.perf_counter() - t_wall0)
-            if lag > 0.0:
+            if lag > min_sleep_s:
                 time.sleep(lag)
         if progress is not None and n_ticks and sim.k % 1000 == 0:
             progress(sim.k / n_ticks)
@@ -345,4 +350,4 @@ def run(
         if stop is not None and stop():
             stopped = True
             break
-    return fl.outcome(stopped=stopped and sim.k != end)
+    return fl.outcome(stopped=stopped and sim.k < end)

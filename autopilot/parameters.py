@@ -7,7 +7,7 @@ paper-exact value, and a description.  From these declarations come:
 
 * the MAVLink parameter list (PARAM_VALUE) and the checks of PARAM_SET,
 * the checks of a mission's ``[controller]`` overrides,
-* the validation messages ("L_OH = -1 refused: must be in (0, 1e+06] m/s^5"),
+* the validation messages ("L_OH must be in (0, 1e+06] m/s^5, got -1"),
 * the parameter tables of ``docs/parameters.md`` (``python tools/gen_docs.py``;
   a test fails when the file drifts from the code).
 

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
 from autopilot.loop import ExitStatus, Flight, Outcome, TickHook, run
+from autopilot.metrics import OnlineMetrics
 from autopilot.mission import Mission
 from autopilot.sensors.base import SensorModel
 from autopilot.signals import Schema, clean_row
@@ -34,9 +35,8 @@ class FlightResult:
     saturated_s: float
     longest_saturation_s: float
     guard_s: float
-    metrics: Any = None  # OnlineMetrics
+    metrics: OnlineMetrics | None = None
     csv_path: Path | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def status(self) -> ExitStatus:

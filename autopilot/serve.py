@@ -1,4 +1,4 @@
-"""Wiring between the runner's :class:`~autopilot.runner.Flight` and the MAVLink bridge.
+"""Wiring between a :class:`~autopilot.loop.Flight` and the MAVLink bridge.
 
 ``flywing serve`` flies until stopped, paced to the wall clock, holding the
 altitude/airspeed setpoints that ground stations send; ``flywing fly
@@ -17,13 +17,12 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
 from autopilot.envelope import FlightEnvelope
 from autopilot.loop import EventLog, ExitStatus, Flight, run
 from autopilot.messages import Command, Measurement
 from autopilot.mission import MissionError, load_mission, parse_mission
-from autopilot.parameters import ENVELOPE_PARAMS
+from autopilot.parameters import ENVELOPE_PARAMS, Param
 from autopilot.sinks.factory import viewer_sinks
 from mavlink_bridge import (
     MavlinkBridge,
@@ -81,6 +80,8 @@ class FlightVehicle:
         if reason is not None:
             self.flight.event(f"setpoint refused ({request.source}): {reason}", "warn")
             return Result(False, reason)
+        if self.following:  # the first ground-station setpoint: the rest starts from the reference
+            self.setpoint = (self.flight.ref.h_m, self.flight.ref.v_mps)
         h = request.altitude_msl_m if request.altitude_msl_m is not None else self.setpoint[0]
         v = request.airspeed_mps if request.airspeed_mps is not None else self.setpoint[1]
         self.setpoint = (h, v)
@@ -287,6 +288,10 @@ def serve(args: argparse.Namespace) -> int:
     if not (math.isfinite(speed) and speed > 0):
         print(f"flywing: --speed must be > 0, got {args.speed}", file=sys.stderr)
         return 2
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        print(f"flywing: --duration must be a number of simulated seconds > 0, got "
+              f"{args.duration}", file=sys.stderr)
+        return 2
     try:
         key = load_signing_key(args.signing_key, SIGNING_ENV)
     except (OSError, ValueError) as exc:
@@ -328,7 +333,7 @@ def serve(args: argparse.Namespace) -> int:
     every = max(1, round(1.0 / (fl.dt_s * SERVE_SINK_RATE_HZ)))
     try:
         outcome = run(fl, n_ticks, every, sinks=sinks, on_tick=srv.on_tick, speed=speed,
-                      stop=lambda: stop["now"])
+                      stop=lambda: stop["now"], min_sleep_s=0.002)
         if outcome.status is ExitStatus.DIVERGED:
             print(f"flywing serve: flight ended: {outcome.reason}", file=sys.stderr)
     finally:
@@ -344,7 +349,7 @@ def serve(args: argparse.Namespace) -> int:
     return 1 if fl.diverged is not None else 0
 
 
-def _doc(p: Any) -> str:
+def _doc(p: Param) -> str:
     """A parameter's description with its unit, for the ground station."""
     unit = f" ({p.unit})" if p.unit not in ("", "1") else ""
     return f"{p.description}{unit}"

@@ -15,7 +15,7 @@ import numpy as np
 from autopilot.control.params import AircraftParams
 from autopilot.control.reference import LongitudinalReference
 from autopilot.envelope import Envelope
-from autopilot.messages import Command, Measurement, Truth
+from autopilot.messages import Command, Measurement
 from autopilot.mission import Mission
 from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
 from autopilot.scenario import EventFn, Scenario
@@ -143,10 +143,6 @@ class Simulation:
     def violation(self) -> str | None:
         """None while the true state is inside the envelope, else the cause in words."""
         return self.envelope.violation(self.state, self.ic.terrain_m)
-
-    def truth(self) -> Truth:
-        """Disturbance and fault truth at the current tick (never given to the controller)."""
-        return self.plant.truth()
 
     @property
     def home(self) -> tuple[float, float, float]:

@@ -191,3 +191,15 @@ def test_each_scheme_logs_its_own_columns(tmp_path: Path) -> None:
         assert ("s_h" in names and "u_vn" in names) is has_sliding
         assert "d_h_hat" in names and "det_g" in names  # both laws have observers and G
         assert len(r.rows[-1]) == len(names)
+
+
+def test_register_refuses_what_would_break_the_lists_it_feeds() -> None:
+    with pytest.raises(ValueError, match="'all' means every controller"):
+        controllers.register(replace(SPEC, name="all"))
+    env = ParamTable((Param("ENV_SPD_MIN", "m/s", 15.0, 45.0, 18.0, "clash"),))
+    with pytest.raises(ValueError, match=r"\['ENV_SPD_MIN'\] are vehicle parameters"):
+        controllers.register(replace(SPEC, name="pd-clash", parameters=env))
+    own_h = (signal("h_m", "m", "clash"),)
+    with pytest.raises(ValueError, match=r"\['h_m'\] are columns of every flight"):
+        controllers.register(replace(SPEC, name="pd-clash", signals=own_h))
+    assert "pd-clash" not in controllers.names() and "all" not in controllers.names()

@@ -3,6 +3,8 @@ logged signals); run ``python tools/gen_docs.py`` after changing a declaration."
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from autopilot import controllers
@@ -11,7 +13,7 @@ from autopilot.parameters import ENVELOPE_PARAMS
 
 
 @pytest.mark.parametrize("path", list(generated_files()), ids=lambda p: p.name)
-def test_generated_docs_are_current(path) -> None:  # type: ignore[no-untyped-def]
+def test_generated_docs_are_current(path: Path) -> None:
     want = generated_files()[path]
     have = path.read_text(encoding="utf-8")
     assert have == want, f"{path.name} has drifted from the code: run python tools/gen_docs.py"

@@ -110,3 +110,46 @@ def _toml(doc: dict[str, object]) -> str:
             lines.append(f"[{table}]")
             lines += [f"{k} = {val(v)}" for k, v in body.items()]  # type: ignore[union-attr]
     return "\n".join(lines) + "\n"
+
+
+def test_a_tick_count_already_reached_flies_nothing(tmp_path: Path) -> None:
+    fl = Flight(_mission(tmp_path), "ccntsm-hsmo")  # type: ignore[arg-type]
+    assert run(fl, -5).status is ExitStatus.COMPLETED and fl.k == 0
+    run(fl, 20)
+    assert run(fl, 10).status is ExitStatus.COMPLETED and fl.k == 20
+
+
+@pytest.mark.parametrize("duration", ["-1", "0", "nan", "inf"])
+def test_serve_refuses_a_duration_that_is_not_a_positive_time(
+        duration: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from autopilot.cli import main
+
+    tlog = tmp_path / "runs" / "s.tlog"
+    rc = main(["serve", "--duration", duration, "--mavlink", "udpout:127.0.0.1:9",
+               "--tlog", str(tlog)])
+    assert rc == 2
+    assert "--duration must be a number of simulated seconds > 0" in capsys.readouterr().err
+    assert not tlog.parent.exists()  # nothing written
+
+
+def test_a_partial_setpoint_while_following_the_mission_keeps_the_reference(
+        tmp_path: Path) -> None:
+    from mavlink_bridge import SetpointRequest
+
+    doc = {**HOLD, "reference": {**HOLD["reference"],  # type: ignore[dict-item]
+                                 "airspeed": {"points": [[0.0, 25.0], [0.5, 27.0]]}}}
+    path = tmp_path / "m.toml"
+    path.write_text(_toml(doc), encoding="utf-8")
+    srv = Server(path, ["udpout:127.0.0.1:9"], "ccntsm-hsmo", tlog_path=tmp_path / "s.tlog",
+                 follow_mission=True)
+    try:
+        for _ in range(2000):
+            srv.step()
+        v_ref = srv.flight.ref.v_mps
+        assert v_ref > 25.1  # the mission's profile (shaped towards 27 m/s) was flown
+        res = srv.vehicle.request_setpoint(SetpointRequest(altitude_msl_m=110.0,
+                                                           source="test"))
+        assert res.accepted
+        assert srv.vehicle.setpoint == (110.0, pytest.approx(v_ref))  # not the start's 25
+    finally:
+        srv.close()

@@ -32,14 +32,13 @@ on any version).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any, TypeVar, cast
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from autopilot.control._lie_generated import lie_terms as _lie_terms_py
-from autopilot.control.layout import Layout
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -58,6 +57,59 @@ except ImportError:  # pragma: no cover - exercised only without numba installed
     JIT_AVAILABLE = False
 
 Vec = NDArray[np.float64]
+
+
+# ---------------------------------------------------------------------------------------------
+# Named layouts of the flat vectors the compiled functions read and write
+#
+# numba's compiled functions take plain arrays, not objects; each array's layout is declared
+# below once, as named fields with their lengths.  The kernel indexes with the offsets
+# (module-level integers: constants to numba, and in this file, so that numba's cache, keyed
+# on this file, is rebuilt when a layout changes), and the Python side fills the arrays by
+# name with Layout.pack, so the builders and the kernel cannot disagree on where a value sits.
+
+
+class Layout:
+    """Fields (name, length) laid end to end in a 1-D float64 vector."""
+
+    def __init__(self, name: str, fields: Iterable[tuple[str, int]]) -> None:
+        self.name = name
+        self.offset: dict[str, int] = {}
+        self.length: dict[str, int] = {}
+        off = 0
+        for field, n in fields:
+            if field in self.offset:
+                raise ValueError(f"{name}: field {field!r} declared twice")
+            if n < 1:
+                raise ValueError(f"{name}.{field}: length must be ≥ 1, got {n}")
+            self.offset[field], self.length[field] = off, n
+            off += n
+        #: Length of the whole vector.
+        self.size = off
+
+    def __getitem__(self, field: str) -> int:
+        """The offset of ``field``."""
+        return self.offset[field]
+
+    def span(self, field: str) -> slice:
+        """The slice of ``field`` in the vector."""
+        o = self.offset[field]
+        return slice(o, o + self.length[field])
+
+    def pack(self, **values: ArrayLike) -> NDArray[np.float64]:
+        """A vector with every field given by name (each exactly once, of its length)."""
+        missing = [f for f in self.offset if f not in values]
+        extra = [f for f in values if f not in self.offset]
+        if missing or extra:
+            raise ValueError(f"{self.name}: missing fields {missing}, unknown fields {extra}")
+        v = np.empty(self.size)
+        for field, value in values.items():
+            arr = np.atleast_1d(np.asarray(value, dtype=np.float64))
+            if arr.shape != (self.length[field],):
+                raise ValueError(f"{self.name}.{field}: need {self.length[field]} value(s), "
+                                 f"got shape {arr.shape}")
+            v[self.span(field)] = arr
+        return v
 
 #: The generated Lie terms (autopilot.control._lie_generated), compiled unchanged.
 lie_terms = _compile(_lie_terms_py)
@@ -169,7 +221,6 @@ def eso_step(z: Vec, new: Vec, y: float, u_known: float, dt_s: float, gains: Vec
 #: A guard's parameters (:meth:`autopilot.control.gains.InversionGuard.vector`).
 GUARD = Layout("guard", (("det_min", 1), ("damping", 1), ("elevator_scale_rad", 1),
                          ("throttle_scale", 1), ("h_scale_mps4", 1), ("v_scale_mps3", 1)))
-GUARD_SIZE = GUARD.size
 _G_DET_MIN, _G_DAMPING, _G_WE = GUARD["det_min"], GUARD["damping"], GUARD["elevator_scale_rad"]
 _G_WT, _G_NH, _G_NV = GUARD["throttle_scale"], GUARD["h_scale_mps4"], GUARD["v_scale_mps3"]
 
@@ -353,7 +404,6 @@ def shaper_axis_step(r: float, y: Vec, target: float, dt_s: float, phi: NDArray[
 LATERAL = Layout("lateral", tuple((name, 1) for name in (
     "k_phi", "k_p_s", "k_psi", "bank_limit_rad", "k_r_s", "k_beta", "aileron_limit_rad",
     "rudder_limit_rad", "v_min_mps", "g_mps2")))
-LATERAL_SIZE = LATERAL.size
 _L_K_PHI, _L_K_P, _L_K_PSI, _L_BANK = (LATERAL["k_phi"], LATERAL["k_p_s"], LATERAL["k_psi"],
                                        LATERAL["bank_limit_rad"])
 _L_K_R, _L_K_BETA, _L_AIL, _L_RUD = (LATERAL["k_r_s"], LATERAL["k_beta"],

@@ -37,6 +37,7 @@ class Diagnostics(Protocol):
     ``u_h_known`` (m/s⁴) and ``u_v_known`` (m/s³) are the model-based known
     inputs f + G·u the controller's observers were given (0 for a law that has
     no model); the logged true lumped disturbances are taken relative to them.
+    (u_v_known: m/s⁴, the unit of e_v⁽³⁾.)
     """
 
     elevator_saturated: bool  # δe at a controller limit this tick
@@ -119,9 +120,24 @@ _REGISTRY: dict[str, ControllerSpec] = {}
 
 
 def register(spec: ControllerSpec) -> ControllerSpec:
-    """Add a controller to the registry (ValueError if the name is taken)."""
-    if spec.name in _REGISTRY:
-        raise ValueError(f"a controller named {spec.name!r} is already registered")
+    """Add a controller to the registry.
+
+    ValueError if the name is taken (or is ``all``, which means every controller), if a
+    parameter would shadow a vehicle parameter, or a signal a column of every flight.
+    """
+    from autopilot.parameters import ENVELOPE_PARAMS
+    from autopilot.signals import FLAG_SIGNALS, STATE_SIGNALS, TRUTH_SIGNALS
+
+    if spec.name in _REGISTRY or spec.name == "all":
+        raise ValueError(f"a controller named {spec.name!r} is already registered"
+                         if spec.name != "all" else "'all' means every controller: not a name")
+    clash = sorted(set(spec.parameters.names) & set(ENVELOPE_PARAMS.names))
+    if clash:
+        raise ValueError(f"controller {spec.name}: parameters {clash} are vehicle parameters")
+    base = {s.name for s in (*STATE_SIGNALS, *TRUTH_SIGNALS, *FLAG_SIGNALS)}
+    clash = sorted({s.name for s in spec.signals} & base)
+    if clash:
+        raise ValueError(f"controller {spec.name}: signals {clash} are columns of every flight")
     _REGISTRY[spec.name] = spec
     return spec
 

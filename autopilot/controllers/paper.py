@@ -164,18 +164,21 @@ SLIDING_SIGNALS: tuple[Signal, ...] = (
 DET_G_SIGNAL = signal("det_g", "1", "det G of the input matrix at the measured state",
                       "inversion", "det G")
 
-_CCNTSM_SIGNALS = (*OBSERVER_SIGNALS, *SLIDING_SIGNALS, DET_G_SIGNAL)
-_CNDI_SIGNALS = (*OBSERVER_SIGNALS, DET_G_SIGNAL)  # CNDI has no sliding variables
+CCNTSM_SIGNALS = (*OBSERVER_SIGNALS, *SLIDING_SIGNALS, DET_G_SIGNAL)
+CNDI_SIGNALS = (*OBSERVER_SIGNALS, DET_G_SIGNAL)  # CNDI has no sliding variables
 
 
 def _values_for(signals: tuple[Signal, ...]) -> Callable[[Any], tuple[float, ...]]:
     """The logged values of ``signals``: the diagnostics' fields of the same names."""
     names = tuple(s.name for s in signals)
     zeros = (0.0,) * len(names)
-    get = attrgetter(*names)
+    get = attrgetter(*names)  # one C call for all of them (a tuple for ≥ 2 names)
 
     def values(d: TickDiagnostics | None) -> tuple[float, ...]:
-        return zeros if d is None else get(d)
+        if d is None:
+            return zeros
+        v = get(d)
+        return v if len(names) > 1 else (v,)
 
     return values
 
@@ -195,7 +198,7 @@ _DESCRIPTIONS = {
 }
 
 for _name, (_law, _obs) in SCHEMES.items():
-    _sigs = _CCNTSM_SIGNALS if _law == "ccntsm" else _CNDI_SIGNALS
+    _sigs = CCNTSM_SIGNALS if _law == "ccntsm" else CNDI_SIGNALS
     register(ControllerSpec(
         name=_name, description=_DESCRIPTIONS[_name], parameters=PAPER_PARAMS, signals=_sigs,
         named_config=config_named, with_params=with_gains, build=_builder(_name),

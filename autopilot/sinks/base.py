@@ -22,29 +22,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Final, Protocol, runtime_checkable
 
-#: Keys a tick row may carry (SI units, radians).  A catalogue, not a
-#: requirement: sinks log what is present and skip what is missing.
-ROW_KEYS: Final[tuple[str, ...]] = (
-    "t_s",  # simulated time (s)
-    "h_m", "h_ref_m",  # altitude MSL and its command (m)
-    "v_mps", "v_ref_mps",  # true airspeed and its command (m/s)
-    "gamma_rad", "alpha_rad", "q_radps",  # flight-path angle, angle of attack, pitch rate
-    "theta_rad", "phi_rad", "psi_rad",  # pitch, roll, heading (0 = north, positive east)
-    "x_n_m", "y_e_m",  # position north / east of home (m)
-    "throttle_pos", "throttle_rate_ps",  # δT [0, 1] and δ̇T (1/s)
-    "elevator_cmd_rad", "throttle_cmd",  # δe (rad), δt [0, 1]
-    "aileron_cmd_rad", "rudder_cmd_rad",  # δa, δr (rad)
-    "elevator_eff", "throttle_eff",  # remaining actuator effectiveness [0, 1] (truth)
-    "wind_along_mps",  # headwind along the track (m/s, truth)
-    "wind_n_mps", "wind_e_mps", "wind_d_mps",  # wind velocity towards N / E / down (m/s, truth)
-    "e_h_m", "e_v_mps",  # tracking errors H − H_d, V − V_d
-    "e_h_dot_hat", "e_h_ddot_hat", "e_h_dddot_hat", "d_h_hat",  # altitude observer (m/s^k)
-    "e_v_dot_hat", "e_v_ddot_hat", "d_v_hat",  # velocity observer (m/s^(k+1))
-    "s_h", "s_v",  # sliding variables
-    "e_h_dot_true", "e_h_ddot_true", "e_h_dddot_true", "d_h_true",  # what the observer estimates
-    "e_v_dot_true", "e_v_ddot_true", "d_v_true",
-    "saturated", "guard",  # status flags (0 = clear)
-)
+from autopilot.controllers import paper as _paper
+from autopilot.signals import flight_schema
+
+#: Keys a tick row may carry (SI units, radians): the columns of a flight of the paper's
+#: scheme, from :mod:`autopilot.signals` (another controller brings its own signals and lacks
+#: some of these).  A catalogue, not a requirement: sinks log what is present and skip what
+#: is missing.
+ROW_KEYS: Final[tuple[str, ...]] = flight_schema(_paper.CCNTSM_SIGNALS).names
 
 #: Event levels, mildest first.  ``"warning"`` is accepted as ``"warn"``.
 EVENT_LEVELS: Final[tuple[str, ...]] = ("trace", "debug", "info", "warn", "error", "critical")

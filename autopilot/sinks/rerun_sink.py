@@ -44,7 +44,6 @@ from typing import TYPE_CHECKING, Final, Literal
 import numpy as np
 import numpy.typing as npt
 
-from autopilot import controllers
 from autopilot import signals as sig
 from autopilot.controllers import paper as _paper
 from autopilot.sinks.base import check_level
@@ -153,13 +152,13 @@ PLOT_TABS: Final[tuple[tuple[str, tuple[Plot, ...]], ...]] = (
     )),
     ("disturbance · sliding", (
         Plot("D_h: estimate and truth (m/s⁴)", ("d_h_hat", "d_h_true"), legend="LeftBottom"),
-        Plot("D_v: estimate and truth (m/s³)", ("d_v_hat", "d_v_true"), legend="LeftBottom"),
+        Plot("D_v: estimate and truth (m/s⁴)", ("d_v_hat", "d_v_true"), legend="LeftBottom"),
         Plot("sliding variable s_h", ("s_h",), legend="LeftTop"),
         Plot("sliding variable s_v", ("s_v",), legend="LeftBottom"),
     )),
     ("switching · inversion", (
         Plot("switching term u_hn (m/s⁴)", ("u_hn",), legend="RightTop"),
-        Plot("switching term u_vn (m/s³)", ("u_vn",)),
+        Plot("switching term u_vn (m/s⁴)", ("u_vn",)),
         Plot("det G of the inverted input matrix", ("det_g",)),
     )),
     ("attitude", (
@@ -454,9 +453,6 @@ class RerunSink:
                     f"controller {controller!r} would share the subtree /{segment} with "
                     f"{flight.name!r}: give each controller flown a distinct name"
                 )
-        if controller in controllers.names():  # a registered controller's own signals
-            for s in _series_of(controllers.get(controller).signals):
-                _BY_KEY.setdefault(s.key, s)
         color = _PALETTE[len(self._flights) % len(_PALETTE)]
         flight = _Flight(controller, segment, color, rows=[], styled=set())
         self._flights[controller] = flight
