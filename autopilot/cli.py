@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
+import autopilot
 from autopilot import controllers
 from autopilot.mission import CONFIGS, MissionError, load_mission
 from autopilot.sinks.factory import viewer_sinks
@@ -19,9 +21,38 @@ def _speed(args: argparse.Namespace) -> float | None:
         return 1.0
     if args.speed is not None:
         if not (math.isfinite(args.speed) and args.speed > 0):
-            raise SystemExit(f"flywing: --speed must be > 0, got {args.speed}")
+            raise ValueError(f"--speed must be > 0, got {args.speed}")
         return float(args.speed)
     return None
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def dir_problem(label: str, path: Path) -> str | None:
+    """None if ``path`` is a directory that exists or can be made and written, else why not
+    (nothing is created)."""
+    if path.exists() and not path.is_dir():
+        return f"{label} {path}: exists and is not a directory"
+    base = _nearest_existing(path)
+    if not base.is_dir():
+        return f"{label} {path}: {base} is not a directory"
+    if not os.access(base, os.W_OK | os.X_OK):
+        return f"{label} {path}: {base} is not writable"
+    return None
+
+
+def file_problem(label: str, path: Path) -> str | None:
+    """None if a file can be written at ``path`` (its folder exists or can be made), else why."""
+    if path.is_dir():
+        return f"{label} {path}: is a directory, not a file"
+    if path.exists() and not os.access(path, os.W_OK):
+        return f"{label} {path}: exists and is not writable"
+    return dir_problem(label, path.parent)
 
 
 def _progress_printer(label: str) -> object:
@@ -62,6 +93,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
     except MissionError as exc:
         print(f"flywing: {exc}", file=sys.stderr)
         return 2
+    for warning in mission.warnings:
+        print(f"flywing: warning: {warning}", file=sys.stderr)
     if args.controller == "all":
         flown: Sequence[str] = controllers.names()
     elif args.controller:
@@ -69,12 +102,27 @@ def cmd_fly(args: argparse.Namespace) -> int:
     else:
         flown = mission.controllers
     out = args.out or Path("runs") / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    # Every argument is checked before anything is flown or written.
     if args.seed is not None and args.seed < 0:
-        print(f"flywing: --seed must be an integer ≥ 0, got {args.seed}", file=sys.stderr)
-        return 2
+        return _usage(f"--seed must be an integer ≥ 0, got {args.seed}")
     if args.log_rate is not None and not (math.isfinite(args.log_rate) and args.log_rate > 0):
-        print(f"flywing: --log-rate must be > 0 Hz, got {args.log_rate}", file=sys.stderr)
-        return 2
+        return _usage(f"--log-rate must be > 0 Hz, got {args.log_rate}")
+    try:
+        speed = _speed(args)
+    except ValueError as exc:
+        return _usage(str(exc))
+    if args.mavlink:
+        from mavlink_bridge import EndpointSpec
+
+        for url in args.mavlink:
+            try:
+                EndpointSpec.parse(url)
+            except ValueError as exc:
+                return _usage(str(exc))
+    problem = dir_problem("--out", Path(out)) or (
+        file_problem("--rrd", args.rrd) if args.rrd else None)
+    if problem:
+        return _usage(problem)
     sinks = _viewer_sinks(args)
     bridge_hook = None
     bridge = None
@@ -89,7 +137,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
             progress = _progress_printer(f"{mission.name} / {c}")
             (Path(out) / c).mkdir(parents=True, exist_ok=True)
             r = fly(mission, c, config=args.config, log_rate_hz=args.log_rate, seed=args.seed,
-                    speed=_speed(args), sinks=sinks, on_tick=bridge_hook,  # type: ignore[arg-type]
+                    speed=speed, sinks=sinks, on_tick=bridge_hook,  # type: ignore[arg-type]
                     progress=progress,  # type: ignore[arg-type]
                     csv_path=Path(out) / c / "timeseries.csv", keep_rows=False)
             if progress is not None:
@@ -115,6 +163,12 @@ def cmd_fly(args: argparse.Namespace) -> int:
     return 0
 
 
+def _usage(message: str) -> int:
+    """Report a user error in one line; the exit status of every usage error (2)."""
+    print(f"flywing: {message}", file=sys.stderr)
+    return 2
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     """Fly until stopped, holding ground-station setpoints, serving MAVLink."""
     from autopilot.serve import serve
@@ -125,6 +179,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``flywing``."""
     ap = argparse.ArgumentParser(prog="flywing", description=__doc__)
+    ap.add_argument("--version", action="version", version=f"flywing {autopilot.__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     f = sub.add_parser("fly", help="fly a scripted mission headless")
     f.add_argument("mission", type=Path)
@@ -176,10 +231,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("flywing: interrupted (files written so far are closed)", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `flywing fly … | head`: not an error of ours
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception:
+        import traceback
+
+        traceback.print_exc()
+        print(f"flywing {autopilot.__version__}: this is a bug in flywing, not in what you gave "
+              "it; please report it with the lines above at the project's issue tracker",
+              file=sys.stderr)
+        return 70
 
 
 if __name__ == "__main__":

@@ -60,10 +60,19 @@ class EventLog:
 
     def __init__(self) -> None:
         self.items: list[tuple[float, str, str]] = []
+        self._told: set[int] = set()
 
-    def add(self, t_s: float, text: str, level: str = "info") -> None:
-        """Record an event at simulated time ``t_s``."""
+    def add(self, t_s: float, text: str, level: str = "info", notify: bool = True) -> None:
+        """Record an event at simulated time ``t_s``; ``notify=False``: it was already told to
+        whoever caused it (a ground station's refused request), so it is not relayed again."""
+        if not notify:
+            self._told.add(len(self.items))
         self.items.append((t_s, text, level))
+
+    def to_relay(self, cursor: int) -> tuple[list[tuple[float, str, str]], int]:
+        """Like :meth:`since`, without the events added with ``notify=False``."""
+        n = len(self.items)
+        return [e for i, e in enumerate(self.items[cursor:n], cursor) if i not in self._told], n
 
     def since(self, cursor: int) -> tuple[list[tuple[float, str, str]], int]:
         """The events after ``cursor`` and the cursor to pass next time."""
@@ -212,9 +221,10 @@ class Flight:
             return Outcome(ExitStatus.DIVERGED, self.diverged, self.t_s)
         return Outcome(ExitStatus.STOPPED if stopped else ExitStatus.COMPLETED)
 
-    def event(self, text: str, level: str = "info") -> None:
-        """Record a mission/ground-station event at the current simulated time."""
-        self.log.add(self.sim.k * self.dt_s, text, level)
+    def event(self, text: str, level: str = "info", notify: bool = True) -> None:
+        """Record a mission/ground-station event at the current simulated time (see
+        :meth:`EventLog.add` for ``notify``)."""
+        self.log.add(self.sim.k * self.dt_s, text, level, notify)
 
     def reconfigure(self, config: Any) -> None:
         """Fly with a new configuration record of the controller from the next tick on."""

@@ -144,6 +144,8 @@ class Mission:
     expect_per_controller: Mapping[str, Mapping[str, float | bool]] = field(default_factory=dict)
     #: Propeller disc area: the paper's printed 0.20 m² or the Aerosonde 0.2027 m².
     prop_area: str = "printed"
+    #: What is legal but probably not meant (an event after the end, an empty window).
+    warnings: tuple[str, ...] = ()
 
     def expect_for(self, controller: str) -> dict[str, float | bool]:
         """The [expect] criteria of one controller: the common ones, overridden by its own."""
@@ -241,8 +243,17 @@ def load_mission(path: str | Path) -> Mission:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError as exc:
         raise MissionError(f"{p}: no such mission file") from exc
+    except IsADirectoryError as exc:
+        raise MissionError(f"{p}: is a directory; a mission is a TOML file") from exc
+    except UnicodeDecodeError as exc:
+        raise MissionError(f"{p}: not UTF-8 text (byte {exc.start}); a mission is a TOML "
+                           "text file") from exc
+    except OSError as exc:
+        raise MissionError(f"{p}: cannot be read: {exc.strerror or exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise MissionError(f"{p}: not valid TOML: {exc}") from exc
+    except RecursionError as exc:  # absurdly nested arrays or tables
+        raise MissionError(f"{p}: nested too deeply to be a mission") from exc
     return parse_mission(raw, p)
 
 
@@ -262,7 +273,10 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     name = m.get("name", p.stem)
     if not isinstance(name, str) or not name:
         raise _err(p, "mission.name", "must be a non-empty string")
-    duration = _num(p, "mission.duration_s", m.get("duration_s", 0.0), 0.01, 3600.0)
+    if "duration_s" not in m:
+        raise _err(p, "mission.duration_s", "is required: the simulated flight time in s, "
+                                            "0.01 … 3600")
+    duration = _num(p, "mission.duration_s", m["duration_s"], 0.01, 3600.0)
     dt = _num(p, "mission.dt_s", m.get("dt_s", 0.001), 1e-4, 0.01)
     drag = m.get("drag", "printed")
     if drag not in DRAGS:
@@ -354,9 +368,19 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
 
     worst = (sum(abs(w.headwind_mps) + w.amplitude_mps for w in winds)
              + max((sum(abs(w.ned_mps[i]) for w in winds) for i in range(3)), default=0.0))
-    if worst > 60.0:
-        raise _err(p, "wind", f"the wind terms can add up to {worst:.1f} m/s; at most 60 m/s "
-                              "in all (the plant's limit)")
+    # A wind change of W moves the airspeed by up to W at once: the summed terms must leave
+    # the start airspeed inside the divergence envelope's floor (Envelope.v_min_mps, 8 m/s).
+    v0 = initial.get("v_mps", 25.0)  # (InitialState's default airspeed)
+    margin = v0 - 8.0
+    if worst > margin:
+        raise _err(p, "wind", f"the wind terms can add up to {worst:.1f} m/s; at most "
+                              f"{margin:.1f} m/s in all (the start airspeed {v0:g} m/s less "
+                              "the 8 m/s floor of the flight envelope)")
+    warnings: list[str] = []
+    for i, term in enumerate(winds):
+        if term.kind == "step" and term.at_s > duration:
+            warnings.append(f"{p}: [wind[{i}].at_s] {term.at_s:g} s is after the end of the "
+                            f"mission ({duration:g} s): it will not happen")
 
     faults = []
     for key, f in _table_array(p, raw, "fault"):
@@ -364,9 +388,12 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
         if f.get("surface") not in ("elevator", "throttle"):
             raise _err(p, f"{key}.surface", f"must be 'elevator' or 'throttle', got "
                                            f"{f.get('surface')!r}")
+        at_s = _num(p, f"{key}.at_s", f.get("at_s"), 0.0)
+        if at_s > duration:
+            warnings.append(f"{p}: [{key}.at_s] {at_s:g} s is after the end of the mission "
+                            f"({duration:g} s): it will not happen")
         faults.append(Fault(
-            f["surface"], _num(p, f"{key}.at_s", f.get("at_s"), 0.0),
-            _num(p, f"{key}.effectiveness", f.get("effectiveness"), 0.0, 1.0),
+            f["surface"], at_s, _num(p, f"{key}.effectiveness", f.get("effectiveness"), 0.0, 1.0),
         ))
 
     nz = raw.get("noise", {})
@@ -394,6 +421,12 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     expect_per = {
         c: _expect_table(p, f"expect.{c}", exp[c]) for c in known if c in exp
     }
+    for where, tab in (("expect", expect), *((f"expect.{c}", t) for c, t in expect_per.items())):
+        after = tab.get("after_s")
+        if after is not None and not float(after) < duration:
+            warnings.append(f"{p}: [{where}.after_s] {float(after):g} s is not before the end "
+                            f"of the mission ({duration:g} s): its maxima cannot be judged and "
+                            "will fail")
     for spec in specs:  # refused now, by each controller's parameter rules, not mid-flight
         own = {k: v for k, v in gains_v.items() if k in spec.parameters}
         if not own:
@@ -406,6 +439,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
 
     return Mission(
         path=p, name=name, description=str(m.get("description", "")), duration_s=duration,
+        warnings=tuple(warnings),
         dt_s=dt, drag=drag, prop_area=prop_area, config=config, controllers=tuple(ctrls), seed=seed,
         score_from_s=score_from, initial=initial, reference_kind=rkind, shaped=shaped,
         altitude=alt, airspeed=spd, heading_deg=heading, wind=tuple(winds),

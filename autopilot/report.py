@@ -149,9 +149,17 @@ def check_expectations(
         "passed": (not result.diverged) == completes,
         "doc": EXPECT_KEYS["completes"],
     }
+    after = float(exp.get("after_s", mission.score_from_s))
+    empty = {"e_h_max_m": after >= result.sim_time_s, "e_v_max_mps": after >= result.sim_time_s,
+             "e_h_rms_max_m": mission.score_from_s >= result.sim_time_s,
+             "e_v_rms_max_mps": mission.score_from_s >= result.sim_time_s}
     for key, value in expectation_values(mission, result, t, eh, ev).items():
         if key in exp:
             limit = float(exp[key])
+            if empty.get(key, False):  # no tick in the window: nothing to judge, no pass
+                checks[key] = {"limit": limit, "measured": None, "passed": False,
+                               "doc": EXPECT_KEYS[key], "note": "no tick in the window"}
+                continue
             ok = (not result.diverged) and value <= limit
             checks[key] = {"limit": limit, "measured": value, "passed": ok,
                            "doc": EXPECT_KEYS[key]}
@@ -189,8 +197,9 @@ def write_comparison(path: Path, mission: Mission, summaries: Mapping[str, Mappi
         for name, s in summaries.items():
             for ev in s["events"]:
                 if not ev["reached"]:
+                    why = "diverged before" if s["diverged"] else "after the end of the flight"
                     lines.append(f"| {name} | {ev['event']} at {ev['t_s']:g} s | not reached "
-                                 "(diverged before) | | | | | |")
+                                 f"({why}) | | | | | |")
                     continue
 
                 def fmt(x: float | None) -> str:
@@ -207,10 +216,13 @@ FIGURES: Sequence[tuple[str, str, Sequence[tuple[str, str]]]] = (
     ("fig2_tracking_errors.png", "Fig. 2: tracking errors",
      (("e_h_m", "e_h (m)"), ("e_v_mps", "e_v (m/s)"))),
     ("fig3_4_controls.png", "Fig. 3-4: elevator, throttle command and engine throttle",
-     (("elevator_cmd_rad", "δe (rad)"), ("throttle_cmd", "δt"), ("throttle_pos", "δT"))),
-    ("fig5_altitude_estimates.png", "Fig. 5: altitude-channel estimates (dashed: truth)",
+     (("elevator_cmd_rad", "δe (rad)"), ("throttle_cmd", "δt (0-1)"),
+      ("throttle_pos", "δT (0-1)"))),
+    ("fig5_altitude_estimates.png", "Fig. 5: altitude-channel estimates (thin) and truth "
+     "(wide, pale)",
      (("e_h_dot_hat", "ė_h (m/s)"), ("e_h_ddot_hat", "ë_h (m/s²)"))),
-    ("fig6_airspeed_estimates.png", "Fig. 6: airspeed-channel estimates (dashed: truth)",
+    ("fig6_airspeed_estimates.png", "Fig. 6: airspeed-channel estimates (thin) and truth "
+     "(wide, pale)",
      (("e_v_dot_hat", "ė_v (m/s²)"), ("e_v_ddot_hat", "ë_v (m/s³)"))),
 )
 TRUTH_OF = {"e_h_dot_hat": "e_h_dot_true", "e_h_ddot_hat": "e_h_ddot_true",
@@ -255,31 +267,48 @@ def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult]
     wanted = ["t_s", *{c for _, _, panels in FIGURES for c, _ in panels}, *TRUTH_OF.values()]
     data = {r.controller: _plot_columns(r, wanted) for r in results}
     paths = []
+    events = mission.events()
     for fname, title, panels in FIGURES:
-        fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.6 * len(panels)), sharex=True)
+        # legends go to the right of the axes, where they cover no data
+        fig, axes = plt.subplots(len(panels), 1, figsize=(11, 2.6 * len(panels)), sharex=True)
         axes = np.atleast_1d(axes)
-        for ax, (col, label) in zip(axes, panels, strict=True):
-            for r in results:
+        for row, (ax, (col, label)) in enumerate(zip(axes, panels, strict=True)):
+            for i, r in enumerate(results):
                 cols = data[r.controller]
                 if col not in cols:
                     continue
                 t = cols["t_s"]
-                (line,) = ax.plot(t, cols[col], lw=0.9, label=r.controller)
-                if col in TRUTH_OF:
-                    ax.plot(t, cols[TRUTH_OF[col]], lw=0.7, ls="--",
-                            color=line.get_color(), alpha=0.6)
+                color = f"C{i % 10}"  # one colour per controller in every panel and figure
+                if col in TRUTH_OF and TRUTH_OF[col] in cols:
+                    ax.plot(t, cols[TRUTH_OF[col]], lw=3.0, alpha=0.35, zorder=1, color=color,
+                            label=f"{r.controller}: truth")
+                (line,) = ax.plot(t, cols[col], lw=0.9, zorder=2, color=color,
+                                  label=(f"{r.controller}: estimate" if col in TRUTH_OF
+                                         else r.controller))
                 if r.diverged and r.divergence_time_s is not None:
                     ax.axvline(r.divergence_time_s, color=line.get_color(), ls=":", lw=0.8)
-            for te, _ in mission.events():
-                ax.axvline(te, color="grey", lw=0.5)
+                    if row == 0:
+                        ax.annotate(f"{r.controller} diverged", (r.divergence_time_s, 0.02),
+                                    xycoords=("data", "axes fraction"), rotation=90,
+                                    fontsize=7, color=line.get_color(), ha="right",
+                                    va="bottom")
+            for te, text in events:
+                ax.axvline(te, color="grey", lw=0.6)
+                if row == 0:  # each event named once, at the top of the figure
+                    ax.annotate(text, (te, 1.0), xycoords=("data", "axes fraction"),
+                                xytext=(2, -2), textcoords="offset points", fontsize=7,
+                                color="dimgrey", ha="left", va="top")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=8, ncol=4)
-        axes[0].set_title(f"{title} — {mission.name}, {results[0].config}, drag {mission.drag}")
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                      borderaxespad=0.0)
+        axes[0].set_title(f"{title} — {mission.name}, {results[0].config}, drag {mission.drag}",
+                          fontsize=10)
         axes[-1].set_xlabel("t (s)")
+        fig.align_ylabels(axes)
         fig.tight_layout()
         p = out_dir / fname
-        fig.savefig(p, dpi=110)
+        fig.savefig(p, dpi=110, bbox_inches="tight")
         plt.close(fig)
         paths.append(p)
     return paths

@@ -78,7 +78,9 @@ class FlightVehicle:
         home = self.flight.plant.home[2]
         reason = self.envelope.check(request.altitude_msl_m, request.airspeed_mps, home)
         if reason is not None:
-            self.flight.event(f"setpoint refused ({request.source}): {reason}", "warn")
+            # the bridge tells the ground station in its ACK and STATUSTEXT: log it only
+            self.flight.event(f"setpoint refused ({request.source}): {reason}", "warn",
+                              notify=False)
             return Result(False, reason)
         if self.following:  # the first ground-station setpoint: the rest starts from the reference
             self.setpoint = (self.flight.ref.h_m, self.flight.ref.v_mps)
@@ -87,7 +89,8 @@ class FlightVehicle:
         self.setpoint = (h, v)
         self.following = False
         self.flight.reference.set_target(h, v)
-        self.flight.event(f"setpoint accepted ({request.source}): {h:.1f} m, {v:.1f} m/s")
+        self.flight.event(f"setpoint accepted ({request.source}): {h:.1f} m, {v:.1f} m/s",
+                          notify=False)
         return Result(True)
 
     def params(self) -> Sequence[ParamInfo]:
@@ -109,7 +112,7 @@ class FlightVehicle:
                 return Result(False, f"{name}: {exc}" if not str(exc).startswith(name)
                               else str(exc))
             self.envelope = env
-            self.flight.event(f"parameter {name} = {value:g}")
+            self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
             return Result(True)
         if name not in spec.parameters:
             return Result(False, f"unknown parameter {name!r}")
@@ -118,7 +121,7 @@ class FlightVehicle:
             self.flight.reconfigure(cfg)
         except ValueError as exc:
             return Result(False, str(exc))
-        self.flight.event(f"parameter {name} = {value:g}")
+        self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
         return Result(True)
 
     def set_armed(self, armed: bool) -> Result:
@@ -178,7 +181,7 @@ class EventForwarder:
         """Send the events ``fl`` recorded since the last call (a new flight starts over)."""
         if self._log is not fl.log:
             self._log, self._cursor = fl.log, 0
-        new, self._cursor = fl.log.since(self._cursor)
+        new, self._cursor = fl.log.to_relay(self._cursor)
         for _, text, level in new:
             bridge.statustext(text[:200], _LEVEL.get(level, Severity.INFO))
 
@@ -307,6 +310,12 @@ def serve(args: argparse.Namespace) -> int:
         print(f"flywing: {exc}", file=sys.stderr)
         return 2
     fl = srv.flight
+    floor = srv.vehicle.envelope.alt_floor_agl_m
+    agl = fl.measurement.h_m - fl.plant.home[2]
+    if agl < floor:
+        print(f"flywing serve: note: the flight starts {agl:.1f} m above home, below the "
+              f"{floor:g} m floor that ground-station altitude setpoints must respect "
+              "(ENV_ALT_MIN_M); it holds its start until a setpoint arrives", file=sys.stderr)
     try:
         sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate)
         for s in sinks:

@@ -87,6 +87,26 @@ _FTP_ACK, _FTP_NAK, _FTP_ERR_UNKNOWN_COMMAND = 128, 129, 7
 _STATUSTEXT_LEN = 50
 _STATUSTEXT_MAX = 200  # longer texts are cut (4 chunks)
 _DEDUPE_S = 1.0  # an identical STATUSTEXT within this simulated time is not repeated
+#: Symbols our texts use, as ground stations can show them (STATUSTEXT is ASCII in practice).
+_ASCII = str.maketrans({
+    "≤": "<=", "≥": ">=", "≠": "!=", "·": "*", "×": "x", "−": "-", "–": "-", "—": "-",
+    "…": "...", "°": " deg", "²": "^2", "³": "^3", "⁴": "^4", "⁵": "^5", "±": "+/-",
+    "→": "->", "←": "<-", "δ": "d", "Δ": "D", "γ": "gamma", "α": "alpha", "θ": "theta",
+    "φ": "phi", "ψ": "psi", "ρ": "rho", "η": "eta", "λ": "lambda", "µ": "u", "μ": "u",
+    "“": '"', "”": '"', "‘": "'", "’": "'",
+})
+
+
+def ascii_text(text: str) -> str:
+    """``text`` in ASCII: known symbols spelled out, accents dropped, anything else '?'."""
+    import unicodedata
+
+    out = text.translate(_ASCII)
+    if out.isascii():
+        return out
+    plain = unicodedata.normalize("NFKD", out)
+    return "".join(c if c.isascii() else ("" if unicodedata.combining(c) else "?")
+                   for c in plain)
 _MAX_LOGGED_ERRORS = 10
 
 
@@ -516,7 +536,7 @@ class MavlinkBridge:
     def _flush_statustexts(self) -> None:
         for _ in range(min(len(self._statustexts), self._cfg.statustexts_per_tick)):
             severity, text = self._statustexts.popleft()
-            raw = text.encode("ascii", "replace")[:_STATUSTEXT_MAX]
+            raw = ascii_text(text).encode("ascii", "replace")[:_STATUSTEXT_MAX]
             if len(raw) <= _STATUSTEXT_LEN:
                 chunks, text_id = [raw], 0
             else:

@@ -141,3 +141,24 @@ def test_the_wing_keeps_flying_on_its_setpoint(rig: Rig) -> None:
     m = rig.srv.flight.measurement
     assert abs(m.h_m - 100.0) < 1.0 and abs(m.v_mps - 25.0) < 0.5
     assert math.isfinite(m.h_m)
+
+
+def test_a_refused_setpoint_is_told_once_in_ascii(rig: Rig) -> None:
+    """One STATUSTEXT per refusal (the bridge's; the flight log keeps its own copy), ASCII."""
+    rig.gcs.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 0, 99.0, -1, 0, 0,
+                                  0, 0)
+    rig.run(300)
+    texts = [m.text for m in rig.msgs if m.get_type() == "STATUSTEXT"]
+    refused = [t for t in texts if "refused" in t]
+    assert len(refused) == 1, texts
+    assert "99" in refused[0] and "envelope" in "".join(texts)  # (in its second chunk)
+    assert any("setpoint refused" in e[1] for e in rig.srv.flight.events)  # logged, not relayed
+    for t in texts:
+        assert t.isascii() and "?" not in t, t
+
+
+def test_ascii_text_spells_out_the_symbols_our_messages_use() -> None:
+    from mavlink_bridge.bridge import ascii_text
+
+    assert ascii_text("need 5 m ≤ floor · 1 m/s² at 3°") == "need 5 m <= floor * 1 m/s^2 at 3 deg"
+    assert ascii_text("caf\u00e9 ✓") == "cafe ?"

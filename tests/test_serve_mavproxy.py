@@ -48,7 +48,7 @@ def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
         console.send("param show L_OH")
         console.expect(r"L_OH\s+2000")
         console.send("param set L_OH 1500")
-        console.expect(r"parameter L_OH = 1500")
+        console.expect(r"L_OH = 1500")
         console.send("param set L_OH -3")
         console.expect(r"L_OH -3 refused: L_OH must be in \(0, 1e\+06\]")
         console.send("setspeed 28")
@@ -85,4 +85,4 @@ def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
     assert (M.MAV_CMD_DO_CHANGE_ALTITUDE, M.MAV_RESULT_ACCEPTED) in acks
     assert (M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_RESULT_DENIED) in acks
     joined = " ".join(texts)
-    assert "setpoint accepted" in joined and "120.0 m" in joined
+    assert "DO_CHANGE_ALTITUDE: alt 120" in joined or "alt 120.0 m" in joined, joined
