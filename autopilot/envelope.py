@@ -3,9 +3,18 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from autopilot.messages import Measurement
+from autopilot.parameters import ENVELOPE_PARAMS
+
+#: The ENV_* parameters ground stations see, and the FlightEnvelope field each sets.
+ENVELOPE_FIELDS: dict[str, str] = {
+    "ENV_ALT_MIN_M": "alt_floor_agl_m",
+    "ENV_ALT_MAX_M": "alt_ceiling_agl_m",
+    "ENV_SPD_MIN": "airspeed_min_mps",
+    "ENV_SPD_MAX": "airspeed_max_mps",
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,23 +51,30 @@ class Envelope:
 class FlightEnvelope:
     """What a ground station may ask for (SI): altitude band above home and airspeed band."""
 
-    alt_floor_agl_m: float = 20.0
-    alt_ceiling_agl_m: float = 1000.0
-    airspeed_min_mps: float = 18.0  # stall margin for this wing
-    airspeed_max_mps: float = 35.0
+    # defaults, ranges and units: the ENV_* parameters (autopilot.parameters.ENVELOPE_PARAMS)
+    alt_floor_agl_m: float = ENVELOPE_PARAMS.get("ENV_ALT_MIN_M").default
+    alt_ceiling_agl_m: float = ENVELOPE_PARAMS.get("ENV_ALT_MAX_M").default
+    airspeed_min_mps: float = ENVELOPE_PARAMS.get("ENV_SPD_MIN").default  # stall margin
+    airspeed_max_mps: float = ENVELOPE_PARAMS.get("ENV_SPD_MAX").default
 
     def __post_init__(self) -> None:
-        vals = (self.alt_floor_agl_m, self.alt_ceiling_agl_m, self.airspeed_min_mps,
-                self.airspeed_max_mps)
-        if not all(math.isfinite(v) for v in vals):
-            raise ValueError(f"envelope values must be finite, got {vals}")
-        if not 5.0 <= self.alt_floor_agl_m < self.alt_ceiling_agl_m <= 4000.0:
-            raise ValueError("need 5 m ≤ altitude floor < ceiling ≤ 4000 m above home, got "
-                             f"{self.alt_floor_agl_m}, {self.alt_ceiling_agl_m}")
-        if not 15.0 <= self.airspeed_min_mps < self.airspeed_max_mps <= 45.0:
-            raise ValueError("need 15 ≤ airspeed min < max ≤ 45 m/s (stall margin and "
-                             f"structural limit), got {self.airspeed_min_mps}, "
-                             f"{self.airspeed_max_mps}")
+        for name, field in ENVELOPE_FIELDS.items():
+            ENVELOPE_PARAMS.get(name).check(getattr(self, field))
+        if not self.alt_floor_agl_m < self.alt_ceiling_agl_m:
+            raise ValueError(f"ENV_ALT_MIN_M ({self.alt_floor_agl_m:g} m) must be below "
+                             f"ENV_ALT_MAX_M ({self.alt_ceiling_agl_m:g} m)")
+        if not self.airspeed_min_mps < self.airspeed_max_mps:
+            raise ValueError(f"ENV_SPD_MIN ({self.airspeed_min_mps:g} m/s) must be below "
+                             f"ENV_SPD_MAX ({self.airspeed_max_mps:g} m/s)")
+
+    def value(self, name: str) -> float:
+        """The value of the ENV_* parameter ``name``."""
+        return float(getattr(self, ENVELOPE_FIELDS[name]))
+
+    def with_value(self, name: str, value: float) -> FlightEnvelope:
+        """A new envelope with the ENV_* parameter ``name`` set (ValueError naming it and its
+        range if refused; this one is unchanged)."""
+        return replace(self, **{ENVELOPE_FIELDS[name]: value})
 
     def check(self, h_msl_m: float | None, v_mps: float | None, home_m: float) -> str | None:
         """None if acceptable, else the reason."""

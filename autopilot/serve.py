@@ -15,7 +15,6 @@ import signal
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 
 from autopilot.envelope import FlightEnvelope
@@ -45,15 +44,6 @@ BRIDGE_PERIOD_S = 0.01
 #: is due and otherwise looks for ground-station requests every 50 ms of simulated time.
 STREAMER_POLL_S = 0.05
 SIGNING_ENV = "FLYWING_MAVLINK_KEY"
-
-
-#: Envelope parameters over MAVLink: name → FlightEnvelope field.
-ENVELOPE_FIELDS: dict[str, str] = {
-    "ENV_ALT_MIN_M": "alt_floor_agl_m",
-    "ENV_ALT_MAX_M": "alt_ceiling_agl_m",
-    "ENV_SPD_MIN": "airspeed_min_mps",
-    "ENV_SPD_MAX": "airspeed_max_mps",
-}
 
 
 class FlightVehicle:
@@ -98,7 +88,7 @@ class FlightVehicle:
         vals = spec.param_values(self.flight.config)
         env = self.envelope
         return [ParamInfo(p.name, vals[p.name], False, _doc(p)) for p in spec.parameters] + [
-            ParamInfo(p.name, getattr(env, ENVELOPE_FIELDS[p.name]), False, _doc(p))
+            ParamInfo(p.name, env.value(p.name), False, _doc(p))
             for p in ENVELOPE_PARAMS
         ]
 
@@ -106,8 +96,7 @@ class FlightVehicle:
         spec = self.flight.spec
         if name in ENVELOPE_PARAMS:
             try:
-                ENVELOPE_PARAMS.get(name).check(value)
-                env = replace(self.envelope, **{ENVELOPE_FIELDS[name]: float(value)})
+                env = self.envelope.with_value(name, float(value))
             except ValueError as exc:
                 return Result(False, f"{name}: {exc}" if not str(exc).startswith(name)
                               else str(exc))

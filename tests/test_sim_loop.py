@@ -153,3 +153,20 @@ def test_a_partial_setpoint_while_following_the_mission_keeps_the_reference(
         assert srv.vehicle.setpoint == (110.0, pytest.approx(v_ref))  # not the start's 25
     finally:
         srv.close()
+
+
+def test_the_setpoint_envelope_is_the_env_parameters() -> None:
+    """FlightEnvelope takes its defaults and ranges from the ENV_* parameters, and keeps
+    floor below ceiling and minimum below maximum."""
+    from autopilot.envelope import FlightEnvelope
+    from autopilot.parameters import ENVELOPE_PARAMS
+
+    env = FlightEnvelope()
+    for p in ENVELOPE_PARAMS:
+        assert env.value(p.name) == p.default
+    with pytest.raises(ValueError, match=r"ENV_ALT_MIN_M must be in \[5, 4000\] m, got 3"):
+        env.with_value("ENV_ALT_MIN_M", 3.0)
+    with pytest.raises(ValueError, match=r"ENV_SPD_MIN \(40 m/s\) must be below ENV_SPD_MAX"):
+        env.with_value("ENV_SPD_MIN", 40.0)
+    assert env.with_value("ENV_SPD_MAX", 40.0).airspeed_max_mps == 40.0
+    assert env.airspeed_max_mps == 35.0  # unchanged
