@@ -7,7 +7,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import autopilot
@@ -55,7 +55,7 @@ def file_problem(label: str, path: Path) -> str | None:
     return dir_problem(label, path.parent)
 
 
-def _progress_printer(label: str) -> object:
+def _progress_printer(label: str) -> Callable[[float], None] | None:
     if not sys.stderr.isatty():
         return None
     t0 = time.perf_counter()
@@ -74,13 +74,6 @@ def _add_viewer_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rrd", metavar="PATH", type=Path, help="save a Rerun recording (headless)")
     p.add_argument("--rerun-rate", metavar="HZ", type=float, default=50.0,
                    help="Rerun logging rate in simulated Hz (default 50)")
-
-
-def _viewer_sinks(args: argparse.Namespace) -> list[object]:
-    try:
-        return list(viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate))
-    except ValueError as exc:
-        raise SystemExit(f"flywing: {exc}") from None
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
@@ -123,7 +116,10 @@ def cmd_fly(args: argparse.Namespace) -> int:
         file_problem("--rrd", args.rrd) if args.rrd else None)
     if problem:
         return _usage(problem)
-    sinks = _viewer_sinks(args)
+    try:
+        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate)
+    except ValueError as exc:  # --rerun-rate
+        return _usage(str(exc))
     bridge_hook = None
     bridge = None
     if args.mavlink:
@@ -137,8 +133,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
             progress = _progress_printer(f"{mission.name} / {c}")
             (Path(out) / c).mkdir(parents=True, exist_ok=True)
             r = fly(mission, c, config=args.config, log_rate_hz=args.log_rate, seed=args.seed,
-                    speed=speed, sinks=sinks, on_tick=bridge_hook,  # type: ignore[arg-type]
-                    progress=progress,  # type: ignore[arg-type]
+                    speed=speed, sinks=sinks, on_tick=bridge_hook, progress=progress,
                     csv_path=Path(out) / c / "timeseries.csv", keep_rows=False)
             if progress is not None:
                 print("", file=sys.stderr)
@@ -149,7 +144,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
                   f"{r.wall_time_s:.1f} s ({r.sim_time_s / max(r.wall_time_s, 1e-9):.0f}x)")
     finally:
         for s in sinks:
-            s.close()  # type: ignore[attr-defined]
+            s.close()
         if bridge is not None:
             bridge.close()
     run = write_run(Path(out), mission, results, plots=not args.no_plots)

@@ -243,3 +243,12 @@ def test_serve_says_when_its_start_is_below_the_setpoint_floor(
     assert rc == 0
     assert "starts 15.0 m above home, below the 20 m floor" in err
     assert "Traceback" not in err
+
+
+def test_a_bad_rerun_rate_is_a_usage_error_and_leaves_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, rrd = tmp_path / "o", tmp_path / "f.rrd"
+    rc, err = _run(capsys, "fly", str(_mission(tmp_path)), "--out", str(out), "--rrd", str(rrd),
+                   "--rerun-rate", "0")
+    assert rc == 2 and "--rerun-rate must be > 0 Hz" in _one_line_no_traceback(err)
+    assert not out.exists() and not rrd.exists()
