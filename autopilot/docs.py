@@ -4,36 +4,46 @@ registry.  ``python tools/gen_docs.py`` writes them; a test fails when they drif
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from autopilot import controllers
+from autopilot.controllers.base import ControllerSpec
 from autopilot.parameters import ENVELOPE_PARAMS, ParamTable
 from autopilot.signals import FLAG_SIGNALS, STATE_SIGNALS, TRUTH_SIGNALS, markdown_table
 
 REPO = Path(__file__).resolve().parents[1]
+T = TypeVar("T")
 BEGIN, END = "<!-- generated: parameters (python tools/gen_docs.py) -->", "<!-- end generated -->"
 
 
-def _tables() -> list[tuple[str, list[str], ParamTable]]:
-    """(title, controllers, table) for each distinct parameter table, then the envelope."""
-    seen: dict[int, tuple[str, list[str], ParamTable]] = {}
+def _by_declaration(declared: Callable[[ControllerSpec], T]) -> list[tuple[str, T]]:
+    """("Controllers `a`, `b`", what they declare) for each distinct declaration, in
+    registration order (the paper's four schemes share one parameter table)."""
+    groups: list[tuple[list[str], T]] = []
     for name in controllers.names():
-        spec = controllers.get(name)
-        key = id(spec.parameters)
-        if key not in seen:
-            seen[key] = ("", [], spec.parameters)
-        seen[key][1].append(name)
-    out = [(f"Controllers {', '.join(f'`{n}`' for n in names)}", names, table)
-           for _, names, table in seen.values()]
-    out.append(("Vehicle: the setpoint envelope a ground station may ask for", [],
-                ENVELOPE_PARAMS))
-    return out
+        value = declared(controllers.get(name))
+        for names, seen in groups:
+            if seen == value:
+                names.append(name)
+                break
+        else:
+            groups.append(([name], value))
+    return [(f"Controllers {', '.join(f'`{n}`' for n in names)}", value)
+            for names, value in groups]
+
+
+def _tables() -> list[tuple[str, ParamTable]]:
+    """(title, table) for each distinct parameter table, then the envelope."""
+    return [*_by_declaration(lambda spec: spec.parameters),
+            ("Vehicle: the setpoint envelope a ground station may ask for", ENVELOPE_PARAMS)]
 
 
 def parameters_markdown() -> str:
     """Every parameter table, with a heading per table (for README and docs/parameters.md)."""
     parts = []
-    for title, _, table in _tables():
+    for title, table in _tables():
         parts.append(f"**{title}**\n\n{table.markdown()}")
     return "\n".join(parts)
 
@@ -63,16 +73,8 @@ def signals_doc() -> str:
         "state `h_m`, `v_mps`, … is the true state.\n\n",
         "## State, reference, commands, scenario\n\n" + markdown_table(STATE_SIGNALS),
     ]
-    seen: dict[tuple[str, ...], list[str]] = {}
-    sigs = {}
-    for name in controllers.names():
-        spec = controllers.get(name)
-        key = tuple(s.name for s in spec.signals)
-        seen.setdefault(key, []).append(name)
-        sigs[key] = spec.signals
-    for key, names in seen.items():
-        parts.append(f"## Controllers {', '.join(f'`{n}`' for n in names)}\n\n"
-                     + markdown_table(sigs[key]))
+    for title, signals in _by_declaration(lambda spec: spec.signals):
+        parts.append(f"## {title}\n\n" + markdown_table(signals))
     parts.append("## Truth (never fed back)\n\n" + markdown_table(TRUTH_SIGNALS))
     parts.append("## Flags\n\n" + markdown_table(FLAG_SIGNALS))
     return "\n".join(parts)

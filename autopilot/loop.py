@@ -124,9 +124,9 @@ class Flight:
         self.mission = mission
         self.controller = controller
         self.params = params_for(mission.drag, mission.prop_area)  # type: ignore[arg-type]
-        own = {k: v for k, v in mission.gains.items() if k in self.spec.parameters}
+        own = self.spec.own_params(mission.gains)
         self.config = self.spec.config_for(config or mission.config, own)
-        self._ignored = sorted(set(mission.gains) - set(own))
+        ignored = sorted(set(mission.gains) - set(own))
         self.dt_s = mission.dt_s
         self.log = EventLog()
         self.sim = Simulation(mission, self.params, seed, sensors, envelope, event=self.event)
@@ -152,8 +152,8 @@ class Flight:
         self.command = Command(0.0, self.sim.ic.throttle_pos)
         self.diag: Any = None
         self.diverged: str | None = None
-        if self._ignored:
-            self.event(f"[controller] {', '.join(self._ignored)} not parameters of {controller}: "
+        if ignored:
+            self.event(f"[controller] {', '.join(ignored)} not parameters of {controller}: "
                        "ignored", "warn")
         self.saturated_ticks = 0
         self.guard_ticks = 0
@@ -169,7 +169,7 @@ class Flight:
     @property
     def t_s(self) -> float:
         """Simulated time of the current tick (s)."""
-        return self.sim.k * self.dt_s
+        return self.sim.t_s
 
     @property
     def measurement(self) -> Measurement:
@@ -224,7 +224,7 @@ class Flight:
     def event(self, text: str, level: str = "info", notify: bool = True) -> None:
         """Record a mission/ground-station event at the current simulated time (see
         :meth:`EventLog.add` for ``notify``)."""
-        self.log.add(self.sim.k * self.dt_s, text, level, notify)
+        self.log.add(self.sim.t_s, text, level, notify)
 
     def reconfigure(self, config: Any) -> None:
         """Fly with a new configuration record of the controller from the next tick on."""
@@ -329,7 +329,6 @@ def run(
     t_wall0 = time.perf_counter()
     end = n_ticks if n_ticks is not None else math.inf
     logging = bool(writers or sinks)
-    names = fl.schema.names
     stopped = False
     sim = fl.sim  # its k is the flight's tick (read here without the property's call)
     while sim.k < end:
@@ -341,7 +340,7 @@ def run(
             for w in writers:
                 w.write(r)
             if sinks:
-                d = dict(zip(names, r, strict=True))
+                d = fl.schema.as_dict(r)
                 for s in sinks:
                     s.log_tick(d)
         if sinks and n_events < len(fl.log):

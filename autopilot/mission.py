@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from autopilot.envelope import Envelope
+
 CONFIGS = ("default", "paper-exact")
 DRAGS = ("printed", "book")
 PROP_AREAS = ("printed", "aerosonde")
@@ -369,13 +371,14 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     worst = (sum(abs(w.headwind_mps) + w.amplitude_mps for w in winds)
              + max((sum(abs(w.ned_mps[i]) for w in winds) for i in range(3)), default=0.0))
     # A wind change of W moves the airspeed by up to W at once: the summed terms must leave
-    # the start airspeed inside the divergence envelope's floor (Envelope.v_min_mps, 8 m/s).
+    # the start airspeed inside the divergence envelope's floor.
     v0 = initial.get("v_mps", 25.0)  # (InitialState's default airspeed)
-    margin = v0 - 8.0
+    v_floor = Envelope().v_min_mps
+    margin = v0 - v_floor
     if worst > margin:
         raise _err(p, "wind", f"the wind terms can add up to {worst:.1f} m/s; at most "
                               f"{margin:.1f} m/s in all (the start airspeed {v0:g} m/s less "
-                              "the 8 m/s floor of the flight envelope)")
+                              f"the {v_floor:g} m/s floor of the flight envelope)")
     warnings: list[str] = []
     for i, term in enumerate(winds):
         if term.kind == "step" and term.at_s > duration:
@@ -428,7 +431,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
                             f"of the mission ({duration:g} s): its maxima cannot be judged and "
                             "will fail")
     for spec in specs:  # refused now, by each controller's parameter rules, not mid-flight
-        own = {k: v for k, v in gains_v.items() if k in spec.parameters}
+        own = spec.own_params(gains_v)
         if not own:
             continue
         try:

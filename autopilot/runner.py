@@ -4,6 +4,7 @@ a CSV writer and the sinks, and return the :class:`FlightResult`."""
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,8 +125,6 @@ def fly(
         :class:`~autopilot.metrics.OnlineMetrics`, fed at every tick.
     sensors: a sensor model in place of the mission's.
     """
-    import time
-
     fl = Flight(mission, controller, config, seed, sensors=sensors)
     every = log_every_for(log_rate_hz, fl.dt_s)
     n_ticks = round(mission.duration_s / fl.dt_s)

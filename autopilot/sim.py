@@ -144,11 +144,6 @@ class Simulation:
         """None while the true state is inside the envelope, else the cause in words."""
         return self.envelope.violation(self.state, self.ic.terrain_m)
 
-    @property
-    def home(self) -> tuple[float, float, float]:
-        """(lat rad, lon rad, alt MSL m) of home (the terrain under the start)."""
-        return self.plant.home
-
     def position_ne(self, m: Measurement) -> tuple[float, float]:
         """Position north and east of home (m), flat-earth about home on the planet's sphere."""
         lat0, lon0, _ = self.plant.home

@@ -100,6 +100,11 @@ class ControllerSpec:
         if len(set(names)) != len(names):
             raise ValueError(f"controller {self.name}: a signal declared twice in {names}")
 
+    def own_params(self, overrides: Mapping[str, float]) -> dict[str, float]:
+        """The overrides that are parameters of this controller (a mission's [controller]
+        table may hold those of every controller it flies)."""
+        return {k: v for k, v in overrides.items() if k in self.parameters}
+
     def make_config(self, name: str, overrides: Mapping[str, float] | None = None) -> Any:
         """The named configuration with parameter overrides applied."""
         cfg = self.named_config(name)
