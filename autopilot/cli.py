@@ -13,6 +13,7 @@ from pathlib import Path
 import autopilot
 from autopilot import controllers
 from autopilot.mission import CONFIGS, MissionError, load_mission
+from autopilot.paths import dir_problem, file_problem
 from autopilot.sinks.factory import viewer_sinks
 
 
@@ -24,35 +25,6 @@ def _speed(args: argparse.Namespace) -> float | None:
             raise ValueError(f"--speed must be > 0, got {args.speed}")
         return float(args.speed)
     return None
-
-
-def _nearest_existing(path: Path) -> Path:
-    p = path.absolute()
-    while not p.exists() and p != p.parent:
-        p = p.parent
-    return p
-
-
-def dir_problem(label: str, path: Path) -> str | None:
-    """None if ``path`` is a directory that exists or can be made and written, else why not
-    (nothing is created)."""
-    if path.exists() and not path.is_dir():
-        return f"{label} {path}: exists and is not a directory"
-    base = _nearest_existing(path)
-    if not base.is_dir():
-        return f"{label} {path}: {base} is not a directory"
-    if not os.access(base, os.W_OK | os.X_OK):
-        return f"{label} {path}: {base} is not writable"
-    return None
-
-
-def file_problem(label: str, path: Path) -> str | None:
-    """None if a file can be written at ``path`` (its folder exists or can be made), else why."""
-    if path.is_dir():
-        return f"{label} {path}: is a directory, not a file"
-    if path.exists() and not os.access(path, os.W_OK):
-        return f"{label} {path}: exists and is not writable"
-    return dir_problem(label, path.parent)
 
 
 def _progress_printer(label: str) -> Callable[[float], None] | None:

@@ -22,6 +22,7 @@ from autopilot.loop import EventLog, ExitStatus, Flight, run
 from autopilot.messages import Command, Measurement
 from autopilot.mission import MissionError, load_mission, parse_mission
 from autopilot.parameters import ENVELOPE_PARAMS, Param
+from autopilot.paths import file_problem
 from autopilot.sinks.factory import viewer_sinks
 from mavlink_bridge import (
     MavlinkBridge,
@@ -290,6 +291,11 @@ def serve(args: argparse.Namespace) -> int:
         print(f"flywing: signing key: {exc}", file=sys.stderr)
         return 2
     tlog = args.tlog or Path("runs") / f"serve-{time.strftime('%Y%m%d-%H%M%S')}.tlog"
+    problem = file_problem("--tlog", Path(tlog)) or (
+        file_problem("--rrd", args.rrd) if args.rrd else None)
+    if problem:
+        print(f"flywing: {problem}", file=sys.stderr)
+        return 2
     Path(tlog).parent.mkdir(parents=True, exist_ok=True)
     try:
         srv = Server(args.mission, args.mavlink or [DEFAULT_ENDPOINT], args.controller,

@@ -252,3 +252,19 @@ def test_a_bad_rerun_rate_is_a_usage_error_and_leaves_nothing(
                    "--rerun-rate", "0")
     assert rc == 2 and "--rerun-rate must be > 0 Hz" in _one_line_no_traceback(err)
     assert not out.exists() and not rrd.exists()
+
+
+@pytest.mark.parametrize("option", ["--tlog", "--rrd"])
+def test_serve_refuses_an_unwritable_log_path_before_it_starts(
+        option: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "afile"
+    blocker.write_text("", encoding="utf-8")
+    bad = blocker / "x.log"
+    args = ["serve", "--duration", "0.01", "--mavlink", "udpout:127.0.0.1:9", option, str(bad)]
+    if option != "--tlog":
+        args += ["--tlog", str(tmp_path / "ok.tlog")]
+    rc, err = _run(capsys, *args)
+    assert rc == 2
+    assert f"{option} {bad}: {blocker} exists and is not a directory" in \
+        _one_line_no_traceback(err)
+    assert not (tmp_path / "ok.tlog").exists()
