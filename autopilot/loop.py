@@ -27,12 +27,14 @@ from autopilot.control.reference import LongitudinalShaper, ShaperParams
 from autopilot.controllers.base import ControllerSpec, LongitudinalController
 from autopilot.core import Autopilot
 from autopilot.envelope import Envelope
+from autopilot.estimation.filters import NavigationFilter
 from autopilot.guidance.reference import ReferenceSource
 from autopilot.messages import Command, Measurement, Setpoint
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import Mission
 from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
 from autopilot.sensors.base import IdealSensors, SensorModel
+from autopilot.sensors.suite import SensorFrame
 from autopilot.signals import Schema, clean_row, flight_schema
 from autopilot.sim import Simulation
 from autopilot.sinks.base import Sink
@@ -132,9 +134,20 @@ class Flight:
         self.sim = Simulation(mission, self.params, seed, sensors, envelope, event=self.event)
         self.autopilot = Autopilot(self.spec.build(self.params, self.config, self.dt_s))
         self._autopilot_step = self.autopilot.step
+        #: The estimator between a realistic sensor suite and the autopilot (None: the
+        #: sensor model gives the autopilot its measurement directly).
+        self.estimator: NavigationFilter | None = None
+        self.frame: SensorFrame | None = None
+        if self.sim.suite is not None and self.sim.sensor_spec is not None:
+            self.estimator = NavigationFilter(self.sim.sensor_spec, self.dt_s, event=self.event)
+        # the paper's configuration keeps ideal surfaces, whatever the mission says
+        self.servos = mission.servos == "servo" and self.spec.config_label(self.config) \
+            != "paper-exact"
+        self.sim.plant.set_servo_model(self.servos)
         # the ideal model returns the truth itself: skip its call on the hot path
-        self._ideal_sensors = type(self.sim.sensors) is IdealSensors
-        self.schema: Schema = flight_schema(self.spec.signals)
+        self._ideal_sensors = (type(self.sim.sensors) is IdealSensors
+                               and self.estimator is None)
+        self.schema: Schema = flight_schema(self.spec.signals, self.estimator is not None)
         self._diag_values = self.spec.diag_values
         self.heading_ref_rad: float | None = (
             math.radians(mission.heading_deg) if mission.heading_deg is not None
@@ -240,7 +253,13 @@ class Flight:
         sim.apply_scenario()
         m_true = sim.state
         ref = self.ref  # the reference at t (sampled when the state at t was reached)
-        m = m_true if self._ideal_sensors else sim.sense()
+        if self._ideal_sensors:
+            m = m_true
+        elif self.estimator is not None:
+            self.frame = sim.sense_frame()
+            m = self.estimator.update(self.frame)
+        else:
+            m = sim.sense()
         cmd, diag = self._autopilot_step(m, Setpoint(ref, self.heading_ref_rad))
         self.command, self.diag = cmd, diag
         sim.truth_derivs.update(m_true, ref, (diag.u_h_known, diag.u_v_known))
@@ -286,8 +305,19 @@ class Flight:
             m.throttle_rate_ps, c.elevator_rad, c.throttle, c.aileron_rad, c.rudder_rad,
             tr.elevator_eff, tr.throttle_eff, tr.wind_along_mps, tr.wind_n_mps, tr.wind_e_mps,
             tr.wind_d_mps, m.h_m - ref.h_m, m.v_mps - ref.v_mps, *self._diag_values(d),
-            *sim.truth_derivs.values, sat, guard,
+            *sim.truth_derivs.values, sat, guard, *self._sensor_values(),
         )
+
+    def _sensor_values(self) -> tuple[float, ...]:
+        """The sensor and estimate columns (none without a realistic suite)."""
+        est, fr = self.estimator, self.frame
+        if est is None:
+            return ()
+        if fr is None:
+            return (math.nan,) * 11
+        return (fr.baro_h_m, est.h, est.hdot, fr.pitot_v_mps, est.v, est.gamma, est.alpha,
+                fr.ahrs_theta_rad, fr.gyro_q_radps, 1.0 if fr.gps_valid else 0.0,
+                1.0 if est.pitot_failed else 0.0)
 
 
 #: Called after every tick (the MAVLink bridge hooks in here).

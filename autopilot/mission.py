@@ -17,10 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from autopilot.envelope import Envelope
+from autopilot.sensors.suite import FAULT_KINDS, SensorFault
 
 CONFIGS = ("default", "paper-exact")
 DRAGS = ("printed", "book")
 PROP_AREAS = ("printed", "aerosonde")
+SERVOS = ("ideal", "servo")
 NOISE_SIGNALS = (
     "h_m", "v_mps", "gamma_rad", "alpha_rad", "q_radps", "throttle_pos", "throttle_rate_ps",
 )
@@ -117,6 +119,16 @@ class Noise:
 
 
 @dataclass(frozen=True, slots=True)
+class Sensors:
+    """The sensor suite: ``preset`` 'ideal' (the truth) or a named realistic class
+    (:mod:`autopilot.sensors.presets`), field overrides, and timed sensor faults."""
+
+    preset: str = "ideal"
+    overrides: Mapping[str, float] = field(default_factory=dict)
+    faults: tuple[SensorFault, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
 class Mission:
     """A validated mission."""
 
@@ -148,6 +160,10 @@ class Mission:
     prop_area: str = "printed"
     #: What is legal but probably not meant (an event after the end, an empty window).
     warnings: tuple[str, ...] = ()
+    #: The sensor suite (default: ideal sensors, the paper's).
+    sensors: Sensors = field(default_factory=Sensors)
+    #: Control surfaces: 'ideal' (the paper's) or 'servo' (lag, rate limit, deadband).
+    servos: str = "ideal"
 
     def expect_for(self, controller: str) -> dict[str, float | bool]:
         """The [expect] criteria of one controller: the common ones, overridden by its own."""
@@ -156,10 +172,11 @@ class Mission:
         return out
 
     def events(self) -> list[tuple[float, str]]:
-        """Mission events (time, label) in time order: faults and wind steps."""
+        """Mission events (time, label) in time order: faults, wind steps, sensor faults."""
         ev = [(f.at_s, f"{f.surface} fault ({100 * (1 - f.effectiveness):.0f} % loss)")
               for f in self.faults]
         ev += [(w.at_s, "wind step") for w in self.wind if w.kind == "step"]
+        ev += [(f.at_s, f.label()) for f in self.sensors.faults]
         merged: list[tuple[float, str]] = []
         for t, label in sorted(ev):  # events at the same time share one window
             if merged and merged[-1][0] == t:
@@ -259,17 +276,63 @@ def load_mission(path: str | Path) -> Mission:
     return parse_mission(raw, p)
 
 
+def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
+                   warnings: list[str]) -> Sensors:
+    """The [sensors] table and the [[sensor_fault]] array."""
+    from autopilot.sensors.presets import PRESET_NAMES, SPEC_FIELDS, spec_for
+
+    sn = raw.get("sensors", {})
+    if not isinstance(sn, dict):
+        raise _err(p, "sensors", "must be a table")
+    _check_keys(p, "sensors", sn, {"preset", *SPEC_FIELDS})
+    preset = sn.get("preset", "ideal")
+    if preset not in PRESET_NAMES:
+        raise _err(p, "sensors.preset", f"must be one of {list(PRESET_NAMES)}, got {preset!r}")
+    over = {k: _num(p, f"sensors.{k}", v, 0.0) for k, v in sn.items() if k != "preset"}
+    if preset == "ideal" and over:
+        raise _err(p, "sensors", f"{sorted(over)} set, but preset 'ideal' has no sensor "
+                                 "fields: name a realistic preset")
+    if preset != "ideal":
+        try:
+            spec_for(preset, over)
+        except ValueError as exc:
+            raise _err(p, "sensors", str(exc)) from exc
+    faults = []
+    for key, f in _table_array(p, raw, "sensor_fault"):
+        _check_keys(p, key, f, {"kind", "at_s", "duration_s", "value_m", "axis"})
+        kind = f.get("kind")
+        if kind not in FAULT_KINDS:
+            raise _err(p, f"{key}.kind", f"must be one of {FAULT_KINDS}, got {kind!r}")
+        if preset == "ideal":
+            raise _err(p, key, "a sensor fault needs a realistic [sensors] preset")
+        at_s = _num(p, f"{key}.at_s", f.get("at_s"), 0.0)
+        if at_s > duration:
+            warnings.append(f"{p}: [{key}.at_s] {at_s:g} s is after the end of the mission "
+                            f"({duration:g} s): it will not happen")
+        dur = (_num(p, f"{key}.duration_s", f["duration_s"], 0.0, 3600.0)
+               if "duration_s" in f else math.inf)  # absent: to the end of the flight
+        value = _num(p, f"{key}.value_m", f.get("value_m", 0.0), -1000.0, 1000.0)
+        if kind == "baro_step" and "value_m" not in f:
+            raise _err(p, f"{key}.value_m", "is required for a baro_step (the jump, m)")
+        axis = f.get("axis", "q")
+        if axis not in ("p", "q", "r"):
+            raise _err(p, f"{key}.axis", f"must be 'p', 'q' or 'r', got {axis!r}")
+        faults.append(SensorFault(kind, at_s, dur, value, axis))
+    return Sensors(preset, over, tuple(sorted(faults, key=lambda f: f.at_s)))
+
+
 def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     """Validate a parsed mission table (see :func:`load_mission`)."""
     _check_keys(p, "top level", raw, {
         "mission", "initial", "reference", "wind", "fault", "noise", "controller", "expect",
+        "sensors", "sensor_fault",
     })
     m = raw.get("mission")
     if not isinstance(m, dict):
         raise _err(p, "mission", "a [mission] table is required")
     _check_keys(p, "mission", m, {
         "name", "description", "duration_s", "dt_s", "drag", "prop_area", "config", "controllers",
-        "seed",
+        "seed", "servos",
         "score_from_s", "settle_band_h_m", "settle_band_v_mps",
     })
     name = m.get("name", p.stem)
@@ -286,6 +349,9 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     prop_area = m.get("prop_area", "printed")
     if prop_area not in PROP_AREAS:
         raise _err(p, "mission.prop_area", f"must be one of {PROP_AREAS}, got {prop_area!r}")
+    servos = m.get("servos", "ideal")
+    if servos not in SERVOS:
+        raise _err(p, "mission.servos", f"must be one of {SERVOS}, got {servos!r}")
     config = m.get("config", "default")
     if config not in CONFIGS:
         raise _err(p, "mission.config", f"must be one of {CONFIGS}, got {config!r}")
@@ -408,6 +474,11 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
         raise _err(p, "noise.kind", f"must be 'uniform' or 'gaussian', got {nkind!r}")
     amps = {k: _num(p, f"noise.{k}", v, 0.0, 10.0) for k, v in nz.items() if k != "kind"}
 
+    sensors = _sensors_table(p, raw, duration, warnings)
+    if sensors.preset != "ideal" and any(a > 0.0 for a in amps.values()):
+        raise _err(p, "noise", "additive [noise] and a realistic [sensors] preset do not mix: "
+                               "use the preset's fields (e.g. noise_scale) instead")
+
     gains = raw.get("controller", {})
     if not isinstance(gains, dict):
         raise _err(p, "controller", "must be a table of gain overrides")
@@ -447,7 +518,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
         score_from_s=score_from, initial=initial, reference_kind=rkind, shaped=shaped,
         altitude=alt, airspeed=spd, heading_deg=heading, wind=tuple(winds),
         faults=tuple(sorted(faults, key=lambda f: f.at_s)), noise=Noise(nkind, amps),
-        gains=gains_v, expect=expect,
+        gains=gains_v, expect=expect, sensors=sensors, servos=servos,
         expect_per_controller=expect_per,
         settle_band_h_m=_num(p, "mission.settle_band_h_m", m.get("settle_band_h_m", 0.5), 0.0),
         settle_band_v_mps=_num(p, "mission.settle_band_v_mps", m.get("settle_band_v_mps", 0.2),

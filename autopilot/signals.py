@@ -21,7 +21,7 @@ from typing import Literal
 
 #: Where a signal comes from.
 Source = Literal["time", "state", "reference", "command", "scenario", "controller", "truth",
-                 "flag"]
+                 "flag", "sensor", "estimate"]
 #: How a plotted signal is drawn (see :mod:`autopilot.sinks.rerun_sink`).
 Role = Literal["value", "command", "estimate", "truth", "flag"]
 
@@ -141,6 +141,27 @@ FLAG_SIGNALS: tuple[Signal, ...] = (
          "guard", "flag"),
 )
 
+#: What the sensors read and the estimator made of it: logged only for flights with a
+#: realistic sensor preset (``h_m``, ``v_mps`` … stay the true state).
+SENSOR_SIGNALS: tuple[Signal, ...] = (
+    _sig("h_meas_m", "m", "barometric altitude as the baro reads it", "sensor", "altitude",
+         "H baro", "estimate"),
+    _sig("h_est_m", "m", "estimated altitude (baro + accelerometers + GPS)", "estimate",
+         "altitude", "H est", "estimate"),
+    _sig("hdot_est_mps", "m/s", "estimated climb rate", "estimate"),
+    _sig("v_meas_mps", "m/s", "airspeed as the pitot reads it", "sensor", "airspeed",
+         "V pitot", "estimate"),
+    _sig("v_est_mps", "m/s", "estimated true airspeed (pitot + accelerometers)", "estimate",
+         "airspeed", "V est", "estimate"),
+    _sig("gamma_est_rad", "rad", "estimated flight-path angle asin(Ḣ/V)", "estimate"),
+    _sig("alpha_est_rad", "rad", "estimated angle of attack θ − γ", "estimate"),
+    _sig("theta_meas_rad", "rad", "pitch attitude as the AHRS gives it", "sensor"),
+    _sig("q_meas_radps", "rad/s", "pitch rate as the gyro reads it", "sensor"),
+    _sig("gps_valid", "1", "1 while the GPS has a fix", "sensor", "status", "GPS fix", "flag"),
+    _sig("pitot_failed", "1", "1 while the estimator has declared the pitot failed", "estimate",
+         "status", "pitot failed", "flag"),
+)
+
 
 def signal(name: str, unit: str, description: str, group: str | None = None,
            label: str | None = None, role: Role = "value", mavlink: str | None = None) -> Signal:
@@ -192,9 +213,11 @@ class Schema:
         return dict(zip(self.names, row, strict=True))
 
 
-def flight_schema(controller_signals: Sequence[Signal]) -> Schema:
-    """The schema of a flight by a controller that logs ``controller_signals``."""
-    return Schema((*STATE_SIGNALS, *controller_signals, *TRUTH_SIGNALS, *FLAG_SIGNALS))
+def flight_schema(controller_signals: Sequence[Signal], sensors: bool = False) -> Schema:
+    """The schema of a flight by a controller that logs ``controller_signals``; with
+    ``sensors``, the realistic sensors' and the estimator's columns at the end."""
+    return Schema((*STATE_SIGNALS, *controller_signals, *TRUTH_SIGNALS, *FLAG_SIGNALS,
+                   *(SENSOR_SIGNALS if sensors else ())))
 
 
 def clean_row(row: tuple[float, ...]) -> tuple[float, ...]:

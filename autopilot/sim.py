@@ -20,6 +20,8 @@ from autopilot.mission import Mission
 from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
 from autopilot.scenario import EventFn, Scenario
 from autopilot.sensors.base import SensorModel, sensor_model_for
+from autopilot.sensors.presets import SensorSpec, spec_for
+from autopilot.sensors.suite import SensorFrame, SensorSuite
 
 EARTH_R_M = 6371000.0  # the flywing planet's radius (aircraft/flywing/flywing-planet.xml)
 
@@ -108,6 +110,14 @@ class Simulation:
         self.seed = mission.seed if seed is None else seed
         self.rng = np.random.default_rng(self.seed)
         self.sensors: SensorModel = sensors or sensor_model_for(mission, self.rng)
+        #: The realistic sensor suite (None: ``sensors`` gives the measurement directly).
+        self.suite: SensorSuite | None = None
+        self.sensor_spec: SensorSpec | None = None
+        if sensors is None and mission.sensors.preset != "ideal":
+            self.sensor_spec = spec_for(mission.sensors.preset, dict(mission.sensors.overrides))
+            self.suite = SensorSuite(self.sensor_spec, self.dt_s, self.seed,
+                                     mission.sensors.faults)
+        self._sensor_faults = list(mission.sensors.faults)
         self.envelope = envelope or Envelope()
         self.ic = initial_state(mission)
         self.scenario = Scenario(mission)
@@ -128,7 +138,15 @@ class Simulation:
 
     def apply_scenario(self) -> None:
         """Write the scenario's wind and faults at the current time to the plant."""
-        self.scenario.apply(self.k * self.dt_s, self.plant, self._event)
+        t = self.k * self.dt_s
+        self.scenario.apply(t, self.plant, self._event)
+        while self._sensor_faults and self._sensor_faults[0].at_s <= t:
+            self._event(f"sensor fault: {self._sensor_faults.pop(0).label()}", "warn")
+
+    def sense_frame(self) -> SensorFrame:
+        """The realistic sensors' readings now (only with a realistic preset)."""
+        assert self.suite is not None
+        return self.suite.read(self.state, self.plant.specific_force())
 
     def sense(self) -> Measurement:
         """What the autopilot measures now (the sensor model applied to the true state)."""

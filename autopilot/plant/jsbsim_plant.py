@@ -151,6 +151,9 @@ class FlywingPlant:
         planet = root / "aircraft" / AIRCRAFT / PLANET_FILE
         if not self._fdm.load_planet(str(planet), False):
             raise RuntimeError(f"JSBSim could not load the planet {planet}")
+        # dt before the model: JSBSim's FCS components (the servo actuators' lag and rate
+        # limit) take the frame time when they are built
+        self._fdm.set_dt(self.dt_s)
         if not self._fdm.load_model(AIRCRAFT):
             raise RuntimeError(f"JSBSim could not load {AIRCRAFT} from {root}")
         self._fdm.set_dt(self.dt_s)
@@ -167,6 +170,8 @@ class FlywingPlant:
         self._truth_getters = tuple(self._node[p.name].get_double_value for p in (
             P.TOTAL_WIND_N, P.TOTAL_WIND_E, P.TOTAL_WIND_D, P.PSI, P.ELEVATOR_EFF,
             P.THROTTLE_EFF, P.GRAVITY))
+        self._sf_getters = tuple(self._node[p.name].get_double_value for p in
+                                 (P.ACC_PILOT_X, P.ACC_PILOT_Y, P.ACC_PILOT_Z))
         self._cmd_setters = tuple(self._node[p.name].set_double_value for p in
                                   (P.ELEVATOR_CMD, P.THROTTLE_CMD, P.AILERON_CMD, P.RUDDER_CMD))
         self._wind_setters = tuple(self._node[p.name].set_double_value for p in
@@ -394,6 +399,16 @@ class FlywingPlant:
             t, h * f, vt * f, math.atan2(-ad, math.hypot(an, ae)), alpha, q, thr, thr_rate,
             theta, phi, psi, p, r, beta, rho * SLUGFT3_TO_KGM3, lat, lon, vn, ve, vd,
         )
+
+    def set_servo_model(self, servo: bool) -> None:
+        """Surfaces through the servo model (lag, rate limit, deadband) or ideal (the paper)."""
+        self._fdm["fcs/flywing/servo-model"] = 1.0 if servo else 0.0
+
+    def specific_force(self) -> tuple[float, float, float]:
+        """The specific force at the pilot point, body axes (m/s²): what an accelerometer
+        there reads (total non-gravitational force / mass; level flight: z ≈ −g)."""
+        x, y, z = [g() * FT_TO_M for g in self._sf_getters]
+        return (x, y, z)
 
     def truth(self) -> Truth:
         """Wind, faults and local gravity (for logging and tests only)."""

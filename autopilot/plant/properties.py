@@ -71,6 +71,9 @@ TOTAL_WIND_N = Prop("atmosphere/total-wind-north-fps", "ft/s", doc="steady + tur
 TOTAL_WIND_E = Prop("atmosphere/total-wind-east-fps", "ft/s")
 TOTAL_WIND_D = Prop("atmosphere/total-wind-down-fps", "ft/s")
 GRAVITY = Prop("accelerations/gravity-ft_sec2", "ft/s^2")
+ACC_PILOT_X = Prop("accelerations/a-pilot-x-ft_sec2", "ft/s^2", doc="specific force, body x")
+ACC_PILOT_Y = Prop("accelerations/a-pilot-y-ft_sec2", "ft/s^2", doc="specific force, body y")
+ACC_PILOT_Z = Prop("accelerations/a-pilot-z-ft_sec2", "ft/s^2", doc="specific force, body z")
 SIM_TIME = Prop("simulation/sim-time-sec", "s")
 
 # --- initial conditions ------------------------------------------------------

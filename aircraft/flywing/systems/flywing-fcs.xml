@@ -16,6 +16,7 @@
     fcs/aileron-cmd-rad         in   (+ rolls right)   fcs/rudder-cmd-rad  in  (+ yaws left)
     fcs/elevator-effectiveness  in   1 = healthy, 0.8 = 20 % loss (scales the moment)
     fcs/throttle-effectiveness  in   1 = healthy, 0.8 = 20 % loss (scales the command into the lag)
+    fcs/flywing/servo-model     in   0 = ideal surfaces (the paper), 1 = servo lag/rate/deadband
     fcs/throttle-pos-norm       out  dT, engine throttle position
     fcs/throttle-rate-norm_sec  out  dT', its rate (1/s)
     fcs/throttle-accel-norm_sec2 out dT'' at the frame's start (1/s^2)
@@ -30,15 +31,32 @@
   <property value="1.0">fcs/throttle-effectiveness</property>
   <property value="0.7">fcs/flywing/throttle-lag-zeta</property>
   <property value="20.0">fcs/flywing/throttle-lag-wn-rad_sec</property>
+  <property value="0.0">fcs/flywing/servo-model</property>
   <property value="0.0">fcs/throttle-pos-norm</property>
   <property value="0.0">fcs/throttle-rate-norm_sec</property>
 
+  <!-- Surfaces: ideal (the paper's: position = command, within the travel) or, with
+       fcs/flywing/servo-model = 1, a servo: first-order lag tau = 30 ms (lag 33.3 1/s),
+       rate limit 60 deg per 0.1 s (10.47 rad/s: the no-load speed class of 9-g digital
+       wing servos), deadband 0.1 deg, same travel.  Both are computed every frame; the
+       switch picks one, so the ideal path is the same arithmetic as before. -->
   <channel name="surfaces">
-    <pure_gain name="fcs/elevator-pos-rad">
+    <pure_gain name="fcs/flywing/elevator-ideal-rad">
       <input>fcs/elevator-cmd-rad</input>
       <gain>1.0</gain>
       <clipto> <min>-0.4363323129985824</min> <max>0.4363323129985824</max> </clipto>
     </pure_gain>
+    <actuator name="fcs/flywing/elevator-servo-rad">
+      <input>fcs/elevator-cmd-rad</input>
+      <lag>33.333333333333336</lag>
+      <rate_limit>10.471975511965978</rate_limit>
+      <deadband_width>0.0017453292519943296</deadband_width>
+      <clipto> <min>-0.4363323129985824</min> <max>0.4363323129985824</max> </clipto>
+    </actuator>
+    <switch name="fcs/elevator-pos-rad">
+      <default value="fcs/flywing/elevator-ideal-rad"/>
+      <test value="fcs/flywing/elevator-servo-rad"> fcs/flywing/servo-model == 1 </test>
+    </switch>
     <fcs_function name="fcs/elevator-effective-rad">
       <function>
         <product>
@@ -47,16 +65,38 @@
         </product>
       </function>
     </fcs_function>
-    <pure_gain name="fcs/aileron-pos-rad">
+    <pure_gain name="fcs/flywing/aileron-ideal-rad">
       <input>fcs/aileron-cmd-rad</input>
       <gain>1.0</gain>
       <clipto> <min>-0.4363323129985824</min> <max>0.4363323129985824</max> </clipto>
     </pure_gain>
-    <pure_gain name="fcs/rudder-pos-rad">
+    <actuator name="fcs/flywing/aileron-servo-rad">
+      <input>fcs/aileron-cmd-rad</input>
+      <lag>33.333333333333336</lag>
+      <rate_limit>10.471975511965978</rate_limit>
+      <deadband_width>0.0017453292519943296</deadband_width>
+      <clipto> <min>-0.4363323129985824</min> <max>0.4363323129985824</max> </clipto>
+    </actuator>
+    <switch name="fcs/aileron-pos-rad">
+      <default value="fcs/flywing/aileron-ideal-rad"/>
+      <test value="fcs/flywing/aileron-servo-rad"> fcs/flywing/servo-model == 1 </test>
+    </switch>
+    <pure_gain name="fcs/flywing/rudder-ideal-rad">
       <input>fcs/rudder-cmd-rad</input>
       <gain>1.0</gain>
       <clipto> <min>-0.4363323129985824</min> <max>0.4363323129985824</max> </clipto>
     </pure_gain>
+    <actuator name="fcs/flywing/rudder-servo-rad">
+      <input>fcs/rudder-cmd-rad</input>
+      <lag>33.333333333333336</lag>
+      <rate_limit>10.471975511965978</rate_limit>
+      <deadband_width>0.0017453292519943296</deadband_width>
+      <clipto> <min>-0.4363323129985824</min> <max>0.4363323129985824</max> </clipto>
+    </actuator>
+    <switch name="fcs/rudder-pos-rad">
+      <default value="fcs/flywing/rudder-ideal-rad"/>
+      <test value="fcs/flywing/rudder-servo-rad"> fcs/flywing/servo-model == 1 </test>
+    </switch>
   </channel>
 
   <channel name="throttle-lag">

@@ -1,0 +1,213 @@
+"""The realistic sensor suite against its own statistics, and the estimator against known
+trajectories.  Each statistic is measured from the generated signal, so a parameter the
+suite ignored (or applied twice) fails its test."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from autopilot.estimation.filters import NavigationFilter
+from autopilot.messages import Measurement
+from autopilot.sensors.presets import PRESETS, SensorSpec, spec_for
+from autopilot.sensors.suite import P0_PA, SensorFault, SensorFrame, SensorSuite
+
+DT = 0.001
+G = 9.81
+RHO = 1.2682
+
+
+def level(t: float, h: float = 100.0, v: float = 25.0, q: float = 0.0) -> Measurement:
+    """A level-flight truth at time t."""
+    return Measurement(t, h, v, 0.0, 0.05, q, 0.3, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0, 0.0, RHO,
+                       0.8, 0.14, v, 0.0, 0.0)
+
+
+def fly(spec: SensorSpec, n: int, truth=level, seed: int = 1,
+        faults: tuple[SensorFault, ...] = ()) -> list[SensorFrame]:
+    suite = SensorSuite(spec, DT, seed, faults)
+    return [suite.read(truth(k * DT), (0.0, 0.0, -G)) for k in range(n)]
+
+
+QUIET = SensorSpec(noise_scale=0.0, baro_quantum_pa=0.0, pitot_lag_s=0.0)
+
+
+def test_gyro_and_accel_white_noise_sigma() -> None:
+    spec = replace(QUIET, noise_scale=1.0, gyro_bias_rw_radps2=0.0, accel_bias_rw_mps3=0.0,
+                   ahrs_gm_sigma_rad=0.0)
+    fr = fly(spec, 20000)
+    q = np.array([f.gyro_q_radps for f in fr])
+    ax = np.array([f.acc_x_mps2 for f in fr])
+    assert np.std(q) == pytest.approx(spec.gyro_sigma_radps, rel=0.03)
+    assert np.std(ax) == pytest.approx(spec.accel_sigma_mps2, rel=0.03)
+    assert abs(np.mean(q)) < 4 * spec.gyro_sigma_radps / math.sqrt(len(q))
+
+
+def test_gyro_bias_random_walk_grows_as_sqrt_time() -> None:
+    rw = 0.01
+    spec = replace(QUIET, noise_scale=1.0, gyro_sigma_radps=0.0, gyro_bias_rw_radps2=rw)
+    finals = [fly(spec, 500, seed=s)[-1].gyro_q_radps for s in range(100)]
+    # after T = 0.5 s, the bias has standard deviation rw·√T (100 draws: 3σ of the
+    # estimate of a standard deviation is ~21 %)
+    assert np.std(finals) == pytest.approx(rw * math.sqrt(0.5), rel=0.22)
+
+
+def test_baro_rate_noise_and_quantisation() -> None:
+    spec = replace(QUIET, noise_scale=1.0, baro_bias_rw_pa_sqrt_s=0.0, baro_quantum_pa=1.2)
+    fr = fly(spec, 20000)
+    fresh = [k for k, f in enumerate(fr) if f.baro_fresh]
+    assert np.all(np.diff(fresh) == round(1 / (spec.baro_rate_hz * DT)))
+    h = np.array([fr[k].baro_h_m for k in fresh])
+    expect = math.hypot(spec.baro_sigma_pa, 1.2 / math.sqrt(12)) / (RHO * G)
+    assert np.std(h) == pytest.approx(expect, rel=0.08)
+    # every reading is a whole number of pressure quanta
+    p = P0_PA - h * RHO * G
+    assert np.allclose(p / 1.2, np.round(p / 1.2), atol=1e-6)
+    # held between samples
+    assert all(fr[k].baro_h_m == fr[k - 1].baro_h_m for k in range(1, 200) if k not in fresh)
+
+
+def test_baro_bias_drift() -> None:
+    spec = replace(QUIET, noise_scale=1.0, baro_sigma_pa=0.0, baro_bias_rw_pa_sqrt_s=2.0)
+    finals = [fly(spec, 501, seed=s)[-1].baro_h_m - 100.0 for s in range(100)]
+    assert np.std(finals) == pytest.approx(2.0 * math.sqrt(0.5) / (RHO * G), rel=0.22)
+
+
+@pytest.mark.parametrize("v", [15.0, 30.0])
+def test_pitot_noise_grows_as_speed_falls(v: float) -> None:
+    spec = replace(QUIET, noise_scale=1.0)
+    fr = fly(spec, 20000, truth=lambda t: level(t, v=v))
+    vv = np.array([f.pitot_v_mps for f in fr if f.pitot_fresh])
+    assert np.std(vv) == pytest.approx(spec.pitot_sigma_pa / (RHO * v), rel=0.08)
+
+
+def test_pitot_lag_is_first_order() -> None:
+    spec = replace(QUIET, pitot_lag_s=0.05, pitot_rate_hz=1000.0)
+    fr = fly(spec, 200, truth=lambda t: level(t, v=25.0 if t < 0.0495 else 30.0))
+    # dynamic pressure goes 63 % of the way one time constant after the step
+    qd = [0.5 * RHO * f.pitot_v_mps ** 2 for f in fr]
+    q0, q1 = 0.5 * RHO * 25.0 ** 2, 0.5 * RHO * 30.0 ** 2
+    frac = (qd[100] - q0) / (q1 - q0)
+    assert frac == pytest.approx(1 - math.exp(-1), abs=0.02)
+
+
+def test_gps_rate_latency_and_gauss_markov() -> None:
+    spec = replace(QUIET, gps_vel_sigma_mps=0.0)
+    fr = fly(spec, 3000, truth=lambda t: level(t, h=100.0 + t))  # climbing 1 m/s
+    fresh = [k for k, f in enumerate(fr) if f.gps_fresh]
+    assert np.all(np.diff(fresh) == round(1 / (spec.gps_rate_hz * DT)))
+    lag = round(spec.gps_latency_s / DT)
+    assert fresh[0] == lag
+    for k in fresh:  # a fix arriving at tick k describes the truth at k − lag
+        assert fr[k].gps_alt_m == pytest.approx(100.0 + (k - lag) * DT, abs=1e-9)
+        assert fr[k].gps_time_s == pytest.approx((k - lag) * DT)
+    # Gauss-Markov: lag-one autocorrelation exp(−T/τ) and stationary σ
+    # (at 50 Hz with τ = 0.2 s: the same process, 10× the samples a second)
+    tau, rate = 0.2, 50.0
+    spec = replace(SensorSpec(), gps_gm_tau_s=tau, gps_rate_hz=rate, gps_vel_sigma_mps=0.0)
+    fr = fly(spec, 100000)
+    e = np.array([fr[k].gps_alt_m - 100.0 for k in range(len(fr)) if fr[k].gps_fresh])
+    rho1 = np.corrcoef(e[:-1], e[1:])[0, 1]
+    assert rho1 == pytest.approx(math.exp(-1 / (rate * tau)), abs=0.03)
+    # [BM]'s driving σ is per 1-s sample; the suite keeps the process's stationary σ
+    stat = spec.gps_sigma_d_m / math.sqrt(1 - math.exp(-2.0 / tau))
+    assert np.std(e) == pytest.approx(stat, rel=0.15)
+
+
+def test_ahrs_error_is_gauss_markov_plus_white() -> None:
+    spec = replace(SensorSpec(), ahrs_gm_tau_s=0.5)
+    fr = fly(spec, 100000)
+    e = np.array([f.ahrs_theta_rad - 0.05 for f in fr])
+    assert np.std(e) == pytest.approx(math.hypot(spec.ahrs_gm_sigma_rad, spec.ahrs_sigma_rad),
+                                      rel=0.1)
+
+
+def test_same_seed_same_readings_and_quiet_reads_truth() -> None:
+    a = fly(SensorSpec(), 500, seed=3)
+    b = fly(SensorSpec(), 500, seed=3)
+    c = fly(SensorSpec(), 500, seed=4)
+    assert a == b and a != c
+    q = fly(QUIET, 500)[-1]
+    assert (q.baro_h_m, q.pitot_v_mps, q.gyro_q_radps, q.ahrs_theta_rad) == pytest.approx(
+        (100.0, 25.0, 0.0, 0.05))
+
+
+def test_sensor_faults() -> None:
+    faults = (SensorFault("gps_dropout", 0.5, 0.5), SensorFault("baro_step", 1.2, value=3.0),
+              SensorFault("pitot_blocked", 1.5), SensorFault("gyro_stuck", 1.7, axis="q"))
+    fr = fly(QUIET, 2500, truth=lambda t: level(t, v=25.0 + t, q=t), faults=faults)
+    assert all(not f.gps_valid and not f.gps_fresh for f in fr[500:1000])
+    assert fr[1100].gps_valid and fr[1400].gps_valid
+    assert fr[1300].baro_h_m == pytest.approx(103.0)
+    assert {f.pitot_v_mps for f in fr[1500:2500]} == {fr[1500].pitot_v_mps}
+    assert {f.gyro_q_radps for f in fr[1700:2500]} == {fr[1700].gyro_q_radps}
+    assert fr[1699].gyro_q_radps != fr[1600].gyro_q_radps
+
+
+def test_preset_validation() -> None:
+    assert "beard-mclain" in PRESETS
+    with pytest.raises(ValueError, match="preset"):
+        spec_for("nope")
+    with pytest.raises(ValueError, match="unknown sensor field"):
+        spec_for("beard-mclain", {"gyro_sigma": 1.0})
+    with pytest.raises(ValueError, match="baro_rate_hz"):
+        spec_for("beard-mclain", {"baro_rate_hz": 0.0})
+
+
+# --- the estimator ------------------------------------------------------------------------
+
+def climbing(t: float) -> tuple[Measurement, tuple[float, float, float]]:
+    """A wings-level climb with h = 100 + 10 sin(0.3 t), V = 25 + 2 sin(0.5 t), θ = γ + α:
+    the truth and its specific force (body axes) in still air."""
+    h, hd, hdd = 100 + 10 * math.sin(0.3 * t), 3 * math.cos(0.3 * t), -0.9 * math.sin(0.3 * t)
+    v, vd = 25 + 2 * math.sin(0.5 * t), math.cos(0.5 * t)
+    gam = math.asin(hd / v)
+    alpha = 0.05
+    th = gam + alpha
+    # inertial acceleration in NED (north, down) with the horizontal speed V cos γ changing
+    vn = v * math.cos(gam)
+    an = vd * math.cos(gam) - hdd * math.tan(gam)  # d/dt(V cos γ), to first order
+    ad = -hdd
+    fn, fd = an, ad - G  # specific force = a − g
+    fx = math.cos(th) * fn - math.sin(th) * fd
+    fz = math.sin(th) * fn + math.cos(th) * fd
+    m = Measurement(t, h, v, gam, alpha, 0.0, 0.3, 0.0, th, 0.0, 0.0, 0.0, 0.0, 0.0, RHO,
+                    0.8, 0.14, vn, 0.0, -hd)
+    return m, (fx, 0.0, fz)
+
+
+def run_estimator(spec: SensorSpec, seconds: float) -> np.ndarray:
+    suite = SensorSuite(spec, DT, 5)
+    nav = NavigationFilter(spec, DT)
+    err = []
+    for k in range(round(seconds / DT)):
+        m, f = climbing(k * DT)
+        e = nav.update(suite.read(m, f))
+        err.append((e.h_m - m.h_m, -e.vd_mps - (-m.vd_mps), e.v_mps - m.v_mps,
+                    e.gamma_rad - m.gamma_rad))
+    return np.array(err)
+
+
+def test_estimator_converges_to_the_truth_without_noise() -> None:
+    err = run_estimator(replace(QUIET, baro_quantum_pa=0.0), 30.0)[10000:]
+    # h to 5 cm, Ḣ to 2 cm/s, V to 5 cm/s, γ to 0.1° (V's first-order model of the
+    # along-path acceleration is the largest residual)
+    assert np.abs(err[:, 0]).max() < 0.05
+    assert np.abs(err[:, 1]).max() < 0.02
+    assert np.abs(err[:, 2]).max() < 0.05
+    assert np.abs(err[:, 3]).max() < math.radians(0.1)
+
+
+def test_estimator_beats_the_raw_sensors() -> None:
+    spec = SensorSpec()
+    err = run_estimator(spec, 40.0)[5000:]
+    raw_h = spec.baro_sigma_pa / (RHO * G)  # the baro alone: 0.80 m
+    raw_v = spec.pitot_sigma_pa / (RHO * 25.0)  # the pitot alone: 0.063 m/s
+    rms = np.sqrt(np.mean(err ** 2, axis=0))
+    assert rms[0] < 0.5 * raw_h
+    assert rms[1] < 0.1  # climb rate (no sensor measures it directly but the GPS, 0.05 m/s)
+    assert rms[2] < raw_v * 1.2  # gusts need the pitot: it is filtered little
+    assert rms[3] < math.radians(0.3)
