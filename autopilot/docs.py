@@ -11,7 +11,13 @@ from typing import TypeVar
 from autopilot import controllers
 from autopilot.controllers.base import ControllerSpec
 from autopilot.parameters import ENVELOPE_PARAMS, ParamTable
-from autopilot.signals import FLAG_SIGNALS, STATE_SIGNALS, TRUTH_SIGNALS, markdown_table
+from autopilot.signals import (
+    FLAG_SIGNALS,
+    SENSOR_SIGNALS,
+    STATE_SIGNALS,
+    TRUTH_SIGNALS,
+    markdown_table,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 T = TypeVar("T")
@@ -77,6 +83,9 @@ def signals_doc() -> str:
         parts.append(f"## {title}\n\n" + markdown_table(signals))
     parts.append("## Truth (never fed back)\n\n" + markdown_table(TRUTH_SIGNALS))
     parts.append("## Flags\n\n" + markdown_table(FLAG_SIGNALS))
+    parts.append("## Sensors and estimates\n\nLogged only by flights with a realistic "
+                 "`[sensors]` preset, after the flags; `h_m`, `v_mps` … stay the true state.\n\n"
+                 + markdown_table(SENSOR_SIGNALS))
     return "\n".join(parts)
 
 

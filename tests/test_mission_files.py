@@ -191,6 +191,30 @@ CASES: list[tuple[str, str, tuple[str, ...]]] = [
      ("noise.kind", "'gaussian'", "'pink'")),
     ("bad-reference-kind", _replace('kind = "schedule"', 'kind = "circle"'),
      ("reference.kind", "'schedule'")),
+    # sensors, sensor faults, servos
+    ("bad-sensor-preset", VALID.replace("[noise]", "[sensors]\npreset = \"pixhawk9\"\n\n[noise]"),
+     ("sensors.preset", "'beard-mclain'", "'pixhawk9'")),
+    ("unknown-sensor-field", _replace("[noise]\nkind", "[sensors]\npreset = \"beard-mclain\"\n"
+                                                      "gyro_sigma = 0.1\n\n[noise]\nkind"),
+     ("[sensors]", "'gyro_sigma'", "allowed")),
+    ("sensor-field-with-ideal", _replace("[noise]\nkind", "[sensors]\nnoise_scale = 2.0\n\n"
+                                                         "[noise]\nkind"),
+     ("sensors", "noise_scale", "ideal")),
+    ("sensor-rate-out-of-range",
+     _replace("[noise]\nkind", "[sensors]\npreset = \"beard-mclain\"\nbaro_rate_hz = 0.0\n\n"
+                               "[noise]\nkind"), ("sensors", "baro_rate_hz")),
+    ("noise-and-preset", _replace("[noise]\nkind", "[sensors]\npreset = \"beard-mclain\"\n\n"
+                                                  "[noise]\nkind"), ("noise", "do not mix")),
+    ("sensor-fault-without-preset", VALID + "\n[[sensor_fault]]\nkind = \"gps_dropout\"\n"
+                                            "at_s = 1.0\n", ("sensor_fault[0]", "preset")),
+    ("bad-sensor-fault-kind", VALID.replace("[noise]\nkind = \"uniform\"\nh_m = 0.01", "")
+     + "\n[sensors]\npreset = \"beard-mclain\"\n[[sensor_fault]]\nkind = \"emp\"\nat_s = 1.0\n",
+     ("sensor_fault[0].kind", "'gps_dropout'", "'emp'")),
+    ("baro-step-without-value", VALID.replace("[noise]\nkind = \"uniform\"\nh_m = 0.01", "")
+     + "\n[sensors]\npreset = \"beard-mclain\"\n[[sensor_fault]]\nkind = \"baro_step\"\n"
+       "at_s = 1.0\n", ("sensor_fault[0].value_m", "required")),
+    ("bad-servos", _replace("seed = 3", "seed = 3\nservos = \"hydraulic\""),
+     ("mission.servos", "'servo'", "'hydraulic'")),
     # TOML itself
     ("bad-toml", VALID.replace("[initial]", "[initial", 1), ("not valid TOML",)),
     ("duplicate-key", _replace("seed = 3", "seed = 3\nseed = 4"), ("not valid TOML",)),
