@@ -13,6 +13,7 @@ mutates a message after building it; make a new one (``dataclasses.replace``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -44,6 +45,8 @@ class Measurement:
     vn_mps: float = 0.0  # ground velocity north
     ve_mps: float = 0.0  # ground velocity east
     vd_mps: float = 0.0  # ground velocity down
+    h_ddot_mps2: float = math.nan  # vertical acceleration d²H/dt² (accelerometers)
+    v_dot_mps2: float = math.nan  # airspeed rate dV/dt
 
 
 @dataclass(slots=True)

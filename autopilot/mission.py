@@ -19,7 +19,7 @@ from typing import Any
 from autopilot.envelope import Envelope
 from autopilot.sensors.suite import FAULT_KINDS, SensorFault
 
-CONFIGS = ("default", "paper-exact")
+CONFIGS = ("default", "paper-exact", "full-order")  # autopilot.control.scheme.CONFIG_NAMES
 DRAGS = ("printed", "book")
 PROP_AREAS = ("printed", "aerosonde")
 SERVOS = ("ideal", "servo")

@@ -164,9 +164,19 @@ def envelope_violation(x: list[float], sc: OdeScenario) -> str | None:
     return None
 
 
-def measurement_of(t_s: float, x: list[float], rho_kgm3: float) -> Measurement:
-    """The full state as a Measurement (θ = γ + α, wings level)."""
+def measurement_of(t_s: float, x: list[float], rho_kgm3: float,
+                   xdot: list[float] | None = None) -> Measurement:
+    """The full state as a Measurement (θ = γ + α, wings level); with the state's derivative
+    ``xdot``, also the climb rate, Ḧ and V̇ that sensors give (the derivatives at t)."""
+    h_ddot = v_dot = math.nan
+    if xdot is not None:
+        v, gam = x[1], x[2]
+        v_dot = xdot[1]
+        h_ddot = v_dot * math.sin(gam) + v * math.cos(gam) * xdot[2]
     return Measurement(
+        vd_mps=-x[1] * math.sin(x[2]),
+        h_ddot_mps2=h_ddot,
+        v_dot_mps2=v_dot,
         t_s=t_s,
         h_m=x[0],
         v_mps=x[1],
@@ -259,7 +269,15 @@ def simulate(
         if cause is not None:
             t_div = t
             break
-        m = measurement_of(t, x, sc.rho_kgm3)
+        eff_e = sc.elevator_eff if t >= sc.elevator_fault_s - half else 1.0
+        eff_t = sc.throttle_eff if t >= sc.throttle_fault_s - half else 1.0
+        d_now = Disturbance(
+            wind_rate_mps2=sc.wind_amp_mps * sc.wind_omega_radps
+            * math.cos(sc.wind_omega_radps * t),
+            elevator_eff=eff_e, throttle_eff=eff_t)
+        # V̇ and γ̇ do not depend on the command (δt acts on δ̈T, δe on q̇): any u will do
+        xdot = rhs(x, (0.0, 0.0), p, d_now, sc.rho_kgm3).tolist()
+        m = measurement_of(t, x, sc.rho_kgm3, xdot)
         if measurement_hook is not None:
             m = measurement_hook(k, m)
         ref = reference(t)
@@ -271,8 +289,6 @@ def simulate(
         if sc.actuator_limits:
             de = min(max(de, -e_lim), e_lim)
             dth = min(max(dth, 0.0), 1.0)
-        eff_e = sc.elevator_eff if t >= sc.elevator_fault_s - half else 1.0
-        eff_t = sc.throttle_eff if t >= sc.throttle_fault_s - half else 1.0
         x = rk4_step(x, (de, dth), t, dt, p, sc, eff_e, eff_t)
     else:
         cause = envelope_violation(x, sc)

@@ -130,17 +130,48 @@ def test_ccntsm_hsmo_default_recovers_within_seconds_after_each_fault() -> None:
 # Continuity of the CCNTSM commands
 
 
-#: max |Δδe|/dt (rad/s), max |Δδt|/dt (1/s) over 0–40 s.  Measured: ccntsm-hsmo 13.1 rad/s and
-#: 3.24 /s, ccntsm-eso 60.8 rad/s (the ESO's peak at the 10 s corner of H_d) and 16.0 /s.
-RATE_BOUNDS = {"ccntsm-hsmo": (20.0, 5.0), "ccntsm-eso": (90.0, 25.0)}
+#: max |Δδe|/dt (rad/s), max |Δδt|/dt (1/s) over 0–40 s.  Measured, full-order (flywing's
+#: first default): ccntsm-hsmo 13.1 rad/s and 3.24 /s, ccntsm-eso 60.8 rad/s (the ESO's peak
+#: at the 10 s corner of H_d) and 16.0 /s.  Default (Ḣ, Ḧ, V̇ measured): ccntsm-hsmo 9.3 rad/s
+#: away from the corner of H_d; at the corner (10 s) the printed profile's step in Ḣ_d
+#: (0.5 → 2.5 m/s) reaches the law through the measured ė_h = Ḣ − Ḣ_d in one tick
+#: (36.1 rad/s, 4.5 /s; no observer state smooths it), bounded separately below.
+RATE_BOUNDS = {("ccntsm-hsmo", "full-order"): (20.0, 5.0),
+               ("ccntsm-eso", "full-order"): (90.0, 25.0),
+               ("ccntsm-hsmo", "default"): (20.0, 5.0),
+               ("ccntsm-eso", "default"): (90.0, 25.0)}
+#: At the ticks where a derivative of the reference steps (the default's measured path).
+CORNER_BOUNDS = {"ccntsm-hsmo": (50.0, 7.0)}
 
 
-@pytest.mark.parametrize("name", sorted(RATE_BOUNDS))
-def test_ccntsm_commands_have_bounded_rates(name: str) -> None:
-    run = _paper_run(name, "default")
-    rate_e = float(np.max(np.abs(np.diff(run.elevator_rad)))) / DT_S
-    rate_t = float(np.max(np.abs(np.diff(run.throttle_cmd)))) / DT_S
-    be, bt = RATE_BOUNDS[name]
+def _corner_ticks(run: OdeRun) -> np.ndarray:
+    """Ticks (of np.diff of the commands) within one tick of a step in the reference's
+    Ḣ_d, Ḧ_d or V̇_d (the printed profile is piecewise linear: its slopes step)."""
+    ref = PaperReference("paper-exact")
+    rs = [ref.update(t) for t in run.t_s]
+    d = np.array([(r.h_dot_mps, r.h_ddot_mps2, r.v_dot_mps2) for r in rs])
+    jump = np.any(np.abs(np.diff(d, axis=0)) > 1e-3, axis=1)
+    near = jump.copy()
+    near[1:] |= jump[:-1]
+    near[:-1] |= jump[1:]
+    return near
+
+
+@pytest.mark.parametrize(("name", "config"), sorted(RATE_BOUNDS))
+def test_ccntsm_commands_have_bounded_rates(name: str, config: str) -> None:
+    run = _paper_run(name, config)
+    de = np.abs(np.diff(run.elevator_rad)) / DT_S
+    dth = np.abs(np.diff(run.throttle_cmd)) / DT_S
+    if config == "default" and name in CORNER_BOUNDS:
+        corner = _corner_ticks(run)
+        assert corner.any(), "the printed profile has corners: none found"
+        ce, ct = CORNER_BOUNDS[name]
+        assert de[corner].max() < ce and dth[corner].max() < ct, (
+            f"{name}: at the corners of H_d max |Δδe|/dt = {de[corner].max():.2f} rad/s, "
+            f"|Δδt|/dt = {dth[corner].max():.2f} 1/s, bounds {ce}, {ct}")
+        de, dth = de[~corner], dth[~corner]
+    rate_e, rate_t = float(de.max()), float(dth.max())
+    be, bt = RATE_BOUNDS[(name, config)]
     assert rate_e < be, f"{name}: max |Δδe|/dt = {rate_e:.2f} rad/s, bound {be} rad/s"
     assert rate_t < bt, f"{name}: max |Δδt|/dt = {rate_t:.2f} 1/s, bound {bt} 1/s"
 
@@ -153,13 +184,22 @@ def test_ccntsm_hsmo_command_steps_shrink_with_the_tick() -> None:
     (3.24e-3 → 1.83e-3); a discontinuous law (e.g. −K·sign(s)) keeps a step of 2K at any dt.
     """
     t_end = 16.0
-    coarse = _paper_run("ccntsm-hsmo", "default")
-    fine = _paper_run("ccntsm-hsmo", "default", duration_s=t_end, dt_s=DT_S / 2)
-    assert not fine.diverged, fine.divergence_cause
+    for config in ("full-order", "default"):
+        coarse = _paper_run("ccntsm-hsmo", config)
+        fine = _paper_run("ccntsm-hsmo", config, duration_s=t_end, dt_s=DT_S / 2)
+        assert not fine.diverged, fine.divergence_cause
+        _check_steps_halve(coarse, fine, t_end, skip_corners=config == "default")
+
+
+def _check_steps_halve(coarse: OdeRun, fine: OdeRun, t_end: float, skip_corners: bool) -> None:
+    """The largest per-tick command change over [0, t_end) halves with the tick (the
+    default's step at the reference's corners is skipped: see RATE_BOUNDS)."""
 
     def max_step(run: OdeRun, col: str) -> float:
-        m = run.window(0.0, t_end)
-        return float(np.max(np.abs(np.diff(getattr(run, col)[m]))))
+        m = run.window(0.0, t_end)[:-1]
+        steps = np.abs(np.diff(getattr(run, col)))
+        keep = m & ~_corner_ticks(run) if skip_corners else m
+        return float(np.max(steps[keep]))
 
     for col in ("elevator_rad", "throttle_cmd"):
         ratio = max_step(coarse, col) / max_step(fine, col)
@@ -292,22 +332,34 @@ def test_non_finite_measurement_before_any_good_one_gives_a_finite_safe_command(
     assert math.isfinite(cmd.elevator_rad) and 0.0 <= cmd.throttle <= 1.0
 
 
-def test_observer_states_are_the_estimates_the_next_tick_uses() -> None:
+@pytest.mark.parametrize("config", ["full-order", "default"])
+def test_observer_states_are_the_estimates_the_next_tick_uses(config: str) -> None:
     """observer_states / switching_integrators read the kernel's state vector: what they say
-    between two ticks is what the second tick reports having used (its diagnostics)."""
+    between two ticks is what the second tick reports having used (its diagnostics); with
+    measured derivatives (the default: Ḣ, Ḧ, V̇) the diagnostics report the measurement
+    for those and the observer's states for the rest."""
     p = _params()
     x0 = trim(p, 25.0)
-    scheme = make_scheme("ccntsm-hsmo", p, "default", DT_S)
+    scheme = make_scheme("ccntsm-hsmo", p, config, DT_S)
     ref = PaperReference("paper-exact")
     m = Measurement(t_s=0.0, h_m=15.2, v_mps=25.1, gamma_rad=0.0, alpha_rad=x0.alpha_rad,
-                    q_radps=0.0, throttle_pos=x0.throttle, throttle_rate_ps=0.0)
+                    q_radps=0.0, throttle_pos=x0.throttle, throttle_rate_ps=0.0,
+                    vd_mps=-0.3, h_ddot_mps2=0.02, v_dot_mps2=-0.01)
     for k in range(50):
         scheme.update(dataclasses.replace(m, t_s=k * DT_S), ref.update(k * DT_S))
     zh, zv = scheme.observer_states
     u_hn, u_vn = scheme.switching_integrators
-    _, d = scheme.update(dataclasses.replace(m, t_s=50 * DT_S), ref.update(50 * DT_S))
-    assert (d.e_h_dot_hat, d.e_h_ddot_hat, d.e_h_dddot_hat, d.d_h_hat) == zh[1:]
-    assert (d.e_v_dot_hat, d.e_v_ddot_hat, d.d_v_hat) == zv[1:]
+    r50 = ref.update(50 * DT_S)
+    _, d = scheme.update(dataclasses.replace(m, t_s=50 * DT_S), r50)
+    if config == "full-order":
+        assert (d.e_h_dot_hat, d.e_h_ddot_hat, d.e_h_dddot_hat, d.d_h_hat) == zh[1:]
+        assert (d.e_v_dot_hat, d.e_v_ddot_hat, d.d_v_hat) == zv[1:]
+    else:
+        assert (d.e_h_dot_hat, d.e_h_ddot_hat) == (0.3 - r50.h_dot_mps,
+                                                   0.02 - r50.h_ddot_mps2)
+        assert d.e_v_dot_hat == -0.01 - r50.v_dot_mps2
+        assert (d.e_h_dddot_hat, d.d_h_hat) == zh[3:]
+        assert (d.e_v_ddot_hat, d.d_v_hat) == zv[2:]
     assert (d.u_hn, d.u_vn) == (u_hn, u_vn)
     assert len(zh) == 5 and len(zv) == 4
     assert any(v != 0.0 for v in (*zh[1:], *zv[1:], u_hn, u_vn))  # they did move
@@ -324,7 +376,8 @@ def test_non_finite_reference_is_refused_and_leaves_the_scheme_as_it_was(
     x0 = trim(p, 25.0)
     ref = PaperReference("paper-exact")
     m = Measurement(t_s=0.0, h_m=15.2, v_mps=25.1, gamma_rad=0.0, alpha_rad=x0.alpha_rad,
-                    q_radps=0.0, throttle_pos=x0.throttle, throttle_rate_ps=0.0)
+                    q_radps=0.0, throttle_pos=x0.throttle, throttle_rate_ps=0.0,
+                    h_ddot_mps2=0.0, v_dot_mps2=0.0)
     a = make_scheme("ccntsm-hsmo", p, "default", DT_S)
     b = make_scheme("ccntsm-hsmo", p, "default", DT_S)
     k0 = 0 if first_tick else 20

@@ -471,8 +471,13 @@ SCHEME_PARAMS = Layout("scheme parameters", (
     ("throttle_max", 1),  # (inf = none)
     ("ccntsm", CCNTSM.size),
     ("cndi", CNDI.size),
-    ("observer_h", OBS_BLOCK),  # an hsmo_block or eso_block of order N_H
-    ("observer_v", OBS_BLOCK),  # of order N_V
+    ("observer_h", OBS_BLOCK),  # an hsmo_block or eso_block of order N_H − measured_h
+    ("observer_v", OBS_BLOCK),  # of order N_V − measured_v
+    # how many of the error's derivatives come from the measurement instead of the
+    # observer: 0 (the paper), or 1 (ė) / 2 (ė, ë); the observer then runs on the chain
+    # from the highest measured derivative up (a reduced-order observer of D)
+    ("measured_h", 1),
+    ("measured_v", 1),
 ))
 P_CONSTS, P_LAW, P_OBS, P_DT = (SCHEME_PARAMS["consts"], SCHEME_PARAMS["law"],
                                 SCHEME_PARAMS["observer"], SCHEME_PARAMS["dt_s"])
@@ -480,6 +485,7 @@ P_ELEV_LIM, P_THR_MIN, P_THR_MAX = (SCHEME_PARAMS["elevator_limit_rad"],
                                     SCHEME_PARAMS["throttle_min"], SCHEME_PARAMS["throttle_max"])
 P_CCNTSM, P_CNDI = SCHEME_PARAMS["ccntsm"], SCHEME_PARAMS["cndi"]
 P_OBS_H, P_OBS_V = SCHEME_PARAMS["observer_h"], SCHEME_PARAMS["observer_v"]
+P_MEAS_H, P_MEAS_V = SCHEME_PARAMS["measured_h"], SCHEME_PARAMS["measured_v"]
 PARAMS_SIZE = SCHEME_PARAMS.size
 
 #: A scheme's state.
@@ -568,6 +574,7 @@ def scheme_tick(
     ref_h: float, ref_h1: float, ref_h2: float, ref_h3: float, ref_h4: float,
     ref_v: float, ref_v1: float, ref_v2: float, ref_v3: float,
     st: Vec, prm: Vec, out: Vec,
+    h_dot_mps: float = math.nan, h_ddot_mps2: float = math.nan, v_dot_mps2: float = math.nan,
 ) -> int:
     """One control tick of a scheme (:meth:`autopilot.control.scheme.Scheme.update`).
 
@@ -576,6 +583,8 @@ def scheme_tick(
     to ``out`` and advances ``st``.  Returns TICK_OK, or without changing
     anything: TICK_BAD_INPUT (a non-finite or implausible measurement, or
     non-finite f/G from it: the caller holds its last command),
+    h_dot_mps, h_ddot_mps2, v_dot_mps2: the measured Ḣ, Ḧ and V̇, read only where the
+    parameters' measured_h / measured_v ask for them (a non-finite one is a bad input);
     TICK_BAD_REFERENCE (a non-finite reference: a caller's error); or
     TICK_OBSERVER_FAILED: an observer state is or would become non-finite —
     ``out`` may already hold this tick's command and the altitude observer may
@@ -602,16 +611,28 @@ def scheme_tick(
         return TICK_OBSERVER_FAILED  # started from non-finite values: start them again
     if not math.isfinite(e_h + e_v + f1 + f2 + g11 + g12 + g21 + g22):
         return TICK_BAD_INPUT
+    mh, mv = int(prm[P_MEAS_H]), int(prm[P_MEAS_V])
+    e_h1 = h_dot_mps - ref_h1
+    e_h2 = h_ddot_mps2 - ref_h2
+    e_v1 = v_dot_mps2 - ref_v1
+    if (mh > 0 and not math.isfinite(e_h1)) or (mh > 1 and not math.isfinite(e_h2)) or (
+            mv > 0 and not math.isfinite(e_v1)):
+        return TICK_BAD_INPUT
+    # measured derivatives stand in for the observer's in the law (the observer, which runs
+    # on the chain from the highest measured one up, keeps its own states)
+    h1 = e_h1 if mh > 0 else zh[1]
+    h2 = e_h2 if mh > 1 else zh[2]
+    v1 = e_v1 if mv > 0 else zv[1]
     u_hn, u_vn = st[S_UHN], st[S_UVN]
     if prm[P_LAW] == LAW_CCNTSM:
         (de_raw, dth_raw, s_h, s_v, u_heq, u_veq, det_g, _det_m, guard, _hold_h, _hold_v,
          new_h, new_v) = ccntsm_compute(
-            e_h, zh[1], zh[2], zh[3], e_v, zv[1], zv[2], f1, f2, g11, g12, g21, g22, zh[4],
+            e_h, h1, h2, zh[3], e_v, v1, zv[2], f1, f2, g11, g12, g21, g22, zh[4],
             zv[3], dt, st[S_HAS_PREV] != 0.0, st[S_PREV_E], st[S_PREV_T], st[S_SAT_E],
             st[S_SAT_T], u_hn, u_vn, prm[P_CCNTSM:P_CCNTSM + CCNTSM_SIZE])
     else:
         de_raw, dth_raw, u_heq, u_veq, det_g, _det_m, guard = cndi_compute(
-            e_h, zh[1], zh[2], zh[3], e_v, zv[1], zv[2], f1, f2, g11, g12, g21, g22, zh[4],
+            e_h, h1, h2, zh[3], e_v, v1, zv[2], f1, f2, g11, g12, g21, g22, zh[4],
             zv[3], prm[P_CNDI:P_CNDI + CNDI_SIZE])
         s_h = s_v = u_hn = u_vn = new_h = new_v = 0.0
     lim = prm[P_ELEV_LIM]
@@ -623,8 +644,8 @@ def scheme_tick(
     u_v = f2 + g21 * de + g22 * dth
     out[_O_DE], out[_O_DT] = de, dth
     out[_O_EH], out[_O_EV] = e_h, e_v
-    out[_O_EH1], out[_O_EH2], out[_O_EH3], out[_O_DH] = zh[1], zh[2], zh[3], zh[4]
-    out[_O_EV1], out[_O_EV2], out[_O_DV] = zv[1], zv[2], zv[3]
+    out[_O_EH1], out[_O_EH2], out[_O_EH3], out[_O_DH] = h1, h2, zh[3], zh[4]
+    out[_O_EV1], out[_O_EV2], out[_O_DV] = v1, zv[2], zv[3]
     out[_O_SH], out[_O_SV], out[_O_UHEQ], out[_O_UVEQ] = s_h, s_v, u_heq, u_veq
     out[_O_UHN], out[_O_UVN] = u_hn, u_vn
     out[_O_DETG], out[_O_DE_RAW], out[_O_DT_RAW] = det_g, de_raw, dth_raw
@@ -634,11 +655,17 @@ def scheme_tick(
     if not (math.isfinite(u_h + u_v)):
         return TICK_OBSERVER_FAILED
     obs = prm[P_OBS]
-    if not observer_step(zh, st[S_ZH + N_H:S_ZH + 2 * N_H], st[S_ZH + 2 * N_H:S_ZH + 3 * N_H],
-                          e_h, u_h, dt, obs, prm[P_OBS_H:P_OBS_H + OBS_BLOCK]):
+    # the observed chain starts at the highest measured derivative: its measurement is that
+    yh = e_h if mh == 0 else (e_h1 if mh == 1 else e_h2)
+    yv = e_v if mv == 0 else e_v1
+    nh, nv = N_H - mh, N_V - mv
+    if not observer_step(zh[mh:], st[S_ZH + N_H:S_ZH + N_H + nh],
+                          st[S_ZH + 2 * N_H:S_ZH + 2 * N_H + nh],
+                          yh, u_h, dt, obs, prm[P_OBS_H:P_OBS_H + OBS_BLOCK]):
         return TICK_OBSERVER_FAILED
-    if not observer_step(zv, st[S_ZV + N_V:S_ZV + 2 * N_V], st[S_ZV + 2 * N_V:S_ZV + 3 * N_V],
-                          e_v, u_v, dt, obs, prm[P_OBS_V:P_OBS_V + OBS_BLOCK]):
+    if not observer_step(zv[mv:], st[S_ZV + N_V:S_ZV + N_V + nv],
+                          st[S_ZV + 2 * N_V:S_ZV + 2 * N_V + nv],
+                          yv, u_v, dt, obs, prm[P_OBS_V:P_OBS_V + OBS_BLOCK]):
         return TICK_OBSERVER_FAILED
     st[S_UHN], st[S_UVN] = new_h, new_v
     st[S_HAS_PREV] = 1.0

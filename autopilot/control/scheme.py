@@ -90,8 +90,16 @@ class SchemeConfig:
     elevator_limit_rad: float | None = math.radians(25.0)
     throttle_min: float | None = 0.05
     throttle_max: float | None = 1.0
+    #: Derivatives of e_h taken from the measurement (0: the paper, the observer estimates
+    #: all; 1: Ḣ; 2: Ḣ and Ḧ) — the altitude observer then has order 5 − measured_h.
+    measured_h: int = 0
+    #: Derivatives of e_v taken from the measurement (0 or 1: V̇); observer order 4 − it.
+    measured_v: int = 0
 
     def __post_init__(self) -> None:
+        if self.measured_h not in (0, 1, 2) or self.measured_v not in (0, 1):
+            raise ValueError(f"measured_h must be 0, 1 or 2 and measured_v 0 or 1, got "
+                             f"{self.measured_h}, {self.measured_v}")
         if self.elevator_limit_rad is not None and not 0.0 < self.elevator_limit_rad <= 1.0:
             raise ValueError(
                 f"elevator_limit_rad must be in (0, 1] rad, got {self.elevator_limit_rad}"
@@ -116,22 +124,45 @@ def paper_exact_config() -> SchemeConfig:
     )
 
 
-def default_config() -> SchemeConfig:
-    """flywing's default: the paper's laws with the named, measured safety choices."""
+def full_order_config() -> SchemeConfig:
+    """flywing's first default (up to issue #12): the paper's laws and full-order observers
+    with the named safety choices and HSMO gains sized for the step faults
+    (L_oh = 2000, L_ov = 10000).  Flies the paper's faults on ideal sensors only."""
     return SchemeConfig(
-        label="default",
+        label="full-order",
         hsmo_h=replace(HSMO_ALT_PAPER, lipschitz=2000.0),
         hsmo_v=replace(HSMO_VEL_PAPER, lipschitz=10000.0),
     )
 
 
+def default_config() -> SchemeConfig:
+    """flywing's default: the paper's laws with the named safety choices, Ḣ, Ḧ and V̇ from
+    the sensors (the accelerometers through the estimator, docs/sensors.md) and the HSMOs
+    reduced to estimating what no sensor sees — e_h⁽³⁾, D_h and V̈, D_v — with Levant's
+    gains of order 3 and L_oh = 2000, L_ov = 30000.  Chosen so that one configuration flies
+    the paper's faults on ideal sensors and on the beard-mclain suite (README, "Sensors")."""
+    return SchemeConfig(
+        label="default",
+        hsmo_h=HsmoParams.levant(3, 2000.0),
+        hsmo_v=HsmoParams.levant(3, 30000.0),
+        measured_h=2,
+        measured_v=1,
+    )
+
+
+#: The named configurations.
+CONFIG_NAMES = ("default", "paper-exact", "full-order")
+
+
 def config_named(name: str) -> SchemeConfig:
-    """'default' or 'paper-exact'."""
+    """'default', 'paper-exact' or 'full-order'."""
     if name == "default":
         return default_config()
     if name == "paper-exact":
         return paper_exact_config()
-    raise ValueError(f"configuration must be 'default' or 'paper-exact', got {name!r}")
+    if name == "full-order":
+        return full_order_config()
+    raise ValueError(f"configuration must be one of {CONFIG_NAMES}, got {name!r}")
 
 
 @dataclass(slots=True)
@@ -212,17 +243,23 @@ def scheme_params(
         ccntsm=ccntsm_params(c.ccntsm_gains, c.ccntsm),
         cndi=cndi_params(c.cndi_gains, c.cndi_guard),
         observer_h=obs_h, observer_v=obs_v,
+        measured_h=float(c.measured_h if obs_name == "hsmo" else 0),
+        measured_v=float(c.measured_v if obs_name == "hsmo" else 0),
     )
 
 
 def _check_orders(config: SchemeConfig, obs_kind: str) -> None:
-    """The relative degrees fix the observers' orders: 5 for altitude, 4 for airspeed."""
+    """The relative degrees fix the observers' orders: 5 for altitude, 4 for airspeed, less
+    the derivatives measured instead of observed."""
     h, v = (config.hsmo_h, config.hsmo_v) if obs_kind == "hsmo" else (config.eso_h, config.eso_v)
-    for label, n, want in ((f"{obs_kind}_h", h.order, kernel.N_H),
-                           (f"{obs_kind}_v", v.order, kernel.N_V)):
+    # the ESO schemes keep the paper's full-order ESO (measured derivatives are an HSMO mode)
+    mh, mv = (config.measured_h, config.measured_v) if obs_kind == "hsmo" else (0, 0)
+    for label, n, full, m in ((f"{obs_kind}_h", h.order, kernel.N_H, mh),
+                              (f"{obs_kind}_v", v.order, kernel.N_V, mv)):
+        want = full - m
         if n != want:
-            raise ValueError(f"{label} must have order {want} (e⁽{want - 1}⁾ = f + G·u + D), "
-                             f"got {n}")
+            raise ValueError(f"{label} must have order {want} (e⁽{full - 1}⁾ = f + G·u + D, "
+                             f"{m} derivative(s) measured), got {n}")
 
 
 class Scheme:
@@ -305,6 +342,7 @@ class Scheme:
             m.throttle_rate_ps, m.rho_kgm3, ref.h_m, ref.h_dot_mps, ref.h_ddot_mps2,
             ref.h_dddot_mps3, ref.h_d4_mps4, ref.v_mps, ref.v_dot_mps2, ref.v_ddot_mps3,
             ref.v_d3_mps4, self._st, self._prm, self._out,
+            -m.vd_mps, m.h_ddot_mps2, m.v_dot_mps2,
         )
         if status != kernel.TICK_OK:
             if status == kernel.TICK_BAD_REFERENCE:

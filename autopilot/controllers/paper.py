@@ -15,6 +15,7 @@ from dataclasses import replace
 from operator import attrgetter
 from typing import Any
 
+from autopilot.control.hsmo import HsmoParams
 from autopilot.control.params import AircraftParams
 from autopilot.control.scheme import (
     SCHEMES,
@@ -47,6 +48,13 @@ def _table() -> ParamTable:
               "HSMO altitude Lipschitz gain L_oh (bound on the rate of D_h)", "observer"),
         _gain("L_OV", "m/s^5", _D.hsmo_v.lipschitz, _P.hsmo_v.lipschitz,
               "HSMO airspeed Lipschitz gain L_ov (bound on the rate of D_v)", "observer"),
+        Param("OBS_MEAS_H", "1", 0.0, 2.0, float(_D.measured_h),
+              "derivatives of e_h from the sensors, not the HSMO: 0 = the paper's full-order "
+              "HSMO on H; 1 = Ḣ; 2 = Ḣ and Ḧ (the HSMO, of order 5 − this, estimates the rest)",
+              paper=0.0, group="observer"),
+        Param("OBS_MEAS_V", "1", 0.0, 1.0, float(_D.measured_v),
+              "derivatives of e_v from the sensors, not the HSMO: 0 = the paper's; 1 = V̇ "
+              "(HSMO of order 3)", paper=0.0, group="observer"),
         _gain("ETA_H", "m/s^5", g.eta_h, gp.eta_h, "CCNTSM switching gain eta_h", "ccntsm"),
         _gain("ETA_V", "m/s^5", g.eta_v, gp.eta_v, "CCNTSM switching gain eta_v", "ccntsm"),
         *(_gain(f"C_H{i}", "", v, gp.c_h[i], f"CCNTSM altitude gain c_h{i}", "ccntsm")
@@ -77,6 +85,7 @@ def gain_values(cfg: SchemeConfig) -> dict[str, float]:
     g, k = cfg.ccntsm_gains, cfg.cndi_gains
     out = {
         "L_OH": cfg.hsmo_h.lipschitz, "L_OV": cfg.hsmo_v.lipschitz,
+        "OBS_MEAS_H": float(cfg.measured_h), "OBS_MEAS_V": float(cfg.measured_v),
         "ETA_H": g.eta_h, "ETA_V": g.eta_v,
         "THR_MIN": cfg.throttle_min if cfg.throttle_min is not None else 0.0,
         "ELEV_LIM_DEG": math.degrees(cfg.elevator_limit_rad)
@@ -103,10 +112,22 @@ def with_gains(cfg: SchemeConfig, overrides: Mapping[str, float]) -> SchemeConfi
         except (ValueError, TypeError) as exc:
             raise ValueError(f"parameter {keys} refused: {exc}") from exc
 
+    for key in ("OBS_MEAS_H", "OBS_MEAS_V"):
+        if key in o and o[key] != int(o[key]):
+            raise ValueError(f"{key} must be a whole number, got {o[key]:g}")
+    mh = int(o.get("OBS_MEAS_H", cfg.measured_h))
+    mv = int(o.get("OBS_MEAS_V", cfg.measured_v))
     hsmo_h = (build("L_OH", lambda: replace(cfg.hsmo_h, lipschitz=o["L_OH"]))
               if "L_OH" in o else cfg.hsmo_h)
     hsmo_v = (build("L_OV", lambda: replace(cfg.hsmo_v, lipschitz=o["L_OV"]))
               if "L_OV" in o else cfg.hsmo_v)
+    # a new observer order: Levant's gains for it, the Lipschitz gain kept
+    if hsmo_h.order != 5 - mh:
+        hsmo_h = HsmoParams.levant(5 - mh, hsmo_h.lipschitz, substeps=hsmo_h.substeps,
+                                   method=hsmo_h.method)
+    if hsmo_v.order != 4 - mv:
+        hsmo_v = HsmoParams.levant(4 - mv, hsmo_v.lipschitz, substeps=hsmo_v.substeps,
+                                   method=hsmo_v.method)
     g = cfg.ccntsm_gains
     ccntsm_keys = ", ".join(k for k in o if k[:2] in ("C_", "ET")) or "-"
     g2 = build(ccntsm_keys, lambda: replace(
@@ -126,7 +147,8 @@ def with_gains(cfg: SchemeConfig, overrides: Mapping[str, float]) -> SchemeConfi
         thr_min = None
     limit_keys = ", ".join(key for key in o if key in ("THR_MIN", "ELEV_LIM_DEG")) or "-"
     return build(limit_keys, lambda: replace(
-        cfg, hsmo_h=hsmo_h, hsmo_v=hsmo_v, ccntsm_gains=g2, cndi_gains=k2,
+        cfg, hsmo_h=hsmo_h, hsmo_v=hsmo_v, measured_h=mh, measured_v=mv, ccntsm_gains=g2,
+        cndi_gains=k2,
         throttle_min=thr_min, elevator_limit_rad=elev))
 
 

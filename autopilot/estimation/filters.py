@@ -43,23 +43,40 @@ G_MPS2 = 9.81  # the flywing planet's gravity (aircraft/flywing/flywing-planet.x
 class _Kalman:
     """A small linear Kalman filter whose state is predicted elsewhere (every tick, with the
     IMU) and whose covariance is propagated only when a measurement arrives: P over n
-    ticks is F(n·dt) P F(n·dt)ᵀ + Q(n·dt), F and Q of the continuous model below."""
+    ticks is F(n·dt) P F(n·dt)ᵀ + Q(n·dt), F and Q of the continuous model below.
 
-    def __init__(self, n: int, p0: list[float], F: Callable[[float], np.ndarray],
-                 Q: Callable[[float], np.ndarray], dt_s: float) -> None:
+    spread_ticks > 1 applies each correction K·r in equal parts over that many ticks
+    instead of at once: the estimate stays continuous between the sensors' samples (an
+    observer that differentiates it then sees no 50-Hz steps), at the price of delaying
+    the correction by half a sample period on average.
+    """
+
+    def __init__(self, p0: list[float], F: Callable[[float], np.ndarray],
+                 Q: Callable[[float], np.ndarray], dt_s: float, spread_ticks: int = 1) -> None:
         self.P = np.diag(p0)
         self._F, self._Q, self._dt = F, Q, dt_s
         self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._ticks = 0  # ticks since P was last propagated
+        self._spread = max(1, spread_ticks)
+        self._rate = [0.0] * len(p0)  # correction applied per tick while _left > 0
+        self._left = 0
 
-    def tick(self) -> None:
-        """One control tick has passed."""
+    def tick(self, x: list[float]) -> None:
+        """One control tick has passed: apply this tick's share of a spread correction."""
         self._ticks += 1
+        if self._left:
+            for i, r in enumerate(self._rate):
+                x[i] += r
+            self._left -= 1
 
-    def update(self, x: list[float], idx: int, r: float, R: float, gate: float) -> bool:
-        """Correct x (in place) with the measurement of state ``idx`` whose innovation is r
-        and noise variance R; refuse it (return False, nothing changed) when |r| exceeds
-        ``gate`` innovation standard deviations."""
+    def pending(self, i: int) -> float:
+        """What is still to be applied to state i of a spread correction."""
+        return self._rate[i] * self._left
+
+    def update(self, x: list[float], idx: int, y: float, R: float, gate: float) -> bool:
+        """Correct x with the measurement y of state ``idx`` (noise variance R); refuse it
+        (return False, nothing changed) when its innovation exceeds ``gate`` standard
+        deviations."""
         n = self._ticks
         if n:
             if n not in self._cache:
@@ -69,13 +86,19 @@ class _Kalman:
             self.P = F @ self.P @ F.T + Q
             self._ticks = 0
         P = self.P
+        r = y - x[idx] - self.pending(idx)
         S = P[idx, idx] + R
         if r * r > gate * gate * S:
             return False
         K = P[:, idx] / S
-        for i in range(len(x)):
-            x[i] += K[i] * r
         self.P = P - np.outer(K, P[idx, :])
+        if self._spread == 1:
+            for i in range(len(x)):
+                x[i] += K[i] * r
+            return True
+        left = self._left
+        self._rate = [(self._rate[i] * left + K[i] * r) / self._spread for i in range(len(x))]
+        self._left = self._spread
         return True
 
 
@@ -90,8 +113,9 @@ class NavigationFilter:
     def __init__(self, spec: SensorSpec, dt_s: float,
                  event: Callable[[str, str], None] | None = None,
                  gate_sigma: float = 5.0, reset_after_s: float = 1.0,
-                 pitot_frozen_s: float = 1.0, wind_accel_psd: float = 4.0,
-                 tilt_bias_rw_mps3: float = 0.01) -> None:
+                 pitot_frozen_s: float = 1.0, wind_accel_psd: float = 0.01,
+                 wind_jerk_psd: float = 1.0,
+                 tilt_bias_rw_mps3: float = 0.01, smooth: bool = True) -> None:
         nominal = spec.scaled(1.0)
         self.spec = nominal
         self.dt_s = dt_s
@@ -114,17 +138,22 @@ class NavigationFilter:
                              [sa2 * T ** 2 / 2, sa2 * T + sb2 * T ** 3 / 3, -sb2 * T ** 2 / 2],
                              [-sb2 * T ** 3 / 6, -sb2 * T ** 2 / 2, sb2 * T]])
 
-        qv = sa2 + wind_accel_psd  # the IMU does not see a gust: V walks with the wind
+        # The IMU does not see a gust: the airspeed's rate differs from the inertial one by
+        # the wind's acceleration, carried by the bias state b_x as a random walk with the
+        # PSD of the wind's jerk (the paper's 3·sin(t) wind has |w⃛| up to 3 m/s³)
+        qa, qb = sa2 + wind_accel_psd, wind_jerk_psd + sb2
 
         def f2(T: float) -> np.ndarray:
             return np.array([[1.0, -T], [0.0, 1.0]])
 
         def q2(T: float) -> np.ndarray:
-            return np.array([[qv * T + sb2 * T ** 3 / 3, -sb2 * T ** 2 / 2],
-                             [-sb2 * T ** 2 / 2, sb2 * T]])
+            return np.array([[qa * T + qb * T ** 3 / 3, -qb * T ** 2 / 2],
+                             [-qb * T ** 2 / 2, qb * T]])
 
-        self._kh = _Kalman(3, [4.0, 9.0, 0.05], f3, q3, dt_s)
-        self._kv = _Kalman(2, [4.0, 0.05], f2, q2, dt_s)
+        spread_h = round(1.0 / (nominal.baro_rate_hz * dt_s)) if smooth else 1
+        spread_v = round(1.0 / (nominal.pitot_rate_hz * dt_s)) if smooth else 1
+        self._kh = _Kalman([4.0, 9.0, 0.05], f3, q3, dt_s, spread_h)
+        self._kv = _Kalman([4.0, 0.05], f2, q2, dt_s, spread_v)
         self._qv_nopitot = sa2 + 0.05  # V walks more slowly once only GPS corrects it
         self._r_baro = (max(nominal.baro_sigma_pa, 0.5) / (1.2682 * G_MPS2)) ** 2 \
             + nominal.baro_quantum_pa ** 2 / 12.0 / (1.2682 * G_MPS2) ** 2
@@ -176,11 +205,11 @@ class NavigationFilter:
         xh[0] += dt * xh[1] + 0.5 * dt * dt * acc
         xh[1] += dt * acc
         self._hist.append(xh[1])
-        self._kh.tick()
-        self._kv.tick()
+        self._kh.tick(xh)
+        self._kv.tick(xv)
         if fr.baro_fresh and math.isfinite(fr.baro_h_m):
             r = fr.baro_h_m - xh[0]
-            if self._kh.update(xh, 0, r, self._r_baro, self._gate):
+            if self._kh.update(xh, 0, fr.baro_h_m, self._r_baro, self._gate):
                 self._refused = 0
             else:
                 self._refused += max(1, round(1.0 / (self.spec.baro_rate_hz * dt)))
@@ -192,7 +221,8 @@ class NavigationFilter:
                     self._refused = 0
         if fr.gps_fresh and fr.gps_valid:
             # the fix is gps_latency_s old: compared with the climb rate estimated then
-            self._kh.update(xh, 1, -fr.gps_vd_mps - self._hist[0], self._r_gps_v, self._gate)
+            self._kh.update(xh, 1, -fr.gps_vd_mps - self._hist[0] + xh[1], self._r_gps_v,
+                            self._gate)
         # -- airspeed: predict with the specific force along the air-relative velocity
         v = max(xv[0], 1.0)
         gam = math.asin(max(-1.0, min(1.0, xh[1] / v)))
@@ -204,11 +234,11 @@ class NavigationFilter:
             if not self.pitot_failed and math.isfinite(fr.pitot_v_mps):
                 # the pitot's noise in V grows as the speed falls: σ_V = σ_p / (ρ V)
                 sv = max(self.spec.pitot_sigma_pa, 0.05) / (fr.rho_kgm3 * v)
-                self._kv.update(xv, 0, fr.pitot_v_mps - xv[0], sv * sv, 1e9)
+                self._kv.update(xv, 0, fr.pitot_v_mps, sv * sv, 1e9)
         if fr.gps_fresh and fr.gps_valid:
             gs = math.hypot(fr.gps_vn_mps, fr.gps_ve_mps)
             if self.pitot_failed:
-                self._kv.update(xv, 0, gs + self._wind_along - xv[0], self._r_gps_v + 1.0, 1e9)
+                self._kv.update(xv, 0, gs + self._wind_along, self._r_gps_v + 1.0, 1e9)
             else:
                 self._wind_along += 0.02 * ((xv[0] - gs) - self._wind_along)
         v = max(xv[0], 1.0)
@@ -222,7 +252,7 @@ class NavigationFilter:
             0.0, fr.rho_kgm3,
             fr.gps_lat_rad if ok else nan, fr.gps_lon_rad if ok else nan,
             fr.gps_vn_mps if ok else nan, fr.gps_ve_mps if ok else nan,
-            -xh[1],
+            -xh[1], acc, f_w - G_MPS2 * math.sin(self.gamma) - xv[1],
         )
 
     def _check_pitot(self, fr: SensorFrame) -> None:

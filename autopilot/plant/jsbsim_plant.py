@@ -141,6 +141,7 @@ class FlywingPlant:
         self._set_azimuth(0.0)
         self._home = (0.0, 0.0, 0.0)
         self._initialised = False
+        self._last_v = (-math.inf, math.nan, math.nan)  # (t_s, V, V̇) of the last measure()
 
     def _load(self) -> None:
         """A new JSBSim instance with the planet and the aircraft (about 2 ms)."""
@@ -282,6 +283,7 @@ class FlywingPlant:
         self._set(P.THROTTLE_RATE, ic.throttle_rate_ps)
         self._home = (ic.lat_rad, ic.lon_rad, ic.terrain_m)
         self._initialised = True
+        self._last_v = (-math.inf, math.nan, math.nan)
         return self.measure()
 
     @property
@@ -389,15 +391,30 @@ class FlywingPlant:
             run()
 
     def measure(self) -> Measurement:
-        """The autopilot's measurement at the current time, SI units."""
+        """The autopilot's measurement at the current time, SI units.
+
+        Ḧ is the inertial vertical acceleration from the specific force and gravity; V̇
+        the airspeed's backward difference over the last frame (NaN until one has passed).
+        """
         (t, h, vt, vn, ve, vd, wn, we, wd, alpha, q, thr, thr_rate, theta, phi, psi, p, r, beta,
-         rho, lat, lon) = [g() for g in self._meas_getters]
+         rho, lat, lon, fx, fy, fz, grav) = [g() for g in self._meas_getters]
         f = FT_TO_M
         vn, ve, vd = vn * f, ve * f, vd * f
         an, ae, ad = vn - wn * f, ve - we * f, vd - wd * f
+        v = vt * f
+        st, ct = math.sin(theta), math.cos(theta)
+        f_down = -st * fx + math.sin(phi) * ct * fy + math.cos(phi) * ct * fz
+        h_ddot = -(f_down + grav) * f
+        last_t, last_v, last_vdot = self._last_v
+        if t > last_t:
+            v_dot = (v - last_v) / (t - last_t) if math.isfinite(last_v) else math.nan
+            self._last_v = (t, v, v_dot)
+        else:
+            v_dot = last_vdot
         return Measurement(
-            t, h * f, vt * f, math.atan2(-ad, math.hypot(an, ae)), alpha, q, thr, thr_rate,
-            theta, phi, psi, p, r, beta, rho * SLUGFT3_TO_KGM3, lat, lon, vn, ve, vd,
+            t, h * f, v, math.atan2(-ad, math.hypot(an, ae)), alpha, q, thr, thr_rate,
+            theta, phi, psi, p, r, beta, rho * SLUGFT3_TO_KGM3, lat, lon, vn, ve, vd, h_ddot,
+            v_dot,
         )
 
     def set_servo_model(self, servo: bool) -> None:
@@ -440,5 +457,6 @@ _ALL_PROPS = [v for v in vars(P).values() if isinstance(v, P.Prop)]
 _MEASURED = (
     P.SIM_TIME, P.H_SL, P.VT, P.VN, P.VE, P.VD, P.TOTAL_WIND_N, P.TOTAL_WIND_E,
     P.TOTAL_WIND_D, P.ALPHA, P.Q, P.THROTTLE_POS, P.THROTTLE_RATE, P.THETA, P.PHI, P.PSI,
-    P.P, P.R, P.BETA, P.RHO, P.LAT, P.LON,
+    P.P, P.R, P.BETA, P.RHO, P.LAT, P.LON, P.ACC_PILOT_X, P.ACC_PILOT_Y, P.ACC_PILOT_Z,
+    P.GRAVITY,
 )

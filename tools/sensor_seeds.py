@@ -1,0 +1,163 @@
+"""Issue #12's figures: the paper's scenario on realistic sensors over many noise draws, and
+e_h / e_v against the sensor-noise scale (the paper's Remark 1).
+
+    python tools/sensor_seeds.py seeds [--seeds 20] [--config default] [--jobs 2]
+    python tools/sensor_seeds.py sweep [--scales 0,0.25,0.5,1,2,4] [--seeds 3] [--jobs 2]
+        [--png docs/results/noise_sweep.png]
+
+``seeds`` flies missions/paper_sensors.toml with ccntsm-hsmo for seeds 0 … N−1 and prints
+each seed's outcome and e_h, e_v RMS/max from 5 s on (true state), then the median and the
+worst.  ``sweep`` flies it (with the noise scale set) for every configuration and scheme and
+prints a Markdown table of the median e_h and e_v RMS over the seeds; a diverged flight is
+reported as such.  No row is logged (online metrics only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSION = ROOT / "missions" / "paper_sensors.toml"
+
+
+def fly_one(args: tuple[str, str, int, float]) -> dict[str, object]:
+    """One flight: (controller, config, seed, noise scale) → its figures."""
+    from autopilot.loop import Flight, run
+    from autopilot.mission import Sensors, load_mission
+
+    controller, config, seed, scale = args
+    ms = load_mission(MISSION)
+    if scale != 1.0:
+        over = dict(ms.sensors.overrides)
+        over["noise_scale"] = scale
+        ms = replace(ms, sensors=Sensors(ms.sensors.preset, over, ms.sensors.faults))
+    fl = Flight(ms, controller, config, seed)
+    run(fl, round(ms.duration_s / ms.dt_s))
+    w = fl.metrics.window(5.0)
+    return {"controller": controller, "config": config, "seed": seed, "scale": scale,
+            "diverged": fl.diverged, "t_s": fl.t_s, "e_h_rms_m": w.e_h_rms_m,
+            "e_h_max_m": w.e_h_max_m, "e_v_rms_mps": w.e_v_rms_mps,
+            "e_v_max_mps": w.e_v_max_mps}
+
+
+def _map(jobs: int, work: list[tuple[str, str, int, float]]) -> list[dict[str, object]]:
+    if jobs <= 1:
+        return [fly_one(w) for w in work]
+    with ProcessPoolExecutor(jobs) as ex:
+        return list(ex.map(fly_one, work))
+
+
+def seeds(n: int, config: str, jobs: int) -> int:
+    """Print every seed's figures and the median / worst; 1 if any misses the targets."""
+    res = _map(jobs, [("ccntsm-hsmo", config, s, 1.0) for s in range(n)])
+    print(f"missions/paper_sensors.toml, ccntsm-hsmo, config {config}, seeds 0-{n - 1} "
+          "(t >= 5 s, true state)\n")
+    print("| seed | outcome | e_h RMS (m) | e_h max (m) | e_v RMS (m/s) | e_v max (m/s) |")
+    print("|---|---|---|---|---|---|")
+    bad = 0
+    for r in res:
+        out = "completed" if r["diverged"] is None else f"diverged at {r['t_s']:.2f} s"
+        ok = (r["diverged"] is None and float(r["e_h_rms_m"]) <= 1.0  # type: ignore[arg-type]
+              and float(r["e_v_rms_mps"]) <= 0.8)  # type: ignore[arg-type]
+        bad += not ok
+        print(f"| {r['seed']} | {out} | {r['e_h_rms_m']:.4f} | {r['e_h_max_m']:.3f} | "
+              f"{r['e_v_rms_mps']:.4f} | {r['e_v_max_mps']:.3f} |")
+    for key in ("e_h_rms_m", "e_v_rms_mps"):
+        vals = [float(r[key]) for r in res]  # type: ignore[arg-type]
+        worst = max(range(len(vals)), key=vals.__getitem__)
+        print(f"\n{key}: median {statistics.median(vals):.4f}, worst {vals[worst]:.4f} "
+              f"(seed {res[worst]['seed']})", end="")
+    print(f"\n\n{n - bad} of {n} seeds meet e_h RMS <= 1.0 m and e_v RMS <= 0.8 m/s")
+    return 1 if bad else 0
+
+
+def sweep(scales: list[float], n: int, jobs: int, png: Path | None) -> int:
+    """The noise-scale table (and figure) for every configuration and scheme."""
+    from autopilot.control.scheme import SCHEMES
+
+    configs = ("default", "full-order", "paper-exact")
+    work = [(c, cfg, s, k) for cfg in configs for c in SCHEMES for k in scales
+            for s in range(n)]
+    res = _map(jobs, work)
+    table: dict[tuple[str, str, float], tuple[float, float, int]] = {}
+    for cfg in configs:
+        for c in SCHEMES:
+            for k in scales:
+                rs = [r for r in res if (r["config"], r["controller"], r["scale"]) == (cfg, c, k)]
+                div = sum(r["diverged"] is not None for r in rs)
+                eh = statistics.median(float(r["e_h_rms_m"]) for r in rs)  # type: ignore[arg-type]
+                ev = statistics.median(float(r["e_v_rms_mps"]) for r in rs)  # type: ignore[arg-type]
+                table[(cfg, c, k)] = (eh, ev, div)
+    print(f"paper_sensors.toml, median over seeds 0-{n - 1} of e_h RMS (m) / e_v RMS (m/s), "
+          "t >= 5 s; 'div k/n': k of the n flights diverged (their RMS is up to divergence)\n")
+    print("| configuration | scheme | " + " | ".join(f"×{k:g}" for k in scales) + " |")
+    print("|---|---|" + "---|" * len(scales))
+    for cfg in configs:
+        for c in SCHEMES:
+            cells = []
+            for k in scales:
+                eh, ev, div = table[(cfg, c, k)]
+                cell = f"{eh:.2f} / {ev:.2f}"
+                cells.append(cell + (f" (div {div}/{n})" if div else ""))
+            print(f"| {cfg} | {c} | " + " | ".join(cells) + " |")
+    if png is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, len(configs), figsize=(4.2 * len(configs), 3.6),
+                                 sharey=True)
+        for ax, cfg in zip(axes, configs, strict=True):
+            for c in SCHEMES:
+                xs = [k for k in scales]
+                ys = [table[(cfg, c, k)][0] for k in scales]
+                marks = [table[(cfg, c, k)][2] > 0 for k in scales]
+                ax.plot(xs, ys, marker="o", label=c)
+                for x, y, m in zip(xs, ys, marks, strict=True):
+                    if m:
+                        ax.plot([x], [y], marker="x", color="k", markersize=9)
+            ax.set_title(cfg)
+            ax.set_xlabel("sensor noise scale (× beard-mclain)")
+            ax.set_yscale("log")
+            ax.grid(True, which="both", alpha=0.3)
+        axes[0].set_ylabel("median e_h RMS (m), t ≥ 5 s")
+        axes[0].legend(fontsize=8)
+        fig.suptitle("paper scenario on realistic sensors + servos (x: a flight diverged)")
+        fig.tight_layout()
+        png.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(png, dpi=110)
+        print(f"\nwrote {png}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("seeds")
+    a.add_argument("--seeds", type=int, default=20)
+    a.add_argument("--config", default="default")
+    a.add_argument("--jobs", type=int, default=2)
+    b = sub.add_parser("sweep")
+    b.add_argument("--scales", default="0,0.25,0.5,1,2,4")
+    b.add_argument("--seeds", type=int, default=3)
+    b.add_argument("--jobs", type=int, default=2)
+    b.add_argument("--png", type=Path, default=None)
+    ns = ap.parse_args(argv)
+    if ns.cmd == "seeds":
+        return seeds(ns.seeds, ns.config, ns.jobs)
+    scales = [float(x) for x in ns.scales.split(",")]
+    if any(not (math.isfinite(k) and k >= 0) for k in scales):
+        ap.error("--scales: finite numbers ≥ 0")
+    return sweep(scales, ns.seeds, ns.jobs, ns.png)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
