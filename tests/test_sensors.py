@@ -98,10 +98,14 @@ def test_gps_rate_latency_and_gauss_markov() -> None:
     spec = replace(QUIET, gps_vel_sigma_mps=0.0)
     fr = fly(spec, 3000, truth=lambda t: level(t, h=100.0 + t))  # climbing 1 m/s
     fresh = [k for k, f in enumerate(fr) if f.gps_fresh]
-    assert np.all(np.diff(fresh) == round(1 / (spec.gps_rate_hz * DT)))
+    period = round(1 / (spec.gps_rate_hz * DT))
     lag = round(spec.gps_latency_s / DT)
-    assert fresh[0] == lag
-    for k in fresh:  # a fix arriving at tick k describes the truth at k − lag
+    # the first fix is there at t = 0 (the receiver tracked before the flight), the next
+    # one arrives a latency after the second sample, then one every period
+    assert fresh[0] == 0 and fr[0].gps_valid and fr[0].gps_alt_m == pytest.approx(100.0)
+    assert fresh[1] == period + lag
+    assert np.all(np.diff(fresh[1:]) == period)
+    for k in fresh[1:]:  # a fix arriving at tick k describes the truth at k − lag
         assert fr[k].gps_alt_m == pytest.approx(100.0 + (k - lag) * DT, abs=1e-9)
         assert fr[k].gps_time_s == pytest.approx((k - lag) * DT)
     # Gauss-Markov: lag-one autocorrelation exp(−T/τ) and stationary σ

@@ -185,8 +185,12 @@ class NavigationFilter:
         return self.x_v[0]
 
     def _start(self, fr: SensorFrame) -> None:
+        """Height and airspeed from the first samples, the climb rate from the GPS (its
+        uncertainty then the GPS's, not the 3 m/s of not knowing it)."""
         self.x_h = [fr.baro_h_m, -fr.gps_vd_mps if fr.gps_valid else 0.0, 0.0]
         self.x_v = [fr.pitot_v_mps, 0.0]
+        if fr.gps_valid:
+            self._kh.P[1, 1] = self._r_gps_v
         self._started = True
 
     def update(self, fr: SensorFrame) -> Measurement:

@@ -240,6 +240,11 @@ class SensorSuite:
                     t, lat, lon, m.h_m - ed, m.vn_mps + vel[0], m.ve_mps + vel[1],
                     m.vd_mps + vel[2])))
         gps_fresh = False
+        if k == 0 and self._gps_queue:
+            # the receiver was tracking before the simulation began: at t = 0 it reports the
+            # state then (every later fix arrives gps_latency_s after its time of validity)
+            self._gps = self._gps_queue.popleft()[1]
+            gps_fresh = True
         while self._gps_queue and self._gps_queue[0][0] <= k:
             self._gps = self._gps_queue.popleft()[1]
             gps_fresh = True
