@@ -4,12 +4,15 @@ e_h / e_v against the sensor-noise scale (the paper's Remark 1).
     python tools/sensor_seeds.py seeds [--seeds 20] [--config default] [--jobs 2]
     python tools/sensor_seeds.py sweep [--scales 0,0.25,0.5,1,2,4] [--seeds 3] [--jobs 2]
         [--png docs/results/noise_sweep.png]
+    python tools/sensor_seeds.py ablation [--seeds 5] [--jobs 2]
 
 ``seeds`` flies missions/paper_sensors.toml with ccntsm-hsmo for seeds 0 … N−1 and prints
 each seed's outcome and e_h, e_v RMS/max from 5 s on (true state), then the median and the
-worst.  ``sweep`` flies it (with the noise scale set) for every configuration and scheme and
-prints a Markdown table of the median e_h and e_v RMS over the seeds; a diverged flight is
-reported as such.  No row is logged (online metrics only).
+worst.  ``ablation`` flies the default with one part taken away at a time (the estimator's
+smoothing, its gust model, a measured derivative, the raised L_ov, the servos).  ``sweep``
+flies it (with the noise scale set) for every configuration and scheme and prints a Markdown
+table of the median e_h and e_v RMS over the seeds; a diverged flight is reported as such.
+No row is logged (online metrics only).
 """
 
 from __future__ import annotations
@@ -26,8 +29,25 @@ ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "missions" / "paper_sensors.toml"
 
 
-def fly_one(args: tuple[str, str, int, float]) -> dict[str, object]:
-    """One flight: (controller, config, seed, noise scale) → its figures."""
+#: The ablation's variants: name → (controller parameters, mission changes, estimator options).
+ABLATION: dict[str, tuple[dict[str, float], dict[str, object], dict[str, object]]] = {
+    "default (all parts)": ({}, {}, {}),
+    "ideal surfaces (no servo model)": ({}, {"servos": "ideal"}, {}),
+    "Ḧ from the HSMO (OBS_MEAS_H = 1)": ({"OBS_MEAS_H": 1.0}, {}, {}),
+    "Ḣ, Ḧ from the HSMO (OBS_MEAS_H = 0)": ({"OBS_MEAS_H": 0.0}, {}, {}),
+    "V̇ from the HSMO (OBS_MEAS_V = 0)": ({"OBS_MEAS_V": 0.0}, {}, {}),
+    "L_ov = 10000 (the full-order default's)": ({"L_OV": 10000.0}, {}, {}),
+    "estimator corrections at once (no spreading)": ({}, {}, {"smooth": False}),
+    "estimator gust model 10× (wind_jerk_psd = 10)": ({}, {}, {"wind_jerk_psd": 10.0}),
+    "full-order configuration (all four of the above)": ({}, {"config": "full-order"}, {}),
+}
+
+
+def fly_one(args: tuple[str, str, int, float],
+            variant: str | None = None) -> dict[str, object]:
+    """One flight: (controller, config, seed, noise scale) → its figures; ``variant``: one of
+    :data:`ABLATION`."""
+    from autopilot.estimation.filters import NavigationFilter
     from autopilot.loop import Flight, run
     from autopilot.mission import Sensors, load_mission
 
@@ -37,7 +57,15 @@ def fly_one(args: tuple[str, str, int, float]) -> dict[str, object]:
         over = dict(ms.sensors.overrides)
         over["noise_scale"] = scale
         ms = replace(ms, sensors=Sensors(ms.sensors.preset, over, ms.sensors.faults))
+    est_opts: dict[str, object] = {}
+    if variant is not None:
+        gains, changes, est_opts = ABLATION[variant]
+        ms = replace(ms, gains={**ms.gains, **gains}, **changes)  # type: ignore[arg-type]
+        config = str(changes.get("config", config))
     fl = Flight(ms, controller, config, seed)
+    if est_opts and fl.sim.sensor_spec is not None:
+        fl.estimator = NavigationFilter(fl.sim.sensor_spec, fl.dt_s, event=fl.event,
+                                        **est_opts)  # type: ignore[arg-type]
     run(fl, round(ms.duration_s / ms.dt_s))
     w = fl.metrics.window(5.0)
     return {"controller": controller, "config": config, "seed": seed, "scale": scale,
@@ -46,11 +74,39 @@ def fly_one(args: tuple[str, str, int, float]) -> dict[str, object]:
             "e_v_max_mps": w.e_v_max_mps}
 
 
+def _fly_variant(a: tuple[str, int]) -> dict[str, object]:
+    variant, seed = a
+    return {"variant": variant, **fly_one(("ccntsm-hsmo", "default", seed, 1.0), variant)}
+
+
 def _map(jobs: int, work: list[tuple[str, str, int, float]]) -> list[dict[str, object]]:
     if jobs <= 1:
         return [fly_one(w) for w in work]
     with ProcessPoolExecutor(jobs) as ex:
         return list(ex.map(fly_one, work))
+
+
+def ablation(n: int, jobs: int) -> int:
+    """The ablation table: each variant's median and worst e_h / e_v RMS over the seeds."""
+    work = [(v, s) for v in ABLATION for s in range(n)]
+    if jobs <= 1:
+        res = [_fly_variant(w) for w in work]
+    else:
+        with ProcessPoolExecutor(jobs) as ex:
+            res = list(ex.map(_fly_variant, work))
+    print(f"missions/paper_sensors.toml, ccntsm-hsmo, seeds 0-{n - 1}: median (worst) of the "
+          "RMS from 5 s on; 'div k': k flights diverged\n")
+    print("| variant | e_h RMS (m) | e_v RMS (m/s) | diverged |")
+    print("|---|---|---|---|")
+    for v in ABLATION:
+        rs = [r for r in res if r["variant"] == v]
+        eh = [float(r["e_h_rms_m"]) for r in rs]  # type: ignore[arg-type]
+        ev = [float(r["e_v_rms_mps"]) for r in rs]  # type: ignore[arg-type]
+        div = [r for r in rs if r["diverged"] is not None]
+        dtxt = ", ".join(f"seed {r['seed']} at {r['t_s']:.1f} s" for r in div) or "-"
+        print(f"| {v} | {statistics.median(eh):.3f} ({max(eh):.3f}) | "
+              f"{statistics.median(ev):.3f} ({max(ev):.3f}) | {dtxt} |")
+    return 0
 
 
 def seeds(n: int, config: str, jobs: int) -> int:
@@ -145,6 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("--seeds", type=int, default=20)
     a.add_argument("--config", default="default")
     a.add_argument("--jobs", type=int, default=2)
+    c = sub.add_parser("ablation")
+    c.add_argument("--seeds", type=int, default=5)
+    c.add_argument("--jobs", type=int, default=2)
     b = sub.add_parser("sweep")
     b.add_argument("--scales", default="0,0.25,0.5,1,2,4")
     b.add_argument("--seeds", type=int, default=3)
@@ -153,6 +212,8 @@ def main(argv: list[str] | None = None) -> int:
     ns = ap.parse_args(argv)
     if ns.cmd == "seeds":
         return seeds(ns.seeds, ns.config, ns.jobs)
+    if ns.cmd == "ablation":
+        return ablation(ns.seeds, ns.jobs)
     scales = [float(x) for x in ns.scales.split(",")]
     if any(not (math.isfinite(k) and k >= 0) for k in scales):
         ap.error("--scales: finite numbers ≥ 0")
