@@ -329,6 +329,11 @@ def run(
     t_wall0 = time.perf_counter()
     end = n_ticks if n_ticks is not None else math.inf
     logging = bool(writers or sinks)
+    # writers that clean their rows in bulk (autopilot.rowlog) take them as built
+    raw = [w.write for w in writers if getattr(w, "takes_raw_rows", False)]
+    cleaned = [w.write for w in writers if not getattr(w, "takes_raw_rows", False)]
+    clean_needed = bool(cleaned or sinks)
+    row = fl.row
     stopped = False
     sim = fl.sim  # its k is the flight's tick (read here without the property's call)
     while sim.k < end:
@@ -336,13 +341,17 @@ def run(
         if on_tick is not None:
             on_tick(fl)
         if logging and (sim.k % log_every == 0 or not alive):
-            r = clean_row(fl.row())
-            for w in writers:
-                w.write(r)
-            if sinks:
-                d = fl.schema.as_dict(r)
-                for s in sinks:
-                    s.log_tick(d)
+            r = row()
+            for write in raw:
+                write(r)
+            if clean_needed:
+                r = clean_row(r)
+                for write in cleaned:
+                    write(r)
+                if sinks:
+                    d = fl.schema.as_dict(r)
+                    for s in sinks:
+                        s.log_tick(d)
         if sinks and n_events < len(fl.log):
             new, n_events = fl.log.since(n_events)
             for t_e, text, level in new:

@@ -235,8 +235,13 @@ MAX_PLOT_POINTS = 20000
 
 def _plot_columns(r: FlightResult, wanted: Sequence[str]) -> dict[str, np.ndarray]:
     """The named columns the flight logged (a controller without observers has no
-    ``*_hat``), at most MAX_PLOT_POINTS rows, from memory or the streamed CSV."""
+    ``*_hat``), at most MAX_PLOT_POINTS rows: from the rows the flight kept for the
+    figures, else from all its rows in memory, else from the streamed CSV."""
     names = [n for n in wanted if n in r.schema]
+    if r.plot_rows is not None:  # kept in memory by the flight (fly(plot_points=…))
+        block = r.plot_rows
+        stride = max(1, -(-len(block) // MAX_PLOT_POINTS))
+        return {n: block[::stride, r.schema.index(n)] for n in names}
     if r.rows:
         stride = max(1, -(-len(r.rows) // MAX_PLOT_POINTS))
         return {n: r.column(n)[::stride] for n in names}

@@ -1,5 +1,6 @@
 """Fly a mission headless: build the :class:`~autopilot.loop.Flight`, run the one loop with
-a CSV writer and the sinks, and return the :class:`FlightResult`."""
+the row writers (:mod:`autopilot.rowlog`: CSV, Parquet, the figures' rows) and the sinks,
+and return the :class:`FlightResult`."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import numpy as np
 from autopilot.loop import ExitStatus, Flight, Outcome, TickHook, run
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import Mission
+from autopilot.rowlog import CsvBlockWriter, ParquetBlockWriter, PlotRows
 from autopilot.sensors.base import SensorModel
 from autopilot.signals import Schema, clean_row
 from autopilot.sinks.base import Sink
@@ -38,6 +40,10 @@ class FlightResult:
     guard_s: float
     metrics: OnlineMetrics | None = None
     csv_path: Path | None = None
+    #: Every n-th logged row (rows × schema columns, cleaned), kept for the figures when
+    #: ``fly(plot_points=…)`` asked for them.
+    plot_rows: np.ndarray | None = None
+    parquet_path: Path | None = None
 
     @property
     def status(self) -> ExitStatus:
@@ -77,7 +83,9 @@ class ListWriter:
 
 
 class CsvWriter:
-    """Rows streamed to a CSV file in the schema's one format (header first)."""
+    """Rows streamed to a CSV file in the schema's one format (header first), one ``%`` a
+    row: the reference :class:`~autopilot.rowlog.CsvBlockWriter` (what ``fly`` uses) is
+    byte-identical to."""
 
     def __init__(self, fh: IO[str], schema: Schema) -> None:
         self._fh = fh
@@ -110,6 +118,8 @@ def fly(
     csv_path: Path | None = None,
     keep_rows: bool = True,
     sensors: SensorModel | None = None,
+    parquet_path: Path | None = None,
+    plot_points: int | None = None,
 ) -> FlightResult:
     """Fly ``mission`` with ``controller`` to its end (or divergence) and return the result.
 
@@ -119,11 +129,15 @@ def fly(
     speed: None = as fast as possible, else paced to ``speed`` × the wall clock.
     sinks: receive begin / log_tick / log_event / end (see :mod:`autopilot.sinks.base`).
     on_tick: called with the flight after every tick (the MAVLink bridge hooks in here).
-    csv_path: stream the logged rows to this CSV file as they are made.
+    csv_path: stream the logged rows to this CSV file, a block at a time
+        (:class:`~autopilot.rowlog.CsvBlockWriter`, formatted on a writer thread).
     keep_rows: also keep them in ``FlightResult.rows``; with False (and a CSV) a
         flight of any length runs in constant memory — the summary comes from
         :class:`~autopilot.metrics.OnlineMetrics`, fed at every tick.
     sensors: a sensor model in place of the mission's.
+    parquet_path: also (or instead) write them to this Parquet file (needs pyarrow).
+    plot_points: keep about this many of the logged rows (evenly strided) in
+        ``FlightResult.plot_rows`` for the figures, whatever the flight's length.
     """
     fl = Flight(mission, controller, config, seed, sensors=sensors)
     every = log_every_for(log_rate_hz, fl.dt_s)
@@ -135,22 +149,31 @@ def fly(
     first = clean_row(fl.row())
     rows: list[tuple[float, ...]] = []
     writers: list[Any] = [ListWriter(rows)] if keep_rows else []
-    fh = None
+    plot = None
+    if plot_points is not None:
+        n_rows = n_ticks // every + 2  # the first row, and a last one off the stride
+        plot = PlotRows(max(1, -(-n_rows // max(1, plot_points))))
+        writers.append(plot)
+    files: list[CsvBlockWriter | ParquetBlockWriter] = []
     t_wall0 = time.perf_counter()
     try:
         if csv_path is not None:
-            fh = Path(csv_path).open("w", newline="", encoding="utf-8")  # noqa: SIM115
-            writers.append(CsvWriter(fh, fl.schema))
+            files.append(CsvBlockWriter(Path(csv_path), fl.schema))
+        if parquet_path is not None:
+            files.append(ParquetBlockWriter(Path(parquet_path), fl.schema))
+        writers.extend(files)
         for w in writers:
             w.write(first)
         for s in sinks:
             s.log_tick(fl.schema.as_dict(first))
         outcome = run(fl, n_ticks, every, writers, sinks, on_tick, speed, progress)
     finally:
-        if fh is not None:
-            fh.close()
-        for s in sinks:
-            s.end()
+        try:
+            for f in files:
+                f.close()
+        finally:
+            for s in sinks:
+                s.end()
     wall = time.perf_counter() - t_wall0
     return FlightResult(
         controller=controller,
@@ -167,6 +190,8 @@ def fly(
         guard_s=fl.guard_ticks * fl.dt_s,
         metrics=fl.metrics,
         csv_path=csv_path,
+        plot_rows=plot.array(len(fl.schema)) if plot is not None else None,
+        parquet_path=parquet_path,
     )
 
 

@@ -168,7 +168,8 @@ class Schema:
             raise ValueError(f"signal names declared twice: {dup}")
         self._index = {n: i for i, n in enumerate(self.names)}
         self.csv_header = ",".join(self.names) + "\n"
-        self._row_format = ",".join(["%.9g"] * len(self.names)) + "\n"
+        #: The ``%`` format of one row as a CSV line (with its newline).
+        self.row_format = ",".join(["%.9g"] * len(self.names)) + "\n"
 
     def __len__(self) -> int:
         return len(self.names)
@@ -185,7 +186,7 @@ class Schema:
 
     def csv_line(self, row: tuple[float, ...]) -> str:
         """A row as one CSV line (with its newline)."""
-        return self._row_format % row
+        return self.row_format % row
 
     def as_dict(self, row: Sequence[float]) -> dict[str, float]:
         """A row as {column: value} (what sinks receive)."""
