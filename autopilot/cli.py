@@ -3,18 +3,53 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import autopilot
-from autopilot import controllers
-from autopilot.mission import CONFIGS, MissionError, load_mission
 from autopilot.paths import dir_problem, file_problem
-from autopilot.sinks.factory import viewer_sinks
+
+#: Rows per simulated second in timeseries.csv unless --log-rate / --every-tick say otherwise.
+#: 100 Hz samples the loop's fastest designed dynamics (the ESO's 20 rad/s poles, the
+#: throttle lag, the 15 rad/s elevator rates at the profile's corners) ≥ 30 times per time
+#: constant, and is a tenth of the file: the paper mission is 3.3 MB a scheme instead of 33.
+DEFAULT_LOG_RATE_HZ = 100.0
+
+
+class _Lazy:
+    """Choices read only when argparse asks (to check a value or print ``fly --help``):
+    the controller registry loads the compiled control code and the mission module the
+    envelope and parameter tables, which ``flywing --help`` does not need."""
+
+    def __init__(self, names: Callable[[], Sequence[str]]) -> None:
+        self._load = names
+
+    def _names(self) -> Sequence[str]:
+        return self._load()
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._names()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+
+def _controller_names() -> tuple[str, ...]:
+    from autopilot import controllers
+
+    return controllers.names()
+
+
+def _config_names() -> tuple[str, ...]:
+    from autopilot.mission import CONFIGS
+
+    return tuple(CONFIGS)
 
 
 def _speed(args: argparse.Namespace) -> float | None:
@@ -25,18 +60,6 @@ def _speed(args: argparse.Namespace) -> float | None:
             raise ValueError(f"--speed must be > 0, got {args.speed}")
         return float(args.speed)
     return None
-
-
-def _progress_printer(label: str) -> Callable[[float], None] | None:
-    if not sys.stderr.isatty():
-        return None
-    t0 = time.perf_counter()
-
-    def show(frac: float) -> None:
-        if time.perf_counter() - t0 > 0.5:
-            print(f"\r{label}: {100 * frac:5.1f} %", end="", file=sys.stderr, flush=True)
-
-    return show
 
 
 def _add_viewer_args(p: argparse.ArgumentParser) -> None:
@@ -50,8 +73,7 @@ def _add_viewer_args(p: argparse.ArgumentParser) -> None:
 
 def cmd_fly(args: argparse.Namespace) -> int:
     """Fly a mission with one or all controllers and write the results."""
-    from autopilot.report import write_run
-    from autopilot.runner import fly
+    from autopilot.mission import MissionError, load_mission
 
     try:
         mission = load_mission(args.mission)
@@ -61,6 +83,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
     for warning in mission.warnings:
         print(f"flywing: warning: {warning}", file=sys.stderr)
     if args.controller == "all":
+        from autopilot import controllers
+
         flown: Sequence[str] = controllers.names()
     elif args.controller:
         flown = [args.controller]
@@ -72,6 +96,9 @@ def cmd_fly(args: argparse.Namespace) -> int:
         return _usage(f"--seed must be an integer ≥ 0, got {args.seed}")
     if args.log_rate is not None and not (math.isfinite(args.log_rate) and args.log_rate > 0):
         return _usage(f"--log-rate must be > 0 Hz, got {args.log_rate}")
+    if args.jobs is not None and args.jobs < 1:
+        return _usage(f"--jobs must be an integer ≥ 1, got {args.jobs}")
+    log_rate = None if args.every_tick else (args.log_rate or DEFAULT_LOG_RATE_HZ)
     try:
         speed = _speed(args)
     except ValueError as exc:
@@ -84,41 +111,82 @@ def cmd_fly(args: argparse.Namespace) -> int:
                 EndpointSpec.parse(url)
             except ValueError as exc:
                 return _usage(str(exc))
+    if args.format == "parquet":
+        import importlib.util
+
+        if importlib.util.find_spec("pyarrow") is None:
+            return _usage("--format parquet needs pyarrow: pip install 'flywing[parquet]'")
     problem = dir_problem("--out", Path(out)) or (
         file_problem("--rrd", args.rrd) if args.rrd else None)
     if problem:
         return _usage(problem)
+    from autopilot.sinks.factory import viewer_sinks  # (imports the registry)
+
     try:
         sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate)
     except ValueError as exc:  # --rerun-rate
         return _usage(str(exc))
-    bridge_hook = None
-    bridge = None
-    if args.mavlink:
-        from autopilot.serve import TelemetryStreamer
+    # Sinks and the MAVLink bridge live in this process (one recording, one socket): with
+    # them, or paced, the schemes fly here one after another.
+    in_process = bool(sinks or args.mavlink or speed is not None)
+    from autopilot.batch import FlightJob, default_jobs, fly_job, run_batch
+    from autopilot.progress import ProgressLine
+    from autopilot.report import MAX_PLOT_POINTS, write_run
 
-        bridge = TelemetryStreamer(args.mavlink)
-        bridge_hook = bridge.on_tick
-    results = []
+    jobs = 1 if in_process else (args.jobs or default_jobs(len(flown)))
+    if in_process and args.jobs not in (None, 1):
+        print("flywing: note: --rerun/--rrd/--mavlink/--realtime/--speed fly the schemes "
+              "one after another in this process (--jobs ignored)", file=sys.stderr)
+    plot_points = None if args.no_plots else MAX_PLOT_POINTS
+    items = []
+    for c in flown:
+        (Path(out) / c).mkdir(parents=True, exist_ok=True)
+        data = Path(out) / c / f"timeseries.{args.format}"
+        items.append(FlightJob(mission, c, args.config, log_rate, args.seed,
+                               csv_path=data if args.format == "csv" else None,
+                               parquet_path=data if args.format == "parquet" else None,
+                               plot_points=plot_points))
+    line = ProgressLine(mission.name if len(flown) > 1 else f"{mission.name} / {flown[0]}",
+                        [mission.duration_s] * len(flown))
+
+    def report(i: int, r: Any) -> None:
+        line.close()
+        status = (f"DIVERGED at {r.divergence_time_s:.3f} s ({r.divergence_cause})"
+                  if r.diverged else "completed")
+        print(f"{r.controller:12s} {r.config:11s} {status}; {r.sim_time_s:.1f} s simulated "
+              f"in {r.wall_time_s:.1f} s ({r.sim_time_s / max(r.wall_time_s, 1e-9):.0f}x)",
+              flush=True)
+
     try:
-        for c in flown:
-            progress = _progress_printer(f"{mission.name} / {c}")
-            (Path(out) / c).mkdir(parents=True, exist_ok=True)
-            r = fly(mission, c, config=args.config, log_rate_hz=args.log_rate, seed=args.seed,
-                    speed=speed, sinks=sinks, on_tick=bridge_hook, progress=progress,
-                    csv_path=Path(out) / c / "timeseries.csv", keep_rows=False)
-            if progress is not None:
-                print("", file=sys.stderr)
-            results.append(r)
-            status = (f"DIVERGED at {r.divergence_time_s:.3f} s ({r.divergence_cause})"
-                      if r.diverged else "completed")
-            print(f"{c:12s} {r.config:11s} {status}; {r.sim_time_s:.1f} s simulated in "
-                  f"{r.wall_time_s:.1f} s ({r.sim_time_s / max(r.wall_time_s, 1e-9):.0f}x)")
+        if in_process:
+            from autopilot.runner import fly
+
+            bridge = None
+            if args.mavlink:
+                from autopilot.serve import TelemetryStreamer
+
+                bridge = TelemetryStreamer(args.mavlink)
+            try:
+                results = []
+                for i, job in enumerate(items):
+                    r = fly(mission, job.controller, config=job.config,
+                            log_rate_hz=job.log_rate_hz, seed=job.seed, speed=speed,
+                            sinks=sinks, on_tick=bridge.on_tick if bridge else None,
+                            progress=functools.partial(line.update, i),
+                            csv_path=job.csv_path, parquet_path=job.parquet_path,
+                            plot_points=job.plot_points, keep_rows=False)
+                    line.update(i, 1.0)
+                    report(i, r)
+                    results.append(r)
+            finally:
+                for s in sinks:
+                    s.close()
+                if bridge is not None:
+                    bridge.close()
+        else:
+            results = run_batch(fly_job, items, jobs=jobs, progress=line.update, done=report)
     finally:
-        for s in sinks:
-            s.close()
-        if bridge is not None:
-            bridge.close()
+        line.close()
     run = write_run(Path(out), mission, results, plots=not args.no_plots)
     print()
     print((Path(out) / "comparison.md").read_text(encoding="utf-8"))
@@ -150,13 +218,26 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     f = sub.add_parser("fly", help="fly a scripted mission headless")
     f.add_argument("mission", type=Path)
-    f.add_argument("--controller", choices=[*controllers.names(), "all"],
-                   help="controller to fly, or 'all' registered (default: the mission's)")
-    f.add_argument("--config", choices=CONFIGS,
-                   help="'default' (flywing, safe) or 'paper-exact' (default: the mission's)")
+    f.add_argument("--controller", choices=_Lazy(lambda: (*_controller_names(), "all")),
+                   metavar="NAME",
+                   help="a registered controller, or 'all' of them: %(choices)s "
+                        "(default: the mission's)")
+    # (a metavar: argparse would otherwise read lazy choices when the argument is added)
+    f.add_argument("--config", choices=_Lazy(_config_names), metavar="NAME",
+                   help="%(choices)s: 'default' (flywing, safe) or 'paper-exact' "
+                        "(default: the mission's)")
     f.add_argument("--out", type=Path, help="output folder (default: a new one under runs/)")
-    f.add_argument("--log-rate", type=float, metavar="HZ",
-                   help="logged rows per simulated second (default: control rate)")
+    rate = f.add_mutually_exclusive_group()
+    rate.add_argument("--log-rate", type=float, metavar="HZ",
+                      help=f"logged rows per simulated second (default {DEFAULT_LOG_RATE_HZ:g}; "
+                           "at most the control rate)")
+    rate.add_argument("--every-tick", action="store_true",
+                      help="log a row every control tick (1 kHz: ~10× the file)")
+    f.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="timeseries file: csv (default) or parquet (needs pyarrow)")
+    f.add_argument("--jobs", type=int, metavar="N",
+                   help="worker processes for several controllers (default: one a core; "
+                        "1: one after another in this process)")
     f.add_argument("--seed", type=int, help="noise seed (default: the mission's)")
     pace = f.add_mutually_exclusive_group()
     pace.add_argument("--realtime", action="store_true", help="pace to the wall clock")
@@ -173,8 +254,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("mission", type=Path, nargs="?", help="start state, wind and faults")
     s.add_argument("--mavlink", action="append", metavar="URL",
                    help="MAVLink endpoint (repeatable; default udpout:127.0.0.1:14550)")
-    s.add_argument("--controller", choices=controllers.names(), default="ccntsm-hsmo")
-    s.add_argument("--config", choices=CONFIGS)
+    s.add_argument("--controller", choices=_Lazy(_controller_names), metavar="NAME",
+                   default="ccntsm-hsmo",
+                   help="a registered controller: %(choices)s (default %(default)s)")
+    s.add_argument("--config", choices=_Lazy(_config_names), metavar="NAME",
+                   help="%(choices)s (default: the mission's)")
     s.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="pace to X times the wall clock (default 1)")
     s.add_argument("--tlog", type=Path, help="MAVLink log file (default: runs/serve-*.tlog)")
