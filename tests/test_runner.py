@@ -115,7 +115,8 @@ def test_same_mission_and_seed_give_byte_identical_csv(tmp_path: Path) -> None:
     c = tmp_path / "c"
     proc = subprocess.run(
         [sys.executable, "-m", "autopilot.cli", "fly", str(m.path), "--out", str(c),
-         "--no-plots"], cwd=REPO, capture_output=True, text=True, timeout=120, check=False)
+         "--no-plots", "--every-tick"], cwd=REPO, capture_output=True, text=True, timeout=120,
+        check=False)
     assert proc.returncode == 0, proc.stderr
     assert (c / "ccntsm-hsmo" / "timeseries.csv").read_bytes() == csv_a
 
@@ -153,7 +154,7 @@ def _measurement(row: dict[str, str]) -> Measurement:
 def test_diverging_run_stops_cleanly_and_is_reported(tmp_path: Path) -> None:
     path = _paper_exact_17s(tmp_path)
     out = tmp_path / "out"
-    assert _fly_cli(str(path), "--out", str(out)) == 0
+    assert _fly_cli(str(path), "--out", str(out), "--every-tick") == 0
 
     run = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     s = run["controllers"]["ccntsm-hsmo"]
@@ -264,22 +265,28 @@ def test_csv_has_the_issue_columns_in_si(tmp_path: Path) -> None:
     assert float(first["v_mps"]) == pytest.approx(25.0, abs=1e-6)
     assert float(first["alpha_rad"]) == pytest.approx(math.radians(5.36), abs=1e-6)
     # the logged errors are the logged differences, and the fault shows from 0.5 s
-    for r in rows[::50]:
+    for r in rows[::5]:
         assert float(r["e_h_m"]) == pytest.approx(float(r["h_m"]) - float(r["h_ref_m"]),
                                                   abs=1e-6)
-    assert float(rows[400]["throttle_eff"]) == 1.0 and float(last["throttle_eff"]) == 0.7
+    at_04 = next(r for r in rows if float(r["t_s"]) == pytest.approx(0.4))
+    assert float(at_04["throttle_eff"]) == 1.0 and float(last["throttle_eff"]) == 0.7
 
 
 def test_log_rate_decimates_without_changing_the_flight(tmp_path: Path) -> None:
     m = _short(tmp_path, 1.0)
     full, dec = tmp_path / "full", tmp_path / "dec"
-    assert _fly_cli(str(m), "--out", str(full), "--no-plots") == 0
+    default = tmp_path / "default"
+    assert _fly_cli(str(m), "--out", str(full), "--no-plots", "--every-tick") == 0
     assert _fly_cli(str(m), "--out", str(dec), "--no-plots", "--log-rate", "50") == 0
+    assert _fly_cli(str(m), "--out", str(default), "--no-plots") == 0
     rows_full = _rows(full / "ccntsm-hsmo" / "timeseries.csv")
     rows_dec = _rows(dec / "ccntsm-hsmo" / "timeseries.csv")
+    rows_default = _rows(default / "ccntsm-hsmo" / "timeseries.csv")
     assert len(rows_full) == 1001 and len(rows_dec) == 51
     assert [float(r["t_s"]) for r in rows_dec] == pytest.approx([0.02 * i for i in range(51)])
     assert rows_dec == rows_full[::20]
+    # the command line's default: 100 rows a simulated second, every 10th tick
+    assert rows_default == rows_full[::10] and len(rows_default) == 101
 
 
 @pytest.mark.parametrize("rate", ["0", "-5", "nan", "inf"])
