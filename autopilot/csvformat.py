@@ -5,14 +5,15 @@ Python formats a float through its correctly rounded ``dtoa``: ~0.13 µs a value
 48-column row, more than the rest of a control tick.  :func:`format_block` writes a whole
 block of rows into a byte buffer in one compiled call at a few tens of ns a value.
 
-How it stays byte-identical to ``%.9g``: a value ``x`` is scaled once to ``m = |x|·10^(8−e)``
-(``10^k`` is exact as a double for ``k ≤ 22``, so ``m`` carries one rounding, an error below
-1.2e-7 on ``m < 1e9``) and rounded to 9 digits half-to-even.  Only when ``m``'s fraction lies
-within 1e-6 of one half can that rounding differ from the exact one; such a row — and any
-row with a value the scaling cannot reach exactly (``|x|`` below ~1e-14 or above ~1e30, or
-subnormal) or a non-finite one — is flagged, and :func:`block_to_csv` formats it with
-Python's own ``%`` instead.  ``tests/test_csvformat.py`` compares the two on millions of
-values chosen to hit every branch.
+How it stays byte-identical to ``%.9g``: a value ``x`` is scaled to ``m = |x|·10^(8−e)``
+with ``1e8 ≤ m < 1e9`` (``10^k`` is exact as a double for ``k ≤ 22``; beyond, two exact
+factors are used, so ``m`` carries at most two roundings, an error below 2.3e-7 on
+``m < 1e9``) and rounded to 9 digits.  Only when ``m``'s fraction lies within 1e-6 of one
+half can that rounding differ from the exact one; such a row — and any row with a value
+outside ``1e-36 ≤ |x| ≤ 1e50`` (subnormals among them) or a non-finite one — is flagged,
+and :class:`BlockFormatter` formats that row with Python's own ``%`` instead.
+``tests/test_csvformat.py`` compares the two on millions of values chosen to hit every
+branch.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def format_block(block: NDArray[np.float64], n_rows: int, out: NDArray[np.uint8]
                 pos += 1
                 continue
             a = abs(x)
-            if not (1e-14 <= a <= 1e30):  # also NaN; Python formats these
+            if not (1e-36 <= a <= 1e50):  # also NaN; Python formats these
                 ok = False
                 break
             # decimal exponent from the binary one (within one; corrected below)
@@ -81,7 +82,15 @@ def format_block(block: NDArray[np.float64], n_rows: int, out: NDArray[np.uint8]
             m = 0.0
             for _ in range(3):
                 k = 8 - e
-                m = a * pow10[k] if k >= 0 else a / pow10[-k]
+                # one exact power of ten (≤ 22), or two: one rounding more
+                if k > 22:
+                    m = (a * 1e22) * pow10[k - 22]
+                elif k >= 0:
+                    m = a * pow10[k]
+                elif k >= -22:
+                    m = a / pow10[-k]
+                else:
+                    m = (a / 1e22) / pow10[-k - 22]
                 if m < 1e8:
                     e -= 1
                 elif m >= 1e9:

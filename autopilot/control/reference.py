@@ -59,7 +59,6 @@ from typing import Literal
 import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.typing import NDArray
-from scipy.linalg import expm
 
 from autopilot.control.kernel import shaper_axis_step
 
@@ -169,6 +168,8 @@ def _discretisation(n: int, p: float, dt: float) -> tuple[tuple[tuple[float, ...
     a[n, 0] = p**n
     for j in range(n):
         a[n, 1 + j] = -math.comb(n, j) * p ** (n - j)
+    from scipy.linalg import expm  # (scipy.linalg: ~0.3 s to import)
+
     e = expm(a * dt)
     phi = tuple(tuple(float(v) for v in e[i, : n + 1]) for i in range(n + 1))
     gamma = tuple(float(v) for v in e[: n + 1, n + 1])

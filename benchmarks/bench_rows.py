@@ -1,0 +1,141 @@
+"""What a logged row costs: the one-``%``-a-row CSV writer (before issue 16) against the
+block writer (:mod:`autopilot.rowlog`), on rows of a real flight, in one run.
+
+    python benchmarks/bench_rows.py [--rows 20000] [--repeats 5]
+
+A flight of the paper mission (``ccntsm-hsmo``) is stepped 2 s in; then, per row:
+
+* ``build``: ``Flight.row()`` (the tuple of 48 values; both writers need it);
+* ``old_row``: ``clean_row`` + ``Schema.csv_line`` + ``write`` to a file — what a row cost
+  before (``runner.CsvWriter``);
+* ``block_inline``: ``CsvBlockWriter(background=False).write`` and its share of the block
+  conversion, bulk cleaning, compiled formatting and file write — the whole CPU cost of a
+  row when no core is free;
+* ``block_flight_thread``: the same writer with its writer thread (the default): what the
+  flight's thread pays per row when the formatting runs on another core (wall time of the
+  writes, the close included);
+* ``format_only``: 48 values as text: Python's ``%`` against the compiled formatter.
+
+"A row every tick" costs ``build`` + one of the others per control tick.  Both writers
+produce the same bytes (checked here too).  Nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from _common import CONTROLLER, PAPER_MISSION, emit, load_average, say
+
+from autopilot.csvformat import BlockFormatter, python_csv
+from autopilot.loop import Flight
+from autopilot.mission import load_mission
+from autopilot.rowlog import CsvBlockWriter
+from autopilot.runner import CsvWriter
+from autopilot.signals import clean_row
+
+
+def _rows(n: int) -> tuple[Flight, list[tuple[float, ...]]]:
+    fl = Flight(load_mission(PAPER_MISSION), CONTROLLER)
+    for _ in range(2000):
+        fl.step()
+    rows = []
+    for _ in range(n):  # rows of a flight in motion (distinct values, as a file gets them)
+        fl.step()
+        rows.append(fl.row())
+    return fl, rows
+
+
+def _best(samples: list[float]) -> dict[str, float]:
+    return {"min_us": round(min(samples), 3), "median_us": round(statistics.median(samples), 3)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rows", type=int, default=20000)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    load = load_average()
+    fl, rows = _rows(args.rows)
+    n = len(rows)
+    schema = fl.schema
+    res: dict[str, list[float]] = {k: [] for k in ("build_cpu", "old_row_cpu", "old_row_wall",
+                                                  "block_inline_cpu", "block_inline_wall",
+                                                  "block_flight_thread_wall",
+                                                  "block_thread_cpu_all_threads",
+                                                  "format_python_cpu", "format_compiled_cpu")}
+    same = True
+    block = np.array(rows)
+    fmt = BlockFormatter(len(schema), schema.row_format)
+    fmt.to_csv(block, 10)  # load the compiled formatter
+    with tempfile.TemporaryDirectory(prefix="bench_rows") as d:
+        for rep in range(args.repeats):
+            say(f"repeat {rep + 1}/{args.repeats}")
+            c0 = time.process_time()
+            for _ in range(n // 4):
+                fl.row()
+            res["build_cpu"].append((time.process_time() - c0) / (n // 4) * 1e6)
+
+            p_old = Path(d) / "old.csv"
+            with p_old.open("w", newline="", encoding="utf-8") as fh:
+                w = CsvWriter(fh, schema)
+                w0, c0 = time.perf_counter(), time.process_time()
+                for r in rows:
+                    w.write(clean_row(r))
+                res["old_row_cpu"].append((time.process_time() - c0) / n * 1e6)
+                res["old_row_wall"].append((time.perf_counter() - w0) / n * 1e6)
+
+            for background in (False, True):
+                p_new = Path(d) / f"new{background}.csv"
+                w0, c0 = time.perf_counter(), time.process_time()
+                bw = CsvBlockWriter(p_new, schema, background=background)
+                write = bw.write
+                for r in rows:
+                    write(r)
+                bw.close()
+                wall = (time.perf_counter() - w0) / n * 1e6
+                cpu = (time.process_time() - c0) / n * 1e6
+                if background:
+                    res["block_flight_thread_wall"].append(wall)
+                    res["block_thread_cpu_all_threads"].append(cpu)
+                else:
+                    res["block_inline_cpu"].append(cpu)
+                    res["block_inline_wall"].append(wall)
+                same = same and p_new.read_bytes() == p_old.read_bytes()
+
+            c0 = time.process_time()
+            python_csv(block, n, schema.row_format)
+            res["format_python_cpu"].append((time.process_time() - c0) / n * 1e6)
+            c0 = time.process_time()
+            fmt.to_csv(block, n)
+            res["format_compiled_cpu"].append((time.process_time() - c0) / n * 1e6)
+    fig: dict[str, Any] = {k: _best(v) for k, v in res.items()}
+    b = min(res["build_cpu"])
+    fig["per_row_us"] = {
+        "old (build + clean_row + csv_line)": round(b + min(res["old_row_cpu"]), 3),
+        "block writer, all CPU": round(b + min(res["block_inline_cpu"]), 3),
+        "block writer, flight thread": round(b + min(res["block_flight_thread_wall"]), 3),
+    }
+    fig["speedup_old_over_block_cpu"] = round(
+        (b + min(res["old_row_cpu"])) / (b + min(res["block_inline_cpu"])), 2)
+    fig["format_speedup"] = round(min(res["format_python_cpu"])
+                                  / min(res["format_compiled_cpu"]), 1)
+    fig["files_byte_identical"] = same
+    fig["rows"] = n
+    fig["columns"] = len(schema)
+    fig["cores"] = len(os.sched_getaffinity(0))
+    emit("bench_rows", "µs per logged row: the one-% writer against the block writer",
+         fig, load, "python benchmarks/bench_rows.py",
+         ["CPU time of this process (all threads) unless *_wall; min of repeats is the least "
+          "disturbed", "block_flight_thread_wall is what a flight's thread waits for; the "
+          "writer thread's own CPU is in block_thread_cpu_all_threads"])
+
+
+if __name__ == "__main__":
+    main()
