@@ -20,6 +20,7 @@ import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import queue
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -39,9 +40,23 @@ PROGRESS_EVERY_S = 0.2
 _QUEUE: Any = None  # the worker's progress queue (set by _init_worker)
 
 
-def _init_worker(q: Any) -> None:
+def _init_worker(q: Any, parent_pid: int) -> None:
     global _QUEUE
     _QUEUE = q
+    # a worker outlives a parent that was killed (SIGTERM, SIGKILL: no chance to stop the
+    # pool); it stops itself within a second of it instead of flying on
+    threading.Thread(target=_exit_with, args=(parent_pid,), daemon=True).start()
+
+
+def _exit_with(pid: int) -> None:
+    while True:
+        time.sleep(0.5)
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except PermissionError:  # pragma: no cover - the pid was reused by another user
+            os._exit(1)
 
 
 def _run_in_worker(work: Callable[[Any, Progress | None], Any], index: int, item: Any) -> Any:
@@ -108,7 +123,7 @@ def run_batch(
     finished = [False] * len(items)
     told = 0
     with cf.ProcessPoolExecutor(max_workers=min(jobs, len(items)), mp_context=ctx,
-                                initializer=_init_worker, initargs=(q,)) as pool:
+                                initializer=_init_worker, initargs=(q, os.getpid())) as pool:
         futures = {pool.submit(_run_in_worker, work, i, item): i
                    for i, item in enumerate(items)}
         pending = set(futures)
