@@ -1,0 +1,119 @@
+"""How long a ``flywing`` process takes before it does anything: ``--help``, importing the
+CLI, and the first tick of a warm flight after the process starts.
+
+    python benchmarks/bench_startup.py [--repeats 5]
+
+Each figure is the wall time of fresh processes (the least disturbed of ``--repeats``,
+all of them listed), measured from this process:
+
+* ``help``: ``flywing --help`` (the console script) to its exit;
+* ``python_bare``: ``python -c pass``, the interpreter's own start, for scale;
+* ``import_cli``: ``python -c "import autopilot.cli"`` to its exit;
+* ``first_tick``: a process that does what ``flywing fly missions/paper.toml`` does up
+  to its first control tick (import, load the mission, build the flight: JSBSim, the
+  compiled kernel from numba's cache), from its start until it reports that tick; the
+  child also reports how long each stage took.  Run once untimed first, so numba's cache
+  is warm ("warm flight").
+* ``heavy_modules_after_help``: whether ``flywing --help`` imported numba, scipy,
+  matplotlib, rerun, jsbsim or pymavlink (it should import none).
+
+Nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from _common import PAPER_MISSION, REPO_ROOT, emit, load_average, say
+
+FIRST_TICK = r"""
+import time
+t0 = time.perf_counter()
+from autopilot.mission import load_mission
+from autopilot.loop import Flight
+t1 = time.perf_counter()
+m = load_mission(MISSION)
+fl = Flight(m, "ccntsm-hsmo")
+t2 = time.perf_counter()
+fl.step()
+t3 = time.perf_counter()
+print("TICK", t1 - t0, t2 - t1, t3 - t2, flush=True)
+"""
+
+HEAVY = ("numba", "scipy", "matplotlib", "rerun", "jsbsim", "pymavlink", "numpy")
+PROBE = (r"import sys, runpy; sys.argv = ['flywing', '--help']" "\n"
+         r"try:" "\n"
+         r"    runpy.run_module('autopilot.cli', run_name='__main__')" "\n"
+         r"except SystemExit:" "\n"
+         r"    pass" "\n"
+         r"print('MODULES', ' '.join(m for m in %r if m in sys.modules), file=sys.stderr)")
+
+
+def _wall(cmd: list[str], repeats: int) -> dict[str, Any]:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, capture_output=True, check=True, cwd=REPO_ROOT)
+        times.append(time.perf_counter() - t0)
+    return {"min_s": round(min(times), 3), "median_s": round(statistics.median(times), 3),
+            "all_s": [round(t, 3) for t in times]}
+
+
+def _first_tick(repeats: int) -> dict[str, Any]:
+    code = FIRST_TICK.replace("MISSION", repr(str(PAPER_MISSION)))
+    subprocess.run([sys.executable, "-c", code], capture_output=True, check=True,
+                   cwd=REPO_ROOT)  # numba's cache warm
+    totals, stages = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                             cwd=REPO_ROOT)
+        assert p.stdout is not None
+        line = p.stdout.readline()
+        totals.append(time.perf_counter() - t0)
+        p.wait()
+        _, imp, build, tick = line.split()
+        stages.append((float(imp), float(build), float(tick)))
+    best = min(range(repeats), key=lambda i: totals[i])
+    return {"min_s": round(totals[best], 3), "median_s": round(statistics.median(totals), 3),
+            "all_s": [round(t, 3) for t in totals],
+            "stages_of_best_s": {"imports": round(stages[best][0], 3),
+                                 "mission_and_flight": round(stages[best][1], 3),
+                                 "first_tick": round(stages[best][2], 5)}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    load = load_average()
+    flywing = shutil.which("flywing") or str(Path(sys.executable).parent / "flywing")
+    say("flywing --help")
+    fig: dict[str, Any] = {"help": _wall([flywing, "--help"], args.repeats)}
+    say("python -c pass / import autopilot.cli")
+    fig["python_bare"] = _wall([sys.executable, "-c", "pass"], args.repeats)
+    fig["import_cli"] = _wall([sys.executable, "-c", "import autopilot.cli"], args.repeats)
+    say("first tick of a warm flight")
+    fig["first_tick"] = _first_tick(args.repeats)
+    probe = subprocess.run([sys.executable, "-c", PROBE % (HEAVY,)], capture_output=True,
+                           text=True, check=True, cwd=REPO_ROOT)
+    mods = next(ln for ln in probe.stderr.splitlines() if ln.startswith("MODULES"))
+    fig["heavy_modules_after_help"] = mods.split()[1:]
+    fig["goals"] = {"help_le_0.3_s": fig["help"]["min_s"] <= 0.3,
+                    "first_tick_le_1_s": fig["first_tick"]["min_s"] <= 1.0}
+    emit("bench_startup", "wall time of fresh flywing processes", fig, load,
+         "python benchmarks/bench_startup.py",
+         [f"cores {len(os.sched_getaffinity(0))}; each figure the least disturbed of "
+          f"{args.repeats} runs"])
+
+
+if __name__ == "__main__":
+    main()
