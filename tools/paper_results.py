@@ -112,8 +112,9 @@ def main() -> int:
     args = ap.parse_args()
     mission = str(REPO / "missions" / "paper.toml")
     for cfg, sub in (("default", "paper-default"), ("paper-exact", "paper-exact")):
+        # every tick: the quiet-window RMS below are taken over the 1 kHz rows
         rc = cli_main(["fly", mission, "--controller", "all", "--config", cfg,
-                       "--out", str(args.out / sub)])
+                       "--out", str(args.out / sub), "--every-tick"])
         if rc != 0:
             return rc
     (args.out / "windows.md").write_text(windows_table(args.out), encoding="utf-8")
