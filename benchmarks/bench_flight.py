@@ -4,8 +4,8 @@
 
 Variants, each a full ``autopilot.runner.fly`` of missions/paper.toml
 (plant + observers + law + reference + lateral hold), rows streamed to a
-temporary CSV at ``--log-rate`` (default 100 Hz, as ``flywing fly --log-rate 100``;
-logging's own cost per row is in bench_parts.py):
+temporary CSV at ``--log-rate`` (default 100 Hz, the CLI's default since issue 16;
+logging's own cost per row is in bench_rows.py):
 
 * ``plain``: nothing else;
 * ``telemetry``: ``autopilot.serve.TelemetryStreamer`` hooked in as ``on_tick``,
@@ -15,7 +15,7 @@ logging's own cost per row is in bench_parts.py):
 * ``rrd``: a ``RerunSink("save", <temp>.rrd)`` at the CLI's default 50 Hz, as
   ``flywing fly --rrd`` (rerun itself is imported before any timing);
 * ``telemetry_rows_at_control_rate``: telemetry, with a CSV row every tick
-  (``flywing fly --mavlink URL`` with the CLI's default log rate).
+  (``flywing fly --mavlink URL --every-tick``).
 
 The variants are flown interleaved, ``--repeats`` times each, and the least
 disturbed repeat (lowest CPU time per tick) is reported with all repeats' figures.
