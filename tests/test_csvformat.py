@@ -137,3 +137,10 @@ def test_flight_csv_is_the_reference_writers_and_parquet_holds_the_same(tmp_path
     assert r.plot_rows is not None
     stride = -(-(1500 + 2) // 100)
     assert np.array_equal(r.plot_rows, np.array(r.rows[::stride]))
+
+
+def test_a_row_of_the_wrong_width_is_refused() -> None:
+    blocks = RowBlocks(3, lambda b, n: None, block_rows=2)
+    blocks.write((1.0, 2.0, 3.0))
+    with pytest.raises(ValueError, match="a row of 4 values, the block's rows have 3"):
+        blocks.write((1.0, 2.0, 3.0, 4.0))
