@@ -52,6 +52,14 @@ def _config_names() -> tuple[str, ...]:
     return tuple(CONFIGS)
 
 
+def _registered_on_import(names: Sequence[str]) -> bool:
+    """Whether a fresh process knows every one of ``names`` after importing the registry:
+    the controllers built by code of the package itself (the paper's, any built-in)."""
+    from autopilot import controllers
+
+    return all(controllers.get(n).build.__module__.startswith("autopilot.") for n in names)
+
+
 def _speed(args: argparse.Namespace) -> float | None:
     if args.realtime:
         return 1.0
@@ -133,6 +141,9 @@ def cmd_fly(args: argparse.Namespace) -> int:
     from autopilot.progress import ProgressLine
     from autopilot.report import MAX_PLOT_POINTS, write_run
 
+    # A controller registered at run time (not by importing autopilot.controllers) is not
+    # in a worker's registry: such flights stay in this process too.
+    in_process = in_process or not _registered_on_import(flown)
     jobs = 1 if in_process else (args.jobs or default_jobs(len(flown)))
     if in_process and args.jobs not in (None, 1):
         print("flywing: note: --rerun/--rrd/--mavlink/--realtime/--speed fly the schemes "

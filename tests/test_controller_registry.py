@@ -131,7 +131,7 @@ def test_a_registered_pd_law_flies_calm_steps_through_the_cli(
         pd_registered: None, tmp_path: Path) -> None:
     out = tmp_path / "run"
     rc = main(["fly", str(MISSIONS / "calm_steps.toml"), "--controller", NAME, "--out",
-               str(out), "--no-plots"])
+               str(out), "--no-plots", "--every-tick"])
     assert rc == 0
     header, rows = _read(out / NAME / "timeseries.csv")
     assert "pd_h_dot_err_mps" in header and "pd_elevator_raw_rad" in header
@@ -154,6 +154,20 @@ def test_a_registered_pd_law_flies_calm_steps_through_the_cli(
     assert rows[-1][col["h_m"]] > 140.0
     summary = (out / NAME / "summary.json").read_text(encoding="utf-8")
     assert '"diverged": false' in summary
+
+
+def test_controller_all_flies_a_law_registered_at_run_time(pd_registered: None,
+                                                           tmp_path: Path) -> None:
+    # a worker process would not know it: the flights stay in this process
+    text = (MISSIONS / "calm_steps.toml").read_text(encoding="utf-8")
+    short = tmp_path / "short.toml"
+    short.write_text(text.replace("duration_s = 50.0", "duration_s = 0.3"), encoding="utf-8")
+    out = tmp_path / "all"
+    assert main(["fly", str(short), "--controller", "all", "--out", str(out),
+                 "--no-plots"]) == 0
+    for c in controllers.names():
+        assert (out / c / "timeseries.csv").stat().st_size > 0, c
+    assert NAME in controllers.names()
 
 
 def test_the_registry_is_what_every_list_of_controllers_reads(pd_registered: None) -> None:
