@@ -7,9 +7,8 @@ values are zeroed in bulk (the rule of :func:`autopilot.signals.clean_row`), and
 goes to its file:
 
 * :class:`CsvBlockWriter` — ``timeseries.csv``, byte for byte what one ``'%.9g'`` per value
-  writes (:mod:`autopilot.csvformat` formats a block in one compiled call), on a writer
-  thread that runs while the flight goes on (the compiled formatter releases the GIL, so on
-  a machine with a free core the formatting costs the flight nothing);
+  writes (:mod:`autopilot.csvformat` formats a block in one compiled call), optionally on a
+  writer thread that runs while the flight goes on;
 * :class:`ParquetBlockWriter` — ``timeseries.parquet`` (pyarrow), the same columns as
   float64, one row group per block;
 * :class:`PlotRows` — every ``stride``-th row kept in memory, for the figures (bounded by
@@ -158,13 +157,15 @@ def _compiled_formatter() -> bool:
 class CsvBlockWriter:
     """Rows to a CSV file in the schema's one format (header first), a block at a time.
 
-    background: format and write on a thread while the flight goes on (the default);
-    False: in the caller's thread when a block fills.
+    background: format and write on a thread while the flight goes on (the compiled
+    formatter releases the GIL: it helps when a core is idle, and costs a little when none
+    is — ``benchmarks/bench_rows.py`` measures both); False (the default): in the caller's
+    thread when a block fills.
     """
 
     takes_raw_rows = True
 
-    def __init__(self, path: Path, schema: Schema, background: bool = True,
+    def __init__(self, path: Path, schema: Schema, background: bool = False,
                  block_rows: int = BLOCK_ROWS) -> None:
         from autopilot.csvformat import BlockFormatter
 

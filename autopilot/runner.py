@@ -130,7 +130,7 @@ def fly(
     sinks: receive begin / log_tick / log_event / end (see :mod:`autopilot.sinks.base`).
     on_tick: called with the flight after every tick (the MAVLink bridge hooks in here).
     csv_path: stream the logged rows to this CSV file, a block at a time
-        (:class:`~autopilot.rowlog.CsvBlockWriter`, formatted on a writer thread).
+        (:class:`~autopilot.rowlog.CsvBlockWriter`).
     keep_rows: also keep them in ``FlightResult.rows``; with False (and a CSV) a
         flight of any length runs in constant memory — the summary comes from
         :class:`~autopilot.metrics.OnlineMetrics`, fed at every tick.
