@@ -67,8 +67,9 @@ class ProgressLine:
         rtf = sim / wall_s if wall_s > 0 else 0.0
         eta = (total - sim) / rtf if rtf > 0 else float("inf")
         eta_s = _duration(eta) if eta != float("inf") else "?"
+        rtf_s = f"{rtf:.0f}" if rtf >= 10 else f"{rtf:.1f}"
         return (f"{self.label}:{flights} {sim:.1f} of {total:.1f} s simulated, "
-                f"{rtf:.0f}× real time, {eta_s} left")
+                f"{rtf_s}× real time, {eta_s} left")
 
     def _draw(self, text: str) -> None:
         pad = " " * max(0, self._width - len(text))
