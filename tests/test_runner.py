@@ -194,6 +194,7 @@ def test_diverging_run_stops_cleanly_and_is_reported(tmp_path: Path) -> None:
 def test_both_configurations_fly_on_any_mission(path: Path) -> None:
     raw = tomllib.loads(path.read_text(encoding="utf-8"))
     raw["mission"]["duration_s"] = 0.3
+    raw["mission"]["score_from_s"] = 0.0  # (a shortened flight scores from its start)
     m = parse_mission(raw, path)
     for cfg in CONFIGS:
         r = fly(m, m.controllers[0], config=cfg)
