@@ -139,12 +139,12 @@ def default_config() -> SchemeConfig:
     """flywing's default: the paper's laws with the named safety choices, Ḣ, Ḧ and V̇ from
     the sensors (the accelerometers through the estimator, docs/sensors.md) and the HSMOs
     reduced to estimating what no sensor sees — e_h⁽³⁾, D_h and V̈, D_v — with Levant's
-    gains of order 3 and L_oh = 2000, L_ov = 30000.  Chosen so that one configuration flies
+    gains of order 3 and L_oh = 2000, L_ov = 60000.  Chosen so that one configuration flies
     the paper's faults on ideal sensors and on the beard-mclain suite (README, "Sensors")."""
     return SchemeConfig(
         label="default",
         hsmo_h=HsmoParams.levant(3, 2000.0),
-        hsmo_v=HsmoParams.levant(3, 30000.0),
+        hsmo_v=HsmoParams.levant(3, 60000.0),
         measured_h=2,
         measured_v=1,
     )

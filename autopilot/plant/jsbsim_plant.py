@@ -40,6 +40,8 @@ from autopilot.plant import properties as P  # noqa: N812 - short catalogue alia
 from autopilot.plant.properties import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
 
 AIRCRAFT = "flywing"
+#: Time constant (s) of the filter on the wind's share of the measured dV/dt (measure()).
+V_DOT_WIND_TAU_S = 0.1
 DEFAULT_DT_S = 0.001
 #: Non-rotating sphere with surface gravity 9.81 m/s² (the paper's flat-Earth world).
 PLANET_FILE = "flywing-planet.xml"
@@ -141,7 +143,7 @@ class FlywingPlant:
         self._set_azimuth(0.0)
         self._home = (0.0, 0.0, 0.0)
         self._initialised = False
-        self._last_v = (-math.inf, math.nan, math.nan)  # (t_s, V, V̇) of the last measure()
+        self._last_v = (-math.inf, math.nan, 0.0)  # (t_s, V, wind's dV/dt) of the last measure()
 
     def _load(self) -> None:
         """A new JSBSim instance with the planet and the aircraft (about 2 ms)."""
@@ -283,7 +285,7 @@ class FlywingPlant:
         self._set(P.THROTTLE_RATE, ic.throttle_rate_ps)
         self._home = (ic.lat_rad, ic.lon_rad, ic.terrain_m)
         self._initialised = True
-        self._last_v = (-math.inf, math.nan, math.nan)
+        self._last_v = (-math.inf, math.nan, 0.0)
         return self.measure()
 
     @property
@@ -393,8 +395,12 @@ class FlywingPlant:
     def measure(self) -> Measurement:
         """The autopilot's measurement at the current time, SI units.
 
-        Ḧ is the inertial vertical acceleration from the specific force and gravity; V̇
-        the airspeed's backward difference over the last frame (NaN until one has passed).
+        Ḧ is the inertial vertical acceleration from the specific force and gravity.  V̇ is
+        what perfect sensors give: its inertial share (the specific force along the
+        air-relative velocity, less gravity's) exactly, plus the wind's share — seen only
+        in the airspeed itself — through a first-order filter of V_DOT_WIND_TAU_S (an
+        air-data computer does not differentiate turbulence raw; the flight's estimator
+        with real sensors does the same with its gust state).
         """
         (t, h, vt, vn, ve, vd, wn, we, wd, alpha, q, thr, thr_rate, theta, phi, psi, p, r, beta,
          rho, lat, lon, fx, fy, fz, grav) = [g() for g in self._meas_getters]
@@ -405,12 +411,18 @@ class FlywingPlant:
         st, ct = math.sin(theta), math.cos(theta)
         f_down = -st * fx + math.sin(phi) * ct * fy + math.cos(phi) * ct * fz
         h_ddot = -(f_down + grav) * f
-        last_t, last_v, last_vdot = self._last_v
+        gam_air = math.atan2(-ad, math.hypot(an, ae))
+        sa, ca = math.sin(alpha), math.cos(alpha)
+        sb, cb = math.sin(beta), math.cos(beta)
+        # the inertial share of dV/dt: specific force along the air-relative velocity
+        a_w = (fx * ca * cb + fy * sb + fz * sa * cb) * f - grav * f * math.sin(gam_air)
+        last_t, last_v, wind_part = self._last_v
         if t > last_t:
-            v_dot = (v - last_v) / (t - last_t) if math.isfinite(last_v) else math.nan
-            self._last_v = (t, v, v_dot)
-        else:
-            v_dot = last_vdot
+            if math.isfinite(last_v):
+                dt = t - last_t
+                wind_part += ((v - last_v) / dt - a_w - wind_part) * min(1.0, dt / V_DOT_WIND_TAU_S)
+            self._last_v = (t, v, wind_part)
+        v_dot = a_w + wind_part
         return Measurement(
             t, h * f, v, math.atan2(-ad, math.hypot(an, ae)), alpha, q, thr, thr_rate,
             theta, phi, psi, p, r, beta, rho * SLUGFT3_TO_KGM3, lat, lon, vn, ve, vd, h_ddot,
