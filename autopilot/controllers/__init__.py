@@ -3,11 +3,13 @@
 ``from autopilot import controllers; controllers.get("ccntsm-hsmo")`` gives a
 :class:`~autopilot.controllers.base.ControllerSpec`; :func:`names` lists every
 registered controller (the CLI's choices, ``--controller all``).  The paper's
-four schemes are registered by :mod:`autopilot.controllers.paper`; see
+four schemes are registered by :mod:`autopilot.controllers.paper`, the TECS baseline by
+:mod:`autopilot.controllers.tecs`; see
 :mod:`autopilot.controllers.base` for how to add one.
 """
 
 from autopilot.controllers import paper as _paper  # noqa: F401  (registers the paper's schemes)
+from autopilot.controllers import tecs as _tecs  # noqa: F401  (registers the TECS baseline)
 from autopilot.controllers.base import (
     ControllerSpec,
     Diagnostics,
