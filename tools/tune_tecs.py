@@ -12,9 +12,11 @@ the parameters in :data:`TUNED` (each mapped to [0, 1] within its bounds),
 over the whole flight, the command rates taken over 20 ms (TECS's update period) so that a
 held command is not counted as a jump.  Every flight is deterministic (JSBSim, no noise):
 the same command prints the same result.  The evaluation missions are never flown here.
-Prints each evaluation and, at the end, the tuned values to paste into
-``autopilot/controllers/tecs.py`` (TUNED_TECS / TUNED_PITCH) and the cost of the start and
-the result.
+Prints each evaluation and, at the end, the best flight's values (to paste into
+``autopilot/controllers/tecs.py``, TUNED_TECS / TUNED_PITCH) and the cost of the start and
+of the best.  ``--maxfev`` bounds the optimiser's flights (one more is flown at the start);
+the sequence of flights does not depend on it, so a shorter run's result is the best of the
+first flights of a longer one.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
@@ -105,6 +108,7 @@ def main() -> int:
     hi = np.array([b[2] for b in TUNED])
     x0 = np.array([(start[n] - a) / (b - a) for (n, a, b) in TUNED])
     n_eval = 0
+    best: list[Any] = [math.inf, {}, {}]  # J, values, parts of the best flight so far
 
     def values_of(x: np.ndarray) -> dict[str, float]:
         v = lo + np.clip(x, 0.0, 1.0) * (hi - lo)
@@ -116,6 +120,8 @@ def main() -> int:
         n_eval += 1
         vals = values_of(x)
         j, parts = cost(mission, vals)
+        if j < best[0]:
+            best[:] = [j, vals, parts]
         print(f"{n_eval:4d} J={j:9.4f} e_h={parts['e_h_rms_m']:.3f} m "
               f"e_v={parts['e_v_rms_mps']:.3f} m/s δė={parts['de_rate_rms']:.3f} "
               f"δṫ={parts['dt_rate_rms']:.3f} "
@@ -123,14 +129,13 @@ def main() -> int:
         return j
 
     j0 = objective(x0)
-    res = minimize(objective, x0, method="Powell", bounds=[(0.0, 1.0)] * len(TUNED),
-                   options={"maxfev": args.maxfev, "xtol": 0.02, "ftol": 1e-3})
-    best = values_of(res.x)
-    j1, parts = cost(mission, best)
+    minimize(objective, x0, method="Powell", bounds=[(0.0, 1.0)] * len(TUNED),
+             options={"maxfev": args.maxfev, "xtol": 0.02, "ftol": 1e-3})
+    j1, vals, parts = best
     print(f"\nstart (ArduPlane defaults, TRIM_THROTTLE {TRIM_THROTTLE_PCT} %): J = {j0:.4f}")
-    print(f"tuned after {n_eval} flights: J = {j1:.4f}  ({parts})")
+    print(f"best of {n_eval} flights: J = {j1:.4f}  ({parts})")
     print("tuned values:")
-    for n, v in best.items():
+    for n, v in vals.items():
         print(f"  {n} = {v:g}")
     return 0
 

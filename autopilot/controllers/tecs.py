@@ -91,9 +91,14 @@ ARDUPLANE_TECS = TecsGains(time_const_s=5.0, thr_damp=0.5, integ_gain=0.3, spd_w
 ARDUPLANE_PITCH = PitchGains(rate_p=0.04, rate_i=0.15, rate_d=0.0, rate_ff=0.345,
                              rate_imax=0.666, tconst_s=0.5, roll_ff=1.0, scaling_speed_mps=15.0)
 
-#: flywing's tuned set (tools/tune_tecs.py on missions/tecs_tuning.toml; docs/tecs.md).
-TUNED_TECS = ARDUPLANE_TECS
-TUNED_PITCH = ARDUPLANE_PITCH
+#: flywing's tuned set: ``python tools/tune_tecs.py --maxfev 150`` on
+#: missions/tecs_tuning.toml (its log: docs/tecs_tuning.log; docs/tecs.md), ArduPlane's
+#: defaults elsewhere.
+TUNED_TECS = replace(ARDUPLANE_TECS, trim_throttle=0.334, time_const_s=3.0921,
+                     thr_damp=0.1118, integ_gain=0.4934, ptch_damp=0.9868,
+                     sink_min_mps=19.7435)
+TUNED_PITCH = replace(ARDUPLANE_PITCH, rate_p=0.4413, rate_i=0.9086, rate_ff=1.9737,
+                      tconst_s=0.2171)
 
 
 def config_named(name: str) -> TecsConfig:
@@ -149,11 +154,15 @@ def param_values(cfg: TecsConfig) -> dict[str, float]:
 
 
 def _p(name: str, unit: str, lo: float, hi: float, description: str, lo_open: bool = False,
-       none_value: float | None = None, group: str = "tecs") -> Param:
+       none_value: float | None = None, group: str = "tecs",
+       arduplane_default: float | None = None) -> Param:
+    """A parameter whose paper-exact column is ArduPlane's default, or — where
+    ``arduplane_default`` is given — the flywing's set-up value in both configurations."""
     d, a = param_values(_D)[name], param_values(_A)[name]
-    return Param(name, unit, lo, hi, round(d, 6), f"{description} (ArduPlane default "
-                 f"{a:g}, {_DOC})", paper=round(a, 6), lo_open=lo_open, none_value=none_value,
-                 group=group)
+    note = (f"ArduPlane default {a:g}" if arduplane_default is None else
+            f"ArduPlane default {arduplane_default:g}, set for the flywing in both")
+    return Param(name, unit, lo, hi, round(d, 6), f"{description} ({note}; {_DOC})",
+                 paper=round(a, 6), lo_open=lo_open, none_value=none_value, group=group)
 
 
 TECS_PARAMS = ParamTable((
@@ -176,8 +185,9 @@ TECS_PARAMS = ParamTable((
        none_value=0.0),
     _p("PTCH_LIM_MAX_DEG", "deg", 1.0, 90.0, "largest pitch attitude"),
     _p("PTCH_LIM_MIN_DEG", "deg", -90.0, -1.0, "lowest pitch attitude"),
-    _p("AIRSPEED_MIN", "m/s", 8.0, 60.0, "lowest airspeed demand; underspeed below 0.9 of it"),
-    _p("AIRSPEED_MAX", "m/s", 8.0, 60.0, "highest airspeed demand"),
+    _p("AIRSPEED_MIN", "m/s", 8.0, 60.0, "lowest airspeed demand; underspeed below 0.9 of it",
+       arduplane_default=9.0),
+    _p("AIRSPEED_MAX", "m/s", 8.0, 60.0, "highest airspeed demand", arduplane_default=22.0),
     _p("TRIM_THROTTLE", "%", 0.0, 100.0, "cruise throttle (feed-forward)"),
     _p("PTCH_RATE_P", "1", 0.0, 5.0, "pitch-rate loop P gain", group="pitch"),
     _p("PTCH_RATE_I", "1/s", 0.0, 5.0, "pitch-rate loop I gain", group="pitch"),
