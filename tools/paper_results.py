@@ -1,4 +1,5 @@
-"""Regenerate the README's paper results: both configurations, all four schemes, and ablations.
+"""Regenerate the README's paper results: both configurations, all four schemes and the TECS
+baseline (its paper-exact run is ArduPlane's defaults, docs/tecs.md), and ablations.
 
     python tools/paper_results.py [--out docs/results] [--no-ablation]
 
@@ -23,11 +24,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from autopilot import controllers  # noqa: E402
 from autopilot.cli import main as cli_main  # noqa: E402
 from autopilot.control.ccntsm import PAPER_EXACT_CCNTSM  # noqa: E402
 from autopilot.control.gains import FLYWING_GUARD, PAPER_EXACT_GUARD  # noqa: E402
 from autopilot.control.scheme import (  # noqa: E402
-    SCHEMES,
     SchemeConfig,
     default_config,
     paper_exact_config,
@@ -45,7 +46,7 @@ def windows_table(out: Path) -> str:
         f"e_v {a:g}–{b:g} s (m/s)" for a, b in WINDOWS) + " |",
         "|---|---|" + "---|" * (2 * len(WINDOWS))]
     for cfg in ("paper-default", "paper-exact"):
-        for c in SCHEMES:
+        for c in controllers.names():  # the paper's four schemes and TECS
             path = out / cfg / c / "timeseries.csv"
             a = np.genfromtxt(path, delimiter=",", names=True)
             cells_h, cells_v = [], []

@@ -11,8 +11,9 @@ tick: e_h and e_v RMS and max, the settling times after each fault (to the missi
 bands), the control activity — RMS of the δe and δt command rates, each rate taken over
 20 ms (TECS's update period, so that a command held between updates is not counted as a
 jump and a continuous law is measured the same way) — and the time at a controller limit.
-Writes ``<out>/comparison.md`` (one table per mission and a summary), ``<out>/summary.json``
-and one figure per mission (e_h, e_v, δe, δt of every controller).
+Writes ``<out>/comparison.md`` (one table per mission), ``<out>/summary.json``,
+``<out>/readme_table.md`` (the README's summary) and one figure per mission (e_h, e_v, δe,
+δt of every controller).
 """
 
 from __future__ import annotations
@@ -146,13 +147,46 @@ def figure(path: Path, mission: Mission, rows: list[Row]) -> None:
     plt.close(fig)
 
 
+#: The README's summary: the paper's law, the best of its comparison schemes is in the full
+#: table; here the paper's law against TECS tuned and untuned.
+README_ROWS = ("ccntsm-hsmo", "tecs", "tecs (ArduPlane defaults)")
+
+
+def readme_table(summary: dict[str, Any]) -> str:
+    """The README's table of the paper's law against TECS, from ``summary.json``."""
+    lines = ["| mission | controller | e_h RMS / max (m) | e_v RMS / max (m/s) | settle h / v "
+             "after the faults (s) | RMS δė (rad/s) | RMS δṫ (1/s) | outcome |",
+             "|---|---|---|---|---|---|---|---|"]
+    for mission, rows in summary.items():
+        for label in README_ROWS:
+            if label not in rows:
+                continue
+            s = rows[label]
+            settle = "; ".join(f"{_f(e['settling_h_s'])} / {_f(e['settling_v_s'])}"
+                               for e in s["events"] if "fault" in e["event"] and e["reached"])
+            outcome = ("completed" if s["outcome"] == "completed"
+                       else f"diverged at {s['divergence_time_s']:.2f} s")
+            lines.append(f"| {mission} | {label} | {_f(s['e_h_rms_m'])} / {_f(s['e_h_max_m'])} "
+                         f"| {_f(s['e_v_rms_mps'])} / {_f(s['e_v_max_mps'])} | {settle or '—'} "
+                         f"| {_f(s['de_rate_rms_radps'])} | {_f(s['dt_rate_rms_ps'])} "
+                         f"| {outcome} |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> int:
     """Fly, write the tables, figures and JSON."""
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "results" / "tecs")
     ap.add_argument("--missions", nargs="*", type=Path)
+    ap.add_argument("--table-only", action="store_true",
+                    help="only rewrite <out>/readme_table.md from <out>/summary.json")
     args = ap.parse_args()
+    if args.table_only:
+        summary = json.loads((args.out / "summary.json").read_text(encoding="utf-8"))
+        (args.out / "readme_table.md").write_text(readme_table(summary), encoding="utf-8")
+        print(readme_table(summary))
+        return 0
     files = args.missions or [f for f in sorted((REPO / "missions").glob("*.toml"))
                               if f.name not in SKIP]
     args.out.mkdir(parents=True, exist_ok=True)
@@ -178,6 +212,7 @@ def main() -> int:
         for row in rows:
             row.result.rows.clear()  # free the flight's rows before the next mission
     (args.out / "comparison.md").write_text("\n".join(parts), encoding="utf-8")
+    (args.out / "readme_table.md").write_text(readme_table(out), encoding="utf-8")
     (args.out / "summary.json").write_text(
         json.dumps(out, indent=2, allow_nan=False,
                    default=lambda x: None if isinstance(x, float) and not math.isfinite(x)
