@@ -19,7 +19,8 @@ from autopilot.mission import load_mission
 from autopilot.runner import fly
 
 REPO = Path(__file__).resolve().parents[1]
-RESULTS = {"paper-default": "default", "paper-exact": "paper-exact"}
+RESULTS = {"paper-default": "default", "paper-full-order": "full-order",
+           "paper-exact": "paper-exact"}
 KEYS = ("e_h_rms_m", "e_h_max_m", "e_v_rms_mps", "e_v_max_mps", "saturated_s")
 
 

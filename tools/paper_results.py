@@ -1,13 +1,13 @@
-"""Regenerate the README's paper results: both configurations, all four schemes and the TECS
-baseline (its paper-exact run is ArduPlane's defaults, docs/tecs.md), and ablations.
+"""Regenerate the README's paper results: the three configurations, all four schemes and the
+TECS baseline (its paper-exact run is ArduPlane's defaults, docs/tecs.md), and ablations.
 
     python tools/paper_results.py [--out docs/results] [--no-ablation]
 
-Writes ``<out>/paper-default/`` and ``<out>/paper-exact/`` (comparison.md,
-summary.json, figures; CSVs are not committed), ``<out>/windows.md`` (RMS
+Writes ``<out>/paper-default/``, ``<out>/paper-full-order/`` and ``<out>/paper-exact/``
+(comparison.md, summary.json, figures; CSVs are not committed), ``<out>/windows.md`` (RMS
 errors in the quiet windows between events, the paper's "convergence
 bound"), and ``<out>/ablation.md``: ``ccntsm-hsmo`` flown with the paper-exact
-configuration plus one flywing choice at a time, and the default minus one,
+configuration plus one flywing choice at a time, and the full-order configuration minus one,
 so that each deviation from the paper is measured on its own.
 """
 
@@ -30,7 +30,7 @@ from autopilot.control.ccntsm import PAPER_EXACT_CCNTSM  # noqa: E402
 from autopilot.control.gains import FLYWING_GUARD, PAPER_EXACT_GUARD  # noqa: E402
 from autopilot.control.scheme import (  # noqa: E402
     SchemeConfig,
-    default_config,
+    full_order_config,
     paper_exact_config,
 )
 from autopilot.mission import load_mission  # noqa: E402
@@ -39,13 +39,18 @@ from autopilot.runner import FlightResult, fly  # noqa: E402
 WINDOWS = ((5.0, 10.0), (20.0, 35.0), (40.0, 50.0), (56.0, 65.0))
 
 
+#: configuration → its results folder under docs/results.
+FOLDERS = {"default": "paper-default", "full-order": "paper-full-order",
+           "paper-exact": "paper-exact"}
+
+
 def windows_table(out: Path) -> str:
     """Quiet-window RMS of e_h and e_v from each run's CSVs."""
     lines = ["| config | controller | " + " | ".join(
         f"e_h {a:g}–{b:g} s (m)" for a, b in WINDOWS) + " | " + " | ".join(
         f"e_v {a:g}–{b:g} s (m/s)" for a, b in WINDOWS) + " |",
         "|---|---|" + "---|" * (2 * len(WINDOWS))]
-    for cfg in ("paper-default", "paper-exact"):
+    for cfg in FOLDERS.values():
         for c in controllers.names():  # the paper's four schemes and TECS
             path = out / cfg / c / "timeseries.csv"
             a = np.genfromtxt(path, delimiter=",", names=True)
@@ -69,7 +74,10 @@ def _fly_cfg(cfg: SchemeConfig) -> FlightResult:
 
 def ablation() -> str:
     """ccntsm-hsmo on the paper mission: each flywing choice added to / removed from the paper."""
-    pe, de = paper_exact_config(), default_config()
+    # the choices of the paper's observer structure: measured from the full-order
+    # configuration (flywing's first default); the new default's parts are measured by
+    # tools/sensor_seeds.py ablation
+    pe, de = paper_exact_config(), full_order_config()
     variants: list[tuple[str, SchemeConfig]] = [
         ("paper-exact", pe),
         ("paper-exact + observer gains (L_oh 2000, L_ov 10000)",
@@ -80,12 +88,12 @@ def ablation() -> str:
          replace(pe, ccntsm=replace(de.ccntsm, guard=PAPER_EXACT_GUARD),
                  elevator_limit_rad=de.elevator_limit_rad, throttle_min=de.throttle_min,
                  throttle_max=de.throttle_max)),
-        ("default", de),
-        ("default − observer gains (paper's L)",
+        ("full-order", de),
+        ("full-order − observer gains (paper's L)",
          replace(de, hsmo_h=pe.hsmo_h, hsmo_v=pe.hsmo_v)),
-        ("default − damped inverse", replace(de, ccntsm=replace(de.ccntsm,
+        ("full-order − damped inverse", replace(de, ccntsm=replace(de.ccntsm,
                                                                  guard=PAPER_EXACT_GUARD))),
-        ("default − limits & anti-windup",
+        ("full-order − limits & anti-windup",
          replace(de, ccntsm=replace(PAPER_EXACT_CCNTSM, guard=FLYWING_GUARD),
                  elevator_limit_rad=None, throttle_min=None, throttle_max=None)),
     ]
@@ -112,7 +120,7 @@ def main() -> int:
     ap.add_argument("--no-ablation", action="store_true")
     args = ap.parse_args()
     mission = str(REPO / "missions" / "paper.toml")
-    for cfg, sub in (("default", "paper-default"), ("paper-exact", "paper-exact")):
+    for cfg, sub in FOLDERS.items():
         # every tick: the quiet-window RMS below are taken over the 1 kHz rows
         rc = cli_main(["fly", mission, "--controller", "all", "--config", cfg,
                        "--out", str(args.out / sub), "--every-tick"])

@@ -102,12 +102,15 @@ TUNED_PITCH = replace(ARDUPLANE_PITCH, rate_p=0.4413, rate_i=0.9086, rate_ff=1.9
 
 
 def config_named(name: str) -> TecsConfig:
-    """'default' (tuned for the flywing) or 'paper-exact' (ArduPlane's defaults)."""
-    if name == "default":
-        return tecs_config("default", TUNED_TECS, TUNED_PITCH)
+    """'default' (tuned for the flywing) or 'paper-exact' (ArduPlane's defaults);
+    'full-order' — a configuration of the paper's observers, which TECS has not — is its
+    default, labelled as asked."""
+    if name in ("default", "full-order"):
+        return tecs_config(name, TUNED_TECS, TUNED_PITCH)
     if name == "paper-exact":
         return tecs_config("paper-exact", ARDUPLANE_TECS, ARDUPLANE_PITCH)
-    raise ValueError(f"configuration must be 'default' or 'paper-exact', got {name!r}")
+    raise ValueError(f"configuration must be 'default', 'paper-exact' or 'full-order', got "
+                     f"{name!r}")
 
 
 _D, _A = config_named("default"), config_named("paper-exact")
