@@ -435,3 +435,26 @@ def test_with_gains_refuses_unknown_keys() -> None:
     with pytest.raises(ValueError, match="NOT_A_GAIN"):
         with_gains(default_config(), {"NOT_A_GAIN": 1.0})
     assert "L_OH" in PAPER_PARAMS
+
+
+def test_a_missing_measured_derivative_is_a_bad_input_only_where_it_is_used() -> None:
+    """The default reads Ḣ, Ḧ and V̇ from the measurement: without Ḧ it holds its last command
+    (bad_measurement); the full-order configuration never reads them and flies on."""
+    p = _params()
+    x0 = trim(p, 25.0)
+    ref = PaperReference("paper-exact")
+    good = Measurement(t_s=0.0, h_m=15.2, v_mps=25.1, gamma_rad=0.0, alpha_rad=x0.alpha_rad,
+                       q_radps=0.0, throttle_pos=x0.throttle, throttle_rate_ps=0.0,
+                       h_ddot_mps2=0.0, v_dot_mps2=0.0)
+    no_hdd = dataclasses.replace(good, h_ddot_mps2=math.nan)
+    default = make_scheme("ccntsm-hsmo", p, "default", DT_S)
+    first, d0 = default.update(good, ref.update(0.0))
+    assert not d0.bad_measurement
+    held, d1 = default.update(dataclasses.replace(no_hdd, t_s=DT_S), ref.update(DT_S))
+    assert d1.bad_measurement and held == first
+    full = make_scheme("ccntsm-hsmo", p, "full-order", DT_S)
+    ref2 = PaperReference("paper-exact")
+    full.update(dataclasses.replace(no_hdd, v_dot_mps2=math.nan), ref2.update(0.0))
+    _, d2 = full.update(dataclasses.replace(no_hdd, t_s=DT_S, v_dot_mps2=math.nan),
+                        ref2.update(DT_S))
+    assert not d2.bad_measurement
