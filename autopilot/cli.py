@@ -14,7 +14,7 @@ import autopilot
 from autopilot import controllers
 from autopilot.mission import CONFIGS, MissionError, load_mission
 from autopilot.paths import dir_problem, file_problem
-from autopilot.sinks.factory import viewer_sinks
+from autopilot.sinks.factory import announce, check_linger, linger, viewer_sinks
 
 
 def _speed(args: argparse.Namespace) -> float | None:
@@ -44,6 +44,12 @@ def _add_viewer_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rerun", action="store_true", help="spawn a Rerun viewer and stream live")
     g.add_argument("--rerun-connect", metavar="URL", help="stream to a running Rerun viewer")
     g.add_argument("--rrd", metavar="PATH", type=Path, help="save a Rerun recording (headless)")
+    g.add_argument("--rerun-web", metavar="[ADDR:]PORT", nargs="?", const="",
+                   help="serve the recording to browsers: Rerun's web viewer on PORT (default "
+                        "9090) and its gRPC server on PORT+1, on 127.0.0.1 unless ADDR is given "
+                        "(0.0.0.0: every interface); prints the page to open")
+    p.add_argument("--rerun-web-linger", metavar="S", type=float,
+                   help="after the flight, keep serving it for S seconds (default: until Ctrl-C)")
     p.add_argument("--rerun-rate", metavar="HZ", type=float, default=50.0,
                    help="Rerun logging rate in simulated Hz (default 50)")
 
@@ -89,9 +95,12 @@ def cmd_fly(args: argparse.Namespace) -> int:
     if problem:
         return _usage(problem)
     try:
-        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate)
-    except ValueError as exc:  # --rerun-rate
+        check_linger(args.rerun_web_linger, args.rerun_web)
+        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate,
+                             web=args.rerun_web)
+    except ValueError as exc:  # --rerun-rate, --rerun-web, --rerun-web-linger
         return _usage(str(exc))
+    announce(sinks)
     bridge_hook = None
     bridge = None
     if args.mavlink:
@@ -114,15 +123,16 @@ def cmd_fly(args: argparse.Namespace) -> int:
                       if r.diverged else "completed")
             print(f"{c:12s} {r.config:11s} {status}; {r.sim_time_s:.1f} s simulated in "
                   f"{r.wall_time_s:.1f} s ({r.sim_time_s / max(r.wall_time_s, 1e-9):.0f}x)")
+        run = write_run(Path(out), mission, results, plots=not args.no_plots)
+        print()
+        print((Path(out) / "comparison.md").read_text(encoding="utf-8"))
+        print(f"results in {out}", flush=True)
+        linger(sinks, args.rerun_web_linger)  # --rerun-web: the whole flight, to scrub
     finally:
         for s in sinks:
             s.close()
         if bridge is not None:
             bridge.close()
-    run = write_run(Path(out), mission, results, plots=not args.no_plots)
-    print()
-    print((Path(out) / "comparison.md").read_text(encoding="utf-8"))
-    print(f"results in {out}")
     failed = [c for c, s in run["controllers"].items() if not s["passed"]]
     if failed and args.check:
         print(f"expectations failed for: {', '.join(failed)}", file=sys.stderr)

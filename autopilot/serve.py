@@ -23,7 +23,7 @@ from autopilot.messages import Command, Measurement
 from autopilot.mission import MissionError, load_mission, parse_mission
 from autopilot.parameters import ENVELOPE_PARAMS, Param
 from autopilot.paths import file_problem
-from autopilot.sinks.factory import viewer_sinks
+from autopilot.sinks.factory import announce, check_linger, linger, viewer_sinks
 from mavlink_bridge import (
     MavlinkBridge,
     ParamInfo,
@@ -286,6 +286,11 @@ def serve(args: argparse.Namespace) -> int:
               f"{args.duration}", file=sys.stderr)
         return 2
     try:
+        check_linger(args.rerun_web_linger, args.rerun_web)
+    except ValueError as exc:
+        print(f"flywing: {exc}", file=sys.stderr)
+        return 2
+    try:
         key = load_signing_key(args.signing_key, SIGNING_ENV)
     except (OSError, ValueError) as exc:
         print(f"flywing: signing key: {exc}", file=sys.stderr)
@@ -312,7 +317,8 @@ def serve(args: argparse.Namespace) -> int:
               f"{floor:g} m floor that ground-station altitude setpoints must respect "
               "(ENV_ALT_MIN_M); it holds its start until a setpoint arrives", file=sys.stderr)
     try:
-        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate)
+        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate,
+                             web=args.rerun_web)
         for s in sinks:
             s.begin(fl.controller, {"mission": "serve"})
     except ValueError as exc:
@@ -322,6 +328,7 @@ def serve(args: argparse.Namespace) -> int:
     except BaseException:
         srv.close()
         raise
+    announce(sinks)
     stop = {"now": False}
 
     def on_signal(_sig: int, _frm: object) -> None:
@@ -335,18 +342,24 @@ def serve(args: argparse.Namespace) -> int:
     n_ticks = (math.ceil(args.duration / fl.dt_s - 1e-9) if args.duration is not None
                else None)
     every = max(1, round(1.0 / (fl.dt_s * SERVE_SINK_RATE_HZ)))
+    ended_by_itself = False  # --duration or a divergence, not Ctrl-C
     try:
         outcome = run(fl, n_ticks, every, sinks=sinks, on_tick=srv.on_tick, speed=speed,
                       stop=lambda: stop["now"], min_sleep_s=0.002)
         if outcome.status is ExitStatus.DIVERGED:
             print(f"flywing serve: flight ended: {outcome.reason}", file=sys.stderr)
+        ended_by_itself = not stop["now"]
     finally:
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
         srv.close()
-        for s in sinks:
-            s.end()
-            s.close()
+        try:
+            if ended_by_itself:  # --rerun-web: the whole flight, to scrub
+                linger(sinks, args.rerun_web_linger)
+        finally:
+            for s in sinks:
+                s.end()
+                s.close()
     c = srv.bridge.counters
     print(f"flywing serve: stopped at t = {fl.t_s:.1f} s; {c.packets_received} packets "
           f"in, {c.bad_datagrams} bad datagrams dropped, {c.acks_sent} acks", file=sys.stderr)

@@ -30,11 +30,13 @@ buffered chunk goes out with one ``send_columns`` per entity, which is about
 
 from __future__ import annotations
 
+import ipaddress
 import math
 import os
 import re
 import shutil
 import sys
+import time
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -47,12 +49,20 @@ import numpy.typing as npt
 from autopilot import signals as sig
 from autopilot.controllers import paper as _paper
 from autopilot.sinks.base import check_level
+from autopilot.sinks.web import (
+    SERVER_MEMORY_LIMIT,
+    START_TIMEOUT_S,
+    WebAddress,
+    WebViewer,
+    reserve,
+    wait_listening,
+)
 
 if TYPE_CHECKING:
     import rerun
     import rerun.blueprint
 
-Mode = Literal["spawn", "connect", "save"]
+Mode = Literal["spawn", "connect", "save", "serve"]
 Role = Literal["value", "command", "estimate", "truth", "flag"]
 
 APPLICATION_ID: Final = "flywing"
@@ -70,7 +80,8 @@ _EYE_TARGET_M: Final = (0.0, 0.0, 15.0)
 _BIN_TOLERANCE: Final = 1e-6
 _FLAG_KEYS: Final = ("saturated", "guard")
 _SAFE_SEGMENT = re.compile(r"[^A-Za-z0-9_\-]")
-_DEFAULT_CHUNK_ROWS: Final[dict[str, int]] = {"spawn": 50, "connect": 50, "save": 500}
+_DEFAULT_CHUNK_ROWS: Final[dict[str, int]] = {"spawn": 50, "connect": 50, "save": 500,
+                                               "serve": 50}
 _RERUN_LEVEL: Final = {
     "trace": "TRACE", "debug": "DEBUG", "info": "INFO",
     "warn": "WARN", "error": "ERROR", "critical": "CRITICAL",
@@ -361,7 +372,11 @@ class RerunSink:
     mode:
         ``"spawn"`` starts a viewer and streams to it; ``"connect"`` streams to a
         running viewer at ``url_or_path`` (default ``rerun+http://127.0.0.1:9876/proxy``);
-        ``"save"`` writes an ``.rrd`` file at ``url_or_path`` (required).
+        ``"save"`` writes an ``.rrd`` file at ``url_or_path`` (required);
+        ``"serve"`` serves the recording to browsers: Rerun's gRPC server and its
+        web viewer at ``url_or_path``, ``[ADDR:]PORT`` (default 127.0.0.1:9090; the
+        gRPC server takes PORT + 1; see :mod:`autopilot.sinks.web`).  The page to
+        open is :attr:`url`; :meth:`linger` keeps serving after the flight.
     decimate_hz:
         Rows are logged at most at this rate (Hz): the first row in each
         interval [k/f, (k+1)/f) of simulated time.  ``None`` logs every row.
@@ -379,7 +394,7 @@ class RerunSink:
         chunk_rows: int | None = None,
     ) -> None:
         if mode not in _DEFAULT_CHUNK_ROWS:
-            raise ValueError(f"mode must be 'spawn', 'connect' or 'save'; got {mode!r}")
+            raise ValueError(f"mode must be 'spawn', 'connect', 'save' or 'serve'; got {mode!r}")
         if decimate_hz is not None and not (math.isfinite(decimate_hz) and decimate_hz > 0.0):
             raise ValueError(
                 f"decimate_hz must be a positive number of Hz or None; got {decimate_hz!r}"
@@ -404,6 +419,10 @@ class RerunSink:
                     "a Rerun viewer URL starts with rerun://, rerun+http:// or rerun+https:// "
                     f"(for example rerun+http://127.0.0.1:9876/proxy); got {url!r}"
                 )
+        web_address: WebAddress | None = None
+        if mode == "serve":  # both ports tried before anything starts
+            web_address = reserve(WebAddress.parse(
+                None if url_or_path is None else os.fspath(url_or_path)))
 
         import rerun as rr
 
@@ -421,10 +440,13 @@ class RerunSink:
         # sim_time is the only timeline, so that recordings are reproducible.
         rec.set_log_tick_enabled(False)
         rec.set_log_time_enabled(False)
+        self.web: WebViewer | None = None  #: the web viewer being served (mode "serve")
         if path is not None:
             rec.save(path)
         elif mode == "connect":
             rec.connect_grpc(None if url_or_path is None else os.fspath(url_or_path))
+        elif web_address is not None:
+            self.web = _serve(rec, web_address)
         else:
             rr.spawn(recording=rec, executable_path=_viewer_executable())
         self.path = path  #: the .rrd file being written (mode "save"), else None
@@ -522,7 +544,35 @@ class RerunSink:
             self._send_blueprint()
         self._rec.flush()
         self._rec.disconnect()
+        if self.web is not None:
+            self.web.stop()
         self._closed = True
+
+    @property
+    def url(self) -> str | None:
+        """The page that shows the recording in a browser (mode "serve"), else None."""
+        return None if self.web is None else self.web.address.viewer_url
+
+    def linger(self, seconds: float | None) -> None:
+        """Keep serving what was recorded, for ``seconds`` (None: until Ctrl-C).
+
+        Flushes first, so the whole flight can be scrubbed.  Ctrl-C ends it
+        quietly; a mode other than "serve" returns at once.
+        """
+        if self.web is None or self._closed or (seconds is not None and seconds <= 0):
+            return
+        if self._current is not None:
+            self._flush(self._current)
+        self._rec.flush()
+        until = "Ctrl-C stops" if seconds is None else f"for {seconds:g} s (Ctrl-C stops)"
+        print(f"flywing: the flight is over; still serving it at {self.url} {until}",
+              file=sys.stderr, flush=True)
+        deadline = math.inf if seconds is None else time.monotonic() + seconds
+        try:
+            while time.monotonic() < deadline:
+                time.sleep(min(0.2, max(0.0, deadline - time.monotonic())))
+        except KeyboardInterrupt:
+            print("", file=sys.stderr)
 
     def __enter__(self) -> RerunSink:
         return self
@@ -812,6 +862,31 @@ class RerunSink:
             psi = np.array([r.get("psi_rad", 0.0) for r in rows], dtype=np.float64)
             return np.stack((-along * np.sin(psi), -along * np.cos(psi), np.zeros_like(psi)), -1)
         return None
+
+
+def _serve(rec: rerun.RecordingStream, address: WebAddress) -> WebViewer:
+    """Serve ``rec`` over a gRPC server and the web viewer at ``address``; ValueError if not."""
+    import rerun as rr
+
+    # A browser that loaded the page from another host name than localhost sends that
+    # origin; the viewer's own port is allowed from any host name the machine has.
+    cors = [] if ipaddress.ip_address(address.host).is_loopback else [
+        f"http://*:{address.web_port}"]
+    server = rr.GrpcServerSink(address.host, address.grpc_port,
+                               server_memory_limit=SERVER_MEMORY_LIMIT, cors_allow_origin=cors)
+    rec.set_sinks(server)
+    # The server reports a failure to listen only in a log line: look for it listening.
+    if not wait_listening(address.host, address.grpc_port, START_TIMEOUT_S):
+        rec.disconnect()
+        raise ValueError(f"--rerun-web: Rerun's gRPC server did not start listening on "
+                         f"{address.host}:{address.grpc_port}")
+    web = WebViewer(address)
+    try:
+        web.start()
+    except BaseException:
+        rec.disconnect()
+        raise
+    return web
 
 
 def _viewer_executable() -> str | None:
