@@ -81,7 +81,11 @@ _BIN_TOLERANCE: Final = 1e-6
 _FLAG_KEYS: Final = ("saturated", "guard")
 _SAFE_SEGMENT = re.compile(r"[^A-Za-z0-9_\-]")
 _DEFAULT_CHUNK_ROWS: Final[dict[str, int]] = {"spawn": 50, "connect": 50, "save": 500,
-                                               "serve": 50}
+                                               "serve": 500}
+#: Serving browsers, buffered rows also go out when this much wall time (s) has passed since
+#: the last chunk: large chunks when the flight runs fast (cheap, as saving), a live view
+#: within about this latency when it runs in real time.
+SERVE_FLUSH_S: Final = 0.5
 _RERUN_LEVEL: Final = {
     "trace": "TRACE", "debug": "DEBUG", "info": "INFO",
     "warn": "WARN", "error": "ERROR", "critical": "CRITICAL",
@@ -382,7 +386,9 @@ class RerunSink:
         interval [k/f, (k+1)/f) of simulated time.  ``None`` logs every row.
     chunk_rows:
         Logged rows buffered before they are sent (default 50 when streaming
-        to a viewer, 500 when saving); larger is cheaper, smaller is more live.
+        to a viewer, 500 when saving or serving); larger is cheaper, smaller is
+        more live.  Serving, rows also go out every :data:`SERVE_FLUSH_S` of wall
+        time, so a flight in real time is seen live.
     """
 
     def __init__(
@@ -430,6 +436,8 @@ class RerunSink:
         self.mode: Mode = mode
         self.decimate_hz = decimate_hz
         self.chunk_rows = chunk_rows
+        self._flush_after_s = SERVE_FLUSH_S if mode == "serve" else math.inf
+        self._last_flush_s = time.monotonic()
         self._flights: dict[str, _Flight] = {}
         self._current: _Flight | None = None
         self._closed = False
@@ -513,7 +521,8 @@ class RerunSink:
                 return
             flight.last_bin = bin_index
         flight.rows.append(dict(row))
-        if len(flight.rows) >= self.chunk_rows:
+        if (len(flight.rows) >= self.chunk_rows
+                or time.monotonic() - self._last_flush_s >= self._flush_after_s):
             self._flush(flight)
 
     def log_event(self, t_s: float, text: str, level: str = "info") -> None:
@@ -778,6 +787,7 @@ class RerunSink:
         self._send_world(flight, rows, t_s)
         flight.logged_rows += n
         flight.rows = []
+        self._last_flush_s = time.monotonic()
 
     def _shared_part(self, flight: _Flight, key: str, t_ns: npt.NDArray[np.int64],
                      values: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_] | None:

@@ -1,0 +1,109 @@
+"""What serving a flight to browsers (``--rerun-web``) costs it, against saving it (``--rrd``).
+
+    python benchmarks/bench_rerun_web.py [--repeats 3] [--duration S]
+
+The paper mission flown with ccntsm-hsmo by ``autopilot.runner.fly`` three ways,
+interleaved, ``--repeats`` times each (bench_flight.py's ``fly_timed``: CSV rows at
+100 Hz, per-tick time inside the loop, the bare step sampled in the same flight):
+
+* ``plain``: no Rerun sink;
+* ``rrd``: ``RerunSink("save", <temp>.rrd)`` at 50 Hz, as ``flywing fly --rrd``;
+* ``web``: ``RerunSink("serve", "127.0.0.1:0")`` at 50 Hz, as ``flywing fly --rerun-web``:
+  the gRPC server in this process (its threads' CPU counts in ``tick_cpu_us``), the web
+  viewer's HTTP server in a child process, no browser connected (a browser on the same
+  two cores would take CPU from the flight for drawing, not for serving).  The server
+  start (both listeners up) is ``setup_wall_s``, outside the loop.
+
+The figures asked for: ``web_vs_rrd`` = the web flight's whole-run wall time (and CPU
+per tick) ÷ the rrd flight's, and each ÷ plain; the least disturbed repeat (lowest CPU
+per tick) of each is used, with every repeat listed.  Nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from typing import Any
+
+from _common import CONTROLLER, PAPER_MISSION, emit, load_average, now_ns, say, temp_dir
+from bench_flight import best, fly_rrd, fly_timed
+
+from autopilot.control.params import params_for
+from autopilot.mission import Mission, load_mission
+from autopilot.plant.jsbsim_plant import FlywingPlant
+from autopilot.sinks.rerun_sink import RerunSink
+
+
+def fly_web(mission: Mission, bare: FlywingPlant) -> dict[str, Any]:
+    """One flight served to browsers at 50 Hz (``flywing fly --rerun-web 127.0.0.1:0``)."""
+    w0, _ = now_ns()
+    sink = RerunSink("serve", "127.0.0.1:0", decimate_hz=50.0)
+    setup_s = (now_ns()[0] - w0) / 1e9
+    _, fig = fly_timed(mission, bare, sinks=[sink])  # closes the sink (both servers)
+    fig["setup_wall_s"] = round(setup_s, 4)
+    fig["total_wall_s"] = round(fig["total_wall_s"] + setup_s, 3)
+    return fig
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3, help="flights per variant (default 3)")
+    ap.add_argument("--duration", type=float, default=None,
+                    help="fly only the first S seconds of the mission (default: all 65 s)")
+    args = ap.parse_args()
+    if args.repeats < 1:
+        ap.error("--repeats must be ≥ 1")
+    load0 = load_average()
+    mission = load_mission(PAPER_MISSION)
+    if args.duration is not None:
+        if not 2.0 <= args.duration <= mission.duration_s:
+            ap.error(f"--duration must be in [2, {mission.duration_s}] s")
+        mission = replace(mission, duration_s=args.duration)
+    params = params_for(mission.drag)  # type: ignore[arg-type]
+    bare = FlywingPlant(params, dt_s=mission.dt_s)
+    import rerun  # noqa: F401 - outside the flights' timing, as in bench_flight
+
+    runs: dict[str, list[dict[str, Any]]] = {"plain": [], "rrd": [], "web": []}
+    with temp_dir("bench-web") as d:
+        fly_timed(replace(mission, duration_s=min(mission.duration_s, 3.0)), bare)  # warm-up
+        for i in range(args.repeats):  # interleaved, so that load changes hit every variant
+            say(f"bench_rerun_web: repeat {i + 1}/{args.repeats}: plain")
+            runs["plain"].append(fly_timed(mission, bare)[1])
+            say(f"bench_rerun_web: repeat {i + 1}/{args.repeats}: rrd")
+            runs["rrd"].append(fly_rrd(mission, bare, d, i))
+            say(f"bench_rerun_web: repeat {i + 1}/{args.repeats}: web")
+            runs["web"].append(fly_web(mission, bare))
+    v = {k: best(r) for k, r in runs.items()}
+    plain, rrd, web = v["plain"], v["rrd"], v["web"]
+
+    def ratio(a: dict[str, Any], b: dict[str, Any]) -> dict[str, float]:
+        return {"total_wall": round(a["total_wall_s"] / b["total_wall_s"], 3),
+                "tick_cpu": round(a["tick_cpu_us"] / b["tick_cpu_us"], 3)}
+
+    figures: dict[str, Any] = {
+        "mission": str(PAPER_MISSION.relative_to(PAPER_MISSION.parent.parent)),
+        "controller": CONTROLLER,
+        "duration_s": mission.duration_s,
+        **v,
+        "rrd_vs_plain": ratio(rrd, plain),
+        "web_vs_plain": ratio(web, plain),
+        "web_vs_rrd": ratio(web, rrd),
+        "goal": "web_vs_plain no larger than rrd_vs_plain (issue #18), i.e. web_vs_rrd ≤ 1",
+        # Per measure: CPU per tick is the one other work on the machine disturbs least.
+        "goal_met": {m: ratio(web, rrd)[m] <= 1.0 for m in ("tick_cpu", "total_wall")},
+    }
+    emit(
+        "bench_rerun_web",
+        "missions/paper.toml flown with ccntsm-hsmo (rows at 100 Hz to a CSV) plain, with "
+        "--rrd (RerunSink save, 50 Hz) and with --rerun-web (RerunSink serve on 127.0.0.1, "
+        "50 Hz, no browser connected), interleaved; the least disturbed repeat of each. "
+        "*_vs_* = whole-run wall time (fly + close) and CPU per tick, one ÷ the other.",
+        figures,
+        load0,
+        "python benchmarks/bench_rerun_web.py" + "".join(f" {a}" for a in sys.argv[1:]),
+    )
+
+
+if __name__ == "__main__":
+    main()
