@@ -1,7 +1,7 @@
 """Drive headless Chromium over the DevTools protocol: open a page, evaluate JS, screenshot.
 
-Used by ``tests/test_rerun_web.py`` (the web viewer, checked in a real browser) and
-``tools/screenshot_rerun_web.py`` (the README's web-viewer screenshot).  Needs Debian's
+Used by ``tests/test_rerun_web.py`` (the web viewer, checked in a real browser, whose
+screenshot is the README's).  Needs Debian's
 ``chromium`` (``apt-get install -y chromium``) and the ``websocket-client`` package (a dev
 extra).  Only the handful of protocol calls these two need are here.
 
