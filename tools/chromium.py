@@ -3,7 +3,7 @@
 Used by ``tests/test_rerun_web.py`` (the web viewer, checked in a real browser, whose
 screenshot is the README's).  Needs Debian's
 ``chromium`` (``apt-get install -y chromium``) and the ``websocket-client`` package (a dev
-extra).  Only the handful of protocol calls these two need are here.
+extra).  Only the handful of protocol calls the test needs are here.
 
 Chromium is started with the flags this closed network needs (no background
 networking, component updates, sync or QUIC: without them it stalls), in a fresh
