@@ -75,6 +75,12 @@ def _add_viewer_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rerun", action="store_true", help="spawn a Rerun viewer and stream live")
     g.add_argument("--rerun-connect", metavar="URL", help="stream to a running Rerun viewer")
     g.add_argument("--rrd", metavar="PATH", type=Path, help="save a Rerun recording (headless)")
+    g.add_argument("--rerun-web", metavar="[ADDR:]PORT", nargs="?", const="",
+                   help="serve the recording to browsers: Rerun's web viewer on PORT (default "
+                        "9090) and its gRPC server on PORT+1, on 127.0.0.1 unless ADDR is given "
+                        "(0.0.0.0: every interface); prints the page to open")
+    p.add_argument("--rerun-web-linger", metavar="S", type=float,
+                   help="after the flight, keep serving it for S seconds (default: until Ctrl-C)")
     p.add_argument("--rerun-rate", metavar="HZ", type=float, default=50.0,
                    help="Rerun logging rate in simulated Hz (default 50)")
 
@@ -128,12 +134,20 @@ def cmd_fly(args: argparse.Namespace) -> int:
         file_problem("--rrd", args.rrd) if args.rrd else None)
     if problem:
         return _usage(problem)
-    from autopilot.sinks.factory import viewer_sinks  # (imports the registry)
+    from autopilot.sinks.factory import (  # (imports the registry)
+        announce,
+        check_linger,
+        linger,
+        viewer_sinks,
+    )
 
     try:
-        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate)
-    except ValueError as exc:  # --rerun-rate
+        check_linger(args.rerun_web_linger, args.rerun_web)
+        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate,
+                             web=args.rerun_web)
+    except ValueError as exc:  # --rerun-rate, --rerun-web, --rerun-web-linger
         return _usage(str(exc))
+    announce(sinks)
     # Sinks and the MAVLink bridge live in this process (one recording, one socket): with
     # them, or paced, the schemes fly here one after another.
     in_process = bool(sinks or args.mavlink or speed is not None)
@@ -168,40 +182,40 @@ def cmd_fly(args: argparse.Namespace) -> int:
               f"in {r.wall_time_s:.1f} s ({r.sim_time_s / max(r.wall_time_s, 1e-9):.0f}x)",
               flush=True)
 
+    bridge = None
     try:
         if in_process:
             from autopilot.runner import fly
 
-            bridge = None
             if args.mavlink:
                 from autopilot.serve import TelemetryStreamer
 
                 bridge = TelemetryStreamer(args.mavlink)
-            try:
-                results = []
-                for i, job in enumerate(items):
-                    r = fly(mission, job.controller, config=job.config,
-                            log_rate_hz=job.log_rate_hz, seed=job.seed, speed=speed,
-                            sinks=sinks, on_tick=bridge.on_tick if bridge else None,
-                            progress=functools.partial(line.update, i),
-                            csv_path=job.csv_path, parquet_path=job.parquet_path,
-                            plot_points=job.plot_points, keep_rows=False)
-                    line.update(i, 1.0)
-                    report(i, r)
-                    results.append(r)
-            finally:
-                for s in sinks:
-                    s.close()
-                if bridge is not None:
-                    bridge.close()
+            results = []
+            for i, job in enumerate(items):
+                r = fly(mission, job.controller, config=job.config,
+                        log_rate_hz=job.log_rate_hz, seed=job.seed, speed=speed,
+                        sinks=sinks, on_tick=bridge.on_tick if bridge else None,
+                        progress=functools.partial(line.update, i),
+                        csv_path=job.csv_path, parquet_path=job.parquet_path,
+                        plot_points=job.plot_points, keep_rows=False)
+                line.update(i, 1.0)
+                report(i, r)
+                results.append(r)
         else:
             results = run_batch(fly_job, items, jobs=jobs, progress=line.update, done=report)
+        line.close()
+        run = write_run(Path(out), mission, results, plots=not args.no_plots)
+        print()
+        print((Path(out) / "comparison.md").read_text(encoding="utf-8"))
+        print(f"results in {out}", flush=True)
+        linger(sinks, args.rerun_web_linger)  # --rerun-web: the whole flight, to scrub
     finally:
         line.close()
-    run = write_run(Path(out), mission, results, plots=not args.no_plots)
-    print()
-    print((Path(out) / "comparison.md").read_text(encoding="utf-8"))
-    print(f"results in {out}")
+        for s in sinks:
+            s.close()
+        if bridge is not None:
+            bridge.close()
     failed = [c for c, s in run["controllers"].items() if not s["passed"]]
     if failed and args.check:
         print(f"expectations failed for: {', '.join(failed)}", file=sys.stderr)
