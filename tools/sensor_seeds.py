@@ -39,7 +39,7 @@ ABLATION: dict[str, tuple[dict[str, float], dict[str, object], dict[str, object]
     "L_ov = 10000 (the full-order default's)": ({"L_OV": 10000.0}, {}, {}),
     "estimator corrections at once (no spreading)": ({}, {}, {"smooth": False}),
     "estimator gust model 10× (wind_jerk_psd = 10)": ({}, {}, {"wind_jerk_psd": 10.0}),
-    "full-order configuration (all four of the above)": ({}, {"config": "full-order"}, {}),
+    "full-order configuration (no measured derivative, L_ov 10000)": ({}, {"config": "full-order"}, {}),
 }
 
 
@@ -133,10 +133,13 @@ def seeds(n: int, config: str, jobs: int) -> int:
     return 1 if bad else 0
 
 
-def sweep(scales: list[float], n: int, jobs: int, png: Path | None) -> int:
-    """The noise-scale table (and figure) for every configuration and scheme."""
-    from autopilot.control.scheme import SCHEMES
+def sweep(scales: list[float], n: int, jobs: int, png: Path | None,
+          schemes: list[str] | None = None) -> int:
+    """The noise-scale table (and figure) for every configuration and scheme (or those of
+    ``schemes``)."""
+    from autopilot.control.scheme import SCHEMES as ALL_SCHEMES
 
+    SCHEMES = schemes or list(ALL_SCHEMES)
     configs = ("default", "full-order", "paper-exact")
     work = [(c, cfg, s, k) for cfg in configs for c in SCHEMES for k in scales
             for s in range(n)]
@@ -209,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--seeds", type=int, default=3)
     b.add_argument("--jobs", type=int, default=2)
     b.add_argument("--png", type=Path, default=None)
+    b.add_argument("--schemes", default="", help="comma-separated (default: all four)")
     ns = ap.parse_args(argv)
     if ns.cmd == "seeds":
         return seeds(ns.seeds, ns.config, ns.jobs)
@@ -217,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     scales = [float(x) for x in ns.scales.split(",")]
     if any(not (math.isfinite(k) and k >= 0) for k in scales):
         ap.error("--scales: finite numbers ≥ 0")
-    return sweep(scales, ns.seeds, ns.jobs, ns.png)
+    return sweep(scales, ns.seeds, ns.jobs, ns.png,
+                 [x for x in ns.schemes.split(",") if x] or None)
 
 
 if __name__ == "__main__":
