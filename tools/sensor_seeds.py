@@ -39,7 +39,8 @@ ABLATION: dict[str, tuple[dict[str, float], dict[str, object], dict[str, object]
     "L_ov = 10000 (the full-order default's)": ({"L_OV": 10000.0}, {}, {}),
     "estimator corrections at once (no spreading)": ({}, {}, {"smooth": False}),
     "estimator gust model 10× (wind_jerk_psd = 10)": ({}, {}, {"wind_jerk_psd": 10.0}),
-    "full-order configuration (no measured derivative, L_ov 10000)": ({}, {"config": "full-order"}, {}),
+    "full-order configuration (no measured derivative, L_ov 10000)":
+        ({}, {"config": "full-order"}, {}),
 }
 
 
@@ -162,6 +163,11 @@ def sweep(scales: list[float], n: int, jobs: int, png: Path | None,
             cells = []
             for k in scales:
                 eh, ev, div = table[(cfg, c, k)]
+                early = [r for r in res if (r["config"], r["controller"], r["scale"])
+                         == (cfg, c, k) and float(r["t_s"]) < 5.0]  # type: ignore[arg-type]
+                if len(early) == n:  # nothing to score from 5 s on
+                    cells.append("— (diverged before 5 s)")
+                    continue
                 cell = f"{eh:.2f} / {ev:.2f}"
                 cells.append(cell + (f" (div {div}/{n})" if div else ""))
             print(f"| {cfg} | {c} | " + " | ".join(cells) + " |")
@@ -176,11 +182,13 @@ def sweep(scales: list[float], n: int, jobs: int, png: Path | None,
         for ax, cfg in zip(axes, configs, strict=True):
             for c in SCHEMES:
                 xs = [k for k in scales]
-                ys = [table[(cfg, c, k)][0] for k in scales]
+                # a flight that diverged before 5 s has nothing to score: not drawn
+                ys = [table[(cfg, c, k)][0] if table[(cfg, c, k)][0] > 0.0 else math.nan
+                      for k in scales]
                 marks = [table[(cfg, c, k)][2] > 0 for k in scales]
                 ax.plot(xs, ys, marker="o", label=c)
                 for x, y, m in zip(xs, ys, marks, strict=True):
-                    if m:
+                    if m and math.isfinite(y):
                         ax.plot([x], [y], marker="x", color="k", markersize=9)
             ax.set_title(cfg)
             ax.set_xlabel("sensor noise scale (× beard-mclain)")
