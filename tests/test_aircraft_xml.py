@@ -117,12 +117,16 @@ def test_systems_match() -> None:
     assert fcs["fcs/flywing/throttle-lag-zeta"] == p.zeta
     assert fcs["fcs/flywing/throttle-lag-wn-rad_sec"] == p.omega_n_radps
     sysroot = ET.parse(AC / "systems" / "flywing-fcs.xml").getroot()
+    # each surface's travel, on both of its paths: ideal (a clipped gain) and the servo
     limits = {
-        g.get("name"): float(g.findtext("clipto/max") or "nan") for g in sysroot.iter("pure_gain")
+        g.get("name"): (float(g.findtext("clipto/min") or "nan"),
+                        float(g.findtext("clipto/max") or "nan"))
+        for tag in ("pure_gain", "actuator") for g in sysroot.iter(tag)
     }
-    assert limits["fcs/elevator-pos-rad"] == pytest.approx(p.elevator_limit_rad, abs=1e-15)
-    assert limits["fcs/aileron-pos-rad"] == pytest.approx(p.aileron_limit_rad, abs=1e-15)
-    assert limits["fcs/rudder-pos-rad"] == pytest.approx(p.rudder_limit_rad, abs=1e-15)
+    for surface, lim in (("elevator", p.elevator_limit_rad), ("aileron", p.aileron_limit_rad),
+                         ("rudder", p.rudder_limit_rad)):
+        for path in (f"fcs/flywing/{surface}-ideal-rad", f"fcs/flywing/{surface}-servo-rad"):
+            assert limits[path] == pytest.approx((-lim, lim), abs=1e-15), path
 
 
 def test_planet_gravity_is_the_papers() -> None:
