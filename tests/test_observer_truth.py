@@ -19,9 +19,12 @@ from autopilot.runner import FlightResult, fly
 PAPER = Path(__file__).resolve().parent.parent / "missions" / "paper.toml"
 
 
-@pytest.fixture(scope="module")
-def run() -> FlightResult:
-    return fly(replace(load_mission(PAPER), duration_s=30.0), "ccntsm-hsmo")
+@pytest.fixture(scope="module", params=["full-order", "default"])
+def run(request: pytest.FixtureRequest) -> FlightResult:
+    """The paper mission's first 30 s in the paper's observer structure (full-order) and
+    in the default (Ḣ, Ḧ, V̇ measured: their "estimates" are the measurement)."""
+    return fly(replace(load_mission(PAPER), duration_s=30.0), "ccntsm-hsmo",
+               config=request.param)
 
 
 def _window(r: FlightResult, col: str, lo: float, hi: float) -> np.ndarray:
@@ -46,9 +49,14 @@ def test_derivative_estimates_follow_the_truth(run: FlightResult, col: str, boun
                                                ) -> None:
     """Quiet window 20-30 s: max |estimate − truth| against the truth's own RMS there.
 
-    Measured: 1.1e-4, 0.042 and 0.054 of the RMS.  (The third derivatives chatter by
-    more than their quiet-window RMS with the default L and are not bounded here.)
+    Measured, full-order: 1.1e-4, 0.042 and 0.054 of the RMS.  (The third derivatives chatter
+    by more than their quiet-window RMS with these L and are not bounded here.)  The default
+    measures them: Ḣ and Ḧ to within the same bounds, V̇ to 2.06× its RMS — its wind share is
+    seen through a 0.1-s filter that lags the 3·sin t wind (README, the default's quiet
+    windows) — bounded at 3× for the default.
     """
+    if col == "e_v_dot" and run.config == "default":
+        bound = 3.0
     true, est = _window(run, f"{col}_true", 20.0, 30.0), _window(run, f"{col}_hat", 20.0, 30.0)
     rms = float(np.sqrt(np.mean(true**2)))
     assert rms > 1e-3, f"{col}: the window must carry a signal"

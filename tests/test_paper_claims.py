@@ -21,10 +21,16 @@ PAPER = Path(__file__).resolve().parent.parent / "missions" / "paper.toml"
 QUIET = ((5.0, 10.0), (20.0, 35.0), (40.0, 50.0), (56.0, 65.0))
 
 
+#: The claims are judged in the paper's observer structure (README, "The paper's claims"):
+#: the default measures Ḣ, Ḧ, V̇ and so passes the printed profile's step in Ḣ_d straight
+#: into δe at 10 s (tests/test_scheme.py bounds that separately).
+CLAIMS_CONFIG = "full-order"
+
+
 @pytest.fixture(scope="module")
 def runs() -> dict[str, FlightResult]:
     mission = load_mission(PAPER)
-    return {c: fly(mission, c) for c in SCHEMES}
+    return {c: fly(mission, c, config=CLAIMS_CONFIG) for c in SCHEMES}
 
 
 def _rms(r: FlightResult, col: str, lo: float, hi: float = np.inf) -> float:
@@ -80,7 +86,7 @@ def test_commands_are_continuous(controller: str) -> None:
     mission = load_mission(PAPER)
     steps = {}
     for dt in (0.001, 0.0005):
-        r = fly(replace(mission, duration_s=12.0, dt_s=dt), controller)
+        r = fly(replace(mission, duration_s=12.0, dt_s=dt), controller, config=CLAIMS_CONFIG)
         steps[dt] = (float(np.max(np.abs(np.diff(r.column("elevator_cmd_rad")[1:])))),
                      float(np.max(np.abs(np.diff(r.column("throttle_cmd")[1:])))))
     for i, name in enumerate(("elevator", "throttle")):

@@ -106,21 +106,37 @@ def test_hsmo_schemes_track_altitude_better_than_eso_schemes() -> None:
     assert 3.0 * worst_hsmo < best_eso, f"RMS e_h (m): {rms}"
 
 
-def test_ccntsm_hsmo_default_recovers_within_seconds_after_each_fault() -> None:
-    """Measured: after the 15 s throttle fault |e_v| peaks at 7.08 m/s and is below 0.05 m/s
-    for good 2.84 s later; |e_h| (peak 1.23 m) is below 0.3 m 3.08 s after the fault.  From
-    20 s to 35 s |e_h| ≤ 0.213 m and |e_v| ≤ 0.0058 m/s; the 35 s elevator fault leaves
-    |e_h| ≤ 0.101 m, |e_v| ≤ 0.0060 m/s over 35–40 s (the residual e_h is the 3 sin t wind).
+#: (e_v band (m/s), its settling bound (s), e_h settling bound to 0.3 m (s), the windows'
+#: (t0, t1, max |e_h| m, max |e_v| m/s)) per configuration; see the test's docstring.
+RECOVERY = {
+    "full-order": (0.05, 4.0, 4.5, ((20.0, 35.0, 0.3, 0.02), (35.0, WINDOW_S, 0.15, 0.02))),
+    "default": (0.2, 2.0, 4.5, ((20.0, 35.0, 0.02, 0.15), (35.0, WINDOW_S, 0.01, 0.05))),
+}
+
+
+@pytest.mark.parametrize("config", sorted(RECOVERY))
+def test_ccntsm_hsmo_recovers_within_seconds_after_each_fault(config: str) -> None:
+    """Measured, full-order (the first default): after the 15 s throttle fault |e_v| peaks at
+    7.08 m/s and is below 0.05 m/s for good 2.84 s later; |e_h| (peak 1.23 m) is below 0.3 m
+    3.08 s after the fault.  From 20 s to 35 s |e_h| ≤ 0.213 m and |e_v| ≤ 0.0058 m/s; the
+    35 s elevator fault leaves |e_h| ≤ 0.101 m, |e_v| ≤ 0.0060 m/s over 35–40 s (the residual
+    e_h is the 3 sin t wind).  Default (Ḣ, Ḧ, V̇ measured): |e_v| peaks at 2.23 m/s and is
+    below 0.2 m/s 1.26 s later — not below 0.05: its measured V̇ lags the wind, which leaves
+    |e_v| ≤ 0.107 m/s from 20 to 35 s (0.034 over 35–40 s) — while |e_h| ≤ 0.0075 m (0.0023);
+    |e_h| < 0.3 m 3.19 s after the fault.
     """
-    run = _paper_run("ccntsm-hsmo", "default")
+    band_v, bound_v, bound_h, windows = RECOVERY[config]
+    run = _paper_run("ccntsm-hsmo", config)
     assert not run.diverged, run.divergence_cause
     # the fault does disturb the flight (so the recovery below is a recovery)
     assert run.max_abs("e_v_mps", 15.0, 17.0) > 1.0
-    t_v = _settling_time_s(run, "e_v_mps", 15.0, 35.0, 0.05)
+    t_v = _settling_time_s(run, "e_v_mps", 15.0, 35.0, band_v)
     t_h = _settling_time_s(run, "e_h_m", 15.0, 35.0, 0.3)
-    assert t_v < 4.0, f"|e_v| < 0.05 m/s only {t_v:.2f} s after the throttle fault (bound 4 s)"
-    assert t_h < 4.5, f"|e_h| < 0.3 m only {t_h:.2f} s after the throttle fault (bound 4.5 s)"
-    for t0, t1, bh, bv in ((20.0, 35.0, 0.3, 0.02), (35.0, WINDOW_S, 0.15, 0.02)):
+    assert t_v < bound_v, (f"|e_v| < {band_v} m/s only {t_v:.2f} s after the throttle fault "
+                           f"(bound {bound_v} s)")
+    assert t_h < bound_h, (f"|e_h| < 0.3 m only {t_h:.2f} s after the throttle fault "
+                           f"(bound {bound_h} s)")
+    for t0, t1, bh, bv in windows:
         eh, ev = run.max_abs("e_h_m", t0, t1), run.max_abs("e_v_mps", t0, t1)
         assert eh < bh, f"max |e_h| = {eh:.4f} m over {t0}–{t1} s, bound {bh} m"
         assert ev < bv, f"max |e_v| = {ev:.4f} m/s over {t0}–{t1} s, bound {bv} m/s"
@@ -132,13 +148,14 @@ def test_ccntsm_hsmo_default_recovers_within_seconds_after_each_fault() -> None:
 
 #: max |Δδe|/dt (rad/s), max |Δδt|/dt (1/s) over 0–40 s.  Measured, full-order (flywing's
 #: first default): ccntsm-hsmo 13.1 rad/s and 3.24 /s, ccntsm-eso 60.8 rad/s (the ESO's peak
-#: at the 10 s corner of H_d) and 16.0 /s.  Default (Ḣ, Ḧ, V̇ measured): ccntsm-hsmo 9.3 rad/s
-#: away from the corner of H_d; at the corner (10 s) the printed profile's step in Ḣ_d
-#: (0.5 → 2.5 m/s) reaches the law through the measured ė_h = Ḣ − Ḣ_d in one tick
-#: (36.1 rad/s, 4.5 /s; no observer state smooths it), bounded separately below.
+#: at the 10 s corner of H_d) and 16.0 /s.  Default (Ḣ, Ḧ, V̇ measured): ccntsm-hsmo
+#: ≤ 9.3 rad/s and 5.89 /s (L_ov = 60000) away from the corner of H_d; at the corner
+#: (10 s) the printed profile's step in Ḣ_d (0.5 → 2.5 m/s) reaches the law through the
+#: measured ė_h = Ḣ − Ḣ_d in one tick (36.1 rad/s, 4.5 /s; no observer state smooths it),
+#: bounded separately below.
 RATE_BOUNDS = {("ccntsm-hsmo", "full-order"): (20.0, 5.0),
                ("ccntsm-eso", "full-order"): (90.0, 25.0),
-               ("ccntsm-hsmo", "default"): (20.0, 5.0),
+               ("ccntsm-hsmo", "default"): (20.0, 8.0),
                ("ccntsm-eso", "default"): (90.0, 25.0)}
 #: At the ticks where a derivative of the reference steps (the default's measured path).
 CORNER_BOUNDS = {"ccntsm-hsmo": (50.0, 7.0)}
@@ -286,10 +303,13 @@ def test_ground_station_step_stays_inside_the_actuator_limits(name: str) -> None
 # Bad measurements
 
 
-def test_nan_altitude_holds_the_last_command_and_the_next_tick_continues() -> None:
-    """One NaN altitude at 2.000 s.  Measured against the same flight without it: δe deviates
-    by at most 1.7° (the observers, not fed that tick, restart one tick behind) and by 0.15°
-    after 0.2 s; e_h differs by 3 cm at 3 s."""
+@pytest.mark.parametrize(("config", "late_deg"), [("full-order", 0.5), ("default", 1.0)])
+def test_nan_altitude_holds_the_last_command_and_the_next_tick_continues(
+        config: str, late_deg: float) -> None:
+    """One NaN altitude at 2.000 s.  Measured against the same flight without it (full-order):
+    δe deviates by at most 1.7° (the observers, not fed that tick, restart one tick behind)
+    and by 0.15° after 0.2 s; e_h differs by 3 cm at 3 s.  The default: 0.51° after 0.2 s
+    (its order-3 observers restart from the model's derivatives)."""
     k_bad = 2000
     sc = OdeScenario(duration_s=3.0)
 
@@ -297,9 +317,9 @@ def test_nan_altitude_holds_the_last_command_and_the_next_tick_continues() -> No
         return dataclasses.replace(m, h_m=math.nan) if k == k_bad else m
 
     p = _params()
-    clean = simulate(make_scheme("ccntsm-hsmo", p, "default", DT_S),
+    clean = simulate(make_scheme("ccntsm-hsmo", p, config, DT_S),
                      PaperReference("paper-exact").update, sc)
-    hit = simulate(make_scheme("ccntsm-hsmo", p, "default", DT_S),
+    hit = simulate(make_scheme("ccntsm-hsmo", p, config, DT_S),
                    PaperReference("paper-exact").update, sc, measurement_hook=hook)
     assert not hit.diverged, hit.divergence_cause
     assert list(np.nonzero(hit.bad_measurement)[0]) == [k_bad]
@@ -317,7 +337,8 @@ def test_nan_altitude_holds_the_last_command_and_the_next_tick_continues() -> No
     dev = np.abs(hit.elevator_rad - clean.elevator_rad)
     late = dev[k_bad + 200:].max()
     assert dev.max() < math.radians(3.0), f"δe deviates by {math.degrees(dev.max()):.2f} deg"
-    assert late < math.radians(0.5), f"δe still {math.degrees(late):.2f} deg off after 0.2 s"
+    assert late < math.radians(late_deg), (f"δe still {math.degrees(late):.2f} deg off after "
+                                           f"0.2 s (bound {late_deg} deg)")
     d_eh = float(np.max(np.abs(hit.e_h_m - clean.e_h_m)))
     assert d_eh < 0.1, f"e_h differs from the clean flight by up to {d_eh:.3f} m"
 
