@@ -35,7 +35,7 @@ from autopilot.mission import Mission
 from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
 from autopilot.sensors.base import IdealSensors, SensorModel
 from autopilot.sensors.suite import SensorFrame
-from autopilot.signals import Schema, clean_row, flight_schema
+from autopilot.signals import SENSOR_SIGNALS, Schema, clean_row, flight_schema
 from autopilot.sim import Simulation
 from autopilot.sinks.base import Sink
 
@@ -314,7 +314,7 @@ class Flight:
         if est is None:
             return ()
         if fr is None:
-            return (math.nan,) * 11
+            return (math.nan,) * len(SENSOR_SIGNALS)
         return (fr.baro_h_m, est.h, est.hdot, fr.pitot_v_mps, est.v, est.gamma, est.alpha,
                 fr.ahrs_theta_rad, fr.gyro_q_radps, 1.0 if fr.gps_valid else 0.0,
                 1.0 if est.pitot_failed else 0.0)

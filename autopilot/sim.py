@@ -15,6 +15,7 @@ import numpy as np
 from autopilot.control.params import AircraftParams
 from autopilot.control.reference import LongitudinalReference
 from autopilot.envelope import Envelope
+from autopilot.frames import EARTH_R_M
 from autopilot.messages import Command, Measurement
 from autopilot.mission import Mission
 from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
@@ -22,8 +23,6 @@ from autopilot.scenario import EventFn, Scenario
 from autopilot.sensors.base import SensorModel, sensor_model_for
 from autopilot.sensors.presets import SensorSpec, spec_for
 from autopilot.sensors.suite import SensorFrame, SensorSuite
-
-EARTH_R_M = 6371000.0  # the flywing planet's radius (aircraft/flywing/flywing-planet.xml)
 
 
 def initial_state(mission: Mission) -> InitialState:

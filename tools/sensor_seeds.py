@@ -21,11 +21,17 @@ import argparse
 import math
 import statistics
 import sys
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from autopilot.paths import file_problem  # noqa: E402
+
 MISSION = ROOT / "missions" / "paper_sensors.toml"
 
 
@@ -80,21 +86,18 @@ def _fly_variant(a: tuple[str, int]) -> dict[str, object]:
     return {"variant": variant, **fly_one(("ccntsm-hsmo", "default", seed, 1.0), variant)}
 
 
-def _map(jobs: int, work: list[tuple[str, str, int, float]]) -> list[dict[str, object]]:
+def _map(fn: Callable[[Any], dict[str, object]], jobs: int,
+         work: Sequence[Any]) -> list[dict[str, object]]:
+    """``fn`` over ``work``, in order: here (jobs ≤ 1) or in ``jobs`` worker processes."""
     if jobs <= 1:
-        return [fly_one(w) for w in work]
+        return [fn(w) for w in work]
     with ProcessPoolExecutor(jobs) as ex:
-        return list(ex.map(fly_one, work))
+        return list(ex.map(fn, work))
 
 
 def ablation(n: int, jobs: int) -> int:
     """The ablation table: each variant's median and worst e_h / e_v RMS over the seeds."""
-    work = [(v, s) for v in ABLATION for s in range(n)]
-    if jobs <= 1:
-        res = [_fly_variant(w) for w in work]
-    else:
-        with ProcessPoolExecutor(jobs) as ex:
-            res = list(ex.map(_fly_variant, work))
+    res = _map(_fly_variant, jobs, [(v, s) for v in ABLATION for s in range(n)])
     print(f"missions/paper_sensors.toml, ccntsm-hsmo, seeds 0-{n - 1}: median (worst) of the "
           "RMS from 5 s on; 'div k': k flights diverged\n")
     print("| variant | e_h RMS (m) | e_v RMS (m/s) | diverged |")
@@ -112,7 +115,7 @@ def ablation(n: int, jobs: int) -> int:
 
 def seeds(n: int, config: str, jobs: int) -> int:
     """Print every seed's figures and the median / worst; 1 if any misses the targets."""
-    res = _map(jobs, [("ccntsm-hsmo", config, s, 1.0) for s in range(n)])
+    res = _map(fly_one, jobs, [("ccntsm-hsmo", config, s, 1.0) for s in range(n)])
     print(f"missions/paper_sensors.toml, ccntsm-hsmo, config {config}, seeds 0-{n - 1} "
           "(t >= 5 s, true state)\n")
     print("| seed | outcome | e_h RMS (m) | e_h max (m) | e_v RMS (m/s) | e_v max (m/s) |")
@@ -144,7 +147,7 @@ def sweep(scales: list[float], n: int, jobs: int, png: Path | None,
     configs = ("default", "full-order", "paper-exact")
     work = [(c, cfg, s, k) for cfg in configs for c in SCHEMES for k in scales
             for s in range(n)]
-    res = _map(jobs, work)
+    res = _map(fly_one, jobs, work)
     table: dict[tuple[str, str, float], tuple[float, float, int]] = {}
     for cfg in configs:
         for c in SCHEMES:
@@ -222,15 +225,27 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--png", type=Path, default=None)
     b.add_argument("--schemes", default="", help="comma-separated (default: all four)")
     ns = ap.parse_args(argv)
+    if ns.seeds < 1:
+        ap.error(f"--seeds must be ≥ 1, got {ns.seeds}")
     if ns.cmd == "seeds":
         return seeds(ns.seeds, ns.config, ns.jobs)
     if ns.cmd == "ablation":
         return ablation(ns.seeds, ns.jobs)
-    scales = [float(x) for x in ns.scales.split(",")]
+    try:
+        scales = [float(x) for x in ns.scales.split(",")]
+    except ValueError:
+        ap.error(f"--scales: comma-separated numbers, got {ns.scales!r}")
     if any(not (math.isfinite(k) and k >= 0) for k in scales):
         ap.error("--scales: finite numbers ≥ 0")
-    return sweep(scales, ns.seeds, ns.jobs, ns.png,
-                 [x for x in ns.schemes.split(",") if x] or None)
+    from autopilot.control.scheme import SCHEMES
+
+    schemes = [x for x in ns.schemes.split(",") if x]
+    unknown = sorted(set(schemes) - set(SCHEMES))
+    if unknown:
+        ap.error(f"--schemes: {unknown} not among {list(SCHEMES)}")
+    if ns.png is not None and (problem := file_problem("--png", ns.png)) is not None:
+        ap.error(problem)
+    return sweep(scales, ns.seeds, ns.jobs, ns.png, schemes or None)
 
 
 if __name__ == "__main__":

@@ -67,6 +67,7 @@ import math
 from dataclasses import dataclass, fields
 
 from autopilot.control.reference import LongitudinalReference
+from autopilot.frames import G_MPS2
 from autopilot.messages import Command, Measurement
 
 __all__ = [
@@ -86,7 +87,6 @@ TECS_RATE_HZ = 50.0
 SERVO_FULL_RAD = math.radians(45.0)
 #: How far past a pitch limit the SEB integrator may push the demand (ArduPilot: 0.0783 rad).
 PITCH_INTEG_MARGIN_RAD = 0.0783
-G_MPS2 = 9.81
 
 
 def _finite_positive(name: str, v: float) -> None:

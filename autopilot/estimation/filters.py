@@ -33,11 +33,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from autopilot.frames import G_MPS2, air_path_specific_force, down_specific_force
 from autopilot.messages import Measurement
 from autopilot.sensors.presets import SensorSpec
-from autopilot.sensors.suite import SensorFrame
-
-G_MPS2 = 9.81  # the flywing planet's gravity (aircraft/flywing/flywing-planet.xml)
+from autopilot.sensors.suite import SensorFrame, period_ticks
 
 
 class _Kalman:
@@ -150,10 +149,11 @@ class NavigationFilter:
             return np.array([[qa * T + qb * T ** 3 / 3, -qb * T ** 2 / 2],
                              [-qb * T ** 2 / 2, qb * T]])
 
-        spread_h = round(1.0 / (nominal.baro_rate_hz * dt_s)) if smooth else 1
-        spread_v = round(1.0 / (nominal.pitot_rate_hz * dt_s)) if smooth else 1
-        self._kh = _Kalman([4.0, 9.0, 0.05], f3, q3, dt_s, spread_h)
-        self._kv = _Kalman([4.0, 0.05], f2, q2, dt_s, spread_v)
+        #: control ticks between two baro / pitot samples
+        self._baro_ticks = period_ticks(nominal.baro_rate_hz, dt_s)
+        self._pitot_ticks = period_ticks(nominal.pitot_rate_hz, dt_s)
+        self._kh = _Kalman([4.0, 9.0, 0.05], f3, q3, dt_s, self._baro_ticks if smooth else 1)
+        self._kv = _Kalman([4.0, 0.05], f2, q2, dt_s, self._pitot_ticks if smooth else 1)
         self._qv_nopitot = sa2 + 0.05  # V walks more slowly once only GPS corrects it
         self._r_baro = (max(nominal.baro_sigma_pa, 0.5) / (1.2682 * G_MPS2)) ** 2 \
             + nominal.baro_quantum_pa ** 2 / 12.0 / (1.2682 * G_MPS2) ** 2
@@ -200,11 +200,8 @@ class NavigationFilter:
         dt = self.dt_s
         xh, xv = self.x_h, self.x_v
         phi, th = fr.ahrs_phi_rad, fr.ahrs_theta_rad
-        sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th)
         fx, fy, fz = fr.acc_x_mps2, fr.acc_y_mps2, fr.acc_z_mps2
-        # vertical (down) specific force: third row of the body → NED rotation
-        f_down = -st * fx + sp * ct * fy + cp * ct * fz
-        acc = -(f_down + G_MPS2) - xh[2]
+        acc = -(down_specific_force(phi, th, fx, fy, fz) + G_MPS2) - xh[2]
         # -- height: predict, then correct
         xh[0] += dt * xh[1] + 0.5 * dt * dt * acc
         xh[1] += dt * acc
@@ -216,7 +213,7 @@ class NavigationFilter:
             if self._kh.update(xh, 0, fr.baro_h_m, self._r_baro, self._gate):
                 self._refused = 0
             else:
-                self._refused += max(1, round(1.0 / (self.spec.baro_rate_hz * dt)))
+                self._refused += self._baro_ticks
                 if self._refused >= self._reset_ticks:
                     self._event(f"baro refused for {self._refused * dt:.1f} s (innovation "
                                 f"{r:+.1f} m): height reset to the baro", "warn")
@@ -231,7 +228,7 @@ class NavigationFilter:
         v = max(xv[0], 1.0)
         gam = math.asin(max(-1.0, min(1.0, xh[1] / v)))
         alpha = th - gam if abs(phi) < 1.2 else self.alpha
-        f_w = fx * math.cos(alpha) + fz * math.sin(alpha)
+        f_w = air_path_specific_force(alpha, 0.0, fx, fy, fz)  # (β̂ = 0)
         xv[0] += dt * (f_w - G_MPS2 * math.sin(gam) - xv[1])
         if fr.pitot_fresh:
             self._check_pitot(fr)
@@ -273,7 +270,7 @@ class NavigationFilter:
                 self.pitot_failed = False
                 self._event("pitot reading moving again: airspeed from the pitot", "info")
             return
-        self._pitot_same += max(1, round(1.0 / (self.spec.pitot_rate_hz * self.dt_s)))
+        self._pitot_same += self._pitot_ticks
         if (not self.pitot_failed and self._pitot_same >= self._frozen_ticks
                 and abs(gs - self._gs_at_freeze) > _FROZEN_GS_MPS):
             self.pitot_failed = True

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.control.params import AircraftParams
+from autopilot.frames import air_path_specific_force, down_specific_force
 from autopilot.messages import Command, Measurement, Truth
 from autopilot.plant import properties as P  # noqa: N812 - short catalogue alias
 from autopilot.plant.properties import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
@@ -408,23 +409,21 @@ class FlywingPlant:
         vn, ve, vd = vn * f, ve * f, vd * f
         an, ae, ad = vn - wn * f, ve - we * f, vd - wd * f
         v = vt * f
-        st, ct = math.sin(theta), math.cos(theta)
-        f_down = -st * fx + math.sin(phi) * ct * fy + math.cos(phi) * ct * fz
-        h_ddot = -(f_down + grav) * f
+        h_ddot = -(down_specific_force(phi, theta, fx, fy, fz) + grav) * f
         gam_air = math.atan2(-ad, math.hypot(an, ae))
-        sa, ca = math.sin(alpha), math.cos(alpha)
-        sb, cb = math.sin(beta), math.cos(beta)
         # the inertial share of dV/dt: specific force along the air-relative velocity
-        a_w = (fx * ca * cb + fy * sb + fz * sa * cb) * f - grav * f * math.sin(gam_air)
+        a_w = (air_path_specific_force(alpha, beta, fx, fy, fz) * f
+               - grav * f * math.sin(gam_air))
         last_t, last_v, wind_part = self._last_v
         if t > last_t:
             if math.isfinite(last_v):
                 dt = t - last_t
-                wind_part += ((v - last_v) / dt - a_w - wind_part) * min(1.0, dt / V_DOT_WIND_TAU_S)
+                wind_part += ((v - last_v) / dt - a_w - wind_part) * min(
+                    1.0, dt / V_DOT_WIND_TAU_S)
             self._last_v = (t, v, wind_part)
         v_dot = a_w + wind_part
         return Measurement(
-            t, h * f, v, math.atan2(-ad, math.hypot(an, ae)), alpha, q, thr, thr_rate,
+            t, h * f, v, gam_air, alpha, q, thr, thr_rate,
             theta, phi, psi, p, r, beta, rho * SLUGFT3_TO_KGM3, lat, lon, vn, ve, vd, h_ddot,
             v_dot,
         )

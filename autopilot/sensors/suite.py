@@ -27,10 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autopilot.frames import EARTH_R_M, G_MPS2
 from autopilot.messages import Measurement
 from autopilot.sensors.presets import SensorSpec
 
-EARTH_R_M = 6371000.0  # the flywing planet's radius (aircraft/flywing/flywing-planet.xml)
 P0_PA = 101325.0  # the baro's reference pressure (the altitude it reads is relative to it)
 _BLOCK = 4096  # ticks of per-tick noise drawn at once
 
@@ -101,7 +101,8 @@ class SensorFault:
 FAULT_KINDS = ("gps_dropout", "baro_step", "pitot_blocked", "gyro_stuck")
 
 
-def _period_ticks(rate_hz: float, dt_s: float) -> int:
+def period_ticks(rate_hz: float, dt_s: float) -> int:
+    """Control ticks between two samples of a sensor at ``rate_hz`` (≥ 1)."""
     return max(1, round(1.0 / (rate_hz * dt_s)))
 
 
@@ -121,9 +122,9 @@ class SensorSuite:
         s = spec.noise_scale
         self._s = s
         self._k = 0
-        self._baro_n = _period_ticks(spec.baro_rate_hz, dt_s)
-        self._pitot_n = _period_ticks(spec.pitot_rate_hz, dt_s)
-        self._gps_n = _period_ticks(spec.gps_rate_hz, dt_s)
+        self._baro_n = period_ticks(spec.baro_rate_hz, dt_s)
+        self._pitot_n = period_ticks(spec.pitot_rate_hz, dt_s)
+        self._gps_n = period_ticks(spec.gps_rate_hz, dt_s)
         self._gps_lag_ticks = round(spec.gps_latency_s / dt_s)
         a = math.exp(-dt_s / spec.ahrs_gm_tau_s)
         self._ahrs_a = a
@@ -188,12 +189,12 @@ class SensorSuite:
             ab[i] += n[9 + i]
             ae[i] = a * ae[i] + n[15 + i]
         gyro = [m.p_radps + gb[0] + n[0], m.q_radps + gb[1] + n[1], m.r_radps + gb[2] + n[2]]
-        for i, axis in enumerate("pqr"):
-            f = self._fault_active("gyro_stuck", t)
-            if f is not None and f.axis == axis:
-                gyro[i] = self._gyro_frozen.setdefault(axis, gyro[i])
+        stuck = self._fault_active("gyro_stuck", t)
+        if stuck is not None:
+            i = "pqr".index(stuck.axis)
+            gyro[i] = self._gyro_frozen.setdefault(stuck.axis, gyro[i])
         acc = (f_body[0] + ab[0] + n[6], f_body[1] + ab[1] + n[7], f_body[2] + ab[2] + n[8])
-        rho, grav = m.rho_kgm3, 9.81
+        rho, grav = m.rho_kgm3, G_MPS2
         # barometer: static pressure (linear in h, as [BM] 7.2.1), drifting, quantised
         baro_fresh = k % self._baro_n == 0
         self._baro_b_pa += n[18]
