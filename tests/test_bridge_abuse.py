@@ -130,14 +130,17 @@ def test_garbage_is_counted_and_dropped(flying: tuple) -> None:  # type: ignore[
 
 
 _FLOOD = r"""
-import socket, sys, time
-port, seconds = int(sys.argv[1]), float(sys.argv[2])
+import signal, socket, sys, time
+port, limit_s = int(sys.argv[1]), float(sys.argv[2])
 datagrams = [bytes.fromhex(line) for line in sys.stdin.read().split()]
+stop = []
+signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
 socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(4)]
 for s in socks:
     s.setblocking(False)
-sent, end = 0, time.monotonic() + seconds
-while time.monotonic() < end:
+print("flooding", flush=True)
+sent, end = 0, time.monotonic() + limit_s
+while not stop and time.monotonic() < end:
     for s in socks:
         for d in datagrams:
             try:
@@ -145,8 +148,13 @@ while time.monotonic() < end:
                 sent += 1
             except BlockingIOError:
                 pass
-print(sent)
+print(sent, flush=True)
 """
+
+#: The flood lasts at least this long (wall) and until the bridge has taken in this many
+#: datagrams: on a loaded host the runner ticks slowly and takes in at most
+#: max_datagrams_per_tick a tick, so a flood of fixed duration may reach it only thinly.
+_FLOOD_MIN_S, _FLOOD_MIN_RECEIVED, _FLOOD_LIMIT_S = 2.0, 1000, 90.0
 
 
 def test_flood_leaves_it_flying_and_bounded(flying: tuple) -> None:  # type: ignore[type-arg]
@@ -165,15 +173,23 @@ def test_flood_leaves_it_flying_and_bounded(flying: tuple) -> None:  # type: ign
     ]
     datagrams = [*packets, b"".join(packets * 8)]  # one datagram packed with 64 packets
     ticks_before, before = runner.ticks, bridge.counters
-    flood = subprocess.run(
-        [sys.executable, "-c", _FLOOD, str(bridge.local_addresses[0][1]), "2.0"],
-        input="\n".join(d.hex() for d in datagrams),
-        capture_output=True,
-        text=True,
-        timeout=30,
-        check=True,
-    )
-    sent = int(flood.stdout)
+    flood = subprocess.Popen(
+        [sys.executable, "-c", _FLOOD, str(bridge.local_addresses[0][1]), str(_FLOOD_LIMIT_S)],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert flood.stdin is not None and flood.stdout is not None
+    flood.stdin.write("\n".join(d.hex() for d in datagrams))
+    flood.stdin.close()
+    assert flood.stdout.readline().strip() == "flooding"
+    start = time.monotonic()
+    while flood.poll() is None:
+        took = bridge.counters.datagrams_received - before.datagrams_received
+        if time.monotonic() - start >= _FLOOD_MIN_S and took > _FLOOD_MIN_RECEIVED:
+            break
+        time.sleep(0.05)
+    flood.terminate()
+    out = flood.stdout.read()
+    assert flood.wait(timeout=30) == 0, flood.returncode
+    sent = int(out.split()[-1])
     ticks_during = runner.ticks - ticks_before
     after = bridge.counters
     received = after.datagrams_received - before.datagrams_received
