@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from autopilot.control.params import AircraftParams
 
@@ -156,6 +155,7 @@ def trim(
     p: AircraftParams, v_mps: float = 25.0, gamma_rad: float = 0.0, rho: float | None = None
 ) -> Trim:
     """Solve V̇ = γ̇ = q̇ = 0 for (α, δe, δT) with q = δ̇T = 0 and δt = δT."""
+    from scipy.optimize import least_squares  # (here: ~1 s to import; only TECS trims)
 
     def residual(z: NDArray[np.float64]) -> NDArray[np.float64]:
         alpha, de, thr = z
