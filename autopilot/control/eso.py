@@ -105,7 +105,7 @@ def eso_block(params: EsoParams, dt_s: float) -> NDArray[np.float64]:
         aug[:n, :n] = a
         aug[:n, n] = l_vec
         aug[:n, n + 1] = b
-        from autopilot.control.expm import expm  # scipy's, stored for the usual inputs
+        from scipy.linalg import expm  # (scipy.linalg: ~0.3 s to import)
 
         e = expm(aug * dt_s)
         phi, gam_y, gam_u = e[:n, :n], e[:n, n], e[:n, n + 1]

@@ -168,7 +168,7 @@ def _discretisation(n: int, p: float, dt: float) -> tuple[tuple[tuple[float, ...
     a[n, 0] = p**n
     for j in range(n):
         a[n, 1 + j] = -math.comb(n, j) * p ** (n - j)
-    from autopilot.control.expm import expm  # scipy's, stored for the usual inputs
+    from scipy.linalg import expm  # (scipy.linalg: ~0.3 s to import)
 
     e = expm(a * dt)
     phi = tuple(tuple(float(v) for v in e[i, : n + 1]) for i in range(n + 1))
