@@ -14,7 +14,12 @@ A flight of the paper mission (``ccntsm-hsmo``) is stepped 2 s in; then, per row
 * ``block_flight_thread``: the same writer with its writer thread (the default): what the
   flight's thread pays per row when the formatting runs on another core (wall time of the
   writes, the close included);
-* ``format_only``: 48 values as text: Python's ``%`` against the compiled formatter.
+* ``format_only``: 48 values as text: Python's ``%`` against the compiled formatter;
+* ``convert``: the rows (tuples) into a float64 block, ``RowBlocks``' one ``np.fromiter``;
+* ``tuple_floor``: the least a row assembled in Python can cost — a tuple of 48 reads of a
+  slotted object's float attributes and nothing else (``Flight.row()`` also calls the
+  plant, the controller's diagnostics and the position), and ``bare_step``: the bare
+  JSBSim step (``plant.advance(1)``), in the same run, for scale.
 
 "A row every tick" costs ``build`` + one of the others per control tick.  Both writers
 produce the same bytes (checked here too).  Nothing is asserted.
@@ -23,6 +28,7 @@ produce the same bytes (checked here too).  Nothing is asserted.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import statistics
 import tempfile
@@ -31,11 +37,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import CONTROLLER, PAPER_MISSION, emit, load_average, say
+from _common import CONTROLLER, PAPER_MISSION, bare_plant_rate, emit, load_average, say
 
+from autopilot.control.params import params_for
 from autopilot.csvformat import BlockFormatter, python_csv
 from autopilot.loop import Flight
 from autopilot.mission import load_mission
+from autopilot.plant.jsbsim_plant import FlywingPlant
 from autopilot.rowlog import CsvBlockWriter
 from autopilot.runner import CsvWriter
 from autopilot.signals import clean_row
@@ -50,6 +58,25 @@ def _rows(n: int) -> tuple[Flight, list[tuple[float, ...]]]:
         fl.step()
         rows.append(fl.row())
     return fl, rows
+
+
+class _Slotted:
+    """48 float attributes, read into one tuple: the floor of a row built in Python."""
+
+    __slots__ = tuple(f"a{i}" for i in range(48))
+
+    def __init__(self) -> None:
+        for i, name in enumerate(self.__slots__):
+            setattr(self, name, float(i) + 0.5)
+
+    def row(self) -> tuple[float, ...]:
+        """The 48 values."""
+        return (self.a0, self.a1, self.a2, self.a3, self.a4, self.a5, self.a6, self.a7,
+                self.a8, self.a9, self.a10, self.a11, self.a12, self.a13, self.a14, self.a15,
+                self.a16, self.a17, self.a18, self.a19, self.a20, self.a21, self.a22, self.a23,
+                self.a24, self.a25, self.a26, self.a27, self.a28, self.a29, self.a30, self.a31,
+                self.a32, self.a33, self.a34, self.a35, self.a36, self.a37, self.a38, self.a39,
+                self.a40, self.a41, self.a42, self.a43, self.a44, self.a45, self.a46, self.a47)
 
 
 def _best(samples: list[float]) -> dict[str, float]:
@@ -69,7 +96,11 @@ def main() -> None:
                                                   "block_inline_cpu", "block_inline_wall",
                                                   "block_flight_thread_wall",
                                                   "block_thread_cpu_all_threads",
-                                                  "format_python_cpu", "format_compiled_cpu")}
+                                                  "format_python_cpu", "format_compiled_cpu",
+                                                  "convert_cpu", "tuple_floor_cpu",
+                                                  "bare_step_cpu")}
+    slots = _Slotted()
+    bare = FlywingPlant(params_for("printed"))
     same = True
     block = np.array(rows)
     fmt = BlockFormatter(len(schema), schema.row_format)
@@ -110,6 +141,16 @@ def main() -> None:
                 same = same and p_new.read_bytes() == p_old.read_bytes()
 
             c0 = time.process_time()
+            np.fromiter(itertools.chain.from_iterable(rows), np.float64, count=n * len(schema))
+            res["convert_cpu"].append((time.process_time() - c0) / n * 1e6)
+            c0 = time.process_time()
+            for _ in range(n // 4):
+                slots.row()
+            res["tuple_floor_cpu"].append((time.process_time() - c0) / (n // 4) * 1e6)
+            rate = bare_plant_rate(params_for("printed"), 0.001, chunks=5, plant=bare)
+            res["bare_step_cpu"].append(rate["step_us"]["cpu_min_us"])
+
+            c0 = time.process_time()
             python_csv(block, n, schema.row_format)
             res["format_python_cpu"].append((time.process_time() - c0) / n * 1e6)
             c0 = time.process_time()
@@ -127,6 +168,8 @@ def main() -> None:
     fig["format_speedup"] = round(min(res["format_python_cpu"])
                                   / min(res["format_compiled_cpu"]), 1)
     fig["files_byte_identical"] = same
+    fig["row_over_bare_step"] = round((b + min(res["block_inline_cpu"]))
+                                      / min(res["bare_step_cpu"]), 2)
     fig["rows"] = n
     fig["columns"] = len(schema)
     fig["cores"] = len(os.sched_getaffinity(0))

@@ -14,6 +14,13 @@ all of them listed), measured from this process:
   compiled kernel from numba's cache), from its start until it reports that tick; the
   child also reports how long each stage took.  Run once untimed first, so numba's cache
   is warm ("warm flight").
+* ``numba_floor``: a fresh process that only imports numba and initialises its CPU
+  target (``cpu_target.target_context.refresh()``, which loading any cached compiled
+  function does first, and which imports ``scipy.linalg`` for numba's BLAS check): the
+  part of ``first_tick`` that any process using the compiled kernel pays; ``numpy_jsbsim``
+  (importing numpy and jsbsim) for scale.  Every figure is also given as the child's
+  CPU time (user + system, from ``os.wait4``), which a loaded host inflates less than
+  wall time.
 * ``heavy_modules_after_help``: whether ``flywing --help`` imported numba, scipy,
   matplotlib, rerun, jsbsim or pymavlink (it should import none).
 
@@ -45,8 +52,11 @@ fl = Flight(m, "ccntsm-hsmo")
 t2 = time.perf_counter()
 fl.step()
 t3 = time.perf_counter()
-print("TICK", t1 - t0, t2 - t1, t3 - t2, flush=True)
+print("TICK", t1 - t0, t2 - t1, t3 - t2, time.process_time(), flush=True)
 """
+NUMBA_FLOOR = ("import numba\n"
+               "from numba.core.registry import cpu_target\n"
+               "cpu_target.target_context.refresh()\n")
 
 HEAVY = ("numba", "scipy", "matplotlib", "rerun", "jsbsim", "pymavlink", "numpy")
 PROBE = (r"import sys, runpy; sys.argv = ['flywing', '--help']" "\n"
@@ -57,21 +67,33 @@ PROBE = (r"import sys, runpy; sys.argv = ['flywing', '--help']" "\n"
          r"print('MODULES', ' '.join(m for m in %r if m in sys.modules), file=sys.stderr)")
 
 
+def _run_cpu(cmd: list[str]) -> tuple[float, float]:
+    """(wall s, the child's user + system CPU s) of one run of ``cmd``."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         cwd=REPO_ROOT)
+    _, status, usage = os.wait4(p.pid, 0)
+    wall = time.perf_counter() - t0
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise subprocess.CalledProcessError(p.returncode, cmd)
+    return wall, usage.ru_utime + usage.ru_stime
+
+
 def _wall(cmd: list[str], repeats: int) -> dict[str, Any]:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        subprocess.run(cmd, capture_output=True, check=True, cwd=REPO_ROOT)
-        times.append(time.perf_counter() - t0)
+    runs = [_run_cpu(cmd) for _ in range(repeats)]
+    times = [w for w, _ in runs]
+    cpus = [c for _, c in runs]
     return {"min_s": round(min(times), 3), "median_s": round(statistics.median(times), 3),
-            "all_s": [round(t, 3) for t in times]}
+            "all_s": [round(t, 3) for t in times], "cpu_min_s": round(min(cpus), 3),
+            "cpu_all_s": [round(c, 3) for c in cpus]}
 
 
 def _first_tick(repeats: int) -> dict[str, Any]:
     code = FIRST_TICK.replace("MISSION", repr(str(PAPER_MISSION)))
     subprocess.run([sys.executable, "-c", code], capture_output=True, check=True,
                    cwd=REPO_ROOT)  # numba's cache warm
-    totals, stages = [], []
+    totals, stages, cpus = [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
@@ -80,11 +102,14 @@ def _first_tick(repeats: int) -> dict[str, Any]:
         line = p.stdout.readline()
         totals.append(time.perf_counter() - t0)
         p.wait()
-        _, imp, build, tick = line.split()
+        _, imp, build, tick, cpu = line.split()
         stages.append((float(imp), float(build), float(tick)))
+        cpus.append(float(cpu))
     best = min(range(repeats), key=lambda i: totals[i])
     return {"min_s": round(totals[best], 3), "median_s": round(statistics.median(totals), 3),
             "all_s": [round(t, 3) for t in totals],
+            "cpu_at_first_tick_min_s": round(min(cpus), 3),
+            "cpu_at_first_tick_all_s": [round(c, 3) for c in cpus],
             "stages_of_best_s": {"imports": round(stages[best][0], 3),
                                  "mission_and_flight": round(stages[best][1], 3),
                                  "first_tick": round(stages[best][2], 5)}}
@@ -103,6 +128,11 @@ def main() -> None:
     fig["import_cli"] = _wall([sys.executable, "-c", "import autopilot.cli"], args.repeats)
     say("first tick of a warm flight")
     fig["first_tick"] = _first_tick(args.repeats)
+    say("numba's import and target initialisation; numpy + jsbsim")
+    fig["numba_floor"] = _wall([sys.executable, "-c", NUMBA_FLOOR], args.repeats)
+    fig["numpy_jsbsim"] = _wall([sys.executable, "-c", "import numpy, jsbsim"], args.repeats)
+    fig["numba_floor_share_of_first_tick_cpu"] = round(
+        fig["numba_floor"]["cpu_min_s"] / fig["first_tick"]["cpu_at_first_tick_min_s"], 2)
     probe = subprocess.run([sys.executable, "-c", PROBE % (HEAVY,)], capture_output=True,
                            text=True, check=True, cwd=REPO_ROOT)
     mods = next(ln for ln in probe.stderr.splitlines() if ln.startswith("MODULES"))
