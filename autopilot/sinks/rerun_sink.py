@@ -86,6 +86,11 @@ _DEFAULT_CHUNK_ROWS: Final[dict[str, int]] = {"spawn": 50, "connect": 50, "save"
 #: the last chunk: large chunks when the flight runs fast (cheap, as saving), a live view
 #: within about this latency when it runs in real time.
 SERVE_FLUSH_S: Final = 0.5
+#: A chunk costs a fixed ~50 ``send_columns`` calls, whatever its rows (a few ms; tens of ms
+#: on a loaded host): after one, the next wall-time flush waits at least this many times
+#: what it took, so serving's extra chunks cost at most ~1/this of the flight's wall time
+#: on any host (``benchmarks/bench_rerun_web.py``, ``sink_only``).
+SERVE_FLUSH_COST_FACTOR: Final = 50.0
 _RERUN_LEVEL: Final = {
     "trace": "TRACE", "debug": "DEBUG", "info": "INFO",
     "warn": "WARN", "error": "ERROR", "critical": "CRITICAL",
@@ -388,7 +393,8 @@ class RerunSink:
         Logged rows buffered before they are sent (default 50 when streaming
         to a viewer, 500 when saving or serving); larger is cheaper, smaller is
         more live.  Serving, rows also go out every :data:`SERVE_FLUSH_S` of wall
-        time, so a flight in real time is seen live.
+        time (or :data:`SERVE_FLUSH_COST_FACTOR` times the last chunk's own cost, if
+        longer), so a flight in real time is seen live.
     """
 
     def __init__(
@@ -488,6 +494,7 @@ class RerunSink:
         self._flights[controller] = flight
         self._current = flight
         self._flags = {}
+        self._last_flush_s = time.monotonic()  # not a chunk of one row for the setup's time
         self._log_static_world(flight)
         self._log_meta(flight, meta)
         if self.mode != "save":  # a file gets one blueprint, at close(): see docs/rerun.md
@@ -745,6 +752,7 @@ class RerunSink:
         rows = flight.rows
         if not rows:
             return
+        t0 = time.monotonic()
         rr = self._rr
         send = self._rec.send_columns
         n = len(rows)
@@ -788,6 +796,9 @@ class RerunSink:
         flight.logged_rows += n
         flight.rows = []
         self._last_flush_s = time.monotonic()
+        if self.mode == "serve":
+            self._flush_after_s = max(SERVE_FLUSH_S,
+                                      SERVE_FLUSH_COST_FACTOR * (self._last_flush_s - t0))
 
     def _shared_part(self, flight: _Flight, key: str, t_ns: npt.NDArray[np.int64],
                      values: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_] | None:
