@@ -153,6 +153,43 @@ def test_serves_the_viewer_and_grpc_on_loopback_only_and_stops_cleanly() -> None
     assert _listening_on(a.grpc_port) == set()
 
 
+def test_wall_time_chunks_of_a_served_flight_wait_for_what_the_last_one_cost(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A chunk costs the same whatever its rows: after one that took 0.1 s the next
+    wall-time chunk waits 50 × 0.1 s = 5 s, not SERVE_FLUSH_S (a clock of the test's)."""
+    from autopilot.sinks import rerun_sink as rs
+
+    now = [1000.0]
+    monkeypatch.setattr(rs.time, "monotonic", lambda: now[0])
+    sink = RerunSink("serve", "127.0.0.1:0", decimate_hz=None, chunk_rows=10**6)
+    try:
+        send_world = sink._send_world
+
+        def slow_world(*args: object) -> None:  # the chunk "takes" 0.1 s
+            send_world(*args)  # type: ignore[arg-type]
+            now[0] += 0.1
+
+        monkeypatch.setattr(sink, "_send_world", slow_world)
+        sink.begin("ccntsm-hsmo", {"mission": "t"})
+        flight = sink._current
+        assert flight is not None
+
+        def tick(at_s: float, t_s: float) -> int:
+            now[0] = at_s
+            sink.log_tick({"t_s": t_s, "h_m": 20.0})
+            return len(flight.rows)
+
+        assert tick(1000.4, 0.0) == 1  # 0.4 s after begin: kept
+        assert tick(1000.6, 0.1) == 0  # 0.6 s: out, as before (taking until 1000.7)
+        assert sink._flush_after_s == pytest.approx(rs.SERVE_FLUSH_COST_FACTOR * 0.1)
+        assert tick(1001.3, 0.2) == 1  # 0.6 s after that chunk: kept now
+        assert tick(1005.6, 0.3) == 2  # 4.9 s after it: still kept
+        assert tick(1005.8, 0.4) == 0  # 5.1 s: out
+        sink.end()
+    finally:
+        sink.close()
+
+
 def test_a_port_in_use_is_a_usage_error_before_the_flight(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     mission = _mission(tmp_path, 1.0)
