@@ -153,3 +153,25 @@ ENVELOPE_PARAMS = ParamTable((
     Param("ENV_SPD_MAX", "m/s", 15.0, 45.0, 35.0,
           "highest airspeed setpoint (structural limit)", paper=35.0, group="envelope"),
 ))
+
+
+#: Navigation (L1 guidance, waypoints, loiter, RTL): ArduPlane's names where it has one.
+NAV_PARAMS = ParamTable((
+    Param("NAVL1_PERIOD", "s", 1.0, 60.0, 15.0,
+          "L1 period: the undamped period of the path-capture motion (shorter: tighter)",
+          group="navigation"),
+    Param("NAVL1_DAMPING", "1", 0.6, 1.0, 0.75,
+          "L1 damping ratio of the path-capture motion", group="navigation"),
+    Param("ROLL_LIMIT_DEG", "deg", 5.0, 60.0, 35.0,
+          "largest bank angle navigation commands", group="navigation"),
+    Param("WP_RADIUS", "m", 1.0, 1000.0, 40.0,
+          "waypoint acceptance radius when an item gives none", group="navigation"),
+    Param("WP_LOITER_RAD", "m", 10.0, 5000.0, 110.0,
+          "loiter radius when an item gives none (clockwise; 110 m is a 30 deg bank at "
+          "25 m/s)", group="navigation"),
+    Param("RTL_ALTITUDE", "m", 20.0, 4000.0, 100.0,
+          "altitude above home RTL returns at (-1: keep the altitude target)",
+          none_value=-1.0, group="navigation"),
+    Param("NAV_ALT_TOL", "m", 0.5, 100.0, 5.0,
+          "loiter_to_alt is done within this distance of its altitude", group="navigation"),
+))

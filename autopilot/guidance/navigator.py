@@ -1,0 +1,486 @@
+"""The mission executor: modes GUIDED / AUTO / LOITER / RTL over a list of :class:`NavItem`.
+
+Pure code (no JSBSim, no MAVLink, no clock of its own): the Flight calls :meth:`Navigator.update`
+once a tick with the position north/east of home (m), the altitude (m MSL), the ground
+velocity (m/s) and the simulated time (s); it returns the bank command of the L1 guidance
+(:mod:`autopilot.guidance.l1`) and the cross-track error, and holds the altitude and airspeed
+targets the flight's reference shaper then takes the vehicle to.  Ground-station and mission
+commands (``load_mission``, ``set_mode``, ``goto``, …) change what it flies; what happened
+(item reached, current item, mode, mission end) is queued as :class:`NavEvent` and drained
+with :meth:`Navigator.pop_events`.
+
+Semantics (ArduPlane's where it has them, docs/navigation.md):
+
+* a waypoint leg runs from the previous waypoint (or from where the vehicle was when the leg
+  started) to the item's point; it is reached within its acceptance radius, or once past the
+  finish line through the point square to the leg;
+* loiter items, GUIDED go-to points, LOITER and RTL all fly the L1 loiter about their centre
+  (its capture law flies straight at a far centre); turns, time and altitude of the loiter
+  items count from the capture of the circle (radial error ≤ max(10 m, 10 % of the radius));
+* after the last item the vehicle loiters about the last point in LOITER (PX4's hold; a ground
+  station sends RTL if it wants it): events ``mission_end`` then ``mode``;
+* an ``rtl`` item ends the mission in RTL; ``change_speed`` and ``jump`` act at once;
+* with no mission, GUIDED without a target is "not navigating": the flight holds its
+  heading exactly as a flight without navigation (``active`` is False).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+from autopilot.envelope import FlightEnvelope
+from autopilot.guidance.l1 import L1Output, L1Params, l1_loiter, l1_waypoint
+from autopilot.guidance.navitems import LOITER_KINDS, NavItem
+from autopilot.parameters import NAV_PARAMS
+
+NAV_MODES = ("GUIDED", "AUTO", "LOITER", "RTL")
+#: Most items a mission may hold (ground stations are refused beyond it).
+NAV_MAX_ITEMS = 500
+#: Instantaneous items (change_speed, jump) processed in one tick at most; beyond: a jump
+#: loop with no position item between, stopped with a text event.
+_MAX_CHAIN = NAV_MAX_ITEMS + 1
+#: Events kept for :meth:`Navigator.pop_events` when nobody drains them (the oldest go).
+_MAX_QUEUED = 1000
+
+
+@dataclass(frozen=True, slots=True)
+class NavEvent:
+    """What the navigator did: ``reached`` item ``seq``, ``current`` item is ``seq``, ``mode``
+    changed (text: the mode), ``mission_end`` (seq: the last item), ``text`` (a message)."""
+
+    kind: Literal["reached", "current", "mode", "mission_end", "text"]
+    seq: int = -1
+    text: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class NavParams:
+    """The navigation parameters (SI; the NAV_PARAMS table gives names, ranges and defaults).
+
+    rtl_alt_agl_m: RTL's altitude above home (None: keep the altitude target)."""
+
+    l1: L1Params = field(default_factory=L1Params)
+    wp_radius_m: float = NAV_PARAMS.get("WP_RADIUS").default
+    loiter_radius_m: float = NAV_PARAMS.get("WP_LOITER_RAD").default
+    rtl_alt_agl_m: float | None = NAV_PARAMS.get("RTL_ALTITUDE").default
+    alt_tolerance_m: float = NAV_PARAMS.get("NAV_ALT_TOL").default
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, float]) -> NavParams:
+        """From NAV_PARAMS values by name (missing: the default); ValueError names a bad one."""
+        v = {p.name: p.default for p in NAV_PARAMS}
+        v.update(NAV_PARAMS.check(values))
+        rtl = v["RTL_ALTITUDE"]
+        return cls(L1Params(v["NAVL1_PERIOD"], v["NAVL1_DAMPING"],
+                            math.radians(v["ROLL_LIMIT_DEG"])),
+                   v["WP_RADIUS"], v["WP_LOITER_RAD"], None if rtl == -1.0 else rtl,
+                   v["NAV_ALT_TOL"])
+
+    def values(self) -> dict[str, float]:
+        """These parameters by NAV_PARAMS name."""
+        return {"NAVL1_PERIOD": self.l1.period_s, "NAVL1_DAMPING": self.l1.damping,
+                "ROLL_LIMIT_DEG": math.degrees(self.l1.roll_limit_rad),
+                "WP_RADIUS": self.wp_radius_m, "WP_LOITER_RAD": self.loiter_radius_m,
+                "RTL_ALTITUDE": -1.0 if self.rtl_alt_agl_m is None else self.rtl_alt_agl_m,
+                "NAV_ALT_TOL": self.alt_tolerance_m}
+
+
+@dataclass(frozen=True, slots=True)
+class NavOutput:
+    """One tick of navigation.  phi_cmd_rad: the bank command (None: not navigating, hold the
+    heading); xtrack_m: cross-track error of a leg (> 0 right of it) or radial error of a
+    loiter (> 0 outside; NaN when not navigating); seq: the active item (-1: none);
+    path: ("line", a_n, a_e, b_n, b_e) or ("circle", c_n, c_e, radius_m) or None."""
+
+    phi_cmd_rad: float | None
+    xtrack_m: float
+    seq: int
+    path: tuple[object, ...] | None = None
+
+
+_IDLE = NavOutput(None, math.nan, -1)
+
+
+class Navigator:
+    """Modes and mission execution (see the module docstring).
+
+    home_alt_msl_m: home's altitude (m MSL), the base of the envelope's altitude band and of
+    RTL_ALTITUDE; envelope: what altitude and airspeed targets may be asked for.
+    """
+
+    def __init__(self, home_alt_msl_m: float = 0.0, envelope: FlightEnvelope | None = None,
+                 params: NavParams | None = None, max_items: int = NAV_MAX_ITEMS) -> None:
+        self.home_alt_msl_m = float(home_alt_msl_m)
+        self.envelope = envelope or FlightEnvelope()
+        self.params = params or NavParams()
+        self.max_items = max_items
+        self.mode: str = "GUIDED"
+        self.mission: tuple[NavItem, ...] = ()
+        self.current: int = -1
+        self.paused = False
+        #: Altitude (m MSL) and airspeed (m/s) targets set by navigation (None: never set).
+        self.alt_target_msl_m: float | None = None
+        self.speed_target_mps: float | None = None
+        #: (seq, t_s, distance to the point when reached (m), how) of every waypoint reached.
+        self.reached_log: list[tuple[int, float, float, str]] = []
+        self._events: list[NavEvent] = []
+        #: Every event with the simulated time it happened at (the flight logs these; a
+        #: ground-station runner drains :meth:`pop_events` instead).
+        self.history: list[tuple[float, NavEvent]] = []
+        self._pos = (0.0, 0.0)
+        self._h_m = math.nan
+        self._t_s = 0.0
+        self._path: tuple[object, ...] | None = None  # None: not navigating
+        self._last_point: tuple[float, float] | None = None  # last waypoint reached
+        self._jumps: dict[int, int] = {}
+        self._guided: tuple[float, float, float] | None = None  # GUIDED's point, radius
+        self._captured_t: float | None = None
+        self._swept_rad = 0.0
+        self._bearing: float | None = None
+        self.last: NavOutput = _IDLE
+
+    # -- state read by the flight and the ground-station side -------------------------------
+    @property
+    def active(self) -> bool:
+        """Navigation steers (False: GUIDED with no target, the flight holds its heading)."""
+        return self._path is not None
+
+    @property
+    def item(self) -> NavItem | None:
+        """The active mission item (AUTO only)."""
+        if self.mode == "AUTO" and 0 <= self.current < len(self.mission):
+            return self.mission[self.current]
+        return None
+
+    def pop_events(self) -> list[NavEvent]:
+        """The events since the last call, in order (the runner drains them each tick)."""
+        ev, self._events = self._events, []
+        return ev
+
+    # -- commands -----------------------------------------------------------------------------
+    def check_item(self, i: int, it: NavItem, n: int) -> str | None:
+        """None if item ``i`` of a mission of ``n`` items can be flown, else the reason."""
+        reason = self.envelope.check(it.alt_msl_m, it.speed_mps, self.home_alt_msl_m)
+        if reason is None and it.kind == "jump":
+            if not 0 <= it.jump_to < n:
+                reason = f"jump target {it.jump_to} is not an item of this mission (0…{n - 1})"
+            elif it.jump_to == i:
+                reason = "a jump to itself"
+        return None if reason is None else f"item {i} ({it.kind}): {reason}"
+
+    def load_mission(self, items: Sequence[NavItem]) -> None:
+        """Replace the mission (ValueError naming the first refused item: the old one kept).
+
+        In AUTO the vehicle goes on with the item of the same index (or the first)."""
+        items = tuple(items)
+        if len(items) > self.max_items:
+            raise ValueError(f"{len(items)} items: at most {self.max_items}")
+        for i, it in enumerate(items):
+            if not isinstance(it, NavItem):
+                raise ValueError(f"item {i}: not a NavItem ({type(it).__name__})")
+            reason = self.check_item(i, it, len(items))
+            if reason is not None:
+                raise ValueError(reason)
+        for i, it in enumerate(items):  # a backward jump needs something to fly in its loop
+            if it.kind == "jump" and it.jump_to < i and not any(
+                    x.kind not in ("jump", "change_speed") for x in items[it.jump_to:i]):
+                raise ValueError(f"item {i} (jump): loops back to {it.jump_to} with no "
+                                 "navigation item between")
+        self.mission = items
+        self._jumps = {}
+        if not items:
+            self.current = -1
+            if self.mode == "AUTO":
+                self._enter_loiter("mission cleared")
+            return
+        if self.mode == "AUTO":
+            self._start_item(self.current if 0 <= self.current < len(items) else 0)
+        else:
+            self._set_current(0)
+
+    def clear_mission(self) -> None:
+        """No mission (in AUTO: loiter where the vehicle is)."""
+        self.load_mission(())
+
+    def set_current(self, seq: int) -> None:
+        """Make item ``seq`` the active one (flown at once in AUTO); ValueError if out of range."""
+        if not 0 <= seq < len(self.mission):
+            raise ValueError(f"no item {seq}: the mission has {len(self.mission)}")
+        if self.mode == "AUTO":
+            self._last_point = None
+            self._start_item(seq)
+        else:
+            self._set_current(seq)
+
+    def set_mode(self, mode: str) -> None:
+        """Switch to ``mode`` (ValueError if unknown, or AUTO without a mission).
+
+        AUTO resumes the current item; LOITER circles the present point; RTL returns home;
+        GUIDED loiters at the present point until a :meth:`goto`.  The mode flown already:
+        nothing changes."""
+        if mode not in NAV_MODES:
+            raise ValueError(f"unknown mode {mode!r}; known: {', '.join(NAV_MODES)}")
+        if mode == self.mode and (self.active or mode == "GUIDED"):
+            return
+        if mode == "AUTO":
+            if not self.mission:
+                raise ValueError("AUTO needs a mission: none is loaded")
+            self.start_mission(self.current if self.current >= 0 else 0, reset_jumps=False)
+        elif mode == "LOITER":
+            self.loiter_here()
+        elif mode == "RTL":
+            self.return_to_launch()
+        else:
+            self._set_mode("GUIDED")
+            self._loiter_path(self._pos, self.params.loiter_radius_m)
+
+    def start_mission(self, first: int = 0, reset_jumps: bool = True) -> None:
+        """AUTO from item ``first`` (ValueError without a mission or if out of range)."""
+        if not self.mission:
+            raise ValueError("no mission to start")
+        if not 0 <= first < len(self.mission):
+            raise ValueError(f"no item {first}: the mission has {len(self.mission)}")
+        if reset_jumps:
+            self._jumps = {}
+        self._set_mode("AUTO")
+        self.paused = False
+        self._last_point = None
+        self._start_item(first)
+
+    def pause(self) -> None:
+        """Loiter about the present point (the mode is kept; :meth:`resume` goes on)."""
+        if not self.paused:
+            self.paused = True
+            self._loiter_path(self._pos, self.params.loiter_radius_m)
+            self._text("paused: loitering")
+
+    def resume(self) -> None:
+        """Go on with what was paused (a waypoint leg restarts from the present point)."""
+        if not self.paused:
+            return
+        self.paused = False
+        self._text("resumed")
+        if self.mode == "AUTO" and self.mission:
+            self._last_point = None
+            self._start_item(self.current)
+        elif self.mode == "RTL":
+            self.return_to_launch()
+        elif self._guided is not None:
+            n, e, r = self._guided
+            self._loiter_path((n, e), r)
+
+    def goto(self, north_m: float, east_m: float, alt_msl_m: float | None,
+             radius_m: float = 0.0) -> None:
+        """GUIDED: fly to the point (m north/east of home) and loiter there (radius 0:
+        WP_LOITER_RAD); ValueError (nothing changed) on a bad point or altitude."""
+        probe = NavItem("loiter_unlim", north_m, east_m, alt_msl_m, radius_m=radius_m)
+        reason = self.envelope.check(alt_msl_m, None, self.home_alt_msl_m)
+        if reason is not None:
+            raise ValueError(reason)
+        r = probe.radius_m or self.params.loiter_radius_m
+        self._set_mode("GUIDED")
+        self.paused = False
+        self._guided = (north_m, east_m, r)
+        if alt_msl_m is not None:
+            self.alt_target_msl_m = alt_msl_m
+        self._loiter_path((north_m, east_m), r)
+
+    def loiter_here(self, radius_m: float = 0.0) -> None:
+        """LOITER about the present point (radius 0: WP_LOITER_RAD; < 0 counter-clockwise)."""
+        if not (math.isfinite(radius_m) and abs(radius_m) <= 5000.0):
+            raise ValueError(f"loiter radius must be finite, |r| ≤ 5000 m, got {radius_m!r}")
+        self._set_mode("LOITER")
+        self.paused = False
+        self._loiter_path(self._pos, radius_m or self.params.loiter_radius_m)
+
+    def return_to_launch(self) -> None:
+        """RTL: fly home and loiter over it at RTL_ALTITUDE above home."""
+        self._set_mode("RTL")
+        self.paused = False
+        if self.params.rtl_alt_agl_m is not None:
+            self.alt_target_msl_m = self.home_alt_msl_m + self.params.rtl_alt_agl_m
+        self._loiter_path((0.0, 0.0), self.params.loiter_radius_m)
+
+    # -- one tick ---------------------------------------------------------------------------
+    def update(self, t_s: float, north_m: float, east_m: float, h_m: float, vn_mps: float,
+               ve_mps: float) -> NavOutput:
+        """One tick: the bank command for the present position (m), altitude (m MSL) and ground
+        velocity (m/s).  A non-finite input keeps the last output (the last good state)."""
+        if not math.isfinite(north_m + east_m + h_m + vn_mps + ve_mps + t_s):
+            return self.last
+        self._pos, self._h_m, self._t_s = (north_m, east_m), h_m, t_s
+        if self._path is None:
+            self.last = _IDLE
+            return _IDLE
+        out = self._fly(north_m, east_m, vn_mps, ve_mps)
+        if self.mode == "AUTO" and not self.paused and self._advance(out, north_m, east_m, h_m):
+            out = self._fly(north_m, east_m, vn_mps, ve_mps) if self._path else _IDLE
+        seq = self.current if self.mode == "AUTO" else -1
+        self.last = NavOutput(out.phi_cmd_rad, out.xtrack_m, seq, self._path)
+        return self.last
+
+    # -- inside ----------------------------------------------------------------------------
+    def _fly(self, n: float, e: float, vn: float, ve: float) -> NavOutput:
+        p = self._path
+        assert p is not None
+        l1 = self.params.l1
+        o: L1Output
+        if p[0] == "line":
+            _, an, ae, bn, be = p
+            o = l1_waypoint(l1, float(an), float(ae), float(bn), float(be), n, e, vn, ve)  # type: ignore[arg-type]
+        else:
+            _, cn, ce, r = p
+            o = l1_loiter(l1, float(cn), float(ce), float(r), n, e, vn, ve)  # type: ignore[arg-type]
+            self._track_loiter(o, float(cn), float(ce), float(r), n, e)  # type: ignore[arg-type]
+        return NavOutput(o.phi_cmd_rad, o.xtrack_m, self.current, p)
+
+    def _track_loiter(self, o: L1Output, cn: float, ce: float, r: float, n: float,
+                      e: float) -> None:
+        captured = o.on_circle and abs(o.xtrack_m) <= max(10.0, 0.1 * abs(r))
+        if self._captured_t is None:
+            if captured:
+                self._captured_t = self._t_s
+                self._bearing = math.atan2(e - ce, n - cn)
+            return
+        b = math.atan2(e - ce, n - cn)
+        if self._bearing is not None:
+            d = (b - self._bearing + math.pi) % (2.0 * math.pi) - math.pi
+            self._swept_rad += d if r >= 0.0 else -d
+        self._bearing = b
+
+    def _advance(self, out: NavOutput, n: float, e: float, h: float) -> bool:
+        """Check the active item; on completion start the next. True if the path changed."""
+        it = self.item
+        if it is None:
+            return False
+        done = False
+        if it.kind == "waypoint":
+            p = self._path
+            assert p is not None and p[0] == "line"
+            _, an, ae, bn, be = p
+            dist = math.hypot(n - float(bn), e - float(be))  # type: ignore[arg-type]
+            acc = it.acceptance_m or self.params.wp_radius_m
+            ab_n, ab_e = float(bn) - float(an), float(be) - float(ae)  # type: ignore[arg-type]
+            past = (n - float(bn)) * ab_n + (e - float(be)) * ab_e > 0.0  # type: ignore[arg-type]
+            if dist <= acc or past:
+                self.reached_log.append((self.current, self._t_s, dist,
+                                         "radius" if dist <= acc else "finish line"))
+                self._last_point = (float(bn), float(be))  # type: ignore[arg-type]
+                done = True
+        elif it.kind in LOITER_KINDS and self._captured_t is not None:
+            if it.kind == "loiter_turns":
+                done = self._swept_rad >= 2.0 * math.pi * it.turns
+            elif it.kind == "loiter_time":
+                done = self._t_s - self._captured_t >= it.time_s
+            elif it.kind == "loiter_to_alt":
+                assert it.alt_msl_m is not None
+                done = abs(h - it.alt_msl_m) <= self.params.alt_tolerance_m
+            if done:
+                p = self._path
+                assert p is not None
+                self._last_point = (float(p[1]), float(p[2]))  # type: ignore[arg-type]
+        if not done:
+            return False
+        self._emit(NavEvent("reached", self.current))
+        self._next(self.current + 1)
+        return True
+
+    def _next(self, seq: int) -> None:
+        if seq >= len(self.mission):
+            last = len(self.mission) - 1
+            self._emit(NavEvent("mission_end", last))
+            self._enter_loiter("mission complete", self._last_point)
+            return
+        self._start_item(seq)
+
+    def _enter_loiter(self, why: str, at: tuple[float, float] | None = None) -> None:
+        self._set_mode("LOITER")
+        self._text(f"{why}: loitering")
+        self._loiter_path(at or self._pos, self.params.loiter_radius_m)
+
+    def _start_item(self, seq: int) -> None:
+        """Fly item ``seq``, acting on instantaneous items (speed, jump, rtl) at once."""
+        for _ in range(_MAX_CHAIN):
+            if seq >= len(self.mission):
+                self._next(seq)
+                return
+            it = self.mission[seq]
+            self._set_current(seq)
+            if it.kind == "change_speed":
+                self.speed_target_mps = it.speed_mps
+                self._emit(NavEvent("reached", seq))
+                seq += 1
+                continue
+            if it.kind == "jump":
+                left = self._jumps.get(seq, it.repeat)
+                if left != 0:
+                    if left > 0:
+                        self._jumps[seq] = left - 1
+                    self._last_point = None
+                    seq = it.jump_to
+                else:
+                    self._jumps.pop(seq, None)  # an outer loop may run this one again
+                    seq += 1
+                continue
+            if it.alt_msl_m is not None:
+                self.alt_target_msl_m = it.alt_msl_m
+            if it.kind == "rtl":
+                self._emit(NavEvent("reached", seq))
+                self._emit(NavEvent("mission_end", seq))
+                self.return_to_launch()
+                return
+            centre = ((it.north_m, it.east_m) if it.north_m is not None
+                      and it.east_m is not None else self._pos)
+            if it.kind == "waypoint":
+                a = self._last_point or self._pos
+                b = centre
+                if it.pass_by_m:  # the leg moved sideways: the point |pass_by| on its right
+                    dn, de = b[0] - a[0], b[1] - a[1]
+                    d = max(math.hypot(dn, de), 1e-6)
+                    off_n, off_e = de / d * it.pass_by_m, -dn / d * it.pass_by_m
+                    a, b = (a[0] + off_n, a[1] + off_e), (b[0] + off_n, b[1] + off_e)
+                self._path = ("line", a[0], a[1], b[0], b[1])
+                self._reset_loiter()
+            else:
+                self._loiter_path(centre, it.radius_m or self.params.loiter_radius_m)
+            return
+        self._text("a jump loop with nothing to fly: loitering")
+        self._enter_loiter("stopped")
+
+    def _loiter_path(self, centre: tuple[float, float], radius_m: float) -> None:
+        self._path = ("circle", centre[0], centre[1], radius_m)
+        self._reset_loiter()
+
+    def _reset_loiter(self) -> None:
+        self._captured_t, self._swept_rad, self._bearing = None, 0.0, None
+
+    def _set_current(self, seq: int) -> None:
+        if seq != self.current:
+            self.current = seq
+            self._emit(NavEvent("current", seq))
+
+    def _set_mode(self, mode: str) -> None:
+        if mode != self.mode:
+            self.mode = mode
+            self._emit(NavEvent("mode", text=mode))
+        if mode != "GUIDED":
+            self._guided = None
+
+    def _text(self, text: str) -> None:
+        self._emit(NavEvent("text", text=text))
+
+    def _emit(self, ev: NavEvent) -> None:
+        self.history.append((self._t_s, ev))
+        self._events.append(ev)
+        if len(self._events) > _MAX_QUEUED:  # nobody drains them (a headless flight)
+            del self._events[:len(self._events) - _MAX_QUEUED]
+
+
+def with_params(nav: Navigator, values: Mapping[str, float]) -> None:
+    """Set NAV_PARAMS values on a navigator (ValueError naming a bad one; nothing changed)."""
+    merged = nav.params.values()
+    merged.update(values)
+    nav.params = replace(NavParams.from_values(merged))
