@@ -2,7 +2,7 @@
 
     measurement ─┬─▶ longitudinal controller (registered: CCNTSM+HSMO, …) ─▶ δe, δt
     setpoint ────┤
-                 └─▶ guidance (heading hold; path following) ─▶ lateral loop ─▶ δa, δr
+                 └─▶ guidance (heading hold; navigation: a bank) ─▶ lateral loop ─▶ δa, δr
 
 No JSBSim, no MAVLink, no clock: everything it uses arrives in the two
 messages (SI units, radians) or is its own explicit state.  The simulation
@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from autopilot.control.kernel import lateral_law
+from autopilot.control.kernel import bank_law, lateral_law
 from autopilot.control.lateral import LateralGains
 from autopilot.controllers.base import LongitudinalController
 from autopilot.guidance.heading import HeadingHold
@@ -67,6 +67,8 @@ class Autopilot:
     def step(self, m: Measurement, sp: Setpoint) -> tuple[Command, Any]:
         """One control tick (see the class docstring)."""
         lon, diag = self._update(m, sp.reference)
+        if sp.bank_rad is not None:  # navigation's bank command, no heading loop
+            return Command(lon.elevator_rad, lon.throttle, *self._bank(m, sp.bank_rad)), diag
         hdg = self._heading_command(m, sp)  # None: hold the wings level
         if math.isfinite(m.phi_rad + m.p_radps + m.r_radps + m.v_mps + m.psi_rad
                          + m.beta_rad + m.theta_rad + (hdg if hdg is not None else 0.0)):
@@ -77,3 +79,12 @@ class Autopilot:
         else:
             a, r = self._last_lateral
         return Command(lon.elevator_rad, lon.throttle, a, r), diag
+
+    def _bank(self, m: Measurement, phi_cmd_rad: float) -> tuple[float, float]:
+        """Aileron and rudder holding the bank ``phi_cmd_rad`` (the last ones on bad input)."""
+        if math.isfinite(m.phi_rad + m.p_radps + m.r_radps + m.v_mps + m.beta_rad
+                         + m.theta_rad + phi_cmd_rad):
+            a, r, _, _ = bank_law(m.phi_rad, m.p_radps, m.r_radps, m.v_mps, phi_cmd_rad,
+                                  m.beta_rad, m.theta_rad, self._lateral_vec)
+            self._last_lateral = (a, r)
+        return self._last_lateral

@@ -26,8 +26,9 @@ from autopilot.control.params import params_for
 from autopilot.control.reference import LongitudinalShaper, ShaperParams
 from autopilot.controllers.base import ControllerSpec, LongitudinalController
 from autopilot.core import Autopilot
-from autopilot.envelope import Envelope
+from autopilot.envelope import Envelope, FlightEnvelope
 from autopilot.estimation.filters import NavigationFilter
+from autopilot.guidance.navigator import NAV_MODES, Navigator, NavOutput, NavParams
 from autopilot.guidance.reference import ReferenceSource
 from autopilot.messages import Command, Measurement, Setpoint
 from autopilot.metrics import OnlineMetrics
@@ -109,7 +110,9 @@ class Flight:
     controller: a registered name (:func:`autopilot.controllers.names`);
     config: a configuration name ('default' / 'paper-exact', default: the
     mission's) or the controller's own configuration record (used as it is);
-    sensors: a sensor model in place of the mission's.
+    sensors: a sensor model in place of the mission's;
+    nav_columns: log the navigation columns (default: when the mission has [[nav]] items;
+    a served flight that may be sent somewhere passes True).
     """
 
     def __init__(
@@ -120,6 +123,7 @@ class Flight:
         seed: int | None = None,
         envelope: Envelope | None = None,
         sensors: SensorModel | None = None,
+        nav_columns: bool | None = None,
     ) -> None:
         warm_up_kernel()
         self.spec: ControllerSpec = controllers.get(controller)
@@ -147,7 +151,15 @@ class Flight:
         # the ideal model returns the truth itself: skip its call on the hot path
         self._ideal_sensors = (type(self.sim.sensors) is IdealSensors
                                and self.estimator is None)
-        self.schema: Schema = flight_schema(self.spec.signals, self.estimator is not None)
+        #: The mission executor (home: the start point); idle (heading hold) without items.
+        self.navigator = Navigator(self.sim.plant.home[2], FlightEnvelope(),
+                                   NavParams.from_values(mission.nav_params))
+        self.nav_out: NavOutput = self.navigator.last
+        self._nav_pushed: tuple[float | None, float | None] = (None, None)
+        self._nav_logged = 0
+        self.nav_columns = bool(mission.nav) if nav_columns is None else nav_columns
+        self.schema: Schema = flight_schema(self.spec.signals, self.estimator is not None,
+                                            self.nav_columns)
         self._diag_values = self.spec.diag_values
         self.heading_ref_rad: float | None = (
             math.radians(mission.heading_deg) if mission.heading_deg is not None
@@ -168,6 +180,10 @@ class Flight:
         if ignored:
             self.event(f"[controller] {', '.join(ignored)} not parameters of {controller}: "
                        "ignored", "warn")
+        if mission.nav:
+            self.navigator.load_mission(mission.nav)
+            self.navigator.start_mission(0)
+            self._log_nav()
         self.saturated_ticks = 0
         self.guard_ticks = 0
         self._sat_run = 0
@@ -228,6 +244,18 @@ class Flight:
     def lateral_gains(self, gains: LateralGains) -> None:
         self.autopilot.lateral_gains = gains
 
+    @property
+    def bank_model(self) -> bool:
+        """The longitudinal controller models the bank in f and G (docs/navigation.md); only
+        the paper's schemes can (others: always False)."""
+        return bool(getattr(self.scheme, "bank_model", False))
+
+    @bank_model.setter
+    def bank_model(self, on: bool) -> None:
+        if not hasattr(self.scheme, "bank_model"):
+            raise ValueError(f"{self.controller} has no bank model (only the paper's schemes)")
+        self.scheme.bank_model = on
+
     def outcome(self, stopped: bool = False) -> Outcome:
         """The flight's exit status as it stands."""
         if self.diverged is not None:
@@ -260,7 +288,15 @@ class Flight:
             m = self.estimator.update(self.frame)
         else:
             m = sim.sense()
-        cmd, diag = self._autopilot_step(m, Setpoint(ref, self.heading_ref_rad))
+        nav = self.navigator
+        n_m, e_m = sim.position_ne(m)
+        out = self.nav_out = nav.update(sim.k * self.dt_s, n_m, e_m, m.h_m, m.vn_mps, m.ve_mps)
+        if (nav.alt_target_msl_m, nav.speed_target_mps) != self._nav_pushed:
+            self._push_nav_targets()
+        if len(nav.history) > self._nav_logged:
+            self._log_nav()
+        cmd, diag = self._autopilot_step(m, Setpoint(ref, self.heading_ref_rad,
+                                                     out.phi_cmd_rad))
         self.command, self.diag = cmd, diag
         sim.truth_derivs.update(m_true, ref, (diag.u_h_known, diag.u_v_known))
         if diag.elevator_saturated or diag.throttle_saturated:
@@ -285,6 +321,31 @@ class Flight:
             return False
         return True
 
+    def _push_nav_targets(self) -> None:
+        """Navigation's new altitude/airspeed targets into the reference shaper."""
+        nav, (h0, v0) = self.navigator, self._nav_pushed
+        h, v = nav.alt_target_msl_m, nav.speed_target_mps
+        self.reference.set_target(h if h != h0 else None, v if v != v0 else None)
+        self._nav_pushed = (h, v)
+
+    def _log_nav(self) -> None:
+        """The navigator's new events into the flight's event log."""
+        hist = self.navigator.history
+        for _t, ev in hist[self._nav_logged:]:
+            if ev.kind == "reached":
+                text = f"[nav] item {ev.seq} reached"
+            elif ev.kind == "current":
+                text = f"[nav] item {ev.seq} ({self.navigator.mission[ev.seq].kind})" \
+                    if 0 <= ev.seq < len(self.navigator.mission) else f"[nav] item {ev.seq}"
+            elif ev.kind == "mode":
+                text = f"[nav] mode {ev.text}"
+            elif ev.kind == "mission_end":
+                text = f"[nav] mission complete (item {ev.seq})"
+            else:
+                text = f"[nav] {ev.text}"
+            self.event(text)
+        self._nav_logged = len(hist)
+
     def row(self) -> tuple[float, ...]:
         """The current time t as a row of :attr:`schema` (non-finite values not yet cleaned).
 
@@ -305,8 +366,18 @@ class Flight:
             m.throttle_rate_ps, c.elevator_rad, c.throttle, c.aileron_rad, c.rudder_rad,
             tr.elevator_eff, tr.throttle_eff, tr.wind_along_mps, tr.wind_n_mps, tr.wind_e_mps,
             tr.wind_d_mps, m.h_m - ref.h_m, m.v_mps - ref.v_mps, *self._diag_values(d),
-            *sim.truth_derivs.values, sat, guard, *self._sensor_values(),
+            *sim.truth_derivs.values, sat, guard, *self._sensor_values(), *self._nav_values(),
         )
+
+    def _nav_values(self) -> tuple[float, ...]:
+        """The navigation columns (none unless :attr:`nav_columns`)."""
+        if not self.nav_columns:
+            return ()
+        o, nav = self.nav_out, self.navigator
+        if o.phi_cmd_rad is None:
+            return (0.0, 0.0, float(o.seq), float(NAV_MODES.index(nav.mode)), 0.0)
+        leg = 1.0 if o.path is not None and o.path[0] == "line" else 0.0
+        return (o.xtrack_m, o.phi_cmd_rad, float(o.seq), float(NAV_MODES.index(nav.mode)), leg)
 
     def _sensor_values(self) -> tuple[float, ...]:
         """The sensor and estimate columns (none without a realistic suite)."""

@@ -78,8 +78,11 @@ class Setpoint:
 
     reference: the longitudinal reference H_d, V_d and their derivatives (SI), already
     shaped by the flight's :class:`~autopilot.guidance.ReferenceSource`;
-    heading_rad: the heading to hold (rad, true, 0 = north), None = hold the wings level.
+    heading_rad: the heading to hold (rad, true, 0 = north), None = hold the wings level;
+    bank_rad: a bank command (rad, > 0 right wing down) from navigation, flown in place of
+    the heading (None: the heading or wings level).
     """
 
     reference: LongitudinalReference
     heading_rad: float | None = None
+    bank_rad: float | None = None

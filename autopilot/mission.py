@@ -14,10 +14,13 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from autopilot.envelope import Envelope
 from autopilot.sensors.suite import FAULT_KINDS, SensorFault
+
+if TYPE_CHECKING:  # (guidance imports this module)
+    from autopilot.guidance.navitems import NavItem
 
 CONFIGS = ("default", "paper-exact", "full-order")  # autopilot.control.scheme.CONFIG_NAMES
 DRAGS = ("printed", "book")
@@ -34,7 +37,12 @@ EXPECT_KEYS = {
     "e_v_rms_max_mps": "RMS e_v over the scoring window (m/s)",
     "max_saturated_s": "longest continuous actuator saturation (s)",
     "completes": "true: the flight must not diverge; false: it must (paper-exact hazards)",
+    "xtrack_rms_max_m": "RMS cross-track error on straight legs after capture (m; [[nav]] only)",
+    "xtrack_capture_s": "time a leg is flown before its cross-track error counts (s; default 15)",
+    "waypoints_in_order": "true: every waypoint passed within its acceptance radius, in order",
 }
+#: [expect] keys that need navigation items.
+NAV_EXPECT_KEYS = ("xtrack_rms_max_m", "xtrack_capture_s", "waypoints_in_order")
 
 
 class MissionError(ValueError):
@@ -164,6 +172,10 @@ class Mission:
     sensors: Sensors = field(default_factory=Sensors)
     #: Control surfaces: 'ideal' (the paper's) or 'servo' (lag, rate limit, deadband).
     servos: str = "ideal"
+    #: Navigation items ([[nav]] or [navigation].file), flown in AUTO from the start.
+    nav: tuple[NavItem, ...] = ()
+    #: NAV_PARAMS overrides from [navigation].
+    nav_params: Mapping[str, float] = field(default_factory=dict)
 
     def expect_for(self, controller: str) -> dict[str, float | bool]:
         """The [expect] criteria of one controller: the common ones, overridden by its own."""
@@ -246,9 +258,9 @@ def _expect_table(p: Path, where: str, tab: Any) -> dict[str, float | bool]:
     _check_keys(p, where, tab, set(EXPECT_KEYS))
     out: dict[str, float | bool] = {}
     for k, v in tab.items():
-        if k == "completes":
+        if k in ("completes", "waypoints_in_order"):
             if not isinstance(v, bool):
-                raise _err(p, f"{where}.completes", f"must be true or false, got {v!r}")
+                raise _err(p, f"{where}.{k}", f"must be true or false, got {v!r}")
             out[k] = v
         else:
             out[k] = _num(p, f"{where}.{k}", v, 0.0)
@@ -325,7 +337,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     """Validate a parsed mission table (see :func:`load_mission`)."""
     _check_keys(p, "top level", raw, {
         "mission", "initial", "reference", "wind", "fault", "noise", "controller", "expect",
-        "sensors", "sensor_fault",
+        "sensors", "sensor_fault", "nav", "navigation",
     })
     m = raw.get("mission")
     if not isinstance(m, dict):
@@ -511,7 +523,17 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
             bad = next((k for k in own if k in str(exc)), "")
             raise _err(p, f"controller.{bad}" if bad else "controller", str(exc)) from exc
 
+    nav, nav_params = _navigation(p, raw)
+    if not nav:
+        for where, tab in (("expect", expect),
+                           *((f"expect.{c}", t) for c, t in expect_per.items())):
+            needs_nav = sorted(set(tab) & set(NAV_EXPECT_KEYS))
+            if needs_nav:
+                raise _err(p, where, f"{needs_nav} need navigation items ([[nav]] or "
+                                     "[navigation].file)")
+
     return Mission(
+        nav=nav, nav_params=nav_params,
         path=p, name=name, description=str(m.get("description", "")), duration_s=duration,
         warnings=tuple(warnings),
         dt_s=dt, drag=drag, prop_area=prop_area, config=config, controllers=tuple(ctrls), seed=seed,
@@ -524,3 +546,41 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
         settle_band_v_mps=_num(p, "mission.settle_band_v_mps", m.get("settle_band_v_mps", 0.2),
                                0.0),
     )
+
+
+def _navigation(p: Path, raw: Mapping[str, Any]) -> tuple[tuple[NavItem, ...], dict[str, float]]:
+    """The [navigation] table (NAV_PARAMS overrides, ``file``) and the [[nav]] items, checked
+    against the navigator's rules and the flight envelope (home: the start point)."""
+    from autopilot.guidance.navigator import Navigator, NavParams
+    from autopilot.navfiles import NavFileError, items_from_tables, load_nav_file
+    from autopilot.parameters import NAV_PARAMS
+    from autopilot.plant.jsbsim_plant import InitialState
+
+    nv = raw.get("navigation", {})
+    if not isinstance(nv, dict):
+        raise _err(p, "navigation", "must be a table")
+    _check_keys(p, "navigation", nv, {"file", *NAV_PARAMS.names})
+    params = {k: v for k, v in nv.items() if k != "file"}
+    try:
+        NavParams.from_values(params)
+    except ValueError as exc:
+        raise _err(p, "navigation", str(exc)) from None
+    ic = InitialState()
+    home = (ic.lat_rad, ic.lon_rad, ic.terrain_m)
+    tables = _table_array(p, raw, "nav")
+    try:
+        items = items_from_tables(str(p), tables, home)
+        if "file" in nv:
+            if tables:
+                raise _err(p, "navigation.file", "give [[nav]] items or a file, not both")
+            f = nv["file"]
+            if not isinstance(f, str) or not f:
+                raise _err(p, "navigation.file", f"must be a file name, got {f!r}")
+            items = load_nav_file(p.parent / f, home)
+    except NavFileError as exc:
+        raise MissionError(str(exc)) from None
+    try:
+        Navigator(home[2], params=NavParams.from_values(params)).load_mission(items)
+    except ValueError as exc:
+        raise _err(p, "nav", str(exc)) from None
+    return tuple(items), {k: float(v) for k, v in params.items()}

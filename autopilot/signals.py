@@ -163,6 +163,22 @@ SENSOR_SIGNALS: tuple[Signal, ...] = (
 )
 
 
+#: Navigation: logged only for flights that navigate (mission [[nav]] items, or asked for).
+#: Position is x_n_m / y_e_m above.
+NAV_SIGNALS: tuple[Signal, ...] = (
+    _sig("xtrack_m", "m", "cross-track error: right of the active leg (> 0), or outside the "
+         "loiter circle (> 0); 0 when not navigating", "state", "navigation", "cross-track"),
+    _sig("phi_cmd_rad", "rad", "bank command of the L1 guidance (0 when not navigating)",
+         "command", "attitude", "φ_cmd", "command"),
+    _sig("nav_seq", "1", "active mission item (-1: none)", "state", "navigation", "item",
+         "flag"),
+    _sig("nav_mode", "1", "navigation mode: 0 GUIDED, 1 AUTO, 2 LOITER, 3 RTL "
+         "(autopilot.guidance.navigator.NAV_MODES)", "state", "navigation", "mode", "flag"),
+    _sig("nav_leg", "1", "1 on a straight waypoint leg, 0 on a circle or not navigating",
+         "flag"),
+)
+
+
 def signal(name: str, unit: str, description: str, group: str | None = None,
            label: str | None = None, role: Role = "value", mavlink: str | None = None) -> Signal:
     """A controller's own diagnostic signal (``source = "controller"``).
@@ -214,11 +230,13 @@ class Schema:
         return dict(zip(self.names, row, strict=True))
 
 
-def flight_schema(controller_signals: Sequence[Signal], sensors: bool = False) -> Schema:
+def flight_schema(controller_signals: Sequence[Signal], sensors: bool = False,
+                  nav: bool = False) -> Schema:
     """The schema of a flight by a controller that logs ``controller_signals``; with
-    ``sensors``, the realistic sensors' and the estimator's columns at the end."""
+    ``sensors``, the realistic sensors' and the estimator's columns at the end, then with
+    ``nav`` the navigation columns."""
     return Schema((*STATE_SIGNALS, *controller_signals, *TRUTH_SIGNALS, *FLAG_SIGNALS,
-                   *(SENSOR_SIGNALS if sensors else ())))
+                   *(SENSOR_SIGNALS if sensors else ()), *(NAV_SIGNALS if nav else ())))
 
 
 def clean_row(row: tuple[float, ...]) -> tuple[float, ...]:

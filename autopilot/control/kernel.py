@@ -441,13 +441,25 @@ def lateral_law(phi_rad: float, p_radps: float, r_radps: float, v_mps: float, ps
     else:
         err = wrap_pi(heading_cmd_rad - psi_rad)
         phi_cmd, _side = _clip(lg[_L_K_PSI] * err, -lg[_L_BANK], lg[_L_BANK])
-    aileron, a_side = _clip(lg[_L_K_PHI] * (phi_cmd - phi_rad) - lg[_L_K_P] * p_radps,
+    aileron, rudder, a_sat, r_sat = bank_law(phi_rad, p_radps, r_radps, v_mps, phi_cmd,
+                                             beta_rad, theta_rad, lg)
+    return aileron, rudder, phi_cmd, err, a_sat, r_sat
+
+
+@_compile
+def bank_law(phi_rad: float, p_radps: float, r_radps: float, v_mps: float, phi_cmd_rad: float,
+             beta_rad: float, theta_rad: float, lg: Vec) -> tuple[float, float, bool, bool]:
+    """(aileron, rudder, aileron saturated, rudder saturated) holding the bank φ_cmd (rad):
+    the roll PD and the yaw damper / turn coordination of :func:`lateral_law`, which calls it
+    after its heading loop; navigation (:mod:`autopilot.guidance.l1`) calls it with its own
+    bank command.  Inputs are not checked here."""
+    aileron, a_side = _clip(lg[_L_K_PHI] * (phi_cmd_rad - phi_rad) - lg[_L_K_P] * p_radps,
                             -lg[_L_AIL], lg[_L_AIL])
     v = max(v_mps, lg[_L_V_MIN])
     r_turn = lg[_L_G] * math.sin(phi_rad) * math.cos(theta_rad) / v
     rudder, r_side = _clip(lg[_L_K_R] * (r_radps - r_turn) - lg[_L_K_BETA] * beta_rad,
                            -lg[_L_RUD], lg[_L_RUD])
-    return aileron, rudder, phi_cmd, err, a_side != 0.0, r_side != 0.0
+    return aileron, rudder, a_side != 0.0, r_side != 0.0
 
 
 # ---------------------------------------------------------------------------------------------

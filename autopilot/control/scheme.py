@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.control import kernel
+from autopilot.control._lie_generated import PARAM_FIELDS
 from autopilot.control.ccntsm import (
     FLYWING_CCNTSM,
     PAPER_EXACT_CCNTSM,
@@ -285,6 +286,10 @@ class Scheme:
         self.config = config
         self.dt_s = dt_s
         self._prm = scheme_params(name, params, config, dt_s)
+        self._lift = self._prm[_CL0:_K_IND + 1].copy()  # (CL0, CLα, CD0, k_ind) unbanked
+        #: Model the bank in f and G (lift's vertical share L·cos φ; docs/navigation.md):
+        #: False (the default) leaves it to the observers as disturbance.
+        self.bank_model = False
         self._st = np.zeros(kernel.STATE_SIZE)
         self._out = np.zeros(kernel.OUT_SIZE)
         self._last: Command | None = None
@@ -312,6 +317,7 @@ class Scheme:
         _check_against_airframe(config, self.params)
         _check_orders(config, self._obs_kind)
         self._prm = scheme_params(self.name, self.params, config, self.dt_s)
+        self._lift = self._prm[_CL0:_K_IND + 1].copy()
         self.config = config
 
     def _init_observers(self, m: Measurement, ref: LongitudinalReference) -> None:
@@ -337,6 +343,8 @@ class Scheme:
                 return self._hold(), TickDiagnostics(bad_measurement=True)
             _check_reference(ref)
             self._init_observers(m, ref)
+        if self.bank_model:
+            self._bank(m.phi_rad)
         status = scheme_tick(
             m.h_m, m.v_mps, m.gamma_rad, m.alpha_rad, m.q_radps, m.throttle_pos,
             m.throttle_rate_ps, m.rho_kgm3, ref.h_m, ref.h_dot_mps, ref.h_ddot_mps2,
@@ -358,10 +366,28 @@ class Scheme:
             o[i] = o[i] != 0.0
         return cmd, TickDiagnostics(*o[_OUT_DIAG:])  # the fields in kernel.DIAG_FIELDS' order
 
+    def _bank(self, phi_rad: float) -> None:
+        """Write the bank into the model's constants for this tick: the 3-D point mass with a
+        steady bank φ has γ̇ = (L·cos φ + T sin α·cos φ)/(mV) − g cos γ/V, i.e. the paper's
+        model with CL scaled by cos φ; k_ind by cos²φ keeps the induced drag CL²/k_ind as it
+        was (the thrust's share T sin α·(1 − cos φ), under 1 % of L, stays unmodelled).
+        Exactly the unbanked constants at φ = 0; a non-finite φ counts as level."""
+        c = math.cos(phi_rad) if math.isfinite(phi_rad) else 1.0
+        cl0, cla, _cd0, k = self._lift
+        prm = self._prm
+        prm[_CL0], prm[_CL0 + 1], prm[_K_IND] = cl0 * c, cla * c, k * c * c
+
     def _hold(self) -> Command:
         if self._last is not None:
             return self._last
         return Command(elevator_rad=0.0, throttle=0.5)
+
+
+#: Where the lift and drag constants sit in a scheme's parameter vector.
+_CL0 = kernel.P_CONSTS + PARAM_FIELDS.index("cl0")
+_K_IND = kernel.P_CONSTS + PARAM_FIELDS.index("k_ind")
+if PARAM_FIELDS[_CL0 - kernel.P_CONSTS + 1] != "cl_alpha":  # Scheme._bank writes it there
+    raise RuntimeError("PARAM_FIELDS: cl_alpha must follow cl0")
 
 
 def _check_reference(ref: LongitudinalReference) -> None:
