@@ -87,10 +87,12 @@ def _add_viewer_args(p: argparse.ArgumentParser) -> None:
 
 def cmd_fly(args: argparse.Namespace) -> int:
     """Fly a mission with one or all controllers and write the results."""
-    from autopilot.mission import MissionError, load_mission
+    from autopilot.mission import MissionError, load_mission, with_nav_file
 
     try:
         mission = load_mission(args.mission)
+        if args.nav is not None:
+            mission = with_nav_file(mission, args.nav)
     except MissionError as exc:
         print(f"flywing: {exc}", file=sys.stderr)
         return 2
@@ -251,6 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--config", choices=_Lazy(_config_names), metavar="NAME",
                    help="%(choices)s: 'default' (flywing, safe) or 'paper-exact' "
                         "(default: the mission's)")
+    f.add_argument("--nav", type=Path, metavar="FILE",
+                   help="fly the waypoints of a QGroundControl .plan or 'QGC WPL 110' file "
+                        "(MAVProxy's wp save) instead of the mission's [[nav]] items")
     f.add_argument("--out", type=Path, help="output folder (default: a new one under runs/)")
     rate = f.add_mutually_exclusive_group()
     rate.add_argument("--log-rate", type=float, metavar="HZ",

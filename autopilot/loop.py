@@ -33,6 +33,7 @@ from autopilot.guidance.reference import ReferenceSource
 from autopilot.messages import Command, Measurement, Setpoint
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import Mission
+from autopilot.navmetrics import CAPTURE_S, NavScore
 from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
 from autopilot.sensors.base import IdealSensors, SensorModel
 from autopilot.sensors.suite import SensorFrame
@@ -158,6 +159,9 @@ class Flight:
         self._nav_pushed: tuple[float | None, float | None] = (None, None)
         self._nav_logged = 0
         self.nav_columns = bool(mission.nav) if nav_columns is None else nav_columns
+        #: The cross-track score of the legs ([expect] xtrack_*), while navigating.
+        self.nav_score = NavScore(float(mission.expect_for(controller).get(
+            "xtrack_capture_s", CAPTURE_S)))
         self.schema: Schema = flight_schema(self.spec.signals, self.estimator is not None,
                                             self.nav_columns)
         self._diag_values = self.spec.diag_values
@@ -295,6 +299,8 @@ class Flight:
             self._push_nav_targets()
         if len(nav.history) > self._nav_logged:
             self._log_nav()
+        if out.path is not None:
+            self.nav_score.add(sim.k * self.dt_s, out.seq, out.path[0] == "line", out.xtrack_m)
         cmd, diag = self._autopilot_step(m, Setpoint(ref, self.heading_ref_rad,
                                                      out.phi_cmd_rad))
         self.command, self.diag = cmd, diag

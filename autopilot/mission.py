@@ -584,3 +584,26 @@ def _navigation(p: Path, raw: Mapping[str, Any]) -> tuple[tuple[NavItem, ...], d
     except ValueError as exc:
         raise _err(p, "nav", str(exc)) from None
     return tuple(items), {k: float(v) for k, v in params.items()}
+
+
+def with_nav_file(mission: Mission, path: Path) -> Mission:
+    """``mission`` flying the items of a ``.plan`` or ``QGC WPL 110`` file instead of its own
+    (``flywing fly --nav``); MissionError names the file, item and reason."""
+    from dataclasses import replace
+
+    from autopilot.guidance.navigator import Navigator, NavParams
+    from autopilot.navfiles import NavFileError, load_nav_file
+    from autopilot.plant.jsbsim_plant import InitialState
+
+    ic = InitialState()
+    try:
+        items = load_nav_file(Path(path), (ic.lat_rad, ic.lon_rad, ic.terrain_m))
+        Navigator(ic.terrain_m, params=NavParams.from_values(mission.nav_params)
+                  ).load_mission(items)
+    except NavFileError as exc:
+        raise MissionError(str(exc)) from None
+    except ValueError as exc:
+        raise MissionError(f"{path}: {exc}") from None
+    if not items:
+        raise MissionError(f"{path}: no navigation items")
+    return replace(mission, nav=tuple(items))

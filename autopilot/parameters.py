@@ -164,8 +164,9 @@ NAV_PARAMS = ParamTable((
           "L1 damping ratio of the path-capture motion", group="navigation"),
     Param("ROLL_LIMIT_DEG", "deg", 5.0, 60.0, 35.0,
           "largest bank angle navigation commands", group="navigation"),
-    Param("WP_RADIUS", "m", 1.0, 1000.0, 40.0,
-          "waypoint acceptance radius when an item gives none", group="navigation"),
+    Param("WP_RADIUS", "m", 1.0, 1000.0, 90.0,
+          "waypoint acceptance radius when an item gives none; the turn onto the next leg "
+          "starts there (less before a turn under 90 deg)", group="navigation"),
     Param("WP_LOITER_RAD", "m", 10.0, 5000.0, 110.0,
           "loiter radius when an item gives none (clockwise; 110 m is a 30 deg bank at "
           "25 m/s)", group="navigation"),

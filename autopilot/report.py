@@ -16,6 +16,7 @@ import numpy as np
 import autopilot
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import EXPECT_KEYS, Mission
+from autopilot.navmetrics import waypoints_in_order
 from autopilot.runner import FlightResult
 
 
@@ -104,6 +105,13 @@ def summarise(mission: Mission, result: FlightResult) -> dict[str, Any]:
     out["events"] = per_event
     out["settle_band_h_m"] = mission.settle_band_h_m
     out["settle_band_v_mps"] = mission.settle_band_v_mps
+    if result.nav_score is not None and result.navigator is not None:
+        out["xtrack_rms_m"] = (result.nav_score.xtrack_rms_m if result.nav_score.xtrack_n
+                               else None)
+        out["xtrack_max_m"] = result.nav_score.xtrack_max_m
+        out["waypoints_reached"] = [
+            {"seq": s, "t_s": t, "distance_m": d, "by": how}
+            for s, t, d, how in result.navigator.reached_log]
     out["expect"] = check_expectations(mission, result)
     out["passed"] = all(c["passed"] for c in out["expect"].values())
     out["mission"] = str(mission.path)
@@ -126,6 +134,7 @@ def expectation_values(
             "e_h_max_m": _amax(eh[sel]), "e_v_max_mps": _amax(ev[sel]),
             "e_h_rms_max_m": _rms(eh[win]), "e_v_rms_max_mps": _rms(ev[win]),
             "max_saturated_s": result.longest_saturation_s,
+            **nav_values(mission, result),
         }
     met = _metrics(result)
     a, w = met.window(after), met.window(mission.score_from_s)
@@ -133,7 +142,15 @@ def expectation_values(
         "e_h_max_m": a.e_h_max_m, "e_v_max_mps": a.e_v_max_mps,
         "e_h_rms_max_m": w.e_h_rms_m, "e_v_rms_max_mps": w.e_v_rms_mps,
         "max_saturated_s": result.longest_saturation_s,
+        **nav_values(mission, result),
     }
+
+
+def nav_values(mission: Mission, result: FlightResult) -> dict[str, float]:
+    """The navigation criteria's measured values (none for a flight without [[nav]])."""
+    if result.nav_score is None:
+        return {}
+    return {"xtrack_rms_max_m": result.nav_score.xtrack_rms_m}
 
 
 def check_expectations(
@@ -153,6 +170,13 @@ def check_expectations(
     empty = {"e_h_max_m": after >= result.sim_time_s, "e_v_max_mps": after >= result.sim_time_s,
              "e_h_rms_max_m": mission.score_from_s >= result.sim_time_s,
              "e_v_rms_max_mps": mission.score_from_s >= result.sim_time_s}
+    if "waypoints_in_order" in exp:
+        nav = result.navigator
+        got = nav is not None and waypoints_in_order(mission.nav, nav.reached_log)
+        checks["waypoints_in_order"] = {
+            "limit": exp["waypoints_in_order"], "measured": got,
+            "passed": (not result.diverged) and got == exp["waypoints_in_order"],
+            "doc": EXPECT_KEYS["waypoints_in_order"]}
     for key, value in expectation_values(mission, result, t, eh, ev).items():
         if key in exp:
             limit = float(exp[key])
@@ -316,7 +340,66 @@ def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult]
         fig.savefig(p, dpi=110, bbox_inches="tight")
         plt.close(fig)
         paths.append(p)
+    if mission.nav:
+        paths.append(write_map(out_dir / "map.png", mission, results))
     return paths
+
+
+def nav_geometry(mission: Mission) -> tuple[list[tuple[int, float, float, float, str]],
+                                              list[tuple[float, float, float]]]:
+    """What a map draws of the mission: the points (seq, north m, east m, acceptance or loiter
+    radius m, kind) of the items with a position, and the loiter circles (north, east,
+    radius m, > 0 clockwise).  Radii 0 in an item are the mission's parameters."""
+    from autopilot.guidance.navigator import NavParams
+
+    prm = NavParams.from_values(mission.nav_params)
+    points: list[tuple[int, float, float, float, str]] = []
+    circles: list[tuple[float, float, float]] = []
+    for i, it in enumerate(mission.nav):
+        if it.north_m is None or it.east_m is None:
+            continue
+        if it.kind == "waypoint":
+            points.append((i, it.north_m, it.east_m, it.acceptance_m or prm.wp_radius_m, it.kind))
+        else:
+            r = it.radius_m or prm.loiter_radius_m
+            points.append((i, it.north_m, it.east_m, abs(r), it.kind))
+            circles.append((it.north_m, it.east_m, r))
+    return points, circles
+
+
+def write_map(path: Path, mission: Mission, results: Sequence[FlightResult]) -> Path:
+    """A PNG map (east to the right, north up, metres from home): each controller's ground
+    track, the waypoints with their acceptance circles, the loiter circles, home."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 8))
+    points, circles = nav_geometry(mission)
+    for n, e, rad in circles:
+        ax.add_patch(plt.Circle((e, n), abs(rad), fill=False, ls="--", lw=1.0, color="tab:purple"))
+    for seq, n, e, rad, kind in points:
+        if kind == "waypoint":
+            ax.add_patch(plt.Circle((e, n), rad, fill=False, lw=0.8, color="tab:green",
+                                    alpha=0.7))
+        ax.plot(e, n, "o" if kind == "waypoint" else "x", color="tab:green", ms=5)
+        ax.annotate(str(seq), (e, n), xytext=(4, 4), textcoords="offset points", fontsize=8)
+    for i, res in enumerate(results):
+        cols = _plot_columns(res, ["x_n_m", "y_e_m"])
+        ax.plot(cols["y_e_m"], cols["x_n_m"], lw=1.0, color=f"C{i % 10}", label=res.controller)
+    ax.plot(0.0, 0.0, "^", color="black", ms=8, label="home")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east of home (m)")
+    ax.set_ylabel("north of home (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(f"ground track — {mission.name} (circles: acceptance green, loiter purple)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
 
 
 def _write_json(path: Path, obj: Any) -> None:

@@ -13,9 +13,11 @@ from typing import IO, Any
 
 import numpy as np
 
+from autopilot.guidance.navigator import Navigator
 from autopilot.loop import ExitStatus, Flight, Outcome, TickHook, run
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import Mission
+from autopilot.navmetrics import NavScore
 from autopilot.rowlog import CsvBlockWriter, ParquetBlockWriter, PlotRows
 from autopilot.sensors.base import SensorModel
 from autopilot.signals import Schema, clean_row
@@ -44,6 +46,9 @@ class FlightResult:
     #: ``fly(plot_points=…)`` asked for them.
     plot_rows: np.ndarray | None = None
     parquet_path: Path | None = None
+    #: The flight's navigator (its mission, reached_log) and leg score, when it navigated.
+    navigator: Navigator | None = None
+    nav_score: NavScore | None = None
 
     @property
     def status(self) -> ExitStatus:
@@ -192,6 +197,8 @@ def fly(
         csv_path=csv_path,
         plot_rows=plot.array(len(fl.schema)) if plot is not None else None,
         parquet_path=parquet_path,
+        navigator=fl.navigator if mission.nav else None,
+        nav_score=fl.nav_score if mission.nav else None,
     )
 
 

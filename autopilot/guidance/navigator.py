@@ -361,13 +361,18 @@ class Navigator:
             p = self._path
             assert p is not None and p[0] == "line"
             _, an, ae, bn, be = p
-            dist = math.hypot(n - float(bn), e - float(be))  # type: ignore[arg-type]
-            acc = it.acceptance_m or self.params.wp_radius_m
+            assert it.north_m is not None and it.east_m is not None
+            dist = math.hypot(n - it.north_m, e - it.east_m)  # to the item's own point
+            acc = self._switch_distance(it.acceptance_m or self.params.wp_radius_m,
+                                        ab_dir=(float(bn) - float(an), float(be) - float(ae)))  # type: ignore[arg-type]
             ab_n, ab_e = float(bn) - float(an), float(be) - float(ae)  # type: ignore[arg-type]
             past = (n - float(bn)) * ab_n + (e - float(be)) * ab_e > 0.0  # type: ignore[arg-type]
-            if dist <= acc or past:
-                self.reached_log.append((self.current, self._t_s, dist,
-                                         "radius" if dist <= acc else "finish line"))
+            if it.pass_by_m:  # flown by at its offset: counted abeam the point
+                how = "pass-by" if past else ""
+            else:
+                how = "radius" if dist <= acc else ("finish line" if past else "")
+            if how:
+                self.reached_log.append((self.current, self._t_s, dist, how))
                 self._last_point = (float(bn), float(be))  # type: ignore[arg-type]
                 done = True
         elif it.kind in LOITER_KINDS and self._captured_t is not None:
@@ -387,6 +392,24 @@ class Navigator:
         self._emit(NavEvent("reached", self.current))
         self._next(self.current + 1)
         return True
+
+    def _switch_distance(self, acc: float, ab_dir: tuple[float, float]) -> float:
+        """ArduPilot's turn anticipation: the full radius before a turn of 90° or more onto the
+        next waypoint's leg, proportionally less before a shallower one (a straight-on
+        waypoint is reached at its finish line)."""
+        nxt = self.current + 1
+        if nxt >= len(self.mission) or self.mission[nxt].kind != "waypoint":
+            return acc
+        p = self._path
+        assert p is not None
+        it = self.mission[nxt]
+        assert it.north_m is not None and it.east_m is not None
+        cn, ce = it.north_m - float(p[3]), it.east_m - float(p[4])  # type: ignore[arg-type]
+        if math.hypot(cn, ce) < 1e-6 or math.hypot(*ab_dir) < 1e-6:
+            return acc
+        turn = abs((math.atan2(ce, cn) - math.atan2(ab_dir[1], ab_dir[0]) + math.pi)
+                   % (2.0 * math.pi) - math.pi)
+        return acc * min(1.0, turn / (0.5 * math.pi))
 
     def _next(self, seq: int) -> None:
         if seq >= len(self.mission):
