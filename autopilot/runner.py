@@ -125,6 +125,7 @@ def fly(
     sensors: SensorModel | None = None,
     parquet_path: Path | None = None,
     plot_points: int | None = None,
+    bank_model: bool = False,
 ) -> FlightResult:
     """Fly ``mission`` with ``controller`` to its end (or divergence) and return the result.
 
@@ -143,14 +144,19 @@ def fly(
     parquet_path: also (or instead) write them to this Parquet file (needs pyarrow).
     plot_points: keep about this many of the logged rows (evenly strided) in
         ``FlightResult.plot_rows`` for the figures, whatever the flight's length.
+    bank_model: the paper's schemes model the bank in f and G (``Flight.bank_model``).
     """
     fl = Flight(mission, controller, config, seed, sensors=sensors)
+    if bank_model:
+        fl.bank_model = True
     every = log_every_for(log_rate_hz, fl.dt_s)
     n_ticks = round(mission.duration_s / fl.dt_s)
     meta = {"mission": mission.name, "config": fl.spec.config_label(fl.config),
             "drag": mission.drag, "prop_area": mission.prop_area, "dt_s": fl.dt_s}
     for s in sinks:
         s.begin(controller, meta)
+        if mission.nav and hasattr(s, "log_navigation"):  # the Rerun sink's 3-D view
+            s.log_navigation(*_nav_geometry(mission, fl.sim.state.h_m))
     first = clean_row(fl.row())
     rows: list[tuple[float, ...]] = []
     writers: list[Any] = [ListWriter(rows)] if keep_rows else []
@@ -200,6 +206,23 @@ def fly(
         navigator=fl.navigator if mission.nav else None,
         nav_score=fl.nav_score if mission.nav else None,
     )
+
+
+def _nav_geometry(mission: Mission, h0_m: float) -> tuple[
+        list[tuple[int, float, float, float, float, str]],
+        list[tuple[float, float, float, float]]]:
+    """The mission's points and loiter circles with altitudes (an item without one: the
+    altitude held before it, from the start altitude ``h0_m``)."""
+    from autopilot.report import nav_geometry
+
+    pts, circles = nav_geometry(mission)
+    alt, h = {}, h0_m
+    for i, it in enumerate(mission.nav):
+        h = it.alt_msl_m if it.alt_msl_m is not None else h
+        alt[i] = h
+    return ([(s, n, e, alt[s], r, k) for s, n, e, r, k in pts],
+            [(n, e, alt[s], r) for (n, e, r), s in zip(
+                circles, [s for s, *_x, k in pts if k != "waypoint"], strict=True)])
 
 
 __all__ = ["CsvWriter", "ExitStatus", "Flight", "FlightResult", "ListWriter", "fly",

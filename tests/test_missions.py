@@ -10,13 +10,16 @@ apart.  See missions/README.md for the criteria.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from autopilot.guidance.navigator import NavParams
 from autopilot.mission import EXPECT_KEYS, Mission, MissionError, load_mission
+from autopilot.navmetrics import CAPTURE_S
 from autopilot.report import check_expectations
 from autopilot.runner import FlightResult, fly
 
@@ -61,6 +64,47 @@ def _measured(mission: Mission, r: FlightResult) -> dict[str, float]:
     }
 
 
+def _nav_measured(mission: Mission, r: FlightResult) -> dict[str, float | bool]:
+    """The navigation criteria from the logged rows: cross-track RMS on each leg from
+    xtrack_capture_s after it began, and the waypoint runs of nav_seq in AUTO, in order, each
+    ending within its acceptance radius of its point."""
+    exp = mission.expect_for(r.controller)
+    out: dict[str, float | bool] = {}
+    t, seq, leg = r.column("t_s"), r.column("nav_seq"), r.column("nav_leg")
+    xt, mode = r.column("xtrack_m"), r.column("nav_mode")
+    if "xtrack_rms_max_m" in exp:
+        capture = float(exp.get("xtrack_capture_s", CAPTURE_S))
+        start = np.full(len(t), np.nan)
+        for k in range(len(t)):
+            if leg[k]:
+                new_leg = k == 0 or not leg[k - 1] or seq[k] != seq[k - 1]
+                start[k] = t[k] if new_leg else start[k - 1]
+        counted = (leg == 1) & (t - start >= capture)
+        out["xtrack_rms_max_m"] = (float(np.sqrt(np.mean(xt[counted] ** 2))) if counted.any()
+                                   else math.inf)
+    if "waypoints_in_order" in exp:
+        radius = NavParams.from_values(mission.nav_params).wp_radius_m
+        n, e = r.column("x_n_m"), r.column("y_e_m")
+        auto = mode == 1
+        runs: list[tuple[int, int]] = []  # (seq, last row index)
+        for k in np.flatnonzero(auto).tolist():
+            if runs and runs[-1][0] == seq[k] and runs[-1][1] == k - 1:
+                runs[-1] = (runs[-1][0], int(k))
+            else:
+                runs.append((int(seq[k]), int(k)))
+        wps = [(s_, k) for s_, k in runs if mission.nav[s_].kind == "waypoint"]
+        plan = [i for i, it in enumerate(mission.nav) if it.kind == "waypoint"]
+        assert not any(it.kind == "jump" for it in mission.nav), "unroll jumps here first"
+        ok = [s_ for s_, _ in wps] == plan
+        for s_, k in wps:
+            it = mission.nav[s_]
+            assert it.north_m is not None and it.east_m is not None
+            ok = ok and math.hypot(n[k] - it.north_m, e[k] - it.east_m) <= (
+                it.acceptance_m or radius)
+        out["waypoints_in_order"] = ok
+    return out
+
+
 def test_missions_are_collected() -> None:
     """The glob finds the paper mission and at least five others, each with criteria."""
     files = sorted(MISSIONS.glob("*.toml"))
@@ -102,13 +146,26 @@ def test_mission(path: Path, controller: str | None) -> None:
                 fails.append(f"{key} ({EXPECT_KEYS[key]}): measured {value:.4g}, "
                              f"limit {limit:.4g}")
 
+    nav = _nav_measured(mission, r) if mission.nav else {}
+    for key, got in nav.items():
+        if key == "waypoints_in_order":
+            if got != exp[key]:
+                fails.append(f"{key} ({EXPECT_KEYS[key]}): measured {got}, expected {exp[key]}")
+        elif r.diverged or not got <= float(exp[key]):
+            fails.append(f"{key} ({EXPECT_KEYS[key]}): measured {got:.4g}, "
+                         f"limit {float(exp[key]):.4g}")
+    measured.update({k: float(v) for k, v in nav.items() if k != "waypoints_in_order"})
+
     report = check_expectations(mission, r, r.column("t_s"), r.column("e_h_m"),
                                 r.column("e_v_mps"))
+    if "waypoints_in_order" in nav:
+        assert report["waypoints_in_order"]["measured"] == nav["waypoints_in_order"], (
+            f"{label}: report and rows disagree on waypoints_in_order")
     for key, verdict in report.items():
         if key in measured:
             assert verdict["measured"] == pytest.approx(measured[key], rel=1e-6, abs=1e-9), (
                 f"{label}: report measures {key} = {verdict['measured']}, test {measured[key]}")
-    mine = {k for k in exp if k != "after_s"}
+    mine = {k for k in exp if k not in ("after_s", "xtrack_capture_s")}  # settings
     assert mine <= set(report), f"{label}: report skips criteria {sorted(mine - set(report))}"
     assert all(v["passed"] for v in report.values()) == (not fails), (
         f"{label}: report verdict {report} disagrees with the test's {fails}")

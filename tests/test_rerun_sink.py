@@ -458,3 +458,24 @@ def test_bad_input_is_refused(tmp_path: Path) -> None:
     sink.close()  # idempotent
     with pytest.raises(RuntimeError, match="closed"):
         sink.begin("late", {})
+
+
+def test_navigation_geometry_in_the_3d_view(tmp_path: Path) -> None:
+    """A navigating flight's waypoints, acceptance and loiter circles: static, under world/."""
+    path = tmp_path / "nav.rrd"
+    sink = RerunSink("save", path, decimate_hz=None)
+    sink.begin("a", {"mission": "nav"})
+    sink.log_navigation([(0, 600.0, 0.0, 100.0, 90.0, "waypoint"),
+                         (1, 0.0, 110.0, 130.0, 110.0, "loiter_unlim")],
+                        [(0.0, 110.0, 130.0, -110.0)])
+    sink.log_tick(synthetic_row(0.0, 0))
+    sink.end()
+    sink.close()
+    _, static = read_rrd(path)
+    items = static["/a/world/nav/items"]["Points3D:positions"]
+    np.testing.assert_allclose(items, [[0.0, 600.0, 100.0], [110.0, 0.0, 130.0]])  # ENU
+    ring = np.array(static["/a/world/nav/acceptance"]["LineStrips3D:strips"][0])
+    np.testing.assert_allclose(np.hypot(ring[:, 0] - 0.0, ring[:, 1] - 600.0), 90.0, rtol=1e-6)
+    loiter = np.array(static["/a/world/nav/loiter"]["LineStrips3D:strips"][0])
+    np.testing.assert_allclose(np.hypot(loiter[:, 0] - 110.0, loiter[:, 1]), 110.0, rtol=1e-6)
+    assert np.all(loiter[:, 2] == 130.0)

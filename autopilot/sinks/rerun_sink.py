@@ -711,6 +711,37 @@ class RerunSink:
         log(f"{base}/wind", rr.Arrows3D.from_fields(colors=[(220, 220, 220)], radii=[0.05]),
             static=True, strict=True)
 
+    def log_navigation(self, points: Sequence[tuple[int, float, float, float, float, str]],
+                       circles: Sequence[tuple[float, float, float, float]]) -> None:
+        """The current flight's mission in the 3-D view (static, under ``world/nav``):
+        ``points`` (seq, north m, east m, altitude m, acceptance or loiter radius m, kind)
+        as markers with their acceptance circles, ``circles`` (north, east, altitude,
+        radius m) as the loiter circles."""
+        flight = self._current
+        if flight is None or not points:
+            return
+        rr = self._rr
+        base = f"/{flight.segment}/world/nav"
+        ang = np.linspace(0.0, 2.0 * np.pi, 65)
+
+        def ring(n: float, e: float, up: float, r: float) -> npt.NDArray[np.float64]:
+            return np.stack((e + r * np.sin(ang), n + r * np.cos(ang), np.full_like(ang, up)), -1)
+
+        log = self._rec.log
+        log(f"{base}/items", rr.Points3D([(e, n, up) for _s, n, e, up, _r, _k in points],
+                                         radii=1.5, colors=(40, 160, 60),
+                                         labels=[f"{s} {k}" for s, *_x, k in points]),
+            static=True, strict=True)
+        acc = [ring(n, e, up, r) for _s, n, e, up, r, k in points if k == "waypoint"]
+        if acc:
+            log(f"{base}/acceptance", rr.LineStrips3D(acc, colors=(40, 160, 60), radii=0.3),
+                static=True, strict=True)
+        if circles:
+            log(f"{base}/loiter", rr.LineStrips3D([ring(n, e, up, abs(r))
+                                                   for n, e, up, r in circles],
+                                                  colors=(150, 80, 200), radii=0.4),
+                static=True, strict=True)
+
     def _log_meta(self, flight: _Flight, meta: Mapping[str, object]) -> None:
         lines = [f"# {flight.name}", "", "| key | value |", "|---|---|"]
         lines += [f"| {k} | {str(v).replace('|', '/')} |" for k, v in meta.items()]
