@@ -10,9 +10,10 @@ from typing import TypeVar
 
 from autopilot import controllers
 from autopilot.controllers.base import ControllerSpec
-from autopilot.parameters import ENVELOPE_PARAMS, ParamTable
+from autopilot.parameters import ENVELOPE_PARAMS, NAV_PARAMS, ParamTable
 from autopilot.signals import (
     FLAG_SIGNALS,
+    NAV_SIGNALS,
     SENSOR_SIGNALS,
     STATE_SIGNALS,
     TRUTH_SIGNALS,
@@ -43,7 +44,8 @@ def _by_declaration(declared: Callable[[ControllerSpec], T]) -> list[tuple[str, 
 def _tables() -> list[tuple[str, ParamTable]]:
     """(title, table) for each distinct parameter table, then the envelope."""
     return [*_by_declaration(lambda spec: spec.parameters),
-            ("Vehicle: the setpoint envelope a ground station may ask for", ENVELOPE_PARAMS)]
+            ("Vehicle: the setpoint envelope a ground station may ask for", ENVELOPE_PARAMS),
+            ("Navigation: L1 guidance, waypoints, loiter, RTL (docs/navigation.md)", NAV_PARAMS)]
 
 
 def parameters_markdown() -> str:
@@ -86,6 +88,9 @@ def signals_doc() -> str:
     parts.append("## Sensors and estimates\n\nLogged only by flights with a realistic "
                  "`[sensors]` preset, after the flags; `h_m`, `v_mps` … stay the true state.\n\n"
                  + markdown_table(SENSOR_SIGNALS))
+    parts.append("## Navigation\n\nLogged only by flights that navigate (a mission with "
+                 "`[[nav]]` items or `[navigation].file`, or `flywing fly --nav`), last; the "
+                 "position is `x_n_m`, `y_e_m` above.\n\n" + markdown_table(NAV_SIGNALS))
     return "\n".join(parts)
 
 
