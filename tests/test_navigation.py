@@ -504,3 +504,19 @@ def test_shipped_nav_missions_load() -> None:
     sq = load_mission(root / "square.toml")
     assert planned_waypoints(sq.nav) == list(range(len(sq.nav)))
     assert np.isclose(sq.expect["xtrack_rms_max_m"], 5.0)
+
+
+def test_cli_nav_file_errors_are_one_line_usage_errors(tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    from autopilot.cli import main
+
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\t1\n"
+                   "1\t0\t3\t84\t0\t0\t0\t0\t47\t8\t50\t1\n")
+    root = Path(__file__).resolve().parents[1]
+    rc = main(["fly", str(root / "missions" / "square.toml"), "--nav", str(bad),
+               "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert err.count("\n") == 0 and "MAV_CMD 84 is not supported" in err
+    assert not (tmp_path / "out").exists()
