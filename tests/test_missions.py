@@ -85,7 +85,7 @@ def _nav_measured(mission: Mission, r: FlightResult) -> dict[str, float | bool]:
     if "waypoints_in_order" in exp:
         radius = NavParams.from_values(mission.nav_params).wp_radius_m
         n, e = r.column("x_n_m"), r.column("y_e_m")
-        auto = mode == 1
+        auto = (mode == 1) & (seq >= 0)  # (the first row: no update yet)
         runs: list[tuple[int, int]] = []  # (seq, last row index)
         for k in np.flatnonzero(auto).tolist():
             if runs and runs[-1][0] == seq[k] and runs[-1][1] == k - 1:
