@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from autopilot.guidance.l1 import L1Params, l1_loiter, l1_waypoint
-from autopilot.guidance.navigator import NAV_MAX_ITEMS, Navigator, NavParams
+from autopilot.guidance.navigator import NAV_MAX_ITEMS, Navigator, NavParams, with_params
 from autopilot.guidance.navitems import NavItem, latlon_to_ne, ne_to_latlon
 from autopilot.mission import MissionError, load_mission
 from autopilot.navfiles import NavFileError, load_nav_file, load_plan, load_wpl
@@ -335,6 +335,15 @@ def test_non_finite_state_keeps_the_last_output() -> None:
     nav.start_mission()
     good = nav.update(0.0, 10.0, 5.0, 100.0, 25.0, 0.0)
     assert nav.update(0.02, math.nan, 5.0, 100.0, 25.0, 0.0) is good
+
+
+def test_with_params_sets_a_live_navigator_or_refuses() -> None:
+    nav = Navigator(0.0)
+    with_params(nav, {"WP_RADIUS": 30.0})
+    assert nav.params.wp_radius_m == 30.0 and nav.params.l1.period_s == 15.0
+    with pytest.raises(ValueError, match="NAVL1_DAMPING"):
+        with_params(nav, {"WP_RADIUS": 50.0, "NAVL1_DAMPING": 2.0})
+    assert nav.params.wp_radius_m == 30.0  # refused: nothing changed
 
 
 def test_nav_params_from_values() -> None:

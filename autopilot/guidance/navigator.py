@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Literal
 
 from autopilot.envelope import FlightEnvelope
@@ -506,4 +506,4 @@ def with_params(nav: Navigator, values: Mapping[str, float]) -> None:
     """Set NAV_PARAMS values on a navigator (ValueError naming a bad one; nothing changed)."""
     merged = nav.params.values()
     merged.update(values)
-    nav.params = replace(NavParams.from_values(merged))
+    nav.params = NavParams.from_values(merged)
