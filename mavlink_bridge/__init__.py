@@ -9,8 +9,10 @@ refused.
 from mavlink_bridge.bridge import DEFAULT_ENDPOINTS, BridgeConfig, MavlinkBridge
 from mavlink_bridge.transport import SIGNING_KEY_ENV, EndpointSpec, load_signing_key
 from mavlink_bridge.types import (
+    MISSION_KINDS,
     MODES,
     BridgeCounters,
+    MissionItem,
     ParamInfo,
     Result,
     SetpointRequest,
@@ -21,12 +23,14 @@ from mavlink_bridge.types import (
 
 __all__ = [
     "DEFAULT_ENDPOINTS",
+    "MISSION_KINDS",
     "MODES",
     "SIGNING_KEY_ENV",
     "BridgeConfig",
     "BridgeCounters",
     "EndpointSpec",
     "MavlinkBridge",
+    "MissionItem",
     "ParamInfo",
     "Result",
     "SetpointRequest",

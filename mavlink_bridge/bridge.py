@@ -5,12 +5,15 @@ latest :class:`~mavlink_bridge.types.VehicleTelemetry`.  Each tick the bridge
 
 1. drains incoming datagrams within a fixed budget (so a flood cannot stall
    the flight or grow memory), checks signatures when signing is on, and
-   dispatches each packet: setpoints, parameters, arming and mode go to the
-   :class:`~mavlink_bridge.types.Vehicle`; every COMMAND_LONG/COMMAND_INT gets
-   exactly one COMMAND_ACK, sent to its sender;
+   dispatches each packet: setpoints, parameters, arming, modes, missions and
+   navigation go to the :class:`~mavlink_bridge.types.Vehicle`; every
+   COMMAND_LONG/COMMAND_INT gets exactly one COMMAND_ACK, sent to its sender;
 2. continues any parameter list being streamed, a few values per tick;
-3. sends the telemetry that is due by its rate, in simulated time;
-4. sends queued STATUSTEXTs (events, and why a request was refused).
+3. watches the ground-station link (GCS HEARTBEATs, simulated time): silence
+   for FS_LONG_TIMEOUT after one was heard → RTL (the link-loss failsafe);
+4. sends the telemetry that is due by its rate, in simulated time, and
+   MISSION_CURRENT / MISSION_ITEM_REACHED when the mission progresses;
+5. sends queued STATUSTEXTs (events, and why a request was refused).
 
 It is single-threaded: call every method from the runner's thread.
 """
@@ -45,7 +48,6 @@ from mavlink_bridge.transport import (
     signing_timestamp_now,
 )
 from mavlink_bridge.types import (
-    MODES,
     PARAM_NAME_MAX,
     BridgeCounters,
     ParamInfo,
@@ -77,10 +79,17 @@ UNSIGNED_OK = frozenset(
     }
 )
 
-# PX4 custom main/sub modes that MAVSDK asks a non-ArduPilot autopilot for
-# before goto_location (OFFBOARD) or hold (AUTO.LOITER): both mean GUIDED here.
+# PX4 custom main/sub modes (custom_mode = main << 16 | sub << 24), for tools that treat the
+# vehicle as PX4: OFFBOARD → GUIDED, AUTO.LOITER → LOITER, AUTO.MISSION → AUTO, AUTO.RTL → RTL.
 _PX4_MAIN_AUTO, _PX4_MAIN_OFFBOARD = 4, 6
-_PX4_SUB_LOITER, _PX4_SUB_MISSION = 3, 4
+_PX4_SUB_LOITER, _PX4_SUB_MISSION, _PX4_SUB_RTL = 3, 4, 5
+#: ArduPlane custom_mode → our mode (the numbers the HEARTBEAT reports, telemetry.PLANE_MODES).
+_PLANE_MODES = {v: k for k, v in tm.PLANE_MODES.items()}
+#: The failsafe parameter the bridge itself serves (after the vehicle's parameters).
+FS_TIMEOUT_PARAM = "FS_LONG_TIMEOUT"
+FS_TIMEOUT_MAX_S = 3600.0
+# MISSION_STATE (MISSION_CURRENT.mission_state)
+_MS_NO_MISSION, _MS_NOT_STARTED, _MS_ACTIVE = 1, 2, 3
 
 _FTP_ACK, _FTP_NAK, _FTP_ERR_UNKNOWN_COMMAND = 128, 129, 7
 
@@ -127,6 +136,9 @@ class BridgeConfig:
     mission_capacity: int = 64  # items an uploaded mission may hold
     mission_timeout_s: float = 2.0  # wall clock before an upload request is repeated
     mission_retries: int = 5
+    #: Ground-station link-loss failsafe: RTL after this much simulated time without a GCS
+    #: HEARTBEAT (once one was heard); 0 = off.  Served as the FS_LONG_TIMEOUT parameter.
+    gcs_timeout_s: float = 5.0
     statustext_queue: int = 32  # waiting STATUSTEXTs; more are dropped and counted
     statustexts_per_tick: int = 8
     max_named_values: int = 32  # NAMED_VALUE_FLOATs per period
@@ -163,6 +175,10 @@ class BridgeConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+        if not (math.isfinite(self.gcs_timeout_s)
+                and (self.gcs_timeout_s == 0.0 or 1.0 <= self.gcs_timeout_s <= FS_TIMEOUT_MAX_S)):
+            raise ValueError(f"gcs_timeout_s must be 0 (off) or in [1, {FS_TIMEOUT_MAX_S:g}] s, "
+                             f"got {self.gcs_timeout_s!r}")
         if self.epoch_unix_s is not None and not (
             math.isfinite(self.epoch_unix_s) and self.epoch_unix_s >= 0.0
         ):
@@ -287,10 +303,17 @@ class MavlinkBridge:
             timeout_s=cfg.mission_timeout_s,
             retries=cfg.mission_retries,
             clock=clock,
+            vehicle=lambda: self._vehicle,
+            telemetry=lambda: self._t,
         )
+        self._gcs_timeout_s = cfg.gcs_timeout_s
+        self._gcs_heard_s: float | None = None  # simulated time of the last GCS HEARTBEAT
+        self._link_lost = False
+        self._mission_seq_sent: int | None = None  # the last MISSION_CURRENT seq sent
         self._errors_logged = 0
         self._closed = False
         self._handlers: dict[int, Callable[[_Origin, Any], None]] = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
@@ -344,6 +367,11 @@ class MavlinkBridge:
             "mission_items": len(self._mission.items),
         }
 
+    @property
+    def gcs_link_lost(self) -> bool:
+        """The link-loss failsafe is in force (no GCS HEARTBEAT for FS_LONG_TIMEOUT)."""
+        return self._link_lost
+
     def tick(self, telemetry: VehicleTelemetry) -> None:
         """One control tick: receive and dispatch, then send what is due."""
         if self._closed:
@@ -360,6 +388,8 @@ class MavlinkBridge:
         self._receive()
         self._serve_param_streams()
         self._mission.tick()
+        self._watch_gcs_link(telemetry)
+        self._send_mission_progress(telemetry)
         self._send_streams()
         self._flush_statustexts()
         if self._tlog is not None:
@@ -384,7 +414,7 @@ class MavlinkBridge:
         for ground-station traffic yet.
         """
         return (bool(self._statustexts) or bool(self._param_streams) or self._mission.busy
-                or time_s >= self._schedule.next_due_s())
+                or time_s >= self._schedule.next_due_s() or self._gcs_due(time_s))
 
     def statustext(self, text: str, severity: Severity | int = Severity.INFO) -> None:
         """Queue an event for the ground stations (sent at the end of the tick).
@@ -531,6 +561,8 @@ class MavlinkBridge:
     def _stream_messages(self, msg_id: int, t: VehicleTelemetry) -> list[Any]:
         if msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
             return tm.named_value_floats(t, self._ctx)[: self._cfg.max_named_values]
+        if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
+            return [self._mission_current(t)]
         return [tm.ENCODERS[msg_id](t, self._ctx, self._counters)]
 
     def _flush_statustexts(self) -> None:
@@ -592,7 +624,96 @@ class MavlinkBridge:
         )
 
     def _on_mission_set_current(self, o: _Origin, m: Any) -> None:
-        self.statustext("MISSION_SET_CURRENT refused: missions are not flown yet", Severity.WARNING)
+        """MISSION_SET_CURRENT (no ACK in MAVLink: the answer is MISSION_CURRENT, or a text)."""
+        result, text, _ = self._set_current(m.seq, "MISSION_SET_CURRENT")
+        if result == M.MAV_RESULT_ACCEPTED:
+            self._mission_seq_sent = None  # announce the new current item at once
+        if text:
+            self.statustext(
+                text, Severity.INFO if result == M.MAV_RESULT_ACCEPTED else Severity.WARNING
+            )
+
+    def _set_current(self, seq: float, name: str) -> _Reply:
+        n = len(self._mission.items)
+        if not (math.isfinite(seq) and seq == round(seq)):
+            return M.MAV_RESULT_DENIED, f"{name} refused: item {seq} is not a number", []
+        index = self._mission.index_of(int(seq))
+        if index is None:
+            have = f"items 0..{n - 1}" if n else "no mission loaded"
+            return M.MAV_RESULT_DENIED, f"{name} refused: no item {int(seq)} ({have})", []
+        answer = self._vehicle.set_current(index)
+        if not answer.accepted:
+            return M.MAV_RESULT_DENIED, f"{name} {int(seq)} refused: {answer.reason}", []
+        return M.MAV_RESULT_ACCEPTED, f"current mission item {self._mission.seq_of(index)}", []
+
+    # ------------------------------------------------------------------ link-loss failsafe
+
+    def _on_heartbeat(self, o: _Origin, m: Any) -> None:
+        """A ground station's HEARTBEAT keeps the link alive (other components' do not)."""
+        if m.type != M.MAV_TYPE_GCS:
+            return
+        t = self._t
+        self._gcs_heard_s = t.time_s if t is not None else 0.0
+        if self._link_lost:
+            self._link_lost = False
+            mode = t.mode if t is not None else "RTL"
+            self.statustext(
+                f"GCS link back: commands obeyed again; staying in {mode} until a mode is "
+                "commanded", Severity.NOTICE)
+
+    def _gcs_due(self, time_s: float) -> bool:
+        heard = self._gcs_heard_s
+        return (heard is not None and not self._link_lost and self._gcs_timeout_s > 0.0
+                and time_s - heard >= self._gcs_timeout_s)
+
+    def _watch_gcs_link(self, t: VehicleTelemetry) -> None:
+        heard = self._gcs_heard_s
+        if heard is not None and t.time_s < heard:
+            self._gcs_heard_s = t.time_s  # simulated time went back (a new flight): restart
+            return
+        if not self._gcs_due(t.time_s):
+            return
+        assert heard is not None
+        self._link_lost = True
+        self._counters.failsafes += 1
+        silence = t.time_s - heard
+        try:
+            answer = self._vehicle.return_to_launch()
+        except Exception as exc:
+            self._internal_error("starting the link-loss RTL")
+            answer = Result(False, str(exc))
+        if answer.accepted:
+            self.statustext(f"GCS link lost: no heartbeat for {silence:.1f} s "
+                            f"({FS_TIMEOUT_PARAM} {self._gcs_timeout_s:g} s): RTL",
+                            Severity.CRITICAL)
+        else:
+            self.statustext(f"GCS link lost for {silence:.1f} s: RTL refused: {answer.reason}",
+                            Severity.CRITICAL)
+
+    # ------------------------------------------------------------------ mission progress
+
+    def _mission_current(self, t: VehicleTelemetry) -> Any:
+        mission = self._mission
+        n = len(mission.items)
+        seq = mission.seq_of(t.mission_current) if t.mission_current >= 0 else 0
+        if n == 0:
+            state = _MS_NO_MISSION
+        elif t.mode == "AUTO" and t.mission_current >= 0:
+            state = _MS_ACTIVE
+        else:
+            state = _MS_NOT_STARTED
+        return M.MAVLink_mission_current_message(
+            max(0, min(seq, 65535)), min(n, 65535), state, 1 if t.mode == "AUTO" else 2)
+
+    def _send_mission_progress(self, t: VehicleTelemetry) -> None:
+        for index in t.mission_reached:
+            self._broadcast(M.MAVLink_mission_item_reached_message(
+                max(0, min(self._mission.seq_of(index), 65535))))
+        seq = self._mission.seq_of(t.mission_current) if t.mission_current >= 0 else -1
+        if seq != self._mission_seq_sent:
+            self._mission_seq_sent = seq
+            if self._mission.items:
+                self._broadcast(self._mission_current(t))
 
     def _on_set_mode(self, o: _Origin, m: Any) -> None:
         result, text, _ = self._set_mode(m.base_mode, m.custom_mode, 0, "SET_MODE")
@@ -667,8 +788,34 @@ class MavlinkBridge:
             return self._setpoint(sp.do_change_altitude(cmd.p1, cmd.p2, t), cmd.name, source)
         if c == M.MAV_CMD_DO_REPOSITION:
             frame = sp.FRAME_GLOBAL if cmd.frame is None else cmd.frame
+            point = sp.horizontal_target(cmd.x, cmd.y, cmd.frame is not None)
+            if point is not None:
+                return self._goto(cmd, point, frame, cmd.p3, source)
             outcome = sp.do_reposition(cmd.p1, cmd.x, cmd.y, cmd.z, frame, cmd.frame is not None, t)
             return self._setpoint(outcome, cmd.name, source)
+        if c == M.MAV_CMD_NAV_LOITER_UNLIM:
+            frame = sp.FRAME_GLOBAL if cmd.frame is None else cmd.frame
+            point = sp.horizontal_target(cmd.x, cmd.y, cmd.frame is not None)
+            if point is not None:
+                return self._goto(cmd, point, frame, cmd.p3, source)
+            radius = sp.loiter_radius(cmd.p3)
+            if isinstance(radius, sp.Denied):
+                return M.MAV_RESULT_DENIED, f"{cmd.name} refused: {radius.reason}", []
+            return self._nav(cmd.name, lambda: self._vehicle.loiter_here(radius),
+                             "loiter here")
+        if c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return self._nav(cmd.name, self._vehicle.return_to_launch, "return to launch")
+        if c == M.MAV_CMD_MISSION_START:
+            return self._mission_start(cmd)
+        if c == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            return self._set_current(cmd.p1, cmd.name)
+        if c == M.MAV_CMD_DO_PAUSE_CONTINUE:
+            if cmd.p1 == 0.0:
+                return self._nav(cmd.name, self._vehicle.pause, "paused: loitering")
+            if cmd.p1 == 1.0:
+                return self._nav(cmd.name, self._vehicle.resume, "continuing")
+            return (M.MAV_RESULT_DENIED,
+                    f"{cmd.name} refused: param1 must be 0 (pause) or 1 (continue)", [])
         if c == M.MAV_CMD_GUIDED_CHANGE_SPEED:
             return self._setpoint(
                 sp.guided_change_speed(cmd.p1, cmd.p2, cmd.p3, t), cmd.name, source
@@ -710,11 +857,71 @@ class MavlinkBridge:
             return M.MAV_RESULT_ACCEPTED, "", [tm.home_position(t, self._ctx, self._counters)]
         return M.MAV_RESULT_UNSUPPORTED, "", []
 
+    def _nav(self, name: str, call: Callable[[], Result], done: str) -> _Reply:
+        """Run one navigation request on the vehicle and word the answer."""
+        answer = call()
+        if not answer.accepted:
+            return M.MAV_RESULT_DENIED, f"{name} refused: {answer.reason}", []
+        return M.MAV_RESULT_ACCEPTED, f"{name}: {done}", []
+
+    def _goto(self, cmd: _Command, point: tuple[float, float] | sp.Denied, frame: int,
+              radius_param: float, source: str) -> _Reply:
+        """Fly to a point and loiter there (DO_REPOSITION, NAV_LOITER_UNLIM with a position)."""
+        t = self._t
+        assert t is not None
+        name = cmd.name
+        if isinstance(point, sp.Denied):
+            return M.MAV_RESULT_DENIED, f"{name} refused: {point.reason}", []
+        alt: float | sp.Denied | None = None
+        if not math.isnan(cmd.z):
+            alt = sp.altitude_msl(cmd.z, frame, t)
+        radius = sp.loiter_radius(radius_param)
+        speed: float | sp.Denied | None = None
+        if cmd.command == M.MAV_CMD_DO_REPOSITION:
+            if math.isfinite(cmd.p1) and cmd.p1 > 0.0:
+                speed = sp.groundspeed_to_airspeed(cmd.p1, t)
+            elif math.isinf(cmd.p1):
+                speed = sp.Denied(f"ground speed {cmd.p1} is not finite")
+        for part in (alt, radius, speed):
+            if isinstance(part, sp.Denied):
+                return M.MAV_RESULT_DENIED, f"{name} refused: {part.reason}", []
+        assert not isinstance(alt, sp.Denied) and not isinstance(radius, sp.Denied)
+        if isinstance(speed, float):
+            answer = self._vehicle.request_setpoint(SetpointRequest(None, speed, source))
+            if not answer.accepted:
+                return M.MAV_RESULT_DENIED, f"{name} refused: {answer.reason}", []
+        lat, lon = point
+        answer = self._vehicle.goto(lat, lon, alt, radius)
+        if not answer.accepted:
+            return M.MAV_RESULT_DENIED, f"{name} refused: {answer.reason}", []
+        where = f"{math.degrees(lat):.6f}, {math.degrees(lon):.6f}"
+        height = f" at {alt:.1f} m MSL" if alt is not None else ""
+        extra = f", airspeed {speed:.1f} m/s" if isinstance(speed, float) else ""
+        return M.MAV_RESULT_ACCEPTED, f"{name}: to {where}{height}{extra}, then loiter", []
+
+    def _mission_start(self, cmd: _Command) -> _Reply:
+        mission = self._mission
+        if not mission.items:
+            return M.MAV_RESULT_DENIED, f"{cmd.name} refused: no mission loaded", []
+        first = cmd.p1 if math.isfinite(cmd.p1) and cmd.p1 > 0 else 0.0
+        if first != round(first):
+            return (M.MAV_RESULT_DENIED, f"{cmd.name} refused: first item {first} is not a number",
+                    [])
+        index = mission.index_of(int(first))
+        if index is None:
+            return (M.MAV_RESULT_DENIED, f"{cmd.name} refused: no item {int(first)} (items "
+                    f"0..{len(mission.items) - 1})", [])
+        answer = self._vehicle.start_mission(index)
+        if not answer.accepted:
+            return M.MAV_RESULT_DENIED, f"{cmd.name} refused: {answer.reason}", []
+        return M.MAV_RESULT_ACCEPTED, f"mission started at item {mission.seq_of(index)}", []
+
     def _one_shot(self, msg_id: int, t: VehicleTelemetry) -> list[Any] | None:
         """Messages answering REQUEST_MESSAGE, or None if we cannot produce ``msg_id``."""
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return [tm.autopilot_version(self._ctx)]
-        if msg_id in tm.ENCODERS or msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
+        if msg_id in tm.ENCODERS or msg_id in (M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
+                                               M.MAVLINK_MSG_ID_MISSION_CURRENT):
             return self._stream_messages(msg_id, t)
         return None
 
@@ -767,9 +974,10 @@ class MavlinkBridge:
     def _set_mode(self, base: float, custom: float, sub: float, name: str) -> _Reply:
         mode = self._requested_mode(base, custom, sub)
         if mode is None:
+            numbers = ", ".join(f"{m} {n}" for m, n in tm.PLANE_MODES.items())
             return (
                 M.MAV_RESULT_DENIED,
-                f"{name} refused: modes are {', '.join(MODES)} (base-mode GUIDED/AUTO flags)",
+                f"{name} refused: modes are ArduPlane custom modes {numbers}",
                 [],
             )
         answer = self._vehicle.set_mode(mode)
@@ -783,11 +991,17 @@ class MavlinkBridge:
             return None
         flags = int(base)
         if flags & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            main, subm = int(custom), int(sub)
-            if main == _PX4_MAIN_OFFBOARD or (main == _PX4_MAIN_AUTO and subm == _PX4_SUB_LOITER):
+            number = int(custom)
+            if number in _PLANE_MODES:
+                return _PLANE_MODES[number]
+            # PX4's packed SET_MODE custom_mode (main << 16 | sub << 24); small numbers are
+            # ArduPlane's (we report ArduPilot), so PX4's DO_SET_MODE (p2 main, p3 sub) is not.
+            main, subm = (number >> 16) & 0xFF, (number >> 24) & 0xFF
+            if main == _PX4_MAIN_OFFBOARD:
                 return "GUIDED"
-            if main == _PX4_MAIN_AUTO and subm == _PX4_SUB_MISSION:
-                return "AUTO"
+            if main == _PX4_MAIN_AUTO:
+                return {_PX4_SUB_LOITER: "LOITER", _PX4_SUB_MISSION: "AUTO",
+                        _PX4_SUB_RTL: "RTL"}.get(subm)
             return None
         auto = bool(flags & M.MAV_MODE_FLAG_AUTO_ENABLED)
         guided = bool(flags & M.MAV_MODE_FLAG_GUIDED_ENABLED)
@@ -845,14 +1059,26 @@ class MavlinkBridge:
         if m.current not in (2, 3):
             self._mission.on_item(o, m, as_int)
             return
-        # ArduPilot's guided-mode items: 2 = go to, 3 = change altitude (MAVProxy changealt).
+        # ArduPilot's guided-mode items: 2 = go to (fly there and loiter), 3 = change altitude
+        # (MAVProxy changealt).
         t = self._t
         assert t is not None
         name = "MISSION_ITEM guided" if m.current == 2 else "MISSION_ITEM change-alt"
         mission_type = getattr(m, "mission_type", M.MAV_MISSION_TYPE_MISSION)
+        source = f"{name} from {o.sysid}/{o.compid}"
         try:
-            outcome = sp.guided_mission_item(m.frame, m.x, m.y, m.z, t)
-            result, text, _ = self._setpoint(outcome, name, f"{name} from {o.sysid}/{o.compid}")
+            if m.current == 2 and not (m.x == 0 and m.y == 0):
+                x, y = (m.x, m.y) if as_int else (m.x * 1e7, m.y * 1e7)
+                point = sp.horizontal_target(round(x) if math.isfinite(x) else x,
+                                             round(y) if math.isfinite(y) else y, True)
+                cmd = _Command(M.MAV_CMD_DO_REPOSITION, -1.0, 0.0, m.param3, math.nan,
+                               m.x, m.y, m.z, m.frame, name)
+                result, text, _ = self._goto(
+                    cmd, point if point is not None else sp.Denied("no position"), m.frame,
+                    m.param3, source)
+            else:
+                outcome = sp.guided_mission_item(m.frame, m.x, m.y, m.z, t)
+                result, text, _ = self._setpoint(outcome, name, source)
         except Exception as exc:
             self._internal_error(f"executing {name}")
             result, text = M.MAV_RESULT_FAILED, f"{name} failed: {exc}"
@@ -865,8 +1091,20 @@ class MavlinkBridge:
 
     # ------------------------------------------------------------------ parameters
 
+    def _fs_param(self) -> ParamInfo:
+        return ParamInfo(
+            FS_TIMEOUT_PARAM, self._gcs_timeout_s, False,
+            "GCS link-loss failsafe: RTL after this long without a ground-station heartbeat, "
+            f"simulated time (s); 0 = off, else [1, {FS_TIMEOUT_MAX_S:g}]")
+
+    def _set_fs_timeout(self, value: float) -> Result:
+        if not (value == 0.0 or 1.0 <= value <= FS_TIMEOUT_MAX_S):
+            return Result(False, f"must be 0 (off) or in [1, {FS_TIMEOUT_MAX_S:g}] s")
+        self._gcs_timeout_s = value
+        return Result(True)
+
     def _params(self) -> list[ParamInfo]:
-        params = list(self._vehicle.params())
+        params = [*self._vehicle.params(), self._fs_param()]
         seen: set[str] = set()
         for p in params:
             if not (0 < len(p.name) <= PARAM_NAME_MAX and p.name.isascii()) or p.name in seen:
@@ -945,6 +1183,8 @@ class MavlinkBridge:
             answer = Result(False, f"{value} is not a finite number")
         elif param.is_int and value != round(value):
             answer = Result(False, f"{value:g} is not an integer")
+        elif name == FS_TIMEOUT_PARAM:
+            answer = self._set_fs_timeout(value)
         else:
             answer = self._vehicle.set_param(name, float(round(value)) if param.is_int else value)
         if answer.accepted:

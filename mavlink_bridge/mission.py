@@ -1,27 +1,62 @@
-"""The MAVLink mission protocol, enough for ground stations' connection sequences.
+"""The MAVLink mission protocol, both ways, with the items converted for the vehicle.
 
-Download (MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST(_INT) →
-MISSION_ITEM(_INT) → MISSION_ACK), upload (MISSION_COUNT → MISSION_REQUEST_INT
-… → MISSION_ACK) and clear (MISSION_CLEAR_ALL → MISSION_ACK) are
-handshake-correct.  An uploaded mission is stored (and can be downloaded
-again) but not flown: waypoint missions are not executed yet, and the upload's
-final STATUSTEXT says so.  Fence and rally lists are always empty; uploading
-them is refused as unsupported.  Guided-mode MISSION_ITEMs (current = 2 or 3)
-are not handled here but by the bridge, as setpoints.
+Upload (MISSION_COUNT → MISSION_REQUEST_INT … → MISSION_ACK, items as
+MISSION_ITEM_INT or legacy MISSION_ITEM), download (MISSION_REQUEST_LIST →
+MISSION_COUNT → MISSION_REQUEST(_INT) → MISSION_ITEM(_INT) → MISSION_ACK) and
+clear (MISSION_CLEAR_ALL → MISSION_ACK).  Each uploaded item is checked as it
+arrives (:func:`convert`): an item the vehicle cannot fly ends the upload at
+once with the MISSION_ACK error code that names the problem and a STATUSTEXT
+naming the item and the reason; the mission already loaded is kept.  A whole,
+valid upload is handed to the vehicle (``Vehicle.load_mission``), which may
+still refuse it (altitude outside the envelope, a point too far from home) —
+again with the old mission kept.
+
+Sequence numbers: seq 0 is the first item (the MAVLink convention), except
+that a seq-0 NAV_WAYPOINT in frame GLOBAL (0) is taken as ArduPilot's *home
+slot*, which ArduPilot ground tools (QGroundControl for an ArduPilot vehicle,
+MAVProxy's ``wp`` files) always put there: it is stored and downloaded again
+but not flown, and the vehicle's item i is then MAVLink seq i + 1.  Fence and
+rally lists are always empty; uploading them is refused as unsupported.
+Guided-mode MISSION_ITEMs (current = 2 or 3) are not handled here but by the
+bridge.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from mavlink_bridge.types import Severity
+from mavlink_bridge.types import MissionItem, Result, Severity, Vehicle, VehicleTelemetry
 
 M = mavlink
 _MISSION = M.MAV_MISSION_TYPE_MISSION
+
+FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
+FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT = 5, 6
+#: Frames a positioned item may use (altitude MSL or above home).
+POSITION_FRAMES = (FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT,
+                   FRAME_GLOBAL_RELATIVE_ALT_INT)
+_RELATIVE = (FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT)
+
+#: The mission commands the vehicle flies.
+SUPPORTED_COMMANDS = (
+    M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TURNS,
+    M.MAV_CMD_NAV_LOITER_TIME, M.MAV_CMD_NAV_LOITER_TO_ALT, M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_DO_JUMP,
+)
+_POSITIONED = (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TURNS,
+               M.MAV_CMD_NAV_LOITER_TIME, M.MAV_CMD_NAV_LOITER_TO_ALT)
+#: MISSION_ACK code for a refusal that names one field (Result.field).
+FIELD_CODES = {
+    "param1": M.MAV_MISSION_INVALID_PARAM1, "param2": M.MAV_MISSION_INVALID_PARAM2,
+    "param3": M.MAV_MISSION_INVALID_PARAM3, "param4": M.MAV_MISSION_INVALID_PARAM4,
+    "lat": M.MAV_MISSION_INVALID_PARAM5_X, "lon": M.MAV_MISSION_INVALID_PARAM6_Y,
+    "alt": M.MAV_MISSION_INVALID_PARAM7,
+}
 
 
 class Origin(Hashable, Protocol):
@@ -48,21 +83,155 @@ class Item:
     z: float
 
 
-@dataclass(slots=True)
-class _Upload:
-    origin: Any
-    count: int
-    items: list[Item]
-    last_request_s: float
-    retries: int = 0
+@dataclass(frozen=True, slots=True)
+class Refusal:
+    """Why an item cannot be flown: the MISSION_ACK code (MAV_MISSION_RESULT) and the reason."""
+
+    code: int
+    reason: str
+
+
+def command_name(command: int) -> str:
+    """``NAV_WAYPOINT`` for 16; ``command 1234`` for a number MAVLink does not name."""
+    entry = M.enums["MAV_CMD"].get(command)
+    return entry.name.removeprefix("MAV_CMD_") if entry is not None else f"command {command}"
+
+
+def is_home_slot(seq: int, it: Item) -> bool:
+    """ArduPilot's home entry: a seq-0 NAV_WAYPOINT in frame GLOBAL (see the module docstring)."""
+    return seq == 0 and it.command == M.MAV_CMD_NAV_WAYPOINT and it.frame == FRAME_GLOBAL
 
 
 def _is_global(frame: int) -> bool:
     return frame in (0, 3, 5, 6, 10, 11)
 
 
+def _param(it: Item, i: int) -> float:
+    return it.params[i - 1]
+
+
+def _finite_param(it: Item, i: int, what: str) -> float | Refusal:
+    v = _param(it, i)
+    if not math.isfinite(v):
+        return Refusal(FIELD_CODES[f"param{i}"], f"{what} (param{i}) {v} is not a finite number")
+    return v
+
+
+def _position(it: Item, t: VehicleTelemetry, optional: bool
+              ) -> tuple[float | None, float | None, float] | Refusal:
+    """(lat_rad, lon_rad, alt_msl_m) of a positioned item; lat/lon None for 0, 0 if optional."""
+    if it.frame not in POSITION_FRAMES:
+        if it.frame in (10, 11):
+            return Refusal(M.MAV_MISSION_UNSUPPORTED_FRAME,
+                           f"frame {it.frame} (terrain altitude): no terrain data")
+        return Refusal(M.MAV_MISSION_UNSUPPORTED_FRAME,
+                       f"frame {it.frame} not supported (use 0, 3, 5 or 6: global, MSL or "
+                       "above home)")
+    if not (math.isfinite(it.x) and abs(it.x) <= 90.0):
+        return Refusal(M.MAV_MISSION_INVALID_PARAM5_X, f"latitude {it.x} is not in [-90, 90] deg")
+    if not (math.isfinite(it.y) and abs(it.y) <= 180.0):
+        return Refusal(M.MAV_MISSION_INVALID_PARAM6_Y,
+                       f"longitude {it.y} is not in [-180, 180] deg")
+    if not math.isfinite(it.z):
+        return Refusal(M.MAV_MISSION_INVALID_PARAM7, f"altitude {it.z} is not a finite number")
+    alt = it.z + (t.home_alt_msl_m if it.frame in _RELATIVE else 0.0)
+    if it.x == 0.0 and it.y == 0.0:
+        if not optional:
+            return Refusal(M.MAV_MISSION_INVALID_PARAM5_X,
+                           "position 0, 0 (no position): a waypoint needs its latitude/longitude")
+        return None, None, alt
+    return math.radians(it.x), math.radians(it.y), alt
+
+
+def convert(it: Item, t: VehicleTelemetry) -> MissionItem | Refusal:
+    """The vehicle's item for MAVLink item ``it`` (x/y in degrees), or why it is refused.
+
+    Altitudes become MSL with the telemetry's home; a loiter at lat = lon = 0
+    loiters where the vehicle is when it starts (as ArduPilot).  DO_JUMP's
+    target stays a MAVLink seq here (:class:`MissionServer` maps it).
+    """
+    c = it.command
+    if c not in SUPPORTED_COMMANDS:
+        return Refusal(M.MAV_MISSION_UNSUPPORTED,
+                       "not supported (supported: " + ", ".join(
+                           command_name(k) for k in SUPPORTED_COMMANDS) + ")")
+    if c in _POSITIONED:
+        pos = _position(it, t, optional=c != M.MAV_CMD_NAV_WAYPOINT)
+        if isinstance(pos, Refusal):
+            return pos
+        lat, lon, alt = pos
+        if c == M.MAV_CMD_NAV_WAYPOINT:
+            acc = _finite_param(it, 2, "acceptance radius")
+            if isinstance(acc, Refusal):
+                return acc
+            if acc < 0.0:
+                return Refusal(M.MAV_MISSION_INVALID_PARAM2,
+                               f"acceptance radius (param2) {acc:g} m must be >= 0")
+            pass_by = _finite_param(it, 3, "pass-by distance")
+            if isinstance(pass_by, Refusal):
+                return pass_by
+            return MissionItem("waypoint", lat, lon, alt, acceptance_m=acc, pass_by_m=pass_by)
+        radius_index = 2 if c == M.MAV_CMD_NAV_LOITER_TO_ALT else 3
+        radius = _finite_param(it, radius_index, "loiter radius")
+        if isinstance(radius, Refusal):
+            return radius
+        if c == M.MAV_CMD_NAV_LOITER_UNLIM:
+            return MissionItem("loiter_unlim", lat, lon, alt, radius_m=radius)
+        if c == M.MAV_CMD_NAV_LOITER_TO_ALT:
+            return MissionItem("loiter_to_alt", lat, lon, alt, radius_m=radius)
+        amount = _finite_param(it, 1, "turns" if c == M.MAV_CMD_NAV_LOITER_TURNS else "time")
+        if isinstance(amount, Refusal):
+            return amount
+        if amount <= 0.0:
+            return Refusal(M.MAV_MISSION_INVALID_PARAM1, f"param1 {amount:g} must be > 0")
+        if c == M.MAV_CMD_NAV_LOITER_TURNS:
+            return MissionItem("loiter_turns", lat, lon, alt, radius_m=radius, turns=amount)
+        return MissionItem("loiter_time", lat, lon, alt, radius_m=radius, time_s=amount)
+    if c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        return MissionItem("rtl")
+    if c == M.MAV_CMD_DO_CHANGE_SPEED:
+        kind, speed, throttle = it.params[0], it.params[1], it.params[2]
+        if kind != 0.0:
+            return Refusal(M.MAV_MISSION_INVALID_PARAM1,
+                           f"speed type {kind:g} refused: a mission item sets the airspeed "
+                           "(speed type 0)")
+        if not (math.isfinite(speed) and speed > 0.0):
+            return Refusal(M.MAV_MISSION_INVALID_PARAM2,
+                           f"airspeed (param2) {speed} must be a number > 0")
+        if math.isfinite(throttle) and throttle > 0.0:
+            return Refusal(M.MAV_MISSION_INVALID_PARAM3,
+                           "throttle (param3) refused: the controller owns the throttle")
+        return MissionItem("change_speed", speed_mps=speed)
+    # DO_JUMP: param1 the target seq, param2 the repeat count (-1 forever)
+    target, repeat = it.params[0], it.params[1]
+    if not (math.isfinite(target) and target >= 0 and target == round(target)):
+        return Refusal(M.MAV_MISSION_INVALID_PARAM1,
+                       f"jump target (param1) {target} is not an item number")
+    if not (math.isfinite(repeat) and repeat >= -1 and repeat == round(repeat)):
+        return Refusal(M.MAV_MISSION_INVALID_PARAM2,
+                       f"repeat count (param2) {repeat} must be an integer >= -1")
+    return MissionItem("jump", jump_to=int(target), repeat=int(repeat))
+
+
+@dataclass(slots=True)
+class _Upload:
+    origin: Any
+    count: int
+    items: list[Item]
+    converted: list[MissionItem | None]  # None: the home slot
+    last_request_s: float
+    retries: int = 0
+    legacy: bool = False  # the sender answers with MISSION_ITEM: ask with MISSION_REQUEST
+
+
 class MissionServer:
-    """Serves the mission list to ground stations; replies through ``send``."""
+    """Serves the mission list to ground stations and loads uploads into the vehicle.
+
+    ``send`` replies to an origin, ``notify`` queues a STATUSTEXT, ``vehicle``
+    and ``telemetry`` return the current vehicle and its latest telemetry
+    (home, for relative altitudes); ``clock`` is wall-clock seconds, for the
+    upload's re-requests.
+    """
 
     def __init__(
         self,
@@ -73,6 +242,8 @@ class MissionServer:
         timeout_s: float,
         retries: int,
         clock: Callable[[], float],
+        vehicle: Callable[[], Vehicle],
+        telemetry: Callable[[], VehicleTelemetry | None],
     ) -> None:
         self._send = send
         self._notify = notify
@@ -80,8 +251,31 @@ class MissionServer:
         self._timeout_s = timeout_s
         self._retries = retries
         self._clock = clock
+        self._vehicle = vehicle
+        self._telemetry = telemetry
         self.items: list[Item] = []
+        #: 1 when the stored mission's seq 0 is the home slot (vehicle item i = seq i + 1).
+        self.offset = 0
         self._upload: _Upload | None = None
+        self.accepted = 0  # uploads loaded into the vehicle
+        self.refused = 0  # uploads refused (by the bridge or the vehicle)
+
+    # -- numbering --------------------------------------------------------------
+
+    def seq_of(self, index: int) -> int:
+        """MAVLink seq of the vehicle's item ``index``."""
+        return index + self.offset
+
+    def index_of(self, seq: int) -> int | None:
+        """The vehicle's item index for MAVLink ``seq``; None if there is none (or the home slot).
+
+        Seq 0 with a home slot means the first flown item, as ArduPilot treats it.
+        """
+        if not (0 <= seq < len(self.items)):
+            return None
+        if self.offset and seq == 0:
+            return 0 if len(self.items) > 1 else None
+        return seq - self.offset
 
     # -- download ---------------------------------------------------------------
 
@@ -103,33 +297,14 @@ class MissionServer:
         if as_int:
             scale = 1e7 if _is_global(it.frame) else 1e4
             out = M.MAVLink_mission_item_int_message(
-                origin.sysid,
-                origin.compid,
-                msg.seq,
-                it.frame,
-                it.command,
-                it.current,
-                it.autocontinue,
-                *it.params,
-                round(it.x * scale),
-                round(it.y * scale),
-                it.z,
+                origin.sysid, origin.compid, msg.seq, it.frame, it.command, it.current,
+                it.autocontinue, *it.params, round(it.x * scale), round(it.y * scale), it.z,
                 mission_type,
             )
         else:
             out = M.MAVLink_mission_item_message(
-                origin.sysid,
-                origin.compid,
-                msg.seq,
-                it.frame,
-                it.command,
-                it.current,
-                it.autocontinue,
-                *it.params,
-                it.x,
-                it.y,
-                it.z,
-                mission_type,
+                origin.sysid, origin.compid, msg.seq, it.frame, it.command, it.current,
+                it.autocontinue, *it.params, it.x, it.y, it.z, mission_type,
             )
         self._send(origin, out)
 
@@ -141,22 +316,25 @@ class MissionServer:
     def on_count(self, origin: Origin, msg: Any) -> None:
         mission_type = getattr(msg, "mission_type", _MISSION)
         if msg.count == 0:
-            if mission_type == _MISSION:
-                self.items = []
             self._upload = None
-            self._ack(origin, M.MAV_MISSION_ACCEPTED, mission_type)
+            if mission_type == _MISSION:
+                self._clear(origin)
+            else:
+                self._ack(origin, M.MAV_MISSION_ACCEPTED, mission_type)
             return
         if mission_type != _MISSION:
             self._ack(origin, M.MAV_MISSION_UNSUPPORTED, mission_type)
             self._notify("fence/rally upload refused: not supported", Severity.WARNING)
             return
         if msg.count > self._capacity:
+            self.refused += 1
             self._ack(origin, M.MAV_MISSION_NO_SPACE, mission_type)
             self._notify(
-                f"mission of {msg.count} items refused: at most {self._capacity}", Severity.WARNING
+                f"mission of {msg.count} items refused: at most {self._capacity}; "
+                "previous mission kept", Severity.WARNING
             )
             return
-        self._upload = _Upload(origin, msg.count, [], self._clock())
+        self._upload = _Upload(origin, msg.count, [], [], self._clock())
         self._request_next()
 
     def on_item(self, origin: Origin, msg: Any, as_int: bool) -> None:
@@ -165,6 +343,7 @@ class MissionServer:
             return  # not an upload we are running: ignore (the sender will time out)
         if getattr(msg, "mission_type", _MISSION) != _MISSION:
             return
+        up.legacy = not as_int
         expected = len(up.items)
         if msg.seq != expected:
             self._request_next()  # duplicate or out of order: ask again for the one we need
@@ -174,37 +353,86 @@ class MissionServer:
             x, y = msg.x * scale, msg.y * scale
         else:
             x, y = msg.x, msg.y
-        up.items.append(
-            Item(
-                msg.frame,
-                msg.command,
-                msg.current,
-                msg.autocontinue,
-                (msg.param1, msg.param2, msg.param3, msg.param4),
-                x,
-                y,
-                msg.z,
-            )
-        )
+        it = Item(msg.frame, msg.command, msg.current, msg.autocontinue,
+                  (msg.param1, msg.param2, msg.param3, msg.param4), x, y, msg.z)
+        t = self._telemetry()
+        if is_home_slot(msg.seq, it):
+            converted: MissionItem | Refusal | None = None
+        elif t is None:
+            converted = Refusal(M.MAV_MISSION_ERROR, "no telemetry yet (home unknown)")
+        else:
+            converted = convert(it, t)
+        if isinstance(converted, Refusal):
+            self._refuse(f"item {msg.seq} ({command_name(it.command)}) refused: "
+                         f"{converted.reason}", converted.code)
+            return
+        up.items.append(it)
+        up.converted.append(converted)
         if len(up.items) < up.count:
             up.retries = 0
             self._request_next()
             return
-        self.items = up.items
+        self._finish(up)
+
+    def _finish(self, up: _Upload) -> None:
+        offset = 1 if up.converted and up.converted[0] is None else 0
+        flown: list[MissionItem] = []
+        for seq, item in enumerate(up.converted):
+            if item is None:
+                continue
+            if item.kind == "jump":
+                target = item.jump_to - offset
+                if not (0 <= target < len(up.converted) - offset) or target == seq - offset:
+                    what = "the home slot" if offset and item.jump_to == 0 else (
+                        "itself" if target == seq - offset else "a missing item")
+                    self._refuse(f"item {seq} (DO_JUMP) refused: jump to {item.jump_to} is "
+                                 f"{what} (items 0..{len(up.converted) - 1})",
+                                 M.MAV_MISSION_INVALID_PARAM1)
+                    return
+                item = MissionItem("jump", jump_to=target, repeat=item.repeat)
+            flown.append(item)
+        if not flown:
+            self._refuse("mission refused: nothing to fly besides the home slot",
+                         M.MAV_MISSION_INVALID)
+            return
+        answer: Result = self._vehicle().load_mission(flown)
+        if not answer.accepted:
+            where = f"item {answer.item + offset}: " if answer.item >= 0 else ""
+            code = FIELD_CODES.get(answer.field, M.MAV_MISSION_INVALID)
+            self._refuse(f"mission refused: {where}{answer.reason}", code)
+            return
+        self.items, self.offset = up.items, offset
         self._upload = None
-        self._ack(origin, M.MAV_MISSION_ACCEPTED, _MISSION)
-        self._notify(
-            f"mission of {len(self.items)} items stored, not flown: "
-            "waypoint missions are not executed yet",
-            Severity.NOTICE,
-        )
+        self.accepted += 1
+        self._ack(up.origin, M.MAV_MISSION_ACCEPTED, _MISSION)
+        home = " (item 0 is the home slot, not flown)" if offset else ""
+        self._notify(f"mission of {len(up.items)} items accepted{home}", Severity.INFO)
+
+    def _refuse(self, text: str, code: int) -> None:
+        up = self._upload
+        assert up is not None
+        self._upload = None
+        self.refused += 1
+        self._ack(up.origin, code, _MISSION)
+        self._notify(f"{text}; previous mission kept", Severity.WARNING)
+
+    def _clear(self, origin: Origin) -> None:
+        answer = self._vehicle().clear_mission()
+        if answer.accepted:
+            self.items, self.offset = [], 0
+            self._ack(origin, M.MAV_MISSION_ACCEPTED, _MISSION)
+            self._notify("mission cleared", Severity.INFO)
+        else:
+            self._ack(origin, M.MAV_MISSION_DENIED, _MISSION)
+            self._notify(f"mission clear refused: {answer.reason}", Severity.WARNING)
 
     def on_clear_all(self, origin: Origin, msg: Any) -> None:
         mission_type = getattr(msg, "mission_type", _MISSION)
-        if mission_type in (_MISSION, M.MAV_MISSION_TYPE_ALL):
-            self.items = []
         self._upload = None
-        self._ack(origin, M.MAV_MISSION_ACCEPTED, mission_type)
+        if mission_type in (_MISSION, M.MAV_MISSION_TYPE_ALL):
+            self._clear(origin)
+        else:
+            self._ack(origin, M.MAV_MISSION_ACCEPTED, mission_type)
 
     def on_partial_list(self, origin: Origin, msg: Any) -> None:
         self._ack(origin, M.MAV_MISSION_UNSUPPORTED, getattr(msg, "mission_type", _MISSION))
@@ -222,7 +450,7 @@ class MissionServer:
         if up.retries >= self._retries:
             self._upload = None
             self._ack(up.origin, M.MAV_MISSION_OPERATION_CANCELLED, _MISSION)
-            self._notify("mission upload timed out", Severity.WARNING)
+            self._notify("mission upload timed out; previous mission kept", Severity.WARNING)
             return
         up.retries += 1
         self._request_next()
@@ -235,9 +463,9 @@ class MissionServer:
             return
         up.last_request_s = self._clock()
         o = up.origin
-        self._send(
-            o, M.MAVLink_mission_request_int_message(o.sysid, o.compid, len(up.items), _MISSION)
-        )
+        request = (M.MAVLink_mission_request_message if up.legacy
+                   else M.MAVLink_mission_request_int_message)
+        self._send(o, request(o.sysid, o.compid, len(up.items), _MISSION))
 
     def _ack(self, origin: Origin, result: int, mission_type: int) -> None:
         self._send(

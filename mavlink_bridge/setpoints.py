@@ -3,9 +3,11 @@
 Pure functions, no I/O: each takes the fields of one MAVLink command or
 message plus the latest telemetry and returns either :class:`Setpoints` (what
 to ask the vehicle for, with notes on anything ignored), :data:`NO_CHANGE`, or
-:class:`Denied` with the reason.  The vehicle has no horizontal navigation:
-latitude/longitude targets are ignored (and said so); altitude is always
-taken in the frame it was sent in.
+:class:`Denied` with the reason.  Horizontal targets of DO_REPOSITION,
+NAV_LOITER_UNLIM and guided MISSION_ITEMs are read by :func:`horizontal_target`
+(the bridge sends the vehicle there); the SET_POSITION_TARGET_* streams only
+set the altitude (their horizontal part is ignored, and said so); altitude is
+always taken in the frame it was sent in.
 
 Frames (MAV_FRAME): 0 GLOBAL and 5 GLOBAL_INT are altitudes above mean sea
 level; 3 GLOBAL_RELATIVE_ALT and 6 GLOBAL_RELATIVE_ALT_INT are above home;
@@ -169,7 +171,42 @@ def do_change_altitude(p1: float, p2: float, t: VehicleTelemetry) -> Outcome:
 
 
 def _horizontal_note(given: bool) -> tuple[str, ...]:
-    return ("horizontal target ignored: no waypoint navigation",) if given else ()
+    return ("horizontal target ignored: send DO_REPOSITION to go there",) if given else ()
+
+
+#: Largest loiter radius a command may ask for (m), as the autopilot's items allow.
+MAX_LOITER_RADIUS_M = 5000.0
+
+
+def horizontal_target(x: float, y: float, is_int: bool) -> tuple[float, float] | Denied | None:
+    """(lat_rad, lon_rad) of a command's x/y, None when no position is given, or why refused.
+
+    COMMAND_INT carries degE7 integers (INT32_MAX = unchanged); COMMAND_LONG
+    degrees as floats (NaN = unchanged).  0, 0 is "no position" (PX4 and
+    ArduPilot use it so).
+    """
+    if is_int:
+        if x == INT32_MAX or y == INT32_MAX or (x == 0 and y == 0):
+            return None
+        lat, lon = x * 1e-7, y * 1e-7
+    else:
+        if math.isnan(x) or math.isnan(y) or (x == 0.0 and y == 0.0):
+            return None
+        lat, lon = x, y
+    if not (math.isfinite(lat) and abs(lat) <= 90.0):
+        return Denied(f"latitude {lat} is not in [-90, 90] deg")
+    if not (math.isfinite(lon) and abs(lon) <= 180.0):
+        return Denied(f"longitude {lon} is not in [-180, 180] deg")
+    return math.radians(lat), math.radians(lon)
+
+
+def loiter_radius(radius_m: float) -> float | Denied:
+    """A command's loiter radius (m; > 0 clockwise, < 0 counter-clockwise; 0 or NaN: default)."""
+    if math.isnan(radius_m):
+        return 0.0
+    if not (math.isfinite(radius_m) and abs(radius_m) <= MAX_LOITER_RADIUS_M):
+        return Denied(f"loiter radius {radius_m} m must be within ±{MAX_LOITER_RADIUS_M:g} m")
+    return radius_m
 
 
 def do_reposition(
@@ -257,7 +294,7 @@ def position_target_local(
 def guided_mission_item(frame: int, x: float, y: float, z: float, t: VehicleTelemetry) -> Outcome:
     """MISSION_ITEM(_INT) with current = 2 (go to) or 3 (change altitude, MAVProxy ``changealt``).
 
-    x and y are only used to tell whether a horizontal target was given.
+    Here only the altitude is used: the bridge sends a go-to with a position
+    (x, y not both 0) to the vehicle instead.
     """
-    given = not (x == 0 and y == 0)
-    return _pack(altitude_msl(z, frame, t), None, _horizontal_note(given))
+    return _pack(altitude_msl(z, frame, t), None)

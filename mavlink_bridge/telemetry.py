@@ -34,6 +34,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 5.0,
     M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 5.0,
     M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 5.0,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,  # built by the bridge (it knows the seq numbering)
 }
 
 # REQUEST_DATA_STREAM groups (MAV_DATA_STREAM), following ArduPilot's grouping.
@@ -42,6 +43,7 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         M.MAVLINK_MSG_ID_SYS_STATUS,
         M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        M.MAVLINK_MSG_ID_MISSION_CURRENT,
     ),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,),
@@ -89,9 +91,16 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
 )
 
+#: ArduPlane's custom_mode numbers (``Mode::Number`` in ArduPlane/mode.h) for our modes: the
+#: HEARTBEAT says MAV_AUTOPILOT_ARDUPILOTMEGA so that QGroundControl, MAVProxy and MAVSDK name
+#: and set the modes as they do for ArduPlane (see docs/mavlink.md).
+PLANE_MODES: dict[str, int] = {"AUTO": 10, "RTL": 11, "LOITER": 12, "GUIDED": 15}
+#: base_mode as ArduPlane sets it for these modes (GCS_MAVLINK_Plane::base_mode: GUIDED and
+#: STABILIZE, never AUTO_ENABLED), plus CUSTOM_MODE_ENABLED.
 MODE_FLAGS: dict[str, int] = {
-    "GUIDED": M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED,
-    "AUTO": M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_AUTO_ENABLED,
+    mode: M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+    | M.MAV_MODE_FLAG_GUIDED_ENABLED
+    for mode in PLANE_MODES
 }
 
 _UINT16_MAX = 65535
@@ -151,7 +160,7 @@ def heartbeat(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> 
     else:
         status = M.MAV_STATE_STANDBY
     return M.MAVLink_heartbeat_message(
-        M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC, base, 0, status, 3
+        M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_ARDUPILOTMEGA, base, PLANE_MODES[t.mode], status, 3
     )
 
 

@@ -3,8 +3,8 @@
 The bridge knows nothing of JSBSim or of the control law.  Each control tick
 the runner hands it one :class:`VehicleTelemetry`; in the other direction the
 bridge calls the small :class:`Vehicle` protocol that the runner implements
-(setpoints, parameters, arming, mode).  Nothing here imports pymavlink, so the
-runner can build these objects without it.
+(setpoints, parameters, arming, mode, missions and navigation).  Nothing here
+imports pymavlink, so the runner can build these objects without it.
 """
 
 from __future__ import annotations
@@ -15,10 +15,17 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Protocol
 
-#: Flight modes the bridge can report and request.  GUIDED: holding the
-#: altitude/airspeed setpoints that ground stations send; AUTO: a scripted
-#: mission is changing the setpoints itself.
-MODES: tuple[str, ...] = ("GUIDED", "AUTO")
+#: Flight modes the bridge can report and request.  GUIDED: flying to (and
+#: loitering at) the point a ground station sent, holding its altitude/airspeed
+#: setpoints; AUTO: flying the mission; LOITER: circling where it was; RTL:
+#: returning to home and loitering over it.
+MODES: tuple[str, ...] = ("GUIDED", "AUTO", "LOITER", "RTL")
+
+#: The kinds of mission item the vehicle flies (the names of the autopilot's NavItem kinds).
+MISSION_KINDS: tuple[str, ...] = (
+    "waypoint", "loiter_unlim", "loiter_turns", "loiter_time", "loiter_to_alt", "rtl",
+    "change_speed", "jump",
+)
 
 #: MAVLink limits that the runner's names must respect.
 PARAM_NAME_MAX = 16
@@ -86,6 +93,10 @@ class VehicleTelemetry:
     mode: str = "GUIDED"  # one of MODES
     healthy: bool = True  # False: controller/estimator guard flags raised
     in_air: bool = True
+    #: Index of the active item in the mission handed to ``load_mission`` (−1: none).
+    mission_current: int = -1
+    #: Items (indices as ``mission_current``) reached since the previous telemetry, in order.
+    mission_reached: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_s) and self.time_s >= 0.0):
@@ -133,10 +144,52 @@ class SetpointRequest:
 
 @dataclass(frozen=True, slots=True)
 class Result:
-    """The vehicle's answer to a request; ``reason`` says why when refused."""
+    """The vehicle's answer to a request; ``reason`` says why when refused.
+
+    For a refused mission, ``item`` is the index of the offending item (−1: the
+    mission as a whole) and ``field`` the offending field ("lat", "lon", "alt",
+    "param1".."param4", or "" when not one field), so that the MISSION_ACK can
+    name it.
+    """
 
     accepted: bool
     reason: str = ""
+    item: int = -1
+    field: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItem:
+    """One mission item as the bridge hands it to the vehicle (SI units, radians, MSL).
+
+    The bridge has converted the MAVLink frame and scaling; the vehicle
+    converts the position to its own frame and validates the rest.  ``kind``
+    is one of :data:`MISSION_KINDS`.  lat/lon None: where the vehicle is when
+    the item starts (loiters given at 0, 0); alt None: keep the altitude
+    target.  ``radius_m`` > 0 clockwise, < 0 counter-clockwise, 0 the
+    vehicle's default; ``acceptance_m`` 0 the default; ``pass_by_m`` 0 through
+    the point.  ``jump_to`` is an index into the list handed to
+    ``load_mission``; ``repeat`` −1 forever.
+    """
+
+    kind: str
+    lat_rad: float | None = None
+    lon_rad: float | None = None
+    alt_msl_m: float | None = None
+    acceptance_m: float = 0.0
+    pass_by_m: float = 0.0
+    radius_m: float = 0.0
+    turns: float = 0.0
+    time_s: float = 0.0
+    speed_mps: float | None = None
+    jump_to: int = -1
+    repeat: int = 0
+
+    def __post_init__(self) -> None:
+        if self.kind not in MISSION_KINDS:
+            raise ValueError(f"mission item kind must be one of {MISSION_KINDS}, got {self.kind!r}")
+        if (self.lat_rad is None) != (self.lon_rad is None):
+            raise ValueError("lat_rad and lon_rad go together: give both or neither")
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,7 +222,44 @@ class Vehicle(Protocol):
         ...
 
     def set_mode(self, mode: str) -> Result:
-        """Switch to one of :data:`MODES`."""
+        """Switch to one of :data:`MODES` (AUTO resumes the mission at its current item)."""
+        ...
+
+    def load_mission(self, items: Sequence[MissionItem]) -> Result:
+        """Replace the mission (not started: the mode is kept); when refused the old one stays."""
+        ...
+
+    def clear_mission(self) -> Result:
+        """Forget the mission (in AUTO the vehicle loiters where it is)."""
+        ...
+
+    def set_current(self, index: int) -> Result:
+        """Make item ``index`` the active one (flown at once in AUTO)."""
+        ...
+
+    def start_mission(self, first: int = 0) -> Result:
+        """Switch to AUTO and fly the mission from item ``first``."""
+        ...
+
+    def pause(self) -> Result:
+        """Loiter where it is (the mode is kept); ``resume`` carries on."""
+        ...
+
+    def resume(self) -> Result:
+        """Carry on after ``pause``."""
+        ...
+
+    def goto(self, lat_rad: float, lon_rad: float, alt_msl_m: float | None,
+             radius_m: float = 0.0) -> Result:
+        """GUIDED: fly to the point and loiter there (alt None: keep the altitude target)."""
+        ...
+
+    def loiter_here(self, radius_m: float = 0.0) -> Result:
+        """LOITER about the present position."""
+        ...
+
+    def return_to_launch(self) -> Result:
+        """RTL: fly home and loiter over it."""
         ...
 
 
@@ -198,5 +288,6 @@ class BridgeCounters:
     params_refused: int = 0
     statustexts_sent: int = 0
     statustexts_dropped: int = 0  # queue full
+    failsafes: int = 0  # link-loss failsafes triggered (no GCS HEARTBEAT for FS_LONG_TIMEOUT)
     packets_sent: int = 0
     send_errors: int = 0

@@ -26,6 +26,7 @@ from typing import Any
 
 from mavlink_bridge import (
     MavlinkBridge,
+    MissionItem,
     ParamInfo,
     Result,
     SetpointRequest,
@@ -100,6 +101,12 @@ class FakeVehicle:
         self.mode = "GUIDED"
         self.accepted: list[tuple[float, float, SetpointRequest]] = []  # (sim t, h_m, request)
         self.refused: list[SetpointRequest] = []
+        # navigation: what the bridge asked for (the fake does not fly it)
+        self.mission: list[MissionItem] = []
+        self.current = -1
+        self.paused = False
+        self.nav_calls: list[tuple[Any, ...]] = []  # ("goto", lat, lon, alt, radius), …
+        self._reached: list[int] = []
         self._lock = threading.Lock()
 
     # -- the Vehicle protocol --------------------------------------------------
@@ -150,8 +157,82 @@ class FakeVehicle:
         return Result(True)
 
     def set_mode(self, mode: str) -> Result:
+        if mode == "AUTO" and not self.mission:
+            return Result(False, "no mission loaded")
+        if mode == "AUTO" and self.current < 0:
+            self.current = 0
         self.mode = mode
+        self.nav_calls.append(("mode", mode))
         return Result(True)
+
+    def load_mission(self, items: Sequence[MissionItem]) -> Result:
+        lo_h = HOME_ALT_M + self.values["ENV_H_MIN_M"]
+        hi_h = HOME_ALT_M + self.values["ENV_H_MAX_M"]
+        for i, it in enumerate(items):
+            if it.alt_msl_m is not None and not lo_h <= it.alt_msl_m <= hi_h:
+                return Result(False, f"altitude {it.alt_msl_m:.1f} m outside [{lo_h:.0f}, "
+                              f"{hi_h:.0f}] m MSL", item=i, field="alt")
+        with self._lock:
+            self.mission = list(items)
+            self.current = 0
+        self.nav_calls.append(("load", len(items)))
+        return Result(True)
+
+    def clear_mission(self) -> Result:
+        with self._lock:
+            self.mission, self.current = [], -1
+        self.nav_calls.append(("clear",))
+        return Result(True)
+
+    def set_current(self, index: int) -> Result:
+        if not 0 <= index < len(self.mission):
+            return Result(False, f"no item {index}")
+        self.current = index
+        self.nav_calls.append(("current", index))
+        return Result(True)
+
+    def start_mission(self, first: int = 0) -> Result:
+        if not 0 <= first < len(self.mission):
+            return Result(False, f"no item {first}")
+        self.current, self.mode = first, "AUTO"
+        self.nav_calls.append(("start", first))
+        return Result(True)
+
+    def pause(self) -> Result:
+        self.paused = True
+        self.nav_calls.append(("pause",))
+        return Result(True)
+
+    def resume(self) -> Result:
+        self.paused = False
+        self.nav_calls.append(("resume",))
+        return Result(True)
+
+    def goto(self, lat_rad: float, lon_rad: float, alt_msl_m: float | None,
+             radius_m: float = 0.0) -> Result:
+        if alt_msl_m is not None:
+            answer = self.request_setpoint(SetpointRequest(alt_msl_m, None, "goto"))
+            if not answer.accepted:
+                return answer
+        self.mode = "GUIDED"
+        self.nav_calls.append(("goto", lat_rad, lon_rad, alt_msl_m, radius_m))
+        return Result(True)
+
+    def loiter_here(self, radius_m: float = 0.0) -> Result:
+        self.mode = "LOITER"
+        self.nav_calls.append(("loiter", radius_m))
+        return Result(True)
+
+    def return_to_launch(self) -> Result:
+        self.mode = "RTL"
+        self.nav_calls.append(("rtl",))
+        return Result(True)
+
+    def reach(self, index: int) -> None:
+        """Test hook: item ``index`` reached; the next one becomes current."""
+        with self._lock:
+            self._reached.append(index)
+            self.current = index + 1 if index + 1 < len(self.mission) else -1
 
     # -- simulation ------------------------------------------------------------
 
@@ -200,7 +281,13 @@ class FakeVehicle:
                 named_values={"h_err": self.h_sp_m - self.h_m, "v_err": self.v_sp_mps - self.v_mps},
                 armed=self.armed,
                 mode=self.mode,
+                mission_current=self.current,
+                mission_reached=tuple(self._drain_reached()),
             )
+
+    def _drain_reached(self) -> list[int]:
+        out, self._reached = self._reached, []
+        return out
 
     def settle_time_bound_s(
         self, delta: float, rate_limit: float, tau_s: float, tol: float

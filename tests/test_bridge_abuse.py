@@ -219,7 +219,7 @@ def test_signing_refuses_unsigned_and_forged_commands() -> None:
         assert not unsigned.acks and vehicle.h_sp_m == h_sp and vehicle.values["SHP_TAU_H_S"] == 2.0
         assert bridge.counters.unsigned_refused == 2
         # Reading stays open to unsigned ground stations.
-        assert len(unsigned.fetch_params()) == len(vehicle.params())
+        assert len(unsigned.fetch_params()) == len(vehicle.params()) + 1  # + FS_LONG_TIMEOUT
 
         # Signed with the wrong key, and a replay of a genuine signed command: refused.
         forged = _pack(

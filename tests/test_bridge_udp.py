@@ -50,11 +50,12 @@ def rig(tmp_path: Path) -> Iterator[Rig]:
 def test_heartbeat_within_two_seconds(rig: Rig) -> None:
     hb = rig.gs.wait("HEARTBEAT", timeout_s=2.0)
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
-    assert hb.type == M.MAV_TYPE_FIXED_WING and hb.autopilot == M.MAV_AUTOPILOT_GENERIC
+    assert hb.type == M.MAV_TYPE_FIXED_WING and hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
     assert (
-        hb.base_mode & M.MAV_MODE_FLAG_GUIDED_ENABLED
+        hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     )
+    assert mavutil.mode_string_v10(hb) == "GUIDED" and hb.custom_mode == 15  # ArduPlane GUIDED
     assert hb.system_status == M.MAV_STATE_ACTIVE
     assert hb.get_msgbuf()[0] == 0xFD  # MAVLink 2
 
@@ -93,8 +94,10 @@ def test_telemetry_streams_carry_the_vehicle_state(rig: Rig) -> None:
 def test_parameters_fetch_set_read_and_refuse(rig: Rig) -> None:
     gs, v = rig.gs, rig.vehicle
     params = gs.fetch_params()
-    assert sorted(params) == sorted(p.name for p in v.params())
-    assert {m.param_count for m in params.values()} == {len(v.params())}
+    # the vehicle's parameters, then the bridge's own failsafe timeout
+    assert sorted(params) == sorted([*(p.name for p in v.params()), "FS_LONG_TIMEOUT"])
+    assert {m.param_count for m in params.values()} == {len(v.params()) + 1}
+    assert params["FS_LONG_TIMEOUT"].param_value == 5.0
     assert params["LAT_MODE"].param_type == M.MAV_PARAM_TYPE_INT32
 
     echo = gs.set_param("SHP_TAU_H_S", 1.5)
@@ -179,7 +182,8 @@ def test_every_command_gets_one_true_ack(rig: Rig) -> None:
     home = HOME_ALT_M
     expect = [
         ((M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_GUIDED_ENABLED | 16), M.MAV_RESULT_ACCEPTED),
-        ((M.MAV_CMD_DO_SET_MODE, 1, 6, 0), M.MAV_RESULT_ACCEPTED),  # MAVSDK: PX4 OFFBOARD
+        ((M.MAV_CMD_DO_SET_MODE, 1, 15), M.MAV_RESULT_ACCEPTED),  # ArduPlane GUIDED
+        ((M.MAV_CMD_DO_SET_MODE, 1, 6, 0), M.MAV_RESULT_DENIED),  # ArduPlane FBWB: not offered
         ((M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED), M.MAV_RESULT_DENIED),
         ((M.MAV_CMD_COMPONENT_ARM_DISARM, 1), M.MAV_RESULT_ACCEPTED),
         ((M.MAV_CMD_COMPONENT_ARM_DISARM, 0), M.MAV_RESULT_DENIED),  # the fake refuses
@@ -234,7 +238,12 @@ def test_command_int_and_position_targets(rig: Rig) -> None:
     )
     ack = gs.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION)
     assert ack.result == M.MAV_RESULT_ACCEPTED and v.h_sp_m == HOME_ALT_M + 150
-    gs.wait_text(lambda text: "horizontal target ignored" in text)
+    gs.wait_text(lambda text: "then loiter" in text)
+    goto = [c for c in v.nav_calls if c[0] == "goto"]
+    assert len(goto) == 1
+    _, lat, lon, alt, radius = goto[0]
+    assert (math.degrees(lat), math.degrees(lon)) == pytest.approx((47.397742, 8.545594), abs=1e-9)
+    assert (alt, radius) == (HOME_ALT_M + 150, 0.0)
     # GUIDED_CHANGE_ALTITUDE over COMMAND_INT in the relative frame.
     gs.command_int(
         M.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
@@ -339,7 +348,7 @@ def test_mission_handshakes(rig: Rig) -> None:
             z,
         )
     assert gs.wait("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
-    gs.wait_text(lambda text: "not flown" in text)
+    gs.wait_text(lambda text: "mission of 2 items accepted" in text)
     mav.mission_request_list_send(1, 1)
     assert gs.wait("MISSION_COUNT").count == 2
     for seq, (x, y, z) in enumerate(items):

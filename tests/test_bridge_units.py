@@ -233,16 +233,25 @@ def test_servo_pwm_mapping() -> None:
 
 def test_heartbeat_mode_and_status() -> None:
     hb = tm.heartbeat(telem(), _ctx(), BridgeCounters())
-    assert hb.type == mavlink.MAV_TYPE_FIXED_WING and hb.autopilot == mavlink.MAV_AUTOPILOT_GENERIC
-    assert hb.base_mode & mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    assert hb.type == mavlink.MAV_TYPE_FIXED_WING
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert hb.system_status == mavlink.MAV_STATE_ACTIVE
     auto = tm.heartbeat(telem(mode="AUTO", armed=False, healthy=False), _ctx(), BridgeCounters())
-    assert auto.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED
-    assert not auto.base_mode & (
-        mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-    )
+    assert not auto.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert auto.system_status == mavlink.MAV_STATE_CRITICAL
+
+
+@pytest.mark.parametrize("mode", ["GUIDED", "AUTO", "LOITER", "RTL"])
+def test_heartbeat_mode_is_named_as_ardupilot_tools_name_it(mode: str) -> None:
+    """pymavlink's own decoder (what MAVProxy prints and its ``mode`` command uses) names the
+    mode from the HEARTBEAT, and its ArduPlane table maps the name back to the same number."""
+    from pymavlink import mavutil
+
+    hb = tm.heartbeat(telem(mode=mode), _ctx(), BridgeCounters())
+    assert mavutil.mode_string_v10(hb) == mode
+    assert mavutil.mode_mapping_byname(mavlink.MAV_TYPE_FIXED_WING)[mode] == hb.custom_mode
 
 
 def test_nav_controller_errors_are_setpoint_minus_measurement() -> None:
