@@ -293,6 +293,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--follow-mission", action="store_true",
                    help="fly the mission's own altitude/airspeed profile until a ground station "
                         "sends a setpoint (default: hold the start state)")
+    s.add_argument("--fs-timeout", type=float, metavar="S",
+                   help="link-loss failsafe: RTL after S simulated seconds without a ground-"
+                        "station heartbeat (default 5, as ArduPlane's FS_LONG_TIMEOUT; 0 off; "
+                        "at --speed X give at least 3*X); also the FS_LONG_TIMEOUT parameter")
     _add_viewer_args(s)
     s.set_defaults(func=cmd_serve)
     return ap

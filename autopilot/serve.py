@@ -1,10 +1,13 @@
 """Wiring between a :class:`~autopilot.loop.Flight` and the MAVLink bridge.
 
-``flywing serve`` flies until stopped, paced to the wall clock, holding the
-altitude/airspeed setpoints that ground stations send; ``flywing fly
---mavlink`` streams the same telemetry during a scripted run (where
-setpoints are refused: the mission is in charge).  The bridge only sees
-plain data (:mod:`mavlink_bridge.types`); this module is the adapter.
+``flywing serve`` flies until stopped, paced to the wall clock, where ground
+stations send it: altitude/airspeed setpoints, missions, go-to points, loiter
+and RTL (the flight's :class:`~autopilot.guidance.navigator.Navigator` flies
+them); ``flywing fly --mavlink`` streams the same telemetry during a scripted
+run (where commands are refused: the mission is in charge).  The bridge only
+sees plain data (:mod:`mavlink_bridge.types`); this module is the adapter: it
+converts the bridge's items (lat/lon in radians, altitudes MSL) to the
+navigator's (metres north/east of home) and its exceptions to refusals.
 """
 
 from __future__ import annotations
@@ -14,18 +17,24 @@ import math
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import cast
 
 from autopilot.envelope import FlightEnvelope
+from autopilot.guidance.navigator import Navigator, with_params
+from autopilot.guidance.navitems import NavItem, NavKind, latlon_to_ne
 from autopilot.loop import EventLog, ExitStatus, Flight, run
 from autopilot.messages import Command, Measurement
 from autopilot.mission import MissionError, load_mission, parse_mission
-from autopilot.parameters import ENVELOPE_PARAMS, Param
+from autopilot.parameters import ENVELOPE_PARAMS, NAV_PARAMS, Param
 from autopilot.paths import file_problem
 from autopilot.sinks.factory import announce, check_linger, linger, viewer_sinks
 from mavlink_bridge import (
+    DEFAULT_GCS_TIMEOUT_S,
+    BridgeConfig,
     MavlinkBridge,
+    MissionItem,
     ParamInfo,
     Result,
     SetpointRequest,
@@ -45,10 +54,29 @@ BRIDGE_PERIOD_S = 0.01
 #: is due and otherwise looks for ground-station requests every 50 ms of simulated time.
 STREAMER_POLL_S = 0.05
 SIGNING_ENV = "FLYWING_MAVLINK_KEY"
+#: The link-loss timeout should span this many ground-station heartbeat periods (1 s of wall
+#: clock each, ``--speed`` s of simulated time), as ArduPlane's 5 s spans five at real time.
+GCS_HEARTBEAT_MARGIN = 3.0
+
+
+def _field(reason: str) -> str:
+    """Which MAVLink item field a refusal's reason is about ("" if none in particular)."""
+    r = reason.lower()
+    if "jump" in r:
+        return "param1"
+    if "altitude" in r or "alt_msl" in r:
+        return "alt"
+    if "airspeed" in r or "speed" in r:
+        return "param2"
+    if "position" in r or "home" in r or "north" in r or "east" in r:
+        return "lat"
+    if "radius" in r:
+        return "param3"
+    return ""
 
 
 class FlightVehicle:
-    """The :class:`mavlink_bridge.Vehicle` protocol on top of a flight."""
+    """The :class:`mavlink_bridge.Vehicle` protocol on top of a flight (and its navigator)."""
 
     def __init__(self, flight: Flight, scripted: bool = False,
                  envelope: FlightEnvelope | None = None, follow_mission: bool = False) -> None:
@@ -88,10 +116,14 @@ class FlightVehicle:
         spec = self.flight.spec
         vals = spec.param_values(self.flight.config)
         env = self.envelope
-        return [ParamInfo(p.name, vals[p.name], False, _doc(p)) for p in spec.parameters] + [
+        out = [ParamInfo(p.name, vals[p.name], False, _doc(p)) for p in spec.parameters] + [
             ParamInfo(p.name, env.value(p.name), False, _doc(p))
             for p in ENVELOPE_PARAMS
         ]
+        if not self.scripted and self.navigator is not None:
+            nav_values = self.navigator.params.values()
+            out += [ParamInfo(p.name, nav_values[p.name], False, _doc(p)) for p in NAV_PARAMS]
+        return out
 
     def set_param(self, name: str, value: float) -> Result:
         spec = self.flight.spec
@@ -102,6 +134,13 @@ class FlightVehicle:
                 return Result(False, f"{name}: {exc}" if not str(exc).startswith(name)
                               else str(exc))
             self.envelope = env
+            self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
+            return Result(True)
+        if name in NAV_PARAMS and not self.scripted and self.navigator is not None:
+            try:
+                with_params(self.navigator, {name: float(value)})
+            except ValueError as exc:
+                return Result(False, str(exc))
             self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
             return Result(True)
         if name not in spec.parameters:
@@ -120,12 +159,114 @@ class FlightVehicle:
         self.armed = True
         return Result(True)
 
-    def set_mode(self, mode: str) -> Result:
-        if self.scripted and mode != "AUTO":
-            return Result(False, "a scripted mission is flying: only AUTO")
-        if not self.scripted and mode != "GUIDED":
-            return Result(False, "serve holds ground-station setpoints: only GUIDED")
+    # -- navigation -------------------------------------------------------------------
+
+    @property
+    def navigator(self) -> Navigator | None:
+        """The flight's mission executor (None: a flight without one)."""
+        nav: Navigator | None = getattr(self.flight, "navigator", None)
+        return nav
+
+    def _ne(self, lat_rad: float, lon_rad: float) -> tuple[float, float]:
+        lat0, lon0, _ = self.flight.plant.home
+        return latlon_to_ne(lat_rad, lon_rad, lat0, lon0)
+
+    def _nav(self, what: str, call: Callable[[], object]) -> Result:
+        """Run a navigator command; a ValueError is the refusal's reason (nothing changed)."""
+        if self.scripted:
+            return Result(False, "a scripted mission is flying: navigation commands refused")
+        if self.navigator is None:
+            return Result(False, "this flight has no navigator")
+        try:
+            call()
+        except ValueError as exc:
+            return Result(False, str(exc))
+        self.following = False  # navigation targets replace the mission's own profile
+        self.flight.event(f"{what} (ground station)", notify=False)  # the bridge says it
         return Result(True)
+
+    def _need(self) -> Navigator:
+        nav = self.navigator
+        assert nav is not None  # _nav checked
+        return nav
+
+    def nav_item(self, it: MissionItem) -> NavItem:
+        """The navigator's item for the bridge's ``it`` (ValueError: why it cannot be)."""
+        n: float | None = None
+        e: float | None = None
+        if it.lat_rad is not None and it.lon_rad is not None:
+            n, e = self._ne(it.lat_rad, it.lon_rad)
+        return NavItem(cast(NavKind, it.kind), n, e, it.alt_msl_m, acceptance_m=it.acceptance_m,
+                       pass_by_m=it.pass_by_m, radius_m=it.radius_m, turns=it.turns,
+                       time_s=it.time_s, speed_mps=it.speed_mps, jump_to=it.jump_to,
+                       repeat=it.repeat)
+
+    def load_mission(self, items: Sequence[MissionItem]) -> Result:
+        if self.scripted:
+            return Result(False, "a scripted mission is flying: uploads refused")
+        nav = self.navigator
+        if nav is None:
+            return Result(False, "this flight has no navigator")
+        converted: list[NavItem] = []
+        for i, it in enumerate(items):
+            try:
+                item = self.nav_item(it)
+            except ValueError as exc:
+                return Result(False, f"item {i} ({it.kind}): {exc}", i, _field(str(exc)))
+            reason = nav.check_item(i, item, len(items))
+            if reason is not None:
+                return Result(False, reason, i, _field(reason))
+            converted.append(item)
+        try:
+            nav.load_mission(converted)
+        except ValueError as exc:
+            return Result(False, str(exc), -1, _field(str(exc)))
+        self.flight.event(f"mission of {len(converted)} items loaded (ground station)",
+                          notify=False)
+        return Result(True)
+
+    def clear_mission(self) -> Result:
+        return self._nav("mission cleared", lambda: self._need().clear_mission())
+
+    def set_current(self, index: int) -> Result:
+        return self._nav(f"current item {index}", lambda: self._need().set_current(index))
+
+    def start_mission(self, first: int = 0) -> Result:
+        return self._nav(f"mission started at item {first}",
+                         lambda: self._need().start_mission(first))
+
+    def pause(self) -> Result:
+        return self._nav("paused", lambda: self._need().pause())
+
+    def resume(self) -> Result:
+        return self._nav("resumed", lambda: self._need().resume())
+
+    def goto(self, lat_rad: float, lon_rad: float, alt_msl_m: float | None,
+             radius_m: float = 0.0) -> Result:
+        n, e = self._ne(lat_rad, lon_rad)
+        return self._nav(f"go to {n:.0f} m N, {e:.0f} m E",
+                         lambda: self._need().goto(n, e, alt_msl_m, radius_m))
+
+    def loiter_here(self, radius_m: float = 0.0) -> Result:
+        return self._nav("loiter here", lambda: self._need().loiter_here(radius_m))
+
+    def return_to_launch(self) -> Result:
+        return self._nav("return to launch", lambda: self._need().return_to_launch())
+
+    def set_mode(self, mode: str) -> Result:
+        if self.scripted:
+            return (Result(True) if mode == "AUTO"
+                    else Result(False, "a scripted mission is flying: only AUTO"))
+        return self._nav(f"mode {mode}", lambda: self._need().set_mode(mode))
+
+    def nav_state(self) -> tuple[str, int, tuple[int, ...], float]:
+        """(mode, active item or -1, items reached since the last call, bank command rad)."""
+        nav = self.navigator
+        if self.scripted or nav is None:
+            return ("AUTO" if self.scripted else "GUIDED"), -1, (), 0.0
+        reached = tuple(ev.seq for ev in nav.pop_events() if ev.kind == "reached")
+        phi = nav.last.phi_cmd_rad
+        return nav.mode, nav.current if nav.mission else -1, reached, phi or 0.0
 
 
 def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
@@ -136,6 +277,10 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
     lat0, lon0, h_home = fl.plant.home
     d = fl.diag
     h_sp, v_sp = vehicle.setpoint if not vehicle.following else (fl.ref.h_m, fl.ref.v_mps)
+    target = fl.reference.target
+    if target is not None and not vehicle.following:
+        h_sp, v_sp = target  # navigation may have moved it (mission items, RTL altitude)
+    mode, current, reached, phi_sp = vehicle.nav_state()
     named: dict[str, float] = {}
     if d is not None:
         values = fl.spec.diag_values(d)
@@ -151,9 +296,9 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
         throttle=m.throttle_pos, alt_setpoint_msl_m=h_sp, airspeed_setpoint_mps=v_sp,
         elevator_rad=c.elevator_rad, aileron_rad=c.aileron_rad, rudder_rad=c.rudder_rad,
         throttle_cmd=c.throttle, wind_n_mps=tr.wind_n_mps, wind_e_mps=tr.wind_e_mps,
-        heading_setpoint_rad=fl.heading_ref_rad, named_values=named,
-        armed=vehicle.armed, mode="AUTO" if vehicle.scripted else "GUIDED",
-        healthy=healthy,
+        roll_setpoint_rad=phi_sp, heading_setpoint_rad=fl.heading_ref_rad, named_values=named,
+        armed=vehicle.armed, mode=mode, healthy=healthy, mission_current=current,
+        mission_reached=reached,
     )
 
 
@@ -244,13 +389,15 @@ class Server:
 
     def __init__(self, mission_path: Path | None, endpoints: Sequence[str], controller: str,
                  config: str | None = None, tlog_path: str | Path | None = None,
-                 signing_key: bytes | None = None, follow_mission: bool = False) -> None:
+                 signing_key: bytes | None = None, follow_mission: bool = False,
+                 gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S) -> None:
         mission = (load_mission(mission_path) if mission_path is not None
                    else parse_mission(SERVE_DEFAULT, Path("<serve default>")))
+        cfg = BridgeConfig(gcs_timeout_s=gcs_timeout_s)  # ValueError names a bad timeout
         self.flight = Flight(mission, controller, config)
         self.vehicle = FlightVehicle(self.flight, follow_mission=follow_mission)
-        self.bridge = MavlinkBridge(self.vehicle, list(endpoints), tlog_path=tlog_path,
-                                    signing_key=signing_key)
+        self.bridge = MavlinkBridge(self.vehicle, list(endpoints), config=cfg,
+                                    tlog_path=tlog_path, signing_key=signing_key)
         self._events = EventForwarder()
         self._every = max(1, round(BRIDGE_PERIOD_S / self.flight.dt_s))
 
@@ -281,6 +428,19 @@ def serve(args: argparse.Namespace) -> int:
     if not (math.isfinite(speed) and speed > 0):
         print(f"flywing: --speed must be > 0, got {args.speed}", file=sys.stderr)
         return 2
+    fs_timeout = getattr(args, "fs_timeout", None)
+    if fs_timeout is None:
+        fs_timeout = DEFAULT_GCS_TIMEOUT_S
+    if not (math.isfinite(fs_timeout) and (fs_timeout == 0.0 or 1.0 <= fs_timeout <= 3600.0)):
+        print(f"flywing: --fs-timeout must be 0 (off) or in [1, 3600] simulated seconds, got "
+              f"{fs_timeout}", file=sys.stderr)
+        return 2
+    if 0.0 < fs_timeout < GCS_HEARTBEAT_MARGIN * speed:
+        print(f"flywing serve: note: at --speed {speed:g} a ground station's 1-Hz heartbeat "
+              f"comes every {speed:g} s of simulated time; the link-loss failsafe "
+              f"(--fs-timeout {fs_timeout:g} s, simulated) may trigger while the link is fine: "
+              f"give --fs-timeout {GCS_HEARTBEAT_MARGIN * speed:g} or more (or 0: off)",
+              file=sys.stderr)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print(f"flywing: --duration must be a number of simulated seconds > 0, got "
               f"{args.duration}", file=sys.stderr)
@@ -305,7 +465,8 @@ def serve(args: argparse.Namespace) -> int:
     try:
         srv = Server(args.mission, args.mavlink or [DEFAULT_ENDPOINT], args.controller,
                      args.config, tlog, key,
-                     follow_mission=bool(getattr(args, "follow_mission", False)))
+                     follow_mission=bool(getattr(args, "follow_mission", False)),
+                     gcs_timeout_s=fs_timeout)
     except (MissionError, ValueError, OSError) as exc:
         print(f"flywing: {exc}", file=sys.stderr)
         return 2

@@ -6,7 +6,13 @@ The runner builds a :class:`MavlinkBridge` with an object implementing
 refused.
 """
 
-from mavlink_bridge.bridge import DEFAULT_ENDPOINTS, BridgeConfig, MavlinkBridge
+from mavlink_bridge.bridge import (
+    DEFAULT_ENDPOINTS,
+    DEFAULT_GCS_TIMEOUT_S,
+    FS_TIMEOUT_PARAM,
+    BridgeConfig,
+    MavlinkBridge,
+)
 from mavlink_bridge.transport import SIGNING_KEY_ENV, EndpointSpec, load_signing_key
 from mavlink_bridge.types import (
     MISSION_KINDS,
@@ -23,6 +29,8 @@ from mavlink_bridge.types import (
 
 __all__ = [
     "DEFAULT_ENDPOINTS",
+    "DEFAULT_GCS_TIMEOUT_S",
+    "FS_TIMEOUT_PARAM",
     "MISSION_KINDS",
     "MODES",
     "SIGNING_KEY_ENV",

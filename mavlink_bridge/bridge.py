@@ -88,6 +88,8 @@ _PLANE_MODES = {v: k for k, v in tm.PLANE_MODES.items()}
 #: The failsafe parameter the bridge itself serves (after the vehicle's parameters).
 FS_TIMEOUT_PARAM = "FS_LONG_TIMEOUT"
 FS_TIMEOUT_MAX_S = 3600.0
+#: ArduPlane's FS_LONG_TIMEOUT default (s).
+DEFAULT_GCS_TIMEOUT_S = 5.0
 # MISSION_STATE (MISSION_CURRENT.mission_state)
 _MS_NO_MISSION, _MS_NOT_STARTED, _MS_ACTIVE = 1, 2, 3
 
@@ -138,7 +140,7 @@ class BridgeConfig:
     mission_retries: int = 5
     #: Ground-station link-loss failsafe: RTL after this much simulated time without a GCS
     #: HEARTBEAT (once one was heard); 0 = off.  Served as the FS_LONG_TIMEOUT parameter.
-    gcs_timeout_s: float = 5.0
+    gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S
     statustext_queue: int = 32  # waiting STATUSTEXTs; more are dropped and counted
     statustexts_per_tick: int = 8
     max_named_values: int = 32  # NAMED_VALUE_FLOATs per period

@@ -72,7 +72,9 @@ def test_heartbeat_and_fixed_wing_identity(rig: Rig) -> None:
     hb = rig.run(2000, lambda m: m.get_type() == "HEARTBEAT") or rig.last.get("HEARTBEAT")
     assert hb is not None, "no HEARTBEAT within 2 simulated seconds"
     assert hb.type == mavlink.MAV_TYPE_FIXED_WING
-    assert hb.autopilot == mavlink.MAV_AUTOPILOT_GENERIC
+    # ArduPlane's identity and mode numbers, so that ground tools name the mode
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert mavutil.mode_string_v10(hb) == "GUIDED"
 
 
 def test_change_altitude_and_speed_are_flown(rig: Rig) -> None:
