@@ -153,8 +153,8 @@ def convert(it: Item, t: VehicleTelemetry) -> MissionItem | Refusal:
     c = it.command
     if c not in SUPPORTED_COMMANDS:
         return Refusal(M.MAV_MISSION_UNSUPPORTED,
-                       "not supported (supported: " + ", ".join(
-                           command_name(k) for k in SUPPORTED_COMMANDS) + ")")
+                       "not supported (flown: NAV_WAYPOINT, NAV_LOITER_UNLIM/TURNS/TIME/TO_ALT, "
+                       "NAV_RETURN_TO_LAUNCH, DO_CHANGE_SPEED, DO_JUMP)")
     if c in _POSITIONED:
         pos = _position(it, t, optional=c != M.MAV_CMD_NAV_WAYPOINT)
         if isinstance(pos, Refusal):
