@@ -114,7 +114,7 @@ class Rig:
         out = []
         for seq in range(count):
             self.mav.mission_request_int_send(1, 1, seq)
-            out.append(self.wait("MISSION_ITEM_INT", lambda m, s=seq: m.seq == s))
+            out.append(self.wait("MISSION_ITEM_INT", lambda m, want=seq: bool(m.seq == want)))
         self.mav.mission_ack_send(1, 1, M.MAV_MISSION_ACCEPTED)
         return out
 
