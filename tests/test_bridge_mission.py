@@ -25,6 +25,10 @@ LAT0, LON0 = math.degrees(HOME_LAT_RAD), math.degrees(HOME_LON_RAD)
 NAN = math.nan
 
 
+def _seq_is(seq: int) -> Callable[[Any], bool]:
+    return lambda m: bool(m.seq == seq)
+
+
 class Rig:
     """Bridge + fake vehicle + pymavlink GCS, stepped together by the test."""
 
@@ -114,7 +118,7 @@ class Rig:
         out = []
         for seq in range(count):
             self.mav.mission_request_int_send(1, 1, seq)
-            out.append(self.wait("MISSION_ITEM_INT", lambda m, want=seq: bool(m.seq == want)))
+            out.append(self.wait("MISSION_ITEM_INT", _seq_is(seq)))
         self.mav.mission_ack_send(1, 1, M.MAV_MISSION_ACCEPTED)
         return out
 
