@@ -106,7 +106,7 @@ def test_mavproxy_tunes_and_commands(tmp_path: Path) -> None:
         bridge = MavlinkBridge(vehicle, [f"udpout:127.0.0.1:{port}"], tlog_path=tlog)
         runner = FakeRunner(bridge, vehicle, speed=2.0).start()
         console.expect(r"Detected vehicle 1:1")
-        console.expect(r"Received 9 parameters", timeout_s=40.0)
+        console.expect(r"Received 10 parameters", timeout_s=40.0)  # 9 + FS_LONG_TIMEOUT
 
         console.send("param show SHP_TAU_H_S")
         console.expect(r"SHP_TAU_H_S\s+2(\.0+)?\b")

@@ -7,6 +7,7 @@ stopped with SIGINT (Ctrl-C) and must exit cleanly with its files closed.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -86,3 +87,105 @@ def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
     assert (M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_RESULT_DENIED) in acks
     joined = " ".join(texts)
     assert "DO_CHANGE_ALTITUDE: alt 120" in joined or "alt 120.0 m" in joined, joined
+
+
+# A WPL mission as MAVProxy's `wp save` writes it: line 0 the home slot (frame 0, absolute),
+# then items in the relative frame.  North/east offsets (m) from home, on the home's sphere.
+WP_NE_ALT = [(1000.0, 0.0, 100.0), (1000.0, 400.0, 110.0), (600.0, 400.0, 110.0)]
+SPEED = 3.0  # serve's pace (the flight computes ~2.5-3x real time on one core)
+
+
+def _wpl(home_lat: float, home_lon: float) -> str:
+    lines = ["QGC WPL 110",
+             f"0\t1\t0\t16\t0\t0\t0\t0\t{home_lat:.8f}\t{home_lon:.8f}\t0.000000\t1"]
+    for i, (n, e, alt) in enumerate(WP_NE_ALT, start=1):
+        lat = home_lat + math.degrees(n / 6_371_000.0)
+        lon = home_lon + math.degrees(e / (6_371_000.0 * math.cos(math.radians(home_lat))))
+        lines.append(f"{i}\t0\t3\t16\t0\t0\t0\t0\t{lat:.8f}\t{lon:.8f}\t{alt:.6f}\t1")
+    return "\n".join(lines) + "\n"
+
+
+def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) -> None:
+    from autopilot.plant.jsbsim_plant import InitialState
+
+    ic = InitialState()
+    home_lat_rad, home_lon_rad = ic.lat_rad, ic.lon_rad
+    port = free_udp_port()
+    tlog = tmp_path / "serve.tlog"
+    env = dict(os.environ, HOME=str(tmp_path), MAVLINK20="1",
+               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proxy = subprocess.Popen(
+        [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}",
+         "--target-system=1", "--target-component=1"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=tmp_path, env=env,
+    )
+    console = Console(proxy)
+    server = None
+    out = ""
+    try:
+        console.expect(r"Waiting for heartbeat", timeout_s=30.0)
+        server = subprocess.Popen(
+            [sys.executable, "-m", "autopilot.cli", "serve", "--mavlink",
+             f"udpout:127.0.0.1:{port}", "--speed", str(SPEED), "--duration", "400",
+             "--fs-timeout", str(5 * SPEED), "--tlog", str(tlog)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
+        )
+        console.expect(r"Detected vehicle 1:1", timeout_s=30.0)
+        console.expect(r"Received \d+ parameters", timeout_s=60.0)
+        # the serve default starts over the plant's default home point
+        home_lat, home_lon = math.degrees(home_lat_rad), math.degrees(home_lon_rad)
+        wpl = tmp_path / "square.txt"
+        wpl.write_text(_wpl(home_lat, home_lon))
+        console.send(f"wp load {wpl}")
+        console.expect(r"Sent all 4 waypoints", timeout_s=20.0)
+        console.expect(r"mission of 4 items accepted \(item 0 is the home slot", timeout_s=20.0)
+        console.send("mode auto")
+        console.expect(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", timeout_s=20.0)
+        console.expect(r"Mode AUTO", timeout_s=20.0)
+        console.expect(r"waypoint 2", timeout_s=120.0)  # MAVProxy's MISSION_CURRENT readout
+        console.expect(r"waypoint 3", timeout_s=120.0)
+        console.expect(r"mission complete", timeout_s=120.0)
+        console.expect(r"Mode LOITER", timeout_s=30.0)
+    finally:
+        if proxy.stdin is not None:
+            proxy.stdin.close()
+        try:
+            proxy.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proxy.kill()
+        if server is not None:
+            server.send_signal(signal.SIGINT)
+            try:
+                out, _ = server.communicate(timeout=20)
+            except subprocess.TimeoutExpired:
+                server.kill()
+                pytest.fail("flywing serve did not stop on SIGINT")
+    assert server.returncode == 0, out
+
+    log = mavutil.mavlink_connection(str(tlog), dialect="common")
+    uploaded, reached, current, acks, track = [], [], [], [], []
+    while (m := log.recv_match()) is not None:
+        kind = m.get_type()
+        if kind == "MISSION_ITEM_INT" and m.get_srcSystem() != 1:
+            uploaded.append(m)
+        elif kind == "MISSION_ITEM_REACHED":
+            reached.append(m.seq)
+        elif kind == "MISSION_CURRENT":
+            current.append(m.seq)
+        elif kind == "MISSION_ACK" and m.get_srcSystem() == 1:
+            acks.append(m.type)
+        elif kind == "GLOBAL_POSITION_INT":
+            track.append((m.lat * 1e-7, m.lon * 1e-7))
+    assert [m.seq for m in uploaded] == [0, 1, 2, 3] and uploaded[0].frame == 0
+    assert acks == [M.MAV_MISSION_ACCEPTED]
+    assert reached == [1, 2, 3], reached  # every waypoint, in order, in MAVLink numbering
+    first = [s for i, s in enumerate(current) if i == 0 or s != current[i - 1]]
+    assert first[-3:] == [1, 2, 3], first
+    # and the wing really went there: closest approach to each waypoint
+    for (n, e, _), wp in zip(WP_NE_ALT, uploaded[1:], strict=True):
+        lat, lon = wp.x * 1e-7, wp.y * 1e-7
+        closest = min(math.hypot((la - lat) * 111_195.0,
+                                 (lo - lon) * 111_195.0 * math.cos(math.radians(lat)))
+                      for la, lo in track)
+        assert closest < 100.0, f"waypoint {n:.0f} N {e:.0f} E: closest {closest:.0f} m"
