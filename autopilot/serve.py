@@ -88,6 +88,8 @@ class FlightVehicle:
         self.setpoint = (h0, flight.measurement.v_mps)
         #: Flying the mission's own reference until a ground station sends a setpoint.
         self.following = scripted or follow_mission
+        #: The navigator flew the mission to its end (reported as MISSION_STATE_COMPLETE).
+        self.mission_complete = False
         if not self.following:
             flight.reference.set_target(*self.setpoint)
 
@@ -264,9 +266,16 @@ class FlightVehicle:
         nav = self.navigator
         if self.scripted or nav is None:
             return ("AUTO" if self.scripted else "GUIDED"), -1, (), 0.0
-        reached = tuple(ev.seq for ev in nav.pop_events() if ev.kind == "reached")
+        reached: list[int] = []
+        for ev in nav.pop_events():
+            if ev.kind == "reached":
+                reached.append(ev.seq)
+            elif ev.kind == "mission_end":
+                self.mission_complete = True
+            elif ev.kind == "current" or (ev.kind == "mode" and ev.text == "AUTO"):
+                self.mission_complete = False
         phi = nav.last.phi_cmd_rad
-        return nav.mode, nav.current if nav.mission else -1, reached, phi or 0.0
+        return nav.mode, nav.current if nav.mission else -1, tuple(reached), phi or 0.0
 
 
 def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
@@ -298,7 +307,7 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
         throttle_cmd=c.throttle, wind_n_mps=tr.wind_n_mps, wind_e_mps=tr.wind_e_mps,
         roll_setpoint_rad=phi_sp, heading_setpoint_rad=fl.heading_ref_rad, named_values=named,
         armed=vehicle.armed, mode=mode, healthy=healthy, mission_current=current,
-        mission_reached=reached,
+        mission_reached=reached, mission_complete=vehicle.mission_complete,
     )
 
 

@@ -91,7 +91,7 @@ FS_TIMEOUT_MAX_S = 3600.0
 #: ArduPlane's FS_LONG_TIMEOUT default (s).
 DEFAULT_GCS_TIMEOUT_S = 5.0
 # MISSION_STATE (MISSION_CURRENT.mission_state)
-_MS_NO_MISSION, _MS_NOT_STARTED, _MS_ACTIVE = 1, 2, 3
+_MS_NO_MISSION, _MS_NOT_STARTED, _MS_ACTIVE, _MS_COMPLETE = 1, 2, 3, 5
 
 _FTP_ACK, _FTP_NAK, _FTP_ERR_UNKNOWN_COMMAND = 128, 129, 7
 
@@ -700,6 +700,8 @@ class MavlinkBridge:
         seq = mission.seq_of(t.mission_current) if t.mission_current >= 0 else 0
         if n == 0:
             state = _MS_NO_MISSION
+        elif t.mission_complete:
+            state = _MS_COMPLETE
         elif t.mode == "AUTO" and t.mission_current >= 0:
             state = _MS_ACTIVE
         else:
@@ -712,6 +714,8 @@ class MavlinkBridge:
             self._broadcast(M.MAVLink_mission_item_reached_message(
                 max(0, min(self._mission.seq_of(index), 65535))))
         seq = self._mission.seq_of(t.mission_current) if t.mission_current >= 0 else -1
+        if t.mission_complete:
+            seq = -2 - seq  # a change of state worth announcing, not a new item
         if seq != self._mission_seq_sent:
             self._mission_seq_sent = seq
             if self._mission.items:

@@ -97,6 +97,8 @@ class VehicleTelemetry:
     mission_current: int = -1
     #: Items (indices as ``mission_current``) reached since the previous telemetry, in order.
     mission_reached: tuple[int, ...] = ()
+    #: The mission was flown to its end (and not restarted since).
+    mission_complete: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_s) and self.time_s >= 0.0):

@@ -3,8 +3,9 @@
 ``pip install mavsdk`` (4.x) is the native binding: the MAVSDK C++ library runs
 in this process (no ``mavsdk_server``), driven through its blocking Python API
 as a script would.  One session (module fixture) does what a MAVSDK user does:
-connect, read telemetry, ``set_current_speed``, ``goto_location``, read and
-write a parameter.  The evidence is what MAVSDK returned and the served
+connect, read telemetry, ``set_current_speed``, ``goto_location`` (6 km ahead,
+so that the wing flies straight on into the headwind while the test watches),
+read and write a parameter.  The evidence is what MAVSDK returned and the served
 vehicle's .tlog (what MAVSDK sent, what the bridge answered, the setpoints the
 vehicle then held, the flight that followed).
 
@@ -53,6 +54,7 @@ V0_MPS = 25.0  # initial airspeed (m/s)
 HEADWIND_MPS = 5.0  # constant, along the path; the wing flies north
 GROUNDSPEED_CMD_MPS = 28.0  # what MAVSDK asks for (set_current_speed sends ground speed)
 ALT_CMD_M = 130.0  # goto_location altitude (m AMSL)
+GOTO_AHEAD_M = 6000.0  # goto_location this far north of the wing (beyond the test's flight)
 L_OH_NEW = 1500.0  # an accepted value
 L_OH_BAD = -3.0  # refused: a Lipschitz gain must be > 0
 
@@ -97,6 +99,7 @@ class Session:
     in_air: bool | None = None
     speed_result: Any = None  # ActionResult of set_current_speed (or its error's result)
     goto_target: tuple[float, float] = (math.nan, math.nan)  # lat, lon (deg) sent
+    goto_start: tuple[float, float] = (math.nan, math.nan)  # where the wing was then
     goto_result: Any = None
     l_oh_initial: float = math.nan
     l_oh_set_result: Any = None
@@ -232,10 +235,11 @@ def _fly(tmp: Path) -> Session:
         except ActionError as exc:
             s.speed_result = exc.result
         p = tel.position()
-        s.goto_target = (p.latitude_deg, p.longitude_deg)
+        s.goto_target = (p.latitude_deg + math.degrees(GOTO_AHEAD_M / 6_371_000.0),
+                         p.longitude_deg)
+        s.goto_start = (p.latitude_deg, p.longitude_deg)
         try:
-            s.goto_result = action.goto_location(p.latitude_deg, p.longitude_deg, ALT_CMD_M,
-                                                 math.nan)
+            s.goto_result = action.goto_location(*s.goto_target, ALT_CMD_M, math.nan)
         except ActionError as exc:
             s.goto_result = exc.result
 
@@ -308,8 +312,8 @@ def test_mavsdk_discovers_the_vehicle_and_reads_telemetry(session: Session) -> N
     h = s.health
     assert h.is_gyrometer_calibration_ok and h.is_accelerometer_calibration_ok
     assert h.is_global_position_ok and h.is_local_position_ok and h.is_home_position_ok
-    # MAV_AUTOPILOT_GENERIC with no custom mode: MAVSDK cannot name the mode
-    # (it only decodes PX4 and ArduPilot custom modes), so it says UNKNOWN.
+    # ArduPlane's GUIDED (custom mode 15): MAVSDK 4.1's ArduPlane table has no name for it,
+    # so it says UNKNOWN (it names AUTO, RTL and LOITER: see test_serve_mavsdk_mission.py).
     assert s.flight_mode == FlightMode.UNKNOWN
 
 
@@ -319,8 +323,13 @@ def test_every_command_mavsdk_sent_got_one_ack(session: Session) -> None:
     acks = [m for _, m in session.from_bridge("COMMAND_ACK")]
     assert sorted(m.command for m in cmds) == sorted(a.command for a in acks)
     assert all(a.target_system == cmds[0].get_srcSystem() for a in acks)
-    # no mode change is asked for before goto_location (MAVSDK does that for PX4 only)
-    assert not session.commands(M.MAV_CMD_DO_SET_MODE)
+    # for an ArduPilot vehicle MAVSDK asks for GUIDED (ArduPlane custom mode 15) before
+    # goto_location, and nothing else
+    modes = session.commands(M.MAV_CMD_DO_SET_MODE)
+    assert [(int(m.param1) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, m.param2) for _, m in modes] == [
+        (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15.0)]
+    assert session.acks(M.MAV_CMD_DO_SET_MODE) == [M.MAV_RESULT_ACCEPTED]
+    assert modes[0][0] <= session.commands(M.MAV_CMD_DO_REPOSITION)[0][0]
     assert not session.from_mavsdk("SET_MODE")
 
 
@@ -347,22 +356,27 @@ def test_set_current_speed_is_ground_speed_converted_with_the_wind(session: Sess
     assert fw.airspeed_m_s == pytest.approx(va, abs=0.2), fw
 
 
-def test_goto_location_changes_the_altitude(session: Session) -> None:
+def test_goto_location_flies_there_at_its_altitude(session: Session) -> None:
     s = session
     sent = s.commands(M.MAV_CMD_DO_REPOSITION)
     assert len(sent) == 1, sent
     t_cmd, cmd = sent[0]
-    # COMMAND_INT, frame GLOBAL (altitude AMSL), lat/lon in degE7, z the altitude,
-    # param1 (ground speed) NaN = unchanged, param4 (yaw) NaN
+    # COMMAND_INT, frame GLOBAL (altitude AMSL), lat/lon in degE7, z the altitude; for an
+    # ArduPilot vehicle param1 (ground speed) 0 = unchanged, param4 (yaw) NaN
     assert cmd.get_type() == "COMMAND_INT"
     assert cmd.frame == M.MAV_FRAME_GLOBAL
     assert cmd.x == round(s.goto_target[0] * 1e7) and cmd.y == round(s.goto_target[1] * 1e7)
     assert cmd.z == ALT_CMD_M
-    assert math.isnan(cmd.param1) and math.isnan(cmd.param4)
+    assert cmd.param1 == 0.0 and math.isnan(cmd.param4)
     assert s.acks(M.MAV_CMD_DO_REPOSITION) == [M.MAV_RESULT_ACCEPTED]
     assert s.goto_result == ActionResult.SUCCESS
     texts = " | ".join(text for _, text in s.texts)
-    assert "horizontal target ignored" in texts
+    assert "DO_REPOSITION: to " in texts and "then loiter" in texts, texts
+    # it flies towards the point: straight north (the point is 6 km ahead)
+    p0, p1 = s.goto_start, s.final_position
+    flown_m = (p1.latitude_deg - p0[0]) * math.radians(1.0) * 6_371_000.0
+    assert flown_m > 200.0, flown_m  # (the test watches for some 15 s of simulated time)
+    assert abs(p1.longitude_deg - p0[1]) * 111_000.0 * math.cos(math.radians(p0[0])) < 20.0
     held = [(t, h) for t, h, _ in s.held_setpoints() if t > t_cmd + 0.05]
     assert held and all(h == pytest.approx(ALT_CMD_M, abs=0.1) for _, h in held)
 
