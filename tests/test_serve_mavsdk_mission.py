@@ -58,8 +58,12 @@ def _fly(tmp: Path) -> tuple[Session, dict[str, Any]]:
     r: dict[str, Any] = {"progress": []}
     tlog = tmp / "serve.tlog"
     port = free_udp_port()
-    mavsdk.log_subscribe(lambda level, message, _f, _l: s.mavsdk_log.append(
-        f"{level.name}: {message}") or True)
+
+    def on_log(level: Any, message: str, _file: Any, _line: int) -> bool:
+        s.mavsdk_log.append(f"{level.name}: {message}")
+        return True  # keep MAVSDK's coloured lines off the test output
+
+    mavsdk.log_subscribe(on_log)
     drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     server = None
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
