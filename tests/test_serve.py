@@ -164,3 +164,15 @@ def test_ascii_text_spells_out_the_symbols_our_messages_use() -> None:
 
     assert ascii_text("need 5 m ≤ floor · 1 m/s² at 3°") == "need 5 m <= floor * 1 m/s^2 at 3 deg"
     assert ascii_text("caf\u00e9 ✓") == "cafe ?"
+
+
+@pytest.mark.parametrize("value", ["0.5", "nan", "-1", "4000"])
+def test_bad_fs_timeout_is_a_one_line_usage_error(value: str) -> None:
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "autopilot.cli", "serve", "--fs-timeout", value,
+                          "--duration", "1"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--fs-timeout must be 0 (off) or in [1, 3600]" in lines[0], lines
