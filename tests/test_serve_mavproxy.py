@@ -145,8 +145,10 @@ def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) ->
         console.expect(r"Mode AUTO", timeout_s=20.0)
         console.expect(r"waypoint 2", timeout_s=120.0)  # MAVProxy's MISSION_CURRENT readout
         console.expect(r"waypoint 3", timeout_s=120.0)
-        console.expect(r"mission complete", timeout_s=120.0)
-        console.expect(r"Mode LOITER", timeout_s=30.0)
+        # the end of the mission: the navigator loiters about the last point (MAVProxy shows
+        # the HEARTBEAT's mode; the "[nav] mission complete" STATUSTEXT is checked in the
+        # .tlog below: MAVProxy was once seen not to print the "AP:" lines of a busy run)
+        console.expect(r"Mode LOITER", timeout_s=120.0)
     finally:
         if proxy.stdin is not None:
             proxy.stdin.close()
@@ -164,7 +166,7 @@ def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) ->
     assert server.returncode == 0, out
 
     log = mavutil.mavlink_connection(str(tlog), dialect="common")
-    uploaded, reached, current, acks, track = [], [], [], [], []
+    uploaded, reached, current, acks, track, texts = [], [], [], [], [], []
     while (m := log.recv_match()) is not None:
         kind = m.get_type()
         if kind == "MISSION_ITEM_INT" and m.get_srcSystem() != 1:
@@ -177,9 +179,12 @@ def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) ->
             acks.append(m.type)
         elif kind == "GLOBAL_POSITION_INT":
             track.append((m.lat * 1e-7, m.lon * 1e-7))
+        elif kind == "STATUSTEXT" and m.get_srcSystem() == 1:
+            texts.append(m.text)
     assert [m.seq for m in uploaded] == [0, 1, 2, 3] and uploaded[0].frame == 0
     assert acks == [M.MAV_MISSION_ACCEPTED]
     assert reached == [1, 2, 3], reached  # every waypoint, in order, in MAVLink numbering
+    assert any(t.startswith("[nav] mission complete") for t in texts), texts
     first = [s for i, s in enumerate(current) if i == 0 or s != current[i - 1]]
     assert first[-3:] == [1, 2, 3], first
     # and the wing really went there: closest approach to each waypoint

@@ -49,10 +49,12 @@ class Rig:
                                               source_component=190, dialect="common")
         self.heartbeats = True
         self._next_hb_s = 0.0
-        self.texts: list[tuple[float, str]] = []
+        self.texts: list[tuple[float, str]] = []  # (t, STATUSTEXT)
+        self._chunks: dict[int, str] = {}
         self.track: list[tuple[float, float, float, float]] = []  # t, lat, lon, alt MSL
         self.modes: list[tuple[float, str]] = []  # HEARTBEAT mode as pymavlink names it
         self.acks: list[Any] = []
+        self.mission_msgs: list[Any] = []  # MISSION_REQUEST_INT and MISSION_ACK
         self.home: tuple[float, float] | None = None
 
     @property
@@ -83,10 +85,17 @@ class Rig:
             self.home = (m.latitude * 1e-7, m.longitude * 1e-7)
         elif kind == "HEARTBEAT":
             self.modes.append((t, mavutil.mode_string_v10(m)))
-        elif kind == "STATUSTEXT":
-            self.texts.append((t, m.text))
+        elif kind == "STATUSTEXT":  # chunks (id > 0) joined
+            if m.id == 0:
+                self.texts.append((t, m.text))
+            else:
+                self._chunks[m.id] = self._chunks.get(m.id, "") + m.text
+                if len(m.text) < 50:
+                    self.texts.append((t, self._chunks.pop(m.id)))
         elif kind == "COMMAND_ACK":
             self.acks.append(m)
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_ACK"):
+            self.mission_msgs.append(m)
         else:
             return False
         return True
@@ -208,3 +217,50 @@ def test_link_loss_failsafe_then_control_back() -> None:
         assert r.srv.bridge.counters.failsafes == 1
     finally:
         r.close()
+
+
+def _upload(r: Rig, items: list[tuple[int, int, float, float, float, float, float, float]]
+            ) -> tuple[int, str]:
+    """Upload (frame, command, p1, p2, p3, lat, lon, alt) items: the MISSION_ACK type and the
+    STATUSTEXTs that followed (joined)."""
+    n0 = len(r.texts)
+    r.gcs.mav.mission_count_send(1, 1, len(items))
+    for _ in range(len(items) + 1):
+        k = len(r.mission_msgs)
+        assert r.run(1.0, lambda k=k: len(r.mission_msgs) > k), \
+            "no MISSION_REQUEST_INT or MISSION_ACK within 1 s"
+        m = r.mission_msgs[k]
+        if m.get_type() == "MISSION_ACK":
+            r.run(0.1)
+            return int(m.type), " | ".join(t for _, t in r.texts[n0:])
+        frame, cmd, p1, p2, p3, lat, lon, alt = items[m.seq]
+        r.gcs.mav.mission_item_int_send(1, 1, m.seq, frame, cmd, 0, 1, p1, p2, p3, 0.0,
+                                        round(lat * 1e7), round(lon * 1e7), alt)
+    raise AssertionError("the upload did not end")
+
+
+def test_bad_uploads_are_refused_by_the_real_vehicle_and_the_mission_kept(rig: Rig) -> None:
+    assert rig.home is not None
+    lat0, lon0 = rig.home
+    nav = rig.srv.flight.navigator
+    rel, wp = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT
+    a = _offset(lat0, lon0, 800.0, 0.0)
+    b = _offset(lat0, lon0, 800.0, 400.0)
+    good = [(rel, wp, 0.0, 0.0, 0.0, *a, 100.0), (rel, wp, 0.0, 0.0, 0.0, *b, 100.0)]
+    assert _upload(rig, good)[0] == M.MAV_MISSION_ACCEPTED
+    kept = nav.mission
+    assert len(kept) == 2 and kept[0].north_m == pytest.approx(800.0, abs=1.0)
+    far = _offset(lat0, lon0, 60_000.0, 0.0)
+    for items, code, text in [
+        ([good[0], (rel, wp, 0.0, 0.0, 0.0, *b, 4000.0)], M.MAV_MISSION_INVALID_PARAM7,
+         "item 1"),  # above the envelope's ceiling
+        ([(rel, wp, 0.0, 0.0, 0.0, *far, 100.0)], M.MAV_MISSION_INVALID_PARAM5_X,
+         "beyond the 50000 m limit"),
+        ([good[0], (M.MAV_FRAME_MISSION, M.MAV_CMD_DO_CHANGE_SPEED, 0.0, 80.0, -1.0, 0.0, 0.0,
+                    0.0)], M.MAV_MISSION_INVALID_PARAM2, "item 1"),  # 80 m/s: too fast
+    ]:
+        result, texts = _upload(rig, items)
+        assert result == code, texts
+        assert text in texts and "previous mission kept" in texts, texts
+        assert nav.mission == kept
+    assert rig.srv.step()  # and it flies on
