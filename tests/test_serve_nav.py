@@ -219,6 +219,10 @@ def test_link_loss_failsafe_then_control_back() -> None:
         r.close()
 
 
+def _more_than(items: list[Any], k: int) -> Callable[[], bool]:
+    return lambda: len(items) > k
+
+
 def _upload(r: Rig, items: list[tuple[int, int, float, float, float, float, float, float]]
             ) -> tuple[int, str]:
     """Upload (frame, command, p1, p2, p3, lat, lon, alt) items: the MISSION_ACK type and the
@@ -227,7 +231,7 @@ def _upload(r: Rig, items: list[tuple[int, int, float, float, float, float, floa
     r.gcs.mav.mission_count_send(1, 1, len(items))
     for _ in range(len(items) + 1):
         k = len(r.mission_msgs)
-        assert r.run(1.0, lambda k=k: len(r.mission_msgs) > k), \
+        assert r.run(1.0, _more_than(r.mission_msgs, k)), \
             "no MISSION_REQUEST_INT or MISSION_ACK within 1 s"
         m = r.mission_msgs[k]
         if m.get_type() == "MISSION_ACK":
