@@ -56,6 +56,7 @@ class Rig:
         self.acks: list[Any] = []
         self.mission_msgs: list[Any] = []  # MISSION_REQUEST_INT and MISSION_ACK
         self.home: tuple[float, float] | None = None
+        self.figures: dict[str, float] = {}  # what a test measured (printed by __main__)
 
     @property
     def t_s(self) -> float:
@@ -169,6 +170,9 @@ def test_reposition_1500_m_then_loiter_then_rtl(rig: Rig) -> None:
            if t > t_arrive + 10.0]
     assert lap[-1][0] - lap[0][0] > 15.0
     errors = [abs(d - radius_m) for _, d, _ in lap]
+    rig.figures.update(arrive_s=t_arrive, loiter_err_max_m=max(errors),
+                       loiter_err_rms_m=math.sqrt(sum(e * e for e in errors) / len(errors)),
+                       loiter_alt_err_max_m=max(abs(h - alt_t) for _, _, h in lap))
     assert max(errors) < 15.0, f"radius error up to {max(errors):.1f} m (R = {radius_m} m)"
     assert sum(e * e for e in errors) / len(errors) < 8.0 ** 2
     assert all(abs(h - alt_t) < 2.0 for _, _, h in lap), "the altitude of the go-to is held"
@@ -184,6 +188,7 @@ def test_reposition_1500_m_then_loiter_then_rtl(rig: Rig) -> None:
     d_end = [_haversine_m(la, lo, home_lat, home_lon) for t, la, lo, _ in rig.track
              if t > rig.t_s - 7.0]
     assert max(d_end) < radius_m + 30.0, "it stays over home (loitering)"
+    rig.figures.update(rtl_from_m=d_start, home_dist_max_m=max(d_end), t_end_s=rig.t_s)
     assert rig.mode() == "RTL"
 
 
@@ -268,3 +273,13 @@ def test_bad_uploads_are_refused_by_the_real_vehicle_and_the_mission_kept(rig: R
         assert text in texts and "previous mission kept" in texts, texts
         assert nav.mission == kept
     assert rig.srv.step()  # and it flies on
+
+
+if __name__ == "__main__":  # PYTHONPATH=.:tests python tests/test_serve_nav.py: the figures
+    r = Rig()
+    try:
+        assert r.run(5.0, lambda: r.home is not None and bool(r.track) and bool(r.modes))
+        test_reposition_1500_m_then_loiter_then_rtl(r)
+        print({k: round(v, 2) for k, v in r.figures.items()})
+    finally:
+        r.close()
