@@ -194,7 +194,7 @@ def test_flood_leaves_it_flying_and_bounded(flying: tuple) -> None:  # type: ign
     gs.wait("HEARTBEAT", timeout_s=2.0)
     ack = gs.command(M.MAV_CMD_DO_CHANGE_ALTITUDE, 110.0, 3, timeout_s=1.0, retries=4)
     assert ack.result == M.MAV_RESULT_ACCEPTED and vehicle.h_sp_m == HOME_ALT_M + 110
-    assert len(gs.fetch_params()) == len(vehicle.params())
+    assert len(gs.fetch_params()) == len(vehicle.params()) + 1  # + the bridge's FS_LONG_TIMEOUT
 
 
 KEY = hashlib.sha256(b"flywing signing test").digest()
