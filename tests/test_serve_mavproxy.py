@@ -23,6 +23,25 @@ M = mavutil.mavlink
 REPO = Path(__file__).resolve().parent.parent
 
 
+def _stop(proxy: subprocess.Popen[str], server: subprocess.Popen[str] | None) -> str:
+    """End MAVProxy (its console closed) and `flywing serve` (SIGINT); serve's output."""
+    if proxy.stdin is not None:
+        proxy.stdin.close()
+    try:
+        proxy.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        proxy.kill()
+    if server is None:
+        return ""
+    server.send_signal(signal.SIGINT)
+    try:
+        out, _ = server.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        server.kill()
+        pytest.fail("flywing serve did not stop on SIGINT")
+    return str(out)
+
+
 def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
     port = free_udp_port()
     tlog = tmp_path / "serve.tlog"
@@ -59,19 +78,7 @@ def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
         console.send("setspeed 90")  # beyond the envelope
         console.expect(r"Got COMMAND_ACK: DO_CHANGE_SPEED: DENIED")
     finally:
-        if proxy.stdin is not None:
-            proxy.stdin.close()
-        try:
-            proxy.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proxy.kill()
-        if server is not None:
-            server.send_signal(signal.SIGINT)
-            try:
-                out, _ = server.communicate(timeout=20)
-            except subprocess.TimeoutExpired:
-                server.kill()
-                pytest.fail("flywing serve did not stop on SIGINT")
+        out = _stop(proxy, server)
     assert server.returncode == 0, out
     assert "stopped at t =" in out
 
@@ -150,19 +157,7 @@ def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) ->
         # .tlog below: MAVProxy was once seen not to print the "AP:" lines of a busy run)
         console.expect(r"Mode LOITER", timeout_s=120.0)
     finally:
-        if proxy.stdin is not None:
-            proxy.stdin.close()
-        try:
-            proxy.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proxy.kill()
-        if server is not None:
-            server.send_signal(signal.SIGINT)
-            try:
-                out, _ = server.communicate(timeout=20)
-            except subprocess.TimeoutExpired:
-                server.kill()
-                pytest.fail("flywing serve did not stop on SIGINT")
+        out = _stop(proxy, server)
     assert server.returncode == 0, out
 
     log = mavutil.mavlink_connection(str(tlog), dialect="common")
