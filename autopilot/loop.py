@@ -15,7 +15,7 @@ import enum
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from typing import Any, Protocol
 
@@ -131,7 +131,12 @@ class Flight:
         ignored = sorted(set(mission.gains) - set(own))
         self.dt_s = mission.dt_s
         self.log = EventLog()
-        self.sim = Simulation(mission, self.params, seed, sensors, envelope, event=self.event)
+        #: What the plant flies: the nominal parameters changed by the mission's [aircraft]
+        #: table (the controller keeps the nominal ones: model error).
+        self.plant_params = (replace(self.params, **mission.aircraft) if mission.aircraft
+                             else self.params)
+        self.sim = Simulation(mission, self.plant_params, seed, sensors, envelope,
+                              event=self.event)
         self.autopilot = Autopilot(self.spec.build(self.params, self.config, self.dt_s))
         self._autopilot_step = self.autopilot.step
         #: The estimator between a realistic sensor suite and the autopilot (None: the

@@ -53,7 +53,8 @@ class OnlineMetrics:
     """
 
     __slots__ = ("_band_h", "_band_v", "_bounds", "_cur", "_i", "_next", "_prev",
-                 "max_elevator_rate_radps", "max_throttle_rate_ps", "segments")
+                 "max_elevator_rate_radps", "max_throttle_rate_ps", "segments",
+                 "tv_elevator_rad", "tv_throttle")
 
     def __init__(self, boundaries_s: Sequence[float], band_h_m: float, band_v_mps: float
                  ) -> None:
@@ -67,6 +68,9 @@ class OnlineMetrics:
         self._prev: tuple[float, float, float] | None = None
         self.max_elevator_rate_radps = 0.0
         self.max_throttle_rate_ps = 0.0
+        #: Total variation of the commands (Σ |Δδe| in rad, Σ |Δδt|): control activity.
+        self.tv_elevator_rad = 0.0
+        self.tv_throttle = 0.0
 
     def add(self, t: float, e_h: float, e_v: float, elevator: float, throttle: float,
             commanded: bool = True) -> None:
@@ -106,7 +110,10 @@ class OnlineMetrics:
         prev = self._prev
         if prev is not None and t > prev[0]:
             dt = t - prev[0]
-            re, rt = abs(elevator - prev[1]) / dt, abs(throttle - prev[2]) / dt
+            de, dth = abs(elevator - prev[1]), abs(throttle - prev[2])
+            self.tv_elevator_rad += de
+            self.tv_throttle += dth
+            re, rt = de / dt, dth / dt
             if re > self.max_elevator_rate_radps:
                 self.max_elevator_rate_radps = re
             if rt > self.max_throttle_rate_ps:

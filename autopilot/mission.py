@@ -26,6 +26,22 @@ SERVOS = ("ideal", "servo")
 NOISE_SIGNALS = (
     "h_m", "v_mps", "gamma_rad", "alpha_rad", "q_radps", "throttle_pos", "throttle_rate_ps",
 )
+#: The [aircraft] table: the plant's parameters a mission may change (model error: the
+#: controllers keep the nominal model), absolute SI values, with the range each is refused
+#: outside and what it is (AircraftParams' field of the same name).
+AIRCRAFT_KEYS: dict[str, tuple[float, float, str]] = {
+    "mass_kg": (3.0, 40.0, "mass m (kg)"),
+    "iyy_kgm2": (0.2, 6.0, "pitch inertia Iyy (kg·m²)"),
+    "cl_alpha": (1.0, 8.0, "lift slope CL_α (1/rad)"),
+    "cd0": (0.0, 0.2, "zero-lift drag CD0"),
+    "k_ind": (0.1, 200.0, "induced-drag reading k: CD = CD0 + CL²/k"),
+    "cm0": (-0.2, 0.2, "pitch moment Cm0"),
+    "cm_alpha": (-3.0, -0.01, "pitch stiffness Cm_α (1/rad)"),
+    "cm_de": (-3.0, -0.01, "elevator power Cm_δe (1/rad)"),
+    "k_motor_mps": (20.0, 200.0, "motor constant KT (m/s)"),
+    "zeta": (0.1, 3.0, "throttle-lag damping ξ"),
+    "omega_n_radps": (1.0, 200.0, "throttle-lag natural frequency ωn (rad/s)"),
+}
 EXPECT_KEYS = {
     "after_s": "time from which the bounds apply (s)",
     "e_h_max_m": "max |e_h| after after_s (m)",
@@ -164,6 +180,8 @@ class Mission:
     sensors: Sensors = field(default_factory=Sensors)
     #: Control surfaces: 'ideal' (the paper's) or 'servo' (lag, rate limit, deadband).
     servos: str = "ideal"
+    #: The plant's parameters changed from the nominal (the [aircraft] table; SI).
+    aircraft: Mapping[str, float] = field(default_factory=dict)
 
     def expect_for(self, controller: str) -> dict[str, float | bool]:
         """The [expect] criteria of one controller: the common ones, overridden by its own."""
@@ -321,11 +339,30 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
     return Sensors(preset, over, tuple(sorted(faults, key=lambda f: f.at_s)))
 
 
+def _aircraft_table(p: Path, raw: Mapping[str, Any], drag: str, prop_area: str
+                    ) -> dict[str, float]:
+    """The [aircraft] table: plant parameters in their ranges, and a consistent aircraft."""
+    from dataclasses import replace
+
+    from autopilot.control.params import params_for
+
+    ac = raw.get("aircraft", {})
+    if not isinstance(ac, dict):
+        raise _err(p, "aircraft", "must be a table of plant parameters")
+    _check_keys(p, "aircraft", ac, set(AIRCRAFT_KEYS))
+    vals = {k: _num(p, f"aircraft.{k}", v, *AIRCRAFT_KEYS[k][:2]) for k, v in ac.items()}
+    try:
+        replace(params_for(drag, prop_area), **vals)  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise _err(p, "aircraft", str(exc)) from exc
+    return vals
+
+
 def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     """Validate a parsed mission table (see :func:`load_mission`)."""
     _check_keys(p, "top level", raw, {
         "mission", "initial", "reference", "wind", "fault", "noise", "controller", "expect",
-        "sensors", "sensor_fault",
+        "sensors", "sensor_fault", "aircraft",
     })
     m = raw.get("mission")
     if not isinstance(m, dict):
@@ -479,6 +516,8 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
         raise _err(p, "noise", "additive [noise] and a realistic [sensors] preset do not mix: "
                                "use the preset's fields (e.g. noise_scale) instead")
 
+    aircraft = _aircraft_table(p, raw, drag, prop_area)
+
     gains = raw.get("controller", {})
     if not isinstance(gains, dict):
         raise _err(p, "controller", "must be a table of gain overrides")
@@ -518,7 +557,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
         score_from_s=score_from, initial=initial, reference_kind=rkind, shaped=shaped,
         altitude=alt, airspeed=spd, heading_deg=heading, wind=tuple(winds),
         faults=tuple(sorted(faults, key=lambda f: f.at_s)), noise=Noise(nkind, amps),
-        gains=gains_v, expect=expect, sensors=sensors, servos=servos,
+        gains=gains_v, expect=expect, sensors=sensors, servos=servos, aircraft=aircraft,
         expect_per_controller=expect_per,
         settle_band_h_m=_num(p, "mission.settle_band_h_m", m.get("settle_band_h_m", 0.5), 0.0),
         settle_band_v_mps=_num(p, "mission.settle_band_v_mps", m.get("settle_band_v_mps", 0.2),

@@ -31,16 +31,31 @@ def _si(el: ET.Element | None) -> float:
     return float(el.text) * TO_SI[unit]
 
 
+def _coefficients() -> dict[str, float]:
+    """The coefficients the aerodynamics declare as properties (<property value=…>), which a
+    mission's [aircraft] table overrides: their declared values are the paper's."""
+    aero = ET.parse(AC / "flywing.xml").getroot().find("aerodynamics")
+    assert aero is not None
+    return {(e.text or "").strip(): float(e.get("value", "nan"))
+            for e in aero.findall("property") if (e.text or "").startswith("aero/flywing/")}
+
+
 def _terms(axis: ET.Element) -> dict[str, float]:
-    """{property multiplied: coefficient} and {'const': value} from a sum-of-products axis."""
+    """{property multiplied: coefficient} and {'const': value} from a sum-of-products axis
+    (a coefficient is a literal <value> or a declared coefficient property)."""
+    coef = _coefficients()
     out: dict[str, float] = {}
     for s in axis.iter("sum"):
         for child in s:
             if child.tag == "value":
                 out["const"] = float(child.text or "nan")
+            elif child.tag == "property" and (child.text or "").strip() in coef:
+                out["const"] = coef[(child.text or "").strip()]
             elif child.tag == "product":
                 vals = [float(v.text or "nan") for v in child.findall("value")]
-                props = tuple(p.text.strip() for p in child.findall("property") if p.text)
+                props = [p.text.strip() for p in child.findall("property") if p.text]
+                vals += [coef[p] for p in props if p in coef]
+                props = [p for p in props if p not in coef]
                 if len(vals) == 1:
                     out[" ".join(props)] = vals[0]
         break

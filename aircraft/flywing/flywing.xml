@@ -94,12 +94,19 @@
   <aerodynamics>
 
     <property value="0.43">aero/flywing/induced-drag-k</property>
+    <!-- The longitudinal coefficients as properties, declared with the paper's values: the
+         plant writes a mission's [aircraft] overrides over them (model error). -->
+    <property value="3.45">aero/flywing/cl-alpha</property>
+    <property value="0.0437">aero/flywing/cd0</property>
+    <property value="-0.02338">aero/flywing/cm0</property>
+    <property value="-0.38">aero/flywing/cm-alpha</property>
+    <property value="-0.5">aero/flywing/cm-de</property>
 
     <function name="aero/flywing/CL">
       <description>Lift coefficient CL = 0.28 + 3.45 alpha (alpha in rad)</description>
       <sum>
         <value> 0.28 </value>
-        <product> <value> 3.45 </value> <property>aero/alpha-rad</property> </product>
+        <product> <property>aero/flywing/cl-alpha</property> <property>aero/alpha-rad</property> </product>
       </sum>
     </function>
 
@@ -121,7 +128,7 @@
           <property>aero/qbar-psf</property>
           <property>metrics/Sw-sqft</property>
           <sum>
-            <value> 0.0437 </value>
+            <property>aero/flywing/cd0</property>
             <quotient>
               <pow> <property>aero/flywing/CL</property> <value> 2.0 </value> </pow>
               <property>aero/flywing/induced-drag-k</property>
@@ -171,9 +178,9 @@
           <property>metrics/Sw-sqft</property>
           <property>metrics/cbarw-ft</property>
           <sum>
-            <value> -0.02338 </value>
-            <product> <value> -0.38 </value> <property>aero/alpha-rad</property> </product>
-            <product> <value> -0.5 </value> <property>fcs/elevator-effective-rad</property> </product>
+            <property>aero/flywing/cm0</property>
+            <product> <property>aero/flywing/cm-alpha</property> <property>aero/alpha-rad</property> </product>
+            <product> <property>aero/flywing/cm-de</property> <property>fcs/elevator-effective-rad</property> </product>
           </sum>
         </product>
       </function>

@@ -26,6 +26,9 @@ from __future__ import annotations
 
 import math
 import os
+import re
+import shutil
+import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -57,6 +60,29 @@ def find_root_dir() -> Path:
     raise FileNotFoundError(
         f"cannot find aircraft/{AIRCRAFT}/{AIRCRAFT}.xml under {here / '_data'} or {here.parent}"
     )
+
+
+def aircraft_root(root: Path, mass_kg: float, iyy_kgm2: float
+                  ) -> tempfile.TemporaryDirectory[str]:
+    """A JSBSim root (a temporary directory, removed with the returned object) holding a copy
+    of ``root``'s aircraft with its empty mass (kg) and pitch inertia (kg·m²) replaced.
+
+    JSBSim reads mass and inertia only from the aircraft file (no property writes them), so
+    a plant whose parameters differ there flies a copy; every other number is the file's.
+    """
+    tmp = tempfile.TemporaryDirectory(prefix="flywing-aircraft-")
+    dst = Path(tmp.name) / "aircraft" / AIRCRAFT
+    shutil.copytree(root / "aircraft" / AIRCRAFT, dst)
+    xml = dst / f"{AIRCRAFT}.xml"
+    text = xml.read_text(encoding="utf-8")
+    for tag, value in (("emptywt", mass_kg), ("iyy", iyy_kgm2)):
+        text, n = re.subn(rf'(<{tag} unit="KG(?:\*M2)?">)[^<]*(</{tag}>)',
+                          rf"\g<1> {float(value)!r} \g<2>", text)
+        if n != 1:
+            tmp.cleanup()
+            raise RuntimeError(f"{xml}: expected one <{tag}> in SI units, found {n}")
+    xml.write_text(text, encoding="utf-8")
+    return tmp
 
 
 class PlantInputError(ValueError):
@@ -116,9 +142,12 @@ class FlywingPlant:
 
     Parameters
     ----------
-    params: the aircraft parameters; ``k_ind``, ``zeta`` and ``omega_n_radps``
-        are written to the model's properties, everything else must match the
-        XML (checked by the test suite).
+    params: the aircraft parameters; ``k_ind``, ``prop_area_m2``, ``zeta``,
+        ``omega_n_radps``, ``cl_alpha``, ``cd0``, ``cm0``, ``cm_alpha``, ``cm_de`` and
+        ``k_motor_mps`` are written to the model's properties, ``mass_kg`` and
+        ``iyy_kgm2`` into a copy of the aircraft file when they differ from it (a
+        mission's ``[aircraft]`` table: :func:`aircraft_root`); everything else must
+        match the XML (checked by the test suite).
     dt_s: the fixed JSBSim step (s).
     root_dir: JSBSim root directory (default: :func:`find_root_dir`).
     verbose: let JSBSim print to the console.
@@ -139,6 +168,12 @@ class FlywingPlant:
         if not verbose:
             jsbsim.FGJSBBase().debug_lvl = 0
         self._root = Path(root_dir) if root_dir is not None else find_root_dir()
+        #: A copy of the aircraft with this plant's mass and Iyy (None: the file's own).
+        self._copy: tempfile.TemporaryDirectory[str] | None = None
+        xml = AircraftParams()
+        if (self.params.mass_kg, self.params.iyy_kgm2) != (xml.mass_kg, xml.iyy_kgm2):
+            self._copy = aircraft_root(self._root, self.params.mass_kg, self.params.iyy_kgm2)
+            self._root = Path(self._copy.name)
         self._verbose = verbose
         self._load()
         self._set_azimuth(0.0)
@@ -194,6 +229,12 @@ class FlywingPlant:
         self._set(P.PROP_AREA, p.prop_area_m2)
         self._set(P.LAG_ZETA, p.zeta)
         self._set(P.LAG_WN, p.omega_n_radps)
+        self._set(P.CL_ALPHA, p.cl_alpha)
+        self._set(P.CD0, p.cd0)
+        self._set(P.CM0, p.cm0)
+        self._set(P.CM_ALPHA, p.cm_alpha)
+        self._set(P.CM_DE, p.cm_de)
+        self._set(P.K_MOTOR, p.k_motor_mps)
 
     def _match_sea_level_density(self) -> None:
         """Temperature offset that makes JSBSim's sea-level density the paper's ρ."""
