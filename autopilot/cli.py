@@ -229,6 +229,13 @@ def _usage(message: str) -> int:
     return 2
 
 
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """Fly a Monte-Carlo campaign on Dask and write runs.parquet, summary.json, report.md."""
+    from autopilot.campaign.cli import campaign
+
+    return campaign(args)
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     """Fly until stopped, holding ground-station setpoints, serving MAVLink."""
     from autopilot.serve import serve
@@ -274,6 +281,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exit 1 if any [expect] criterion fails")
     _add_viewer_args(f)
     f.set_defaults(func=cmd_fly)
+
+    c = sub.add_parser("campaign", help="fly a Monte-Carlo campaign of dispersed missions on "
+                                        "Dask (every core, or a cluster)")
+    c.add_argument("campaign", type=Path, help="a campaign file (missions/campaigns/*.toml)")
+    c.add_argument("--runs", type=int, metavar="N", help="samples (default: the file's)")
+    where = c.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="worker processes of a local Dask cluster (default: one a core)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    c.add_argument("--out", type=Path, help="output folder (default: a new one under runs/)")
+    c.add_argument("--resume", action="store_true",
+                   help="fly only the runs missing from --out (the same campaign and seed)")
+    c.add_argument("--seed", type=int, help="campaign seed (default: the file's)")
+    c.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    c.set_defaults(func=cmd_campaign)
 
     s = sub.add_parser("serve", help="fly until stopped, commanded over MAVLink")
     s.add_argument("mission", type=Path, nargs="?", help="start state, wind and faults")

@@ -1,0 +1,83 @@
+"""``flywing campaign``: argument checks, the progress bar, the run and the report."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+from autopilot.paths import dir_problem
+
+
+def _usage(message: str) -> int:
+    print(f"flywing: {message}", file=sys.stderr)
+    return 2
+
+
+def campaign(args: argparse.Namespace) -> int:
+    """Run ``flywing campaign`` (see ``flywing campaign --help``); the exit status."""
+    from autopilot.campaign.spec import MAX_RUNS, CampaignError, load_campaign
+
+    if args.runs is not None and not 1 <= args.runs <= MAX_RUNS:
+        return _usage(f"--runs must be an integer in [1, {MAX_RUNS}], got {args.runs}")
+    if args.workers is not None and args.workers < 1:
+        return _usage(f"--workers must be an integer ≥ 1, got {args.workers}")
+    if args.seed is not None and args.seed < 0:
+        return _usage(f"--seed must be an integer ≥ 0, got {args.seed}")
+    try:
+        camp = load_campaign(args.campaign)
+    except CampaignError as exc:
+        return _usage(str(exc))
+    if args.seed is not None:
+        camp = dataclasses.replace(camp, seed=args.seed)
+    runs = args.runs if args.runs is not None else camp.runs
+    out = args.out or Path("runs") / f"campaign-{camp.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    if args.resume and args.out is None:
+        return _usage("--resume needs --out: the folder of the campaign to finish")
+    problem = dir_problem("--out", Path(out))
+    if problem:
+        return _usage(problem)
+    from autopilot.campaign.report import write_report
+    from autopilot.campaign.run import run_campaign
+    from autopilot.mission import parse_mission
+    from autopilot.progress import ProgressLine
+
+    duration = parse_mission(camp.base, camp.mission_path).duration_s
+    n_tasks = runs * len(camp.controllers)
+    line = ProgressLine(f"campaign {camp.name}", [duration] * n_tasks)
+
+    def on_row(done: int, total: int) -> None:
+        for i in range(done):
+            line.done[i] = 1.0
+        line.update(done - 1, 1.0)
+
+    where = args.scheduler or f"a local Dask cluster of {args.workers or 'one worker a core'}"
+    print(f"campaign {camp.name}: {runs} samples × {len(camp.controllers)} controllers on "
+          f"{where}", file=sys.stderr, flush=True)
+    try:
+        res = run_campaign(camp, Path(out), runs, args.workers, args.scheduler, args.resume,
+                           on_row=on_row)
+    except CampaignError as exc:
+        line.close()
+        return _usage(str(exc))
+    finally:
+        line.close()
+    timing = {"runs": len(res.rows), "flown": res.flown, "reused": res.reused,
+              "workers": res.workers, "wall_s": res.wall_s,
+              "runs_per_min": 60.0 * res.flown / res.wall_s if res.wall_s > 0 else None}
+    (Path(out) / "timing.json").write_text(json.dumps(timing, indent=2) + "\n",
+                                           encoding="utf-8")
+    write_report(camp, Path(out), res.rows, plots=not args.no_plots)
+    print((Path(out) / "report.md").read_text(encoding="utf-8"))
+    print(f"{res.flown} runs flown ({res.reused} already in {out}) on {res.workers} workers in "
+          f"{res.wall_s:.1f} s; results in {out}", flush=True)
+    if res.failed:
+        for key, why in res.failed:
+            print(f"flywing: run {key} failed: {why}", file=sys.stderr)
+        print(f"flywing: {len(res.failed)} runs failed (not in runs.parquet; --resume flies "
+              "them again)", file=sys.stderr)
+        return 1
+    return 0
