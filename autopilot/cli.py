@@ -296,6 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fly only the runs missing from --out (the same campaign and seed)")
     c.add_argument("--seed", type=int, help="campaign seed (default: the file's)")
     c.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    c.add_argument("--rows", type=float, metavar="HZ",
+                   help="also log each run's rows at HZ to DIR/rows/*.parquet (default: none, "
+                        "online metrics only; on a cluster DIR must be shared)")
     c.set_defaults(func=cmd_campaign)
 
     s = sub.add_parser("serve", help="fly until stopped, commanded over MAVLink")

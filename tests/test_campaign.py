@@ -330,6 +330,22 @@ def test_resume_flies_only_what_is_missing(reference: tuple[Campaign, Path],
         run_campaign(other, out, resume=True, workers=1)
 
 
+def test_rows_only_when_asked(reference: tuple[Campaign, Path], tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    camp, out1 = reference
+    assert not (out1 / "rows").exists()  # by default: online metrics only
+    out = tmp_path / "rows"
+    res = run_campaign(camp, out, runs=1, workers=1, rows_hz=50.0)
+    assert res.flown == 2
+    _assert_same_rows(_rows(out), _rows(out1)[:2])  # logging does not change the flight
+    for c in camp.controllers:
+        t = pq.read_table(out / "rows" / f"s00000-{c}.parquet")
+        if _rows(out)[camp.controllers.index(c)]["outcome"] == "completed":
+            assert t.num_rows == 2.5 * 50 + 1
+            assert t.column("t_s").to_pylist()[-1] == pytest.approx(2.5)
+
+
 def test_a_killed_worker_loses_no_finished_result(reference: tuple[Campaign, Path],
                                                   scheduler: str, tmp_path: Path) -> None:
     camp, out1 = reference

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -25,6 +26,8 @@ def campaign(args: argparse.Namespace) -> int:
         return _usage(f"--runs must be an integer in [1, {MAX_RUNS}], got {args.runs}")
     if args.workers is not None and args.workers < 1:
         return _usage(f"--workers must be an integer ≥ 1, got {args.workers}")
+    if args.rows is not None and not (math.isfinite(args.rows) and args.rows > 0):
+        return _usage(f"--rows must be > 0 Hz, got {args.rows}")
     if args.seed is not None and args.seed < 0:
         return _usage(f"--seed must be an integer ≥ 0, got {args.seed}")
     try:
@@ -59,7 +62,7 @@ def campaign(args: argparse.Namespace) -> int:
           f"{where}", file=sys.stderr, flush=True)
     try:
         res = run_campaign(camp, Path(out), runs, args.workers, args.scheduler, args.resume,
-                           on_row=on_row)
+                           on_row=on_row, rows_hz=args.rows)
     except CampaignError as exc:
         line.close()
         return _usage(str(exc))

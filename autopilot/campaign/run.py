@@ -52,6 +52,9 @@ class RunTask:
     seed: int
     mission_text: str
     params: Mapping[str, Any] = field(default_factory=dict)
+    #: Also log rows at this rate (Hz) to ``rows_dir`` (None: online metrics only).
+    rows_hz: float | None = None
+    rows_dir: str | None = None
 
     @property
     def key(self) -> str:
@@ -82,7 +85,12 @@ def fly_run(task: RunTask) -> dict[str, Any]:
 
     raw = tomllib.loads(task.mission_text)
     mission = parse_mission(raw, Path(f"{raw['mission']['name']}.toml"))
-    r = fly(mission, task.controller, keep_rows=False)
+    rows = None
+    if task.rows_hz is not None and task.rows_dir is not None:
+        rows = Path(task.rows_dir) / f"s{task.sample:05d}-{task.controller}.parquet"
+        rows.parent.mkdir(parents=True, exist_ok=True)
+    r = fly(mission, task.controller, keep_rows=False, parquet_path=rows,
+            log_rate_hz=task.rows_hz if rows is not None else None)
     met = r.metrics
     assert met is not None
     score = met.window(mission.score_from_s)
@@ -114,13 +122,16 @@ def fly_run(task: RunTask) -> dict[str, Any]:
     return row
 
 
-def tasks_for(camp: Campaign, runs: int) -> list[RunTask]:
-    """Every (sample, controller) task of the first ``runs`` samples, samples checked first."""
+def tasks_for(camp: Campaign, runs: int, rows_hz: float | None = None,
+              rows_dir: Path | None = None) -> list[RunTask]:
+    """Every (sample, controller) task of the first ``runs`` samples."""
     out = []
+    where = str(rows_dir.absolute()) if rows_dir is not None else None
     for i in range(runs):
         s = camp.sample(i)
         text = camp.mission_text(s)
-        out += [RunTask(i, c, s.seed, text, dict(s.params)) for c in camp.controllers]
+        out += [RunTask(i, c, s.seed, text, dict(s.params), rows_hz, where)
+                for c in camp.controllers]
     return out
 
 
@@ -167,7 +178,7 @@ def dask_client(workers: int | None, scheduler: str | None,
         return
     n = workers or default_jobs(10**9)
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           scheduler_kwargs={"dashboard": False},
+                           dashboard_address=":0", scheduler_kwargs={"dashboard": False},
                            silence_logs=logging.ERROR)
     try:
         client = Client(cluster)
@@ -251,8 +262,12 @@ def run_campaign(
     scheduler: str | None = None,
     resume: bool = False,
     on_row: Callable[[int, int], None] | None = None,
+    rows_hz: float | None = None,
 ) -> CampaignRun:
     """Fly ``camp`` (its first ``runs`` samples) into ``out``; see the module docstring.
+
+    rows_hz: also write each run's rows at this rate to ``out/rows/sNNNNN-CONTROLLER.parquet``
+    (written by the worker: on a cluster, ``out`` must be on a disk the workers share).
 
     on_row(done, total): called after each finished row (the progress bar).
     Raises :class:`CampaignError` for what the user must fix (before anything runs).
@@ -276,7 +291,7 @@ def run_campaign(
                                     "seed": camp.seed, "runs": n, "digest": digest},
                                    indent=2) + "\n", encoding="utf-8")
     done = read_rows(out) if resume else {}
-    wanted = tasks_for(camp, n)
+    wanted = tasks_for(camp, n, rows_hz, out / "rows" if rows_hz is not None else None)
     todo = [t for t in wanted if (t.sample, t.controller) not in done]
     keep = {(t.sample, t.controller) for t in wanted}
     rows = [r for k, r in done.items() if k in keep]

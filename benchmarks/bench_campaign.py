@@ -1,0 +1,146 @@
+"""Campaign throughput: runs per minute on a local Dask cluster of 1 and 2 workers, the
+campaign machinery's per-run overhead against flying the same missions bare, and what
+``missions/campaigns/paper_robustness.toml`` takes here and on a 64-core cluster.
+
+    python benchmarks/bench_campaign.py [--samples 8] [--duration 10] [--robustness DIR]
+
+The campaign is missions/paper.toml shortened to ``--duration`` simulated seconds with
+its mass, wind amplitude and throttle-fault time dispersed, flown by ``ccntsm-hsmo``:
+``--samples`` runs.  For each worker count a fresh campaign is run by
+:func:`autopilot.campaign.run.run_campaign` exactly as ``flywing campaign`` runs it; its
+wall time includes starting the cluster (``startup_s``, measured alone too: a cluster
+started and stopped with nothing to do).  The bare figure is the same missions (each
+sample's generated mission) flown one after another in this process by
+:func:`autopilot.runner.fly` with no rows logged — the work a campaign run does, without
+Dask, the journal or runs.parquet.  per_run_overhead = (campaign wall at 1 worker − the
+cluster's start) ÷ the bare wall − 1.
+
+``--robustness DIR``: the folder of a ``flywing campaign paper_robustness.toml`` run (any
+``--runs``); its timing.json gives the measured wall time per run, from which the full
+N = 200 × 5 controllers here and on 64 cores are extrapolated (per-run cost × runs ÷
+workers, plus the start-up; it assumes the cluster's cores are as fast as these).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from _common import REPO_ROOT, emit, load_average, say, temp_dir
+
+CAMPAIGN = """
+[campaign]
+name = "bench"
+mission = "{mission}"
+controllers = ["ccntsm-hsmo"]
+runs = {runs}
+sampling = "sobol"
+seed = 3
+
+[overrides]
+mission = {{ duration_s = {duration!r} }}
+
+[[dispersion]]
+key = "aircraft.mass_kg"
+relative = true
+low = 0.9
+high = 1.1
+
+[[dispersion]]
+key = "wind[0].amplitude_mps"
+low = 2.0
+high = 4.0
+
+[[dispersion]]
+key = "fault[0].at_s"
+low = {f_lo!r}
+high = {f_hi!r}
+"""
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=8)
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--robustness", type=Path, metavar="DIR")
+    args = ap.parse_args()
+    if args.samples < 1 or not args.duration > 0:
+        print("bench_campaign: --samples ≥ 1 and --duration > 0", file=sys.stderr)
+        return 2
+    from autopilot.campaign.run import dask_client, run_campaign
+    from autopilot.campaign.spec import load_campaign
+    from autopilot.loop import warm_up_kernel
+    from autopilot.runner import fly
+
+    load0 = load_average()
+    tmp = temp_dir("bench-campaign")
+    path = Path(tmp.name) / "bench.toml"
+    path.write_text(CAMPAIGN.format(mission=REPO_ROOT / "missions" / "paper.toml",
+                                    runs=args.samples, duration=args.duration,
+                                    f_lo=0.3 * args.duration, f_hi=0.6 * args.duration),
+                    encoding="utf-8")
+    camp = load_campaign(path)
+    figures: dict[str, Any] = {"samples": args.samples, "duration_s": args.duration}
+
+    warm_up_kernel()
+    missions = [camp.mission_of(camp.sample(i)) for i in range(args.samples)]
+    say(f"bare: {args.samples} flights of {args.duration:g} s in this process")
+    t0 = time.perf_counter()
+    for m in missions:
+        fly(m, "ccntsm-hsmo", keep_rows=False)
+    bare = time.perf_counter() - t0
+    figures["bare_wall_s"] = bare
+    figures["bare_s_per_run"] = bare / args.samples
+
+    for workers in (1, 2):
+        say(f"cluster start-up alone, {workers} worker(s)")
+        t0 = time.perf_counter()
+        with dask_client(workers, None) as client:
+            client.scheduler_info()
+        startup = time.perf_counter() - t0
+        say(f"campaign, {workers} worker(s)")
+        res = run_campaign(camp, Path(tmp.name) / f"w{workers}", workers=workers)
+        assert res.flown == args.samples and not res.failed
+        figures[f"workers_{workers}"] = {
+            "wall_s": res.wall_s, "startup_s": startup,
+            "runs_per_min": 60.0 * args.samples / res.wall_s,
+            "runs_per_min_after_startup": 60.0 * args.samples / max(res.wall_s - startup,
+                                                                     1e-9),
+        }
+    w1 = figures["workers_1"]
+    figures["per_run_overhead_vs_bare"] = (w1["wall_s"] - w1["startup_s"]) / bare - 1.0
+    figures["per_run_overhead_vs_bare_with_startup"] = w1["wall_s"] / bare - 1.0
+    figures["speedup_2_workers"] = (figures["workers_2"]["runs_per_min"]
+                                    / figures["workers_1"]["runs_per_min"])
+    figures["overhead_goal_met"] = figures["per_run_overhead_vs_bare"] <= 0.10
+
+    notes = ["wall figures on a shared 2-core machine: see load_average_before/after"]
+    if args.robustness is not None:
+        t = json.loads((args.robustness / "timing.json").read_text(encoding="utf-8"))
+        rob = load_campaign(REPO_ROOT / "missions" / "campaigns" / "paper_robustness.toml")
+        full = rob.runs * len(rob.controllers)
+        per_run_worker_s = t["wall_s"] * t["workers"] / t["flown"]
+        startup = figures["workers_2"]["startup_s"]
+        figures["paper_robustness"] = {
+            "measured_runs": t["flown"], "measured_workers": t["workers"],
+            "measured_wall_s": t["wall_s"], "worker_s_per_run": per_run_worker_s,
+            "full_runs": full,
+            "full_here_2_workers_s": full * per_run_worker_s / 2 + startup,
+            "full_on_64_cores_s": full * per_run_worker_s / 64 + startup,
+        }
+        if t["flown"] < full:
+            notes.append(f"paper_robustness: {t['flown']} of its {full} runs measured; the "
+                         "full figures are extrapolated from their wall time per run")
+    emit("bench_campaign", "runs/min of a campaign at 1 and 2 local Dask workers, the "
+         "per-run overhead against bare runner.fly of the same missions, paper_robustness "
+         "here and on 64 cores", figures, load0,
+         "python benchmarks/bench_campaign.py " + " ".join(sys.argv[1:]), notes)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
