@@ -6,14 +6,16 @@ campaign machinery's per-run overhead against flying the same missions bare, and
 
 The campaign is missions/paper.toml shortened to ``--duration`` simulated seconds with
 its mass, wind amplitude and throttle-fault time dispersed, flown by ``ccntsm-hsmo``:
-``--samples`` runs.  For each worker count a fresh campaign is run by
-:func:`autopilot.campaign.run.run_campaign` exactly as ``flywing campaign`` runs it; its
-wall time includes starting the cluster (``startup_s``, measured alone too: a cluster
-started and stopped with nothing to do).  The bare figure is the same missions (each
-sample's generated mission) flown one after another in this process by
-:func:`autopilot.runner.fly` with no rows logged — the work a campaign run does, without
-Dask, the journal or runs.parquet.  per_run_overhead = (campaign wall at 1 worker − the
-cluster's start) ÷ the bare wall − 1.
+N = ``--samples`` runs.  For each worker count two fresh campaigns, of N and of 2N runs,
+are run by :func:`autopilot.campaign.run.run_campaign` exactly as ``flywing campaign``
+runs them; each wall time includes starting the cluster (``startup_s``, measured alone
+too: a cluster started and stopped with nothing to do) and each worker's first flight.
+The difference of the two, ÷ N, is what a run costs once the cluster is up
+(``marginal_s_per_run``).  The bare figure is N of the same missions (each sample's
+generated mission) flown one after another in this process by
+:func:`autopilot.runner.fly` with no rows logged, after one untimed flight — the work a
+campaign run does, without Dask, the journal or runs.parquet.  per_run_overhead =
+marginal_s_per_run at 1 worker ÷ bare s per run − 1.
 
 ``--robustness DIR``: the folder of a ``flywing campaign paper_robustness.toml`` run (any
 ``--runs``); its timing.json gives the measured wall time per run, from which the full
@@ -87,14 +89,23 @@ def main() -> int:
     figures: dict[str, Any] = {"samples": args.samples, "duration_s": args.duration}
 
     warm_up_kernel()
-    missions = [camp.mission_of(camp.sample(i)) for i in range(args.samples)]
-    say(f"bare: {args.samples} flights of {args.duration:g} s in this process")
+    n = args.samples
+    missions = [camp.mission_of(camp.sample(i)) for i in range(2 * n)]
+    fly(missions[-1], "ccntsm-hsmo", keep_rows=False)  # untimed: JSBSim's first load
+    say(f"bare: {n} flights of {args.duration:g} s in this process")
     t0 = time.perf_counter()
-    for m in missions:
+    for m in missions[:n]:
         fly(m, "ccntsm-hsmo", keep_rows=False)
     bare = time.perf_counter() - t0
     figures["bare_wall_s"] = bare
-    figures["bare_s_per_run"] = bare / args.samples
+    figures["bare_s_per_run"] = bare / n
+
+    def campaign(workers: int, runs: int) -> float:
+        say(f"campaign of {runs} runs, {workers} worker(s)")
+        res = run_campaign(camp, Path(tmp.name) / f"w{workers}-{runs}", runs=runs,
+                           workers=workers)
+        assert res.flown == runs and not res.failed
+        return res.wall_s
 
     for workers in (1, 2):
         say(f"cluster start-up alone, {workers} worker(s)")
@@ -102,20 +113,18 @@ def main() -> int:
         with dask_client(workers, None) as client:
             client.scheduler_info()
         startup = time.perf_counter() - t0
-        say(f"campaign, {workers} worker(s)")
-        res = run_campaign(camp, Path(tmp.name) / f"w{workers}", workers=workers)
-        assert res.flown == args.samples and not res.failed
+        small = campaign(workers, n)
+        big = campaign(workers, 2 * n)
+        # the n runs more: what a run costs once the cluster is up and its workers warm
+        marginal = (big - small) / n
         figures[f"workers_{workers}"] = {
-            "wall_s": res.wall_s, "startup_s": startup,
-            "runs_per_min": 60.0 * args.samples / res.wall_s,
-            "runs_per_min_after_startup": 60.0 * args.samples / max(res.wall_s - startup,
-                                                                     1e-9),
+            f"wall_s_{n}_runs": small, f"wall_s_{2 * n}_runs": big, "startup_s": startup,
+            "runs_per_min": 60.0 * 2 * n / big,
+            "marginal_s_per_run": marginal, "runs_per_min_marginal": 60.0 / marginal,
         }
-    w1 = figures["workers_1"]
-    figures["per_run_overhead_vs_bare"] = (w1["wall_s"] - w1["startup_s"]) / bare - 1.0
-    figures["per_run_overhead_vs_bare_with_startup"] = w1["wall_s"] / bare - 1.0
-    figures["speedup_2_workers"] = (figures["workers_2"]["runs_per_min"]
-                                    / figures["workers_1"]["runs_per_min"])
+    w1, w2 = figures["workers_1"], figures["workers_2"]
+    figures["per_run_overhead_vs_bare"] = w1["marginal_s_per_run"] / (bare / n) - 1.0
+    figures["speedup_2_workers"] = w2["runs_per_min_marginal"] / w1["runs_per_min_marginal"]
     figures["overhead_goal_met"] = figures["per_run_overhead_vs_bare"] <= 0.10
 
     notes = ["wall figures on a shared 2-core machine: see load_average_before/after"]
@@ -124,7 +133,7 @@ def main() -> int:
         rob = load_campaign(REPO_ROOT / "missions" / "campaigns" / "paper_robustness.toml")
         full = rob.runs * len(rob.controllers)
         per_run_worker_s = t["wall_s"] * t["workers"] / t["flown"]
-        startup = figures["workers_2"]["startup_s"]
+        startup = w2["startup_s"]
         figures["paper_robustness"] = {
             "measured_runs": t["flown"], "measured_workers": t["workers"],
             "measured_wall_s": t["wall_s"], "worker_s_per_run": per_run_worker_s,

@@ -417,13 +417,18 @@ def test_bad_campaign_files_are_one_line_usage_errors(
     (["--runs", "0"], "--runs"),
     (["--seed", "-1"], "--seed"),
     (["--resume"], "--resume needs --out"),
+    (["--rows", "0"], "--rows"),
+    (["--scheduler", "tcp://127.0.0.1:9", "--out", "OUT"], "cannot connect"),
+    (["--scheduler", "no such address", "--out", "OUT"], "cannot connect"),
 ])
 def test_bad_arguments_are_usage_errors(args: list[str], needle: str, tmp_path: Path,
                                         capsys: pytest.CaptureFixture[str]) -> None:
     path = _tiny(tmp_path)
+    args = [str(tmp_path / "out") if a == "OUT" else a for a in args]
     assert main(["campaign", str(path), *args]) == 2
     err = capsys.readouterr().err.strip()
-    assert needle in err and "\n" not in err, err
+    errors = [line for line in err.splitlines() if line.startswith("flywing: ")]
+    assert len(errors) == 1 and needle in errors[0] and "Traceback" not in err, err
 
 
 def test_existing_results_need_resume(reference: tuple[Campaign, Path], tmp_path: Path,

@@ -204,6 +204,7 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     meta = {"Software": None}
     by = _by_controller(camp, rows)
@@ -216,6 +217,7 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
             if x.size:
                 ax.step(x, np.arange(1, x.size + 1) / len(runs), where="post", label=c)
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())  # (labelled minor ticks overlap)
         ax.set_xlabel(m)
         ax.set_ylabel("fraction of runs")
         ax.grid(alpha=0.3)

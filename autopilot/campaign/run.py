@@ -157,7 +157,7 @@ def _warm_plugin() -> Any:
 
 @contextlib.contextmanager
 def dask_client(workers: int | None, scheduler: str | None,
-                timeout_s: float = 30.0) -> Iterator[Any]:
+                timeout_s: float = 10.0) -> Iterator[Any]:
     """A Dask client: on ``scheduler`` (an address) if given, else on a new LocalCluster of
     ``workers`` single-threaded worker processes (default: one a core)."""
     from distributed import Client, LocalCluster
@@ -169,8 +169,9 @@ def dask_client(workers: int | None, scheduler: str | None,
     if scheduler is not None:
         try:
             client = Client(scheduler, timeout=timeout_s)
-        except (OSError, TimeoutError) as exc:
-            raise CampaignError(f"--scheduler {scheduler}: cannot connect ({exc})") from exc
+        except Exception as exc:  # refused, timed out, or not an address at all
+            why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise CampaignError(f"--scheduler {scheduler}: cannot connect ({why})") from exc
         try:
             yield client
         finally:
@@ -179,7 +180,7 @@ def dask_client(workers: int | None, scheduler: str | None,
     n = workers or default_jobs(10**9)
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                            dashboard_address=":0", scheduler_kwargs={"dashboard": False},
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)  # (shutdown races of heartbeats)
     try:
         client = Client(cluster)
         try:
