@@ -178,9 +178,15 @@ def dask_client(workers: int | None, scheduler: str | None,
             client.close()
         return
     n = workers or default_jobs(10**9)
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", scheduler_kwargs={"dashboard": False},
-                           silence_logs=logging.CRITICAL)  # (shutdown races of heartbeats)
+    import dask
+
+    # Dask's statistical profiler samples every worker thread every 10 ms: a flight does
+    # not need it (a cluster of your own keeps your configuration).  Each nanny hands its
+    # worker the configuration it was started with.
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", scheduler_kwargs={"dashboard": False},
+                               silence_logs=logging.CRITICAL)  # (shutdown heartbeat races)
     try:
         client = Client(cluster)
         try:
