@@ -6,16 +6,18 @@ campaign machinery's per-run overhead against flying the same missions bare, and
 
 The campaign is missions/paper.toml shortened to ``--duration`` simulated seconds with
 its mass, wind amplitude and throttle-fault time dispersed, flown by ``ccntsm-hsmo``:
-N = ``--samples`` runs.  For each worker count two fresh campaigns, of N and of 2N runs,
-are run by :func:`autopilot.campaign.run.run_campaign` exactly as ``flywing campaign``
-runs them; each wall time includes starting the cluster (``startup_s``, measured alone
-too: a cluster started and stopped with nothing to do) and each worker's first flight.
-The difference of the two, ÷ N, is what a run costs once the cluster is up
-(``marginal_s_per_run``).  The bare figure is N of the same missions (each sample's
-generated mission) flown one after another in this process by
-:func:`autopilot.runner.fly` with no rows logged, after one untimed flight — the work a
-campaign run does, without Dask, the journal or runs.parquet.  per_run_overhead =
-marginal_s_per_run at 1 worker ÷ bare s per run − 1.
+N = ``--samples`` runs.  For each worker count a local cluster is started (``startup_s``),
+every worker flies one untimed run (its imports and JSBSim's first load are not a
+per-run cost), then the campaign is run on that cluster's address by
+:func:`autopilot.campaign.run.run_campaign`, as ``flywing campaign --scheduler`` runs it.
+runs_per_min = N ÷ its wall time; ``cpu_s_per_run`` = the CPU time of the workers (read
+in each worker) and of this process (the driver, the scheduler, the journal and
+runs.parquet) ÷ N.  The bare figure is the same N missions (each sample's generated
+mission) flown one after another in this process by :func:`autopilot.runner.fly` with no
+rows logged, after one untimed flight — the work of a campaign run without Dask, the
+journal or runs.parquet.  per_run_overhead_vs_bare_cpu compares CPU times (on this shared
+machine the wall times of the same work vary by ±40 %; CPU time far less), _wall the
+wall times.
 
 ``--robustness DIR``: the folder of a ``flywing campaign paper_robustness.toml`` run (any
 ``--runs``); its timing.json gives the measured wall time per run, from which the full
@@ -90,42 +92,43 @@ def main() -> int:
 
     warm_up_kernel()
     n = args.samples
-    missions = [camp.mission_of(camp.sample(i)) for i in range(2 * n)]
+    missions = [camp.mission_of(camp.sample(i)) for i in range(n)]
     fly(missions[-1], "ccntsm-hsmo", keep_rows=False)  # untimed: JSBSim's first load
     say(f"bare: {n} flights of {args.duration:g} s in this process")
-    t0 = time.perf_counter()
-    for m in missions[:n]:
+    t0, c0 = time.perf_counter(), time.process_time()
+    for m in missions:
         fly(m, "ccntsm-hsmo", keep_rows=False)
-    bare = time.perf_counter() - t0
-    figures["bare_wall_s"] = bare
+    bare, bare_cpu = time.perf_counter() - t0, time.process_time() - c0
     figures["bare_s_per_run"] = bare / n
-
-    def campaign(workers: int, runs: int) -> float:
-        say(f"campaign of {runs} runs, {workers} worker(s)")
-        res = run_campaign(camp, Path(tmp.name) / f"w{workers}-{runs}", runs=runs,
-                           workers=workers)
-        assert res.flown == runs and not res.failed
-        return res.wall_s
+    figures["bare_cpu_s_per_run"] = bare_cpu / n
 
     for workers in (1, 2):
-        say(f"cluster start-up alone, {workers} worker(s)")
+        say(f"cluster of {workers} worker(s): start-up")
         t0 = time.perf_counter()
         with dask_client(workers, None) as client:
-            client.scheduler_info()
-        startup = time.perf_counter() - t0
-        small = campaign(workers, n)
-        big = campaign(workers, 2 * n)
-        # the n runs more: what a run costs once the cluster is up and its workers warm
-        marginal = (big - small) / n
+            startup = time.perf_counter() - t0
+            address = client.scheduler.address
+            # each worker's first flight (imports, JSBSim's load) is not a per-run cost
+            run_campaign(camp, Path(tmp.name) / f"warm{workers}", runs=workers,
+                         scheduler=address)
+            say(f"campaign of {n} runs on it")
+            cpu0 = sum(client.run(time.process_time).values())
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = run_campaign(camp, Path(tmp.name) / f"w{workers}", runs=n,
+                               scheduler=address)
+            wall, driver_cpu = time.perf_counter() - t0, time.process_time() - c0
+            worker_cpu = sum(client.run(time.process_time).values()) - cpu0
+        assert res.flown == n and not res.failed
         figures[f"workers_{workers}"] = {
-            f"wall_s_{n}_runs": small, f"wall_s_{2 * n}_runs": big, "startup_s": startup,
-            "runs_per_min": 60.0 * 2 * n / big,
-            "marginal_s_per_run": marginal, "runs_per_min_marginal": 60.0 / marginal,
+            "startup_s": startup, "wall_s": wall, "runs_per_min": 60.0 * n / wall,
+            "cpu_s_per_run": (worker_cpu + driver_cpu) / n,
+            "worker_cpu_s_per_run": worker_cpu / n, "driver_cpu_s_per_run": driver_cpu / n,
         }
     w1, w2 = figures["workers_1"], figures["workers_2"]
-    figures["per_run_overhead_vs_bare"] = w1["marginal_s_per_run"] / (bare / n) - 1.0
-    figures["speedup_2_workers"] = w2["runs_per_min_marginal"] / w1["runs_per_min_marginal"]
-    figures["overhead_goal_met"] = figures["per_run_overhead_vs_bare"] <= 0.10
+    figures["per_run_overhead_vs_bare_wall"] = w1["wall_s"] / bare - 1.0
+    figures["per_run_overhead_vs_bare_cpu"] = w1["cpu_s_per_run"] / (bare_cpu / n) - 1.0
+    figures["speedup_2_workers"] = w2["runs_per_min"] / w1["runs_per_min"]
+    figures["overhead_goal_met_cpu"] = figures["per_run_overhead_vs_bare_cpu"] <= 0.10
 
     notes = ["wall figures on a shared 2-core machine: see load_average_before/after"]
     if args.robustness is not None:

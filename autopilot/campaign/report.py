@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -88,8 +89,9 @@ def summarise(camp: Campaign, rows: Sequence[Mapping[str, Any]]) -> dict[str, An
         lo, hi = wilson(len(ok), n)
         div = [r for r in runs if r["outcome"] != "completed"]
         reasons: dict[str, int] = {}
-        for r in div:
-            reasons[str(r["divergence_reason"])] = reasons.get(str(r["divergence_reason"]), 0) + 1
+        for r in div:  # by the quantity that left the envelope ("airspeed 7.99 m/s …")
+            why = re.split(r"\s[-\d]", str(r["divergence_reason"]), maxsplit=1)[0]
+            reasons[why] = reasons.get(why, 0) + 1
         pct = {}
         for m in METRICS:
             vals = np.array([float(r[m]) for r in ok])
