@@ -165,7 +165,7 @@ def test_density_matches_paper_at_sea_level() -> None:
 
 def test_drag_reading_reaches_jsbsim() -> None:
     for reading in ("printed", "book"):
-        p = params_for(reading)  # type: ignore[arg-type]
+        p = params_for(reading)
         plant = FlywingPlant(p)
         plant.reset(InitialState(h_m=100.0, gamma_rad=0.0))
         assert plant.property("aero/flywing/induced-drag-k") == pytest.approx(p.k_ind)

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 from bridge_client import HOME_ALT_M, FakeRunner, FakeVehicle, GroundStation
@@ -77,10 +78,10 @@ def _garbage(rng: random.Random, n: int) -> tuple[list[bytes], int]:
             pkt = rng.choice(valid)
             out.append(pkt[: rng.randint(1, len(pkt) - 1)])
         elif kind < 0.85:  # a real packet with one byte changed (the CRC catches it)
-            pkt = bytearray(rng.choice(valid))
-            i = rng.randrange(1, len(pkt))
-            pkt[i] = (pkt[i] + rng.randint(1, 255)) % 256
-            out.append(bytes(pkt))
+            changed = bytearray(rng.choice(valid))
+            i = rng.randrange(1, len(changed))
+            changed[i] = (changed[i] + rng.randint(1, 255)) % 256
+            out.append(bytes(changed))
         elif kind < 0.97:  # a whole harmless packet followed by junk
             out.append(heartbeat + rng.randbytes(rng.randint(1, 60)))
             hidden += 1
@@ -89,7 +90,7 @@ def _garbage(rng: random.Random, n: int) -> tuple[list[bytes], int]:
     return out, hidden
 
 
-def test_garbage_is_counted_and_dropped(flying: tuple) -> None:  # type: ignore[type-arg]
+def test_garbage_is_counted_and_dropped(flying: tuple[Any, ...]) -> None:
     gs, vehicle, bridge, runner = flying
     h_sp, v_sp = vehicle.h_sp_m, vehicle.v_sp_mps
     datagrams, hidden = _garbage(random.Random(20250605), 10_000)
@@ -157,7 +158,7 @@ print(sent, flush=True)
 _FLOOD_MIN_S, _FLOOD_MIN_RECEIVED, _FLOOD_LIMIT_S = 2.0, 1000, 90.0
 
 
-def test_flood_leaves_it_flying_and_bounded(flying: tuple) -> None:  # type: ignore[type-arg]
+def test_flood_leaves_it_flying_and_bounded(flying: tuple[Any, ...]) -> None:
     gs, vehicle, bridge, runner = flying
     h_sp, v_sp = vehicle.h_sp_m, vehicle.v_sp_mps
     nan = float("nan")

@@ -16,6 +16,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from bridge_client import HOME_ALT_M, FakeRunner, FakeVehicle, free_udp_port
@@ -138,7 +139,8 @@ def test_mavproxy_tunes_and_commands(tmp_path: Path) -> None:
 
     # The .tlog as evidence of what MAVProxy really sent and what the vehicle answered.
     log = mavutil.mavlink_connection(str(tlog), dialect="common")
-    sent, acks, items = [], [], []
+    sent: list[tuple[Any, ...]] = []
+    acks, items = [], []
     while (m := log.recv_match()) is not None:
         if m.get_srcSystem() == 255 and m.get_type() == "COMMAND_LONG":
             sent.append((m.command, m.param1, m.param2))

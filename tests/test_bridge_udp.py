@@ -10,9 +10,10 @@ import itertools
 import math
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 from bridge_client import HOME_ALT_M, FakeRunner, FakeVehicle, GroundStation
@@ -46,6 +47,11 @@ def rig(tmp_path: Path) -> Iterator[Rig]:
         runner.stop()
         gs.close()
 
+
+
+def _seq_is(seq: int) -> Callable[[Any], bool]:
+    """A wait predicate: the message's seq is ``seq``."""
+    return lambda m: bool(m.seq == seq)
 
 def test_heartbeat_within_two_seconds(rig: Rig) -> None:
     hb = rig.gs.wait("HEARTBEAT", timeout_s=2.0)
@@ -353,7 +359,7 @@ def test_mission_handshakes(rig: Rig) -> None:
     assert gs.wait("MISSION_COUNT").count == 2
     for seq, (x, y, z) in enumerate(items):
         mav.mission_request_int_send(1, 1, seq)
-        item = gs.wait("MISSION_ITEM_INT", lambda m, s=seq: m.seq == s)
+        item = gs.wait("MISSION_ITEM_INT", _seq_is(seq))
         assert (item.x, item.y, item.z) == (x, y, z)
     mav.mission_ack_send(1, 1, M.MAV_MISSION_ACCEPTED)
     mav.mission_request_int_send(1, 1, 7)

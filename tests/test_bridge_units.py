@@ -6,6 +6,7 @@ import dataclasses
 import hashlib
 import math
 import struct
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -349,7 +350,7 @@ def test_signature_stream_table_is_bounded() -> None:
     assert len(checker._streams) == 4
 
 
-def test_load_signing_key(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_load_signing_key(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     hex_key = "ab" * 32
     (tmp_path / "k.hex").write_text(hex_key + "\n")
     assert load_signing_key(tmp_path / "k.hex") == bytes.fromhex(hex_key)
@@ -397,7 +398,7 @@ def test_endpoint_parsing() -> None:
 )
 def test_config_refuses_bad_values(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
-        dataclasses.replace(BridgeConfig(), **{field: value})
+        dataclasses.replace(BridgeConfig(), **{field: value})  # type: ignore[arg-type]
 
 
 def test_float32_decimal() -> None:

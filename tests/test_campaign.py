@@ -291,7 +291,7 @@ def test_two_workers_and_a_scheduler_give_the_same_rows_and_figures(
     camp, out1 = reference
     for label, kw in (("w2", {"workers": 2}), ("sched", {"scheduler": scheduler})):
         out = tmp_path / label
-        res = run_campaign(camp, out, **kw)  # type: ignore[arg-type]
+        res = run_campaign(camp, out, **kw)
         assert res.flown == 6 and not res.failed
         _assert_same_rows(_rows(out), _rows(out1))
         write_report(camp, out, res.rows)

@@ -16,6 +16,7 @@ import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -65,7 +66,9 @@ def test_the_compiled_path_is_in_use() -> None:
     assert core_mod.lateral_law is kernel.lateral_law
     assert reference_mod.shaper_axis_step is kernel.shaper_axis_step
     Flight(load_mission(REPO / "missions" / "calm_steps.toml"), "ccntsm-hsmo")
-    for fn in (kernel.scheme_tick, kernel.lateral_law, kernel.shaper_axis_step):
+    dispatchers: tuple[Any, ...] = (kernel.scheme_tick, kernel.lateral_law,
+                                    kernel.shaper_axis_step)
+    for fn in dispatchers:
         assert fn.signatures, f"{fn.py_func.__name__} was not compiled by the warm-up"
 
 

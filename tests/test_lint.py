@@ -24,6 +24,6 @@ def test_mypy_clean() -> None:
     mypy = shutil.which("mypy") or str(Path(sys.executable).with_name("mypy"))
     if not Path(mypy).exists():
         pytest.fail("mypy is not installed: pip install -e '.[dev]'")
-    out = subprocess.run([mypy, "autopilot", "mavlink_bridge"], cwd=REPO, capture_output=True,
-                         text=True)
+    out = subprocess.run([mypy, "autopilot", "mavlink_bridge", "tests"], cwd=REPO,
+                         capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr

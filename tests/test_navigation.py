@@ -136,7 +136,7 @@ def test_l1_distance_and_parameter_checks() -> None:
     for bad in ({"period_s": 0.5}, {"damping": 1.5}, {"roll_limit_rad": 0.0},
                 {"period_s": math.nan}):
         with pytest.raises(ValueError):
-            L1Params(**bad)  # type: ignore[arg-type]
+            L1Params(**bad)
 
 
 def test_latlon_round_trip_and_scale() -> None:

@@ -244,11 +244,11 @@ def main() -> None:
     """Print the residual table (closing-note figures)."""
     for reading in ("printed", "book"):
         for wind in (0.0, 3.0):
-            p = params_for(reading)  # type: ignore[arg-type]
+            p = params_for(reading)
             res = residuals(excite(p, headwind_mps=wind), p)
             cells = ", ".join(f"{k} {100 * v:.3f}%" for k, v in res.items())
             print(f"{reading:7s} headwind {wind:3.1f} m/s: {cells}")
-        tr = trim(params_for(reading), 25.0)  # type: ignore[arg-type]
+        tr = trim(params_for(reading), 25.0)
         print(
             f"trim {reading}: alpha {math.degrees(tr.alpha_rad):.3f} deg, "
             f"de {math.degrees(tr.elevator_rad):.3f} deg, dT {tr.throttle:.4f}"

@@ -281,8 +281,7 @@ def chromium() -> str:
         found = find_chromium()
         if found:
             return found
-        why = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
-        why = why[0]
+        why = ((done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"])[0]
     pytest.skip(f"Chromium is not installed and apt-get could not install it: {why}")
 
 

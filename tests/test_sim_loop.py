@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -86,7 +87,7 @@ def test_a_stop_request_ends_the_loop_as_stopped(tmp_path: Path) -> None:
     assert out.status is ExitStatus.STOPPED and fl.k == 250
 
 
-def _toml(doc: dict[str, object]) -> str:
+def _toml(doc: dict[str, Any]) -> str:
     """A small TOML writer for the test's mission (tables, arrays of tables, scalars)."""
     lines: list[str] = []
 
@@ -108,7 +109,7 @@ def _toml(doc: dict[str, object]) -> str:
                 lines += [f"{k} = {val(v)}" for k, v in item.items()]
         else:
             lines.append(f"[{table}]")
-            lines += [f"{k} = {val(v)}" for k, v in body.items()]  # type: ignore[union-attr]
+            lines += [f"{k} = {val(v)}" for k, v in body.items()]
     return "\n".join(lines) + "\n"
 
 
