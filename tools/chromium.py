@@ -18,7 +18,9 @@ from __future__ import annotations
 import base64
 import contextlib
 import json
+import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -59,6 +61,21 @@ def find_chromium() -> str | None:
     return None
 
 
+def _group_gone(pgid: int, within_s: float) -> bool:
+    """Wait up to ``within_s`` for every process of group ``pgid`` to end; whether they did."""
+    deadline = time.monotonic() + within_s
+    while True:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            pass
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+
+
 class HeadlessChromium:
     """One headless Chromium with one page, driven over the DevTools websocket."""
 
@@ -76,7 +93,8 @@ class HeadlessChromium:
         self.proc = subprocess.Popen(
             [executable, *CHROMIUM_FLAGS, f"--user-data-dir={self._profile.name}",
              f"--window-size={width},{height}", "--remote-debugging-port=0", "about:blank"],
-            stdout=self._log, stderr=subprocess.STDOUT)
+            stdout=self._log, stderr=subprocess.STDOUT,
+            start_new_session=True)  # its own process group: close() stops every helper
         port_file = Path(self._profile.name) / "DevToolsActivePort"
         deadline = time.monotonic() + timeout_s
         while not port_file.exists() or not port_file.read_text().strip():
@@ -139,16 +157,27 @@ class HeadlessChromium:
         return base64.b64decode(data)
 
     def close(self) -> None:
-        """Stop Chromium and remove its profile."""
+        """Stop Chromium and every process it started, then remove its profile.
+
+        Chromium's renderer, GPU and network processes outlive the main one by a moment
+        and may still write to the profile's cache: the profile is removed only once the
+        whole process group is gone.
+        """
         with contextlib.suppress(Exception):
             self._ws.close()
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.proc.pid, signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        if not _group_gone(self.proc.pid, within_s=10.0):
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            # Whatever is left after this is a zombie (nothing reaps it in some containers),
+            # and a zombie writes nothing.
+            _group_gone(self.proc.pid, within_s=10.0)
         self._log.close()
         self._profile.cleanup()
 
