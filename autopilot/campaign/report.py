@@ -211,6 +211,13 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
     meta = {"Software": None}
     by = _by_controller(camp, rows)
     paths = []
+
+    def save(fig: Any, name: str) -> None:
+        """Write ``fig`` as out/name (reproducible bytes) and close it."""
+        paths.append(out / name)
+        fig.savefig(paths[-1], dpi=90, metadata=meta)
+        plt.close(fig)
+
     fig, axs = plt.subplots(2, 2, figsize=(10, 7))
     for ax, m in zip(axs.flat, ("e_h_rms_m", "e_h_max_m", "e_v_rms_mps", "e_v_max_mps"),
                      strict=True):
@@ -227,9 +234,7 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
     fig.suptitle(f"{camp.name}: metric CDFs (completed runs; the curve ends at the success "
                  "rate)")
     fig.tight_layout()
-    paths.append(out / "fig_cdf.png")
-    fig.savefig(paths[-1], dpi=90, metadata=meta)
-    plt.close(fig)
+    save(fig, "fig_cdf.png")
 
     disp = list(camp.dispersions)
     if disp:
@@ -255,9 +260,7 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
         fig.suptitle(f"{camp.name}: outcome against each dispersed parameter "
                      "(o completed, x diverged)")
         fig.tight_layout()
-        paths.append(out / "fig_outcome_vs_params.png")
-        fig.savefig(paths[-1], dpi=90, metadata=meta)
-        plt.close(fig)
+        save(fig, "fig_outcome_vs_params.png")
 
     top = [k for k, _ in sorted(infl.items(), key=lambda kv: (-kv[1], kv[0]))][:2]
     if len(top) == 2:
@@ -276,9 +279,7 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
             ax.set_ylabel(top[1], fontsize=8)
         fig.suptitle(f"{camp.name}: the two most influential parameters")
         fig.tight_layout()
-        paths.append(out / "fig_top2.png")
-        fig.savefig(paths[-1], dpi=90, metadata=meta)
-        plt.close(fig)
+        save(fig, "fig_top2.png")
     return paths
 
 
