@@ -22,7 +22,7 @@ from typing import Any
 import pytest
 
 from autopilot.campaign import tomlw
-from autopilot.campaign.report import wilson, write_report
+from autopilot.campaign.report import wilson, write_report, write_worst_missions
 from autopilot.campaign.run import read_rows, run_campaign
 from autopilot.campaign.spec import Campaign, CampaignError, load_campaign
 from autopilot.cli import main
@@ -267,6 +267,20 @@ def test_campaign_rows_and_report(reference: tuple[Campaign, Path]) -> None:
     assert "Wilson" in report and "flywing fly" in report
     for f in ("fig_cdf.png", "fig_outcome_vs_params.png", "fig_top2.png"):
         assert (out / f).stat().st_size > 1000
+
+
+def test_a_new_report_removes_the_worst_run_files_of_an_earlier_one(
+        reference: tuple[Campaign, Path], tmp_path: Path) -> None:
+    camp, out = reference
+    rows = _rows(out)
+    first, second = rows[0], next(r for r in rows if r["sample"] != rows[0]["sample"])
+    mine = tmp_path / "worst" / "notes.toml"  # not a worst-run file: left alone
+    mine.parent.mkdir()
+    mine.write_text("# the user's\n")
+    write_worst_missions(camp, tmp_path, [first])
+    write_worst_missions(camp, tmp_path, [second])
+    names = sorted(p.name for p in (tmp_path / "worst").iterdir())
+    assert names == sorted([f"{camp.name}-s{int(second['sample']):05d}.toml", "notes.toml"])
 
 
 def test_worst_run_command_reflies_it_exactly(reference: tuple[Campaign, Path],

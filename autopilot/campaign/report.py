@@ -127,6 +127,10 @@ def write_worst_missions(camp: Campaign, out: Path, worst: Sequence[Mapping[str,
     """A mission file per worst sample under ``out/worst/``; the fly command of each row."""
     folder = out / "worst"
     folder.mkdir(parents=True, exist_ok=True)
+    keep = {f"{camp.name}-s{int(r['sample']):05d}.toml" for r in worst}
+    for stale in folder.glob(f"{camp.name}-s*.toml"):  # an earlier report's worst runs
+        if stale.name not in keep:
+            stale.unlink()
     cmds = {}
     for r in worst:
         i, c = int(r["sample"]), str(r["controller"])
@@ -218,7 +222,7 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
         fig.savefig(paths[-1], dpi=90, metadata=meta)
         plt.close(fig)
 
-    fig, axs = plt.subplots(2, 2, figsize=(10, 7))
+    fig, axs = plt.subplots(2, 2, figsize=(10, 7), layout="constrained")
     for ax, m in zip(axs.flat, ("e_h_rms_m", "e_h_max_m", "e_v_rms_mps", "e_v_max_mps"),
                      strict=True):
         for c, runs in by.items():
@@ -233,7 +237,6 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
     axs[0, 0].legend(fontsize=8)
     fig.suptitle(f"{camp.name}: metric CDFs (completed runs; the curve ends at the success "
                  "rate)")
-    fig.tight_layout()
     save(fig, "fig_cdf.png")
 
     disp = list(camp.dispersions)
@@ -241,7 +244,8 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
         ncol = min(3, len(disp))
         nrow = -(-len(disp) // ncol)
         fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 0.5 + 0.45 * len(by) * nrow
-                                                     + 1.2 * nrow), squeeze=False)
+                                                     + 1.2 * nrow), squeeze=False,
+                                layout="constrained")
         names = list(by)
         for ax, d in zip(axs.flat, disp, strict=False):
             for j, c in enumerate(names):
@@ -259,12 +263,12 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
             ax.axis("off")
         fig.suptitle(f"{camp.name}: outcome against each dispersed parameter "
                      "(o completed, x diverged)")
-        fig.tight_layout()
         save(fig, "fig_outcome_vs_params.png")
 
     top = [k for k, _ in sorted(infl.items(), key=lambda kv: (-kv[1], kv[0]))][:2]
     if len(top) == 2:
-        fig, axs = plt.subplots(1, len(by), figsize=(3.6 * len(by), 3.4), squeeze=False)
+        fig, axs = plt.subplots(1, len(by), figsize=(3.6 * len(by), 3.4), squeeze=False,
+                                layout="constrained")
         for ax, (c, runs) in zip(axs.flat, by.items(), strict=True):
             ok = [r for r in runs if r["outcome"] == "completed"]
             bad = [r for r in runs if r["outcome"] != "completed"]
@@ -278,7 +282,6 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
             ax.set_xlabel(top[0], fontsize=8)
             ax.set_ylabel(top[1], fontsize=8)
         fig.suptitle(f"{camp.name}: the two most influential parameters")
-        fig.tight_layout()
         save(fig, "fig_top2.png")
     return paths
 
