@@ -304,6 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--rows", type=float, metavar="HZ",
                    help="also log each run's rows at HZ to DIR/rows/*.parquet (default: none, "
                         "online metrics only; on a cluster DIR must be shared)")
+    c.add_argument("--replay-worst", action="store_true",
+                   help="fly the worst runs of the finished campaign in --out again, in this "
+                        "process, into one recording (--rerun-web, --rrd, …); each is checked "
+                        "against its recorded result")
+    _add_viewer_args(c)
     c.set_defaults(func=cmd_campaign)
 
     s = sub.add_parser("serve", help="fly until stopped, commanded over MAVLink")

@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import statistics
 import sys
 import threading
 import time
@@ -155,6 +156,13 @@ def main() -> None:
         return {"total_wall": round(a["total_wall_s"] / b["total_wall_s"], 3),
                 "tick_cpu": round(a["tick_cpu_us"] / b["tick_cpu_us"], 3)}
 
+    def paired(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for m, key in (("total_wall", "total_wall_s"), ("tick_cpu", "tick_cpu_us")):
+            r = sorted(x[key] / y[key] for x, y in zip(a, b, strict=True))
+            out[m] = {"median": round(statistics.median(r), 3), "all": [round(x, 3) for x in r]}
+        return out
+
     figures: dict[str, Any] = {
         "mission": str(PAPER_MISSION.relative_to(PAPER_MISSION.parent.parent)),
         "controller": CONTROLLER,
@@ -163,6 +171,9 @@ def main() -> None:
         "rrd_vs_plain": ratio(rrd, plain),
         "web_vs_plain": ratio(web, plain),
         "web_vs_rrd": ratio(web, rrd),
+        # rrd and web fly back to back in each repeat: the ratio of each pair, so that a
+        # load change between repeats does not decide which variant's best repeat wins.
+        "web_vs_rrd_paired": paired(runs["web"], runs["rrd"]),
         "goal": "web_vs_plain no larger than rrd_vs_plain (issue #18), i.e. web_vs_rrd ≤ 1",
         # Per measure: CPU per tick is the one other work on the machine disturbs least.
         "goal_met": {m: ratio(web, rrd)[m] <= 1.0 for m in ("tick_cpu", "total_wall")},
@@ -173,7 +184,8 @@ def main() -> None:
         "missions/paper.toml flown with ccntsm-hsmo (rows at 100 Hz to a CSV) plain, with "
         "--rrd (RerunSink save, 50 Hz) and with --rerun-web (RerunSink serve on 127.0.0.1, "
         "50 Hz, no browser connected), interleaved; the least disturbed repeat of each. "
-        "*_vs_* = whole-run wall time (fly + close) and CPU per tick, one ÷ the other.",
+        "*_vs_* = whole-run wall time (fly + close) and CPU per tick, one ÷ the other; "
+        "web_vs_rrd_paired: the same ratio for each repeat's back-to-back pair, sorted.",
         figures,
         load0,
         "python benchmarks/bench_rerun_web.py" + "".join(f" {a}" for a in sys.argv[1:]),

@@ -269,6 +269,80 @@ def test_campaign_rows_and_report(reference: tuple[Campaign, Path]) -> None:
         assert (out / f).stat().st_size > 1000
 
 
+def test_replay_worst_records_every_worst_run_as_recorded(
+        reference: tuple[Campaign, Path], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    camp, out = reference
+    summary = json.loads((out / "summary.json").read_text())
+    rrd = tmp_path / "worst.rrd"
+    assert main(["campaign", str(camp.path), "--out", str(out), "--replay-worst",
+                 "--rrd", str(rrd)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    names = [f"{w['controller']} s{w['sample']:05d}" for w in summary["worst"]]
+    assert len(lines) == len(names) >= 2
+    for name, line in zip(names, lines, strict=True):
+        assert line.startswith(name) and line.endswith("as recorded"), line
+    from rerun.chunk import RrdReader
+
+    roots = {c.entity_path.split("/")[1] for c in RrdReader(rrd).stream()
+             if c.entity_path.count("/") >= 2}
+    assert {n.replace(" ", "_") for n in names} <= roots
+
+
+def test_replay_worst_serves_browsers(reference: tuple[Campaign, Path],
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    camp, out = reference
+    assert main(["campaign", str(camp.path), "--out", str(out), "--replay-worst",
+                 "--rerun-web", "127.0.0.1:0", "--rerun-web-linger", "0"]) == 0
+    cap = capsys.readouterr()
+    assert "watch in a browser: http://127.0.0.1:" in cap.err
+    assert cap.out.count("as recorded") == len(camp.controllers)
+
+
+def test_replay_worst_reports_a_run_that_does_not_reproduce(
+        reference: tuple[Campaign, Path], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    camp, out = reference
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy)
+    w = json.loads((copy / "summary.json").read_text())["worst"][0]
+    row = next(r for r in _rows(copy)
+               if (r["sample"], r["controller"]) == (w["sample"], w["controller"]))
+    row["e_h_max_m"] += 1e-9  # the journal's line wins over runs.parquet
+    with (copy / "runs.jsonl").open("a", encoding="utf-8") as f:
+        f.write(json.dumps(row) + "\n")
+    assert main(["campaign", str(camp.path), "--out", str(copy), "--replay-worst"]) == 1
+    cap = capsys.readouterr()
+    assert "DIFFERS from the record in ['e_h_max_m']" in cap.out
+    assert "1 replays differ" in cap.err
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--rrd", "x.rrd"], "need --replay-worst"),
+    (["--replay-worst", "--workers", "2"], "takes --out"),
+    (["--replay-worst", "--out", "NOPE"], "holds no finished campaign"),
+])
+def test_replay_worst_usage_errors(reference: tuple[Campaign, Path], tmp_path: Path,
+                                   capsys: pytest.CaptureFixture[str], extra: list[str],
+                                   message: str) -> None:
+    camp, out = reference
+    args = [str(tmp_path / "nope") if a == "NOPE" else a for a in extra]
+    if "--out" not in args and "--rrd" not in args:
+        args += ["--out", str(out)]
+    assert main(["campaign", str(camp.path), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_replay_worst_refuses_another_campaigns_folder(
+        reference: tuple[Campaign, Path], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    _, out = reference
+    other = _tiny(tmp_path, TINY.replace("seed = 4", "seed = 9"), "other.toml")
+    assert main(["campaign", str(other), "--out", str(out), "--replay-worst"]) == 2
+    assert "holds another campaign" in capsys.readouterr().err
+
+
 def test_a_new_report_removes_the_worst_run_files_of_an_earlier_one(
         reference: tuple[Campaign, Path], tmp_path: Path) -> None:
     camp, out = reference

@@ -9,8 +9,12 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from autopilot.paths import dir_problem
+
+if TYPE_CHECKING:
+    from autopilot.campaign.spec import Campaign
 
 
 def _usage(message: str) -> int:
@@ -30,12 +34,22 @@ def campaign(args: argparse.Namespace) -> int:
         return _usage(f"--rows must be > 0 Hz, got {args.rows}")
     if args.seed is not None and args.seed < 0:
         return _usage(f"--seed must be an integer ≥ 0, got {args.seed}")
+    viewer = bool(args.rerun or args.rerun_connect or args.rrd or args.rerun_web is not None)
+    if viewer and not args.replay_worst:
+        return _usage("--rerun/--rerun-connect/--rrd/--rerun-web need --replay-worst (a "
+                      "campaign's runs fly on Dask workers, without a recording)")
+    if args.replay_worst and (args.out is None or args.resume or args.runs is not None
+                              or args.rows is not None or args.scheduler or args.workers):
+        return _usage("--replay-worst takes --out (the finished campaign) and the viewer "
+                      "options only")
     try:
         camp = load_campaign(args.campaign)
     except CampaignError as exc:
         return _usage(str(exc))
     if args.seed is not None:
         camp = dataclasses.replace(camp, seed=args.seed)
+    if args.replay_worst:
+        return _replay(camp, Path(args.out), args)
     runs = args.runs if args.runs is not None else camp.runs
     out = args.out or Path("runs") / f"campaign-{camp.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     if args.resume and args.out is None:
@@ -82,5 +96,53 @@ def campaign(args: argparse.Namespace) -> int:
             print(f"flywing: run {key} failed: {why}", file=sys.stderr)
         print(f"flywing: {len(res.failed)} runs failed (not in runs.parquet; --resume flies "
               "them again)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _replay(camp: Campaign, out: Path, args: argparse.Namespace) -> int:
+    """``--replay-worst``: the worst runs of ``out`` flown again into the viewer sinks."""
+    from autopilot.campaign.replay import replay_worst, worst_of
+    from autopilot.campaign.spec import CampaignError
+    from autopilot.paths import file_problem
+    from autopilot.sinks.factory import announce, check_linger, linger, viewer_sinks
+
+    try:
+        n = len(worst_of(camp, out))
+    except CampaignError as exc:
+        return _usage(str(exc))
+    problem = file_problem("--rrd", args.rrd) if args.rrd else None
+    if problem:
+        return _usage(problem)
+    try:
+        check_linger(args.rerun_web_linger, args.rerun_web)
+        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate,
+                             web=args.rerun_web)
+    except ValueError as exc:
+        return _usage(str(exc))
+    announce(sinks)
+    print(f"campaign {camp.name}: replaying the {n} worst runs of {out}", file=sys.stderr,
+          flush=True)
+    bad = 0
+    try:
+        try:
+            replays = replay_worst(camp, out, sinks)
+        except CampaignError as exc:
+            return _usage(str(exc))
+        for r in replays:
+            row = r.row
+            what = (f"diverged at {row['divergence_time_s']:.3f} s ({row['divergence_reason']})"
+                    if row["outcome"] != "completed" else
+                    f"completed, e_h RMS {row['e_h_rms_m']:.4f} m")
+            diff = r.differences
+            bad += bool(diff)
+            check = "as recorded" if not diff else f"DIFFERS from the record in {diff}"
+            print(f"{r.name:24s} {what}; {check}", flush=True)
+        linger(sinks, args.rerun_web_linger)
+    finally:
+        for s in sinks:
+            s.close()
+    if bad:
+        print(f"flywing: {bad} replays differ from the campaign's results", file=sys.stderr)
         return 1
     return 0

@@ -78,8 +78,9 @@ def columns(camp: Campaign) -> list[tuple[str, str]]:
     return cols
 
 
-def fly_run(task: RunTask) -> dict[str, Any]:
-    """Fly one task in this process and return its row (a Dask task function)."""
+def fly_run(task: RunTask, sinks: Sequence[Any] = ()) -> dict[str, Any]:
+    """Fly one task in this process and return its row (a Dask task function); ``sinks``
+    (a Rerun recording of a replay) see the flight as ``flywing fly``'s do."""
     from autopilot.mission import parse_mission
     from autopilot.runner import fly
 
@@ -90,7 +91,7 @@ def fly_run(task: RunTask) -> dict[str, Any]:
         rows = Path(task.rows_dir) / f"s{task.sample:05d}-{task.controller}.parquet"
         rows.parent.mkdir(parents=True, exist_ok=True)
     r = fly(mission, task.controller, keep_rows=False, parquet_path=rows,
-            log_rate_hz=task.rows_hz if rows is not None else None)
+            log_rate_hz=task.rows_hz if rows is not None else None, sinks=sinks)
     met = r.metrics
     assert met is not None
     score = met.window(mission.score_from_s)
