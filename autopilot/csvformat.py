@@ -1,5 +1,6 @@
 """Blocks of float rows as CSV text, exactly as Python's ``'%.9g' % value`` writes them,
-compiled with numba.
+compiled with numba (ahead of time by :mod:`autopilot.native` once that is built, else by
+numba's JIT).
 
 Python formats a float through its correctly rounded ``dtoa``: ~0.13 µs a value, 6–10 µs a
 48-column row, more than the rest of a control tick.  :func:`format_block` writes a whole
@@ -24,15 +25,36 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-try:  # numba is a dependency; without it the same source runs interpreted (slowly)
-    from numba import njit
+from autopilot import native
+
+#: The native module (autopilot.native: format_block compiled ahead of time, numba not
+#: imported), or None: then numba's JIT.
+_NATIVE = native.load()
+#: Whether format_block is compiled (natively or by numba's JIT; not with
+#: NUMBA_DISABLE_JIT=1 or without numba, where Python's own ``%`` is the faster writer).
+COMPILED: bool
+if _NATIVE is not None:
+    _native_module = _NATIVE
 
     def _compile(fn: Any) -> Any:
-        return njit(cache=True, nogil=True)(fn)
-except ImportError:  # pragma: no cover
+        return getattr(_native_module, fn.__name__)
 
-    def _compile(fn: Any) -> Any:
-        return fn
+    COMPILED = True
+else:
+    try:  # numba is a dependency; without it the same source runs interpreted (slowly)
+        from numba import config as _numba_config
+        from numba import njit
+
+        def _compile(fn: Any) -> Any:
+            return njit(cache=True, nogil=True)(fn)
+
+        COMPILED = not _numba_config.DISABLE_JIT
+    except ImportError:  # pragma: no cover
+
+        def _compile(fn: Any) -> Any:
+            return fn
+
+        COMPILED = False
 
 
 #: The widest value: "-1.23456789e-100" and a separator.
@@ -181,6 +203,10 @@ class BlockFormatter:
         """The CSV lines (UTF-8 bytes) of ``block[:n_rows]``."""
         if n_rows <= 0:
             return b""
+        block = np.asarray(block, dtype=np.float64)  # what format_block reads (no copy if so)
+        if block.ndim != 2 or block.shape[0] < n_rows or block.shape[1] != self.n_cols:
+            raise ValueError(f"need a block of ≥ {n_rows} rows of {self.n_cols} values, got "
+                             f"shape {block.shape}")
         need = n_rows * MAX_VALUE_CHARS * self.n_cols + n_rows
         if self._out.size < need:
             self._out = np.empty(need, dtype=np.uint8)

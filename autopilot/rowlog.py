@@ -151,7 +151,7 @@ def _compiled_formatter() -> bool:
     then Python's own ``%`` is faster than the interpreted formatter)."""
     from autopilot import csvformat
 
-    return hasattr(csvformat.format_block, "py_func")
+    return csvformat.COMPILED
 
 
 class CsvBlockWriter:

@@ -19,7 +19,11 @@ and 1-D float64 arrays (no objects), so the same source runs interpreted
 when numba is absent or disabled with ``NUMBA_DISABLE_JIT=1`` — the results
 agree (``tests/test_kernel.py`` flies both and compares).  Compiled code is
 cached on disk (``cache=True``): the first flight on a machine compiles for a
-few seconds, later processes load the cache.
+few seconds, later processes load the cache.  Loading that cache still costs a
+process numba's import and CPU-target initialisation (1.3–2.5 s); so the same
+functions are also compiled ahead of time into an extension module
+(:mod:`autopilot.native`), which, once built, this module uses instead of numba
+— without importing it (:data:`COMPILED` says which path is in use).
 
 Operations are written in the same order as the interpreted code they
 replaced and numba's default (IEEE, no fast-math) is kept, so the compiled
@@ -38,23 +42,41 @@ from typing import Any, TypeVar, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from autopilot import native as _native
 from autopilot.control._lie_generated import lie_terms as _lie_terms_py
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-try:  # numba is a dependency; the fallback keeps the package importable without it
-    from numba import njit as _njit
+#: The native module of this source (autopilot.native), or None: then numba's JIT.
+_NATIVE = _native.load()
+#: How this process runs the kernel: 'native' (compiled ahead of time, no numba imported),
+#: 'jit' (numba, cached on disk) or 'interpreted' (NUMBA_DISABLE_JIT=1, or no numba).
+COMPILED: str
+if _NATIVE is not None:
+    _native_module = _NATIVE
 
     def _compile(fn: F) -> F:
-        return cast(F, _njit(cache=True)(fn))
+        # The exported function of that name; the others are called only from compiled code.
+        return cast(F, getattr(_native_module, fn.__name__, fn))
 
-    JIT_AVAILABLE = True
-except ImportError:  # pragma: no cover - exercised only without numba installed
+    COMPILED = "native"
+else:
+    try:  # numba is a dependency; the fallback keeps the package importable without it
+        from numba import config as _numba_config
+        from numba import njit as _njit
 
-    def _compile(fn: F) -> F:
-        return fn
+        def _compile(fn: F) -> F:
+            return cast(F, _njit(cache=True)(fn))
 
-    JIT_AVAILABLE = False
+        COMPILED = "interpreted" if _numba_config.DISABLE_JIT else "jit"
+    except ImportError:  # pragma: no cover - exercised only without numba installed
+
+        def _compile(fn: F) -> F:
+            return fn
+
+        COMPILED = "interpreted"
+#: Whether the per-tick functions are compiled (natively or by numba's JIT).
+JIT_AVAILABLE = COMPILED != "interpreted"
 
 Vec = NDArray[np.float64]
 
