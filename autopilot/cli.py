@@ -245,6 +245,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return serve(args)
 
 
+def cmd_kernel(args: argparse.Namespace) -> int:
+    """Build the control kernel ahead of time now, or say which kernel a flight would use."""
+    from autopilot import native
+
+    return native.run(args.action)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``flywing``."""
     ap = argparse.ArgumentParser(prog="flywing", description=__doc__)
@@ -330,6 +337,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "at --speed X give at least 3*X); also the FS_LONG_TIMEOUT parameter")
     _add_viewer_args(s)
     s.set_defaults(func=cmd_serve)
+    k = sub.add_parser("kernel", help="the control kernel compiled ahead of time (a cache: "
+                                      "built once in the background after a flight)")
+    k.add_argument("action", choices=("build", "status"),
+                   help="build: compile it now (≈1 min) and remove other versions' modules; "
+                        "status: which kernel a flight would use, and why (JSON)")
+    k.set_defaults(func=cmd_kernel)
     return ap
 
 

@@ -63,7 +63,6 @@ import errno
 import fcntl
 import hashlib
 import importlib.machinery
-import importlib.metadata
 import importlib.util
 import json
 import os
@@ -134,22 +133,44 @@ def cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "flywing"
 
 
-@cache
-def build_key() -> str:
-    """SHA-256 (hex) of the sources and the versions the module is compiled from/for."""
+def key_of(sources: dict[str, bytes], versions: tuple[str, ...]) -> str:
+    """SHA-256 (hex) of the sources (name → contents) and the version strings."""
+    h = hashlib.sha256()
+    for name, text in sources.items():
+        h.update(name.encode() + b"\0" + hashlib.sha256(text).digest())
+    for part in versions:
+        h.update(b"\0" + part.encode())
+    return h.hexdigest()
+
+
+def package_version(name: str, version_file: str = "_version.py") -> str:
+    """A digest of the package's version file (numba's and llvmlite's ``_version.py`` hold the
+    release and its git revision), found without importing the package — importing numba is
+    what this module avoids, and ``importlib.metadata`` costs ~0.05–0.2 s of imports."""
+    spec = importlib.util.find_spec(name)
+    if spec is None or not spec.origin:
+        return f"{name} absent"
+    try:
+        text = (Path(spec.origin).parent / version_file).read_bytes()
+    except OSError:
+        return f"{name} at {spec.origin}"  # no version file: its location at least
+    return f"{name} {hashlib.sha256(text).hexdigest()}"
+
+
+def build_key_versions() -> tuple[str, ...]:
+    """The numba, llvmlite, numpy and Python versions and the platform, as strings."""
     import numpy
 
-    h = hashlib.sha256()
-    for rel in SOURCES:
-        h.update(rel.encode() + b"\0" + hashlib.sha256((_PKG / rel).read_bytes()).digest())
-    try:
-        numba_version = importlib.metadata.version("numba")
-    except importlib.metadata.PackageNotFoundError:
-        numba_version = "absent"
-    for part in (numba_version, numpy.__version__, sys.version, sys.implementation.cache_tag,
-                 sys.platform, platform.machine(), importlib.machinery.EXTENSION_SUFFIXES[0]):
-        h.update(b"\0" + str(part).encode())
-    return h.hexdigest()
+    return (package_version("numba"), package_version("llvmlite"), numpy.__version__,
+            sys.version, sys.implementation.cache_tag, sys.platform, platform.machine(),
+            importlib.machinery.EXTENSION_SUFFIXES[0])
+
+
+@cache
+def build_key() -> str:
+    """The key of this installation: :func:`key_of` the :data:`SOURCES` and
+    :func:`build_key_versions`."""
+    return key_of({rel: (_PKG / rel).read_bytes() for rel in SOURCES}, build_key_versions())
 
 
 def module_path(key: str | None = None) -> Path:
@@ -309,7 +330,7 @@ def build_in_background() -> None:
         print("flywing: compiling the control kernel ahead of time in the background, once "
               "(about a minute); later runs start faster — `flywing kernel status`",
               file=sys.stderr)
-    except Exception:  # noqa: BLE001 - an optimisation: never fail the run that flew
+    except Exception:  # an optimisation: never fail the run that flew
         return
 
 

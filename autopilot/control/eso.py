@@ -27,6 +27,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from autopilot.control.expm import expm
 from autopilot.control.kernel import OBS_ESO
 from autopilot.control.observer import ChainObserver, check_positive_gains
 
@@ -105,9 +106,7 @@ def eso_block(params: EsoParams, dt_s: float) -> NDArray[np.float64]:
         aug[:n, :n] = a
         aug[:n, n] = l_vec
         aug[:n, n + 1] = b
-        from scipy.linalg import expm  # (scipy.linalg: ~0.3 s to import)
-
-        e = expm(aug * dt_s)
+        e = expm(aug * dt_s)  # scipy's, remembered on disk (autopilot.control.expm)
         phi, gam_y, gam_u = e[:n, :n], e[:n, n], e[:n, n + 1]
     return np.concatenate([gains, phi.ravel(), gam_y, gam_u, [float(kind)]])
 

@@ -60,6 +60,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.typing import NDArray
 
+from autopilot.control.expm import expm
 from autopilot.control.kernel import shaper_axis_step
 
 __all__ = [
@@ -168,9 +169,7 @@ def _discretisation(n: int, p: float, dt: float) -> tuple[tuple[tuple[float, ...
     a[n, 0] = p**n
     for j in range(n):
         a[n, 1 + j] = -math.comb(n, j) * p ** (n - j)
-    from scipy.linalg import expm  # (scipy.linalg: ~0.3 s to import)
-
-    e = expm(a * dt)
+    e = expm(a * dt)  # scipy's, remembered on disk (autopilot.control.expm)
     phi = tuple(tuple(float(v) for v in e[i, : n + 1]) for i in range(n + 1))
     gamma = tuple(float(v) for v in e[: n + 1, n + 1])
     return phi, gamma

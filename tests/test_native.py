@@ -1,0 +1,194 @@
+"""The native kernel (autopilot/native.py): the control kernel and the CSV formatter compiled
+ahead of time, loaded without numba.
+
+Built once per test session into a temporary cache shared by the xdist workers (the build
+lock makes the first worker build and the others wait for it; ~1 min of one core).  A fresh
+process flying with it must import neither numba nor llvmlite and write the CSV the JIT
+writes, byte for byte; a stale key falls back to the JIT; a failed build is recorded, falls
+back, says so in one line and is not retried by later runs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from autopilot import native
+
+REPO = Path(__file__).resolve().parents[1]
+
+_FLY = """
+import json, sys
+from dataclasses import replace
+from pathlib import Path
+from autopilot import csvformat
+from autopilot.control import kernel
+from autopilot.mission import load_mission
+from autopilot.runner import fly
+m = replace(load_mission(sys.argv[1]), duration_s=float(sys.argv[2]))
+for ctl in sys.argv[4].split(","):
+    fly(m, ctl, csv_path=Path(sys.argv[3]) / f"{ctl}.csv", keep_rows=False)
+print(json.dumps({"kernel": kernel.COMPILED, "csv": csvformat.COMPILED,
+                  "numba": "numba" in sys.modules, "llvmlite": "llvmlite" in sys.modules}))
+"""
+
+#: The formatter checks of tests/test_csvformat.py, run in a process on the native module.
+_CSV = """
+import json, sys
+sys.path.insert(0, "tests")
+import test_csvformat as t
+from autopilot import csvformat
+t.test_random_values_over_every_exponent()
+t.test_short_decimals_and_integers()
+t.test_values_next_to_rounding_ties()
+t.test_edges()
+print(json.dumps({"native": csvformat._NATIVE is not None, "numba": "numba" in sys.modules}))
+"""
+
+
+def _env(cache: Path, switch: str = "nobuild", **extra: str) -> dict[str, str]:
+    env = dict(os.environ, FLYWING_CACHE_DIR=str(cache), FLYWING_NATIVE=switch, **extra)
+    env.pop("NUMBA_DISABLE_JIT", None)
+    return env
+
+
+def _run(args: list[str], env: dict[str, str], timeout: float = 600
+         ) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, *args], cwd=REPO, env=env, capture_output=True,
+                          text=True, timeout=timeout, check=False)
+
+
+@pytest.fixture(scope="session")
+def native_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """A cache holding the native module of this source, built once for all workers."""
+    cache = tmp_path_factory.getbasetemp().parent / "flywing-native-cache"
+    r = _run(["-m", "autopilot.native", "build"], _env(cache, "1"), timeout=1200)
+    assert r.returncode == 0, f"the native build failed: {r.stdout}{r.stderr}"
+    yield cache
+
+
+def _fly(env: dict[str, str], out: Path, mission: str, duration_s: float,
+         controllers: str) -> dict[str, Any]:
+    out.mkdir()
+    r = _run(["-c", _FLY, mission, str(duration_s), str(out), controllers], env)
+    assert r.returncode == 0, r.stderr
+    return dict(json.loads(r.stdout.splitlines()[-1]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("mission", "duration_s", "controllers"), [
+    # through the throttle fault at 15 s: the four schemes and TECS, every tick
+    ("missions/paper.toml", 16.0, "ccntsm-hsmo,ccntsm-eso,cndi-hsmo,cndi-eso,tecs"),
+    ("missions/square_wind.toml", 20.0, "ccntsm-hsmo"),  # navigation: L1, bank law
+])
+def test_a_native_flight_imports_no_numba_and_writes_the_jits_csv(
+        native_cache: Path, tmp_path: Path, mission: str, duration_s: float,
+        controllers: str) -> None:
+    nat = _fly(_env(native_cache), tmp_path / "native", mission, duration_s, controllers)
+    assert nat == {"kernel": "native", "csv": True, "numba": False, "llvmlite": False}
+    jit = _fly(_env(native_cache, "0"), tmp_path / "jit", mission, duration_s, controllers)
+    assert jit == {"kernel": "jit", "csv": True, "numba": True, "llvmlite": True}
+    for ctl in controllers.split(","):
+        a = (tmp_path / "native" / f"{ctl}.csv").read_bytes()
+        b = (tmp_path / "jit" / f"{ctl}.csv").read_bytes()
+        assert a.count(b"\n") == round(duration_s * 1000) + 2  # header and every tick
+        assert a == b, f"{ctl}: the native flight's CSV differs from the JIT's"
+
+
+@pytest.mark.slow
+def test_the_native_formatter_writes_what_python_writes(native_cache: Path) -> None:
+    r = _run(["-c", _CSV], _env(native_cache))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout.splitlines()[-1]) == {"native": True, "numba": False}
+
+
+def test_a_stale_module_is_not_loaded(native_cache: Path, tmp_path: Path) -> None:
+    """A module built from other sources (another key) sits in the cache: the JIT flies."""
+    stale = tmp_path / "cache"
+    stale.mkdir()
+    built = next(native_cache.glob(f"{native.MODULE_NAME}-*.so"))
+    (stale / built.name.replace(built.name.split("-")[1][:32], "0" * 32)).write_bytes(
+        built.read_bytes())
+    r = _run(["-c", "from autopilot.control import kernel; from autopilot import native; "
+              "print(kernel.COMPILED, '|', native.load_problem)"], _env(stale))
+    assert r.returncode == 0, r.stderr
+    path, why = r.stdout.strip().split(" | ")
+    assert path == "jit" and why.startswith("not built yet for this source")
+
+
+def test_the_key_follows_every_source_and_version() -> None:
+    sources = {rel: (REPO / "autopilot" / rel).read_bytes() for rel in native.SOURCES}
+    versions = ("numba x", "llvmlite y", "2.4.6", "3.11.7")
+    base = native.key_of(sources, versions)
+    for rel in native.SOURCES:
+        changed = dict(sources, **{rel: sources[rel] + b"\n"})
+        assert native.key_of(changed, versions) != base, rel
+    for i in range(len(versions)):
+        other = tuple(v + "!" if j == i else v for j, v in enumerate(versions))
+        assert native.key_of(sources, other) != base
+    assert native.key_of(dict(sources), tuple(versions)) == base
+    assert native.build_key() == native.key_of(
+        {rel: (Path(native.__file__).parent / rel).read_bytes() for rel in native.SOURCES},
+        native.build_key_versions())
+
+
+def test_a_failed_build_is_recorded_falls_back_and_is_not_retried(tmp_path: Path) -> None:
+    """A numba without pycc (a future release may drop it): the build fails fast."""
+    fake = tmp_path / "fake"
+    (fake / "numba").mkdir(parents=True)
+    (fake / "numba" / "__init__.py").write_text("raise ImportError('no numba here')\n")
+    cache = tmp_path / "cache"
+    env = _env(cache, "1", PYTHONPATH=f"{fake}{os.pathsep}{REPO}")
+    r = _run(["-m", "autopilot.native", "build"], env)
+    assert r.returncode == 1
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith("native kernel not built, flying on numba's JIT: ")
+    assert "numba.pycc is not available" in lines[0]
+    record = next(cache.glob("*.failed")).read_text()
+    assert record.startswith("build failed (") and "numba.pycc is not available" in record
+    # a run in the default mode falls back (here: no numba at all, so interpreted), and at its
+    # exit starts no build: the record stops it
+    r = _run(["-c", "from autopilot.control import kernel; print(kernel.COMPILED)"], env)
+    assert r.returncode == 0 and r.stdout.strip() == "interpreted", r.stderr
+    assert r.stderr == "", "a recorded failure must not start another build"
+    assert not list(cache.glob("*.so"))
+
+
+def test_the_background_build_starts_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                          ) -> None:
+    monkeypatch.setenv("FLYWING_CACHE_DIR", str(tmp_path))
+    started: list[list[str]] = []
+    monkeypatch.setattr(native.subprocess, "Popen", lambda args, **kw: started.append(args))
+    key = native.build_key()
+    with native._locked(key, blocking=True):  # another process is building it
+        native.build_in_background()
+    assert started == []
+    native.build_in_background()
+    assert started == [[sys.executable, "-m", "autopilot.native", "build", "--background"]]
+    native._record_path(key).write_text("build failed (x)\n")
+    native.build_in_background()
+    assert len(started) == 1
+
+
+def test_switches() -> None:
+    env = dict(os.environ)
+    try:
+        for value, want in (("0", "off"), ("off", "off"), ("nobuild", "nobuild"),
+                            ("1", "auto"), ("", "auto")):
+            os.environ["FLYWING_NATIVE"] = value
+            os.environ.pop("NUMBA_DISABLE_JIT", None)
+            assert native.switch() == want, value
+        os.environ["NUMBA_DISABLE_JIT"] = "1"
+        os.environ["FLYWING_NATIVE"] = "1"
+        assert native.switch() == "off"
+    finally:
+        os.environ.clear()
+        os.environ.update(env)
