@@ -94,8 +94,13 @@ def warm_up_kernel() -> None:
     numba compiles on the first call; without this the first tick of the first
     flight would stall for that (~4 s on a machine that has not compiled it yet,
     ~0.2 s to load it from the cache), inside a paced or served flight.  Each
-    compiled function is called once here with the argument types a flight uses.
+    compiled function is called once here with the argument types a flight uses.  Nothing
+    to do with the native kernel (autopilot/native.py: compiled ahead of time) or interpreted.
     """
+    from autopilot.control import kernel
+
+    if kernel.COMPILED != "jit":
+        return
     from autopilot.control.scheme import Scheme, config_named
 
     p = params_for("printed")

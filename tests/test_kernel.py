@@ -1,7 +1,8 @@
 """The compiled kernel (autopilot/control/kernel.py) against the same source run interpreted.
 
-numba compiles the per-tick functions; with NUMBA_DISABLE_JIT=1 the very same
-Python source runs in CPython.  Flying a mission both ways must give the same
+numba compiles the per-tick functions (its JIT, or ahead of time: autopilot/native.py, whose
+own flights tests/test_native.py compares with the JIT's); with NUMBA_DISABLE_JIT=1 the very
+same Python source runs in CPython.  Flying a mission both ways must give the same
 flight — bit for bit, since the kernel keeps IEEE arithmetic (no fast-math)
 and the operations' order — and the compiled path must really be the one in use
 (a silent fallback to Python would cost ~8× the tick, not correctness).
@@ -41,7 +42,7 @@ from autopilot.mission import load_mission
 from autopilot.runner import Flight, fly
 ms = replace(load_mission(sys.argv[1]), duration_s=float(sys.argv[3]))
 r = fly(ms, sys.argv[2], log_rate_hz=100.0)
-print(json.dumps({"compiled": hasattr(kernel.scheme_tick, "py_func"),
+print(json.dumps({"compiled": kernel.COMPILED != "interpreted",
                   "rows": [list(row) for row in r.rows]}))
 """
 
@@ -55,21 +56,55 @@ def _fly_interpreted(mission: str, controller: str, duration_s: float) -> tuple[
     return bool(data["compiled"]), np.array(data["rows"])
 
 
+_FUNCTIONS = ("scheme_tick", "measurement_ok", "hsmo_step", "eso_step", "observer_step",
+              "ccntsm_compute", "cndi_compute", "guard_gain", "lie_terms", "lie_constants",
+              "lateral_law", "bank_law", "wrap_pi", "shaper_axis_step")
+
+
 def test_the_compiled_path_is_in_use() -> None:
-    assert kernel.JIT_AVAILABLE, "numba is a dependency: pip install -e ."
-    for fn in (kernel.scheme_tick, kernel.hsmo_step, kernel.eso_step, kernel.ccntsm_compute,
-               kernel.cndi_compute, kernel.guard_gain, kernel.lie_terms, kernel.lateral_law,
-               kernel.shaper_axis_step):
-        assert hasattr(fn, "py_func"), f"{fn} is not a numba dispatcher"
-    # the flight calls these very dispatchers, and a Flight has compiled them before it flies
+    """numba's JIT, or the native module (autopilot/native.py) when the cache holds it."""
+    assert kernel.COMPILED in ("jit", "native"), "numba is a dependency: pip install -e ."
+    assert kernel.JIT_AVAILABLE
+    for name in _FUNCTIONS:
+        fn = getattr(kernel, name)
+        if kernel.COMPILED == "jit":
+            assert hasattr(fn, "py_func"), f"{name} is not a numba dispatcher"
+        else:
+            assert fn is getattr(kernel._NATIVE, name), f"{name} is not the native function"
+    # the flight calls these very functions, and a Flight has compiled them before it flies
     assert scheme_mod.scheme_tick is kernel.scheme_tick
     assert core_mod.lateral_law is kernel.lateral_law
     assert reference_mod.shaper_axis_step is kernel.shaper_axis_step
     Flight(load_mission(REPO / "missions" / "calm_steps.toml"), "ccntsm-hsmo")
-    dispatchers: tuple[Any, ...] = (kernel.scheme_tick, kernel.lateral_law,
-                                    kernel.shaper_axis_step)
-    for fn in dispatchers:
-        assert fn.signatures, f"{fn.py_func.__name__} was not compiled by the warm-up"
+    if kernel.COMPILED == "jit":
+        dispatchers: tuple[Any, ...] = (kernel.scheme_tick, kernel.lateral_law,
+                                        kernel.shaper_axis_step)
+        for fn in dispatchers:
+            assert fn.signatures, f"{fn.py_func.__name__} was not compiled by the warm-up"
+
+
+def test_every_function_python_calls_is_exported_by_the_native_module() -> None:
+    """The native module holds every compiled function that code outside the kernel calls
+    (the kernel's own helpers are compiled into them)."""
+    from autopilot import native
+
+    exported = {name for mod, name, _ in native.EXPORTS if mod == "kernel"}
+    assert exported == set(_FUNCTIONS)
+    called = set()
+    for path in [*(REPO / "autopilot").rglob("*.py"), *(REPO / "benchmarks").glob("*.py")]:
+        if path.name in ("kernel.py", "native.py"):
+            continue
+        text = path.read_text()
+        called |= {name for name in _all_compiled() if f"{name}(" in text}
+    assert called <= exported, f"called from Python but not exported: {called - exported}"
+
+
+def _all_compiled() -> list[str]:
+    """The names of kernel.py's functions under @_compile."""
+    lines = (REPO / "autopilot" / "control" / "kernel.py").read_text().splitlines()
+    return [nxt.split("def ", 1)[1].split("(", 1)[0]
+            for line, nxt in zip(lines, lines[1:], strict=False)
+            if line.strip() == "@_compile" and nxt.startswith("def ")]
 
 
 def test_the_cache_key_follows_the_generated_lie_terms() -> None:
