@@ -48,7 +48,7 @@ else:
         def _compile(fn: Any) -> Any:
             return njit(cache=True, nogil=True)(fn)
 
-        COMPILED = not _numba_config.DISABLE_JIT
+        COMPILED = not _numba_config.DISABLE_JIT  # type: ignore[attr-defined]
     except ImportError:  # pragma: no cover
 
         def _compile(fn: Any) -> Any:

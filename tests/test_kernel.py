@@ -10,6 +10,7 @@ and the operations' order — and the compiled path must really be the one in us
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
 import os
@@ -84,27 +85,31 @@ def test_the_compiled_path_is_in_use() -> None:
 
 
 def test_every_function_python_calls_is_exported_by_the_native_module() -> None:
-    """The native module holds every compiled function that code outside the kernel calls
-    (the kernel's own helpers are compiled into them)."""
+    """The native module holds every compiled function that code outside the kernel imports
+    from it or calls as ``kernel.<name>`` (the kernel's own helpers are compiled into them)."""
     from autopilot import native
 
     exported = {name for mod, name, _ in native.EXPORTS if mod == "kernel"}
     assert exported == set(_FUNCTIONS)
-    called = set()
-    for path in [*(REPO / "autopilot").rglob("*.py"), *(REPO / "benchmarks").glob("*.py")]:
-        if path.name in ("kernel.py", "native.py"):
-            continue
-        text = path.read_text()
-        called |= {name for name in _all_compiled() if f"{name}(" in text}
-    assert called <= exported, f"called from Python but not exported: {called - exported}"
+    compiled = set(_all_compiled())
+    used = set()
+    for path in [*(REPO / "autopilot").rglob("*.py"), *(REPO / "benchmarks").glob("*.py"),
+                 *(REPO / "tools").glob("*.py")]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module == "autopilot.control.kernel":
+                used |= {a.name for a in node.names}
+            elif (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                  and node.value.id == "kernel"):
+                used.add(node.attr)
+    assert {"scheme_tick", "lateral_law", "shaper_axis_step"} <= used  # the scan sees them
+    assert used & compiled <= exported, f"not exported: {(used & compiled) - exported}"
 
 
 def _all_compiled() -> list[str]:
     """The names of kernel.py's functions under @_compile."""
-    lines = (REPO / "autopilot" / "control" / "kernel.py").read_text().splitlines()
-    return [nxt.split("def ", 1)[1].split("(", 1)[0]
-            for line, nxt in zip(lines, lines[1:], strict=False)
-            if line.strip() == "@_compile" and nxt.startswith("def ")]
+    tree = ast.parse((REPO / "autopilot" / "control" / "kernel.py").read_text())
+    return [f.name for f in tree.body if isinstance(f, ast.FunctionDef)
+            and any(isinstance(d, ast.Name) and d.id == "_compile" for d in f.decorator_list)]
 
 
 def test_the_cache_key_follows_the_generated_lie_terms() -> None:

@@ -68,7 +68,9 @@ def _run(args: list[str], env: dict[str, str], timeout: float = 600
 @pytest.fixture(scope="session")
 def native_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """A cache holding the native module of this source, built once for all workers."""
-    cache = tmp_path_factory.getbasetemp().parent / "flywing-native-cache"
+    base = tmp_path_factory.getbasetemp()
+    # under xdist each worker has its own basetemp in the session's: share the session's
+    cache = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "native-cache"
     r = _run(["-m", "autopilot.native", "build"], _env(cache, "1"), timeout=1200)
     assert r.returncode == 0, f"the native build failed: {r.stdout}{r.stderr}"
     yield cache
@@ -84,8 +86,9 @@ def _fly(env: dict[str, str], out: Path, mission: str, duration_s: float,
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("mission", "duration_s", "controllers"), [
-    # through the throttle fault at 15 s: the four schemes and TECS, every tick
-    ("missions/paper.toml", 16.0, "ccntsm-hsmo,ccntsm-eso,cndi-hsmo,cndi-eso,tecs"),
+    # through the throttle fault at 15 s, every tick: both laws, both observers (the other
+    # two schemes combine the same kernel functions), TECS (the shaper and lateral hold only)
+    ("missions/paper.toml", 16.0, "ccntsm-hsmo,cndi-eso,tecs"),
     ("missions/square_wind.toml", 20.0, "ccntsm-hsmo"),  # navigation: L1, bank law
 ])
 def test_a_native_flight_imports_no_numba_and_writes_the_jits_csv(

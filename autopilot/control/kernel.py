@@ -68,7 +68,7 @@ else:
         def _compile(fn: F) -> F:
             return cast(F, _njit(cache=True)(fn))
 
-        COMPILED = "interpreted" if _numba_config.DISABLE_JIT else "jit"
+        COMPILED = "interpreted" if _numba_config.DISABLE_JIT else "jit"  # type: ignore[attr-defined]
     except ImportError:  # pragma: no cover - exercised only without numba installed
 
         def _compile(fn: F) -> F:
