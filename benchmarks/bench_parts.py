@@ -12,6 +12,10 @@ scheme keeps every tick's measurement and reference.  Then:
     ``f_G`` (the generated Lie terms), ``hsmo_altitude`` (order 5),
     ``hsmo_velocity`` (order 4), ``law_ccntsm`` (guarded inversion included)
     and ``scheme_tick`` (all of them, with limits and bookkeeping);
+``native_vs_jit`` — ``Scheme.update`` and one ``Flight.step`` with the kernel compiled ahead
+    of time (autopilot/native.py: no dispatcher between Python and the code) and with
+    numba's JIT, in fresh processes run alternately, and the ratios (this process itself
+    runs on the JIT: its compiled loops call the kernel from numba code);
 ``python_boundary`` — what a tick pays to reach the kernel from Python:
     ``Scheme.update`` on the recorded inputs (argument passing, the diagnostics
     object, the command), and the same ``Scheme.update`` run interpreted
@@ -248,9 +252,9 @@ print(json.dumps({"cpu_us": best}))
 """
 
 
-def time_python_boundary(fl: Flight, log: list[tuple[Measurement, Any]], repeats: int,
-                         record_s: float) -> dict[str, Any]:
-    """Scheme.update compiled (as flown) and interpreted (NUMBA_DISABLE_JIT=1, subprocess)."""
+def time_scheme_update(fl: Flight, log: list[tuple[Measurement, Any]], repeats: int
+                       ) -> dict[str, Any]:
+    """µs per Scheme.update on the recorded ticks, a fresh scheme each repeat."""
     def make() -> Any:
         s = Scheme(CONTROLLER, fl.params, fl.config, fl.dt_s)
 
@@ -261,7 +265,13 @@ def time_python_boundary(fl: Flight, log: list[tuple[Measurement, Any]], repeats
             return len(log)
         return batch
 
-    compiled = per_call_us_fresh(make, repeats)
+    return per_call_us_fresh(make, repeats)
+
+
+def time_python_boundary(fl: Flight, log: list[tuple[Measurement, Any]], repeats: int,
+                         record_s: float) -> dict[str, Any]:
+    """Scheme.update compiled (as flown) and interpreted (NUMBA_DISABLE_JIT=1, subprocess)."""
+    compiled = time_scheme_update(fl, log, repeats)
     say("bench_parts: Scheme.update interpreted (NUMBA_DISABLE_JIT=1) …")
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     res = subprocess.run(
@@ -274,6 +284,68 @@ def time_python_boundary(fl: Flight, log: list[tuple[Measurement, Any]], repeats
         "scheme_update_interpreted_cpu_us": round(interp, 3),
         "compiled_speedup": round(interp / compiled["cpu_min_us"], 1),
     }
+
+
+def time_flight_step(mission: Mission, repeats: int) -> dict[str, Any]:
+    """µs per Flight.step (no logging), 5000 ticks of a fresh flight each repeat."""
+    def make_flight() -> Any:
+        f = Flight(mission, CONTROLLER)
+
+        def batch() -> int:
+            for _ in range(5000):
+                f.step()
+            return 5000
+        return batch
+
+    return per_call_us_fresh(make_flight, max(3, repeats // 2))
+
+
+_PATH = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import bench_parts as bp
+from autopilot.control import kernel
+from autopilot.mission import load_mission
+mission = load_mission(sys.argv[2])
+fl, log = bp.record(mission, float(sys.argv[3]))
+repeats = int(sys.argv[4])
+print(json.dumps({"kernel": kernel.COMPILED, "numba": "numba" in sys.modules,
+                  "scheme_update": bp.time_scheme_update(fl, log, repeats),
+                  "flight_step": bp.time_flight_step(mission, repeats)}))
+"""
+
+
+def time_native_vs_jit(repeats: int, record_s: float) -> dict[str, Any]:
+    """Scheme.update and Flight.step with the native kernel (autopilot/native.py, built first
+    if need be) and with numba's JIT, each in fresh processes run alternately (two each; the
+    least disturbed CPU figure of each path), and their ratios."""
+    built = subprocess.run([sys.executable, "-m", "autopilot.native", "build"], cwd=REPO_ROOT,
+                           env=dict(os.environ, FLYWING_NATIVE="1"), capture_output=True,
+                           text=True, check=False)
+    if built.returncode != 0:
+        return {"skipped": built.stderr.strip()}
+    runs: dict[str, list[dict[str, Any]]] = {"native": [], "jit": []}
+    for _ in range(2):
+        for path, switch in (("native", "nobuild"), ("jit", "0")):
+            res = subprocess.run(
+                [sys.executable, "-c", _PATH, str(REPO_ROOT / "benchmarks"),
+                 str(PAPER_MISSION), str(min(record_s, 10.0)), str(repeats)],
+                env=dict(os.environ, FLYWING_NATIVE=switch), capture_output=True, text=True,
+                timeout=900, check=True, cwd=REPO_ROOT)
+            got = json.loads(res.stdout.strip().splitlines()[-1])
+            if got["kernel"] != path:
+                raise RuntimeError(f"the {path} run used the {got['kernel']} kernel")
+            runs[path].append(got)
+    out: dict[str, Any] = {}
+    for part in ("scheme_update", "flight_step"):
+        best = {path: min(runs[path], key=lambda g: g[part]["cpu_min_us"])[part]
+                for path in runs}
+        out[part] = {**{f"{path}_cpu_min_us": best[path]["cpu_min_us"] for path in best},
+                     **{f"{path}_wall_median_us": best[path]["median_us"] for path in best},
+                     "jit_over_native_cpu": round(best["jit"]["cpu_min_us"]
+                                                  / best["native"]["cpu_min_us"], 2)}
+    out["native_imported_numba"] = any(g["numba"] for g in runs["native"])
+    return out
 
 
 def time_plant_and_runner(mission: Mission, repeats: int) -> dict[str, Any]:
@@ -311,16 +383,7 @@ def time_plant_and_runner(mission: Mission, repeats: int) -> dict[str, Any]:
         },
     }
 
-    def make_flight() -> Any:
-        f = Flight(mission, CONTROLLER)
-
-        def batch() -> int:
-            for _ in range(5000):
-                f.step()
-            return 5000
-        return batch
-
-    out["flight_step"] = per_call_us_fresh(make_flight, max(3, repeats // 2))
+    out["flight_step"] = time_flight_step(mission, repeats)
     parts = sum(v["cpu_min_us"] for grp in ("plant", "runner") for v in out[grp].values())
     out["sum_of_parts_alone_cpu_us"] = round(parts, 3)
     return out
@@ -451,6 +514,9 @@ def main() -> None:
     ap.add_argument("--record-s", type=float, default=20.0)
     ap.add_argument("--repeats", type=int, default=7)
     a = ap.parse_args()
+    if kernel.COMPILED != "jit":  # the compiled loops call the kernel from numba code
+        os.execve(sys.executable, [sys.executable, *sys.argv],
+                  dict(os.environ, FLYWING_NATIVE="0"))
     load0 = load_average()
     mission = load_mission(PAPER_MISSION)
     say(f"bench_parts: recording {a.record_s} s of the paper mission …")
@@ -460,6 +526,8 @@ def main() -> None:
     compiled = time_compiled(fl, log, args, a.repeats)
     say("bench_parts: Scheme.update …")
     boundary = time_python_boundary(fl, log, a.repeats, a.record_s)
+    say("bench_parts: Scheme.update and Flight.step, native kernel and JIT …")
+    native_vs_jit = time_native_vs_jit(a.repeats, a.record_s)
     say("bench_parts: plant and runner …")
     plant_runner = time_plant_and_runner(mission, a.repeats)
     say("bench_parts: the floor of a Python-driven tick …")
@@ -474,6 +542,7 @@ def main() -> None:
     figures = {
         "compiled": compiled,
         "python_boundary": boundary,
+        "native_vs_jit": native_vs_jit,
         **plant_runner,
         "floor": floor,
         "bridge": bridge,
