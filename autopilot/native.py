@@ -473,6 +473,7 @@ def run(cmd: str, background: bool = False, key: str = "") -> int:
         return 0
     if cmd == "status":
         print(json.dumps(status(), indent=2))
+        atexit.unregister(build_in_background)  # asking is not flying: start nothing
         return 0
     if background:  # the detached build: a low priority, once, quietly
         with contextlib.suppress(OSError):

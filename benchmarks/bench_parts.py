@@ -95,12 +95,12 @@ def record(mission: Mission, record_s: float) -> tuple[Flight, list[tuple[Measur
     """Fly ``record_s`` seconds and return the flight and every tick's scheme inputs."""
     fl = Flight(mission, CONTROLLER)
     rec = _SchemeRecorder(fl.scheme)
-    fl.scheme = rec  # type: ignore[assignment]
+    fl.autopilot.controller = rec  # type: ignore[assignment]
     n = round(record_s / mission.dt_s)
     while fl.k < n:
         if not fl.step():
             raise RuntimeError(f"the recorded flight diverged at {fl.t_s} s: {fl.diverged}")
-    fl.scheme = rec.inner
+    fl.autopilot.controller = rec.inner
     return fl, rec.log
 
 
@@ -509,48 +509,58 @@ def time_logging(fl: Flight, repeats: int) -> dict[str, Any]:
             "per_tick_cpu_us_rows_at_100_hz": round(per_row * 100.0 / rate, 3)}
 
 
+#: The sections, in the order they run (``--only`` picks some).
+SECTIONS = ("compiled", "python_boundary", "native_vs_jit", "plant_runner", "floor", "bridge",
+            "logging")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--record-s", type=float, default=20.0)
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--only", metavar="A,B", help=f"only these sections: {','.join(SECTIONS)}")
     a = ap.parse_args()
     if kernel.COMPILED != "jit":  # the compiled loops call the kernel from numba code
         os.execve(sys.executable, [sys.executable, *sys.argv],
                   dict(os.environ, FLYWING_NATIVE="0"))
     load0 = load_average()
     mission = load_mission(PAPER_MISSION)
+    only = set(a.only.split(",")) if a.only else set(SECTIONS)
+    if only - set(SECTIONS):
+        raise SystemExit(f"bench_parts: --only takes {','.join(SECTIONS)}")
     say(f"bench_parts: recording {a.record_s} s of the paper mission …")
     fl, log = record(mission, a.record_s)
     args = tick_arguments(log)
-    say("bench_parts: compiled parts …")
-    compiled = time_compiled(fl, log, args, a.repeats)
-    say("bench_parts: Scheme.update …")
-    boundary = time_python_boundary(fl, log, a.repeats, a.record_s)
-    say("bench_parts: Scheme.update and Flight.step, native kernel and JIT …")
-    native_vs_jit = time_native_vs_jit(a.repeats, a.record_s)
-    say("bench_parts: plant and runner …")
-    plant_runner = time_plant_and_runner(mission, a.repeats)
-    say("bench_parts: the floor of a Python-driven tick …")
-    floor = time_floor(mission, a.repeats)
-    say("bench_parts: bridge …")
-    bridge = time_bridge(mission)
-    say("bench_parts: logging …")
-    logging = time_logging(fl, a.repeats)
-    tick = plant_runner["flight_step"]["cpu_min_us"]
-    scheme = boundary["scheme_update_compiled"]["cpu_min_us"]
-    alone = plant_runner["sum_of_parts_alone_cpu_us"] + scheme
-    figures = {
-        "compiled": compiled,
-        "python_boundary": boundary,
-        "native_vs_jit": native_vs_jit,
-        **plant_runner,
-        "floor": floor,
-        "bridge": bridge,
-        "logging": logging,
-        "glue_cpu_us": round(tick - alone, 3),
-        "note": "flight_step = one Flight.step (no logging, no bridge); glue = flight_step − "
-                "(Scheme.update + the plant's and runner's parts timed alone)",
-    }
+    figures: dict[str, Any] = {}
+    if "compiled" in only:
+        say("bench_parts: compiled parts …")
+        figures["compiled"] = time_compiled(fl, log, args, a.repeats)
+    if "python_boundary" in only:
+        say("bench_parts: Scheme.update …")
+        figures["python_boundary"] = time_python_boundary(fl, log, a.repeats, a.record_s)
+    if "native_vs_jit" in only:
+        say("bench_parts: Scheme.update and Flight.step, native kernel and JIT …")
+        figures["native_vs_jit"] = time_native_vs_jit(a.repeats, a.record_s)
+    if "plant_runner" in only:
+        say("bench_parts: plant and runner …")
+        figures.update(time_plant_and_runner(mission, a.repeats))
+    if "floor" in only:
+        say("bench_parts: the floor of a Python-driven tick …")
+        figures["floor"] = time_floor(mission, a.repeats)
+    if "bridge" in only:
+        say("bench_parts: bridge …")
+        figures["bridge"] = time_bridge(mission)
+    if "logging" in only:
+        say("bench_parts: logging …")
+        figures["logging"] = time_logging(fl, a.repeats)
+    if "plant_runner" in only and "python_boundary" in only:
+        tick = figures["flight_step"]["cpu_min_us"]
+        scheme = figures["python_boundary"]["scheme_update_compiled"]["cpu_min_us"]
+        alone = figures["sum_of_parts_alone_cpu_us"] + scheme
+        figures["glue_cpu_us"] = round(tick - alone, 3)
+        figures["note"] = ("flight_step = one Flight.step (no logging, no bridge); glue = "
+                           "flight_step − (Scheme.update + the plant's and runner's parts "
+                           "timed alone)")
     emit("bench_parts", "µs per tick of each part of a ccntsm-hsmo control tick", figures, load0,
          "python benchmarks/bench_parts.py")
 
