@@ -224,11 +224,11 @@ def load() -> ModuleType | None:
             if not missing:
                 load_problem = ""
                 return mod
-            load_problem = f"{path} lacks {', '.join(missing)}"
+            load_problem = f"{path} lacks {', '.join(missing)}: `flywing kernel build`"
         else:
             load_problem = f"not built yet for this source ({path.name})"
     except (OSError, ImportError) as e:
-        load_problem = f"cannot load the native module: {e}"
+        load_problem = f"cannot load the native module: {e}; `flywing kernel build`"
     if mode == "auto":
         atexit.register(build_in_background)
     return None
@@ -275,13 +275,28 @@ def build(force: bool = False) -> tuple[bool, str]:
     try:
         with _locked(key, blocking=True):
             if path.is_file():
-                return True, f"native kernel present: {path}"
+                problem = _unloadable(path)
+                if not problem:
+                    return True, f"native kernel present: {path}"
+                if not force:
+                    return False, f"native kernel unusable: {problem}"
             rec = _record_path(key)
             if rec.is_file() and not force:
                 return False, f"native kernel not built: {rec.read_text().strip()}"
             return _build_locked(key, path)
     except OSError as e:
         return False, f"native kernel not built: cannot use the cache directory: {e}"
+
+
+def _unloadable(path: Path) -> str:
+    """Why the module at ``path`` cannot serve ('' when it can: it imports and has every
+    export)."""
+    try:
+        mod = _import_file(path)
+    except (OSError, ImportError) as e:
+        return f"cannot load {path}: {e}"
+    missing = [name for _, name, _ in EXPORTS if not hasattr(mod, name)]
+    return f"{path} lacks {', '.join(missing)}" if missing else ""
 
 
 def _build_locked(key: str, path: Path) -> tuple[bool, str]:

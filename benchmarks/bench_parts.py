@@ -309,7 +309,7 @@ from autopilot.mission import load_mission
 mission = load_mission(sys.argv[2])
 fl, log = bp.record(mission, float(sys.argv[3]))
 repeats = int(sys.argv[4])
-print(json.dumps({"kernel": kernel.COMPILED, "numba": "numba" in sys.modules,
+print(json.dumps({"kernel": kernel.COMPILED,
                   "scheme_update": bp.time_scheme_update(fl, log, repeats),
                   "flight_step": bp.time_flight_step(mission, repeats)}))
 """
@@ -344,7 +344,9 @@ def time_native_vs_jit(repeats: int, record_s: float) -> dict[str, Any]:
                      **{f"{path}_wall_median_us": best[path]["median_us"] for path in best},
                      "jit_over_native_cpu": round(best["jit"]["cpu_min_us"]
                                                   / best["native"]["cpu_min_us"], 2)}
-    out["native_imported_numba"] = any(g["numba"] for g in runs["native"])
+    out["note"] = ("each run records its own inputs; the native runs import numba too (this "
+                   "script's replay loops need it) but call the native module's functions "
+                   "(checked: kernel.COMPILED)")
     return out
 
 
