@@ -339,9 +339,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_serve)
     k = sub.add_parser("kernel", help="the control kernel compiled ahead of time (a cache: "
                                       "built once in the background after a flight)")
-    k.add_argument("action", choices=("build", "status"),
-                   help="build: compile it now (≈1 min) and remove other versions' modules; "
-                        "status: which kernel a flight would use, and why (JSON)")
+    k.add_argument("action", choices=("build", "status", "clean"),
+                   help="build: compile it now (≈1 min); status: which kernel a flight would "
+                        "use, and why (JSON); clean: remove the modules of other sources or "
+                        "versions")
     k.set_defaults(func=cmd_kernel)
     return ap
 

@@ -24,8 +24,10 @@ How a machine ends up with it, without an extra step:
   record of the attempt stops every later process from trying again (a failed build, or
   one that died, is retried only by ``flywing kernel build``).  It says so in one line on
   stderr.  The next process starts on the native module.
-* ``flywing kernel build`` builds it now (and removes the modules of other keys);
-  ``flywing kernel status`` says what this process would load and why.
+* ``flywing kernel build`` builds it now; ``flywing kernel status`` says what this process
+  would load and why; ``flywing kernel clean`` removes the modules of other keys (not done
+  by itself: several checkouts or virtualenvs of different sources may share the cache,
+  each with its own key — ~0.8 MB a module).
 
 The key: SHA-256 of the sources it is compiled from (kernel.py, _lie_generated.py,
 csvformat.py and this file, which holds the exported signatures), the numba, numpy and
@@ -51,7 +53,8 @@ new type); arrays must be float64 (uint8 / int64 where declared) ndarrays of the
 dimensions — what every class in :mod:`autopilot.control` and
 :class:`~autopilot.csvformat.BlockFormatter` pass.
 
-Run as ``python -m autopilot.native build|status``; ``_build KEY`` is the builder's entry.
+Run as ``python -m autopilot.native build|status|clean``; ``_build KEY`` is the builder's
+entry.
 """
 
 from __future__ import annotations
@@ -469,12 +472,13 @@ def _check_against_jit(native: ModuleType, kernel: Any, csvformat: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m autopilot.native build|status`` (``flywing kernel`` is the same)."""
+    """``python -m autopilot.native build|status|clean`` (``flywing kernel`` is the same)."""
     ap = argparse.ArgumentParser(prog="flywing kernel", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("build", help="compile the native kernel now (into the cache)")
     b.add_argument("--background", action="store_true", help=argparse.SUPPRESS)
     sub.add_parser("status", help="what this process would load, and why")
+    sub.add_parser("clean", help="remove the modules of other keys (other sources/versions)")
     bb = sub.add_parser("_build", help=argparse.SUPPRESS)
     bb.add_argument("key")
     args = ap.parse_args(argv)
@@ -485,6 +489,10 @@ def run(cmd: str, background: bool = False, key: str = "") -> int:
     """One ``kernel`` command; the exit status."""
     if cmd == "_build":
         _builder(key)
+        return 0
+    if cmd == "clean":
+        for p in prune():
+            print(f"removed {p}")
         return 0
     if cmd == "status":
         print(json.dumps(status(), indent=2))
@@ -501,9 +509,6 @@ def run(cmd: str, background: bool = False, key: str = "") -> int:
         return 1
     ok, msg = build(force=True)
     print(msg, file=sys.stderr if not ok else sys.stdout)
-    if ok:
-        for p in prune():
-            print(f"removed {p}")
     return 0 if ok else 1
 
 

@@ -126,6 +126,25 @@ def test_a_stale_module_is_not_loaded(native_cache: Path, tmp_path: Path) -> Non
     assert path == "jit" and why.startswith("not built yet for this source")
 
 
+def test_a_module_that_does_not_load_falls_back(tmp_path: Path) -> None:
+    """Garbage where this key's module should be (a damaged disk, a copied cache): the JIT
+    flies, the status says why, and an automatic build does not overwrite it."""
+    r = _run(["-c", "from autopilot import native; print(native.module_path())"],
+             _env(tmp_path))
+    path = Path(r.stdout.strip())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"not an ELF file")
+    r = _run(["-c", "from autopilot.control import kernel; from autopilot import native; "
+              "print(kernel.COMPILED, '|', native.load_problem); "
+              "print(native.build(force=False))"], _env(tmp_path))
+    assert r.returncode == 0, r.stderr
+    first, second = r.stdout.strip().splitlines()
+    compiled, why = first.split(" | ")
+    assert compiled == "jit" and why.startswith("cannot load the native module: "), first
+    assert second.startswith("(False, 'native kernel unusable: cannot load "), second
+    assert path.read_bytes() == b"not an ELF file"
+
+
 def test_the_key_follows_every_source_and_version() -> None:
     sources = {rel: (REPO / "autopilot" / rel).read_bytes() for rel in native.SOURCES}
     versions = ("numba x", "llvmlite y", "2.4.6", "3.11.7")
@@ -195,3 +214,13 @@ def test_switches() -> None:
     finally:
         os.environ.clear()
         os.environ.update(env)
+
+
+def test_clean_removes_only_other_keys(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("FLYWING_CACHE_DIR", str(tmp_path))
+    mine = native.module_path()
+    other = tmp_path / mine.name.replace(native.build_key()[:32], "f" * 32)
+    for p in (mine, other, other.with_suffix(".lock"), tmp_path / "expm.keep"):
+        p.write_bytes(b"x")
+    assert sorted(native.prune()) == sorted([other, other.with_suffix(".lock")])
+    assert mine.exists() and (tmp_path / "expm.keep").exists() and not other.exists()
