@@ -20,10 +20,12 @@ How a machine ends up with it, without an extra step:
   JIT exactly as before.
 * A process that flew on the JIT starts, at its exit (``atexit``), one detached, niced
   build in the background (:func:`build_in_background`): after the run, so that it does not
-  compete with the flight for the cores; once, because a lock serialises builds and a
-  record of the attempt stops every later process from trying again (a failed build, or
-  one that died, is retried only by ``flywing kernel build``).  It says so in one line on
-  stderr.  The next process starts on the native module.
+  compete with the flight for the cores; once, because the process that starts it first
+  creates the attempt's record (``O_EXCL``: of a pool of workers ending together, one
+  wins), which stops every later process from trying again — a failed build, or one that
+  died, is retried only by ``flywing kernel build``.  It says so in one line on stderr; if
+  that build fails, the next run says why in one line, once.  The next process after a
+  successful build starts on the native module.
 * ``flywing kernel build`` builds it now; ``flywing kernel status`` says what this process
   would load and why; ``flywing kernel clean`` removes the modules of other keys (not done
   by itself: several checkouts or virtualenvs of different sources may share the cache,
@@ -187,6 +189,11 @@ def _record_path(key: str) -> Path:
     return cache_dir() / f"{MODULE_NAME}-{key[:32]}.failed"
 
 
+def _reported_path(key: str) -> Path:
+    """Exists once a failed build of ``key`` has been reported to someone."""
+    return cache_dir() / f"{MODULE_NAME}-{key[:32]}.reported"
+
+
 def _lock_path(key: str) -> Path:
     return cache_dir() / f"{MODULE_NAME}-{key[:32]}.lock"
 
@@ -246,8 +253,18 @@ def status() -> dict[str, Any]:
         "switch": switch(), "key": key, "cache_dir": str(cache_dir()),
         "module": str(module_path(key)), "built": module_path(key).is_file(),
         "loaded": mod is not None, "why_not_loaded": load_problem,
-        "last_build_problem": rec.read_text().strip() if rec.is_file() else "",
+        "last_build_problem": ("" if not rec.is_file() else "being built now"
+                               if _building(key) else rec.read_text().strip()),
     }
+
+
+def _building(key: str) -> bool:
+    """Whether a process holds the build lock of ``key`` now."""
+    try:
+        with _locked(key, blocking=False) as got:
+            return not got
+    except OSError:
+        return False
 
 
 @contextlib.contextmanager
@@ -269,9 +286,10 @@ def _locked(key: str, blocking: bool) -> Iterator[bool]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def build(force: bool = False) -> tuple[bool, str]:
+def build(force: bool = False, claimed: bool = False) -> tuple[bool, str]:
     """Build this key's module now unless it is there (``force``: also after a failed
-    attempt; the explicit command).  Waits for a build another process is running.
+    attempt, the explicit command; ``claimed``: the attempt's record is the caller's, the
+    background build).  Waits for a build another process is running.
     Returns (built or present, one line saying what happened)."""
     key = build_key()
     path = module_path(key)
@@ -284,8 +302,9 @@ def build(force: bool = False) -> tuple[bool, str]:
                 if not force:
                     return False, f"native kernel unusable: {problem}"
             rec = _record_path(key)
-            if rec.is_file() and not force:
+            if rec.is_file() and not (force or claimed):
                 return False, f"native kernel not built: {rec.read_text().strip()}"
+            _reported_path(key).unlink(missing_ok=True)
             return _build_locked(key, path)
     except OSError as e:
         return False, f"native kernel not built: cannot use the cache directory: {e}"
@@ -333,15 +352,23 @@ def _last_line(path: Path) -> str:
 
 
 def build_in_background() -> None:
-    """Start one detached, niced build of this key's module unless it is built, being built,
-    or was attempted already (then nothing: no retry every run).  Never raises."""
+    """At the exit of a run on the JIT: start one detached, niced build of this key's module
+    unless it is built or was attempted already (no retry every run), or say once, in one
+    line, why an earlier background build failed.  Never raises."""
     try:
         key = build_key()
-        if module_path(key).is_file() or _record_path(key).is_file():
+        if module_path(key).is_file():
             return
-        with _locked(key, blocking=False) as got:
-            if not got:
-                return  # another process is building it
+        cache_dir().mkdir(parents=True, exist_ok=True)
+        rec = _record_path(key)
+        try:  # claim the attempt: of the processes ending together (a pool), one starts it
+            fd = os.open(rec, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            _report_failure_once(key)
+            return
+        with os.fdopen(fd, "w") as fh:
+            fh.write(f"a background build started at {time.strftime('%Y-%m-%d %H:%M:%S')} "
+                     "did not finish; `flywing kernel build` tries again\n")
         subprocess.Popen([sys.executable, "-m", "autopilot.native", "build", "--background"],
                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL, start_new_session=True, close_fds=True)
@@ -350,6 +377,28 @@ def build_in_background() -> None:
               file=sys.stderr)
     except Exception:  # an optimisation: never fail the run that flew
         return
+
+
+#: A started build whose record is older than this, with nobody holding the lock, died.
+DEAD_BUILD_S = 3600.0
+
+
+def _report_failure_once(key: str) -> None:
+    """One line on stderr, the first time a run finds a failed (or dead) build of ``key``
+    that nobody was shown; nothing while a build may still be running (its record says it
+    started, and the lock is held or the record is recent: the builder of a just-claimed
+    attempt may not hold the lock yet)."""
+    rec = _record_path(key)
+    started = not rec.read_text().startswith("build failed")
+    if started and (time.time() - rec.stat().st_mtime < DEAD_BUILD_S or _building(key)):
+        return
+    try:
+        os.close(os.open(_reported_path(key), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return
+    why = _record_path(key).read_text().strip()
+    print(f"flywing: the native kernel is not built, flights use numba's JIT: {why}",
+          file=sys.stderr)
 
 
 def prune() -> list[Path]:
@@ -501,7 +550,7 @@ def run(cmd: str, background: bool = False, key: str = "") -> int:
     if background:  # the detached build: a low priority, once, quietly
         with contextlib.suppress(OSError):
             os.nice(10)
-        ok, _ = build(force=False)
+        ok, _ = build(claimed=True)
         return 0 if ok else 1
     if switch() == "off":
         print("native kernel: switched off (FLYWING_NATIVE=0 or NUMBA_DISABLE_JIT=1); "
@@ -509,6 +558,9 @@ def run(cmd: str, background: bool = False, key: str = "") -> int:
         return 1
     ok, msg = build(force=True)
     print(msg, file=sys.stderr if not ok else sys.stdout)
+    if not ok:  # shown here: later runs need not say it again
+        with contextlib.suppress(OSError):
+            _reported_path(build_key()).touch()
     return 0 if ok else 1
 
 

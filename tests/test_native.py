@@ -180,24 +180,37 @@ def test_a_failed_build_is_recorded_falls_back_and_is_not_retried(tmp_path: Path
     # exit starts no build: the record stops it
     r = _run(["-c", "from autopilot.control import kernel; print(kernel.COMPILED)"], env)
     assert r.returncode == 0 and r.stdout.strip() == "interpreted", r.stderr
-    assert r.stderr == "", "a recorded failure must not start another build"
+    assert r.stderr == "", "a failure shown by `kernel build` is not shown again"
+    assert not list(cache.glob("*.so"))
+    # had nobody seen it (a background build), the next run says it once, in one line
+    next(cache.glob("*.reported")).unlink()
+    said = [_run(["-c", "from autopilot.control import kernel"], env).stderr
+            for _ in range(2)]
+    assert said[0].startswith("flywing: the native kernel is not built, flights use numba's "
+                              "JIT: build failed (") and said[0].count("\n") == 1, said
+    assert said[1] == ""
     assert not list(cache.glob("*.so"))
 
 
-def test_the_background_build_starts_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-                                          ) -> None:
+def test_the_background_build_starts_once_and_a_failure_is_told_once(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     monkeypatch.setenv("FLYWING_CACHE_DIR", str(tmp_path))
     started: list[list[str]] = []
     monkeypatch.setattr(native.subprocess, "Popen", lambda args, **kw: started.append(args))
-    key = native.build_key()
-    with native._locked(key, blocking=True):  # another process is building it
+    for _ in range(3):  # three processes of a pool ending together
         native.build_in_background()
-    assert started == []
-    native.build_in_background()
     assert started == [[sys.executable, "-m", "autopilot.native", "build", "--background"]]
-    native._record_path(key).write_text("build failed (x)\n")
-    native.build_in_background()
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("flywing: compiling the control kernel")
+    # the build fails: the next run says why, once; no run starts another
+    native._record_path(native.build_key()).write_text("build failed (no gcc); log x\n")
+    for _ in range(3):
+        native.build_in_background()
     assert len(started) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["flywing: the native kernel is not built, flights use numba's JIT: "
+                   "build failed (no gcc); log x"]
 
 
 def test_switches() -> None:
