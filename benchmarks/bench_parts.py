@@ -90,22 +90,25 @@ class _SchemeRecorder:
 def record(mission: Mission, record_s: float) -> tuple[Flight, list[tuple[Measurement, Any]]]:
     """Fly ``record_s`` seconds and return the flight and every tick's scheme inputs."""
     fl = Flight(mission, CONTROLLER)
-    rec = _SchemeRecorder(fl.scheme)
-    fl.scheme = rec  # type: ignore[assignment]
+    rec = _SchemeRecorder(fl.scheme)  # type: ignore[arg-type]
+    fl.autopilot.controller = rec  # type: ignore[assignment]
     n = round(record_s / mission.dt_s)
     while fl.k < n:
         if not fl.step():
             raise RuntimeError(f"the recorded flight diverged at {fl.t_s} s: {fl.diverged}")
-    fl.scheme = rec.inner
+    fl.autopilot.controller = rec.inner
     return fl, rec.log
 
 
 def tick_arguments(log: list[tuple[Measurement, Any]]) -> np.ndarray:
-    """The 17 float arguments of kernel.scheme_tick for every recorded tick, shape (n, 17)."""
+    """The 20 float arguments of kernel.scheme_tick for every recorded tick (the 17 of the
+    measurement and reference, then the measured Ḣ, Ḧ, V̇ the default configuration reads),
+    shape (n, 20)."""
     return np.array([
         (m.h_m, m.v_mps, m.gamma_rad, m.alpha_rad, m.q_radps, m.throttle_pos,
          m.throttle_rate_ps, m.rho_kgm3, r.h_m, r.h_dot_mps, r.h_ddot_mps2, r.h_dddot_mps3,
-         r.h_d4_mps4, r.v_mps, r.v_dot_mps2, r.v_ddot_mps3, r.v_d3_mps4) for m, r in log])
+         r.h_d4_mps4, r.v_mps, r.v_dot_mps2, r.v_ddot_mps3, r.v_d3_mps4, -m.vd_mps,
+         m.h_ddot_mps2, m.v_dot_mps2) for m, r in log])
 
 
 # --------------------------------------------------------------------------- compiled loops
@@ -130,7 +133,7 @@ def _replay(args: np.ndarray, st: np.ndarray, prm: np.ndarray, out: np.ndarray,
                                     st[kernel.S_UVN])
         if kernel.scheme_tick(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9],
                               a[10], a[11], a[12], a[13], a[14], a[15], a[16], st, prm,
-                              out) != kernel.TICK_OK:
+                              out, a[17], a[18], a[19]) != kernel.TICK_OK:
             return i
         row = law_in[i]
         row[0], row[1], row[2], row[3] = out[2], out[4], out[5], out[6]
@@ -181,7 +184,8 @@ def _loop_tick(args: np.ndarray, st: np.ndarray, prm: np.ndarray, out: np.ndarra
     for i in range(args.shape[0]):
         a = args[i]
         bad += kernel.scheme_tick(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9],
-                                  a[10], a[11], a[12], a[13], a[14], a[15], a[16], st, prm, out)
+                                  a[10], a[11], a[12], a[13], a[14], a[15], a[16], st, prm, out,
+                                  a[17], a[18], a[19])
     return bad
 
 
@@ -292,7 +296,7 @@ def time_plant_and_runner(mission: Mission, repeats: int) -> dict[str, Any]:
             return reps
         return per_call_us(batch, repeats)
 
-    lateral_vec = fl._lateral_vec
+    lateral_vec = fl.autopilot.lateral_gains.vector()
     out = {
         "plant": {
             "jsbsim_run": loop(plant._fdm.run),
@@ -304,8 +308,8 @@ def time_plant_and_runner(mission: Mission, repeats: int) -> dict[str, Any]:
             "lateral_hold": loop(lambda: kernel.lateral_law(
                 m.phi_rad, m.p_radps, m.r_radps, m.v_mps, m.psi_rad, True, 0.0, m.beta_rad,
                 m.theta_rad, lateral_vec)),
-            "wind_and_faults": loop(lambda: fl._apply_disturbances(fl.t_s)),
-            "truth_derivatives": loop(lambda: fl._truth_derivatives(m, ref)),
+            "wind_and_faults": loop(fl.sim.apply_scenario),
+            "truth_derivatives": loop(lambda: fl.sim.truth_derivs.update(m, ref, (0.0, 0.0))),
             "metrics_add": loop(lambda: fl.metrics.add(fl.t_s, 0.1, 0.1, 0.0, 0.5)),
             "envelope_check": loop(lambda: fl.envelope.violation(m, 0.0)),
         },
@@ -329,8 +333,10 @@ def time_plant_and_runner(mission: Mission, repeats: int) -> dict[str, Any]:
 def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
     """The least a tick driven from Python can cost, against the bare step, in one run.
 
-    ``floor_loop``: JSBSim's ``run()``, the 22 property reads a measurement
-    needs, one call of the compiled ``scheme_tick`` and the 4 command writes —
+    ``floor_loop``: JSBSim's ``run()``, the 26 property reads a measurement
+    needs, one call of the compiled ``scheme_tick`` (its measured Ḣ, Ḧ, V̇ taken crudely
+    from the velocity and the body specific force: the same cost to the kernel, not
+    flywing's arithmetic) and the 4 command writes —
     nothing else (no reference, lateral hold, metrics, events, logging).  Not
     flywing's tick: an experiment that bounds what any design keeping
     JSBSim's Python API could reach.  ``floor_with_bridge``: the same with the
@@ -365,10 +371,11 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
 
         def batch() -> int:
             for _ in range(n):
-                (_t, h, vt, _vn, _ve, _vd, _wn, _we, _wd, alpha, q, thr, thr_rate, _th, _phi,
-                 _psi, _p, _r, _beta, rho, _lat, _lon) = [g() for g in gets]
+                (_t, h, vt, _vn, _ve, vd, _wn, _we, _wd, alpha, q, thr, thr_rate, _th, _phi,
+                 _psi, _p, _r, _beta, rho, _lat, _lon, fx, _fy, fz, grav) = [g() for g in gets]
                 tick(h * ft, vt * ft, 0.0, alpha, q, thr, thr_rate, rho * slug, h_ref, 0.0,
-                     0.0, 0.0, 0.0, v_ref, 0.0, 0.0, 0.0, stv, prm, out)
+                     0.0, 0.0, 0.0, v_ref, 0.0, 0.0, 0.0, stv, prm, out, -vd * ft,
+                     -(fz + grav) * ft, fx * ft)
                 se(out[0])
                 st_(out[1])
                 sa(0.0)
