@@ -292,3 +292,46 @@ def test_reset_in_wind_starts_at_the_air_relative_state(
         tol = 1e-6 if ned[2] == 0.0 else 3e-3 * abs(ned[2])
         assert (m.v_mps, m.gamma_rad, m.alpha_rad) == pytest.approx(
             (calm.v_mps, calm.gamma_rad, calm.alpha_rad), abs=tol)
+
+
+def _fresh_truth(plant: FlywingPlant) -> tuple[float, ...]:
+    """Wind, faults and gravity read from JSBSim's properties now, by name (SI)."""
+    f = 0.3048
+    wn, we, wd = (plant.property(f"atmosphere/total-wind-{a}-fps") * f
+                  for a in ("north", "east", "down"))
+    psi = plant.property("attitude/psi-rad")
+    return (wn, we, wd, -(wn * math.cos(psi) + we * math.sin(psi)),
+            plant.property("fcs/elevator-effectiveness"),
+            plant.property("fcs/throttle-effectiveness"),
+            plant.property("accelerations/gravity-ft_sec2") * f)
+
+
+def test_truth_and_specific_force_equal_fresh_property_reads() -> None:
+    """truth() and specific_force() reuse what measure() read while no frame has run since:
+    in gusty wind, with faults written between frames, they give exactly the floats a
+    fresh read of every property gives — after step(), after set_faults() without a
+    frame, and after advance() (no measure())."""
+    plant = FlywingPlant(params_for("printed"), dt_s=DT)
+    plant.reset(InitialState(h_m=100.0, gamma_rad=0.0, alpha_rad=0.08, throttle_pos=0.54))
+    plant.set_turbulence(4, 8.0, seed=3)
+    seen_gust = False
+    for k in range(400):
+        plant.set_wind(3.0 * math.sin(0.01 * k), None, (0.5, -1.0, 0.2 * math.cos(0.02 * k)))
+        if k == 150:
+            plant.set_faults(elevator_eff=0.8, throttle_eff=0.6)
+        if k % 3 == 0:
+            plant.advance(1)
+        else:
+            plant.step(Command(-0.1, 0.55))
+        tr = plant.truth()
+        got = (tr.wind_n_mps, tr.wind_e_mps, tr.wind_d_mps, tr.wind_along_mps, tr.elevator_eff,
+               tr.throttle_eff, tr.gravity_mps2)
+        assert got == _fresh_truth(plant), k
+        fresh_sf = tuple(plant.property(f"accelerations/a-pilot-{a}-ft_sec2") * 0.3048
+                         for a in "xyz")
+        assert plant.specific_force() == fresh_sf, k
+        seen_gust = seen_gust or tr.wind_d_mps != 0.2 * math.cos(0.02 * k)
+        if k == 200:  # a fault written after the frame is seen at once
+            plant.set_faults(elevator_eff=0.5, throttle_eff=0.9)
+            assert (plant.truth().elevator_eff, plant.truth().throttle_eff) == (0.5, 0.9)
+    assert seen_gust  # the turbulence moved the total wind: the comparison was not trivial

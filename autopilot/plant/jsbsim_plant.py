@@ -206,11 +206,15 @@ class FlywingPlant:
         # Bound getters for the per-tick measurement, in the order measure() reads them:
         # one C call per value, no dictionary look-up or property name on the hot path.
         self._meas_getters = tuple(self._node[p.name].get_double_value for p in _MEASURED)
-        self._truth_getters = tuple(self._node[p.name].get_double_value for p in (
-            P.TOTAL_WIND_N, P.TOTAL_WIND_E, P.TOTAL_WIND_D, P.PSI, P.ELEVATOR_EFF,
-            P.THROTTLE_EFF, P.GRAVITY))
-        self._sf_getters = tuple(self._node[p.name].get_double_value for p in
-                                 (P.ACC_PILOT_X, P.ACC_PILOT_Y, P.ACC_PILOT_Z))
+        self._truth_getters = tuple(self._node[p.name].get_double_value for p in _TRUTH)
+        self._eff_getters = tuple(self._node[p.name].get_double_value for p in
+                                  (P.ELEVATOR_EFF, P.THROTTLE_EFF))
+        self._sf_getters = tuple(self._node[p.name].get_double_value for p in _SPECIFIC_FORCE)
+        #: The values measure() read (in _MEASURED's order) while no JSBSim frame has run
+        #: since; None otherwise.  truth() and specific_force() take what they share with
+        #: it from here: those properties change only in run(), so a second read would
+        #: return the same floats.
+        self._raw: list[float] | None = None
         self._cmd_setters = tuple(self._node[p.name].set_double_value for p in
                                   (P.ELEVATOR_CMD, P.THROTTLE_CMD, P.AILERON_CMD, P.RUDDER_CMD))
         self._wind_setters = tuple(self._node[p.name].set_double_value for p in
@@ -422,6 +426,7 @@ class FlywingPlant:
             raise RuntimeError("call reset() before step()")
         if cmd is not None:
             self.set_command(cmd)
+        self._raw = None
         run = self._fdm.run
         for _ in range(n_steps):
             if not run():
@@ -430,6 +435,7 @@ class FlywingPlant:
 
     def advance(self, n_steps: int = 1) -> None:
         """Advance by ``n_steps`` without building a measurement (hot loops, benchmarks)."""
+        self._raw = None
         run = self._fdm.run
         for _ in range(n_steps):
             run()
@@ -444,8 +450,9 @@ class FlywingPlant:
         air-data computer does not differentiate turbulence raw; the flight's estimator
         with real sensors does the same with its gust state).
         """
+        raw = self._raw = [g() for g in self._meas_getters]
         (t, h, vt, vn, ve, vd, wn, we, wd, alpha, q, thr, thr_rate, theta, phi, psi, p, r, beta,
-         rho, lat, lon, fx, fy, fz, grav) = [g() for g in self._meas_getters]
+         rho, lat, lon, fx, fy, fz, grav) = raw
         f = FT_TO_M
         vn, ve, vd = vn * f, ve * f, vd * f
         an, ae, ad = vn - wn * f, ve - we * f, vd - wd * f
@@ -476,12 +483,22 @@ class FlywingPlant:
     def specific_force(self) -> tuple[float, float, float]:
         """The specific force at the pilot point, body axes (m/s²): what an accelerometer
         there reads (total non-gravitational force / mass; level flight: z ≈ −g)."""
+        raw = self._raw
+        if raw is not None:  # what measure() read, no frame since
+            return (raw[_I_FX] * FT_TO_M, raw[_I_FX + 1] * FT_TO_M, raw[_I_FX + 2] * FT_TO_M)
         x, y, z = [g() * FT_TO_M for g in self._sf_getters]
         return (x, y, z)
 
     def truth(self) -> Truth:
         """Wind, faults and local gravity (for logging and tests only)."""
-        wn, we, wd, psi, e_eff, t_eff, grav = [g() for g in self._truth_getters]
+        raw = self._raw
+        if raw is not None:  # the wind, ψ and gravity as measure() read them, no frame since
+            wn, we, wd, psi, grav = (raw[_I_WN], raw[_I_WN + 1], raw[_I_WN + 2], raw[_I_PSI],
+                                     raw[_I_GRAV])
+        else:
+            wn, we, wd, psi, grav = [g() for g in self._truth_getters]
+        ge, gt = self._eff_getters  # written by set_faults at any time: read now
+        e_eff, t_eff = ge(), gt()
         wn, we, wd = wn * FT_TO_M, we * FT_TO_M, wd * FT_TO_M
         # positional, in Truth's field order: one is built for every logged row
         return Truth(wn, we, wd, -(wn * math.cos(psi) + we * math.sin(psi)), e_eff, t_eff,
@@ -512,3 +529,13 @@ _MEASURED = (
     P.P, P.R, P.BETA, P.RHO, P.LAT, P.LON, P.ACC_PILOT_X, P.ACC_PILOT_Y, P.ACC_PILOT_Z,
     P.GRAVITY,
 )
+#: What truth() reads when measure()'s values are stale, in its order.
+_TRUTH = (P.TOTAL_WIND_N, P.TOTAL_WIND_E, P.TOTAL_WIND_D, P.PSI, P.GRAVITY)
+_SPECIFIC_FORCE = (P.ACC_PILOT_X, P.ACC_PILOT_Y, P.ACC_PILOT_Z)
+#: Where truth() and specific_force() find their values in a measure()'s reads.
+_I_WN, _I_PSI, _I_GRAV = (_MEASURED.index(P.TOTAL_WIND_N), _MEASURED.index(P.PSI),
+                          _MEASURED.index(P.GRAVITY))
+_I_FX = _MEASURED.index(P.ACC_PILOT_X)
+if (_MEASURED[_I_WN:_I_WN + 3] != _TRUTH[:3]
+        or _MEASURED[_I_FX:_I_FX + 3] != _SPECIFIC_FORCE):
+    raise RuntimeError("_MEASURED: the wind and the specific force must be read in order")
