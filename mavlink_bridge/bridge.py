@@ -108,6 +108,30 @@ _ASCII = str.maketrans({
 })
 
 
+#: The largest datagram the streamed packets are joined into (bytes): under an Ethernet
+#: MTU's UDP payload (1472) and MAVSDK's 2048-byte receive buffer.  MAVLink over UDP is a
+#: byte stream cut into datagrams (ArduPilot sends several packets a datagram too); every
+#: receiver parses all the packets a datagram holds.
+MAX_DATAGRAM_BYTES = 1400
+
+
+def coalesce(packets: list[bytes], limit: int = MAX_DATAGRAM_BYTES) -> list[bytes]:
+    """Consecutive packets joined into datagrams of at most ``limit`` bytes, in order (a
+    packet is never split; one longer than ``limit`` goes alone)."""
+    out: list[bytes] = []
+    run: list[bytes] = []
+    size = 0
+    for p in packets:
+        if run and size + len(p) > limit:
+            out.append(b"".join(run))
+            run, size = [], 0
+        run.append(p)
+        size += len(p)
+    if run:
+        out.append(b"".join(run))
+    return out
+
+
 def ascii_text(text: str) -> str:
     """``text`` in ASCII: known symbols spelled out, accents dropped, anything else '?'."""
     import unicodedata
@@ -551,14 +575,27 @@ class MavlinkBridge:
                 self._transmit(i, data, addr)
 
     def _send_streams(self) -> None:
+        """The streams due now, packed in order and sent a few datagrams a destination."""
         t = self._t
         assert t is not None
         due = self._schedule.due(t.time_s)
-        if not due or not any(link.destinations() for link in self._links):
+        if not due:
             return
+        links = [(i, dests) for i, link in enumerate(self._links)
+                 if (dests := link.destinations())]
+        if not links:
+            return
+        packets: list[list[bytes]] = [[] for _ in links]
         for msg_id in due:
             for msg in self._stream_messages(msg_id, t):
-                self._broadcast(msg)
+                for (i, _), out in zip(links, packets, strict=True):
+                    data = self._encoders[i].pack(msg)
+                    self._log(data)
+                    out.append(data)
+        for (i, dests), out in zip(links, packets, strict=True):
+            for datagram in coalesce(out):
+                for addr in dests:
+                    self._transmit(i, datagram, addr)
 
     def _stream_messages(self, msg_id: int, t: VehicleTelemetry) -> list[Any]:
         if msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:

@@ -291,5 +291,5 @@ class BridgeCounters:
     statustexts_sent: int = 0
     statustexts_dropped: int = 0  # queue full
     failsafes: int = 0  # link-loss failsafes triggered (no GCS HEARTBEAT for FS_LONG_TIMEOUT)
-    packets_sent: int = 0
+    packets_sent: int = 0  # datagrams sent (one may hold several streamed packets)
     send_errors: int = 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import socket
+import tempfile
 from collections import Counter
 from dataclasses import replace
 from pathlib import Path
@@ -28,6 +29,7 @@ from autopilot.mission import load_mission
 from autopilot.runner import Flight, fly
 from mavlink_bridge import BridgeConfig, MavlinkBridge, Severity
 from mavlink_bridge import telemetry as tm
+from mavlink_bridge.bridge import MAX_DATAGRAM_BYTES, coalesce
 
 REPO = Path(__file__).resolve().parents[1]
 REQUEST_AT_TICK = 1503  # a request sent between two polls (t = 1.503 s)
@@ -165,3 +167,44 @@ def test_busy_names_every_reason_a_tick_has_to_send() -> None:
     finally:
         bridge.close()
         gcs.close()
+
+
+def test_coalesce_keeps_order_and_the_size_limit() -> None:
+    pkts = [bytes([i]) * n for i, n in enumerate((300, 500, 700, 90, 1500, 10, 10))]
+    out = coalesce(pkts, 1400)
+    assert b"".join(out) == b"".join(pkts)  # every byte, in order, no packet split
+    assert [len(d) for d in out] == [800, 790, 1500, 20]  # 1500 > 1400 goes alone
+    assert coalesce([], 1400) == []
+
+
+def test_streams_due_at_one_tick_share_datagrams_packet_for_packet() -> None:
+    """The first tick sends every stream: fewer datagrams than packets, each ≤ the limit,
+    and the bytes received are exactly the .tlog's packets, in order — the same packets
+    (sequence numbers, content) a send per packet would carry."""
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(2.0)
+    with tempfile.TemporaryDirectory() as d:
+        tlog = Path(d) / "t.tlog"
+        vehicle = FakeVehicle()
+        bridge = MavlinkBridge(vehicle, [f"udpout:127.0.0.1:{gcs.getsockname()[1]}"],
+                               tlog_path=tlog)
+        bridge.tick(replace(vehicle.telemetry(), time_s=0.0))
+        sent = bridge.counters.packets_sent
+        bridge.close()
+        raw = tlog.read_bytes()
+    datagrams = [gcs.recv(65536) for _ in range(sent)]
+    gcs.close()
+    packets, pos = [], 0
+    while pos < len(raw):  # 8-byte stamp, then an unsigned MAVLink 2 packet
+        n = 12 + raw[pos + 9]
+        packets.append(raw[pos + 8:pos + 8 + n])
+        pos += 8 + n
+    assert b"".join(datagrams) == b"".join(packets)
+    assert all(len(dg) <= MAX_DATAGRAM_BYTES for dg in datagrams)
+    parser = mavlink.MAVLink(None)
+    got = [m.get_type() for dg in datagrams for m in parser.parse_buffer(dg) or []]
+    assert len(got) == len(packets) > len(datagrams)
+    assert {mavlink.mavlink_map[i].msgname for i in tm.DEFAULT_RATES_HZ} <= set(got)
+    assert [m.get_seq() for m in (mavlink.MAVLink(None).parse_buffer(b"".join(packets))
+                                  or [])] == list(range(len(packets)))
