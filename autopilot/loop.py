@@ -368,17 +368,25 @@ class Flight:
         m, ref, c, d = sim.state, self.ref, self.command, self.diag
         tr = sim.plant.truth()
         x_n, y_e = sim.position_ne(m)
-        sat = ((1.0 if d.elevator_saturated or d.throttle_saturated else 0.0) if d is not None
-               else 0.0)
-        guard = (1.0 if d.guard_active else 0.0) if d is not None else 0.0
-        return (
+        if d is not None:
+            sat = 1.0 if d.elevator_saturated or d.throttle_saturated else 0.0
+            guard = 1.0 if d.guard_active else 0.0
+        else:
+            sat = guard = 0.0
+        row = (
             sim.k * self.dt_s, m.h_m, ref.h_m, m.v_mps, ref.v_mps, m.gamma_rad, m.alpha_rad,
             m.q_radps, m.theta_rad, m.phi_rad, m.psi_rad, x_n, y_e, m.throttle_pos,
             m.throttle_rate_ps, c.elevator_rad, c.throttle, c.aileron_rad, c.rudder_rad,
             tr.elevator_eff, tr.throttle_eff, tr.wind_along_mps, tr.wind_n_mps, tr.wind_e_mps,
             tr.wind_d_mps, m.h_m - ref.h_m, m.v_mps - ref.v_mps, *self._diag_values(d),
-            *sim.truth_derivs.values, sat, guard, *self._sensor_values(), *self._nav_values(),
+            *sim.truth_derivs.values, sat, guard,
         )
+        # the optional column groups (absent in most flights: no call for them then)
+        if self.estimator is not None:
+            row += self._sensor_values()
+        if self.nav_columns:
+            row += self._nav_values()
+        return row
 
     def _nav_values(self) -> tuple[float, ...]:
         """The navigation columns (none unless :attr:`nav_columns`)."""

@@ -129,6 +129,11 @@ class Simulation:
         self.scenario.start(self.plant, self.seed)
         self.truth_derivs = TruthDerivatives(self.dt_s)
         self.k = 0
+        # position_ne's last answer, for the measurement object it was computed from
+        self._pos_of: Measurement | None = None
+        self._pos = (0.0, 0.0)
+        self._pos_home: tuple[float, float, float] | None = None
+        self._cos_lat0 = 1.0
 
     @property
     def t_s(self) -> float:
@@ -162,7 +167,17 @@ class Simulation:
         return self.envelope.violation(self.state, self.ic.terrain_m)
 
     def position_ne(self, m: Measurement) -> tuple[float, float]:
-        """Position north and east of home (m), flat-earth about home on the planet's sphere."""
-        lat0, lon0, _ = self.plant.home
-        return ((m.lat_rad - lat0) * EARTH_R_M,
-                (m.lon_rad - lon0) * EARTH_R_M * math.cos(lat0))
+        """Position north and east of home (m), flat-earth about home on the planet's sphere.
+
+        The last answer is kept: a logged row and the next tick's navigation ask for the
+        same (ideal) measurement's position.
+        """
+        if m is self._pos_of:
+            return self._pos
+        home = self.plant.home
+        if home is not self._pos_home:
+            self._pos_home, self._cos_lat0 = home, math.cos(home[0])
+        pos = self._pos = ((m.lat_rad - home[0]) * EARTH_R_M,
+                           (m.lon_rad - home[1]) * EARTH_R_M * self._cos_lat0)
+        self._pos_of = m
+        return pos

@@ -21,9 +21,10 @@ scheme keeps every tick's measurement and reference.  Then:
 ``runner`` — the runner's other per-tick parts, each called alone in a
     flight's state (reference, lateral hold, wind and faults, truth
     derivatives, metrics, envelope) and one whole ``Flight.step``;
-``bridge`` — ``TelemetryStreamer.on_tick`` timed inside a real flight,
-    streaming to a loopback receiver process, per control tick (it builds the
-    telemetry and ticks the bridge every 10 ms of simulated time);
+``bridge`` — ``TelemetryStreamer.on_tick`` per control tick on a flight's state,
+    streaming to a loopback receiver process (it builds the telemetry and ticks the
+    bridge when a stream is due or a poll is), with the streams joined into datagrams
+    (as flown) and, interleaved, one datagram per packet (the bridge before);
 ``logging`` — one row (``Flight.row`` + ``clean_row`` + the CSV line), and per
     control tick with rows at 1 kHz (the CLI's default) and at 100 Hz;
 ``floor`` — an experiment, not flywing's tick: JSBSim's ``run()``, the 22
@@ -43,8 +44,6 @@ import json
 import os
 import subprocess
 import sys
-import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -55,6 +54,7 @@ from _common import (
     LoopbackReceiver,
     emit,
     load_average,
+    now_ns,
     per_call_us,
     per_call_us_fresh,
     say,
@@ -410,30 +410,65 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
     return out_
 
 
-def time_bridge(mission: Mission) -> dict[str, Any]:
-    """TelemetryStreamer.on_tick per control tick, inside a real flight (10 s)."""
+def time_bridge(mission: Mission, repeats: int) -> dict[str, Any]:
+    """TelemetryStreamer.on_tick per control tick, on a flight's state, to a receiver process.
+
+    A flight is stepped 2 s; then the tick count is advanced by hand and ``on_tick`` called
+    for 10 simulated seconds (the streams, the polls and the telemetry as in flight, no
+    timer around each call).  Interleaved with the same loop sending one datagram per
+    packet (``mavlink_bridge.bridge.coalesce`` replaced by a list of the packets: the
+    bridge before the streams shared datagrams), and with the loop alone (no streamer).
+    """
     streamer_cls, why = telemetry_streamer()
     if streamer_cls is None:
         return {"unavailable": why}
-    from autopilot.runner import fly
+    from mavlink_bridge import bridge as bridge_mod
 
-    rx = LoopbackReceiver()
-    ts = streamer_cls([rx.url])
-    spent = [0, 0]
-    pc = time.process_time_ns
+    fl = Flight(mission, CONTROLLER)
+    for _ in range(2000):
+        fl.step()
+    k0 = fl.sim.k
+    n = round(10.0 / fl.dt_s)
+    joined = bridge_mod.coalesce
 
-    def hook(f: Flight) -> None:
-        t0 = pc()
-        ts.on_tick(f)
-        spent[0] += pc() - t0
-        spent[1] += 1
+    def one_per_packet(packets: list[bytes], limit: int = 0) -> list[bytes]:
+        return list(packets)
 
-    fly(replace(mission, duration_s=10.0), CONTROLLER, keep_rows=False, log_rate_hz=100.0,
-        on_tick=hook)
-    ts.close()
-    counts = rx.stop()
-    return {"on_tick_cpu_us_per_control_tick": round(spent[0] / spent[1] / 1e3, 3),
-            "control_ticks": spent[1], "received": counts}
+    def run(variant: str) -> tuple[float, dict[str, int]]:
+        rx = LoopbackReceiver()
+        ts = streamer_cls([rx.url])
+        bridge_mod.coalesce = joined if variant == "joined" else one_per_packet  # type: ignore[assignment]
+        on_tick = ts.on_tick if variant != "loop_only" else (lambda _f: None)
+        sim = fl.sim
+        try:
+            sim.k = k0
+            on_tick(fl)  # the bridge is built at the first call: not timed
+            c0 = now_ns()[1]
+            for _ in range(n):
+                sim.k += 1
+                on_tick(fl)
+            cpu = (now_ns()[1] - c0) / 1e3 / n
+        finally:
+            bridge_mod.coalesce = joined
+            ts.close()
+            counts = rx.stop()
+            sim.k = k0
+        return cpu, counts
+
+    res: dict[str, list[float]] = {"joined": [], "one_per_packet": [], "loop_only": []}
+    counts: dict[str, dict[str, int]] = {}
+    for _ in range(repeats):
+        for v in res:
+            cpu, counts[v] = run(v)
+            res[v].append(cpu)
+    loop = min(res["loop_only"])
+    out: dict[str, Any] = {
+        f"on_tick_cpu_us_per_control_tick_{v}": round(min(r) - loop, 3)
+        for v, r in res.items() if v != "loop_only"}
+    out["all_repeats_cpu_us_incl_loop"] = {v: [round(x, 3) for x in r] for v, r in res.items()}
+    out["received"] = {v: counts[v] for v in ("joined", "one_per_packet")}
+    out["control_ticks"] = n
+    return out
 
 
 def time_logging(fl: Flight, repeats: int) -> dict[str, Any]:
@@ -472,7 +507,7 @@ def main() -> None:
     say("bench_parts: the floor of a Python-driven tick …")
     floor = time_floor(mission, a.repeats)
     say("bench_parts: bridge …")
-    bridge = time_bridge(mission)
+    bridge = time_bridge(mission, a.repeats)
     say("bench_parts: logging …")
     logging = time_logging(fl, a.repeats)
     tick = plant_runner["flight_step"]["cpu_min_us"]
