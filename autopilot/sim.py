@@ -57,8 +57,32 @@ class TruthDerivatives:
         self._prev: tuple[float, ...] | None = None
         self._known_prev = (0.0, 0.0)
         self._n = 0
-        #: (ė_h, ë_h, e_h⁽³⁾, ė_v, ë_v, D_h, D_v) of the last update.
-        self.values: tuple[float, ...] = (0.0,) * 7
+        # what the last update's values are made of (computed when first read: most ticks
+        # of a flight logged at 100 Hz never read them, and the chain must still advance)
+        self._ref: LongitudinalReference | None = None
+        self._known_used = (0.0, 0.0)
+        self._values: tuple[float, ...] | None = (0.0,) * 7
+
+    @property
+    def values(self) -> tuple[float, ...]:
+        """(ė_h, ë_h, e_h⁽³⁾, ė_v, ë_v, D_h, D_v) of the last update."""
+        vals = self._values
+        if vals is None:
+            raw, ref = self._prev, self._ref
+            assert raw is not None and ref is not None
+            if self._n <= 4:  # the difference chain is not filled yet
+                vals = (raw[0] - ref.h_dot_mps, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            else:
+                u_h, u_v = self._known_used
+                e_h4 = raw[3] - ref.h_d4_mps4
+                e_v3 = raw[7] - ref.v_d3_mps4
+                vals = (
+                    raw[0] - ref.h_dot_mps, raw[1] - ref.h_ddot_mps2,
+                    raw[2] - ref.h_dddot_mps3, raw[5] - ref.v_dot_mps2,
+                    raw[6] - ref.v_ddot_mps3, e_h4 - u_h, e_v3 - u_v,
+                )
+            self._values = vals
+        return vals
 
     def update(self, m: Measurement, ref: LongitudinalReference,
                known_now: tuple[float, float]) -> None:
@@ -78,19 +102,11 @@ class TruthDerivatives:
             v3 = (v2 - prev[6]) * inv
             raw = (hd, h2, h3, h4, v, v1, v2, v3)
         self._prev = raw
-        u_h, u_v = self._known_prev
+        self._known_used = self._known_prev
         self._known_prev = known_now
-        k = self._n
+        self._ref = ref
         self._n += 1
-        if k < 4:  # the difference chain is not filled yet
-            self.values = (hd - ref.h_dot_mps, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            return
-        e_h4 = raw[3] - ref.h_d4_mps4
-        e_v3 = raw[7] - ref.v_d3_mps4
-        self.values = (
-            hd - ref.h_dot_mps, raw[1] - ref.h_ddot_mps2, raw[2] - ref.h_dddot_mps3,
-            raw[5] - ref.v_dot_mps2, raw[6] - ref.v_ddot_mps3, e_h4 - u_h, e_v3 - u_v,
-        )
+        self._values = None
 
 
 class Simulation:
