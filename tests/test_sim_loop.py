@@ -171,3 +171,21 @@ def test_the_setpoint_envelope_is_the_env_parameters() -> None:
         env.with_value("ENV_SPD_MIN", 40.0)
     assert env.with_value("ENV_SPD_MAX", 40.0).airspeed_max_mps == 40.0
     assert env.airspeed_max_mps == 35.0  # unchanged
+
+
+def test_rows_read_sparsely_equal_rows_read_every_tick() -> None:
+    """A row's values that are formed only when read (the true derivatives) or kept from an
+    earlier call (the position, the plant's truth) are the same whether rows are read
+    every tick or every 7th: two identical flights, compared at the common ticks."""
+    mission = parse_mission(HOLD, Path("hold.toml"))
+    every, sparse = Flight(mission, "ccntsm-hsmo"), Flight(mission, "ccntsm-hsmo")
+    rows_every, rows_sparse = {}, {}
+    for k in range(1, 400):
+        assert every.step() and sparse.step()
+        rows_every[k] = every.row()
+        if k % 7 == 0:
+            rows_sparse[k] = sparse.row()
+    assert rows_sparse and all(rows_sparse[k] == rows_every[k] for k in rows_sparse)
+    # the true derivatives moved (the comparison covers their formed values, not zeros)
+    i = every.schema.index("e_h_ddot_true")
+    assert len({rows_every[k][i] for k in rows_sparse}) > 10
