@@ -25,8 +25,9 @@ scheme keeps every tick's measurement and reference.  Then:
     streaming to a loopback receiver process (it builds the telemetry and ticks the
     bridge when a stream is due or a poll is), with the streams joined into datagrams
     (as flown) and, interleaved, one datagram per packet (the bridge before);
-``logging`` — one row (``Flight.row`` + ``clean_row`` + the CSV line), and per
-    control tick with rows at 1 kHz (the CLI's default) and at 100 Hz;
+``logging`` — one row as ``fly`` logs it (``Flight.row`` into the CSV block writer,
+    inline), the build alone, and per control tick with rows at 1 kHz and at 100 Hz (the
+    CLI's default);
 ``floor`` — an experiment, not flywing's tick: JSBSim's ``run()``, the 22
     property reads, one compiled ``scheme_tick`` call and the 4 command writes,
     nothing else, against the bare step in the same run — the least a tick
@@ -67,7 +68,6 @@ from autopilot.control.scheme import Scheme
 from autopilot.loop import Flight
 from autopilot.messages import Measurement
 from autopilot.mission import Mission, load_mission
-from autopilot.signals import clean_row
 
 # --------------------------------------------------------------------------- recording
 
@@ -429,7 +429,7 @@ def time_bridge(mission: Mission, repeats: int) -> dict[str, Any]:
         fl.step()
     k0 = fl.sim.k
     n = round(10.0 / fl.dt_s)
-    joined = bridge_mod.coalesce
+    joined = getattr(bridge_mod, "coalesce", None)  # None: a bridge from before it
 
     def one_per_packet(packets: list[bytes], limit: int = 0) -> list[bytes]:
         return list(packets)
@@ -437,7 +437,8 @@ def time_bridge(mission: Mission, repeats: int) -> dict[str, Any]:
     def run(variant: str) -> tuple[float, dict[str, int]]:
         rx = LoopbackReceiver()
         ts = streamer_cls([rx.url])
-        bridge_mod.coalesce = joined if variant == "joined" else one_per_packet  # type: ignore[assignment]
+        if joined is not None:
+            bridge_mod.coalesce = joined if variant == "joined" else one_per_packet  # type: ignore[assignment]
         on_tick = ts.on_tick if variant != "loop_only" else (lambda _f: None)
         sim = fl.sim
         try:
@@ -449,13 +450,15 @@ def time_bridge(mission: Mission, repeats: int) -> dict[str, Any]:
                 on_tick(fl)
             cpu = (now_ns()[1] - c0) / 1e3 / n
         finally:
-            bridge_mod.coalesce = joined
+            if joined is not None:
+                bridge_mod.coalesce = joined
             ts.close()
             counts = rx.stop()
             sim.k = k0
         return cpu, counts
 
-    res: dict[str, list[float]] = {"joined": [], "one_per_packet": [], "loop_only": []}
+    res: dict[str, list[float]] = ({"joined": [], "one_per_packet": [], "loop_only": []}
+                                   if joined is not None else {"as_built": [], "loop_only": []})
     counts: dict[str, dict[str, int]] = {}
     for _ in range(repeats):
         for v in res:
@@ -466,26 +469,49 @@ def time_bridge(mission: Mission, repeats: int) -> dict[str, Any]:
         f"on_tick_cpu_us_per_control_tick_{v}": round(min(r) - loop, 3)
         for v, r in res.items() if v != "loop_only"}
     out["all_repeats_cpu_us_incl_loop"] = {v: [round(x, 3) for x in r] for v, r in res.items()}
-    out["received"] = {v: counts[v] for v in ("joined", "one_per_packet")}
+    out["received"] = {v: c for v, c in counts.items() if v != "loop_only"}
     out["control_ticks"] = n
     return out
 
 
 def time_logging(fl: Flight, repeats: int) -> dict[str, Any]:
-    """One logged row (row + clean_row + CSV line) and its cost per tick at 1 kHz and 100 Hz."""
-    line = fl.schema.csv_line
+    """One logged row as ``fly`` writes it: ``Flight.row()`` handed to the CSV block writer
+    (inline: its share of the block conversion, bulk cleaning, compiled formatting and file
+    write included), and the build alone; per tick at 1 kHz and at 100 Hz rows."""
+    import tempfile
+    from pathlib import Path
 
-    def batch() -> int:
-        for _ in range(5000):
-            line(clean_row(fl.row()))
-        return 5000
+    from autopilot.rowlog import CsvBlockWriter
 
-    row = per_call_us(batch, repeats)
-    per_row = row["cpu_min_us"]
+    row = fl.row
+    n = 8192  # two blocks
+
+    def build() -> int:
+        for _ in range(n):
+            row()
+        return n
+
+    with tempfile.TemporaryDirectory(prefix="bench_parts") as d:
+        def make() -> Any:
+            def batch() -> int:
+                w = CsvBlockWriter(Path(d) / "t.csv", fl.schema)
+                write = w.write
+                for _ in range(n):
+                    write(row())
+                w.close()
+                return n
+            return batch
+
+        whole = per_call_us_fresh(make, repeats)
+    built = per_call_us(build, repeats)
+    per_row = whole["cpu_min_us"]
     rate = 1.0 / fl.dt_s
-    return {"row_and_csv_line": row,
+    return {"row_build": built, "row_block_writer_inline": whole,
             "per_tick_cpu_us_rows_at_control_rate": round(per_row, 3),
-            "per_tick_cpu_us_rows_at_100_hz": round(per_row * 100.0 / rate, 3)}
+            "per_tick_cpu_us_rows_at_100_hz": round(per_row * 100.0 / rate, 3),
+            "note": "every row of one flight state: the true derivatives' values are formed "
+                    "for the first only (in flight, once a row, ~0.1 of a bare step more); "
+                    "the position is computed once a tick in flight anyway (navigation)"}
 
 
 def main() -> None:
