@@ -28,6 +28,8 @@ scheme keeps every tick's measurement and reference.  Then:
 ``logging`` — one row as ``fly`` logs it (``Flight.row`` into the CSV block writer,
     inline), the build alone, and per control tick with rows at 1 kHz and at 100 Hz (the
     CLI's default);
+``python_calls`` — exact counts of Python-level calls per tick, per row and per
+    ``on_tick`` (deterministic: comparable across hosts and loads);
 ``floor`` — an experiment, not flywing's tick: JSBSim's ``run()``, the 22
     property reads, one compiled ``scheme_tick`` call and the 4 command writes,
     nothing else, against the bare step in the same run — the least a tick
@@ -514,6 +516,55 @@ def time_logging(fl: Flight, repeats: int) -> dict[str, Any]:
                     "the position is computed once a tick in flight anyway (navigation)"}
 
 
+def count_calls(mission: Mission) -> dict[str, Any]:
+    """Python-level calls (``sys.setprofile``'s 'call' and 'c_call' events) per
+    ``Flight.step``, per row (``Flight.row`` after a step) and per ``on_tick`` of the
+    telemetry streamer: exact counts, the same on a loaded host as on a quiet one (JSBSim's
+    property reads are Cython methods, not counted here; measure() makes 26 a tick)."""
+    fl = Flight(mission, CONTROLLER)
+    for _ in range(2000):
+        fl.step()
+    counts = {"call": 0, "c_call": 0}
+
+    def prof(_frame: Any, event: str, _arg: Any) -> None:
+        if event in counts:
+            counts[event] += 1
+
+    def per_call(fn: Any, n: int) -> dict[str, float]:
+        for k in counts:
+            counts[k] = 0
+        sys.setprofile(prof)
+        try:
+            for _ in range(n):
+                fn()
+        finally:
+            sys.setprofile(None)
+        return {k: round(v / n, 2) for k, v in counts.items()}
+
+    out: dict[str, Any] = {"flight_step": per_call(fl.step, 1000)}
+
+    def step_row() -> None:
+        fl.step()
+        fl.row()
+
+    both = per_call(step_row, 1000)
+    out["row"] = {k: round(both[k] - out["flight_step"][k], 2) for k in both}
+    streamer_cls, _why = telemetry_streamer()
+    if streamer_cls is not None:
+        rx = LoopbackReceiver()
+        ts = streamer_cls([rx.url])
+        ts.on_tick(fl)
+
+        def tick() -> None:
+            fl.sim.k += 1
+            ts.on_tick(fl)
+
+        out["on_tick_per_control_tick"] = per_call(tick, 10000)
+        ts.close()
+        rx.stop()
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--record-s", type=float, default=20.0)
@@ -536,6 +587,7 @@ def main() -> None:
     bridge = time_bridge(mission, a.repeats)
     say("bench_parts: logging …")
     logging = time_logging(fl, a.repeats)
+    calls = count_calls(mission)
     tick = plant_runner["flight_step"]["cpu_min_us"]
     scheme = boundary["scheme_update_compiled"]["cpu_min_us"]
     alone = plant_runner["sum_of_parts_alone_cpu_us"] + scheme
@@ -546,6 +598,7 @@ def main() -> None:
         "floor": floor,
         "bridge": bridge,
         "logging": logging,
+        "python_calls": calls,
         "glue_cpu_us": round(tick - alone, 3),
         "note": "flight_step = one Flight.step (no logging, no bridge); glue = flight_step − "
                 "(Scheme.update + the plant's and runner's parts timed alone)",
