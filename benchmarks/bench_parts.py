@@ -25,11 +25,15 @@ scheme keeps every tick's measurement and reference.  Then:
 ``runner`` — the runner's other per-tick parts, each called alone in a
     flight's state (reference, lateral hold, wind and faults, truth
     derivatives, metrics, envelope) and one whole ``Flight.step``;
-``bridge`` — ``TelemetryStreamer.on_tick`` timed inside a real flight,
-    streaming to a loopback receiver process, per control tick (it builds the
-    telemetry and ticks the bridge every 10 ms of simulated time);
-``logging`` — one row (``Flight.row`` + ``clean_row`` + the CSV line), and per
-    control tick with rows at 1 kHz (the CLI's default) and at 100 Hz;
+``bridge`` — ``TelemetryStreamer.on_tick`` per control tick on a flight's state,
+    streaming to a loopback receiver process (it builds the telemetry and ticks the
+    bridge when a stream is due or a poll is), with the streams joined into datagrams
+    (as flown) and, interleaved, one datagram per packet (the bridge before);
+``logging`` — one row as ``fly`` logs it (``Flight.row`` into the CSV block writer,
+    inline), the build alone, and per control tick with rows at 1 kHz and at 100 Hz (the
+    CLI's default);
+``python_calls`` — exact counts of Python-level calls per tick, per row and per
+    ``on_tick`` (deterministic: comparable across hosts and loads);
 ``floor`` — an experiment, not flywing's tick: JSBSim's ``run()``, the 22
     property reads, one compiled ``scheme_tick`` call and the 4 command writes,
     nothing else, against the bare step in the same run — the least a tick
@@ -47,8 +51,6 @@ import json
 import os
 import subprocess
 import sys
-import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -59,6 +61,7 @@ from _common import (
     LoopbackReceiver,
     emit,
     load_average,
+    now_ns,
     per_call_us,
     per_call_us_fresh,
     say,
@@ -71,7 +74,6 @@ from autopilot.control.scheme import Scheme
 from autopilot.loop import Flight
 from autopilot.messages import Measurement
 from autopilot.mission import Mission, load_mission
-from autopilot.signals import clean_row
 
 # --------------------------------------------------------------------------- recording
 
@@ -105,11 +107,14 @@ def record(mission: Mission, record_s: float) -> tuple[Flight, list[tuple[Measur
 
 
 def tick_arguments(log: list[tuple[Measurement, Any]]) -> np.ndarray:
-    """The 17 float arguments of kernel.scheme_tick for every recorded tick, shape (n, 17)."""
+    """The 20 float arguments of kernel.scheme_tick for every recorded tick (the 17 of the
+    measurement and reference, then the measured Ḣ, Ḧ, V̇ the default configuration reads),
+    shape (n, 20)."""
     return np.array([
         (m.h_m, m.v_mps, m.gamma_rad, m.alpha_rad, m.q_radps, m.throttle_pos,
          m.throttle_rate_ps, m.rho_kgm3, r.h_m, r.h_dot_mps, r.h_ddot_mps2, r.h_dddot_mps3,
-         r.h_d4_mps4, r.v_mps, r.v_dot_mps2, r.v_ddot_mps3, r.v_d3_mps4) for m, r in log])
+         r.h_d4_mps4, r.v_mps, r.v_dot_mps2, r.v_ddot_mps3, r.v_d3_mps4, -m.vd_mps,
+         m.h_ddot_mps2, m.v_dot_mps2) for m, r in log])
 
 
 # --------------------------------------------------------------------------- compiled loops
@@ -134,7 +139,7 @@ def _replay(args: np.ndarray, st: np.ndarray, prm: np.ndarray, out: np.ndarray,
                                     st[kernel.S_UVN])
         if kernel.scheme_tick(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9],
                               a[10], a[11], a[12], a[13], a[14], a[15], a[16], st, prm,
-                              out) != kernel.TICK_OK:
+                              out, a[17], a[18], a[19]) != kernel.TICK_OK:
             return i
         row = law_in[i]
         row[0], row[1], row[2], row[3] = out[2], out[4], out[5], out[6]
@@ -185,7 +190,8 @@ def _loop_tick(args: np.ndarray, st: np.ndarray, prm: np.ndarray, out: np.ndarra
     for i in range(args.shape[0]):
         a = args[i]
         bad += kernel.scheme_tick(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9],
-                                  a[10], a[11], a[12], a[13], a[14], a[15], a[16], st, prm, out)
+                                  a[10], a[11], a[12], a[13], a[14], a[15], a[16], st, prm, out,
+                                  a[17], a[18], a[19])
     return bad
 
 
@@ -366,7 +372,7 @@ def time_plant_and_runner(mission: Mission, repeats: int) -> dict[str, Any]:
             return reps
         return per_call_us(batch, repeats)
 
-    lateral_vec = fl._lateral_vec
+    lateral_vec = fl.autopilot.lateral_gains.vector()
     out = {
         "plant": {
             "jsbsim_run": loop(plant._fdm.run),
@@ -378,8 +384,8 @@ def time_plant_and_runner(mission: Mission, repeats: int) -> dict[str, Any]:
             "lateral_hold": loop(lambda: kernel.lateral_law(
                 m.phi_rad, m.p_radps, m.r_radps, m.v_mps, m.psi_rad, True, 0.0, m.beta_rad,
                 m.theta_rad, lateral_vec)),
-            "wind_and_faults": loop(lambda: fl._apply_disturbances(fl.t_s)),
-            "truth_derivatives": loop(lambda: fl._truth_derivatives(m, ref)),
+            "wind_and_faults": loop(fl.sim.apply_scenario),
+            "truth_derivatives": loop(lambda: fl.sim.truth_derivs.update(m, ref, (0.0, 0.0))),
             "metrics_add": loop(lambda: fl.metrics.add(fl.t_s, 0.1, 0.1, 0.0, 0.5)),
             "envelope_check": loop(lambda: fl.envelope.violation(m, 0.0)),
         },
@@ -394,8 +400,10 @@ def time_plant_and_runner(mission: Mission, repeats: int) -> dict[str, Any]:
 def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
     """The least a tick driven from Python can cost, against the bare step, in one run.
 
-    ``floor_loop``: JSBSim's ``run()``, the 22 property reads a measurement
-    needs, one call of the compiled ``scheme_tick`` and the 4 command writes —
+    ``floor_loop``: JSBSim's ``run()``, the 26 property reads a measurement
+    needs, one call of the compiled ``scheme_tick`` (its measured Ḣ, Ḧ, V̇ taken crudely
+    from the velocity and the body specific force: the same cost to the kernel, not
+    flywing's arithmetic) and the 4 command writes —
     nothing else (no reference, lateral hold, metrics, events, logging).  Not
     flywing's tick: an experiment that bounds what any design keeping
     JSBSim's Python API could reach.  ``floor_with_bridge``: the same with the
@@ -430,10 +438,11 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
 
         def batch() -> int:
             for _ in range(n):
-                (_t, h, vt, _vn, _ve, _vd, _wn, _we, _wd, alpha, q, thr, thr_rate, _th, _phi,
-                 _psi, _p, _r, _beta, rho, _lat, _lon) = [g() for g in gets]
+                (_t, h, vt, _vn, _ve, vd, _wn, _we, _wd, alpha, q, thr, thr_rate, _th, _phi,
+                 _psi, _p, _r, _beta, rho, _lat, _lon, fx, _fy, fz, grav) = [g() for g in gets]
                 tick(h * ft, vt * ft, 0.0, alpha, q, thr, thr_rate, rho * slug, h_ref, 0.0,
-                     0.0, 0.0, 0.0, v_ref, 0.0, 0.0, 0.0, stv, prm, out)
+                     0.0, 0.0, 0.0, v_ref, 0.0, 0.0, 0.0, stv, prm, out, -vd * ft,
+                     -(fz + grav) * ft, fx * ft)
                 se(out[0])
                 st_(out[1])
                 sa(0.0)
@@ -468,52 +477,162 @@ def time_floor(mission: Mission, repeats: int) -> dict[str, Any]:
     return out_
 
 
-def time_bridge(mission: Mission) -> dict[str, Any]:
-    """TelemetryStreamer.on_tick per control tick, inside a real flight (10 s)."""
+def time_bridge(mission: Mission, repeats: int) -> dict[str, Any]:
+    """TelemetryStreamer.on_tick per control tick, on a flight's state, to a receiver process.
+
+    A flight is stepped 2 s; then the tick count is advanced by hand and ``on_tick`` called
+    for 10 simulated seconds (the streams, the polls and the telemetry as in flight, no
+    timer around each call).  Interleaved with the same loop sending one datagram per
+    packet (``mavlink_bridge.bridge.coalesce`` replaced by a list of the packets: the
+    bridge before the streams shared datagrams), and with the loop alone (no streamer).
+    """
     streamer_cls, why = telemetry_streamer()
     if streamer_cls is None:
         return {"unavailable": why}
-    from autopilot.runner import fly
+    from mavlink_bridge import bridge as bridge_mod
 
-    rx = LoopbackReceiver()
-    ts = streamer_cls([rx.url])
-    spent = [0, 0]
-    pc = time.process_time_ns
+    fl = Flight(mission, CONTROLLER)
+    for _ in range(2000):
+        fl.step()
+    k0 = fl.sim.k
+    n = round(10.0 / fl.dt_s)
+    joined = getattr(bridge_mod, "coalesce", None)  # None: a bridge from before it
 
-    def hook(f: Flight) -> None:
-        t0 = pc()
-        ts.on_tick(f)
-        spent[0] += pc() - t0
-        spent[1] += 1
+    def one_per_packet(packets: list[bytes], limit: int = 0) -> list[bytes]:
+        return list(packets)
 
-    fly(replace(mission, duration_s=10.0), CONTROLLER, keep_rows=False, log_rate_hz=100.0,
-        on_tick=hook)
-    ts.close()
-    counts = rx.stop()
-    return {"on_tick_cpu_us_per_control_tick": round(spent[0] / spent[1] / 1e3, 3),
-            "control_ticks": spent[1], "received": counts}
+    def run(variant: str) -> tuple[float, dict[str, int]]:
+        rx = LoopbackReceiver()
+        ts = streamer_cls([rx.url])
+        if joined is not None:
+            bridge_mod.coalesce = joined if variant == "joined" else one_per_packet  # type: ignore[assignment]
+        on_tick = ts.on_tick if variant != "loop_only" else (lambda _f: None)
+        sim = fl.sim
+        try:
+            sim.k = k0
+            on_tick(fl)  # the bridge is built at the first call: not timed
+            c0 = now_ns()[1]
+            for _ in range(n):
+                sim.k += 1
+                on_tick(fl)
+            cpu = (now_ns()[1] - c0) / 1e3 / n
+        finally:
+            if joined is not None:
+                bridge_mod.coalesce = joined
+            ts.close()
+            counts = rx.stop()
+            sim.k = k0
+        return cpu, counts
+
+    res: dict[str, list[float]] = ({"joined": [], "one_per_packet": [], "loop_only": []}
+                                   if joined is not None else {"as_built": [], "loop_only": []})
+    counts: dict[str, dict[str, int]] = {}
+    for _ in range(repeats):
+        for v in res:
+            cpu, counts[v] = run(v)
+            res[v].append(cpu)
+    loop = min(res["loop_only"])
+    out: dict[str, Any] = {
+        f"on_tick_cpu_us_per_control_tick_{v}": round(min(r) - loop, 3)
+        for v, r in res.items() if v != "loop_only"}
+    out["all_repeats_cpu_us_incl_loop"] = {v: [round(x, 3) for x in r] for v, r in res.items()}
+    out["received"] = {v: c for v, c in counts.items() if v != "loop_only"}
+    out["control_ticks"] = n
+    return out
 
 
 def time_logging(fl: Flight, repeats: int) -> dict[str, Any]:
-    """One logged row (row + clean_row + CSV line) and its cost per tick at 1 kHz and 100 Hz."""
-    line = fl.schema.csv_line
+    """One logged row as ``fly`` writes it: ``Flight.row()`` handed to the CSV block writer
+    (inline: its share of the block conversion, bulk cleaning, compiled formatting and file
+    write included), and the build alone; per tick at 1 kHz and at 100 Hz rows."""
+    import tempfile
+    from pathlib import Path
 
-    def batch() -> int:
-        for _ in range(5000):
-            line(clean_row(fl.row()))
-        return 5000
+    from autopilot.rowlog import CsvBlockWriter
 
-    row = per_call_us(batch, repeats)
-    per_row = row["cpu_min_us"]
+    row = fl.row
+    n = 8192  # two blocks
+
+    def build() -> int:
+        for _ in range(n):
+            row()
+        return n
+
+    with tempfile.TemporaryDirectory(prefix="bench_parts") as d:
+        def make() -> Any:
+            def batch() -> int:
+                w = CsvBlockWriter(Path(d) / "t.csv", fl.schema)
+                write = w.write
+                for _ in range(n):
+                    write(row())
+                w.close()
+                return n
+            return batch
+
+        whole = per_call_us_fresh(make, repeats)
+    built = per_call_us(build, repeats)
+    per_row = whole["cpu_min_us"]
     rate = 1.0 / fl.dt_s
-    return {"row_and_csv_line": row,
+    return {"row_build": built, "row_block_writer_inline": whole,
             "per_tick_cpu_us_rows_at_control_rate": round(per_row, 3),
-            "per_tick_cpu_us_rows_at_100_hz": round(per_row * 100.0 / rate, 3)}
+            "per_tick_cpu_us_rows_at_100_hz": round(per_row * 100.0 / rate, 3),
+            "note": "every row of one flight state: the true derivatives' values are formed "
+                    "for the first only (in flight, once a row, ~0.1 of a bare step more); "
+                    "the position is computed once a tick in flight anyway (navigation)"}
+
+
+def count_calls(mission: Mission) -> dict[str, Any]:
+    """Python-level calls (``sys.setprofile``'s 'call' and 'c_call' events) per
+    ``Flight.step``, per row (``Flight.row`` after a step) and per ``on_tick`` of the
+    telemetry streamer: exact counts, the same on a loaded host as on a quiet one (JSBSim's
+    property reads are Cython methods, not counted here; measure() makes 26 a tick)."""
+    fl = Flight(mission, CONTROLLER)
+    for _ in range(2000):
+        fl.step()
+    counts = {"call": 0, "c_call": 0}
+
+    def prof(_frame: Any, event: str, _arg: Any) -> None:
+        if event in counts:
+            counts[event] += 1
+
+    def per_call(fn: Any, n: int) -> dict[str, float]:
+        for k in counts:
+            counts[k] = 0
+        sys.setprofile(prof)
+        try:
+            for _ in range(n):
+                fn()
+        finally:
+            sys.setprofile(None)
+        return {k: round(v / n, 2) for k, v in counts.items()}
+
+    out: dict[str, Any] = {"flight_step": per_call(fl.step, 1000)}
+
+    def step_row() -> None:
+        fl.step()
+        fl.row()
+
+    both = per_call(step_row, 1000)
+    out["row"] = {k: round(both[k] - out["flight_step"][k], 2) for k in both}
+    streamer_cls, _why = telemetry_streamer()
+    if streamer_cls is not None:
+        rx = LoopbackReceiver()
+        ts = streamer_cls([rx.url])
+        ts.on_tick(fl)
+
+        def tick() -> None:
+            fl.sim.k += 1
+            ts.on_tick(fl)
+
+        out["on_tick_per_control_tick"] = per_call(tick, 10000)
+        ts.close()
+        rx.stop()
+    return out
 
 
 #: The sections, in the order they run (``--only`` picks some).
 SECTIONS = ("compiled", "python_boundary", "native_vs_jit", "plant_runner", "floor", "bridge",
-            "logging")
+            "logging", "calls")
 
 
 def main() -> None:
@@ -551,10 +670,12 @@ def main() -> None:
         figures["floor"] = time_floor(mission, a.repeats)
     if "bridge" in only:
         say("bench_parts: bridge …")
-        figures["bridge"] = time_bridge(mission)
+        figures["bridge"] = time_bridge(mission, a.repeats)
     if "logging" in only:
         say("bench_parts: logging …")
         figures["logging"] = time_logging(fl, a.repeats)
+    if "calls" in only:
+        figures["python_calls"] = count_calls(mission)
     if "plant_runner" in only and "python_boundary" in only:
         tick = figures["flight_step"]["cpu_min_us"]
         scheme = figures["python_boundary"]["scheme_update_compiled"]["cpu_min_us"]
