@@ -328,8 +328,7 @@ def live_flight(tmp_path: Path) -> Iterator[tuple[subprocess.Popen[str], _Lines,
         [sys.executable, "-m", "autopilot.cli", "fly", str(_mission(tmp_path, FLIGHT_S)),
          "--out", str(out), "--no-plots", "--realtime", "--log-rate", "50",
          "--rerun-web", "127.0.0.1:0"],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "PYTHONPATH": str(REPO)})
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_CHILD_ENV)
     err = _Lines(proc.stderr)
     try:
         yield proc, err, out
@@ -417,8 +416,7 @@ def test_the_web_viewer_shows_the_flight_in_a_browser_and_the_flight_survives_it
     _wait(lambda: _last_t_s(csv_path) >= t_gone + 2.0, 60, "the flight to fly on")
     assert proc.poll() is None
     assert not any("the flight is over" in line for line in err.lines)
-    proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
+    _interrupt(proc, err)
     assert proc.returncode == 130, "\n".join(err.lines[-20:])  # Ctrl-C mid-flight
 
 
@@ -428,8 +426,7 @@ def test_fly_keeps_serving_after_the_flight_until_ctrl_c(tmp_path: Path) -> None
     proc = subprocess.Popen(
         [sys.executable, "-m", "autopilot.cli", "fly", str(_mission(tmp_path, 1.0)),
          "--out", str(out), "--no-plots", "--rerun-web", "127.0.0.1:0"],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "PYTHONPATH": str(REPO)})
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_CHILD_ENV)
     err = _Lines(proc.stderr)
     try:
         page = err.wait_for(r"still serving it at (http://[^/]+/)\S* Ctrl-C stops$", 180)
@@ -438,14 +435,39 @@ def test_fly_keeps_serving_after_the_flight_until_ctrl_c(tmp_path: Path) -> None
         with urllib.request.urlopen(page.group(1), timeout=10) as r:  # still served
             assert "<title>Rerun Viewer</title>" in r.read().decode()
         assert proc.poll() is None
-        proc.send_signal(signal.SIGINT)
-        stdout, _ = proc.communicate(timeout=60)
+        stdout = _interrupt(proc, err)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     assert proc.returncode == 0, "\n".join(err.lines)
     assert "results in" in stdout and not any("Traceback" in ln for ln in err.lines)
+
+
+#: A child flywing's environment: this package on the path; Python's fault handler on, so
+#: that a child that does not end is made to print every thread's stack (``_interrupt``).
+_CHILD_ENV = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONFAULTHANDLER": "1"}
+
+
+def _interrupt(proc: subprocess.Popen[str], err: _Lines, timeout_s: float = 60.0) -> str:
+    """Ctrl-C to a child flywing; its stdout once it has ended.  A child that has not ended
+    within ``timeout_s`` fails the test with its stderr, where SIGABRT had it print every
+    thread's stack (or, if it did end, says that its pipes are still held open)."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        stdout, _ = proc.communicate(timeout=timeout_s)
+        return stdout or ""
+    except subprocess.TimeoutExpired:
+        alive = proc.poll() is None
+        if alive:
+            proc.send_signal(signal.SIGABRT)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=10.0)
+            time.sleep(1.0)  # the stacks reach err's reader
+        state = ("was still running (its stacks at SIGABRT below)" if alive else
+                 f"had exited ({proc.returncode}) but something held its pipes open")
+        pytest.fail(f"flywing had not ended {timeout_s:g} s after Ctrl-C: it {state}; its "
+                    "stderr ends:\n" + "\n".join(err.lines[-120:]))
 
 
 def _wait(check: object, timeout_s: float, what: str) -> None:
