@@ -328,7 +328,8 @@ def live_flight(tmp_path: Path) -> Iterator[tuple[subprocess.Popen[str], _Lines,
         [sys.executable, "-m", "autopilot.cli", "fly", str(_mission(tmp_path, FLIGHT_S)),
          "--out", str(out), "--no-plots", "--realtime", "--log-rate", "50",
          "--rerun-web", "127.0.0.1:0"],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_CHILD_ENV)
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_CHILD_ENV,
+        preexec_fn=_ctrl_c_default)
     err = _Lines(proc.stderr)
     try:
         yield proc, err, out
@@ -426,7 +427,8 @@ def test_fly_keeps_serving_after_the_flight_until_ctrl_c(tmp_path: Path) -> None
     proc = subprocess.Popen(
         [sys.executable, "-m", "autopilot.cli", "fly", str(_mission(tmp_path, 1.0)),
          "--out", str(out), "--no-plots", "--rerun-web", "127.0.0.1:0"],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_CHILD_ENV)
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_CHILD_ENV,
+        preexec_fn=_ctrl_c_default)
     err = _Lines(proc.stderr)
     try:
         page = err.wait_for(r"still serving it at (http://[^/]+/)\S* Ctrl-C stops$", 180)
@@ -447,6 +449,15 @@ def test_fly_keeps_serving_after_the_flight_until_ctrl_c(tmp_path: Path) -> None
 #: A child flywing's environment: this package on the path; Python's fault handler on, so
 #: that a child that does not end is made to print every thread's stack (``_interrupt``).
 _CHILD_ENV = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONFAULTHANDLER": "1"}
+
+
+def _ctrl_c_default() -> None:
+    """In the child, before flywing starts: SIGINT's default disposition, so that Python
+    turns Ctrl-C into KeyboardInterrupt.  A command a non-interactive shell starts in the
+    background (``cmd &``: a CI runner's job, ``nohup … &``) ignores SIGINT, and so do its
+    children — a flywing inheriting that would never see the test's Ctrl-C (as a user's
+    background job rightly does not see the terminal's)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _interrupt(proc: subprocess.Popen[str], err: _Lines, timeout_s: float = 60.0) -> str:
