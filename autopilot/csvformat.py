@@ -20,7 +20,6 @@ branch.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,31 +29,10 @@ from autopilot import native
 #: The native module (autopilot.native: format_block compiled ahead of time, numba not
 #: imported), or None: then numba's JIT.
 _NATIVE = native.load()
+_compile, _mode = native.compiler(nogil=True)
 #: Whether format_block is compiled (natively or by numba's JIT; not with
 #: NUMBA_DISABLE_JIT=1 or without numba, where Python's own ``%`` is the faster writer).
-COMPILED: bool
-if _NATIVE is not None:
-    _native_module = _NATIVE
-
-    def _compile(fn: Any) -> Any:
-        return getattr(_native_module, fn.__name__)
-
-    COMPILED = True
-else:
-    try:  # numba is a dependency; without it the same source runs interpreted (slowly)
-        from numba import config as _numba_config
-        from numba import njit
-
-        def _compile(fn: Any) -> Any:
-            return njit(cache=True, nogil=True)(fn)
-
-        COMPILED = not _numba_config.DISABLE_JIT  # type: ignore[attr-defined]
-    except ImportError:  # pragma: no cover
-
-        def _compile(fn: Any) -> Any:
-            return fn
-
-        COMPILED = False
+COMPILED: bool = _mode != "interpreted"
 
 
 #: The widest value: "-1.23456789e-100" and a separator.

@@ -211,6 +211,27 @@ def _import_file(path: Path) -> ModuleType:
     return mod
 
 
+def compiler(**jit_options: Any) -> tuple[Any, str]:
+    """How this process compiles the functions of the kernel's modules: ``(compile, mode)``.
+
+    ``compile(fn)`` gives the function to call in ``fn``'s place: the native module's of
+    that name when this key's module is loaded (``mode`` 'native'; a function that module
+    does not export is called only from compiled code, and stays as it is), else numba's
+    ``njit(cache=True, **jit_options)`` ('jit'; 'interpreted' under ``NUMBA_DISABLE_JIT=1``),
+    else ``fn`` itself when numba is missing ('interpreted').  Numba is imported only when
+    the native module is not loaded.
+    """
+    mod = load()
+    if mod is not None:
+        return (lambda fn: getattr(mod, fn.__name__, fn)), "native"
+    try:  # numba is a dependency; the fallback keeps the package importable without it
+        from numba import config, njit
+    except ImportError:  # pragma: no cover - exercised only without numba installed
+        return (lambda fn: fn), "interpreted"
+    mode = "interpreted" if config.DISABLE_JIT else "jit"  # type: ignore[attr-defined]
+    return (lambda fn: njit(cache=True, **jit_options)(fn)), mode
+
+
 #: Why :func:`load` returned None (for ``flywing kernel status``), or '' when it loaded.
 load_problem = ""
 

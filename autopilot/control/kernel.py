@@ -52,29 +52,13 @@ _NATIVE = _native.load()
 #: How this process runs the kernel: 'native' (compiled ahead of time, no numba imported),
 #: 'jit' (numba, cached on disk) or 'interpreted' (NUMBA_DISABLE_JIT=1, or no numba).
 COMPILED: str
-if _NATIVE is not None:
-    _native_module = _NATIVE
+_compile_any, COMPILED = _native.compiler()
 
-    def _compile(fn: F) -> F:
-        # The exported function of that name; the others are called only from compiled code.
-        return cast(F, getattr(_native_module, fn.__name__, fn))
 
-    COMPILED = "native"
-else:
-    try:  # numba is a dependency; the fallback keeps the package importable without it
-        from numba import config as _numba_config
-        from numba import njit as _njit
+def _compile(fn: F) -> F:
+    return cast(F, _compile_any(fn))
 
-        def _compile(fn: F) -> F:
-            return cast(F, _njit(cache=True)(fn))
 
-        COMPILED = "interpreted" if _numba_config.DISABLE_JIT else "jit"  # type: ignore[attr-defined]
-    except ImportError:  # pragma: no cover - exercised only without numba installed
-
-        def _compile(fn: F) -> F:
-            return fn
-
-        COMPILED = "interpreted"
 #: Whether the per-tick functions are compiled (natively or by numba's JIT).
 JIT_AVAILABLE = COMPILED != "interpreted"
 
