@@ -564,15 +564,27 @@ class MavlinkBridge:
         else:
             self._counters.send_errors += 1
 
+    def _live_links(self) -> list[tuple[int, list[Address]]]:
+        """(index, destinations) of every link that has somewhere to send to."""
+        return [(i, dests) for i, link in enumerate(self._links)
+                if (dests := link.destinations())]
+
     def _broadcast(self, msg: Any) -> None:
-        for i, link in enumerate(self._links):
-            dests = link.destinations()
-            if not dests:
-                continue
-            data = self._encoders[i].pack(msg)
-            self._log(data)
-            for addr in dests:
-                self._transmit(i, data, addr)
+        self._send_joined([msg], self._live_links())
+
+    def _send_joined(self, msgs: list[Any], links: list[tuple[int, list[Address]]]) -> None:
+        """``msgs`` packed in order for every link in ``links`` (each packet logged) and sent
+        joined into datagrams of at most :data:`MAX_DATAGRAM_BYTES`, to each destination."""
+        packets: list[list[bytes]] = [[] for _ in links]
+        for msg in msgs:
+            for (i, _), out in zip(links, packets, strict=True):
+                data = self._encoders[i].pack(msg)
+                self._log(data)
+                out.append(data)
+        for (i, dests), out in zip(links, packets, strict=True):
+            for datagram in coalesce(out):
+                for addr in dests:
+                    self._transmit(i, datagram, addr)
 
     def _send_streams(self) -> None:
         """The streams due now, packed in order and sent a few datagrams a destination."""
@@ -581,21 +593,10 @@ class MavlinkBridge:
         due = self._schedule.due(t.time_s)
         if not due:
             return
-        links = [(i, dests) for i, link in enumerate(self._links)
-                 if (dests := link.destinations())]
-        if not links:
-            return
-        packets: list[list[bytes]] = [[] for _ in links]
-        for msg_id in due:
-            for msg in self._stream_messages(msg_id, t):
-                for (i, _), out in zip(links, packets, strict=True):
-                    data = self._encoders[i].pack(msg)
-                    self._log(data)
-                    out.append(data)
-        for (i, dests), out in zip(links, packets, strict=True):
-            for datagram in coalesce(out):
-                for addr in dests:
-                    self._transmit(i, datagram, addr)
+        links = self._live_links()
+        if links:  # (no messages are built for nobody)
+            self._send_joined([m for msg_id in due for m in self._stream_messages(msg_id, t)],
+                              links)
 
     def _stream_messages(self, msg_id: int, t: VehicleTelemetry) -> list[Any]:
         if msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
