@@ -108,7 +108,7 @@ def _replay(camp: Campaign, out: Path, args: argparse.Namespace) -> int:
     from autopilot.sinks.factory import announce, check_linger, linger, viewer_sinks
 
     try:
-        n = len(worst_of(camp, out))
+        worst = worst_of(camp, out)
     except CampaignError as exc:
         return _usage(str(exc))
     problem = file_problem("--rrd", args.rrd) if args.rrd else None
@@ -121,12 +121,12 @@ def _replay(camp: Campaign, out: Path, args: argparse.Namespace) -> int:
     except ValueError as exc:
         return _usage(str(exc))
     announce(sinks)
-    print(f"campaign {camp.name}: replaying the {n} worst runs of {out}", file=sys.stderr,
+    print(f"campaign {camp.name}: replaying the {len(worst)} worst runs of {out}", file=sys.stderr,
           flush=True)
     bad = 0
     try:
         try:
-            replays = replay_worst(camp, out, sinks)
+            replays = replay_worst(camp, out, worst, sinks)
         except CampaignError as exc:
             return _usage(str(exc))
         for r in replays:

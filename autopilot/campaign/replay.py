@@ -90,11 +90,13 @@ def worst_of(camp: Campaign, out: Path) -> list[tuple[int, str]]:
     return pairs
 
 
-def replay_worst(camp: Campaign, out: Path, sinks: Sequence[Any] = ()) -> list[Replay]:
-    """Fly every worst run of ``out`` again into ``sinks`` (not closed here); the replays."""
+def replay_worst(camp: Campaign, out: Path, worst: Sequence[tuple[int, str]],
+                 sinks: Sequence[Any] = ()) -> list[Replay]:
+    """Fly the ``worst`` runs (:func:`worst_of` ``out``) again into ``sinks`` (not closed
+    here); the replays."""
     rows = read_rows(out)
     replays = []
-    for sample, controller in worst_of(camp, out):
+    for sample, controller in worst:
         recorded = rows.get((sample, controller))
         if recorded is None:
             raise CampaignError(f"--replay-worst: the run of sample {sample} with {controller} "
