@@ -108,6 +108,10 @@ def test_parameters_fetch_set_read_and_refuse(rig: Rig) -> None:
 
     echo = gs.set_param("SHP_TAU_H_S", 1.5)
     assert echo.param_value == 1.5 and v.values["SHP_TAU_H_S"] == 1.5
+    # The change is announced at a later tick (the echo goes at once): taken here, so that
+    # the refusal below is not matched by an announcement a loaded host sent late.
+    severity, why = gs.wait_text(lambda text: text.startswith("SHP_TAU_H_S"))
+    assert why == "SHP_TAU_H_S = 1.5" and severity == Severity.INFO
     assert gs.read_param("SHP_TAU_H_S").param_value == 1.5
     gs.conn.mav.param_request_read_send(1, 1, b"", 0)  # by index
     by_index = gs.wait("PARAM_VALUE", lambda m: m.param_index == 0)
