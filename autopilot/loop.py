@@ -19,22 +19,36 @@ from dataclasses import dataclass, replace
 from functools import cache
 from typing import Any, Protocol
 
-from autopilot import controllers
+import numpy as np
+
+from autopilot import burst, controllers
+from autopilot.control import kernel
 from autopilot.control.kernel import lateral_law
 from autopilot.control.lateral import LateralGains
 from autopilot.control.params import params_for
-from autopilot.control.reference import LongitudinalShaper, ShaperParams
+from autopilot.control.reference import LongitudinalShaper, ShaperParams, paper_profile
+from autopilot.control.scheme import (
+    _OUT_DE,
+    _OUT_DIAG,
+    _OUT_DT,
+    _OUT_FLAGS,
+    Scheme,
+    TickDiagnostics,
+)
 from autopilot.controllers.base import ControllerSpec, LongitudinalController
 from autopilot.core import Autopilot
 from autopilot.envelope import Envelope, FlightEnvelope
 from autopilot.estimation.filters import NavigationFilter
+from autopilot.guidance.heading import HeadingHold
 from autopilot.guidance.navigator import NAV_MODES, Navigator, NavOutput, NavParams
 from autopilot.guidance.reference import ReferenceSource
 from autopilot.messages import Command, Measurement, Setpoint
 from autopilot.metrics import OnlineMetrics
 from autopilot.mission import Mission
 from autopilot.navmetrics import CAPTURE_S, NavScore
-from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
+from autopilot.plant import cxx
+from autopilot.plant import properties as P  # noqa: N812 - short catalogue alias
+from autopilot.plant.jsbsim_plant import _MEASURED, FlywingPlant, InitialState
 from autopilot.sensors.base import IdealSensors, SensorModel
 from autopilot.sensors.suite import SensorFrame
 from autopilot.signals import SENSOR_SIGNALS, Schema, clean_row, flight_schema
@@ -202,6 +216,8 @@ class Flight:
         self.guard_ticks = 0
         self._sat_run = 0
         self.longest_sat_ticks = 0
+        #: The burst's arrays (made when first asked), or why this flight has none.
+        self._burst: _Burst | str | None = None
 
     # -- what the rest of the program reads ------------------------------------------------
     @property
@@ -337,6 +353,62 @@ class Flight:
             return False
         return True
 
+    # -- bursts: many ticks in one compiled call (autopilot/burst.py) ---------------------
+    def burst_reason(self) -> str:
+        """'' when the next ticks can be flown as a burst (:meth:`step_burst`), else why not
+        (for ``benchmarks`` and tests; the loop only asks whether it is empty)."""
+        b = self._burst
+        if b is None:
+            b = self._burst = _Burst.for_flight(self)
+        if isinstance(b, str):
+            return b
+        if self.diverged is not None:
+            return "the flight has diverged"
+        sch = self.autopilot.controller
+        if sch is not b.scheme or not sch._initialised or sch.bank_model:
+            return "the controller changed, is starting its observers or models the bank"
+        ref = self.reference
+        if ref._paper is None or ref._paper.mode != "paper-exact" or ref._target is not None:
+            return "the reference is not the paper's printed profile"
+        nav = self.navigator
+        if (nav._path is not None or (nav.alt_target_msl_m, nav.speed_target_mps)
+                != self._nav_pushed or len(nav.history) > self._nav_logged):
+            return "navigating"
+        if type(self.autopilot.guidance) is not HeadingHold:
+            return "another lateral guidance"
+        return ""
+
+    def step_burst(self, n: int) -> bool:
+        """Up to ``n`` ticks (at least one) as :meth:`step` would fly them, in one compiled
+        call; False once the flight has diverged.  Stops early at the tick before a
+        scheduled fault or wind step, and where the compiled tick leaves a tick to Python
+        (which then flies it); call only when :meth:`burst_reason` is ''."""
+        b = self._burst
+        assert isinstance(b, _Burst)
+        sim = self.sim
+        sim.apply_scenario()
+        n = max(1, min(n, b.ticks_before_scenario_change(sim)))
+        k0 = sim.k
+        b.load(self)
+        done = b.fly(n, k0, self.autopilot._lateral_vec)
+        reason = int(b.counters[burst.C_REASON])
+        entered = done + (1 if reason in (burst.STOP_PYTHON, burst.STOP_JSBSIM) else 0)
+        if done:
+            b.store(self, k0, done, entered)
+        if reason == burst.STOP_PYTHON:
+            return self.step()
+        if reason == burst.STOP_JSBSIM:
+            raise RuntimeError("JSBSim stopped (run() returned False)")
+        if reason == burst.STOP_DIVERGED:
+            cause = sim.violation()
+            if cause is None:
+                raise RuntimeError("a burst's envelope disagrees with Envelope.violation at "
+                                   f"t = {self.t_s} s: autopilot/burst.py is out of step")
+            self.diverged = cause
+            self.event(f"diverged: {cause}", "error")
+            return False
+        return True
+
     def _push_nav_targets(self) -> None:
         """Navigation's new altitude/airspeed targets into the reference shaper."""
         nav, (h0, v0) = self.navigator, self._nav_pushed
@@ -415,8 +487,15 @@ class Flight:
                 1.0 if est.pitot_failed else 0.0)
 
 
-#: Called after every tick (the MAVLink bridge hooks in here).
+#: Called after every tick (the MAVLink bridge hooks in here).  A hook that acts only at some
+#: ticks may say which with a ``next_tick(flight) -> int`` method (the next tick index at which
+#: it must be called); :func:`run` then flies the ticks before it as bursts.
 TickHook = Callable[[Flight], None]
+
+#: The most ticks one burst flies (a bound on the arrays it fills); paced or stoppable flights:
+#: at most BURST_PACED_S of simulated time a burst, so pacing and a stop request act as soon.
+BURST_MAX_TICKS = 4096
+BURST_PACED_S = 0.01
 
 
 class RowWriter(Protocol):
@@ -461,8 +540,28 @@ def run(
     row = fl.row
     stopped = False
     sim = fl.sim  # its k is the flight's tick (read here without the property's call)
+    # bursts (Flight.step_burst) fly the ticks between two that Python must see: a logged
+    # row, the hook's next tick (a hook that cannot say which: every tick), the progress
+    # line; when paced or stoppable, a few ticks at a time
+    hook_next: Callable[[Flight], int] | None = getattr(on_tick, "next_tick", None)
+    bursts = on_tick is None or hook_next is not None
+    burst_cap = BURST_MAX_TICKS
+    if speed is not None or stop is not None:
+        burst_cap = max(1, min(burst_cap, round(BURST_PACED_S / fl.dt_s)))
+    last_tick = n_ticks if n_ticks is not None else 1 << 62
     while sim.k < end:
-        alive = fl.step()
+        n = 1
+        if bursts and not fl.burst_reason():
+            k = sim.k
+            lim = min(last_tick, k + burst_cap)
+            if logging:
+                lim = min(lim, (k // log_every + 1) * log_every)
+            if hook_next is not None:
+                lim = min(lim, hook_next(fl))
+            if progress is not None and n_ticks:
+                lim = min(lim, (k // 1000 + 1) * 1000)
+            n = lim - k
+        alive = fl.step_burst(n) if n > 1 else fl.step()
         if on_tick is not None:
             on_tick(fl)
         if logging and (sim.k % log_every == 0 or not alive):
@@ -494,3 +593,152 @@ def run(
             stopped = True
             break
     return fl.outcome(stopped=stopped and sim.k < end)
+
+
+class _Burst:
+    """A flight's arrays for :func:`autopilot.burst.fly_burst` (its layouts), and the moves
+    between them and the flight's Python objects before and after a burst."""
+
+    @classmethod
+    def for_flight(cls, fl: Flight) -> _Burst | str:
+        """The arrays of ``fl``, or why it cannot fly bursts at all."""
+        if not burst.AVAILABLE:
+            return "bursts need the compiled kernel (native or numba's JIT)"
+        if not fl._ideal_sensors:
+            return "a sensor model or estimator sits between the plant and the autopilot"
+        if type(fl.autopilot.controller) is not Scheme:
+            return f"{fl.controller} is not one of the paper's schemes"
+        if any(w.kind not in ("constant", "sine", "step", "turbulence")
+               for w in fl.mission.wind):
+            return "a wind term a burst does not know"
+        if fl.sim._sensor_faults:
+            return "sensor faults are scheduled"
+        if tuple(p.name for p in _MEASURED) != tuple(getattr(P, n).name
+                                                      for n in burst.RAW_ORDER):
+            return "the plant reads its measurement in another order than a burst"
+        handles, why = cxx.handles(fl.plant)
+        if handles is None:
+            return why
+        return cls(fl, handles)
+
+    def __init__(self, fl: Flight, handles: cxx.CxxHandles) -> None:
+        self.h = handles
+        self.scheme = fl.autopilot.controller
+        self.dt = fl.dt_s
+        terms = fl.mission.wind
+        self.wind = np.zeros(3 + burst.WIND_TERM * len(terms))
+        self.wind[2] = len(terms)
+        kinds = {"constant": burst.WIND_CONSTANT, "sine": burst.WIND_SINE,
+                 "step": burst.WIND_STEP}
+        for i, w in enumerate(terms):
+            self.wind[3 + i * burst.WIND_TERM:3 + (i + 1) * burst.WIND_TERM] = (
+                kinds.get(w.kind, burst.WIND_OTHER), w.headwind_mps, w.amplitude_mps,
+                w.omega_radps, w.phase_rad, w.start_s, w.at_s, *w.ned_mps)
+        self.raw = np.zeros(len(_MEASURED))
+        self.m = np.zeros(burst.M_SIZE)
+        self.m_prev = np.zeros(burst.M_SIZE)
+        self.vfilt = np.zeros(3)
+        self.save = np.zeros(kernel.STATE_SIZE + kernel.OUT_SIZE)
+        self.lat = np.zeros(burst.LAT_SIZE)
+        self.td = np.zeros(burst.TD_SIZE)
+        self.counters = np.zeros(burst.C_SIZE)
+        env, sim = fl.sim.envelope, fl.sim
+        self.env = np.array([env.v_min_mps, env.v_max_mps, env.gamma_max_rad, env.alpha_min_rad,
+                             env.alpha_max_rad, sim.ic.terrain_m, env.h_min_above_terrain_m,
+                             env.h_max_m])
+        self.rec = np.zeros((0, burst.REC_COLS))
+        self._m_of: Measurement | None = None  # the Measurement self.m holds
+
+    def ticks_before_scenario_change(self, sim: Simulation) -> int:
+        """How many ticks from now (this one included) come before the next scheduled fault or
+        wind step (their ticks are flown in Python, which announces them)."""
+        scen = sim.scenario
+        t_next = scen._next_fault_s
+        if sim.mission.wind:
+            t_next = min(t_next, scen._next_wind_s)
+        if not math.isfinite(t_next):
+            return 1 << 62
+        dt, k = self.dt, sim.k
+        j = max(k + 1, math.ceil(t_next / dt))  # the first tick at or after t_next
+        while j - 1 > k and (j - 1) * dt >= t_next:
+            j -= 1
+        while j * dt < t_next:
+            j += 1
+        return j - k
+
+    def load(self, fl: Flight) -> None:
+        """The flight's state into the arrays (the measurement only when Python changed it)."""
+        sim, ap = fl.sim, fl.autopilot
+        state = sim.state
+        if state is not self._m_of:
+            self.m[:] = [getattr(state, f) for f in burst.M_FIELDS]
+            self._m_of = state
+        self.vfilt[:] = fl.plant._last_v
+        self.wind[0], self.wind[1] = fl.plant._az_cos, fl.plant._az_sin  # the headwind's azimuth
+        hdg = fl.heading_ref_rad
+        self.lat[:] = (0.0 if hdg is None else 1.0, 0.0 if hdg is None else hdg,
+                       *ap._last_lateral)
+        td, x = sim.truth_derivs, self.td
+        if td._prev is None:
+            x[burst.TD_HAS] = 0.0
+        else:
+            x[:8] = td._prev
+            x[burst.TD_HAS] = 1.0
+        x[burst.TD_KNOWN_PREV:burst.TD_KNOWN_PREV + 2] = td._known_prev
+        x[burst.TD_KNOWN_USED:burst.TD_KNOWN_USED + 2] = td._known_used
+        x[burst.TD_N], x[burst.TD_INV] = td._n, td._inv
+        self.counters[:4] = (fl.saturated_ticks, fl._sat_run, fl.longest_sat_ticks,
+                             fl.guard_ticks)
+
+    def fly(self, n: int, k0: int, lateral_vec: Any) -> int:
+        """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains' vector; how many
+        were flown."""
+        if self.rec.shape[0] < n:
+            self.rec = np.zeros((n, burst.REC_COLS))
+        h, sch = self.h, self.scheme
+        return int(burst.fly_burst(
+            n, h.fns, h.fdm, h.measured, h.commands, h.wind, k0, self.dt, self.wind, self.raw,
+            self.m, self.m_prev, self.vfilt, sch._st, self.save, sch._prm, sch._out,
+            lateral_vec, self.lat, self.td, self.counters, self.env, self.rec))
+
+    def store(self, fl: Flight, k0: int, done: int, entered: int) -> None:
+        """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as
+        :meth:`Flight.step` would have left them; ``entered``: ticks the burst started
+        (one more than ``done`` when it stopped before a tick)."""
+        sim, plant, dt = fl.sim, fl.plant, self.dt
+        k_end = k0 + done
+        sim.k = k_end
+        plant._raw = self.raw.tolist()
+        plant._last_v = tuple(self.vfilt.tolist())  # type: ignore[assignment]
+        state = sim.state = Measurement(*self.m.tolist())
+        self._m_of = state
+        o: list[Any] = self.scheme._out.tolist()
+        de, dthr = o[_OUT_DE], o[_OUT_DT]
+        self.scheme._last = Command(de, dthr)
+        a, r = self.lat[2], self.lat[3]
+        fl.autopilot._last_lateral = (float(a), float(r))
+        fl.command = Command(de, dthr, float(a), float(r))
+        for i in _OUT_FLAGS:
+            o[i] = o[i] != 0.0
+        fl.diag = TickDiagnostics(*o[_OUT_DIAG:])
+        x, td = self.td.tolist(), sim.truth_derivs
+        td._prev = tuple(x[:8])
+        td._known_prev = (x[burst.TD_KNOWN_PREV], x[burst.TD_KNOWN_PREV + 1])
+        td._known_used = (x[burst.TD_KNOWN_USED], x[burst.TD_KNOWN_USED + 1])
+        td._n = int(x[burst.TD_N])
+        td._ref = paper_profile((k_end - 1) * dt)
+        td._values = None
+        c = self.counters
+        fl.saturated_ticks, fl._sat_run = int(c[burst.C_SAT]), int(c[burst.C_RUN])
+        fl.longest_sat_ticks, fl.guard_ticks = int(c[burst.C_LONGEST]), int(c[burst.C_GUARD])
+        fl.ref = fl.reference.sample(k_end * dt, dt)
+        add = fl.metrics.add
+        for t, e_h, e_v, e_cmd, t_cmd in self.rec[:done].tolist():
+            add(t, e_h, e_v, e_cmd, t_cmd)
+        prev = Measurement(*self.m_prev.tolist())
+        n_m, e_m = sim.position_ne(prev)
+        fl.nav_out = fl.navigator.update((k_end - 1) * dt, n_m, e_m, prev.h_m, prev.vn_mps,
+                                         prev.ve_mps)
+        if entered > 1 and sim.mission.wind:
+            scen, t_w = sim.scenario, (k0 + entered - 1) * dt
+            scen._wind_now = (scen.headwind(t_w), scen.wind_ned(t_w))

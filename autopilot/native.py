@@ -89,7 +89,8 @@ ENV_CACHE_DIR = "FLYWING_CACHE_DIR"
 
 _PKG = Path(__file__).resolve().parent
 #: What the module is compiled from (relative to the package), in the key in this order.
-SOURCES = ("control/kernel.py", "control/_lie_generated.py", "csvformat.py", "native.py")
+SOURCES = ("control/kernel.py", "control/_lie_generated.py", "csvformat.py", "native.py",
+           "burst.py", "plant/_cxx_calls.py", "plant/properties.py", "plant/jsbsim_plant.py")
 
 _A = "f8[:]"  # any layout: a caller's slice is as good as a whole array
 _F8 = ("f8",)
@@ -111,6 +112,8 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("kernel", "lateral_law", _F8 * 5 + ("b1",) + _F8 * 3 + (_A,)),
     ("kernel", "bank_law", _F8 * 7 + (_A,)),
     ("csvformat", "format_block", ("f8[:, :]", "i8", "u1[:]", "i8[:]", _A, "u1[:, :]")),
+    ("burst", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
+     + (_A,) * 14 + ("f8[:, :]",)),
 )
 #: Exports that release the GIL around the call, as numba's ``nogil=True`` does under the JIT
 #: (the CSV writer's background thread formats while the flight goes on).
@@ -454,10 +457,10 @@ def _builder(key: str) -> None:
         raise RuntimeError(f"numba.pycc is not available ({e})") from e
     from numba.core import sigutils
 
-    from autopilot import csvformat
+    from autopilot import burst, csvformat
     from autopilot.control import kernel
 
-    modules = {"kernel": kernel, "csvformat": csvformat}
+    modules = {"kernel": kernel, "csvformat": csvformat, "burst": burst}
     path = module_path(key)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f"{MODULE_NAME}-build-", dir=cache_dir()))
     try:

@@ -350,8 +350,15 @@ class TelemetryStreamer:
         """The bridge (None before the first tick)."""
         return self._bridge
 
+    def next_tick(self, fl: Flight) -> int:
+        """The next tick at which :meth:`on_tick` acts (the loop may fly the ticks before it
+        without calling it): the next stream period, or the next tick for a new flight."""
+        if self._flight is not fl:
+            return fl.sim.k + 1
+        return (fl.sim.k // self._every + 1) * self._every
+
     def on_tick(self, fl: Flight) -> None:
-        """Loop hook, called after every tick."""
+        """Loop hook, called after every tick (or at least at every :meth:`next_tick`)."""
         new_flight = self._flight is not fl
         if new_flight:
             self._flight = fl
@@ -410,8 +417,13 @@ class Server:
         self._events = EventForwarder()
         self._every = max(1, round(BRIDGE_PERIOD_S / self.flight.dt_s))
 
+    def next_tick(self, fl: Flight) -> int:
+        """The next tick at which :meth:`on_tick` acts (every BRIDGE_PERIOD_S)."""
+        return (fl.sim.k // self._every + 1) * self._every
+
     def on_tick(self, fl: Flight) -> None:
-        """After each tick of the flight: MAVLink in and out every BRIDGE_PERIOD_S."""
+        """After each tick of the flight (or at least at every :meth:`next_tick`): MAVLink in
+        and out every BRIDGE_PERIOD_S."""
         if fl.sim.k % self._every == 0 or fl.diverged is not None:
             self._events.forward(self.bridge, fl)
             self.bridge.tick(telemetry(fl, self.vehicle))

@@ -1,0 +1,287 @@
+"""A burst: consecutive ticks of a flight flown in one compiled call, JSBSim stepped through its
+C++ (:mod:`autopilot.plant.cxx`), with no Python between the ticks.
+
+Why: a tick driven from Python costs 4–6× the bare JSBSim step — the property reads and writes,
+the calls into the compiled control law and the Python around them — while the same tick in
+compiled code costs ~1.2× (``benchmarks/bench_compiled_tick.py``).  :func:`autopilot.loop.run`
+flies the ticks between two moments Python has to act (a logged row, the MAVLink bridge's next
+tick, a scheduled fault or wind step, the progress line) as one burst when the flight is
+eligible (:meth:`autopilot.loop.Flight.burst_reason`), and the rest tick by tick as before.
+
+A burst does, tick for tick and in the same order and IEEE arithmetic, what
+:meth:`autopilot.loop.Flight.step` does for such a flight: the mission's wind written to the
+plant (:class:`autopilot.scenario.Scenario`'s constant, sine and step terms), the compiled
+scheme (:func:`autopilot.control.kernel.scheme_tick`) on the paper's printed reference
+(:func:`autopilot.control.reference.paper_profile`), the heading hold
+(:func:`autopilot.control.kernel.lateral_law`), the true-derivative chain
+(:class:`autopilot.sim.TruthDerivatives`), the saturation and guard counters, the command
+writes, ``Run()``, the measurement (:meth:`FlywingPlant.measure`'s arithmetic) and the
+envelope (:meth:`autopilot.envelope.Envelope.violation`'s bounds).  Three of those are copies
+of Python code — the measurement's arithmetic, the derivative chain and the envelope's bounds,
+marked ``(mirror of …)`` — and ``tests/test_burst.py`` holds them to it: missions flown with
+and without bursts give byte-identical CSVs and the same events.  What a burst does not do
+(an observer restart, a non-finite command, a held command) it leaves to Python: it stops
+before that tick, with the scheme's state as it was.
+
+Flown natively (the module of :mod:`autopilot.native`: the burst is compiled ahead of time with
+the kernel), or, when ``FLYWING_BURST=jit`` asks, with numba's JIT compiled once per process
+(~10 s; not cached on disk: the compiled code takes the kernel's layouts as constants, and
+numba's cache would not see them change); never interpreted.  ``FLYWING_BURST=0``: no bursts.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot import native as _native
+from autopilot.control import kernel
+from autopilot.plant.jsbsim_plant import V_DOT_WIND_TAU_S
+from autopilot.plant.properties import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
+
+Vec = NDArray[np.float64]
+
+# --- layouts (Python fills and reads these by name: autopilot.loop) --------------------------
+#: The measurement vector: Measurement's fields in its order.
+M_FIELDS = ("t_s", "h_m", "v_mps", "gamma_rad", "alpha_rad", "q_radps", "throttle_pos",
+            "throttle_rate_ps", "theta_rad", "phi_rad", "psi_rad", "p_radps", "r_radps",
+            "beta_rad", "rho_kgm3", "lat_rad", "lon_rad", "vn_mps", "ve_mps", "vd_mps",
+            "h_ddot_mps2", "v_dot_mps2")
+M_SIZE = len(M_FIELDS)
+_MT, _MH, _MV, _MGAM, _MALPHA, _MQ, _MTHR, _MTHRD, _MTHETA, _MPHI, _MPSI = range(11)
+_MP, _MR, _MBETA, _MRHO, _MLAT, _MLON, _MVN, _MVE, _MVD, _MHDD, _MVDOT = range(11, 22)
+
+#: The raw reads, in FlywingPlant's _MEASURED order (checked in autopilot.loop).
+RAW_ORDER = ("SIM_TIME", "H_SL", "VT", "VN", "VE", "VD", "TOTAL_WIND_N", "TOTAL_WIND_E",
+             "TOTAL_WIND_D", "ALPHA", "Q", "THROTTLE_POS", "THROTTLE_RATE", "THETA", "PHI", "PSI",
+             "P", "R", "BETA", "RHO", "LAT", "LON", "ACC_PILOT_X", "ACC_PILOT_Y", "ACC_PILOT_Z",
+             "GRAVITY")
+
+#: Wind: [cos az, sin az, number of terms, then WIND_TERM values a term].
+WIND_TERM = 10  # kind, headwind, amplitude, omega, phase, start, at, ned n, e, d
+WIND_CONSTANT, WIND_SINE, WIND_STEP, WIND_OTHER = 0.0, 1.0, 2.0, 3.0
+
+#: Lateral: [has heading (1/0), heading (rad), last aileron, last rudder].
+LAT_SIZE = 4
+#: Truth derivatives: prev (8), known_prev (2), known_used (2), n, has_prev, 1/dt.
+TD_PREV, TD_KNOWN_PREV, TD_KNOWN_USED, TD_N, TD_HAS, TD_INV = 0, 8, 10, 12, 13, 14
+TD_SIZE = 15
+#: Counters: saturated ticks, current saturated run, longest run, guard ticks, why it stopped.
+C_SAT, C_RUN, C_LONGEST, C_GUARD, C_REASON = 0, 1, 2, 3, 4
+C_SIZE = 5
+#: Envelope: v min, v max, |γ| max, α min, α max, terrain, h min above terrain, h max.
+ENV_SIZE = 8
+#: What each flown tick leaves for the metrics: t, e_h, e_v, δe, δt (the state after it).
+REC_COLS = 5
+
+#: Why a burst stopped (counters[C_REASON]).
+DONE, STOP_PYTHON, STOP_DIVERGED, STOP_JSBSIM = 0, 1, 2, 3
+
+_O = kernel.SCHEME_OUT.offset
+_O_DE, _O_DT = _O["elevator_rad"], _O["throttle"]
+_O_SAT_E, _O_SAT_T, _O_GUARD = (_O["elevator_saturated"], _O["throttle_saturated"],
+                                _O["guard_active"])
+_O_BAD, _O_UH, _O_UV = _O["bad_measurement"], _O["u_h_known"], _O["u_v_known"]
+
+_compile_any, COMPILED = _native.compiler()
+if COMPILED == "jit":  # the intrinsics exist only where numba compiles
+    from autopilot.plant._cxx_calls import cxx_get, cxx_run, cxx_set
+else:  # native (the module holds the compiled burst) or interpreted (no bursts)
+    def cxx_run(fn: int, this: int) -> int:
+        """Placeholder: a burst runs compiled only."""
+        raise RuntimeError("a burst runs only compiled")
+
+    cxx_get = cxx_set = cxx_run  # type: ignore[assignment]
+
+
+def _paper_h(t: float) -> tuple[float, float]:
+    """(H_d, Ḣ_d) of paper_profile (V_d = 25, every higher derivative 0)."""
+    if t <= 10.0:
+        return 15.0 + 0.5 * t, 0.5
+    if t <= 50.0:
+        return 20.0 + 2.5 * (t - 10.0), 2.5
+    return 120.0, 0.0
+
+
+def _measure(raw: Vec, m: Vec, vfilt: Vec) -> None:
+    """(mirror of FlywingPlant.measure) The measurement from the raw reads into ``m``;
+    ``vfilt`` = the airspeed-rate filter's (t, V, wind's dV/dt)."""
+    f = FT_TO_M
+    t = raw[0]
+    vn, ve, vd = raw[3] * f, raw[4] * f, raw[5] * f
+    an, ae, ad = vn - raw[6] * f, ve - raw[7] * f, vd - raw[8] * f
+    v = raw[2] * f
+    alpha, theta, phi, beta = raw[9], raw[13], raw[14], raw[18]
+    fx, fy, fz, grav = raw[22], raw[23], raw[24], raw[25]
+    ct = math.cos(theta)
+    down = -math.sin(theta) * fx + math.sin(phi) * ct * fy + math.cos(phi) * ct * fz
+    h_ddot = -(down + grav) * f
+    gam_air = math.atan2(-ad, math.hypot(an, ae))
+    cb = math.cos(beta)
+    along = fx * math.cos(alpha) * cb + fy * math.sin(beta) + fz * math.sin(alpha) * cb
+    a_w = along * f - grav * f * math.sin(gam_air)
+    last_t, last_v, wind_part = vfilt[0], vfilt[1], vfilt[2]
+    if t > last_t:
+        if math.isfinite(last_v):
+            dt = t - last_t
+            wind_part += ((v - last_v) / dt - a_w - wind_part) * min(1.0, dt / V_DOT_WIND_TAU_S)
+        vfilt[0], vfilt[1], vfilt[2] = t, v, wind_part
+    m[_MT], m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ] = t, raw[1] * f, v, gam_air, alpha, \
+        raw[10]
+    m[_MTHR], m[_MTHRD], m[_MTHETA], m[_MPHI], m[_MPSI] = raw[11], raw[12], theta, phi, raw[15]
+    m[_MP], m[_MR], m[_MBETA], m[_MRHO] = raw[16], raw[17], beta, raw[19] * SLUGFT3_TO_KGM3
+    m[_MLAT], m[_MLON], m[_MVN], m[_MVE], m[_MVD] = raw[20], raw[21], vn, ve, vd
+    m[_MHDD], m[_MVDOT] = h_ddot, a_w + wind_part
+
+
+def _violates(m: Vec, env: Vec) -> bool:
+    """(mirror of Envelope.violation) Whether the state ``m`` is outside the envelope."""
+    if not math.isfinite(m[_MH] + m[_MV] + m[_MGAM] + m[_MALPHA] + m[_MQ] + m[_MTHR]
+                         + m[_MTHRD] + m[_MTHETA] + m[_MPHI]):
+        return True
+    if not env[0] <= m[_MV] <= env[1]:
+        return True
+    if abs(m[_MGAM]) > env[2]:
+        return True
+    if not env[3] <= m[_MALPHA] <= env[4]:
+        return True
+    if m[_MH] < env[5] + env[6]:
+        return True
+    return m[_MH] > env[7]
+
+
+def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
+    """(mirror of Scenario.headwind/wind_ned and FlywingPlant.set_wind) The wind at t."""
+    n_terms = int(wind[2])
+    if n_terms == 0:
+        return
+    h = 0.0
+    n = e = d = 0.0
+    for i in range(n_terms):
+        w = wind[3 + i * WIND_TERM:3 + (i + 1) * WIND_TERM]
+        kind = w[0]
+        if kind == WIND_CONSTANT:
+            h += w[1]
+        elif kind == WIND_SINE:
+            h += 0.0 if t < w[5] else w[2] * math.sin(w[3] * t + w[4])
+        elif kind == WIND_STEP:
+            h += w[1] if t >= w[6] else 0.0
+        else:
+            h += 0.0
+        if kind == WIND_CONSTANT or (kind == WIND_STEP and t >= w[6]):
+            n, e, d = n + w[7], e + w[8], d + w[9]
+        else:
+            n, e, d = n + 0.0, e + 0.0, d + 0.0
+    cxx_set(fns[2], nodes[0], (-h * wind[0] + n) * M_TO_FT)
+    cxx_set(fns[2], nodes[1], (-h * wind[1] + e) * M_TO_FT)
+    cxx_set(fns[2], nodes[2], d * M_TO_FT)
+
+
+def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_nodes: Any,
+              k0: int, dt: float, wind: Vec, raw: Vec, m: Vec, m_prev: Vec, vfilt: Vec,
+              st: Vec, save: Vec, prm: Vec, out: Vec, lvec: Vec, lat: Vec, td: Vec,
+              counters: Vec, env: Vec, rec: Any) -> int:
+    """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
+    already applied); returns how many were flown, and why it stopped in
+    ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
+    (n × REC_COLS) gets each tick's metrics inputs, ``m_prev`` the measurement each last tick
+    started from; ``save`` (state size + output size) is scratch."""
+    counters[C_REASON] = DONE
+    ns = st.shape[0]
+    for i in range(n):
+        k = k0 + i
+        t = k * dt
+        if i > 0:
+            _write_wind(t, wind, fns, wind_nodes)
+        h_ref, hd_ref = _paper_h(t)
+        save[:ns] = st
+        save[ns:] = out
+        status = kernel.scheme_tick(
+            m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ], m[_MTHR], m[_MTHRD], m[_MRHO],
+            h_ref, hd_ref, 0.0, 0.0, 0.0, 25.0, 0.0, 0.0, 0.0, st, prm, out,
+            -m[_MVD], m[_MHDD], m[_MVDOT])
+        if status != kernel.TICK_OK or out[_O_BAD] != 0.0:
+            st[:] = save[:ns]
+            out[:] = save[ns:]
+            counters[C_REASON] = STOP_PYTHON
+            return i
+        de, dthr = out[_O_DE], out[_O_DT]
+        has_hdg = lat[0] != 0.0
+        hdg = lat[1] if has_hdg else 0.0
+        a, r = lat[2], lat[3]
+        if math.isfinite(m[_MPHI] + m[_MP] + m[_MR] + m[_MV] + m[_MPSI] + m[_MBETA]
+                         + m[_MTHETA] + hdg):
+            a, r, _, _, _, _ = kernel.lateral_law(m[_MPHI], m[_MP], m[_MR], m[_MV], m[_MPSI],
+                                                  has_hdg, hdg, m[_MBETA], m[_MTHETA], lvec)
+        if not math.isfinite(de + dthr + a + r):
+            st[:] = save[:ns]
+            out[:] = save[ns:]
+            counters[C_REASON] = STOP_PYTHON
+            return i
+        lat[2], lat[3] = a, r
+        # (mirror of TruthDerivatives.update)
+        hd, v = -m[_MVD], m[_MV]
+        inv = td[TD_INV]
+        if td[TD_HAS] == 0.0:
+            h2 = h3 = h4 = v1 = v2 = v3 = 0.0
+        else:
+            h2 = (hd - td[0]) * inv
+            h3 = (h2 - td[1]) * inv
+            h4 = (h3 - td[2]) * inv
+            v1 = (v - td[4]) * inv
+            v2 = (v1 - td[5]) * inv
+            v3 = (v2 - td[6]) * inv
+        td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7] = hd, h2, h3, h4, v, v1, v2, v3
+        td[TD_KNOWN_USED], td[TD_KNOWN_USED + 1] = td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1]
+        td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1] = out[_O_UH], out[_O_UV]
+        td[TD_N] += 1.0
+        td[TD_HAS] = 1.0
+        if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0:
+            counters[C_SAT] += 1.0
+            counters[C_RUN] += 1.0
+            counters[C_LONGEST] = max(counters[C_LONGEST], counters[C_RUN])
+        else:
+            counters[C_RUN] = 0.0
+        if out[_O_GUARD] != 0.0:
+            counters[C_GUARD] += 1.0
+        cxx_set(fns[2], cmd_nodes[0], de)
+        cxx_set(fns[2], cmd_nodes[1], dthr)
+        cxx_set(fns[2], cmd_nodes[2], a)
+        cxx_set(fns[2], cmd_nodes[3], r)
+        m_prev[:] = m
+        if cxx_run(fns[0], fdm) == 0:
+            counters[C_REASON] = STOP_JSBSIM
+            return i
+        for j in range(meas_nodes.shape[0]):
+            raw[j] = cxx_get(fns[1], meas_nodes[j])
+        _measure(raw, m, vfilt)
+        t1 = (k + 1) * dt
+        h1, _ = _paper_h(t1)
+        rec[i, 0], rec[i, 1], rec[i, 2], rec[i, 3], rec[i, 4] = (
+            t1, m[_MH] - h1, m[_MV] - 25.0, de, dthr)
+        if _violates(m, env):
+            counters[C_REASON] = STOP_DIVERGED
+            return i + 1
+    return n
+
+
+_fly_burst_py = fly_burst
+if COMPILED == "native":
+    fly_burst = _compile_any(fly_burst)
+elif COMPILED == "jit":
+    from numba import njit
+
+    _paper_h = njit(_paper_h)
+    _measure = njit(_measure)
+    _violates = njit(_violates)
+    _write_wind = njit(_write_wind)
+    fly_burst = njit(fly_burst)
+
+#: Whether bursts are flown in this process: with the native module; on numba's JIT only when
+#: ``FLYWING_BURST=jit`` asks (tests: the JIT compiles a burst in ~10 s, once a process).
+AVAILABLE = (COMPILED == "native" and fly_burst is not _fly_burst_py) or (
+    COMPILED == "jit" and os.environ.get("FLYWING_BURST", "").strip().lower() == "jit")
