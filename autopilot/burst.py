@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import os
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -61,7 +62,9 @@ RAW_ORDER = ("SIM_TIME", "H_SL", "VT", "VN", "VE", "VD", "TOTAL_WIND_N", "TOTAL_
              "P", "R", "BETA", "RHO", "LAT", "LON", "ACC_PILOT_X", "ACC_PILOT_Y", "ACC_PILOT_Z",
              "GRAVITY")
 
-#: Wind: [cos az, sin az, number of terms, then WIND_TERM values a term].
+#: Wind: [cos az, sin az, number of terms, the wind last written (headwind, n, e, d; NaN: none),
+#: then WIND_TERM values a term].
+WIND_HEAD = 7
 WIND_TERM = 10  # kind, headwind, amplitude, omega, phase, start, at, ned n, e, d
 WIND_CONSTANT, WIND_SINE, WIND_STEP, WIND_OTHER = 0.0, 1.0, 2.0, 3.0
 
@@ -88,14 +91,18 @@ _O_SAT_E, _O_SAT_T, _O_GUARD = (_O["elevator_saturated"], _O["throttle_saturated
 _O_BAD, _O_UH, _O_UV = _O["bad_measurement"], _O["u_h_known"], _O["u_v_known"]
 
 _compile_any, COMPILED = _native.compiler()
+cxx_run: Any
+cxx_get: Any
+cxx_set: Any
 if COMPILED == "jit":  # the intrinsics exist only where numba compiles
-    from autopilot.plant._cxx_calls import cxx_get, cxx_run, cxx_set
+    from autopilot.plant import _cxx_calls
+
+    cxx_run, cxx_get, cxx_set = _cxx_calls.cxx_run, _cxx_calls.cxx_get, _cxx_calls.cxx_set
 else:  # native (the module holds the compiled burst) or interpreted (no bursts)
-    def cxx_run(fn: int, this: int) -> int:
-        """Placeholder: a burst runs compiled only."""
+    def _interpreted(*args: Any) -> Any:
         raise RuntimeError("a burst runs only compiled")
 
-    cxx_get = cxx_set = cxx_run  # type: ignore[assignment]
+    cxx_run = cxx_get = cxx_set = _interpreted
 
 
 def _paper_h(t: float) -> tuple[float, float]:
@@ -105,6 +112,59 @@ def _paper_h(t: float) -> tuple[float, float]:
     if t <= 50.0:
         return 20.0 + 2.5 * (t - 10.0), 2.5
     return 120.0, 0.0
+
+
+def _dl_mul(x: float, y: float) -> tuple[float, float]:
+    """x·y as an unevaluated sum hi + lo (Dekker's product with Veltkamp's split)."""
+    t = x * 134217729.0  # 2**27 + 1
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+def hypot2(a: float, b: float) -> float:
+    """√(a² + b²) exactly as CPython 3.11's ``math.hypot(a, b)`` computes it (its
+    ``vector_norm``: lossless scaling and squaring, a differential correction), so that a burst
+    and :meth:`FlywingPlant.measure` agree to the bit; the C library's ``hypot`` differs from
+    it in the last bit now and then.  :func:`hypot_matches_python` checks this Python's."""
+    a, b = abs(a), abs(b)
+    mx = max(a, b)
+    if math.isinf(mx):
+        return mx
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    tiny = 2.2250738585072014e-308  # DBL_MIN
+    _, e = math.frexp(mx)
+    if e < -1023:  # subnormal: CPython scales to normal numbers first
+        a, b, mx = a / tiny, b / tiny, mx / tiny
+        _, e = math.frexp(mx)
+        outer = tiny
+    else:
+        outer = 1.0
+    scale = math.ldexp(1.0, -e)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for x in (a * scale, b * scale):
+        hi, lo = _dl_mul(x, x)
+        s = csum + hi
+        frac2 += hi - (s - csum)
+        csum = s
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _dl_mul(-h, h)
+    s = csum + hi
+    frac2 += hi - (s - csum)
+    csum = s
+    frac1 += lo
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return outer * (h / scale)
 
 
 def _measure(raw: Vec, m: Vec, vfilt: Vec) -> None:
@@ -120,7 +180,7 @@ def _measure(raw: Vec, m: Vec, vfilt: Vec) -> None:
     ct = math.cos(theta)
     down = -math.sin(theta) * fx + math.sin(phi) * ct * fy + math.cos(phi) * ct * fz
     h_ddot = -(down + grav) * f
-    gam_air = math.atan2(-ad, math.hypot(an, ae))
+    gam_air = math.atan2(-ad, hypot2(an, ae))
     cb = math.cos(beta)
     along = fx * math.cos(alpha) * cb + fy * math.sin(beta) + fz * math.sin(alpha) * cb
     a_w = along * f - grav * f * math.sin(gam_air)
@@ -155,14 +215,16 @@ def _violates(m: Vec, env: Vec) -> bool:
 
 
 def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
-    """(mirror of Scenario.headwind/wind_ned and FlywingPlant.set_wind) The wind at t."""
+    """(mirror of Scenario.apply's wind, FlywingPlant.set_wind) The wind at t, written when
+    it differs from the last written (as Scenario.apply: JSBSim's wind setters are not
+    idempotent in the last bit)."""
     n_terms = int(wind[2])
     if n_terms == 0:
         return
     h = 0.0
     n = e = d = 0.0
     for i in range(n_terms):
-        w = wind[3 + i * WIND_TERM:3 + (i + 1) * WIND_TERM]
+        w = wind[WIND_HEAD + i * WIND_TERM:WIND_HEAD + (i + 1) * WIND_TERM]
         kind = w[0]
         if kind == WIND_CONSTANT:
             h += w[1]
@@ -176,6 +238,9 @@ def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
             n, e, d = n + w[7], e + w[8], d + w[9]
         else:
             n, e, d = n + 0.0, e + 0.0, d + 0.0
+    if h == wind[3] and n == wind[4] and e == wind[5] and d == wind[6]:
+        return
+    wind[3], wind[4], wind[5], wind[6] = h, n, e, d
     cxx_set(fns[2], nodes[0], (-h * wind[0] + n) * M_TO_FT)
     cxx_set(fns[2], nodes[1], (-h * wind[1] + e) * M_TO_FT)
     cxx_set(fns[2], nodes[2], d * M_TO_FT)
@@ -272,14 +337,31 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
 _fly_burst_py = fly_burst
 if COMPILED == "native":
     fly_burst = _compile_any(fly_burst)
+    hypot2 = _compile_any(hypot2)
 elif COMPILED == "jit":
     from numba import njit
 
+    _dl_mul = njit(_dl_mul)
+    hypot2 = njit(hypot2)
     _paper_h = njit(_paper_h)
     _measure = njit(_measure)
     _violates = njit(_violates)
     _write_wind = njit(_write_wind)
     fly_burst = njit(fly_burst)
+
+
+
+@cache
+def hypot_matches_python() -> bool:
+    """Whether :func:`hypot2` (as this process runs it) gives ``math.hypot``'s bits on 4096
+    pseudo-random pairs of the magnitudes a flight's velocities have (another CPython's hypot
+    would differ somewhere: then no bursts, autopilot.loop)."""
+    rng = np.random.default_rng(20261218)
+    a = rng.uniform(-60.0, 60.0, 4096) * 10.0 ** rng.integers(-4, 2, 4096)
+    b = rng.uniform(-60.0, 60.0, 4096) * 10.0 ** rng.integers(-7, 2, 4096)
+    return all(hypot2(x, y) == math.hypot(x, y) for x, y in zip(a.tolist(), b.tolist(),
+                                                                 strict=True))
+
 
 #: Whether bursts are flown in this process: with the native module; on numba's JIT only when
 #: ``FLYWING_BURST=jit`` asks (tests: the JIT compiles a burst in ~10 s, once a process).

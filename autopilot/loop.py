@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from functools import cache
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
 
@@ -364,8 +364,8 @@ class Flight:
             return b
         if self.diverged is not None:
             return "the flight has diverged"
-        sch = self.autopilot.controller
-        if sch is not b.scheme or not sch._initialised or sch.bank_model:
+        sch = b.scheme
+        if self.autopilot.controller is not sch or not sch._initialised or sch.bank_model:
             return "the controller changed, is starting its observers or models the bank"
         ref = self.reference
         if ref._paper is None or ref._paper.mode != "paper-exact" or ref._target is not None:
@@ -392,9 +392,8 @@ class Flight:
         b.load(self)
         done = b.fly(n, k0, self.autopilot._lateral_vec)
         reason = int(b.counters[burst.C_REASON])
-        entered = done + (1 if reason in (burst.STOP_PYTHON, burst.STOP_JSBSIM) else 0)
         if done:
-            b.store(self, k0, done, entered)
+            b.store(self, k0, done)
         if reason == burst.STOP_PYTHON:
             return self.step()
         if reason == burst.STOP_JSBSIM:
@@ -613,6 +612,8 @@ class _Burst:
             return "a wind term a burst does not know"
         if fl.sim._sensor_faults:
             return "sensor faults are scheduled"
+        if not burst.hypot_matches_python():
+            return "this Python's math.hypot is not the one a burst mirrors (CPython 3.11's)"
         if tuple(p.name for p in _MEASURED) != tuple(getattr(P, n).name
                                                       for n in burst.RAW_ORDER):
             return "the plant reads its measurement in another order than a burst"
@@ -623,15 +624,16 @@ class _Burst:
 
     def __init__(self, fl: Flight, handles: cxx.CxxHandles) -> None:
         self.h = handles
-        self.scheme = fl.autopilot.controller
+        self.scheme = cast(Scheme, fl.autopilot.controller)  # for_flight checked its type
         self.dt = fl.dt_s
         terms = fl.mission.wind
-        self.wind = np.zeros(3 + burst.WIND_TERM * len(terms))
+        self.wind = np.zeros(burst.WIND_HEAD + burst.WIND_TERM * len(terms))
         self.wind[2] = len(terms)
         kinds = {"constant": burst.WIND_CONSTANT, "sine": burst.WIND_SINE,
                  "step": burst.WIND_STEP}
         for i, w in enumerate(terms):
-            self.wind[3 + i * burst.WIND_TERM:3 + (i + 1) * burst.WIND_TERM] = (
+            self.wind[burst.WIND_HEAD + i * burst.WIND_TERM:
+                      burst.WIND_HEAD + (i + 1) * burst.WIND_TERM] = (
                 kinds.get(w.kind, burst.WIND_OTHER), w.headwind_mps, w.amplitude_mps,
                 w.omega_radps, w.phase_rad, w.start_s, w.at_s, *w.ned_mps)
         self.raw = np.zeros(len(_MEASURED))
@@ -675,6 +677,8 @@ class _Burst:
             self._m_of = state
         self.vfilt[:] = fl.plant._last_v
         self.wind[0], self.wind[1] = fl.plant._az_cos, fl.plant._az_sin  # the headwind's azimuth
+        last = sim.scenario._wind_now
+        self.wind[3:7] = (math.nan,) * 4 if last is None else (last[0], *last[1])
         hdg = fl.heading_ref_rad
         self.lat[:] = (0.0 if hdg is None else 1.0, 0.0 if hdg is None else hdg,
                        *ap._last_lateral)
@@ -701,10 +705,9 @@ class _Burst:
             self.m, self.m_prev, self.vfilt, sch._st, self.save, sch._prm, sch._out,
             lateral_vec, self.lat, self.td, self.counters, self.env, self.rec))
 
-    def store(self, fl: Flight, k0: int, done: int, entered: int) -> None:
+    def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as
-        :meth:`Flight.step` would have left them; ``entered``: ticks the burst started
-        (one more than ``done`` when it stopped before a tick)."""
+        :meth:`Flight.step` would have left them."""
         sim, plant, dt = fl.sim, fl.plant, self.dt
         k_end = k0 + done
         sim.k = k_end
@@ -739,6 +742,6 @@ class _Burst:
         n_m, e_m = sim.position_ne(prev)
         fl.nav_out = fl.navigator.update((k_end - 1) * dt, n_m, e_m, prev.h_m, prev.vn_mps,
                                          prev.ve_mps)
-        if entered > 1 and sim.mission.wind:
-            scen, t_w = sim.scenario, (k0 + entered - 1) * dt
-            scen._wind_now = (scen.headwind(t_w), scen.wind_ned(t_w))
+        if sim.mission.wind and not math.isnan(self.wind[3]):
+            w = self.wind[3:7].tolist()
+            sim.scenario._wind_now = (w[0], (w[1], w[2], w[3]))

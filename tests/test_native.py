@@ -52,6 +52,31 @@ t.test_edges()
 print(json.dumps({"native": csvformat._NATIVE is not None, "numba": "numba" in sys.modules}))
 """
 
+#: A flight logged at 100 Hz (as the CLI logs): with the native module its ticks between rows
+#: are bursts (autopilot/burst.py); the counts say how many ticks Python flew and how many
+#: bursts the rest were.
+_FLY_BURSTS = """
+import json, sys
+from dataclasses import replace
+from pathlib import Path
+from autopilot import burst, loop
+from autopilot.mission import load_mission
+from autopilot.runner import fly
+n = {"python_ticks": 0, "bursts": 0}
+step, step_burst = loop.Flight.step, loop.Flight.step_burst
+def counted_step(self):
+    n["python_ticks"] += 1
+    return step(self)
+def counted_burst(self, k):
+    n["bursts"] += 1
+    return step_burst(self, k)
+loop.Flight.step, loop.Flight.step_burst = counted_step, counted_burst
+m = replace(load_mission(sys.argv[1]), duration_s=float(sys.argv[2]))
+for ctl in sys.argv[4].split(","):
+    fly(m, ctl, log_rate_hz=100.0, csv_path=Path(sys.argv[3]) / f"{ctl}.csv", keep_rows=False)
+print(json.dumps(dict(n, compiled=burst.COMPILED, available=burst.AVAILABLE)))
+"""
+
 
 def _env(cache: Path, switch: str = "nobuild", **extra: str) -> dict[str, str]:
     env = dict(os.environ, FLYWING_CACHE_DIR=str(cache), FLYWING_NATIVE=switch, **extra)
@@ -237,3 +262,30 @@ def test_clean_removes_only_other_keys(tmp_path: Path, monkeypatch: pytest.Monke
         p.write_bytes(b"x")
     assert sorted(native.prune()) == sorted([other, other.with_suffix(".lock")])
     assert mine.exists() and (tmp_path / "expm.keep").exists() and not other.exists()
+
+
+@pytest.mark.slow
+def test_native_bursts_write_the_csv_of_the_jits_tick_by_tick_flight(
+        native_cache: Path, tmp_path: Path) -> None:
+    # the paper mission through the throttle fault, both laws and both observers; TECS flies
+    # tick by tick in both (not one of the paper's schemes)
+    args = ["missions/paper.toml", "16.0"]
+    ctls = "ccntsm-hsmo,cndi-eso,tecs"
+    outs = {}
+    for name, env in (("native", _env(native_cache)), ("jit", _env(native_cache, "0"))):
+        (tmp_path / name).mkdir()
+        r = _run(["-c", _FLY_BURSTS, *args, str(tmp_path / name), ctls], env)
+        assert r.returncode == 0, r.stderr
+        outs[name] = json.loads(r.stdout.splitlines()[-1])
+    nat, jit = outs["native"], outs["jit"]
+    assert nat["compiled"] == "native" and nat["available"], nat
+    assert jit["compiled"] == "jit" and not jit["available"] and jit["bursts"] == 0, jit
+    assert jit["python_ticks"] == 3 * 16000
+    # TECS's 16 000 ticks, and per scheme the first tick and the fault's, in Python
+    assert 16000 < nat["python_ticks"] <= 16000 + 2 * 3, nat
+    assert nat["bursts"] >= 2 * 1600 - 4, nat
+    for ctl in ctls.split(","):
+        a = (tmp_path / "native" / f"{ctl}.csv").read_bytes()
+        b = (tmp_path / "jit" / f"{ctl}.csv").read_bytes()
+        assert a.count(b"\n") == 1600 + 2  # the header and a row every 10 ticks
+        assert a == b, f"{ctl}: the native flight in bursts differs from the JIT's"

@@ -19,6 +19,7 @@ flight then runs its ticks in Python, as before.  ``FLYWING_BURST=0`` switches i
 from __future__ import annotations
 
 import ctypes
+import importlib
 import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -78,10 +79,10 @@ def handles(plant: FlywingPlant) -> tuple[CxxHandles | None, str]:
     import jsbsim
 
     try:
-        lib = ctypes.CDLL(jsbsim._jsbsim.__file__)
+        lib = ctypes.CDLL(importlib.import_module("jsbsim._jsbsim").__file__)
         addrs = [int(ctypes.cast(getattr(lib, s), ctypes.c_void_p).value or 0)
                  for s in _SYMBOLS]
-    except (AttributeError, OSError) as e:
+    except (AttributeError, ImportError, OSError) as e:
         return None, f"jsbsim's library does not export what a burst calls ({e})"
     fdm = plant._fdm
     if (type(fdm).__basicsize__ != _EXEC_SIZE or jsbsim.FGPropertyNode.__basicsize__ != _NODE_SIZE

@@ -458,7 +458,7 @@ class FlywingPlant:
         an, ae, ad = vn - wn * f, ve - we * f, vd - wd * f
         v = vt * f
         h_ddot = -(down_specific_force(phi, theta, fx, fy, fz) + grav) * f
-        gam_air = math.atan2(-ad, math.hypot(an, ae))
+        gam_air = math.atan2(-ad, math.hypot(an, ae))  # CPython's hypot: see burst.hypot2
         # the inertial share of dV/dt: specific force along the air-relative velocity
         a_w = (air_path_specific_force(alpha, beta, fx, fy, fz) * f
                - grav * f * math.sin(gam_air))

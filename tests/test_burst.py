@@ -1,0 +1,293 @@
+"""Bursts (autopilot/burst.py): ticks flown in one compiled call must be the ticks Flight.step
+flies — the same rows, events, metrics, counters and outcome — and the copies of Python code
+they carry (the measurement's arithmetic, the envelope) must compute what the originals do.
+
+These run on numba's JIT (the suite's processes do not build the native module; a burst is
+compiled once a process, ~10 s); tests/test_native.py checks native bursts against the JIT's
+tick-by-tick flight.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Iterator
+from dataclasses import fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from autopilot import burst
+from autopilot.control import kernel
+from autopilot.envelope import Envelope
+from autopilot.loop import Flight, run
+from autopilot.messages import Measurement
+from autopilot.mission import Mission, load_mission, parse_mission
+from autopilot.plant import cxx
+from autopilot.plant.jsbsim_plant import _MEASURED
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER = REPO / "missions" / "paper.toml"
+
+pytestmark = pytest.mark.skipif(kernel.COMPILED != "jit" and not burst.AVAILABLE,
+                                reason="bursts need a compiled kernel")
+
+
+@pytest.fixture(autouse=True)
+def _bursts_on(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """Bursts on for this process (on the JIT they are opt-in: FLYWING_BURST=jit)."""
+    monkeypatch.setattr(burst, "AVAILABLE", True)
+    yield
+
+
+class _Rows:
+    def __init__(self) -> None:
+        self.rows: list[tuple[float, ...]] = []
+
+    def write(self, row: tuple[float, ...]) -> None:
+        self.rows.append(row)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal, NaN equal to NaN, element by element."""
+    if isinstance(a, tuple | list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and math.isnan(a):
+        return isinstance(b, float) and math.isnan(b)
+    return bool(a == b)
+
+
+def _fly(mission: Mission, controller: str, bursts: bool, log_every: int = 10,
+         hook: Any = None) -> dict[str, Any]:
+    fl = Flight(mission, controller)
+    if not bursts:
+        fl._burst = "switched off by the test"
+    python_ticks = 0
+    step = fl.step
+
+    def counted() -> bool:
+        nonlocal python_ticks
+        python_ticks += 1
+        return step()
+
+    fl.step = counted  # type: ignore[method-assign]
+    rows = _Rows()
+    rows.write(fl.row())
+    n = round(mission.duration_s / mission.dt_s)
+    outcome = run(fl, n, log_every, [rows], on_tick=hook)
+    return {"rows": rows.rows, "events": list(fl.events), "outcome": outcome,
+            "counters": (fl.saturated_ticks, fl.guard_ticks, fl.longest_sat_ticks),
+            "k": fl.k, "python_ticks": python_ticks, "flight": fl}
+
+
+def _compare(a: dict[str, Any], b: dict[str, Any]) -> None:
+    assert a["k"] == b["k"]
+    assert a["outcome"] == b["outcome"]
+    assert a["events"] == b["events"]
+    assert a["counters"] == b["counters"]
+    assert len(a["rows"]) == len(b["rows"])
+    for i, (x, y) in enumerate(zip(a["rows"], b["rows"], strict=True)):
+        assert _same(x, y), f"row {i} differs"
+    ma, mb = a["flight"].metrics, b["flight"].metrics
+    assert _same(_metrics(ma), _metrics(mb))
+
+
+def _metrics(m: Any) -> Any:
+    """Everything the online metrics hold, as plain values: every segment's sums and the
+    scalar attributes."""
+    segs = [tuple(getattr(s, f.name) for f in fields(s)) for s in m.segments]
+    names = [n for c in type(m).__mro__ for n in getattr(c, "__slots__", ())]
+    return [segs, [(n, getattr(m, n)) for n in names
+                   if isinstance(getattr(m, n, None), float | int)]]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["ccntsm-hsmo", "cndi-eso"])
+def test_a_flight_in_bursts_is_the_flight_tick_by_tick(controller: str) -> None:
+    # through the throttle fault at 15 s (a burst ends before it; Python announces it)
+    m = replace(load_mission(PAPER), duration_s=16.0)
+    a = _fly(m, controller, bursts=True)
+    b = _fly(m, controller, bursts=False)
+    _compare(a, b)
+    assert b["python_ticks"] == 16000
+    # a burst every 10 ticks (the rows), Python for the first tick and the fault's
+    assert a["python_ticks"] <= 3, a["python_ticks"]
+    assert any("throttle fault" in text for _, text, _ in a["events"])
+
+
+@pytest.mark.slow
+def test_a_divergence_in_a_burst_ends_the_flight_where_python_ends_it() -> None:
+    m = replace(load_mission(REPO / "missions" / "paper_exact.toml"), duration_s=30.0)
+    a = _fly(m, "ccntsm-hsmo", bursts=True)
+    b = _fly(m, "ccntsm-hsmo", bursts=False)
+    assert b["outcome"].status.value == "diverged", "the paper-exact design diverges (§7)"
+    _compare(a, b)
+
+
+_STEPS = """
+[mission]
+name = "burst_wind"
+duration_s = 6.0
+dt_s = 0.001
+drag = "printed"
+config = "default"
+controllers = ["ccntsm-hsmo"]
+[initial]
+h_m = 15.0
+v_mps = 25.0
+gamma_deg = 5.0
+throttle_pos = 0.4
+heading_deg = 30.0
+[reference]
+kind = "paper"
+shaped = false
+[[wind]]
+kind = "constant"
+headwind_mps = 1.5
+ned_mps = [0.5, -0.4, 0.1]
+[[wind]]
+kind = "sine"
+amplitude_mps = 2.0
+omega_radps = 3.0
+phase_rad = 0.3
+start_s = 1.0
+[[wind]]
+kind = "step"
+at_s = 2.5015
+headwind_mps = -2.0
+ned_mps = [0.0, 1.0, 0.0]
+[[fault]]
+surface = "elevator"
+at_s = 4.0
+effectiveness = 0.7
+"""
+
+
+@pytest.mark.slow
+def test_every_wind_term_and_a_step_between_rows_are_flown_as_python_flies_them() -> None:
+    m = parse_mission(tomllib.loads(_STEPS), Path("burst_wind.toml"))
+    a = _fly(m, "ccntsm-hsmo", bursts=True, log_every=7)
+    b = _fly(m, "ccntsm-hsmo", bursts=False, log_every=7)
+    _compare(a, b)
+    assert a["python_ticks"] <= 4, a["python_ticks"]
+    assert any("wind step" in text for _, text, _ in a["events"])
+
+
+class _Hook:
+    """A hook acting every ``every`` ticks, saying so (next_tick) or not."""
+
+    def __init__(self, every: int, says: bool) -> None:
+        self.every = every
+        self.called: list[int] = []
+        if says:
+            self.next_tick = lambda fl: (fl.sim.k // every + 1) * every
+
+    def __call__(self, fl: Flight) -> None:
+        self.called.append(fl.sim.k)
+        if fl.sim.k % self.every == 0 and fl.sim.k == 2 * self.every:
+            fl.heading_ref_rad = 0.2  # a ground station's new heading, between two bursts
+
+
+@pytest.mark.slow
+def test_a_hook_is_called_at_every_tick_it_names_and_one_that_names_none_gets_every_tick(
+        ) -> None:
+    m = replace(load_mission(PAPER), duration_s=2.0)
+    says, silent = _Hook(25, True), _Hook(25, False)
+    a = _fly(m, "ccntsm-hsmo", bursts=True, log_every=100, hook=says)
+    b = _fly(m, "ccntsm-hsmo", bursts=True, log_every=100, hook=silent)
+    _compare(a, b)
+    assert set(range(25, 2001, 25)) <= set(says.called)
+    assert silent.called == list(range(1, 2001))
+    assert b["python_ticks"] == 2000 and a["python_ticks"] <= 2
+
+
+def test_what_a_burst_does_not_fly_is_named() -> None:
+    tecs = Flight(replace(load_mission(PAPER), duration_s=1.0), "tecs")
+    assert "not one of the paper's schemes" in tecs.burst_reason()
+    sensors = Flight(replace(load_mission(REPO / "missions" / "paper_sensors.toml"),
+                             duration_s=1.0), "ccntsm-hsmo")
+    assert "sensor" in sensors.burst_reason()
+    shaped = Flight(replace(load_mission(REPO / "missions" / "calm_steps.toml"), duration_s=1.0),
+                    "ccntsm-hsmo")
+    shaped.step()
+    assert "reference" in shaped.burst_reason()
+    fresh = Flight(replace(load_mission(PAPER), duration_s=1.0), "ccntsm-hsmo")
+    assert "observers" in fresh.burst_reason()  # the first tick starts them, in Python
+    fresh.step()
+    assert fresh.burst_reason() == ""
+
+
+def test_the_switch_and_a_foreign_layout_give_python_ticks_and_a_reason(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    fl = Flight(replace(load_mission(PAPER), duration_s=1.0), "ccntsm-hsmo")
+    monkeypatch.setenv("FLYWING_BURST", "0")
+    h, why = cxx.handles(fl.plant)
+    assert h is None and "switched off" in why
+    monkeypatch.delenv("FLYWING_BURST")
+    monkeypatch.setattr(cxx, "_EXEC_SIZE", cxx._EXEC_SIZE + 8)
+    h, why = cxx.handles(fl.plant)
+    assert h is None and "layout" in why
+    monkeypatch.undo()
+    h, why = cxx.handles(fl.plant)
+    assert h is not None and why == ""
+    assert len(set(h.measured.tolist())) == len(_MEASURED)
+
+
+def test_the_measurement_copy_computes_what_the_plant_computes() -> None:
+    """burst._measure (compiled) against FlywingPlant.measure (Python) on random reads, the
+    airspeed-rate filter carried over several calls."""
+    fl = Flight(replace(load_mission(PAPER), duration_s=1.0), "ccntsm-hsmo")
+    plant = fl.plant
+    rng = np.random.default_rng(7)
+    m = np.zeros(burst.M_SIZE)
+    vfilt = np.array(plant._last_v, dtype=np.float64)
+    t = 0.0
+    for i in range(300):
+        raw = rng.normal(size=len(_MEASURED)) * 10.0 ** rng.integers(-3, 3, len(_MEASURED))
+        t += 0.001 if i % 17 else 0.0  # an unchanged time now and then: the filter holds
+        raw[0] = t
+        plant._meas_getters = tuple((lambda v=v: v) for v in raw.tolist())
+        expected = plant.measure()
+        burst._measure(raw, m, vfilt)
+        got = Measurement(*m.tolist())
+        assert _same([getattr(got, f) for f in burst.M_FIELDS],
+                     [getattr(expected, f) for f in burst.M_FIELDS]), i
+        assert _same(list(vfilt), list(plant._last_v)), i
+
+
+def test_the_envelope_copy_decides_what_the_envelope_decides() -> None:
+    env = Envelope()
+    terrain = 3.0
+    arr = np.array([env.v_min_mps, env.v_max_mps, env.gamma_max_rad, env.alpha_min_rad,
+                    env.alpha_max_rad, terrain, env.h_min_above_terrain_m, env.h_max_m])
+    rng = np.random.default_rng(3)
+    base = dict(h_m=100.0, v_mps=25.0, gamma_rad=0.0, alpha_rad=0.05, q_radps=0.0,
+                throttle_pos=0.5, throttle_rate_ps=0.0)
+    edges = {"h_m": [terrain + 0.5, terrain + 0.49, 5000.0, 5000.01, math.nan],
+             "v_mps": [8.0, 7.99, 60.0, 60.01, math.inf],
+             "gamma_rad": [env.gamma_max_rad, -env.gamma_max_rad * 1.001],
+             "alpha_rad": [env.alpha_min_rad, env.alpha_max_rad, env.alpha_max_rad + 1e-9],
+             "theta_rad": [math.nan]}
+    cases = [dict(base, **{k: v}) for k, vs in edges.items() for v in vs]
+    cases += [dict(base, h_m=float(rng.uniform(0, 6000)), v_mps=float(rng.uniform(0, 70)),
+                   gamma_rad=float(rng.uniform(-1.2, 1.2)),
+                   alpha_rad=float(rng.uniform(-0.4, 0.7))) for _ in range(500)]
+    for c in cases:
+        meas = Measurement(t_s=0.0, **c)
+        vec = np.array([getattr(meas, f) for f in burst.M_FIELDS])
+        assert burst._violates(vec, arr) == (env.violation(meas, terrain) is not None), c
+
+
+def test_hypot2_is_this_pythons_hypot_to_the_bit() -> None:
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=100_000) * 10.0 ** rng.integers(-8, 8, 100_000)
+    b = rng.normal(size=100_000) * 10.0 ** rng.integers(-8, 8, 100_000)
+    pairs = list(zip(a.tolist(), b.tolist(), strict=True))
+    pairs += [(0.0, 0.0), (-0.0, 0.0), (5e-324, 3e-320), (1e-310, -2e-310), (1e308, 1e308),
+              (3.0, -4.0), (math.inf, math.nan), (math.nan, 1.0), (-math.inf, 2.0), (1.0, 0.0)]
+    for x, y in pairs:
+        got, want = burst.hypot2(x, y), math.hypot(x, y)
+        assert got == want or (math.isnan(got) and math.isnan(want)), (x, y, got, want)
+    assert burst.hypot_matches_python()
