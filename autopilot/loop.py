@@ -543,6 +543,8 @@ def run(
     # row, the hook's next tick (a hook that cannot say which: every tick), the progress
     # line; when paced or stoppable, a few ticks at a time
     hook_next: Callable[[Flight], int] | None = getattr(on_tick, "next_tick", None)
+    if hook_next is None and getattr(on_tick, "__name__", "") == "on_tick":
+        hook_next = getattr(getattr(on_tick, "__self__", None), "next_tick", None)  # a method
     bursts = on_tick is None or hook_next is not None
     burst_cap = BURST_MAX_TICKS
     if speed is not None or stop is not None:
