@@ -75,7 +75,7 @@ TD_PREV, TD_KNOWN_PREV, TD_KNOWN_USED, TD_N, TD_HAS, TD_INV = 0, 8, 10, 12, 13, 
 TD_SIZE = 15
 #: Counters: saturated ticks, current saturated run, longest run, guard ticks, why it stopped.
 C_SAT, C_RUN, C_LONGEST, C_GUARD, C_REASON = 0, 1, 2, 3, 4
-C_SIZE = 5
+C_SIZE = 6
 #: Envelope: v min, v max, |γ| max, α min, α max, terrain, h min above terrain, h max.
 ENV_SIZE = 8
 #: What each flown tick leaves for the metrics: t, e_h, e_v, δe, δt (the state after it).
@@ -83,6 +83,12 @@ REC_COLS = 5
 
 #: Why a burst stopped (counters[C_REASON]).
 DONE, STOP_PYTHON, STOP_DIVERGED, STOP_JSBSIM = 0, 1, 2, 3
+#: Rows: counters[C_ROWS] rows written into ``rows``; row constants: home latitude and
+#: longitude (rad), the earth radius (m), cos(home latitude), the elevator's and the
+#: throttle's effectiveness, has navigation columns (1/0), then the 5 navigation values.
+C_ROWS = 5
+RC_HOME, RC_R, RC_COS, RC_EFF, RC_HAS_NAV, RC_NAV = 0, 2, 3, 4, 6, 7
+RC_SIZE = 12
 
 _O = kernel.SCHEME_OUT.offset
 _O_DE, _O_DT = _O["elevator_rad"], _O["throttle"]
@@ -246,16 +252,59 @@ def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
     cxx_set(fns[2], nodes[2], d * M_TO_FT)
 
 
+def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: float, a: float,
+         r: float, out: Vec, diag_idx: Any, td: Vec, hd_ref: float, rc: Vec) -> None:
+    """(mirror of Flight.row, a paper scheme's) The row of the state ``m`` at t1 into ``row``:
+    the reference at t1 (h1, 25 m/s), the command of the tick before, its diagnostics, the
+    true derivatives of that tick (its reference's Ḣ_d ``hd_ref``)."""
+    f = FT_TO_M
+    row[0], row[1], row[2], row[3], row[4] = t1, m[_MH], h1, m[_MV], 25.0
+    row[5], row[6], row[7], row[8], row[9], row[10] = (m[_MGAM], m[_MALPHA], m[_MQ],
+                                                       m[_MTHETA], m[_MPHI], m[_MPSI])
+    row[11] = (m[_MLAT] - rc[RC_HOME]) * rc[RC_R]
+    row[12] = (m[_MLON] - rc[RC_HOME + 1]) * rc[RC_R] * rc[RC_COS]
+    row[13], row[14], row[15], row[16], row[17], row[18] = m[_MTHR], m[_MTHRD], de, dthr, a, r
+    wn, we, wd, psi = raw[6] * f, raw[7] * f, raw[8] * f, raw[15]
+    row[19], row[20] = rc[RC_EFF], rc[RC_EFF + 1]
+    row[21], row[22], row[23], row[24] = -(wn * math.cos(psi) + we * math.sin(psi)), wn, we, wd
+    row[25], row[26] = m[_MH] - h1, m[_MV] - 25.0
+    j = 27
+    for i in range(diag_idx.shape[0]):
+        row[j] = out[diag_idx[i]]
+        j += 1
+    # (mirror of TruthDerivatives.values; the paper's reference: every higher derivative 0)
+    row[j] = td[0] - hd_ref
+    if td[TD_N] <= 4.0:
+        row[j + 1] = row[j + 2] = row[j + 3] = row[j + 4] = row[j + 5] = row[j + 6] = 0.0
+    else:
+        row[j + 1], row[j + 2], row[j + 3], row[j + 4] = (td[1] - 0.0, td[2] - 0.0,
+                                                          td[5] - 0.0, td[6] - 0.0)
+        row[j + 5] = (td[3] - 0.0) - td[TD_KNOWN_USED]
+        row[j + 6] = (td[7] - 0.0) - td[TD_KNOWN_USED + 1]
+    j += 7
+    row[j] = 1.0 if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0 else 0.0
+    row[j + 1] = 1.0 if out[_O_GUARD] != 0.0 else 0.0
+    if rc[RC_HAS_NAV] != 0.0:
+        for i in range(5):
+            row[j + 2 + i] = rc[RC_NAV + i]
+
+
 def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_nodes: Any,
               k0: int, dt: float, wind: Vec, raw: Vec, m: Vec, m_prev: Vec, vfilt: Vec,
               st: Vec, save: Vec, prm: Vec, out: Vec, lvec: Vec, lat: Vec, td: Vec,
-              counters: Vec, env: Vec, rec: Any) -> int:
+              counters: Vec, env: Vec, rec: Any, log_every: int, rows: Any, pend: Vec,
+              diag_idx: Any, rc: Vec) -> int:
     """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
     already applied); returns how many were flown, and why it stopped in
     ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
     (n × REC_COLS) gets each tick's metrics inputs, ``m_prev`` the measurement each last tick
-    started from; ``save`` (state size + output size) is scratch."""
+    started from; ``save`` (state size + output size) is scratch.  With ``log_every`` > 0,
+    the row of every state at a multiple of it goes into ``rows`` (counters[C_ROWS] of
+    them) — every state but the last one reached, whose row the caller writes; ``pend``
+    holds a row until the next tick is sure to be flown."""
     counters[C_REASON] = DONE
+    counters[C_ROWS] = 0.0
+    pending = False
     ns = st.shape[0]
     for i in range(n):
         k = k0 + i
@@ -288,6 +337,10 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             counters[C_REASON] = STOP_PYTHON
             return i
         lat[2], lat[3] = a, r
+        if pending:  # this tick is flown: the row of the state it started from is final
+            rows[int(counters[C_ROWS])] = pend
+            counters[C_ROWS] += 1.0
+            pending = False
         # (mirror of TruthDerivatives.update)
         hd, v = -m[_MVD], m[_MV]
         inv = td[TD_INV]
@@ -331,6 +384,9 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
         if _violates(m, env):
             counters[C_REASON] = STOP_DIVERGED
             return i + 1
+        if log_every > 0 and (k + 1) % log_every == 0 and i < n - 1:
+            _row(pend, m, raw, t1, h1, de, dthr, a, r, out, diag_idx, td, hd_ref, rc)
+            pending = True
     return n
 
 
@@ -346,6 +402,7 @@ elif COMPILED == "jit":
     _paper_h = njit(_paper_h)
     _measure = njit(_measure)
     _violates = njit(_violates)
+    _row = njit(_row)
     _write_wind = njit(_write_wind)
     fly_burst = njit(fly_burst)
 

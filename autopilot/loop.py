@@ -39,6 +39,7 @@ from autopilot.controllers.base import ControllerSpec, LongitudinalController
 from autopilot.core import Autopilot
 from autopilot.envelope import Envelope, FlightEnvelope
 from autopilot.estimation.filters import NavigationFilter
+from autopilot.frames import EARTH_R_M
 from autopilot.guidance.heading import HeadingHold
 from autopilot.guidance.navigator import NAV_MODES, Navigator, NavOutput, NavParams
 from autopilot.guidance.reference import ReferenceSource
@@ -378,11 +379,13 @@ class Flight:
             return "another lateral guidance"
         return ""
 
-    def step_burst(self, n: int) -> bool:
+    def step_burst(self, n: int, log_every: int = 0) -> bool:
         """Up to ``n`` ticks (at least one) as :meth:`step` would fly them, in one compiled
         call; False once the flight has diverged.  Stops early at the tick before a
         scheduled fault or wind step, and where the compiled tick leaves a tick to Python
-        (which then flies it); call only when :meth:`burst_reason` is ''."""
+        (which then flies it); call only when :meth:`burst_reason` is ''.  With
+        ``log_every`` > 0 the rows of the states at its multiples, all but the last state
+        reached, are made in the burst: :meth:`burst_rows` (raw, as :meth:`row` builds them)."""
         b = self._burst
         assert isinstance(b, _Burst)
         sim = self.sim
@@ -390,7 +393,7 @@ class Flight:
         n = max(1, min(n, b.ticks_before_scenario_change(sim)))
         k0 = sim.k
         b.load(self)
-        done = b.fly(n, k0, self.autopilot._lateral_vec)
+        done = b.fly(n, k0, self.autopilot._lateral_vec, log_every)
         reason = int(b.counters[burst.C_REASON])
         if done:
             b.store(self, k0, done)
@@ -407,6 +410,12 @@ class Flight:
             self.event(f"diverged: {cause}", "error")
             return False
         return True
+
+    def burst_rows(self) -> Any:
+        """The rows the last :meth:`step_burst` made (an array, rows × columns)."""
+        b = self._burst
+        assert isinstance(b, _Burst)
+        return b.rows[:int(b.counters[burst.C_ROWS])]
 
     def _push_nav_targets(self) -> None:
         """Navigation's new altitude/airspeed targets into the reference shaper."""
@@ -550,19 +559,31 @@ def run(
     if speed is not None or stop is not None:
         burst_cap = max(1, min(burst_cap, round(BURST_PACED_S / fl.dt_s)))
     last_tick = n_ticks if n_ticks is not None else 1 << 62
+    # the rows of a burst made in it when every writer takes arrays and no sink needs dicts
+    arrays = [w.write_array for w in writers if hasattr(w, "write_array")]
+    rows_in_bursts = logging and not sinks and len(arrays) == len(writers)
+    burst_log = log_every if rows_in_bursts else 0
     while sim.k < end:
         n = 1
         if bursts and not fl.burst_reason():
             k = sim.k
             lim = min(last_tick, k + burst_cap)
-            if logging:
+            if logging and not rows_in_bursts:
                 lim = min(lim, (k // log_every + 1) * log_every)
             if hook_next is not None:
                 lim = min(lim, hook_next(fl))
             if progress is not None and n_ticks:
                 lim = min(lim, (k // 1000 + 1) * 1000)
             n = lim - k
-        alive = fl.step_burst(n) if n > 1 else fl.step()
+        if n > 1:
+            alive = fl.step_burst(n, burst_log)
+            if burst_log:
+                made = fl.burst_rows()
+                if len(made):
+                    for write_array in arrays:
+                        write_array(made)
+        else:
+            alive = fl.step()
         if on_tick is not None:
             on_tick(fl)
         if logging and (sim.k % log_every == 0 or not alive):
@@ -652,6 +673,12 @@ class _Burst:
                              env.h_max_m])
         self.rec = np.zeros((0, burst.REC_COLS))
         self._m_of: Measurement | None = None  # the Measurement self.m holds
+        n_cols = len(fl.schema)
+        self.rows = np.zeros((0, n_cols))
+        self.pend = np.zeros(n_cols)
+        self.diag_idx = np.array([kernel.SCHEME_OUT[s.name] for s in fl.spec.signals],
+                                 dtype=np.int64)
+        self.rc = np.zeros(burst.RC_SIZE)
 
     def ticks_before_scenario_change(self, sim: Simulation) -> int:
         """How many ticks from now (this one included) come before the next scheduled fault or
@@ -695,17 +722,28 @@ class _Burst:
         x[burst.TD_N], x[burst.TD_INV] = td._n, td._inv
         self.counters[:4] = (fl.saturated_ticks, fl._sat_run, fl.longest_sat_ticks,
                              fl.guard_ticks)
+        home, rc = fl.plant.home, self.rc
+        rc[burst.RC_HOME], rc[burst.RC_HOME + 1] = home[0], home[1]
+        rc[burst.RC_R], rc[burst.RC_COS] = EARTH_R_M, math.cos(home[0])
+        tr = fl.plant.truth()  # the effectiveness: changed by the scenario between bursts only
+        rc[burst.RC_EFF], rc[burst.RC_EFF + 1] = tr.elevator_eff, tr.throttle_eff
+        rc[burst.RC_HAS_NAV] = 1.0 if fl.nav_columns else 0.0
+        if fl.nav_columns:
+            rc[burst.RC_NAV:burst.RC_NAV + 5] = fl._nav_values()
 
-    def fly(self, n: int, k0: int, lateral_vec: Any) -> int:
-        """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains' vector; how many
-        were flown."""
+    def fly(self, n: int, k0: int, lateral_vec: Any, log_every: int) -> int:
+        """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains' vector, rows at
+        multiples of ``log_every`` (0: none); how many were flown."""
         if self.rec.shape[0] < n:
             self.rec = np.zeros((n, burst.REC_COLS))
+        if log_every > 0 and self.rows.shape[0] < n // log_every + 1:
+            self.rows = np.zeros((n // log_every + 1, self.rows.shape[1]))
         h, sch = self.h, self.scheme
         return int(burst.fly_burst(
             n, h.fns, h.fdm, h.measured, h.commands, h.wind, k0, self.dt, self.wind, self.raw,
             self.m, self.m_prev, self.vfilt, sch._st, self.save, sch._prm, sch._out,
-            lateral_vec, self.lat, self.td, self.counters, self.env, self.rec))
+            lateral_vec, self.lat, self.td, self.counters, self.env, self.rec, log_every,
+            self.rows, self.pend, self.diag_idx, self.rc))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as

@@ -113,7 +113,7 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("kernel", "bank_law", _F8 * 7 + (_A,)),
     ("csvformat", "format_block", ("f8[:, :]", "i8", "u1[:]", "i8[:]", _A, "u1[:, :]")),
     ("burst", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
-     + (_A,) * 14 + ("f8[:, :]",)),
+     + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A)),
     ("burst", "hypot2", ("f8", "f8")),
 )
 #: Exports that release the GIL around the call, as numba's ``nogil=True`` does under the JIT

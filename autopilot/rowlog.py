@@ -68,38 +68,79 @@ class RowBlocks:
         self._append = self._pending.append
         self._free: list[Block] = []
         self._lock = threading.Lock()
+        #: The block write_array is filling (rows before _filled), or None.
+        self._block: Block | None = None
+        self._filled = 0
 
     def write(self, row: tuple[float, ...]) -> None:
         """Take one row (not yet cleaned) of ``n_cols`` values."""
         self._append(row)
-        if len(self._pending) >= self.block_rows:
+        if len(self._pending) + self._filled >= self.block_rows:
             self._flush()
+
+    def write_array(self, rows: Block) -> None:
+        """Take rows (not yet cleaned) that compiled code made, as an array (rows × n_cols),
+        after the rows already taken: copied into blocks with no per-row Python."""
+        if rows.ndim != 2 or rows.shape[1] != self.n_cols:
+            raise ValueError(f"rows of shape {rows.shape}, the block's rows have {self.n_cols}")
+        i, n = 0, rows.shape[0]
+        if n == 0:
+            return
+        if self._block is None:
+            self._block, self._filled = self._take_block(), 0
+        # rows written one by one since come first (write() keeps them below a block)
+        self._filled = self._tuples_into(self._block, self._filled)
+        while i < n:
+            if self._block is None:
+                self._block, self._filled = self._take_block(), 0
+            take = min(n - i, self.block_rows - self._filled)
+            self._block[self._filled:self._filled + take] = rows[i:i + take]
+            self._filled += take
+            i += take
+            if self._filled == self.block_rows:
+                self._hand_over()
 
     def give_back(self, block: Block) -> None:
         """A block the consumer no longer needs (it is reused)."""
         with self._lock:
             self._free.append(block)
 
-    def _flush(self) -> None:
-        n = len(self._pending)
-        if n == 0:
-            return
+    def _take_block(self) -> Block:
         with self._lock:
             block = self._free.pop() if self._free else None
-        if block is None:
-            block = np.empty((self.block_rows, self.n_cols))
+        return block if block is not None else np.empty((self.block_rows, self.n_cols))
+
+    def _tuples_into(self, block: Block, at: int) -> int:
+        """The pending tuples into ``block`` from row ``at``; the rows filled after them."""
         pending = self._pending
+        n = len(pending)
+        if n == 0:
+            return at
         width = self.n_cols
         if sum(map(len, pending)) != n * width:
             bad = next(len(r) for r in pending if len(r) != width)
             raise ValueError(f"a row of {bad} values, the block's rows have {width}")
         # one pass over the n tuples' floats (~20 % faster than block[:n] = pending)
-        block.reshape(-1)[: n * width] = np.fromiter(
+        block.reshape(-1)[at * width: (at + n) * width] = np.fromiter(
             itertools.chain.from_iterable(pending), np.float64, count=n * width)
         pending.clear()
+        return at + n
+
+    def _hand_over(self) -> None:
+        """The block being filled (its pending tuples first), cleaned, to ``on_block``."""
+        block = self._block if self._block is not None else self._take_block()
+        n = self._tuples_into(block, self._filled)
+        self._block, self._filled = None, 0
+        if n == 0:
+            self.give_back(block)
+            return
         clean_block(block, n)
         self.n_rows += n
         self._on_block(block, n)
+
+    def _flush(self) -> None:
+        if self._pending or self._block is not None:
+            self._hand_over()
 
     def close(self) -> None:
         """Pass on the last, partial block."""
@@ -179,6 +220,7 @@ class CsvBlockWriter:
             else None
         self._blocks = RowBlocks(len(schema), self._on_block, block_rows)
         self.write = self._blocks.write
+        self.write_array = self._blocks.write_array
         self._closed = False
 
     def _give_back(self, block: Block) -> None:
@@ -235,6 +277,7 @@ class ParquetBlockWriter:
         self._writer: Any = pq.ParquetWriter(str(self.path), self._schema, compression="zstd")
         self._blocks = RowBlocks(len(schema), self._on_block, block_rows)
         self.write = self._blocks.write
+        self.write_array = self._blocks.write_array
         self._closed = False
 
     def _on_block(self, block: Block, n: int) -> None:
@@ -271,6 +314,13 @@ class PlotRows:
         if self._k % self.stride == 0:
             self._rows.append(row)
         self._k += 1
+
+    def write_array(self, rows: Block) -> None:
+        """Rows made by compiled code (rows × columns), in order after those written."""
+        n = rows.shape[0]
+        first = (-self._k) % self.stride  # the first of these rows on the stride
+        self._rows.extend(map(tuple, rows[first::self.stride].tolist()))
+        self._k += n
 
     def array(self, n_cols: int) -> Block:
         """The kept rows as a cleaned (rows × n_cols) array."""

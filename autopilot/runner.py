@@ -86,6 +86,10 @@ class ListWriter:
         """Keep ``row``."""
         self.rows.append(row)
 
+    def write_array(self, rows: Any) -> None:
+        """Keep rows made by compiled code (an array), cleaned as :func:`clean_row` does."""
+        self.rows.extend(map(tuple, np.where(np.isfinite(rows), rows, 0.0).tolist()))
+
 
 class CsvWriter:
     """Rows streamed to a CSV file in the schema's one format (header first), one ``%`` a

@@ -21,8 +21,11 @@ A flight of the paper mission (``ccntsm-hsmo``) is stepped 2 s in; then, per row
   plant, the controller's diagnostics and the position), and ``bare_step``: the bare
   JSBSim step (``plant.advance(1)``), in the same run, for scale.
 
-"A row every tick" costs ``build`` + one of the others per control tick.  Both writers
-produce the same bytes (checked here too).  Nothing is asserted.
+``in_bursts``: a row every tick made inside the compiled bursts (``autopilot/burst.py``) of a
+whole flight — what ``fly --every-tick`` pays with the native module: no Python builds it.
+
+"A row every tick" costs ``build`` + one of the others per control tick (tick by tick).
+Both writers produce the same bytes (checked here too).  Nothing is asserted.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import os
 import statistics
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +81,50 @@ class _Slotted:
                 self.a24, self.a25, self.a26, self.a27, self.a28, self.a29, self.a30, self.a31,
                 self.a32, self.a33, self.a34, self.a35, self.a36, self.a37, self.a38, self.a39,
                 self.a40, self.a41, self.a42, self.a43, self.a44, self.a45, self.a46, self.a47)
+
+
+def _in_bursts(repeats: int, seconds: float = 20.0) -> dict[str, Any]:
+    """A row every tick made inside bursts (autopilot/burst.py), as ``fly --every-tick``
+    flies the paper mission: whole flights through ``loop.run`` with no writer, with a
+    ``RowBlocks`` that drops its blocks (the row made, copied into the block, cleaned), and
+    with the CSV block writer inline and on its thread; per row = (flight − flight without
+    rows) ÷ ticks, CPU of all threads (and the flight's wall for the writer thread)."""
+    from autopilot import burst
+    from autopilot.loop import run
+    from autopilot.rowlog import RowBlocks
+
+    m = replace(load_mission(PAPER_MISSION), duration_s=seconds)
+    n = round(seconds / m.dt_s)
+    out: dict[str, Any] = {"bursts_available": burst.AVAILABLE, "ticks": n}
+    runs: dict[str, list[tuple[float, float]]] = {k: [] for k in (
+        "no_rows", "blocks_only", "csv_inline", "csv_thread")}
+    with tempfile.TemporaryDirectory(prefix="bench_rows_burst") as d:
+        for rep in range(repeats):
+            say(f"in bursts, repeat {rep + 1}/{repeats}")
+            for kind in runs:
+                fl = Flight(m, CONTROLLER)
+                fl.step()
+                writers: list[Any] = []
+                if kind == "blocks_only":
+                    writers = [RowBlocks(len(fl.schema), lambda b, k: None)]
+                elif kind.startswith("csv"):
+                    writers = [CsvBlockWriter(Path(d) / f"{kind}.csv", fl.schema,
+                                              background=kind == "csv_thread")]
+                w0, c0 = time.perf_counter(), time.process_time()
+                run(fl, n, 1, writers)
+                for w in writers:
+                    w.close()
+                runs[kind].append((time.process_time() - c0, time.perf_counter() - w0))
+    base_cpu = min(c for c, _ in runs["no_rows"])
+    base_wall = min(w for _, w in runs["no_rows"])
+    for kind, vals in runs.items():
+        cpu, wall = min(c for c, _ in vals), min(w for _, w in vals)
+        out[kind] = {"tick_cpu_us": round(cpu / n * 1e6, 3),
+                     "tick_wall_us": round(wall / n * 1e6, 3)}
+        if kind != "no_rows":
+            out[kind]["row_cpu_us"] = round((cpu - base_cpu) / n * 1e6, 3)
+            out[kind]["row_flight_wall_us"] = round((wall - base_wall) / n * 1e6, 3)
+    return out
 
 
 def _best(samples: list[float]) -> dict[str, float]:
@@ -170,6 +218,7 @@ def main() -> None:
     fig["files_byte_identical"] = same
     fig["row_over_bare_step"] = round((b + min(res["block_inline_cpu"]))
                                       / min(res["bare_step_cpu"]), 2)
+    fig["in_bursts"] = _in_bursts(args.repeats)
     fig["rows"] = n
     fig["columns"] = len(schema)
     fig["cores"] = len(os.sched_getaffinity(0))

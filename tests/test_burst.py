@@ -27,6 +27,8 @@ from autopilot.messages import Measurement
 from autopilot.mission import Mission, load_mission, parse_mission
 from autopilot.plant import cxx
 from autopilot.plant.jsbsim_plant import _MEASURED
+from autopilot.rowlog import CsvBlockWriter, PlotRows
+from autopilot.runner import ListWriter
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "missions" / "paper.toml"
@@ -291,3 +293,37 @@ def test_hypot2_is_this_pythons_hypot_to_the_bit() -> None:
         got, want = burst.hypot2(x, y), math.hypot(x, y)
         assert got == want or (math.isnan(got) and math.isnan(want)), (x, y, got, want)
     assert burst.hypot_matches_python()
+
+
+@pytest.mark.slow
+def test_rows_every_tick_are_made_in_bursts_and_written_as_python_writes_them(
+        tmp_path: Path) -> None:
+    m = replace(load_mission(PAPER), duration_s=16.0)
+    out = {}
+    for bursts in (True, False):
+        fl = Flight(m, "cndi-hsmo")
+        if not bursts:
+            fl._burst = "switched off by the test"
+        rows: list[tuple[float, ...]] = []
+        keep, plot = ListWriter(rows), PlotRows(13)
+        csv = CsvBlockWriter(tmp_path / f"{bursts}.csv", fl.schema, block_rows=1000)
+        first = fl.row()
+        for w in (keep, plot, csv):
+            w.write(first)
+        calls = [0]
+
+        def counted(step: Any = fl.step, calls: list[int] = calls) -> bool:
+            calls[0] += 1
+            return bool(step())
+
+        fl.step = counted  # type: ignore[method-assign]
+        run(fl, 16000, 1, [keep, plot, csv])
+        n_python = calls[0]
+        csv.close()
+        out[bursts] = (rows, plot.array(len(fl.schema)), (tmp_path / f"{bursts}.csv")
+                       .read_bytes(), n_python)
+    (ra, pa, ca, na), (rb, pb, cb, nb) = out[True], out[False]
+    assert ca == cb and ca.count(b"\n") == 16000 + 2
+    assert np.array_equal(pa, pb)
+    assert _same(ra, rb)
+    assert nb == 16000 and na <= 3, na  # every row made in bursts, not tick by tick

@@ -10,6 +10,7 @@ carry (999999999.6 → 1e+09), signed zeros, subnormals, non-finite values.
 from __future__ import annotations
 
 import io
+import itertools
 from dataclasses import replace
 from pathlib import Path
 
@@ -144,3 +145,37 @@ def test_a_row_of_the_wrong_width_is_refused() -> None:
     blocks.write((1.0, 2.0, 3.0))
     with pytest.raises(ValueError, match="a row of 4 values, the block's rows have 3"):
         blocks.write((1.0, 2.0, 3.0, 4.0))
+
+
+def test_rows_as_arrays_and_as_tuples_interleaved_keep_their_order_and_bytes(
+        tmp_path: Path) -> None:
+    """write_array (rows a burst made) between write()s: the same file, blocks and plot rows
+    as every row written one by one."""
+    schema = _schema(4)
+    rng = np.random.default_rng(8)
+    data = rng.standard_normal((700, 4)) * 30.0
+    data[5, 1] = np.nan
+    data[400, 3] = -np.inf
+    cuts = [0, 3, 4, 70, 71, 200, 260, 263, 520, 700]  # alternate tuples and arrays
+    for background in (False, True):
+        one, mixed = tmp_path / f"one{background}.csv", tmp_path / f"mixed{background}.csv"
+        w1 = CsvBlockWriter(one, schema, background=background, block_rows=64)
+        w2 = CsvBlockWriter(mixed, schema, background=background, block_rows=64)
+        p1, p2 = PlotRows(7), PlotRows(7)
+        for r in data.tolist():
+            w1.write(tuple(r))
+            p1.write(tuple(r))
+        for j, (a, b) in enumerate(itertools.pairwise(cuts)):
+            if j % 2:
+                w2.write_array(data[a:b])
+                p2.write_array(data[a:b])
+            else:
+                for r in data[a:b].tolist():
+                    w2.write(tuple(r))
+                    p2.write(tuple(r))
+        w1.close()
+        w2.close()
+        assert mixed.read_bytes() == one.read_bytes()
+        assert np.array_equal(p2.array(4), p1.array(4))
+    with pytest.raises(ValueError, match="shape"):
+        RowBlocks(4, lambda b, n: None).write_array(np.zeros((3, 5)))

@@ -52,9 +52,9 @@ t.test_edges()
 print(json.dumps({"native": csvformat._NATIVE is not None, "numba": "numba" in sys.modules}))
 """
 
-#: A flight logged at 100 Hz (as the CLI logs): with the native module its ticks between rows
-#: are bursts (autopilot/burst.py); the counts say how many ticks Python flew and how many
-#: bursts the rest were.
+#: A flight logged at 100 Hz (as the CLI logs): with the native module its ticks are bursts
+#: (autopilot/burst.py), rows made in them; the counts say how many ticks Python flew and how
+#: many bursts the rest were.
 _FLY_BURSTS = """
 import json, sys
 from dataclasses import replace
@@ -67,9 +67,9 @@ step, step_burst = loop.Flight.step, loop.Flight.step_burst
 def counted_step(self):
     n["python_ticks"] += 1
     return step(self)
-def counted_burst(self, k):
+def counted_burst(self, *args):
     n["bursts"] += 1
-    return step_burst(self, k)
+    return step_burst(self, *args)
 loop.Flight.step, loop.Flight.step_burst = counted_step, counted_burst
 m = replace(load_mission(sys.argv[1]), duration_s=float(sys.argv[2]))
 for ctl in sys.argv[4].split(","):
@@ -283,7 +283,7 @@ def test_native_bursts_write_the_csv_of_the_jits_tick_by_tick_flight(
     assert jit["python_ticks"] == 3 * 16000
     # TECS's 16 000 ticks, and per scheme the first tick and the fault's, in Python
     assert 16000 < nat["python_ticks"] <= 16000 + 2 * 3, nat
-    assert nat["bursts"] >= 2 * 1600 - 4, nat
+    assert nat["bursts"] >= 2, nat  # (rows are made in bursts: up to 4096 ticks each)
     for ctl in ctls.split(","):
         a = (tmp_path / "native" / f"{ctl}.csv").read_bytes()
         b = (tmp_path / "jit" / f"{ctl}.csv").read_bytes()
