@@ -48,7 +48,7 @@ from autopilot.csvformat import BlockFormatter, python_csv
 from autopilot.loop import Flight
 from autopilot.mission import load_mission
 from autopilot.plant.jsbsim_plant import FlywingPlant
-from autopilot.rowlog import CsvBlockWriter
+from autopilot.rowlog import CsvBlockWriter, ParquetBlockWriter
 from autopilot.runner import CsvWriter
 from autopilot.signals import clean_row
 
@@ -87,7 +87,8 @@ def _in_bursts(repeats: int, seconds: float = 20.0) -> dict[str, Any]:
     """A row every tick made inside bursts (autopilot/burst.py), as ``fly --every-tick``
     flies the paper mission: whole flights through ``loop.run`` with no writer, with a
     ``RowBlocks`` that drops its blocks (the row made, copied into the block, cleaned), and
-    with the CSV block writer inline and on its thread; per row = (flight − flight without
+    with the CSV block writer inline and on its thread, and with the Parquet writer (when
+    pyarrow is installed); per row = (flight − flight without
     rows) ÷ ticks, CPU of all threads (and the flight's wall for the writer thread)."""
     from autopilot import burst
     from autopilot.loop import run
@@ -96,8 +97,14 @@ def _in_bursts(repeats: int, seconds: float = 20.0) -> dict[str, Any]:
     m = replace(load_mission(PAPER_MISSION), duration_s=seconds)
     n = round(seconds / m.dt_s)
     out: dict[str, Any] = {"bursts_available": burst.AVAILABLE, "ticks": n}
-    runs: dict[str, list[tuple[float, float]]] = {k: [] for k in (
-        "no_rows", "blocks_only", "csv_inline", "csv_thread")}
+    kinds = ["no_rows", "blocks_only", "csv_inline", "csv_thread"]
+    try:
+        import pyarrow  # noqa: F401 - the optional Parquet writer's dependency
+
+        kinds.append("parquet")
+    except ImportError:
+        out["parquet"] = "pyarrow is not installed"
+    runs: dict[str, list[tuple[float, float]]] = {k: [] for k in kinds}
     with tempfile.TemporaryDirectory(prefix="bench_rows_burst") as d:
         for rep in range(repeats):
             say(f"in bursts, repeat {rep + 1}/{repeats}")
@@ -107,6 +114,8 @@ def _in_bursts(repeats: int, seconds: float = 20.0) -> dict[str, Any]:
                 writers: list[Any] = []
                 if kind == "blocks_only":
                     writers = [RowBlocks(len(fl.schema), lambda b, k: None)]
+                elif kind == "parquet":
+                    writers = [ParquetBlockWriter(Path(d) / "rows.parquet", fl.schema)]
                 elif kind.startswith("csv"):
                     writers = [CsvBlockWriter(Path(d) / f"{kind}.csv", fl.schema,
                                               background=kind == "csv_thread")]
