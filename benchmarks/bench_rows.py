@@ -21,8 +21,11 @@ A flight of the paper mission (``ccntsm-hsmo``) is stepped 2 s in; then, per row
   plant, the controller's diagnostics and the position), and ``bare_step``: the bare
   JSBSim step (``plant.advance(1)``), in the same run, for scale.
 
-``in_bursts``: a row every tick made inside the compiled bursts (``autopilot/burst.py``) of a
-whole flight — what ``fly --every-tick`` pays with the native module: no Python builds it.
+``in_burst_parts``: the same row's parts each timed alone (the compiled row, its copy, the
+writer's ``write_array``): the share of a tick too small for whole flights on this host to
+resolve.  ``in_bursts``: a row every tick made inside the compiled bursts
+(``autopilot/burst.py``) of a whole flight — what ``fly --every-tick`` pays with the native
+module: no Python builds it.
 
 "A row every tick" costs ``build`` + one of the others per control tick (tick by tick).
 Both writers produce the same bytes (checked here too).  Nothing is asserted.
@@ -43,6 +46,7 @@ from typing import Any
 import numpy as np
 from _common import CONTROLLER, PAPER_MISSION, bare_plant_rate, emit, load_average, say
 
+from autopilot.control import kernel
 from autopilot.control.params import params_for
 from autopilot.csvformat import BlockFormatter, python_csv
 from autopilot.loop import Flight
@@ -134,6 +138,67 @@ def _in_bursts(repeats: int, seconds: float = 20.0) -> dict[str, Any]:
             out[kind]["row_cpu_us"] = round((cpu - base_cpu) / n * 1e6, 3)
             out[kind]["row_flight_wall_us"] = round((wall - base_wall) / n * 1e6, 3)
     return out
+
+
+def _in_burst_parts(repeats: int, n_rows: int = 200_000) -> dict[str, Any]:
+    """What a row made in a burst costs, part by part, each timed alone: the compiled row
+    (``burst._row`` in a compiled loop, as the burst calls it), the burst's copy of the held row
+    into its rows (the same loop, a store of 48 values), and ``RowBlocks.write_array`` — the
+    copy into the writer's blocks and the bulk cleaning — per row, in 4096-row calls."""
+    import numba
+
+    from autopilot import burst
+    from autopilot.rowlog import RowBlocks
+
+    fl = Flight(load_mission(PAPER_MISSION), CONTROLLER)
+    for _ in range(2000):
+        fl.step()
+    ncols = len(fl.schema)
+    row_fn = numba.njit(burst._row)
+    m = np.array([getattr(fl.sim.state, f) for f in burst.M_FIELDS])
+    raw = np.array(fl.plant._raw)
+    out = fl.scheme._out.copy()
+    diag_idx = np.array([kernel.SCHEME_OUT[s.name] for s in fl.spec.signals], dtype=np.int64)
+    td = np.zeros(burst.TD_SIZE)
+    td[burst.TD_N] = 10.0
+    rc = np.zeros(burst.RC_SIZE)
+    rc[burst.RC_R], rc[burst.RC_COS] = 6.371e6, 0.8
+
+    @numba.njit
+    def loop(k: int, rows: Any, pend: Any, with_copy: bool) -> float:
+        s = 0.0
+        for i in range(k):
+            row_fn(pend, m, raw, i * 0.001, 15.0, -0.05, 0.4, 0.0, 0.0, out, diag_idx, td,
+                   0.5, rc)
+            if with_copy:
+                rows[i % rows.shape[0]] = pend
+            s += pend[1]
+        return s
+
+    rows = np.zeros((4096, ncols))
+    pend = np.zeros(ncols)
+    loop(10, rows, pend, True)
+    loop(10, rows, pend, False)
+    res: dict[str, list[float]] = {"row_compiled": [], "row_and_copy": [], "write_array": []}
+    block_rows = np.random.default_rng(1).standard_normal((4096, ncols))
+    for _ in range(repeats):
+        c0 = time.process_time()
+        loop(n_rows, rows, pend, False)
+        res["row_compiled"].append((time.process_time() - c0) / n_rows * 1e6)
+        c0 = time.process_time()
+        loop(n_rows, rows, pend, True)
+        res["row_and_copy"].append((time.process_time() - c0) / n_rows * 1e6)
+        freed: list[Any] = []
+        rb = RowBlocks(ncols, lambda b, k, freed=freed: freed.append(b))
+        c0 = time.process_time()
+        for _ in range(n_rows // 4096):
+            rb.write_array(block_rows)
+        rb.close()
+        res["write_array"].append((time.process_time() - c0) / (n_rows // 4096 * 4096) * 1e6)
+    out_fig: dict[str, Any] = {k: _best(v) for k, v in res.items()}
+    out_fig["row_in_burst_total_us"] = round(min(res["row_and_copy"]) + min(res["write_array"]),
+                                             4)
+    return out_fig
 
 
 def _best(samples: list[float]) -> dict[str, float]:
@@ -228,6 +293,7 @@ def main() -> None:
     fig["row_over_bare_step"] = round((b + min(res["block_inline_cpu"]))
                                       / min(res["bare_step_cpu"]), 2)
     fig["in_bursts"] = _in_bursts(args.repeats)
+    fig["in_burst_parts"] = _in_burst_parts(args.repeats)
     fig["rows"] = n
     fig["columns"] = len(schema)
     fig["cores"] = len(os.sched_getaffinity(0))
