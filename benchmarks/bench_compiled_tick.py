@@ -18,7 +18,8 @@ Sections:
 ``tick`` — the paper mission's whole control tick with ccntsm-hsmo compiled into one loop:
     wind and fault writes, flywing's measurement arithmetic (a copy of
     ``FlywingPlant.measure``), the compiled scheme (``kernel.scheme_tick``), the heading hold
-    (``kernel.lateral_law``), the command writes, ``Run()``, the 26 reads, and a row of 48
+    (``kernel.lateral_law``), the command writes, ``Run()``, the 26 reads (the measurement
+    is :func:`autopilot.burst._measure`, which mirrors it), and a row of 48
     values written into a preallocated block **every tick**; against ``Flight.step`` (no
     logging, no bridge) and the bare step in the same run.  ``compiled_no_rows`` is the same
     loop keeping only h, V, δe and δt; ``row_every_tick_us`` the difference (what the row
@@ -53,6 +54,7 @@ import numba
 import numpy as np
 from _common import CONTROLLER, PAPER_MISSION, emit, load_average, say
 
+from autopilot import burst
 from autopilot.control import kernel
 from autopilot.loop import Flight
 from autopilot.messages import Command
@@ -60,9 +62,6 @@ from autopilot.mission import load_mission
 from autopilot.plant import properties as P  # noqa: N812 (as jsbsim_plant.py names it)
 from autopilot.plant.jsbsim_plant import (
     _MEASURED,
-    FT_TO_M,
-    SLUGFT3_TO_KGM3,
-    V_DOT_WIND_TAU_S,
     FlywingPlant,
     InitialState,
 )
@@ -133,50 +132,12 @@ def _io_loop(n: int, fdm: int, meas: Any, cmds: Any, raw: Any) -> float:
 
 
 # ------------------------------------------------------------------------------ the tick
-_I = {p.name: i for i, p in enumerate(_MEASURED)}
-I_T, I_H, I_VT, I_VN = _I[P.SIM_TIME.name], _I[P.H_SL.name], _I[P.VT.name], _I[P.VN.name]
-I_WN, I_ALPHA, I_Q = _I[P.TOTAL_WIND_N.name], _I[P.ALPHA.name], _I[P.Q.name]
-I_THR, I_THETA, I_P = _I[P.THROTTLE_POS.name], _I[P.THETA.name], _I[P.P.name]
-I_BETA, I_RHO, I_FX, I_GRAV = (_I[P.BETA.name], _I[P.RHO.name], _I[P.ACC_PILOT_X.name],
-                               _I[P.GRAVITY.name])
-if (_I[P.VE.name] != I_VN + 1 or _I[P.TOTAL_WIND_D.name] != I_WN + 2
-        or _I[P.THROTTLE_RATE.name] != I_THR + 1 or _I[P.PSI.name] != I_THETA + 2
-        or _I[P.R.name] != I_P + 1):
-    raise RuntimeError("_MEASURED's order is not the one this experiment reads")
-M_SIZE = 16  # t h v γ α q δT δ̇T θ φ ψ p r β ρ, then −vd, Ḧ, V̇ below
-M_VD, M_HDD, M_VDOT = 15, 16, 17
-
-
-@numba.njit(cache=False)
-def _measure(raw: Any, m: Any, vfilt: Any) -> None:
-    """FlywingPlant.measure's arithmetic, into m (see M_*); vfilt = (t, V, wind's dV/dt)."""
-    f = FT_TO_M
-    t = raw[I_T]
-    vn, ve, vd = raw[I_VN] * f, raw[I_VN + 1] * f, raw[I_VN + 2] * f
-    an = vn - raw[I_WN] * f
-    ae = ve - raw[I_WN + 1] * f
-    ad = vd - raw[I_WN + 2] * f
-    v = raw[I_VT] * f
-    alpha, beta = raw[I_ALPHA], raw[I_BETA]
-    theta, phi = raw[I_THETA], raw[I_THETA + 1]
-    fx, fy, fz, grav = raw[I_FX], raw[I_FX + 1], raw[I_FX + 2], raw[I_GRAV]
-    ct = math.cos(theta)
-    down = -math.sin(theta) * fx + math.sin(phi) * ct * fy + math.cos(phi) * ct * fz
-    h_ddot = -(down + grav) * f
-    gam_air = math.atan2(-ad, math.hypot(an, ae))
-    cb = math.cos(beta)
-    along = fx * math.cos(alpha) * cb + fy * math.sin(beta) + fz * math.sin(alpha) * cb
-    a_w = along * f - grav * f * math.sin(gam_air)
-    last_t, last_v, wind_part = vfilt[0], vfilt[1], vfilt[2]
-    if t > last_t:
-        if math.isfinite(last_v):
-            dt = t - last_t
-            wind_part += ((v - last_v) / dt - a_w - wind_part) * min(1.0, dt / V_DOT_WIND_TAU_S)
-        vfilt[0], vfilt[1], vfilt[2] = t, v, wind_part
-    m[0], m[1], m[2], m[3], m[4], m[5] = t, raw[I_H] * f, v, gam_air, alpha, raw[I_Q]
-    m[6], m[7], m[8], m[9], m[10] = raw[I_THR], raw[I_THR + 1], theta, phi, raw[I_THETA + 2]
-    m[11], m[12], m[13], m[14] = raw[I_P], raw[I_P + 1], beta, raw[I_RHO] * SLUGFT3_TO_KGM3
-    m[M_VD], m[M_HDD], m[M_VDOT] = vd, h_ddot, a_w + wind_part
+# the measurement is autopilot/burst.py's (its layout: Measurement's fields in order)
+M_SIZE = burst.M_SIZE
+M_VD, M_HDD, M_VDOT = (burst.M_FIELDS.index("vd_mps"), burst.M_FIELDS.index("h_ddot_mps2"),
+                       burst.M_FIELDS.index("v_dot_mps2"))
+_measure = burst._measure
+ROW_STATE = 16  # the row's first 16 columns: t … ρ, then the commands
 
 
 @numba.njit(cache=False)
@@ -217,7 +178,7 @@ def _fly(k0: int, n: int, fdm: int, meas: Any, cmds: Any, scen: Any, scen_k: Any
         if not rows:
             row[1], row[2], row[15], row[16] = m[1], m[2], de, dthr
             continue
-        for i in range(M_SIZE):
+        for i in range(ROW_STATE):
             row[i] = m[i]
         row[15], row[16], row[17], row[18] = de, dthr, a, r
         for i in range(9):
@@ -259,9 +220,7 @@ def _compiled_flight(rec: dict[str, Any], n: int, rows: bool = True
     plant, sch = fl.plant, fl.scheme
     fdm, meas, cmds, scen = _cxx_pointers(plant)
     s = fl.measurement
-    m = np.array([s.t_s, s.h_m, s.v_mps, s.gamma_rad, s.alpha_rad, s.q_radps, s.throttle_pos,
-                  s.throttle_rate_ps, s.theta_rad, s.phi_rad, s.psi_rad, s.p_radps, s.r_radps,
-                  s.beta_rad, s.rho_kgm3, s.vd_mps, s.h_ddot_mps2, s.v_dot_mps2])
+    m = np.array([getattr(s, f) for f in burst.M_FIELDS])
     vfilt = np.array(plant._last_v, dtype=np.float64)
     block = np.zeros((n + 1, ROW_COLS))
     raw = np.empty(meas.size)
