@@ -197,7 +197,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
             for i, job in enumerate(items):
                 r = fly(mission, job.controller, config=job.config,
                         log_rate_hz=job.log_rate_hz, seed=job.seed, speed=speed,
-                        sinks=sinks, on_tick=bridge.on_tick if bridge else None,
+                        sinks=sinks, on_tick=bridge,
                         progress=functools.partial(line.update, i),
                         csv_path=job.csv_path, parquet_path=job.parquet_path,
                         plot_points=job.plot_points, keep_rows=False)

@@ -497,7 +497,8 @@ class Flight:
 
 #: Called after every tick (the MAVLink bridge hooks in here).  A hook that acts only at some
 #: ticks may say which with a ``next_tick(flight) -> int`` method (the next tick index at which
-#: it must be called); :func:`run` then flies the ticks before it as bursts.
+#: it must be called); :func:`run` then flies the ticks before it as bursts.  The hooks of
+#: :mod:`autopilot.serve` are such objects: pass the object, not its bound ``on_tick``.
 TickHook = Callable[[Flight], None]
 
 #: The most ticks one burst flies (a bound on the arrays it fills); paced or stoppable flights:
@@ -552,8 +553,6 @@ def run(
     # row, the hook's next tick (a hook that cannot say which: every tick), the progress
     # line; when paced or stoppable, a few ticks at a time
     hook_next: Callable[[Flight], int] | None = getattr(on_tick, "next_tick", None)
-    if hook_next is None and getattr(on_tick, "__name__", "") == "on_tick":
-        hook_next = getattr(getattr(on_tick, "__self__", None), "next_tick", None)  # a method
     bursts = on_tick is None or hook_next is not None
     burst_cap = BURST_MAX_TICKS
     if speed is not None or stop is not None:

@@ -379,6 +379,8 @@ class TelemetryStreamer:
             return  # nothing to send: build the telemetry only when it goes out, or to poll
         self._bridge.tick(telemetry(fl, self._vehicle))
 
+    __call__ = on_tick  # the object is the loop's hook (TickHook), with its next_tick
+
     def close(self) -> None:
         """Close the sockets and the tlog."""
         if self._bridge is not None:
@@ -427,6 +429,8 @@ class Server:
         if fl.sim.k % self._every == 0 or fl.diverged is not None:
             self._events.forward(self.bridge, fl)
             self.bridge.tick(telemetry(fl, self.vehicle))
+
+    __call__ = on_tick  # the object is the loop's hook (TickHook), with its next_tick
 
     def step(self) -> bool:
         """One tick of flight (and of MAVLink every BRIDGE_PERIOD_S); False once diverged."""
@@ -526,7 +530,7 @@ def serve(args: argparse.Namespace) -> int:
     every = max(1, round(1.0 / (fl.dt_s * SERVE_SINK_RATE_HZ)))
     ended_by_itself = False  # --duration or a divergence, not Ctrl-C
     try:
-        outcome = run(fl, n_ticks, every, sinks=sinks, on_tick=srv.on_tick, speed=speed,
+        outcome = run(fl, n_ticks, every, sinks=sinks, on_tick=srv, speed=speed,
                       stop=lambda: stop["now"], min_sleep_s=0.002)
         if outcome.status is ExitStatus.DIVERGED:
             print(f"flywing serve: flight ended: {outcome.reason}", file=sys.stderr)

@@ -187,7 +187,7 @@ def fly_telemetry(mission: Mission, bare: FlywingPlant, cls: Any,
                 "reason": f"TelemetryStreamer([{rx.url!r}]) failed: {exc!r}"}
     try:
         setup_s = (now_ns()[0] - w0) / 1e9
-        _, fig = fly_timed(mission, bare, on_tick=streamer.on_tick, log_rate_hz=log_rate_hz)
+        _, fig = fly_timed(mission, bare, on_tick=streamer, log_rate_hz=log_rate_hz)
         fig["setup_wall_s"] = round(setup_s, 4)
         fig["total_wall_s"] = round(fig["total_wall_s"] + setup_s, 3)
     finally:

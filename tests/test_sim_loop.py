@@ -72,7 +72,7 @@ def test_fly_and_serve_run_the_same_loop_and_give_the_same_rows(tmp_path: Path) 
         from autopilot.signals import clean_row
 
         rows.append(clean_row(fl.row()))
-        outcome = run(fl, round(3.0 / 0.001), 1, [ListWriter(rows)], on_tick=srv.on_tick)
+        outcome = run(fl, round(3.0 / 0.001), 1, [ListWriter(rows)], on_tick=srv)
     finally:
         srv.close()
     assert outcome.status is ExitStatus.COMPLETED
