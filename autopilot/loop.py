@@ -27,14 +27,7 @@ from autopilot.control.kernel import lateral_law
 from autopilot.control.lateral import LateralGains
 from autopilot.control.params import params_for
 from autopilot.control.reference import LongitudinalShaper, ShaperParams, paper_profile
-from autopilot.control.scheme import (
-    _OUT_DE,
-    _OUT_DIAG,
-    _OUT_DT,
-    _OUT_FLAGS,
-    Scheme,
-    TickDiagnostics,
-)
+from autopilot.control.scheme import Scheme
 from autopilot.controllers.base import ControllerSpec, LongitudinalController
 from autopilot.core import Autopilot
 from autopilot.envelope import Envelope, FlightEnvelope
@@ -754,15 +747,10 @@ class _Burst:
         plant._last_v = tuple(self.vfilt.tolist())  # type: ignore[assignment]
         state = sim.state = Measurement(*self.m.tolist())
         self._m_of = state
-        o: list[Any] = self.scheme._out.tolist()
-        de, dthr = o[_OUT_DE], o[_OUT_DT]
-        self.scheme._last = Command(de, dthr)
-        a, r = self.lat[2], self.lat[3]
-        fl.autopilot._last_lateral = (float(a), float(r))
-        fl.command = Command(de, dthr, float(a), float(r))
-        for i in _OUT_FLAGS:
-            o[i] = o[i] != 0.0
-        fl.diag = TickDiagnostics(*o[_OUT_DIAG:])
+        lon, fl.diag = self.scheme.last_output()
+        a, r = float(self.lat[2]), float(self.lat[3])
+        fl.autopilot._last_lateral = (a, r)
+        fl.command = Command(lon.elevator_rad, lon.throttle, a, r)
         x, td = self.td.tolist(), sim.truth_derivs
         td._prev = tuple(x[:8])
         td._known_prev = (x[burst.TD_KNOWN_PREV], x[burst.TD_KNOWN_PREV + 1])

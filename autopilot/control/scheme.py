@@ -360,6 +360,11 @@ class Scheme:
                 self._st[:kernel.S_UHN] = 0.0
                 self._initialised = False
             return self._hold(), TickDiagnostics(bad_measurement=True)
+        return self.last_output()
+
+    def last_output(self) -> tuple[Command, TickDiagnostics]:
+        """The command and diagnostics the last tick wrote to the output vector (a tick here
+        or a burst's, autopilot/burst.py); the command is also the one a bad tick holds."""
         o: list[Any] = self._out.tolist()
         cmd = self._last = Command(o[_OUT_DE], o[_OUT_DT])
         for i in _OUT_FLAGS:
