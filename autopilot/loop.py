@@ -717,8 +717,8 @@ class _Burst:
         home, rc = fl.plant.home, self.rc
         rc[burst.RC_HOME], rc[burst.RC_HOME + 1] = home[0], home[1]
         rc[burst.RC_R], rc[burst.RC_COS] = EARTH_R_M, math.cos(home[0])
-        tr = fl.plant.truth()  # the effectiveness: changed by the scenario between bursts only
-        rc[burst.RC_EFF], rc[burst.RC_EFF + 1] = tr.elevator_eff, tr.throttle_eff
+        # the faults change between bursts only (a burst ends before a scheduled one)
+        rc[burst.RC_EFF], rc[burst.RC_EFF + 1] = fl.plant.effectiveness()
         rc[burst.RC_HAS_NAV] = 1.0 if fl.nav_columns else 0.0
         if fl.nav_columns:
             rc[burst.RC_NAV:burst.RC_NAV + 5] = fl._nav_values()

@@ -489,6 +489,12 @@ class FlywingPlant:
         x, y, z = [g() * FT_TO_M for g in self._sf_getters]
         return (x, y, z)
 
+    def effectiveness(self) -> tuple[float, float]:
+        """(elevator, throttle) effectiveness now, as set_faults wrote them (at any time:
+        read now, never kept)."""
+        ge, gt = self._eff_getters
+        return ge(), gt()
+
     def truth(self) -> Truth:
         """Wind, faults and local gravity (for logging and tests only)."""
         raw = self._raw
@@ -497,8 +503,7 @@ class FlywingPlant:
                                      raw[_I_GRAV])
         else:
             wn, we, wd, psi, grav = [g() for g in self._truth_getters]
-        ge, gt = self._eff_getters  # written by set_faults at any time: read now
-        e_eff, t_eff = ge(), gt()
+        e_eff, t_eff = self.effectiveness()
         wn, we, wd = wn * FT_TO_M, we * FT_TO_M, wd * FT_TO_M
         # positional, in Truth's field order: one is built for every logged row
         return Truth(wn, we, wd, -(wn * math.cos(psi) + we * math.sin(psi)), e_eff, t_eff,
