@@ -12,16 +12,18 @@ A burst does, tick for tick and in the same order and IEEE arithmetic, what
 :meth:`autopilot.loop.Flight.step` does for such a flight: the mission's wind written to the
 plant (:class:`autopilot.scenario.Scenario`'s constant, sine and step terms), the compiled
 scheme (:func:`autopilot.control.kernel.scheme_tick`) on the paper's printed reference
-(:func:`autopilot.control.reference.paper_profile`), the heading hold
+(:func:`autopilot.control.reference.paper_altitude`, the one paper_profile uses), the heading hold
 (:func:`autopilot.control.kernel.lateral_law`), the true-derivative chain
 (:class:`autopilot.sim.TruthDerivatives`), the saturation and guard counters, the command
 writes, ``Run()``, the measurement (:meth:`FlywingPlant.measure`'s arithmetic) and the
-envelope (:meth:`autopilot.envelope.Envelope.violation`'s bounds).  Three of those are copies
-of Python code — the measurement's arithmetic, the derivative chain and the envelope's bounds,
-marked ``(mirror of …)`` — and ``tests/test_burst.py`` holds them to it: missions flown with
-and without bursts give byte-identical CSVs and the same events.  What a burst does not do
-(an observer restart, a non-finite command, a held command) it leaves to Python: it stops
-before that tick, with the scheme's state as it was.
+envelope (:meth:`autopilot.envelope.Envelope.violation`'s bounds), and the logged rows.  Where
+the Python code works on objects (Measurement, Truth, tuples) rather than on floats a compiled
+function could share, the burst carries a copy, marked ``(mirror of …)``: the measurement's
+arithmetic, the wind, the derivative chain and its values, the envelope's bounds and the row;
+``tests/test_burst.py`` holds them to the originals: missions flown with and without bursts
+give byte-identical CSVs and the same events.  What a burst does not do (an observer restart,
+a non-finite command, a held command) it leaves to Python: it stops before that tick, with the
+scheme's state as it was.
 
 Flown natively (the module of :mod:`autopilot.native`: the burst is compiled ahead of time with
 the kernel), or, when ``FLYWING_BURST=jit`` asks, with numba's JIT compiled once per process
@@ -41,6 +43,7 @@ from numpy.typing import NDArray
 
 from autopilot import native as _native
 from autopilot.control import kernel
+from autopilot.control.reference import PAPER_V_MPS, paper_altitude
 from autopilot.plant.jsbsim_plant import V_DOT_WIND_TAU_S
 from autopilot.plant.properties import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
 
@@ -111,13 +114,7 @@ else:  # native (the module holds the compiled burst) or interpreted (no bursts)
     cxx_run = cxx_get = cxx_set = _interpreted
 
 
-def _paper_h(t: float) -> tuple[float, float]:
-    """(H_d, Ḣ_d) of paper_profile (V_d = 25, every higher derivative 0)."""
-    if t <= 10.0:
-        return 15.0 + 0.5 * t, 0.5
-    if t <= 50.0:
-        return 20.0 + 2.5 * (t - 10.0), 2.5
-    return 120.0, 0.0
+_paper_h = paper_altitude  # (H_d, Ḣ_d); V_d = PAPER_V_MPS, every higher derivative 0
 
 
 def _dl_mul(x: float, y: float) -> tuple[float, float]:
@@ -255,10 +252,10 @@ def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
 def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: float, a: float,
          r: float, out: Vec, diag_idx: Any, td: Vec, hd_ref: float, rc: Vec) -> None:
     """(mirror of Flight.row, a paper scheme's) The row of the state ``m`` at t1 into ``row``:
-    the reference at t1 (h1, 25 m/s), the command of the tick before, its diagnostics, the
+    the reference at t1 (h1, PAPER_V_MPS), the command of the tick before, its diagnostics, the
     true derivatives of that tick (its reference's Ḣ_d ``hd_ref``)."""
     f = FT_TO_M
-    row[0], row[1], row[2], row[3], row[4] = t1, m[_MH], h1, m[_MV], 25.0
+    row[0], row[1], row[2], row[3], row[4] = t1, m[_MH], h1, m[_MV], PAPER_V_MPS
     row[5], row[6], row[7], row[8], row[9], row[10] = (m[_MGAM], m[_MALPHA], m[_MQ],
                                                        m[_MTHETA], m[_MPHI], m[_MPSI])
     row[11] = (m[_MLAT] - rc[RC_HOME]) * rc[RC_R]
@@ -267,7 +264,7 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: floa
     wn, we, wd, psi = raw[6] * f, raw[7] * f, raw[8] * f, raw[15]
     row[19], row[20] = rc[RC_EFF], rc[RC_EFF + 1]
     row[21], row[22], row[23], row[24] = -(wn * math.cos(psi) + we * math.sin(psi)), wn, we, wd
-    row[25], row[26] = m[_MH] - h1, m[_MV] - 25.0
+    row[25], row[26] = m[_MH] - h1, m[_MV] - PAPER_V_MPS
     j = 27
     for i in range(diag_idx.shape[0]):
         row[j] = out[diag_idx[i]]
@@ -316,7 +313,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
         save[ns:] = out
         status = kernel.scheme_tick(
             m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ], m[_MTHR], m[_MTHRD], m[_MRHO],
-            h_ref, hd_ref, 0.0, 0.0, 0.0, 25.0, 0.0, 0.0, 0.0, st, prm, out,
+            h_ref, hd_ref, 0.0, 0.0, 0.0, PAPER_V_MPS, 0.0, 0.0, 0.0, st, prm, out,
             -m[_MVD], m[_MHDD], m[_MVDOT])
         if status != kernel.TICK_OK or out[_O_BAD] != 0.0:
             st[:] = save[:ns]
@@ -380,7 +377,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
         t1 = (k + 1) * dt
         h1, _ = _paper_h(t1)
         rec[i, 0], rec[i, 1], rec[i, 2], rec[i, 3], rec[i, 4] = (
-            t1, m[_MH] - h1, m[_MV] - 25.0, de, dthr)
+            t1, m[_MH] - h1, m[_MV] - PAPER_V_MPS, de, dthr)
         if _violates(m, env):
             counters[C_REASON] = STOP_DIVERGED
             return i + 1
@@ -399,7 +396,7 @@ elif COMPILED == "jit":
 
     _dl_mul = njit(_dl_mul)
     hypot2 = njit(hypot2)
-    _paper_h = njit(_paper_h)
+    _paper_h = njit(paper_altitude)
     _measure = njit(_measure)
     _violates = njit(_violates)
     _row = njit(_row)

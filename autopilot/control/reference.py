@@ -111,17 +111,26 @@ class LongitudinalReference:
 # (a) The paper's printed profile
 
 
+#: The paper's airspeed reference V_d (m/s): constant, so every derivative is 0.
+PAPER_V_MPS = 25.0
+
+
+def paper_altitude(t_s: float) -> tuple[float, float]:
+    """(H_d m, Ḣ_d m/s) of the paper's printed profile at t_s ≥ 0 (unchecked: plain arithmetic
+    that autopilot/burst.py compiles too; :func:`paper_profile` checks t_s)."""
+    if t_s <= 10.0:
+        return 15.0 + 0.5 * t_s, 0.5
+    if t_s <= 50.0:
+        return 20.0 + 2.5 * (t_s - 10.0), 2.5
+    return 120.0, 0.0
+
+
 def paper_profile(t_s: float) -> LongitudinalReference:
     """The paper's H_d, V_d (§5.1) and their derivatives at time t_s ≥ 0, exactly as printed."""
     if not (math.isfinite(t_s) and t_s >= 0.0):
         raise ValueError(f"t_s must be a finite time ≥ 0 s, got {t_s!r}")
-    if t_s <= 10.0:
-        h, hd = 15.0 + 0.5 * t_s, 0.5
-    elif t_s <= 50.0:
-        h, hd = 20.0 + 2.5 * (t_s - 10.0), 2.5
-    else:
-        h, hd = 120.0, 0.0
-    return LongitudinalReference(h, hd, 0.0, 0.0, 0.0, 25.0, 0.0, 0.0, 0.0)
+    h, hd = paper_altitude(t_s)
+    return LongitudinalReference(h, hd, 0.0, 0.0, 0.0, PAPER_V_MPS, 0.0, 0.0, 0.0)
 
 
 # ---------------------------------------------------------------------------------------------
