@@ -19,7 +19,8 @@ writes, ``Run()``, the measurement (:meth:`FlywingPlant.measure`'s arithmetic) a
 envelope (:meth:`autopilot.envelope.Envelope.violation`'s bounds), and the logged rows.  Where
 the Python code works on objects (Measurement, Truth, tuples) rather than on floats a compiled
 function could share, the burst carries a copy, marked ``(mirror of …)``: the measurement's
-arithmetic, the wind, the derivative chain and its values, the envelope's bounds and the row;
+arithmetic, the wind, the true derivatives' bookkeeping and values (their difference chain
+is shared), the envelope's bounds and the row;
 ``tests/test_burst.py`` holds them to the originals: missions flown with and without bursts
 give byte-identical CSVs and the same events.  What a burst does not do (an observer restart,
 a non-finite command, a held command) it leaves to Python: it stops before that tick, with the
@@ -46,6 +47,7 @@ from autopilot.control import kernel
 from autopilot.control.reference import PAPER_V_MPS, paper_altitude
 from autopilot.plant.jsbsim_plant import V_DOT_WIND_TAU_S
 from autopilot.plant.properties import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
+from autopilot.sim import difference_chain
 
 Vec = NDArray[np.float64]
 
@@ -115,6 +117,7 @@ else:  # native (the module holds the compiled burst) or interpreted (no bursts)
 
 
 _paper_h = paper_altitude  # (H_d, Ḣ_d); V_d = PAPER_V_MPS, every higher derivative 0
+_chain = difference_chain
 
 
 def _dl_mul(x: float, y: float) -> tuple[float, float]:
@@ -338,19 +341,14 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             rows[int(counters[C_ROWS])] = pend
             counters[C_ROWS] += 1.0
             pending = False
-        # (mirror of TruthDerivatives.update)
+        # (mirror of TruthDerivatives.update, its difference_chain shared)
         hd, v = -m[_MVD], m[_MV]
-        inv = td[TD_INV]
         if td[TD_HAS] == 0.0:
-            h2 = h3 = h4 = v1 = v2 = v3 = 0.0
+            c = (hd, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0)
         else:
-            h2 = (hd - td[0]) * inv
-            h3 = (h2 - td[1]) * inv
-            h4 = (h3 - td[2]) * inv
-            v1 = (v - td[4]) * inv
-            v2 = (v1 - td[5]) * inv
-            v3 = (v2 - td[6]) * inv
-        td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7] = hd, h2, h3, h4, v, v1, v2, v3
+            c = _chain((td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7]), hd, v,
+                       td[TD_INV])
+        td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7] = c
         td[TD_KNOWN_USED], td[TD_KNOWN_USED + 1] = td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1]
         td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1] = out[_O_UH], out[_O_UV]
         td[TD_N] += 1.0
@@ -397,6 +395,7 @@ elif COMPILED == "jit":
     _dl_mul = njit(_dl_mul)
     hypot2 = njit(hypot2)
     _paper_h = njit(paper_altitude)
+    _chain = njit(difference_chain)
     _measure = njit(_measure)
     _violates = njit(_violates)
     _row = njit(_row)

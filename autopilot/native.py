@@ -91,7 +91,7 @@ _PKG = Path(__file__).resolve().parent
 #: What the module is compiled from (relative to the package), in the key in this order.
 SOURCES = ("control/kernel.py", "control/_lie_generated.py", "csvformat.py", "native.py",
            "burst.py", "plant/_cxx_calls.py", "plant/properties.py", "plant/jsbsim_plant.py",
-           "control/reference.py")
+           "control/reference.py", "sim.py")
 
 _A = "f8[:]"  # any layout: a caller's slice is as good as a whole array
 _F8 = ("f8",)

@@ -42,6 +42,21 @@ def initial_state(mission: Mission) -> InitialState:
     )
 
 
+def difference_chain(prev: tuple[float, ...], hd: float, v: float,
+                     inv_dt: float) -> tuple[float, float, float, float, float, float, float,
+                                             float]:
+    """(Ḣ, Ḧ, H⁽³⁾, H⁽⁴⁾, V, V̇, V̈, V⁽³⁾) from this tick's Ḣ ``hd`` and V ``v`` and the
+    previous tick's chain ``prev``, by backward differences at 1/``inv_dt`` (plain float
+    arithmetic: :class:`TruthDerivatives` calls it, and autopilot/burst.py compiles it)."""
+    h2 = (hd - prev[0]) * inv_dt
+    h3 = (h2 - prev[1]) * inv_dt
+    h4 = (h3 - prev[2]) * inv_dt
+    v1 = (v - prev[4]) * inv_dt
+    v2 = (v1 - prev[5]) * inv_dt
+    v3 = (v2 - prev[6]) * inv_dt
+    return (hd, h2, h3, h4, v, v1, v2, v3)
+
+
 class TruthDerivatives:
     """True ė_h … e_h⁽³⁾, ė_v, ë_v and the lumped disturbances D_h, D_v, tick by tick.
 
@@ -90,18 +105,8 @@ class TruthDerivatives:
         the controller computed this tick."""
         hd, v = -m.vd_mps, m.v_mps  # Ḣ is the inertial climb rate (vertical wind moves γ_air)
         prev = self._prev
-        inv = self._inv
-        if prev is None:
-            raw = (hd, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0)
-        else:
-            h2 = (hd - prev[0]) * inv
-            h3 = (h2 - prev[1]) * inv
-            h4 = (h3 - prev[2]) * inv
-            v1 = (v - prev[4]) * inv
-            v2 = (v1 - prev[5]) * inv
-            v3 = (v2 - prev[6]) * inv
-            raw = (hd, h2, h3, h4, v, v1, v2, v3)
-        self._prev = raw
+        self._prev = ((hd, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0) if prev is None
+                      else difference_chain(prev, hd, v, self._inv))
         self._known_used = self._known_prev
         self._known_prev = known_now
         self._ref = ref
