@@ -167,7 +167,11 @@ def cmd_fly(args: argparse.Namespace) -> int:
     plot_points = None if args.no_plots else MAX_PLOT_POINTS
     items = []
     for c in flown:
-        (Path(out) / c).mkdir(parents=True, exist_ok=True)
+        try:
+            (Path(out) / c).mkdir(parents=True, exist_ok=True)
+        except OSError as exc:  # nothing flown yet: nothing lost
+            return _usage(f"--out {out}: cannot create {Path(out) / c}: "
+                          f"{exc.strerror or exc}")
         data = Path(out) / c / f"timeseries.{args.format}"
         items.append(FlightJob(mission, c, args.config, log_rate, args.seed,
                                csv_path=data if args.format == "csv" else None,

@@ -486,7 +486,12 @@ def serve(args: argparse.Namespace) -> int:
     if problem:
         print(f"flywing: {problem}", file=sys.stderr)
         return 2
-    Path(tlog).parent.mkdir(parents=True, exist_ok=True)
+    try:
+        Path(tlog).parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # what the checks above cannot see (a file system that refuses)
+        print(f"flywing: --tlog {tlog}: cannot create its folder: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 2
     try:
         srv = Server(args.mission, args.mavlink or [DEFAULT_ENDPOINT], args.controller,
                      args.config, tlog, key,

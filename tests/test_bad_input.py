@@ -268,3 +268,30 @@ def test_serve_refuses_an_unwritable_log_path_before_it_starts(
     assert f"{option} {bad}: {blocker} exists and is not a directory" in \
         _one_line_no_traceback(err)
     assert not (tmp_path / "ok.tlog").exists()
+
+
+@pytest.mark.parametrize("command", ["fly", "campaign", "serve"])
+def test_a_folder_the_file_system_refuses_to_make_is_a_one_line_error(
+        command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """/proc passes the writability checks made beforehand (as root) but refuses a new folder:
+    the mkdir's own error is the message, exit 2, not a traceback."""
+    bad = Path("/proc/flywing-no-such-folder")
+    if not Path("/proc/self").is_dir() or bad.exists():
+        pytest.skip("no /proc to point at")
+    if command == "fly":
+        args = ["fly", str(_mission(tmp_path)), "--no-plots", "--out", str(bad / "o")]
+        expect = f"--out {bad / 'o'}: cannot create"
+    elif command == "campaign":
+        args = ["campaign", str(MISSIONS / "campaigns" / "smoke.toml"), "--runs", "1",
+                "--out", str(bad / "c")]
+        expect = f"--out {bad / 'c'}: cannot create it"
+    else:
+        args = ["serve", "--duration", "0.01", "--mavlink", "udpout:127.0.0.1:9", "--tlog",
+                str(bad / "t.tlog")]
+        expect = f"--tlog {bad / 't.tlog'}: cannot create its folder"
+    rc, err = _run(capsys, *args)
+    assert rc == 2
+    assert "Traceback" not in err and "a bug in flywing" not in err
+    assert [ln for ln in err.splitlines() if ln.startswith("flywing: ")] == [
+        ln for ln in err.splitlines() if expect in ln], err
+    assert any(expect in ln for ln in err.splitlines()), err

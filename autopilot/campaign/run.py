@@ -294,7 +294,10 @@ def run_campaign(
         raise CampaignError(f"{out} already holds campaign results: --resume to finish "
                             "them, or another --out")
     camp.check_samples(n)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:  # nothing flown yet: nothing lost
+        raise CampaignError(f"--out {out}: cannot create it: {err.strerror or err}") from err
     manifest.write_text(json.dumps({"campaign": str(camp.path), "name": camp.name,
                                     "seed": camp.seed, "runs": n, "digest": digest},
                                    indent=2) + "\n", encoding="utf-8")
