@@ -762,9 +762,7 @@ class _Burst:
         fl.saturated_ticks, fl._sat_run = int(c[burst.C_SAT]), int(c[burst.C_RUN])
         fl.longest_sat_ticks, fl.guard_ticks = int(c[burst.C_LONGEST]), int(c[burst.C_GUARD])
         fl.ref = fl.reference.sample(k_end * dt, dt)
-        add = fl.metrics.add
-        for t, e_h, e_v, e_cmd, t_cmd in self.rec[:done].tolist():
-            add(t, e_h, e_v, e_cmd, t_cmd)
+        fl.metrics.add_block(self.rec[:done], burst.metrics_block)
         prev = Measurement(*self.m_prev.tolist())
         n_m, e_m = sim.position_ne(prev)
         fl.nav_out = fl.navigator.update((k_end - 1) * dt, n_m, e_m, prev.h_m, prev.vn_mps,

@@ -11,8 +11,21 @@ whatever the logging rate, and a flight of any length needs the same memory.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: A :class:`Segment`'s accumulating fields as a float vector for compiled code (None: NaN).
+SEGMENT_FIELDS = ("n", "ss_h", "ss_v", "max_h", "max_v", "first_t", "last_out_h",
+                  "in_after_out_h", "last_out_v", "in_after_out_v")
+#: The command-rate state as a float vector: the previous sample (t, elevator, throttle; t NaN
+#: when none), then the maxima and total variations of :class:`OnlineMetrics`.
+RATE_FIELDS = ("prev_t", "prev_elevator", "prev_throttle", "max_elevator_rate_radps",
+               "max_throttle_rate_ps", "tv_elevator_rad", "tv_throttle")
+#: accumulate(samples, i0, i1, segment, rates, band_h_m, band_v_mps) (see add_block).
+BlockAccumulator = Callable[[Any, int, int, Any, Any, float, float], Any]
 
 
 @dataclass(slots=True)
@@ -119,6 +132,47 @@ class OnlineMetrics:
             if rt > self.max_throttle_rate_ps:
                 self.max_throttle_rate_ps = rt
         self._prev = (t, elevator, throttle)
+
+    def add_block(self, samples: Any, accumulate: BlockAccumulator) -> None:
+        """:meth:`add` for every row of ``samples`` (n × 5 floats: t, e_h, e_v, elevator,
+        throttle; t increasing), by ``accumulate`` — a compiled :meth:`add`
+        (:func:`autopilot.burst.metrics_block`) that takes the rows ``i0 … i1 − 1``, all in
+        one segment, that segment's sums as :data:`SEGMENT_FIELDS` and the command-rate
+        sums as :data:`RATE_FIELDS` (None as NaN), and updates both arrays in place."""
+        n = len(samples)
+        if n == 0:
+            return
+        ts = samples[:, 0]
+        p = self._prev
+        rates = np.array([math.nan, 0.0, 0.0] if p is None else p, dtype=np.float64)
+        rates = np.concatenate((rates, [self.max_elevator_rate_radps, self.max_throttle_rate_ps,
+                                        self.tv_elevator_rad, self.tv_throttle]))
+        seg = np.empty(len(SEGMENT_FIELDS))
+        i0 = 0
+        while i0 < n:
+            # the rows before the next boundary (add() moves on at the first t ≥ it)
+            i1 = n if self._next == math.inf else i0 + int(
+                np.searchsorted(ts[i0:], self._next, side="left"))
+            if i1 > i0:
+                s = self._cur
+                seg[:] = [math.nan if (v := getattr(s, f)) is None else v
+                          for f in SEGMENT_FIELDS]
+                accumulate(samples, i0, i1, seg, rates, self._band_h, self._band_v)
+                x = seg.tolist()
+                s.n = int(x[0])
+                s.ss_h, s.ss_v, s.max_h, s.max_v = x[1], x[2], x[3], x[4]
+                s.first_t, s.last_out_h, s.in_after_out_h, s.last_out_v, s.in_after_out_v = (
+                    None if math.isnan(v) else v for v in x[5:])
+            if i1 < n:
+                self._i += 1
+                self._cur = self.segments[self._i]
+                self._next = (self._bounds[self._i + 1] if self._i + 1 < len(self._bounds)
+                              else math.inf)
+            i0 = i1
+        r = rates.tolist()
+        self._prev = None if math.isnan(r[0]) else (r[0], r[1], r[2])
+        (self.max_elevator_rate_radps, self.max_throttle_rate_ps, self.tv_elevator_rad,
+         self.tv_throttle) = r[3:]
 
     def window(self, t0: float, t1: float = math.inf) -> WindowStats:
         """Stats over [t0, t1); both must be segment boundaries (or t1 = inf)."""

@@ -116,6 +116,7 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("burst", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
      + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A)),
     ("burst", "hypot2", ("f8", "f8")),
+    ("burst", "metrics_block", ("f8[:, :]", "i8", "i8", _A, _A, "f8", "f8")),
 )
 #: Exports that release the GIL around the call, as numba's ``nogil=True`` does under the JIT
 #: (the CSV writer's background thread formats while the flight goes on).

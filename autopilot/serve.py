@@ -51,7 +51,8 @@ DEFAULT_ENDPOINT = "udpout:127.0.0.1:14550"
 #: and otherwise every STREAMER_POLL_S.
 BRIDGE_PERIOD_S = 0.01
 #: ``fly --mavlink`` (a scripted flight: setpoints are refused) ticks its bridge when something
-#: is due and otherwise looks for ground-station requests every 50 ms of simulated time.
+#: is due and otherwise looks for ground-station requests 50 ms of simulated time after its
+#: last tick (a request waits at most that; 10 Hz ATTITUDE ticks poll on their way).
 STREAMER_POLL_S = 0.05
 SIGNING_ENV = "FLYWING_MAVLINK_KEY"
 #: The link-loss timeout should span this many ground-station heartbeat periods (1 s of wall
@@ -321,6 +322,10 @@ class EventForwarder:
         self._log: EventLog | None = None
         self._cursor = 0
 
+    def pending(self, fl: Flight) -> bool:
+        """Whether ``fl`` recorded events that :meth:`forward` has not looked at yet."""
+        return self._log is not fl.log or self._cursor < len(fl.log)
+
     def forward(self, bridge: MavlinkBridge, fl: Flight) -> None:
         """Send the events ``fl`` recorded since the last call (a new flight starts over)."""
         if self._log is not fl.log:
@@ -343,7 +348,8 @@ class TelemetryStreamer:
         self._flight: Flight | None = None
         self._events = EventForwarder()
         self._every = 1  # the bridge may tick every this many control ticks …
-        self._poll_every = 1  # … and does at least every this many (to read requests)
+        self._poll_every = 1  # … and does at least every this many (to read requests) …
+        self._ticked = 0  # … after the period it last did
 
     @property
     def bridge(self) -> MavlinkBridge | None:
@@ -352,10 +358,25 @@ class TelemetryStreamer:
 
     def next_tick(self, fl: Flight) -> int:
         """The next tick at which :meth:`on_tick` acts (the loop may fly the ticks before it
-        without calling it): the next stream period, or the next tick for a new flight."""
-        if self._flight is not fl:
+        without calling it): the first stream period at which an event is waiting, the
+        bridge is busy or it polls; the next tick for a new flight.
+
+        Exact, not a bound: the bridge's state changes only in :meth:`on_tick` and events
+        are recorded only by ticks the loop flies in Python (after each of which it calls
+        :meth:`on_tick`), so the periods skipped are ones at which :meth:`on_tick` would
+        have returned at once.
+        """
+        if self._flight is not fl or fl.diverged is not None or self._bridge is None:
             return fl.sim.k + 1
-        return (fl.sim.k // self._every + 1) * self._every
+        every, k = self._every, fl.sim.k
+        nxt = (k // every + 1) * every
+        if self._events.pending(fl):
+            return nxt
+        poll = self._ticked + self._poll_every
+        busy, dt = self._bridge.busy, fl.dt_s
+        while nxt < poll and not busy(nxt * dt):  # the same test as on_tick's
+            nxt += every
+        return nxt
 
     def on_tick(self, fl: Flight) -> None:
         """Loop hook, called after every tick (or at least at every :meth:`next_tick`)."""
@@ -374,9 +395,10 @@ class TelemetryStreamer:
         if k % self._every and fl.diverged is None and not new_flight:
             return
         self._events.forward(self._bridge, fl)
-        if (not new_flight and fl.diverged is None and k % self._poll_every
+        if (not new_flight and fl.diverged is None and k - self._ticked < self._poll_every
                 and not self._bridge.busy(k * fl.dt_s)):
             return  # nothing to send: build the telemetry only when it goes out, or to poll
+        self._ticked = k - k % self._every  # (on the period grid: a new flight's first tick)
         self._bridge.tick(telemetry(fl, self._vehicle))
 
     __call__ = on_tick  # the object is the loop's hook (TickHook), with its next_tick

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -108,3 +109,40 @@ def test_streamed_csv_equals_kept_rows(tmp_path: Path) -> None:
     write_csv(kept, r2)
     assert streamed.read_bytes() == kept.read_bytes()
     assert summarise(mission, r1)["e_h_rms_m"] == summarise(mission, r2)["e_h_rms_m"]
+
+
+def _state(m: OnlineMetrics) -> tuple[object, ...]:
+    return (repr(m.segments), m._prev, m._i, m.max_elevator_rate_radps, m.max_throttle_rate_ps,
+            m.tv_elevator_rad, m.tv_throttle)
+
+
+@pytest.mark.parametrize("accumulate", ["compiled", "python"])
+def test_a_block_of_samples_adds_what_add_adds_sample_by_sample(accumulate: str) -> None:
+    """OnlineMetrics.add_block with burst.metrics_block (a burst's metrics) leaves every
+    segment, rate and total variation with add()'s bits: blocks that cross boundaries, start
+    and end on them, hold a non-finite sample, go in and out of the settling bands."""
+    from autopilot import burst
+
+    fn = burst.metrics_block if accumulate == "compiled" else burst._metrics_block_py
+    rng = np.random.default_rng(7)
+    n = 3000
+    samples = np.column_stack((
+        np.arange(1, n + 1) * 0.001,
+        rng.normal(0.0, 0.06, n) * np.where(rng.random(n) < 0.02, 20.0, 1.0),
+        rng.normal(0.0, 0.02, n),
+        rng.normal(0.0, 0.1, n),
+        rng.uniform(0.0, 1.0, n),
+    ))
+    samples[1234, 2] = math.nan  # a diverging tick's values are not averaged
+    bounds = [0.5, 1.0, 1.0005, 2.5, 2.7]
+    one, blocks = OnlineMetrics(bounds, 0.05, 0.02), OnlineMetrics(bounds, 0.05, 0.02)
+    one.add(0.0, 0.1, 0.0, 0.0, 0.5, commanded=False)
+    blocks.add(0.0, 0.1, 0.0, 0.0, 0.5, commanded=False)
+    for row in samples.tolist():
+        one.add(*row)
+    cuts = [0, 1, 7, 499, 500, 1000, 1001, 1700, 2699, 2700, n]  # 500: t = 0.501
+    for a, b in itertools.pairwise(cuts):
+        blocks.add_block(samples[a:b], fn)
+    assert _state(blocks) == _state(one)
+    assert one.segments[2].n == 1 and one.segments[3].n > 0  # t = 1.0 alone in [1, 1.0005)
+    assert one.segments[1].in_after_out_h is not None  # the bands were left and re-entered

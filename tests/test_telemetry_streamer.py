@@ -22,6 +22,8 @@ import pytest
 from bridge_client import FakeVehicle
 
 os.environ.setdefault("MAVLINK20", "1")
+import itertools
+
 from pymavlink.dialects.v20 import common as mavlink
 
 import autopilot.serve as serve
@@ -208,3 +210,66 @@ def test_streams_due_at_one_tick_share_datagrams_packet_for_packet() -> None:
     assert {mavlink.mavlink_map[i].msgname for i in tm.DEFAULT_RATES_HZ} <= set(got)
     assert [m.get_seq() for m in (mavlink.MAVLink(None).parse_buffer(b"".join(packets))
                                   or [])] == list(range(len(packets)))
+
+
+def test_next_tick_names_exactly_the_next_tick_the_streamer_acts_at() -> None:
+    """The loop flies the ticks before ``next_tick`` without calling the streamer (in bursts),
+    so on_tick, called at every tick, must act (tick its bridge or send an event) at exactly
+    the tick that next_tick named after the previous call, and at no other: through the
+    first seconds (every stream's start) and a throttle fault at 15.0234 s (its STATUSTEXT)."""
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.setblocking(False)
+    streamer = serve.TelemetryStreamer([f"udpout:127.0.0.1:{gcs.getsockname()[1]}"])
+    acts = [0]
+    acted_at: list[int] = []
+    wrong: list[tuple[int, int | None, bool]] = []
+    predicted: list[int | None] = [None]
+
+    def hook(fl: Flight) -> None:
+        before = acts[0]
+        streamer.on_tick(fl)
+        bridge = streamer.bridge
+        assert bridge is not None
+        if not getattr(bridge, "_counted", False):  # count what the bridge is asked to do
+            tick, text = bridge.tick, bridge.statustext
+
+            def counted_tick(t: Any) -> None:
+                acts[0] += 1
+                tick(t)
+
+            def counted_text(*a: Any, **kw: Any) -> None:
+                acts[0] += 1
+                text(*a, **kw)
+
+            bridge.tick, bridge.statustext = counted_tick, counted_text  # type: ignore
+            bridge._counted = True  # type: ignore[attr-defined]
+        acted = acts[0] != before
+        k = fl.sim.k
+        if acted:
+            acted_at.append(k)
+        if predicted[0] is not None and acted != (k == predicted[0]):
+            wrong.append((k, predicted[0], acted))
+        nxt = predicted[0] = streamer.next_tick(fl)
+        assert nxt > k
+        while True:
+            try:
+                gcs.recv(65536)
+            except BlockingIOError:
+                break
+
+    ms = load_mission(REPO / "missions" / "paper.toml")
+    # the fault between two bridge periods: its event waits for the next one
+    ms = replace(ms, duration_s=16.0, faults=(replace(ms.faults[0], at_s=15.0234),))
+    try:
+        fly(ms, "ccntsm-hsmo", keep_rows=False, on_tick=hook)
+    finally:
+        streamer.close()
+        gcs.close()
+    assert not wrong, f"ticks where on_tick and next_tick disagree (k, named, acted): {wrong[:5]}"
+    # it acted on ~20 ticks a simulated second (10 Hz ATTITUDE and the 50 ms polls between),
+    # and at the period after the fault's tick: its STATUSTEXT is not held back to a poll
+    assert 15 * 16 <= len(acted_at) <= 25 * 16
+    assert 15030 in acted_at  # (neither a stream nor a poll is due then)
+    gaps = [b - a for a, b in itertools.pairwise(acted_at)]
+    assert max(gaps) <= round(serve.STREAMER_POLL_S / 0.001)  # a request waits at most a poll
