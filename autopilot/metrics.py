@@ -65,8 +65,8 @@ class OnlineMetrics:
     band_h_m, band_v_mps: settling bands.
     """
 
-    __slots__ = ("_band_h", "_band_v", "_bounds", "_cur", "_i", "_next", "_prev",
-                 "max_elevator_rate_radps", "max_throttle_rate_ps", "segments",
+    __slots__ = ("_band_h", "_band_v", "_bounds", "_cur", "_i", "_next", "_prev", "_rates_buf",
+                 "_seg_buf", "max_elevator_rate_radps", "max_throttle_rate_ps", "segments",
                  "tv_elevator_rad", "tv_throttle")
 
     def __init__(self, boundaries_s: Sequence[float], band_h_m: float, band_v_mps: float
@@ -84,6 +84,8 @@ class OnlineMetrics:
         #: Total variation of the commands (Σ |Δδe| in rad, Σ |Δδt|): control activity.
         self.tv_elevator_rad = 0.0
         self.tv_throttle = 0.0
+        self._seg_buf = np.empty(len(SEGMENT_FIELDS))  # add_block's vectors
+        self._rates_buf = np.empty(len(RATE_FIELDS))
 
     def add(self, t: float, e_h: float, e_v: float, elevator: float, throttle: float,
             commanded: bool = True) -> None:
@@ -142,27 +144,32 @@ class OnlineMetrics:
         n = len(samples)
         if n == 0:
             return
-        ts = samples[:, 0]
-        p = self._prev
-        rates = np.array([math.nan, 0.0, 0.0] if p is None else p, dtype=np.float64)
-        rates = np.concatenate((rates, [self.max_elevator_rate_radps, self.max_throttle_rate_ps,
-                                        self.tv_elevator_rad, self.tv_throttle]))
-        seg = np.empty(len(SEGMENT_FIELDS))
+        nan, p = math.nan, self._prev
+        rates = self._rates_buf
+        rates[:] = (*((nan, 0.0, 0.0) if p is None else p), self.max_elevator_rate_radps,
+                    self.max_throttle_rate_ps, self.tv_elevator_rad, self.tv_throttle)
+        seg = self._seg_buf
         i0 = 0
         while i0 < n:
             # the rows before the next boundary (add() moves on at the first t ≥ it)
-            i1 = n if self._next == math.inf else i0 + int(
-                np.searchsorted(ts[i0:], self._next, side="left"))
+            if self._next > samples[n - 1, 0]:
+                i1 = n
+            else:
+                i1 = i0 + int(np.searchsorted(samples[i0:, 0], self._next, side="left"))
             if i1 > i0:
                 s = self._cur
-                seg[:] = [math.nan if (v := getattr(s, f)) is None else v
-                          for f in SEGMENT_FIELDS]
+                seg[:] = (s.n, s.ss_h, s.ss_v, s.max_h, s.max_v,
+                          nan if s.first_t is None else s.first_t,
+                          nan if s.last_out_h is None else s.last_out_h,
+                          nan if s.in_after_out_h is None else s.in_after_out_h,
+                          nan if s.last_out_v is None else s.last_out_v,
+                          nan if s.in_after_out_v is None else s.in_after_out_v)
                 accumulate(samples, i0, i1, seg, rates, self._band_h, self._band_v)
                 x = seg.tolist()
                 s.n = int(x[0])
                 s.ss_h, s.ss_v, s.max_h, s.max_v = x[1], x[2], x[3], x[4]
                 s.first_t, s.last_out_h, s.in_after_out_h, s.last_out_v, s.in_after_out_v = (
-                    None if math.isnan(v) else v for v in x[5:])
+                    None if v != v else v for v in x[5:])  # (v != v: NaN, None)
             if i1 < n:
                 self._i += 1
                 self._cur = self.segments[self._i]
@@ -170,7 +177,7 @@ class OnlineMetrics:
                               else math.inf)
             i0 = i1
         r = rates.tolist()
-        self._prev = None if math.isnan(r[0]) else (r[0], r[1], r[2])
+        self._prev = None if r[0] != r[0] else (r[0], r[1], r[2])
         (self.max_elevator_rate_radps, self.max_throttle_rate_ps, self.tv_elevator_rad,
          self.tv_throttle) = r[3:]
 

@@ -51,9 +51,11 @@ DEFAULT_ENDPOINT = "udpout:127.0.0.1:14550"
 #: and otherwise every STREAMER_POLL_S.
 BRIDGE_PERIOD_S = 0.01
 #: ``fly --mavlink`` (a scripted flight: setpoints are refused) ticks its bridge when something
-#: is due and otherwise looks for ground-station requests 50 ms of simulated time after its
-#: last tick (a request waits at most that; 10 Hz ATTITUDE ticks poll on their way).
-STREAMER_POLL_S = 0.05
+#: is due and otherwise looks for ground-station requests this long (simulated) after its last
+#: tick, or at the next BRIDGE_PERIOD_S when that tick read something (an exchange under way
+#: goes at the bridge's pace).  So an idle link costs no tick besides the 10 Hz ATTITUDE's,
+#: and a first request waits at most 0.1 s of simulated time.
+STREAMER_POLL_S = 0.1
 SIGNING_ENV = "FLYWING_MAVLINK_KEY"
 #: The link-loss timeout should span this many ground-station heartbeat periods (1 s of wall
 #: clock each, ``--speed`` s of simulated time), as ArduPlane's 5 s spans five at real time.
@@ -348,8 +350,8 @@ class TelemetryStreamer:
         self._flight: Flight | None = None
         self._events = EventForwarder()
         self._every = 1  # the bridge may tick every this many control ticks …
-        self._poll_every = 1  # … and does at least every this many (to read requests) …
-        self._ticked = 0  # … after the period it last did
+        self._poll_every = 1  # … and does at least every this many (to read requests)
+        self._poll_at = 0  # the tick at which it looks for requests next, if nothing is due
 
     @property
     def bridge(self) -> MavlinkBridge | None:
@@ -372,7 +374,7 @@ class TelemetryStreamer:
         nxt = (k // every + 1) * every
         if self._events.pending(fl):
             return nxt
-        poll = self._ticked + self._poll_every
+        poll = self._poll_at
         busy, dt = self._bridge.busy, fl.dt_s
         while nxt < poll and not busy(nxt * dt):  # the same test as on_tick's
             nxt += every
@@ -395,11 +397,12 @@ class TelemetryStreamer:
         if k % self._every and fl.diverged is None and not new_flight:
             return
         self._events.forward(self._bridge, fl)
-        if (not new_flight and fl.diverged is None and k - self._ticked < self._poll_every
+        if (not new_flight and fl.diverged is None and k < self._poll_at
                 and not self._bridge.busy(k * fl.dt_s)):
             return  # nothing to send: build the telemetry only when it goes out, or to poll
-        self._ticked = k - k % self._every  # (on the period grid: a new flight's first tick)
-        self._bridge.tick(telemetry(fl, self._vehicle))
+        heard = self._bridge.tick(telemetry(fl, self._vehicle))
+        # (from the period grid: a new flight's first tick is not on it)
+        self._poll_at = k - k % self._every + (self._every if heard else self._poll_every)
 
     __call__ = on_tick  # the object is the loop's hook (TickHook), with its next_tick
 

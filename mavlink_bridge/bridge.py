@@ -398,8 +398,10 @@ class MavlinkBridge:
         """The link-loss failsafe is in force (no GCS HEARTBEAT for FS_LONG_TIMEOUT)."""
         return self._link_lost
 
-    def tick(self, telemetry: VehicleTelemetry) -> None:
-        """One control tick: receive and dispatch, then send what is due."""
+    def tick(self, telemetry: VehicleTelemetry) -> int:
+        """One control tick: receive and dispatch, then send what is due; returns how many
+        datagrams it read (a caller that ticks only when something is due may look again
+        sooner while a ground station is talking)."""
         if self._closed:
             raise RuntimeError("MavlinkBridge.tick() after close()")
         if not isinstance(telemetry, VehicleTelemetry):
@@ -411,6 +413,7 @@ class MavlinkBridge:
             now = max(signing_timestamp_now(), self._checker.timestamp)
             for enc in self._encoders:
                 enc.advance_signing_clock(now)
+        heard = self._counters.datagrams_received
         self._receive()
         self._serve_param_streams()
         self._mission.tick()
@@ -420,6 +423,7 @@ class MavlinkBridge:
         self._flush_statustexts()
         if self._tlog is not None:
             self._tlog.maybe_flush()
+        return self._counters.datagrams_received - heard
 
     @property
     def vehicle(self) -> Vehicle:

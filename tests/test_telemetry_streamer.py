@@ -35,6 +35,7 @@ from mavlink_bridge.bridge import MAX_DATAGRAM_BYTES, coalesce
 
 REPO = Path(__file__).resolve().parents[1]
 REQUEST_AT_TICK = 1503  # a request sent between two polls (t = 1.503 s)
+POLL_TICKS = round(serve.STREAMER_POLL_S / 0.001)  # the idle poll, in the paper's 1 ms ticks
 
 
 def _fly_streaming(duration_s: float) -> tuple[Counter[str], dict[str, Any]]:
@@ -56,8 +57,8 @@ def _fly_streaming(duration_s: float) -> tuple[Counter[str], dict[str, Any]]:
         streamer.on_tick(fl)
         assert streamer.bridge is not None
         vehicle = streamer.bridge.local_addresses[0]
-        if fl.k == 49:  # ATTITUDE at 40 Hz, a period the 50 ms poll does not divide, asked
-            # for just before a tick that polls in both modes (t = 50 ms)
+        if fl.k == POLL_TICKS - 1:  # ATTITUDE at 40 Hz, a period the poll does not divide,
+            # asked for just before a tick that polls in both modes (t = STREAMER_POLL_S)
             cmd = asker.command_long_encode(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                             mavlink.MAVLINK_MSG_ID_ATTITUDE, 25_000, 0, 0, 0,
                                             0, 0)
@@ -93,7 +94,7 @@ def test_skipping_idle_bridge_ticks_sends_the_same_streams(monkeypatch: pytest.M
     every, every_seen = _fly_streaming(3.0)
     streams = {mavlink.mavlink_map[i].msgname for i in tm.DEFAULT_RATES_HZ}
     assert {k: lazy[k] for k in streams} == {k: every[k] for k in streams}
-    # the default 1 Hz heartbeat, and ATTITUDE at 10 Hz until t = 50 ms, then at the 40 Hz
+    # the default 1 Hz heartbeat, and ATTITUDE at 10 Hz until the first poll, then at the 40 Hz
     # asked for (on the 10 ms bridge grid the 25 ms period comes out 40 per second)
     assert lazy["HEARTBEAT"] in (3, 4)
     assert 110 <= lazy["ATTITUDE"] <= 121
@@ -105,8 +106,7 @@ def test_a_request_is_answered_within_one_poll() -> None:
     _, seen = _fly_streaming(2.0)
     tick = seen["answered_at_tick"]
     assert tick is not None, "the L_OH request was never answered"
-    poll_ticks = round(serve.STREAMER_POLL_S / 0.001)
-    assert 0 <= tick - REQUEST_AT_TICK <= poll_ticks
+    assert 0 <= tick - REQUEST_AT_TICK <= POLL_TICKS
     assert math.isclose(seen["value"], 2000.0)  # the default configuration's L_oh
 
 
@@ -216,13 +216,16 @@ def test_next_tick_names_exactly_the_next_tick_the_streamer_acts_at() -> None:
     """The loop flies the ticks before ``next_tick`` without calling the streamer (in bursts),
     so on_tick, called at every tick, must act (tick its bridge or send an event) at exactly
     the tick that next_tick named after the previous call, and at no other: through the
-    first seconds (every stream's start) and a throttle fault at 15.0234 s (its STATUSTEXT)."""
+    first seconds (every stream's start), a ground station's heartbeat every second, and a
+    throttle fault at 15.0234 s (its STATUSTEXT)."""
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))
     gcs.setblocking(False)
     streamer = serve.TelemetryStreamer([f"udpout:127.0.0.1:{gcs.getsockname()[1]}"])
+    asker = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     acts = [0]
     acted_at: list[int] = []
+    heard_at: list[int] = []
     wrong: list[tuple[int, int | None, bool]] = []
     predicted: list[int | None] = [None]
 
@@ -234,9 +237,12 @@ def test_next_tick_names_exactly_the_next_tick_the_streamer_acts_at() -> None:
         if not getattr(bridge, "_counted", False):  # count what the bridge is asked to do
             tick, text = bridge.tick, bridge.statustext
 
-            def counted_tick(t: Any) -> None:
+            def counted_tick(t: Any) -> int:
                 acts[0] += 1
-                tick(t)
+                heard = tick(t)
+                if heard:
+                    heard_at.append(round(t.time_s * 1000))
+                return heard
 
             def counted_text(*a: Any, **kw: Any) -> None:
                 acts[0] += 1
@@ -252,6 +258,10 @@ def test_next_tick_names_exactly_the_next_tick_the_streamer_acts_at() -> None:
             wrong.append((k, predicted[0], acted))
         nxt = predicted[0] = streamer.next_tick(fl)
         assert nxt > k
+        if k % 1000 == 503:  # the ground station's heartbeat, between two bridge periods
+            hb = asker.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                        0, 0, mavlink.MAV_STATE_ACTIVE)
+            gcs.sendto(hb.pack(asker), bridge.local_addresses[0])
         while True:
             try:
                 gcs.recv(65536)
@@ -267,9 +277,15 @@ def test_next_tick_names_exactly_the_next_tick_the_streamer_acts_at() -> None:
         streamer.close()
         gcs.close()
     assert not wrong, f"ticks where on_tick and next_tick disagree (k, named, acted): {wrong[:5]}"
-    # it acted on ~20 ticks a simulated second (10 Hz ATTITUDE and the 50 ms polls between),
-    # and at the period after the fault's tick: its STATUSTEXT is not held back to a poll
-    assert 15 * 16 <= len(acted_at) <= 25 * 16
+    # it acted on ~10 ticks a simulated second (10 Hz ATTITUDE, polling on its way) and ~1 more
+    # after each heartbeat; at the period after the fault's tick (its STATUSTEXT is not held
+    # back to a poll); never more than a poll apart
+    assert 10 * 16 <= len(acted_at) <= 13 * 16
     assert 15030 in acted_at  # (neither a stream nor a poll is due then)
     gaps = [b - a for a, b in itertools.pairwise(acted_at)]
     assert max(gaps) <= round(serve.STREAMER_POLL_S / 0.001)  # a request waits at most a poll
+    # every heartbeat was read (within a poll), and a tick that read something looks again at
+    # the next bridge period: an exchange goes at the bridge's pace
+    assert len(heard_at) == 16
+    assert all(503 < h % 1000 <= 503 + round(serve.STREAMER_POLL_S / 0.001) for h in heard_at)
+    assert all(h + 10 in acted_at for h in heard_at)
