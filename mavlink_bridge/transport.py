@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import ipaddress
+import operator
 import re
 import socket
 import struct
@@ -26,6 +27,12 @@ from typing import Any, BinaryIO, Literal
 from pymavlink.dialects.v20 import common as mavlink
 
 from mavlink_bridge.types import BridgeCounters
+
+_mcrf4xx: Callable[[bytes, int], int] | None
+try:  # pymavlink's own fast CRC (a dependency of pymavlink; its pure-Python one otherwise)
+    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
+except ImportError:  # pragma: no cover - only where fastcrc cannot be installed
+    _mcrf4xx = None
 
 Address = tuple[str, int]
 
@@ -356,6 +363,10 @@ def _frame_shape(data: bytes, start: int) -> tuple[int | None, int, bool]:
 # --------------------------------------------------------------------------- encoding
 
 
+#: Payload layouts by message class, made at a class's first packet.
+_LAYOUTS: dict[type, _Layout] = {}
+
+
 class _Capture:
     """File-like sink that keeps the last packet pymavlink writes."""
 
@@ -366,15 +377,63 @@ class _Capture:
         self.last = bytes(data)
 
 
+_V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id
+_CRC = struct.Struct("<H")
+_FORMAT_ITEM = re.compile(r"(\d*)([a-zA-Z?])")
+
+
+class _Layout:
+    """How a message class's fields become its payload: what its generated ``pack`` does."""
+
+    __slots__ = ("expand", "extra", "fields", "msg_id", "struct")
+
+    def __init__(self, msg: Any) -> None:
+        cls = type(msg)
+        names = list(cls.ordered_fieldnames)
+        items = _FORMAT_ITEM.findall(cls.unpacker.format.lstrip("<"))
+        if len(items) != len(names):
+            raise ValueError(f"{cls.__name__}: {len(items)} format items for {len(names)} fields")
+        # an array field goes in element by element, a char array (``Ns``) as one bytes value:
+        # the raw bytes pymavlink keeps beside the decoded text, where it keeps them
+        self.expand = tuple(n > 0 and code != "s"
+                            for n, (_, code) in zip(cls.array_lengths, items, strict=True))
+        names = [f"_{n}_raw" if code == "s" and hasattr(msg, f"_{n}_raw") else n
+                 for n, (_, code) in zip(names, items, strict=True)]
+        self.fields = operator.attrgetter(*names) if len(names) > 1 else (
+            lambda m, _n=names[0]: (getattr(m, _n),))
+        self.struct = cls.unpacker
+        self.msg_id = cls.id
+        self.extra = bytes([cls.crc_extra])
+
+    def payload(self, msg: Any) -> bytes:
+        values = self.fields(msg)
+        if not any(self.expand):
+            return bytes(self.struct.pack(*values))
+        flat: list[Any] = []
+        for v, expand in zip(values, self.expand, strict=True):
+            if expand:
+                flat.extend(v)
+            else:
+                flat.append(v)
+        return bytes(self.struct.pack(*flat))
+
+
 class Encoder:
     """Packs messages as MAVLink 2 with our system/component id, signed when keyed.
 
-    One per link, so that each link has its own sequence numbers.
+    One per link, so that each link has its own sequence numbers.  Unsigned packets are
+    framed here, byte for byte as pymavlink frames them (its payload layout, the trailing
+    zeros of MAVLink 2 dropped, CRC-16/MCRF4XX with the message's CRC extra) at a quarter
+    of the cost of ``MAVLink.send``, which is general (MAVLink 1, signing, callbacks);
+    signed ones, and every packet when fastcrc (pymavlink's CRC) is missing, go through
+    pymavlink.  ``tests/test_bridge_units.py`` holds the two to the same bytes for every
+    message of the dialect.
     """
 
     def __init__(self, sysid: int, compid: int, key: bytes | None, link_id: int = 0) -> None:
         self._sink = _Capture()
         self.mav = mavlink.MAVLink(self._sink, sysid, compid)
+        self._fast = key is None and _mcrf4xx is not None
         if key is not None:
             self.mav.signing.secret_key = key
             self.mav.signing.sign_outgoing = True
@@ -382,8 +441,25 @@ class Encoder:
             self.mav.signing.timestamp = signing_timestamp_now()
 
     def pack(self, msg: Any) -> bytes:
-        self.mav.send(msg)
-        return self._sink.last
+        """``msg`` as the next packet of this link (its sequence number taken)."""
+        if not self._fast:
+            self.mav.send(msg)
+            return self._sink.last
+        layout = _LAYOUTS.get(type(msg))
+        if layout is None:
+            layout = _LAYOUTS[type(msg)] = _Layout(msg)
+        payload = layout.payload(msg).rstrip(b"\0")
+        if not payload:
+            payload = b"\0"  # (pymavlink keeps one byte of an all-zero payload)
+        mav = self.mav
+        seq, msg_id = mav.seq, layout.msg_id
+        frame = _V2_HEADER.pack(0xFD, len(payload), 0, 0, seq, mav.srcSystem,
+                                mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16) + payload
+        assert _mcrf4xx is not None
+        crc = _mcrf4xx(layout.extra, _mcrf4xx(frame[1:], 0xFFFF))
+        mav.seq = (seq + 1) % 256
+        mav.total_packets_sent += 1
+        return frame + _CRC.pack(crc)
 
     def advance_signing_clock(self, timestamp: int) -> None:
         """Keep outgoing signatures at or after ``timestamp`` (10 µs units)."""

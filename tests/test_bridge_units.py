@@ -7,7 +7,9 @@ import hashlib
 import math
 import struct
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -407,3 +409,55 @@ def test_float32_decimal() -> None:
     assert _float32_decimal(1.5) == 1.5
     third = struct.unpack("<f", struct.pack("<f", 1 / 3))[0]
     assert struct.pack("<f", _float32_decimal(third)) == struct.pack("<f", third)
+
+
+_INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-32768, 32767),
+               "uint16_t": (0, 65535), "int32_t": (-2**31, 2**31 - 1),
+               "uint32_t": (0, 2**32 - 1), "int64_t": (-2**63, 2**63 - 1),
+               "uint64_t": (0, 2**64 - 1), "uint8_t_mavlink_version": (0, 255)}
+
+
+def _random_field(rng: Any, ftype: str, length: int, zero: bool) -> Any:
+    """A value of a MAVLink field: ``zero`` gives zeros (trailing ones are cut in MAVLink 2)."""
+    def one() -> Any:
+        if ftype in ("float", "double"):
+            return 0.0 if zero else float(rng.choice([rng.normal() * 1e3, math.nan, -0.0, 1.5]))
+        lo, hi = _INT_RANGES[ftype]
+        return 0 if zero else int(rng.integers(lo, hi, endpoint=True, dtype=np.uint64)
+                                  if lo == 0 and hi == 2**64 - 1 else rng.integers(lo, hi + 1))
+    if ftype == "char":
+        n = max(1, length)
+        return b"" if zero else bytes(rng.integers(65, 91, int(rng.integers(1, n + 1))).tolist())
+    return [one() for _ in range(length)] if length else one()
+
+
+def test_the_encoder_frames_every_message_of_the_dialect_as_pymavlink_does() -> None:
+    """Encoder.pack (its own MAVLink 2 framing when unsigned) gives pymavlink's bytes for
+    every message of the common dialect, with random fields, all-zero ones (a payload cut
+    to one byte), zero tails (cut), NaN and −0.0; sequence numbers wrap alike."""
+    from mavlink_bridge.transport import Encoder, _mcrf4xx
+
+    if _mcrf4xx is None:
+        pytest.skip("without fastcrc every packet goes through pymavlink")
+    rng = np.random.default_rng(20261222)
+    ours = Encoder(1, 1, None)
+    assert ours._fast
+    ref = mavlink.MAVLink(None, 1, 1)
+    classes = sorted(mavlink.mavlink_map.values(), key=lambda c: c.id)
+    assert len(classes) > 200
+    n = 0
+    for cls in classes:
+        lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+        types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+        for case in ("random", "zeros", "zero tail"):
+            args = []
+            for i, name in enumerate(cls.fieldnames):
+                zero = case == "zeros" or (case == "zero tail" and i >= len(cls.fieldnames) // 2)
+                args.append(_random_field(rng, types[name], lengths[name], zero))
+            msg = cls(*args)
+            expected = msg.pack(ref)
+            ref.seq = (ref.seq + 1) % 256
+            got = ours.pack(msg)
+            assert got == expected, f"{cls.msgname} ({case}): {got.hex()} != {expected.hex()}"
+            n += 1
+    assert n == 3 * len(classes) and ours.mav.seq == n % 256
