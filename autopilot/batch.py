@@ -102,15 +102,21 @@ def run_batch(
     jobs: int = 1,
     progress: Callable[[int, float], None] | None = None,
     done: Callable[[int, R], None] | None = None,
+    order: Sequence[int] | None = None,
 ) -> list[R]:
     """``[work(item, …) for item in items]``, in ``jobs`` worker processes (1: here).
 
     progress(index, fraction): how far item ``index`` is; done(index, result): called in
     order of index as soon as an item and every one before it have finished.  An
-    exception of any item is raised here (the other items are cancelled).
+    exception of any item is raised here (the other items are cancelled).  ``order``: the
+    indices in the order the workers should start them (the longest first keeps every core
+    busy to the end); the results and ``done`` stay in index order.
     """
     if jobs < 1:
         raise ValueError(f"jobs must be ≥ 1, got {jobs}")
+    start = list(range(len(items))) if order is None else list(order)
+    if sorted(start) != list(range(len(items))):
+        raise ValueError(f"order must be a permutation of 0 … {len(items) - 1}, got {start}")
     results: list[Any] = [None] * len(items)
     if jobs == 1 or len(items) <= 1:
         for i, item in enumerate(items):
@@ -124,8 +130,7 @@ def run_batch(
     told = 0
     with cf.ProcessPoolExecutor(max_workers=min(jobs, len(items)), mp_context=ctx,
                                 initializer=_init_worker, initargs=(q, os.getpid())) as pool:
-        futures = {pool.submit(_run_in_worker, work, i, item): i
-                   for i, item in enumerate(items)}
+        futures = {pool.submit(_run_in_worker, work, i, items[i]): i for i in start}
         pending = set(futures)
         try:
             while pending:

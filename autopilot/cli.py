@@ -7,6 +7,7 @@ import functools
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -209,9 +210,15 @@ def cmd_fly(args: argparse.Namespace) -> int:
                 report(i, r)
                 results.append(r)
         else:
-            results = run_batch(fly_job, items, jobs=jobs, progress=line.update, done=report)
+            if not args.no_plots and jobs > 1:  # this process waits meanwhile: import now
+                from autopilot.report import preload_plotting
+
+                threading.Thread(target=preload_plotting, name="flywing-preload-plots",
+                                 daemon=True).start()
+            results = run_batch(fly_job, items, jobs=jobs, progress=line.update, done=report,
+                                order=_longest_first(flown))
         line.close()
-        run = write_run(Path(out), mission, results, plots=not args.no_plots)
+        run = write_run(Path(out), mission, results, plots=not args.no_plots, jobs=jobs)
         print()
         print((Path(out) / "comparison.md").read_text(encoding="utf-8"))
         print(f"results in {out}", flush=True)
@@ -227,6 +234,14 @@ def cmd_fly(args: argparse.Namespace) -> int:
         print(f"expectations failed for: {', '.join(failed)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _longest_first(controllers: Sequence[str]) -> list[int]:
+    """The flights' indices, those flown tick by tick (no compiled bursts) first."""
+    from autopilot import controllers as registry
+
+    return sorted(range(len(controllers)),
+                  key=lambda i: registry.get(controllers[i]).compiled_tick)
 
 
 def _usage(message: str) -> int:

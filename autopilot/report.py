@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import csv
 import hashlib
 import json
 import math
+import multiprocessing as mp
 import subprocess
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -286,38 +288,72 @@ def _plot_columns(r: FlightResult, wanted: Sequence[str]) -> dict[str, np.ndarra
     return {n: np.array(v) for n, v in zip(names, out, strict=True)}
 
 
-def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult]) -> list[Path]:
-    """PNG plots of the paper's figures, one line per scheme."""
+def preload_plotting() -> None:
+    """Import matplotlib (Agg) and pyplot, ~1 s: a batch does it in a thread of its idle main
+    process while the workers fly, so the figures do not wait for it."""
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot
 
+
+def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult],
+                jobs: int = 1) -> list[Path]:
+    """PNG plots of the paper's figures, one line per scheme.  With ``jobs`` > 1 (and
+    ``fork``, where the child inherits matplotlib already imported) half of the figures
+    are drawn in a child process: rendering is most of their time, and it parallelises."""
+    preload_plotting()
     wanted = ["t_s", *{c for _, _, panels in FIGURES for c, _ in panels}, *TRUTH_OF.values()]
     data = {r.controller: _plot_columns(r, wanted) for r in results}
+    lines = [(r.controller, r.diverged, r.divergence_time_s) for r in results]
+    title = f"{mission.name}, {results[0].config}, drag {mission.drag}"
+    figures = list(range(len(FIGURES)))
+    paths: list[Path]
+    if jobs > 1 and len(figures) > 1 and "fork" in mp.get_all_start_methods():
+        with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as pool:
+            theirs = pool.submit(_draw_figures, out_dir, mission.events(), lines, data, title,
+                                 figures[1::2])
+            ours = _draw_figures(out_dir, mission.events(), lines, data, title, figures[::2])
+            drawn = dict(zip(figures[::2], ours, strict=True))
+            drawn.update(zip(figures[1::2], theirs.result(), strict=True))
+        paths = [drawn[i] for i in figures]
+    else:
+        paths = _draw_figures(out_dir, mission.events(), lines, data, title, figures)
+    if mission.nav:
+        paths.append(write_map(out_dir / "map.png", mission, results))
+    return paths
+
+
+def _draw_figures(out_dir: Path, events: Sequence[tuple[float, str]],
+                  lines: Sequence[tuple[str, bool, float | None]],
+                  data: Mapping[str, Mapping[str, np.ndarray]], title: str,
+                  which: Sequence[int]) -> list[Path]:
+    """FIGURES[i] for i in ``which`` as PNGs: a line per (controller, diverged, divergence
+    time) of ``lines``, from its columns in ``data``; the paths written."""
+    import matplotlib.pyplot as plt
+
     paths = []
-    events = mission.events()
-    for fname, title, panels in FIGURES:
+    for fname, fig_title, panels in (FIGURES[i] for i in which):
         # legends go to the right of the axes, where they cover no data
         fig, axes = plt.subplots(len(panels), 1, figsize=(11, 2.6 * len(panels)), sharex=True)
         axes = np.atleast_1d(axes)
         for row, (ax, (col, label)) in enumerate(zip(axes, panels, strict=True)):
-            for i, r in enumerate(results):
-                cols = data[r.controller]
+            for i, (controller, diverged, t_div) in enumerate(lines):
+                cols = data[controller]
                 if col not in cols:
                     continue
                 t = cols["t_s"]
                 color = f"C{i % 10}"  # one colour per controller in every panel and figure
                 if col in TRUTH_OF and TRUTH_OF[col] in cols:
                     ax.plot(t, cols[TRUTH_OF[col]], lw=3.0, alpha=0.35, zorder=1, color=color,
-                            label=f"{r.controller}: truth")
+                            label=f"{controller}: truth")
                 (line,) = ax.plot(t, cols[col], lw=0.9, zorder=2, color=color,
-                                  label=(f"{r.controller}: estimate" if col in TRUTH_OF
-                                         else r.controller))
-                if r.diverged and r.divergence_time_s is not None:
-                    ax.axvline(r.divergence_time_s, color=line.get_color(), ls=":", lw=0.8)
+                                  label=(f"{controller}: estimate" if col in TRUTH_OF
+                                         else controller))
+                if diverged and t_div is not None:
+                    ax.axvline(t_div, color=line.get_color(), ls=":", lw=0.8)
                     if row == 0:
-                        ax.annotate(f"{r.controller} diverged", (r.divergence_time_s, 0.02),
+                        ax.annotate(f"{controller} diverged", (t_div, 0.02),
                                     xycoords=("data", "axes fraction"), rotation=90,
                                     fontsize=7, color=line.get_color(), ha="right",
                                     va="bottom")
@@ -331,8 +367,7 @@ def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult]
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
                       borderaxespad=0.0)
-        axes[0].set_title(f"{title} — {mission.name}, {results[0].config}, drag {mission.drag}",
-                          fontsize=10)
+        axes[0].set_title(f"{fig_title} — {title}", fontsize=10)
         axes[-1].set_xlabel("t (s)")
         fig.align_ylabels(axes)
         fig.tight_layout()
@@ -340,8 +375,6 @@ def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult]
         fig.savefig(p, dpi=110, bbox_inches="tight")
         plt.close(fig)
         paths.append(p)
-    if mission.nav:
-        paths.append(write_map(out_dir / "map.png", mission, results))
     return paths
 
 
@@ -408,8 +441,8 @@ def _write_json(path: Path, obj: Any) -> None:
 
 
 def write_run(out_dir: Path, mission: Mission, results: Sequence[FlightResult],
-              plots: bool = True) -> dict[str, Any]:
-    """Write every file of a run; return the run summary."""
+              plots: bool = True, jobs: int = 1) -> dict[str, Any]:
+    """Write every file of a run (the figures on ``jobs`` processes); return the summary."""
     out_dir.mkdir(parents=True, exist_ok=True)
     summaries: dict[str, dict[str, Any]] = {}
     for r in results:
@@ -426,5 +459,5 @@ def write_run(out_dir: Path, mission: Mission, results: Sequence[FlightResult],
     _write_json(out_dir / "summary.json", run)
     write_comparison(out_dir / "comparison.md", mission, summaries)
     if plots:
-        write_plots(out_dir, mission, results)
+        write_plots(out_dir, mission, results, jobs=jobs)
     return run

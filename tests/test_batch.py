@@ -48,8 +48,14 @@ def test_parallel_controller_all_writes_what_a_serial_run_writes(tmp_path: Path)
         assert a.count(b"\n") == 1 + 120 + 1  # header, 100 Hz over 1.2 s and both ends
         assert _summary(par / c / "summary.json") == _summary(ser / c / "summary.json")
     assert (par / "comparison.md").read_bytes() == (ser / "comparison.md").read_bytes()
-    for f in ("fig2_tracking_errors.png", "fig3_4_controls.png"):
+    import matplotlib.image as mpimg
+
+    from autopilot.report import FIGURES
+
+    for f, _, _ in FIGURES:  # --jobs 2 draws half of them in a child process: same pixels
         assert (par / f).stat().st_size > 1000 and (ser / f).stat().st_size > 1000
+        a, b = mpimg.imread(par / f), mpimg.imread(ser / f)
+        assert a.shape == b.shape and (a == b).all(), f
 
 
 def test_parallel_parquet(tmp_path: Path) -> None:
@@ -87,6 +93,33 @@ def test_results_and_done_calls_come_in_order(jobs: int) -> None:
     assert out == [9, 1, 4, 0]
     assert done == [0, 1, 2, 3]
     assert seen == {0, 1, 2, 3}
+
+
+def _started(x: int, progress: Progress | None) -> tuple[int, float]:
+    t = time.time()  # (one clock for every process)
+    time.sleep(0.3)
+    return x, t
+
+
+def test_order_says_which_items_start_first_and_results_stay_in_index_order() -> None:
+    done: list[int] = []
+    out = run_batch(_started, [0, 1, 2, 3], jobs=2, order=[3, 2, 1, 0],
+                    done=lambda i, r: done.append(i))
+    assert [x for x, _ in out] == [0, 1, 2, 3] and done == [0, 1, 2, 3]
+    start = {x: t for x, t in out}
+    assert max(start[3], start[2]) < min(start[1], start[0])
+    with pytest.raises(ValueError, match="permutation"):
+        run_batch(_square, [1, 2], jobs=2, order=[0, 0])
+
+
+def test_controller_all_starts_the_flights_flown_tick_by_tick_first() -> None:
+    from autopilot.cli import _longest_first
+
+    names = list(controllers.names())
+    order = _longest_first(names)
+    slow = [i for i in range(len(names)) if not controllers.get(names[i]).compiled_tick]
+    assert "tecs" in [names[i] for i in slow] and len(slow) < len(names)
+    assert order[:len(slow)] == slow and sorted(order) == list(range(len(names)))
 
 
 @pytest.mark.parametrize("jobs", [1, 2])

@@ -225,4 +225,4 @@ for _name, (_law, _obs) in SCHEMES.items():
         name=_name, description=_DESCRIPTIONS[_name], parameters=PAPER_PARAMS, signals=_sigs,
         named_config=config_named, with_params=with_gains, build=_builder(_name),
         param_values=gain_values, diag_values=_values_for(_sigs), config_type=SchemeConfig,
-        config_label=lambda c: c.label))
+        config_label=lambda c: c.label, compiled_tick=True))
