@@ -54,8 +54,8 @@ def test_parallel_controller_all_writes_what_a_serial_run_writes(tmp_path: Path)
 
     for f, _, _ in FIGURES:  # --jobs 2 draws half of them in a child process: same pixels
         assert (par / f).stat().st_size > 1000 and (ser / f).stat().st_size > 1000
-        a, b = mpimg.imread(par / f), mpimg.imread(ser / f)
-        assert a.shape == b.shape and (a == b).all(), f
+        px, sx = mpimg.imread(par / f), mpimg.imread(ser / f)
+        assert px.shape == sx.shape and (px == sx).all(), f
 
 
 def test_parallel_parquet(tmp_path: Path) -> None:
