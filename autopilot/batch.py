@@ -78,13 +78,17 @@ def _reporter(progress: Callable[[int, float], None] | None, index: int) -> Prog
     return lambda frac: progress(index, frac)
 
 
+def usable_cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
 def default_jobs(n_items: int) -> int:
     """Worker processes for ``n_items``: one a core this process may use, at most one an item."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(cores, n_items))
+    return max(1, min(usable_cores(), n_items))
 
 
 def _context() -> Any:
@@ -173,6 +177,7 @@ class FlightJob:
     csv_path: Path | None = None
     parquet_path: Path | None = None
     plot_points: int | None = None
+    write_behind: bool = False
 
 
 def fly_job(job: FlightJob, progress: Progress | None = None) -> Any:
@@ -182,7 +187,8 @@ def fly_job(job: FlightJob, progress: Progress | None = None) -> Any:
 
     return fly(job.mission, job.controller, config=job.config, log_rate_hz=job.log_rate_hz,
                seed=job.seed, progress=progress, csv_path=job.csv_path,
-               parquet_path=job.parquet_path, plot_points=job.plot_points, keep_rows=False)
+               parquet_path=job.parquet_path, plot_points=job.plot_points, keep_rows=False,
+               write_behind=job.write_behind)
 
 
-__all__ = ["FlightJob", "Progress", "default_jobs", "fly_job", "run_batch"]
+__all__ = ["FlightJob", "Progress", "default_jobs", "fly_job", "run_batch", "usable_cores"]

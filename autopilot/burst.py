@@ -30,6 +30,8 @@ Flown natively (the module of :mod:`autopilot.native`: the burst is compiled ahe
 the kernel), or, when ``FLYWING_BURST=jit`` asks, with numba's JIT compiled once per process
 (~10 s; not cached on disk: the compiled code takes the kernel's layouts as constants, and
 numba's cache would not see them change); never interpreted.  ``FLYWING_BURST=0``: no bursts.
+A burst releases the GIL (it calls no Python), so a CSV written behind the flight
+(``fly(write_behind=True)``) is formatted on another core meanwhile.
 """
 
 from __future__ import annotations
@@ -442,7 +444,7 @@ elif COMPILED == "jit":
     _violates = njit(_violates)
     _row = njit(_row)
     _write_wind = njit(_write_wind)
-    fly_burst = njit(fly_burst)
+    fly_burst = njit(nogil=True)(fly_burst)
     metrics_block = njit(metrics_block)
 
 

@@ -154,7 +154,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     # Sinks and the MAVLink bridge live in this process (one recording, one socket): with
     # them, or paced, the schemes fly here one after another.
     in_process = bool(sinks or args.mavlink or speed is not None)
-    from autopilot.batch import FlightJob, default_jobs, fly_job, run_batch
+    from autopilot.batch import FlightJob, default_jobs, fly_job, run_batch, usable_cores
     from autopilot.progress import ProgressLine
     from autopilot.report import MAX_PLOT_POINTS, write_run
 
@@ -166,6 +166,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
         print("flywing: note: --rerun/--rrd/--mavlink/--realtime/--speed fly the schemes "
               "one after another in this process (--jobs ignored)", file=sys.stderr)
     plot_points = None if args.no_plots else MAX_PLOT_POINTS
+    # with a core to spare, the CSV is formatted on a thread while the flight goes on
+    behind = jobs < usable_cores()
     items = []
     for c in flown:
         try:
@@ -177,7 +179,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
         items.append(FlightJob(mission, c, args.config, log_rate, args.seed,
                                csv_path=data if args.format == "csv" else None,
                                parquet_path=data if args.format == "parquet" else None,
-                               plot_points=plot_points))
+                               plot_points=plot_points, write_behind=behind))
     line = ProgressLine(mission.name if len(flown) > 1 else f"{mission.name} / {flown[0]}",
                         [mission.duration_s] * len(flown))
 
@@ -205,7 +207,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
                         sinks=sinks, on_tick=bridge,
                         progress=functools.partial(line.update, i),
                         csv_path=job.csv_path, parquet_path=job.parquet_path,
-                        plot_points=job.plot_points, keep_rows=False)
+                        plot_points=job.plot_points, keep_rows=False,
+                        write_behind=job.write_behind)
                 line.update(i, 1.0)
                 report(i, r)
                 results.append(r)

@@ -118,9 +118,10 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("burst", "hypot2", ("f8", "f8")),
     ("burst", "metrics_block", ("f8[:, :]", "i8", "i8", _A, _A, "f8", "f8")),
 )
-#: Exports that release the GIL around the call, as numba's ``nogil=True`` does under the JIT
-#: (the CSV writer's background thread formats while the flight goes on).
-NOGIL = frozenset({"format_block"})
+#: Exports that release the GIL around the call, as numba's ``nogil=True`` does under the JIT:
+#: the CSV writer's background thread formats while a burst flies (a burst calls no Python:
+#: JSBSim through its C++, arrays only).
+NOGIL = frozenset({"format_block", "fly_burst"})
 
 
 def switch() -> str:

@@ -130,6 +130,7 @@ def fly(
     parquet_path: Path | None = None,
     plot_points: int | None = None,
     bank_model: bool = False,
+    write_behind: bool = False,
 ) -> FlightResult:
     """Fly ``mission`` with ``controller`` to its end (or divergence) and return the result.
 
@@ -149,6 +150,9 @@ def fly(
     plot_points: keep about this many of the logged rows (evenly strided) in
         ``FlightResult.plot_rows`` for the figures, whatever the flight's length.
     bank_model: the paper's schemes model the bank in f and G (``Flight.bank_model``).
+    write_behind: the CSV is formatted and written on a thread while the flight goes on
+        (the compiled formatter and a burst both release the GIL): for a process with a
+        core to spare; on a busy machine it only adds the thread's cost.
     """
     fl = Flight(mission, controller, config, seed, sensors=sensors)
     if bank_model:
@@ -173,7 +177,7 @@ def fly(
     t_wall0 = time.perf_counter()
     try:
         if csv_path is not None:
-            files.append(CsvBlockWriter(Path(csv_path), fl.schema))
+            files.append(CsvBlockWriter(Path(csv_path), fl.schema, background=write_behind))
         if parquet_path is not None:
             files.append(ParquetBlockWriter(Path(parquet_path), fl.schema))
         writers.extend(files)
