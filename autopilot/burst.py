@@ -11,7 +11,10 @@ eligible (:meth:`autopilot.loop.Flight.burst_reason`), and the rest tick by tick
 A burst does, tick for tick and in the same order and IEEE arithmetic, what
 :meth:`autopilot.loop.Flight.step` does for such a flight: the mission's wind written to the
 plant (:class:`autopilot.scenario.Scenario`'s constant, sine and step terms), the compiled
-scheme (:func:`autopilot.control.kernel.scheme_tick`) on the paper's printed reference
+scheme (:func:`autopilot.control.kernel.scheme_tick`) — or TECS's pitch loop on the energy
+loops' held demands, between two of their ticks (:func:`_pitch_law`, a mirror of
+:class:`autopilot.control.tecs.PitchRateLoop`; the energy loops' ticks are Python's) — on
+the paper's printed reference
 (:func:`autopilot.control.reference.paper_altitude`, the one paper_profile uses), the heading hold
 (:func:`autopilot.control.kernel.lateral_law`), the true-derivative chain
 (:class:`autopilot.sim.TruthDerivatives`), the saturation and guard counters, the command
@@ -47,6 +50,8 @@ from numpy.typing import NDArray
 from autopilot import native as _native
 from autopilot.control import kernel
 from autopilot.control.reference import PAPER_V_MPS, paper_altitude
+from autopilot.control.tecs import SERVO_FULL_RAD
+from autopilot.frames import G_MPS2
 from autopilot.plant.jsbsim_plant import V_DOT_WIND_TAU_S
 from autopilot.plant.properties import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
 from autopilot.sim import difference_chain
@@ -96,6 +101,19 @@ DONE, STOP_PYTHON, STOP_DIVERGED, STOP_JSBSIM = 0, 1, 2, 3
 C_ROWS = 5
 RC_HOME, RC_R, RC_COS, RC_EFF, RC_HAS_NAV, RC_NAV = 0, 2, 3, 4, 6, 7
 RC_SIZE = 12
+
+#: The law a burst flies: a paper scheme (kernel.scheme_tick) or TECS's pitch loop between two
+#: ticks of its energy loops (autopilot.control.tecs).
+LAW_SCHEME, LAW_TECS_PITCH = 0, 1
+#: TECS's pitch state: PitchRateLoop's integ, err_last (NaN: none), q_dem, saturated (1/0), and
+#: TecsLaw's tick count k.
+PS_INTEG, PS_ERR_LAST, PS_Q_DEM, PS_SATURATED, PS_K = range(5)
+PS_SIZE = 5
+#: Its constants: PitchGains' (tconst, roll_ff, scaling speed, P, I, D, FF, IMAX), the elevator
+#: limit and trim, dt, and the energy loops' held outputs: θ_dem, δt_dem, δt at a limit (1/0).
+(PL_TCONST, PL_ROLL_FF, PL_SCALING, PL_P, PL_I, PL_D, PL_FF, PL_IMAX, PL_LIMIT, PL_TRIM, PL_DT,
+ PL_PITCH_DEM, PL_THROTTLE_DEM, PL_THROTTLE_SAT) = range(14)
+PL_SIZE = 14
 
 _O = kernel.SCHEME_OUT.offset
 _O_DE, _O_DT = _O["elevator_rad"], _O["throttle"]
@@ -291,11 +309,57 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: floa
             row[j + 2 + i] = rc[RC_NAV + i]
 
 
+def _clip(x: float, lo: float, hi: float) -> float:
+    """(mirror of autopilot.control.tecs._clip)"""
+    return lo if x < lo else hi if x > hi else x
+
+
+def _pitch_law(m: Vec, st: Vec, prm: Vec, out: Vec, h_ref: float, hd_ref: float) -> bool:
+    """(mirror of TecsLaw.update between two ticks of its energy loops, and of
+    PitchRateLoop.update) One tick of TECS's pitch loop on the held θ_dem and δt_dem; its
+    command and flags into ``out`` at the scheme's offsets, so that the rest of the tick is
+    the scheme's.  False (nothing changed): the measurement is one TecsLaw holds on."""
+    climb = -m[_MVD]
+    v, theta, q, phi = m[_MV], m[_MTHETA], m[_MQ], m[_MPHI]
+    total = (0.0 + m[_MH] + climb + v + theta + q + phi + h_ref + hd_ref + PAPER_V_MPS
+             + 0.0)
+    if not math.isfinite(total) or v <= 0.0:
+        return False
+    q_dem = (prm[PL_PITCH_DEM] - theta) / prm[PL_TCONST]
+    if phi != 0.0:  # the rate a level turn needs about the body y axis
+        q_dem += math.cos(theta) * abs(
+            G_MPS2 / max(v, 1.0) * math.tan(phi) * math.sin(phi)) * prm[PL_ROLL_FF]
+    sc = prm[PL_SCALING] / max(v, 1.0)
+    s2 = sc * sc
+    err = (q_dem - q) * s2
+    dt = prm[PL_DT]
+    d = 0.0 if math.isnan(st[PS_ERR_LAST]) else (err - st[PS_ERR_LAST]) / dt
+    st[PS_ERR_LAST] = err
+    out_wo_i = prm[PL_P] * err + prm[PL_D] * d + prm[PL_FF] * q_dem * sc
+    limit, trim = prm[PL_LIMIT], prm[PL_TRIM]
+    grow = prm[PL_I] * err * dt
+    de_trial = trim - (out_wo_i + st[PS_INTEG] + grow) / SERVO_FULL_RAD * limit
+    if not ((de_trial <= -limit and grow > 0.0) or (de_trial >= limit and grow < 0.0)):
+        st[PS_INTEG] = _clip(st[PS_INTEG] + grow, -prm[PL_IMAX], prm[PL_IMAX])
+    u = out_wo_i + st[PS_INTEG]
+    de = trim - u / SERVO_FULL_RAD * limit
+    saturated = abs(de) >= limit
+    st[PS_Q_DEM] = q_dem
+    st[PS_SATURATED] = 1.0 if saturated else 0.0
+    st[PS_K] += 1.0
+    out[_O_DE] = _clip(de, -limit, limit)
+    out[_O_DT] = prm[PL_THROTTLE_DEM]
+    out[_O_SAT_E] = st[PS_SATURATED]
+    out[_O_SAT_T] = prm[PL_THROTTLE_SAT]
+    out[_O_GUARD] = out[_O_BAD] = out[_O_UH] = out[_O_UV] = 0.0  # (TecsDiagnostics' values)
+    return True
+
+
 def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_nodes: Any,
               k0: int, dt: float, wind: Vec, raw: Vec, m: Vec, m_prev: Vec, vfilt: Vec,
               st: Vec, save: Vec, prm: Vec, out: Vec, lvec: Vec, lat: Vec, td: Vec,
               counters: Vec, env: Vec, rec: Any, log_every: int, rows: Any, pend: Vec,
-              diag_idx: Any, rc: Vec) -> int:
+              diag_idx: Any, rc: Vec, law: int) -> int:
     """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
     already applied); returns how many were flown, and why it stopped in
     ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
@@ -303,7 +367,9 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     started from; ``save`` (state size + output size) is scratch.  With ``log_every`` > 0,
     the row of every state at a multiple of it goes into ``rows`` (counters[C_ROWS] of
     them) — every state but the last one reached, whose row the caller writes; ``pend``
-    holds a row until the next tick is sure to be flown."""
+    holds a row until the next tick is sure to be flown.  ``law``: LAW_SCHEME (``st``,
+    ``prm``, ``out``: the compiled scheme's) or LAW_TECS_PITCH (``st``: PS_*, ``prm``:
+    PL_*, ``out``: the scheme's layout, as :func:`_pitch_law` fills it; no rows)."""
     counters[C_REASON] = DONE
     counters[C_ROWS] = 0.0
     pending = False
@@ -316,11 +382,15 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
         h_ref, hd_ref = _paper_h(t)
         save[:ns] = st
         save[ns:] = out
-        status = kernel.scheme_tick(
-            m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ], m[_MTHR], m[_MTHRD], m[_MRHO],
-            h_ref, hd_ref, 0.0, 0.0, 0.0, PAPER_V_MPS, 0.0, 0.0, 0.0, st, prm, out,
-            -m[_MVD], m[_MHDD], m[_MVDOT])
-        if status != kernel.TICK_OK or out[_O_BAD] != 0.0:
+        if law == LAW_SCHEME:
+            status = kernel.scheme_tick(
+                m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ], m[_MTHR], m[_MTHRD], m[_MRHO],
+                h_ref, hd_ref, 0.0, 0.0, 0.0, PAPER_V_MPS, 0.0, 0.0, 0.0, st, prm, out,
+                -m[_MVD], m[_MHDD], m[_MVDOT])
+            flown = status == kernel.TICK_OK and out[_O_BAD] == 0.0
+        else:
+            flown = _pitch_law(m, st, prm, out, h_ref, hd_ref)
+        if not flown:
             st[:] = save[:ns]
             out[:] = save[ns:]
             counters[C_REASON] = STOP_PYTHON
@@ -444,6 +514,8 @@ elif COMPILED == "jit":
     _violates = njit(_violates)
     _row = njit(_row)
     _write_wind = njit(_write_wind)
+    _clip = njit(_clip)
+    _pitch_law = njit(_pitch_law)
     fly_burst = njit(nogil=True)(fly_burst)
     metrics_block = njit(metrics_block)
 

@@ -240,7 +240,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 
 def _longest_first(controllers: Sequence[str]) -> list[int]:
-    """The flights' indices, those flown tick by tick (no compiled bursts) first."""
+    """The flights' indices, those whose tick is not compiled whole first."""
     from autopilot import controllers as registry
 
     return sorted(range(len(controllers)),

@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from functools import cache
-from typing import Any, Protocol, cast
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -29,6 +29,7 @@ from autopilot.control.params import params_for
 from autopilot.control.reference import LongitudinalShaper, ShaperParams, paper_profile
 from autopilot.control.scheme import Scheme
 from autopilot.controllers.base import ControllerSpec, LongitudinalController
+from autopilot.controllers.tecs import TecsController
 from autopilot.core import Autopilot
 from autopilot.envelope import Envelope, FlightEnvelope
 from autopilot.estimation.filters import NavigationFilter
@@ -358,9 +359,9 @@ class Flight:
             return b
         if self.diverged is not None:
             return "the flight has diverged"
-        sch = b.scheme
-        if self.autopilot.controller is not sch or not sch._initialised or sch.bank_model:
-            return "the controller changed, is starting its observers or models the bank"
+        why = b.law_ready(self)
+        if why:
+            return why
         ref = self.reference
         if ref._paper is None or ref._paper.mode != "paper-exact" or ref._target is not None:
             return "the reference is not the paper's printed profile"
@@ -383,7 +384,7 @@ class Flight:
         assert isinstance(b, _Burst)
         sim = self.sim
         sim.apply_scenario()
-        n = max(1, min(n, b.ticks_before_scenario_change(sim)))
+        n = max(1, min(n, b.ticks_before_scenario_change(sim), b.law_ticks()))
         k0 = sim.k
         b.load(self)
         done = b.fly(n, k0, self.autopilot._lateral_vec, log_every)
@@ -403,6 +404,14 @@ class Flight:
             self.event(f"diverged: {cause}", "error")
             return False
         return True
+
+    def bursts_make_rows(self) -> bool:
+        """Whether this flight's bursts make its logged rows (a paper scheme's do; TECS's
+        diagnostics are not in a burst's arrays: its rows are made in Python, a burst ending
+        at each)."""
+        self.burst_reason()  # (makes the burst's arrays, or says why there are none)
+        b = self._burst
+        return isinstance(b, _Burst) and b.makes_rows
 
     def burst_rows(self) -> Any:
         """The rows the last :meth:`step_burst` made (an array, rows × columns)."""
@@ -553,7 +562,8 @@ def run(
     last_tick = n_ticks if n_ticks is not None else 1 << 62
     # the rows of a burst made in it when every writer takes arrays and no sink needs dicts
     arrays = [w.write_array for w in writers if hasattr(w, "write_array")]
-    rows_in_bursts = logging and not sinks and len(arrays) == len(writers)
+    rows_in_bursts = (logging and not sinks and len(arrays) == len(writers)
+                      and fl.bursts_make_rows())
     burst_log = log_every if rows_in_bursts else 0
     while sim.k < end:
         n = 1
@@ -620,8 +630,8 @@ class _Burst:
             return "bursts need the compiled kernel (native or numba's JIT)"
         if not fl._ideal_sensors:
             return "a sensor model or estimator sits between the plant and the autopilot"
-        if type(fl.autopilot.controller) is not Scheme:
-            return f"{fl.controller} is not one of the paper's schemes"
+        if type(fl.autopilot.controller) not in (Scheme, TecsController):
+            return f"{fl.controller} is neither one of the paper's schemes nor TECS"
         if any(w.kind not in ("constant", "sine", "step", "turbulence")
                for w in fl.mission.wind):
             return "a wind term a burst does not know"
@@ -639,7 +649,18 @@ class _Burst:
 
     def __init__(self, fl: Flight, handles: cxx.CxxHandles) -> None:
         self.h = handles
-        self.scheme = cast(Scheme, fl.autopilot.controller)  # for_flight checked its type
+        ctl = self.controller = fl.autopilot.controller  # for_flight checked its type
+        #: A paper scheme's compiled law, or TECS's (its pitch loop flown in bursts, between
+        #: two ticks of its energy loops).
+        self.scheme = ctl if type(ctl) is Scheme else None
+        self.tecs = ctl.law if isinstance(ctl, TecsController) else None
+        if self.scheme is not None:
+            self.law, self.st, self.prm, self.out = (
+                burst.LAW_SCHEME, self.scheme._st, self.scheme._prm, self.scheme._out)
+        else:
+            self.law, self.st, self.prm, self.out = (
+                burst.LAW_TECS_PITCH, np.zeros(burst.PS_SIZE), np.zeros(burst.PL_SIZE),
+                np.zeros(kernel.OUT_SIZE))
         self.dt = fl.dt_s
         terms = fl.mission.wind
         self.wind = np.zeros(burst.WIND_HEAD + burst.WIND_TERM * len(terms))
@@ -655,7 +676,7 @@ class _Burst:
         self.m = np.zeros(burst.M_SIZE)
         self.m_prev = np.zeros(burst.M_SIZE)
         self.vfilt = np.zeros(3)
-        self.save = np.zeros(kernel.STATE_SIZE + kernel.OUT_SIZE)
+        self.save = np.zeros(len(self.st) + kernel.OUT_SIZE)
         self.lat = np.zeros(burst.LAT_SIZE)
         self.td = np.zeros(burst.TD_SIZE)
         self.counters = np.zeros(burst.C_SIZE)
@@ -668,9 +689,29 @@ class _Burst:
         n_cols = len(fl.schema)
         self.rows = np.zeros((0, n_cols))
         self.pend = np.zeros(n_cols)
-        self.diag_idx = np.array([kernel.SCHEME_OUT[s.name] for s in fl.spec.signals],
-                                 dtype=np.int64)
+        #: Rows are made in a burst of a scheme only (its diagnostics are in its outputs).
+        self.makes_rows = self.scheme is not None
+        self.diag_idx = np.array([kernel.SCHEME_OUT[s.name] for s in fl.spec.signals]
+                                 if self.makes_rows else [], dtype=np.int64)
         self.rc = np.zeros(burst.RC_SIZE)
+
+    def law_ready(self, fl: Flight) -> str:
+        """'' when the law can fly the next tick in a burst, else why not."""
+        if fl.autopilot.controller is not self.controller:
+            return "the controller changed"
+        sch, law = self.scheme, self.tecs
+        if sch is not None:
+            if not sch._initialised or sch.bank_model:
+                return "the controller is starting its observers or models the bank"
+        elif law is not None and (not law.core.started or law.k % law.every == 0):
+            return "TECS's energy loops run this tick (in Python)"
+        return ""
+
+    def law_ticks(self) -> int:
+        """How many ticks from now the law can fly in one burst (TECS: until the next tick of
+        its energy loops)."""
+        law = self.tecs
+        return 1 << 62 if law is None else law.every - law.k % law.every
 
     def ticks_before_scenario_change(self, sim: Simulation) -> int:
         """How many ticks from now (this one included) come before the next scheduled fault or
@@ -722,6 +763,15 @@ class _Burst:
         rc[burst.RC_HAS_NAV] = 1.0 if fl.nav_columns else 0.0
         if fl.nav_columns:
             rc[burst.RC_NAV:burst.RC_NAV + 5] = fl._nav_values()
+        law = self.tecs
+        if law is not None:
+            p, g, core = law.pitch, law.pitch.gains, law.core
+            self.st[:] = (p.integ, math.nan if p.err_last is None else p.err_last, p.q_dem,
+                          1.0 if p.saturated else 0.0, law.k)
+            self.prm[:] = (g.tconst_s, g.roll_ff, g.scaling_speed_mps, g.rate_p, g.rate_i,
+                           g.rate_d, g.rate_ff, g.rate_imax, p.limit, p.trim, p.dt_s,
+                           core.pitch_dem, core.throttle_dem,
+                           1.0 if law.throttle_at_limit() else 0.0)
 
     def fly(self, n: int, k0: int, lateral_vec: Any, log_every: int) -> int:
         """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains' vector, rows at
@@ -730,12 +780,13 @@ class _Burst:
             self.rec = np.zeros((n, burst.REC_COLS))
         if log_every > 0 and self.rows.shape[0] < n // log_every + 1:
             self.rows = np.zeros((n // log_every + 1, self.rows.shape[1]))
-        h, sch = self.h, self.scheme
+        h = self.h
         return int(burst.fly_burst(
             n, h.fns, h.fdm, h.measured, h.commands, h.wind, k0, self.dt, self.wind, self.raw,
-            self.m, self.m_prev, self.vfilt, sch._st, self.save, sch._prm, sch._out,
-            lateral_vec, self.lat, self.td, self.counters, self.env, self.rec, log_every,
-            self.rows, self.pend, self.diag_idx, self.rc))
+            self.m, self.m_prev, self.vfilt, self.st, self.save, self.prm, self.out,
+            lateral_vec, self.lat, self.td, self.counters, self.env, self.rec,
+            log_every if self.makes_rows else 0, self.rows, self.pend, self.diag_idx, self.rc,
+            self.law))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as
@@ -747,7 +798,19 @@ class _Burst:
         plant._last_v = tuple(self.vfilt.tolist())  # type: ignore[assignment]
         state = sim.state = Measurement(*self.m.tolist())
         self._m_of = state
-        lon, fl.diag = self.scheme.last_output()
+        if self.scheme is not None:
+            lon, fl.diag = self.scheme.last_output()
+        else:
+            law = self.tecs
+            assert law is not None
+            p, x = law.pitch, self.st.tolist()
+            p.integ, p.q_dem, p.saturated = x[burst.PS_INTEG], x[burst.PS_Q_DEM], bool(
+                x[burst.PS_SATURATED])
+            e = x[burst.PS_ERR_LAST]
+            p.err_last = None if math.isnan(e) else e
+            law.k = int(x[burst.PS_K])
+            lon = law.last = Command(float(self.out[burst._O_DE]), law.core.throttle_dem)
+            fl.diag = law.diagnostics()
         a, r = float(self.lat[2]), float(self.lat[3])
         fl.autopilot._last_lateral = (a, r)
         fl.command = Command(lon.elevator_rad, lon.throttle, a, r)

@@ -91,7 +91,7 @@ _PKG = Path(__file__).resolve().parent
 #: What the module is compiled from (relative to the package), in the key in this order.
 SOURCES = ("control/kernel.py", "control/_lie_generated.py", "csvformat.py", "native.py",
            "burst.py", "plant/_cxx_calls.py", "plant/properties.py", "plant/jsbsim_plant.py",
-           "control/reference.py", "sim.py")
+           "control/reference.py", "sim.py", "control/tecs.py", "frames.py")
 
 _A = "f8[:]"  # any layout: a caller's slice is as good as a whole array
 _F8 = ("f8",)
@@ -114,7 +114,7 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("kernel", "bank_law", _F8 * 7 + (_A,)),
     ("csvformat", "format_block", ("f8[:, :]", "i8", "u1[:]", "i8[:]", _A, "u1[:, :]")),
     ("burst", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
-     + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A)),
+     + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")),
     ("burst", "hypot2", ("f8", "f8")),
     ("burst", "metrics_block", ("f8[:, :]", "i8", "i8", _A, _A, "f8", "f8")),
 )

@@ -112,7 +112,7 @@ def test_order_says_which_items_start_first_and_results_stay_in_index_order() ->
         run_batch(_square, [1, 2], jobs=2, order=[0, 0])
 
 
-def test_controller_all_starts_the_flights_flown_tick_by_tick_first() -> None:
+def test_controller_all_starts_the_flights_whose_tick_is_not_compiled_whole_first() -> None:
     from autopilot.cli import _longest_first
 
     names = list(controllers.names())

@@ -120,6 +120,28 @@ def test_a_flight_in_bursts_is_the_flight_tick_by_tick(controller: str) -> None:
 
 
 @pytest.mark.slow
+def test_a_tecs_flight_in_bursts_is_the_flight_tick_by_tick() -> None:
+    """TECS: its pitch loop flown in bursts, its energy loops in Python every 20th tick, give
+    the rows, events, metrics, counters, and the law's own state of the tick-by-tick
+    flight, through the throttle fault (TECS saturates the throttle after it)."""
+    m = replace(load_mission(PAPER), duration_s=20.0)
+    a = _fly(m, "tecs", bursts=True)
+    b = _fly(m, "tecs", bursts=False)
+    _compare(a, b)
+    la, lb = a["flight"].autopilot.controller.law, b["flight"].autopilot.controller.law
+    for x, y in ((la.pitch, lb.pitch), (la.core, lb.core)):  # (plain classes: a __dict__)
+        state_a, state_b = sorted(vars(x).items()), sorted(vars(y).items())
+        assert len(state_a) >= 4 and [k for k, _ in state_a] == [k for k, _ in state_b]
+        assert _same([v for _, v in state_a], [v for _, v in state_b]), type(x).__name__
+    assert la.k == lb.k == 20000 and la.last == lb.last
+    assert _same(repr(a["flight"].diag), repr(b["flight"].diag))
+    assert a["counters"][0] > 0  # the throttle was at a limit: the flags went through bursts
+    every = la.every
+    assert b["python_ticks"] == 20000
+    assert a["python_ticks"] <= 20000 // every + 3, a["python_ticks"]  # the energy loops' ticks
+
+
+@pytest.mark.slow
 def test_a_divergence_in_a_burst_ends_the_flight_where_python_ends_it() -> None:
     m = replace(load_mission(REPO / "missions" / "paper_exact.toml"), duration_s=30.0)
     a = _fly(m, "ccntsm-hsmo", bursts=True)
@@ -177,6 +199,18 @@ def test_every_wind_term_and_a_step_between_rows_are_flown_as_python_flies_them(
     assert any("wind step" in text for _, text, _ in a["events"])
 
 
+@pytest.mark.slow
+def test_tecs_in_a_crosswind_banks_and_flies_its_turn_compensation_as_python_does() -> None:
+    """The same winds for TECS: its pitch loop's turn compensation (φ ≠ 0) in bursts."""
+    m = parse_mission(tomllib.loads(_STEPS), Path("burst_wind.toml"))
+    a = _fly(m, "tecs", bursts=True, log_every=7)
+    b = _fly(m, "tecs", bursts=False, log_every=7)
+    _compare(a, b)
+    phi = [r[a["flight"].schema.index("phi_rad")] for r in a["rows"]]
+    assert sum(1 for x in phi if x != 0.0) > len(phi) // 2  # it banked: φ ≠ 0 was flown
+    assert a["python_ticks"] <= len(a["rows"]) // 2, a["python_ticks"]
+
+
 class _Hook:
     """A hook acting every ``every`` ticks, saying so (next_tick) or not."""
 
@@ -207,7 +241,11 @@ def test_a_hook_is_called_at_every_tick_it_names_and_one_that_names_none_gets_ev
 
 def test_what_a_burst_does_not_fly_is_named() -> None:
     tecs = Flight(replace(load_mission(PAPER), duration_s=1.0), "tecs")
-    assert "not one of the paper's schemes" in tecs.burst_reason()
+    assert "energy loops" in tecs.burst_reason()  # their first tick starts TECS, in Python
+    tecs.step()
+    assert tecs.burst_reason() == ""
+    tecs.step_burst(100)  # (stops before the energy loops' next tick: 19 ticks)
+    assert tecs.sim.k == 20 and "energy loops" in tecs.burst_reason()
     sensors = Flight(replace(load_mission(REPO / "missions" / "paper_sensors.toml"),
                              duration_s=1.0), "ccntsm-hsmo")
     assert "sensor" in sensors.burst_reason()

@@ -459,14 +459,21 @@ class TecsLaw:
             core.update(m.h_m, climb, m.v_mps, m.phi_rad, ref)
         self.k += 1
         de = self.pitch.update(core.pitch_dem, m.theta_rad, m.q_radps, m.v_mps, m.phi_rad)
-        g = core.gains
         cmd = Command(de, core.throttle_dem)
         self.last = cmd
+        return cmd, self.diagnostics()
+
+    def throttle_at_limit(self) -> bool:
+        """The throttle demand is at THR_MIN or THR_MAX."""
+        c, g = self.core, self.core.gains
+        return c.throttle_dem <= g.thr_min or c.throttle_dem >= g.thr_max
+
+    def diagnostics(self) -> TecsDiagnostics:
+        """The diagnostics of the tick just flown (its saturation flags included)."""
         d = self._diag()
         d.elevator_saturated = self.pitch.saturated
-        d.throttle_saturated = (core.throttle_dem <= g.thr_min or
-                                core.throttle_dem >= g.thr_max)
-        return cmd, d
+        d.throttle_saturated = self.throttle_at_limit()
+        return d
 
     def _diag(self) -> TecsDiagnostics:
         c, p = self.core, self.pitch

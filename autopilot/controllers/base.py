@@ -92,8 +92,8 @@ class ControllerSpec:
     config_type: type | None = None
     #: Shown in result files ("paper-exact" / "default" / the controller's own label).
     config_label: Callable[[Any], str] = str
-    #: Its ticks can be flown in compiled bursts (autopilot/burst.py) where the flight allows:
-    #: such a flight takes a fraction of one flown tick by tick, so a batch starts the others
+    #: Its whole tick is compiled (autopilot/burst.py: a paper scheme; TECS's energy loops stay
+    #: in Python): such a flight takes a fraction of another's, so a batch starts the others
     #: first (the longest first: the cores stay busy to the end).
     compiled_tick: bool = False
 
