@@ -9,6 +9,7 @@ import json
 import math
 import multiprocessing as mp
 import subprocess
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -299,9 +300,9 @@ def preload_plotting() -> None:
 
 def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult],
                 jobs: int = 1) -> list[Path]:
-    """PNG plots of the paper's figures, one line per scheme.  With ``jobs`` > 1 (and
-    ``fork``, where the child inherits matplotlib already imported) half of the figures
-    are drawn in a child process: rendering is most of their time, and it parallelises."""
+    """PNG plots of the paper's figures, one line per scheme.  With ``jobs`` > 1 (on Linux,
+    by ``fork``: the child inherits matplotlib already imported) half of the figures are
+    drawn in a child process: rendering is most of their time, and it parallelises."""
     preload_plotting()
     wanted = ["t_s", *{c for _, _, panels in FIGURES for c, _ in panels}, *TRUTH_OF.values()]
     data = {r.controller: _plot_columns(r, wanted) for r in results}
@@ -309,7 +310,9 @@ def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult]
     title = f"{mission.name}, {results[0].config}, drag {mission.drag}"
     figures = list(range(len(FIGURES)))
     paths: list[Path]
-    if jobs > 1 and len(figures) > 1 and "fork" in mp.get_all_start_methods():
+    # (fork only on Linux: elsewhere a forked child of a process with GUI frameworks loaded
+    # may not survive them)
+    if jobs > 1 and len(figures) > 1 and sys.platform.startswith("linux"):
         with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as pool:
             theirs = pool.submit(_draw_figures, out_dir, mission.events(), lines, data, title,
                                  figures[1::2])
