@@ -96,6 +96,15 @@ def _compare(a: dict[str, Any], b: dict[str, Any]) -> None:
     assert _same(_metrics(ma), _metrics(mb))
 
 
+def _both(mission: Mission, controller: str, log_every: int = 10) -> tuple[dict[str, Any],
+                                                                            dict[str, Any]]:
+    """The flight in bursts and tick by tick, checked to be the same (_compare)."""
+    a = _fly(mission, controller, bursts=True, log_every=log_every)
+    b = _fly(mission, controller, bursts=False, log_every=log_every)
+    _compare(a, b)
+    return a, b
+
+
 def _metrics(m: Any) -> Any:
     """Everything the online metrics hold, as plain values: every segment's sums and the
     scalar attributes."""
@@ -110,9 +119,7 @@ def _metrics(m: Any) -> Any:
 def test_a_flight_in_bursts_is_the_flight_tick_by_tick(controller: str) -> None:
     # through the throttle fault at 15 s (a burst ends before it; Python announces it)
     m = replace(load_mission(PAPER), duration_s=16.0)
-    a = _fly(m, controller, bursts=True)
-    b = _fly(m, controller, bursts=False)
-    _compare(a, b)
+    a, b = _both(m, controller)
     assert b["python_ticks"] == 16000
     # a burst every 10 ticks (the rows), Python for the first tick and the fault's
     assert a["python_ticks"] <= 3, a["python_ticks"]
@@ -125,9 +132,7 @@ def test_a_tecs_flight_in_bursts_is_the_flight_tick_by_tick() -> None:
     the rows, events, metrics, counters, and the law's own state of the tick-by-tick
     flight, through the throttle fault (TECS saturates the throttle after it)."""
     m = replace(load_mission(PAPER), duration_s=20.0)
-    a = _fly(m, "tecs", bursts=True)
-    b = _fly(m, "tecs", bursts=False)
-    _compare(a, b)
+    a, b = _both(m, "tecs")
     la, lb = a["flight"].autopilot.controller.law, b["flight"].autopilot.controller.law
     for x, y in ((la.pitch, lb.pitch), (la.core, lb.core)):  # (plain classes: a __dict__)
         state_a, state_b = sorted(vars(x).items()), sorted(vars(y).items())
@@ -192,9 +197,7 @@ effectiveness = 0.7
 @pytest.mark.slow
 def test_every_wind_term_and_a_step_between_rows_are_flown_as_python_flies_them() -> None:
     m = parse_mission(tomllib.loads(_STEPS), Path("burst_wind.toml"))
-    a = _fly(m, "ccntsm-hsmo", bursts=True, log_every=7)
-    b = _fly(m, "ccntsm-hsmo", bursts=False, log_every=7)
-    _compare(a, b)
+    a, _ = _both(m, "ccntsm-hsmo", log_every=7)
     assert a["python_ticks"] <= 4, a["python_ticks"]
     assert any("wind step" in text for _, text, _ in a["events"])
 
@@ -203,9 +206,7 @@ def test_every_wind_term_and_a_step_between_rows_are_flown_as_python_flies_them(
 def test_tecs_in_a_crosswind_banks_and_flies_its_turn_compensation_as_python_does() -> None:
     """The same winds for TECS: its pitch loop's turn compensation (φ ≠ 0) in bursts."""
     m = parse_mission(tomllib.loads(_STEPS), Path("burst_wind.toml"))
-    a = _fly(m, "tecs", bursts=True, log_every=7)
-    b = _fly(m, "tecs", bursts=False, log_every=7)
-    _compare(a, b)
+    a, _ = _both(m, "tecs", log_every=7)
     phi = [r[a["flight"].schema.index("phi_rad")] for r in a["rows"]]
     assert sum(1 for x in phi if x != 0.0) > len(phi) // 2  # it banked: φ ≠ 0 was flown
     assert a["python_ticks"] <= len(a["rows"]) // 2, a["python_ticks"]
