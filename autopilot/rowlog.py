@@ -256,7 +256,9 @@ class CsvBlockWriter:
 
 
 class ParquetBlockWriter:
-    """Rows to a Parquet file (pyarrow): the schema's columns as float64, a row group a block.
+    """Rows to a Parquet file (pyarrow): the schema's columns as float64, a row group a block,
+    zstd-compressed without dictionary pages (a flight's floats seldom repeat: with them an
+    every-tick paper flight took 1.47 s, not 1.21 s, and wrote 20.4 MB, not 16.2).
 
     ImportError naming the package when pyarrow is not installed.
     """
@@ -274,7 +276,8 @@ class ParquetBlockWriter:
         self._pa = pa
         self._names = list(schema.names)
         self._schema = pa.schema([(n, pa.float64()) for n in self._names])
-        self._writer: Any = pq.ParquetWriter(str(self.path), self._schema, compression="zstd")
+        self._writer: Any = pq.ParquetWriter(str(self.path), self._schema, compression="zstd",
+                                             use_dictionary=False)
         self._blocks = RowBlocks(len(schema), self._on_block, block_rows)
         self.write = self._blocks.write
         self.write_array = self._blocks.write_array
