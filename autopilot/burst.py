@@ -12,8 +12,8 @@ A burst does, tick for tick and in the same order and IEEE arithmetic, what
 :meth:`autopilot.loop.Flight.step` does for such a flight: the mission's wind written to the
 plant (:class:`autopilot.scenario.Scenario`'s constant, sine and step terms), the compiled
 scheme (:func:`autopilot.control.kernel.scheme_tick`) — or TECS's pitch loop on the energy
-loops' held demands, between two of their ticks (:func:`_pitch_law`, a mirror of
-:class:`autopilot.control.tecs.PitchRateLoop`; the energy loops' ticks are Python's) — on
+loops' held demands, between two of their ticks (:func:`_pitch_law`, with the functions
+:class:`autopilot.control.tecs.TecsLaw` calls; the energy loops' ticks are Python's) — on
 the paper's printed reference
 (:func:`autopilot.control.reference.paper_altitude`, the one paper_profile uses), the heading hold
 (:func:`autopilot.control.kernel.lateral_law`), the true-derivative chain
@@ -50,8 +50,7 @@ from numpy.typing import NDArray
 from autopilot import native as _native
 from autopilot.control import kernel
 from autopilot.control.reference import PAPER_V_MPS, paper_altitude
-from autopilot.control.tecs import SERVO_FULL_RAD
-from autopilot.frames import G_MPS2
+from autopilot.control.tecs import pitch_rate_step, tecs_inputs_ok
 from autopilot.plant.jsbsim_plant import V_DOT_WIND_TAU_S
 from autopilot.plant.properties import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
 from autopilot.sim import difference_chain
@@ -138,6 +137,7 @@ else:  # native (the module holds the compiled burst) or interpreted (no bursts)
 
 _paper_h = paper_altitude  # (H_d, Ḣ_d); V_d = PAPER_V_MPS, every higher derivative 0
 _chain = difference_chain
+_pitch_step, _tecs_ok = pitch_rate_step, tecs_inputs_ok
 
 
 def _dl_mul(x: float, y: float) -> tuple[float, float]:
@@ -309,45 +309,22 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: floa
             row[j + 2 + i] = rc[RC_NAV + i]
 
 
-def _clip(x: float, lo: float, hi: float) -> float:
-    """(mirror of autopilot.control.tecs._clip)"""
-    return lo if x < lo else hi if x > hi else x
-
-
 def _pitch_law(m: Vec, st: Vec, prm: Vec, out: Vec, h_ref: float, hd_ref: float) -> bool:
-    """(mirror of TecsLaw.update between two ticks of its energy loops, and of
-    PitchRateLoop.update) One tick of TECS's pitch loop on the held θ_dem and δt_dem; its
-    command and flags into ``out`` at the scheme's offsets, so that the rest of the tick is
-    the scheme's.  False (nothing changed): the measurement is one TecsLaw holds on."""
-    climb = -m[_MVD]
+    """(TecsLaw.update between two ticks of its energy loops) One tick of TECS's pitch loop
+    on the held θ_dem and δt_dem, by the functions TecsLaw itself calls (tecs_inputs_ok,
+    pitch_rate_step of :mod:`autopilot.control.tecs`); its command and flags into ``out``
+    at the scheme's offsets, so that the rest of the tick is the scheme's.  False (nothing
+    changed): the measurement is one TecsLaw holds on."""
     v, theta, q, phi = m[_MV], m[_MTHETA], m[_MQ], m[_MPHI]
-    total = (0.0 + m[_MH] + climb + v + theta + q + phi + h_ref + hd_ref + PAPER_V_MPS
-             + 0.0)
-    if not math.isfinite(total) or v <= 0.0:
+    if not _tecs_ok(m[_MH], -m[_MVD], v, theta, q, phi, h_ref, hd_ref, PAPER_V_MPS, 0.0):
         return False
-    q_dem = (prm[PL_PITCH_DEM] - theta) / prm[PL_TCONST]
-    if phi != 0.0:  # the rate a level turn needs about the body y axis
-        q_dem += math.cos(theta) * abs(
-            G_MPS2 / max(v, 1.0) * math.tan(phi) * math.sin(phi)) * prm[PL_ROLL_FF]
-    sc = prm[PL_SCALING] / max(v, 1.0)
-    s2 = sc * sc
-    err = (q_dem - q) * s2
-    dt = prm[PL_DT]
-    d = 0.0 if math.isnan(st[PS_ERR_LAST]) else (err - st[PS_ERR_LAST]) / dt
-    st[PS_ERR_LAST] = err
-    out_wo_i = prm[PL_P] * err + prm[PL_D] * d + prm[PL_FF] * q_dem * sc
-    limit, trim = prm[PL_LIMIT], prm[PL_TRIM]
-    grow = prm[PL_I] * err * dt
-    de_trial = trim - (out_wo_i + st[PS_INTEG] + grow) / SERVO_FULL_RAD * limit
-    if not ((de_trial <= -limit and grow > 0.0) or (de_trial >= limit and grow < 0.0)):
-        st[PS_INTEG] = _clip(st[PS_INTEG] + grow, -prm[PL_IMAX], prm[PL_IMAX])
-    u = out_wo_i + st[PS_INTEG]
-    de = trim - u / SERVO_FULL_RAD * limit
-    saturated = abs(de) >= limit
-    st[PS_Q_DEM] = q_dem
+    de, st[PS_INTEG], st[PS_ERR_LAST], st[PS_Q_DEM], saturated = _pitch_step(
+        prm[PL_PITCH_DEM], theta, q, v, phi, st[PS_INTEG], st[PS_ERR_LAST], prm[PL_TCONST],
+        prm[PL_ROLL_FF], prm[PL_SCALING], prm[PL_P], prm[PL_I], prm[PL_D], prm[PL_FF],
+        prm[PL_IMAX], prm[PL_LIMIT], prm[PL_TRIM], prm[PL_DT])
     st[PS_SATURATED] = 1.0 if saturated else 0.0
     st[PS_K] += 1.0
-    out[_O_DE] = _clip(de, -limit, limit)
+    out[_O_DE] = de
     out[_O_DT] = prm[PL_THROTTLE_DEM]
     out[_O_SAT_E] = st[PS_SATURATED]
     out[_O_SAT_T] = prm[PL_THROTTLE_SAT]
@@ -514,7 +491,8 @@ elif COMPILED == "jit":
     _violates = njit(_violates)
     _row = njit(_row)
     _write_wind = njit(_write_wind)
-    _clip = njit(_clip)
+    _pitch_step = njit(pitch_rate_step)
+    _tecs_ok = njit(tecs_inputs_ok)
     _pitch_law = njit(_pitch_law)
     fly_burst = njit(nogil=True)(fly_burst)
     metrics_block = njit(metrics_block)

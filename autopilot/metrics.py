@@ -97,10 +97,7 @@ class OnlineMetrics:
         if not math.isfinite(e_h + e_v + elevator + throttle):
             return  # a diverging last tick: its cause is reported, its values are not averaged
         while t >= self._next:
-            self._i += 1
-            self._cur = self.segments[self._i]
-            self._next = (self._bounds[self._i + 1] if self._i + 1 < len(self._bounds)
-                          else math.inf)
+            self._next_segment()
         s = self._cur
         if s.first_t is None:
             s.first_t = t
@@ -134,6 +131,12 @@ class OnlineMetrics:
             if rt > self.max_throttle_rate_ps:
                 self.max_throttle_rate_ps = rt
         self._prev = (t, elevator, throttle)
+
+    def _next_segment(self) -> None:
+        """Move on to the next segment (its end: the next boundary, or none)."""
+        self._i += 1
+        self._cur = self.segments[self._i]
+        self._next = self._bounds[self._i + 1] if self._i + 1 < len(self._bounds) else math.inf
 
     def add_block(self, samples: Any, accumulate: BlockAccumulator) -> None:
         """:meth:`add` for every row of ``samples`` (n × 5 floats: t, e_h, e_v, elevator,
@@ -171,10 +174,7 @@ class OnlineMetrics:
                 s.first_t, s.last_out_h, s.in_after_out_h, s.last_out_v, s.in_after_out_v = (
                     None if v != v else v for v in x[5:])  # (v != v: NaN, None)
             if i1 < n:
-                self._i += 1
-                self._cur = self.segments[self._i]
-                self._next = (self._bounds[self._i + 1] if self._i + 1 < len(self._bounds)
-                              else math.inf)
+                self._next_segment()
             i0 = i1
         r = rates.tolist()
         self._prev = None if r[0] != r[0] else (r[0], r[1], r[2])

@@ -309,19 +309,20 @@ def write_plots(out_dir: Path, mission: Mission, results: Sequence[FlightResult]
     lines = [(r.controller, r.diverged, r.divergence_time_s) for r in results]
     title = f"{mission.name}, {results[0].config}, drag {mission.drag}"
     figures = list(range(len(FIGURES)))
+    events = mission.events()
     paths: list[Path]
     # (fork only on Linux: elsewhere a forked child of a process with GUI frameworks loaded
     # may not survive them)
     if jobs > 1 and len(figures) > 1 and sys.platform.startswith("linux"):
         with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as pool:
-            theirs = pool.submit(_draw_figures, out_dir, mission.events(), lines, data, title,
+            theirs = pool.submit(_draw_figures, out_dir, events, lines, data, title,
                                  figures[1::2])
-            ours = _draw_figures(out_dir, mission.events(), lines, data, title, figures[::2])
+            ours = _draw_figures(out_dir, events, lines, data, title, figures[::2])
             drawn = dict(zip(figures[::2], ours, strict=True))
             drawn.update(zip(figures[1::2], theirs.result(), strict=True))
         paths = [drawn[i] for i in figures]
     else:
-        paths = _draw_figures(out_dir, mission.events(), lines, data, title, figures)
+        paths = _draw_figures(out_dir, events, lines, data, title, figures)
     if mission.nav:
         paths.append(write_map(out_dir / "map.png", mission, results))
     return paths

@@ -79,6 +79,8 @@ __all__ = [
     "TecsDiagnostics",
     "TecsGains",
     "TecsLaw",
+    "pitch_rate_step",
+    "tecs_inputs_ok",
 ]
 
 #: How often the energy loops run (ArduPlane runs TECS at 50 Hz), Hz.
@@ -395,30 +397,54 @@ class PitchRateLoop:
     def update(self, pitch_dem_rad: float, theta_rad: float, q_radps: float, v_mps: float,
                phi_rad: float) -> float:
         """δe for this tick."""
-        g, dt = self.gains, self.dt_s
-        q_dem = (pitch_dem_rad - theta_rad) / g.tconst_s
-        if phi_rad != 0.0:  # the rate a level turn needs about the body y axis
-            q_dem += math.cos(theta_rad) * abs(
-                G_MPS2 / max(v_mps, 1.0) * math.tan(phi_rad) * math.sin(phi_rad)) * g.roll_ff
-        self.q_dem = q_dem
-        s = g.scaling_speed_mps / max(v_mps, 1.0)
-        s2 = s * s
-        err = (q_dem - q_radps) * s2
-        d = 0.0 if self.err_last is None else (err - self.err_last) / dt
+        g = self.gains
+        de, self.integ, err, self.q_dem, self.saturated = pitch_rate_step(
+            pitch_dem_rad, theta_rad, q_radps, v_mps, phi_rad, self.integ,
+            math.nan if self.err_last is None else self.err_last, g.tconst_s, g.roll_ff,
+            g.scaling_speed_mps, g.rate_p, g.rate_i, g.rate_d, g.rate_ff, g.rate_imax,
+            self.limit, self.trim, self.dt_s)
         self.err_last = err
-        out_wo_i = g.rate_p * err + g.rate_d * d + g.rate_ff * q_dem * s
-        full = SERVO_FULL_RAD
-        # integrate unless the elevator is already at a limit in the direction the error
-        # pushes (ArduPlane's limit_I): output u ↑ means δe ↓
-        grow = g.rate_i * err * dt
-        de_trial = self.trim - (out_wo_i + self.integ + grow) / full * self.limit
-        if not ((de_trial <= -self.limit and grow > 0.0)
-                or (de_trial >= self.limit and grow < 0.0)):
-            self.integ = _clip(self.integ + grow, -g.rate_imax, g.rate_imax)
-        out = out_wo_i + self.integ
-        de = self.trim - out / full * self.limit
-        self.saturated = abs(de) >= self.limit
-        return _clip(de, -self.limit, self.limit)
+        return de
+
+
+def pitch_rate_step(pitch_dem_rad: float, theta_rad: float, q_radps: float, v_mps: float,
+                    phi_rad: float, integ: float, err_last: float, tconst_s: float,
+                    roll_ff: float, scaling_speed_mps: float, rate_p: float, rate_i: float,
+                    rate_d: float, rate_ff: float, rate_imax: float, limit: float,
+                    trim: float, dt_s: float) -> tuple[float, float, float, float, bool]:
+    """One tick of :class:`PitchRateLoop` on floats (its state in, ``err_last`` NaN: none):
+    (δe within ±``limit``, integrator, rate error, q_dem, δe at a limit).  Pure, so that
+    numba compiles the same arithmetic for a burst (autopilot.burst)."""
+    q_dem = (pitch_dem_rad - theta_rad) / tconst_s
+    if phi_rad != 0.0:  # the rate a level turn needs about the body y axis
+        q_dem += math.cos(theta_rad) * abs(
+            G_MPS2 / max(v_mps, 1.0) * math.tan(phi_rad) * math.sin(phi_rad)) * roll_ff
+    s = scaling_speed_mps / max(v_mps, 1.0)
+    s2 = s * s
+    err = (q_dem - q_radps) * s2
+    d = 0.0 if math.isnan(err_last) else (err - err_last) / dt_s
+    out_wo_i = rate_p * err + rate_d * d + rate_ff * q_dem * s
+    full = SERVO_FULL_RAD
+    # integrate unless the elevator is already at a limit in the direction the error
+    # pushes (ArduPlane's limit_I): output u ↑ means δe ↓
+    grow = rate_i * err * dt_s
+    de_trial = trim - (out_wo_i + integ + grow) / full * limit
+    if not ((de_trial <= -limit and grow > 0.0) or (de_trial >= limit and grow < 0.0)):
+        i = integ + grow  # (clipped as _clip does: numba compiles this function alone)
+        integ = -rate_imax if i < -rate_imax else rate_imax if i > rate_imax else i
+    out = out_wo_i + integ
+    de = trim - out / full * limit
+    clipped = -limit if de < -limit else limit if de > limit else de
+    return clipped, integ, err, q_dem, abs(de) >= limit
+
+
+def tecs_inputs_ok(h_m: float, climb_mps: float, v_mps: float, theta_rad: float,
+                   q_radps: float, phi_rad: float, h_ref_m: float, h_dot_ref_mps: float,
+                   v_ref_mps: float, v_dot_ref_mps2: float) -> bool:
+    """Whether TECS can fly a tick on these values (all finite, airspeed > 0); else it holds
+    its last command.  Pure, as :func:`pitch_rate_step`."""
+    return math.isfinite(h_m + climb_mps + v_mps + theta_rad + q_radps + phi_rad + h_ref_m
+                         + h_dot_ref_mps + v_ref_mps + v_dot_ref_mps2) and v_mps > 0.0
 
 
 class TecsLaw:
@@ -446,10 +472,9 @@ class TecsLaw:
                ) -> tuple[Command, TecsDiagnostics]:
         """One control tick."""
         climb = -m.vd_mps
-        values = (m.h_m, climb, m.v_mps, m.theta_rad, m.q_radps, m.phi_rad, ref.h_m,
-                  ref.h_dot_mps, ref.v_mps, ref.v_dot_mps2)
         core = self.core
-        if not math.isfinite(sum(values)) or m.v_mps <= 0.0:
+        if not tecs_inputs_ok(m.h_m, climb, m.v_mps, m.theta_rad, m.q_radps, m.phi_rad,
+                              ref.h_m, ref.h_dot_mps, ref.v_mps, ref.v_dot_mps2):
             d = self._diag()
             d.bad_measurement = True
             return self.last, d
