@@ -507,6 +507,9 @@ TickHook = Callable[[Flight], None]
 #: at most BURST_PACED_S of simulated time a burst, so pacing and a stop request act as soon.
 BURST_MAX_TICKS = 4096
 BURST_PACED_S = 0.01
+#: A paced flight (``speed``) hands its writers' rows to their files at least this often (s of
+#: wall time): ``tail -f`` on its CSV shows the flight as it flies.
+FLUSH_WALL_S = 0.5
 
 
 class RowWriter(Protocol):
@@ -565,6 +568,9 @@ def run(
     rows_in_bursts = (logging and not sinks and len(arrays) == len(writers)
                       and fl.bursts_make_rows())
     burst_log = log_every if rows_in_bursts else 0
+    # a paced flight's rows reach their files at least every FLUSH_WALL_S of wall time
+    flushes = [w.flush for w in writers if hasattr(w, "flush")] if speed is not None else []
+    flushed_at = t_wall0
     while sim.k < end:
         n = 1
         if bursts and not fl.burst_reason():
@@ -606,7 +612,12 @@ def run(
                 for s in sinks:
                     s.log_event(t_e, text, level)
         if speed is not None:
-            lag = sim.k * fl.dt_s / speed - (time.perf_counter() - t_wall0)
+            now = time.perf_counter()
+            lag = sim.k * fl.dt_s / speed - (now - t_wall0)
+            if flushes and now - flushed_at >= FLUSH_WALL_S:
+                for flush in flushes:
+                    flush()
+                flushed_at = now
             if lag > min_sleep_s:
                 time.sleep(lag)
         if progress is not None and n_ticks and sim.k % 1000 == 0:

@@ -142,6 +142,11 @@ class RowBlocks:
         if self._pending or self._block is not None:
             self._hand_over()
 
+    def flush(self) -> None:
+        """Pass on the rows taken so far as a (partial) block now: a paced flight's rows reach
+        its file while a person watches, not only when a block fills."""
+        self._flush()
+
     def close(self) -> None:
         """Pass on the last, partial block."""
         self._flush()
@@ -218,9 +223,11 @@ class CsvBlockWriter:
             else None
         self._bg = _BackgroundWriter(self._write_block, self._give_back) if background \
             else None
+        self.block_rows = block_rows
         self._blocks = RowBlocks(len(schema), self._on_block, block_rows)
         self.write = self._blocks.write
         self.write_array = self._blocks.write_array
+        self.flush = self._blocks.flush
         self._closed = False
 
     def _give_back(self, block: Block) -> None:
@@ -232,6 +239,8 @@ class CsvBlockWriter:
         else:
             fmt = self._row_format
             self._fh.write("".join(fmt % tuple(r) for r in block[:n].tolist()).encode())
+        if n < self.block_rows:  # a flushed, partial block: to the file system now
+            self._fh.flush()
 
     def _on_block(self, block: Block, n: int) -> None:
         if self._bg is not None:
@@ -281,6 +290,7 @@ class ParquetBlockWriter:
         self._blocks = RowBlocks(len(schema), self._on_block, block_rows)
         self.write = self._blocks.write
         self.write_array = self._blocks.write_array
+        self.flush = self._blocks.flush
         self._closed = False
 
     def _on_block(self, block: Block, n: int) -> None:

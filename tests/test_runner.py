@@ -314,3 +314,32 @@ def test_bad_mission_path_is_refused(tmp_path: Path, capsys: pytest.CaptureFixtu
     err = capsys.readouterr().err
     assert str(missing) in err and "no such mission file" in err
     assert not out.exists()
+
+
+def test_a_paced_flight_writes_its_rows_while_it_flies(tmp_path: Path) -> None:
+    """``tail -f`` on a paced flight's CSV shows rows as it flies: at a tick 1.2 s of simulated
+    time in, a flight paced at real time has been flying at least 1.2 s of wall time (pacing
+    never runs ahead), more than the loop's flush interval, so its file holds rows by then."""
+    from autopilot.loop import FLUSH_WALL_S
+
+    path = tmp_path / "short.toml"
+    path.write_text(SHORT.format(duration=1.5, config=""))
+    csv_path = tmp_path / "timeseries.csv"
+    seen: list[int] = []
+
+    class Peek:
+        """Reads the CSV once, at the tick 1.2 s in."""
+
+        def next_tick(self, fl: object) -> int:
+            return 1200
+
+        def __call__(self, fl: object) -> None:
+            if not seen and fl.sim.k >= 1200:  # type: ignore[attr-defined]
+                text = csv_path.read_text() if csv_path.exists() else ""
+                seen.append(len(text.splitlines()) - 1)  # data rows, the header apart
+
+    assert FLUSH_WALL_S < 1.2
+    r = fly(load_mission(path), "ccntsm-hsmo", log_rate_hz=50, speed=1.0, csv_path=csv_path,
+            keep_rows=False, on_tick=Peek())
+    assert r.outcome.status.value == "completed"
+    assert seen and seen[0] >= 10, seen  # rows of at least the first 0.2 s were on disk
