@@ -24,9 +24,9 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 if str(REPO_ROOT) not in sys.path:  # `python benchmarks/bench_x.py` from anywhere
     sys.path.insert(0, str(REPO_ROOT))
 
-from autopilot.control.params import AircraftParams  # noqa: E402
-from autopilot.messages import Command  # noqa: E402
-from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState  # noqa: E402
+from autopilot.core.messages import Command  # noqa: E402
+from autopilot.model.params import AircraftParams  # noqa: E402
+from autopilot.world.plant import FlywingPlant, InitialState  # noqa: E402
 
 PAPER_MISSION = REPO_ROOT / "missions" / "paper.toml"
 CONTROLLER = "ccntsm-hsmo"
@@ -253,9 +253,9 @@ def paper_variant(duration_s: float, directory: str | os.PathLike[str]) -> Path:
     """A copy of missions/paper.toml with another ``duration_s``, written into ``directory``.
 
     The mission is otherwise unchanged (the paper's reference holds its last
-    value after 65 s); the copy is validated by :func:`autopilot.mission.load_mission`.
+    value after 65 s); the copy is validated by :func:`autopilot.mission.mission.load_mission`.
     """
-    from autopilot.mission import load_mission
+    from autopilot.mission.mission import load_mission
 
     text = PAPER_MISSION.read_text(encoding="utf-8")
     new, count = re.subn(r"(?m)^duration_s\s*=.*$", f"duration_s = {float(duration_s)!r}", text)
@@ -278,12 +278,12 @@ def temp_dir(prefix: str) -> tempfile.TemporaryDirectory[str]:
 
 
 def telemetry_streamer() -> tuple[Any | None, str]:
-    """``autopilot.serve.TelemetryStreamer`` if it can be imported, else (None, why not)."""
+    """``autopilot.app.serve.TelemetryStreamer`` if it can be imported, else (None, why not)."""
     try:
-        from autopilot.serve import TelemetryStreamer  # type: ignore[import-not-found,unused-ignore]
+        from autopilot.app.serve import TelemetryStreamer  # type: ignore[import-not-found,unused-ignore]
     except Exception as exc:  # ImportError, or a half-written module failing at import
-        return None, f"autopilot.serve.TelemetryStreamer is not importable: {exc!r}"
-    return TelemetryStreamer, "autopilot.serve.TelemetryStreamer"
+        return None, f"autopilot.app.serve.TelemetryStreamer is not importable: {exc!r}"
+    return TelemetryStreamer, "autopilot.app.serve.TelemetryStreamer"
 
 
 _RECEIVER = r"""

@@ -9,11 +9,11 @@ its mass, wind amplitude and throttle-fault time dispersed, flown by ``ccntsm-hs
 N = ``--samples`` runs.  For each worker count a local cluster is started (``startup_s``),
 every worker flies one untimed run (its imports and JSBSim's first load are not a
 per-run cost), then the campaign is run on that cluster's address by
-:func:`autopilot.campaign.run.run_campaign`, as ``flywing campaign --scheduler`` runs it.
+:func:`autopilot.output.campaign.run.run_campaign`, as ``flywing campaign --scheduler`` runs it.
 runs_per_min = N ÷ its wall time; ``cpu_s_per_run`` = the CPU time of the workers (read
 in each worker) and of this process (the driver, the scheduler, the journal and
 runs.parquet) ÷ N.  The bare figure is the same N missions (each sample's generated
-mission) flown one after another in this process by :func:`autopilot.runner.fly` with no
+mission) flown one after another in this process by :func:`autopilot.output.runner.fly` with no
 rows logged, after one untimed flight — the work of a campaign run without Dask, the
 journal or runs.parquet.  per_run_overhead_vs_bare_cpu compares CPU times (on this shared
 machine the wall times of the same work vary by ±40 %; CPU time far less), _wall the
@@ -75,10 +75,10 @@ def main() -> int:
     if args.samples < 1 or not args.duration > 0:
         print("bench_campaign: --samples ≥ 1 and --duration > 0", file=sys.stderr)
         return 2
-    from autopilot.campaign.run import dask_client, run_campaign
-    from autopilot.campaign.spec import load_campaign
-    from autopilot.loop import warm_up_kernel
-    from autopilot.runner import fly
+    from autopilot.flight.loop import warm_up_kernel
+    from autopilot.output.campaign.run import dask_client, run_campaign
+    from autopilot.output.campaign.spec import load_campaign
+    from autopilot.output.runner import fly
 
     load0 = load_average()
     tmp = temp_dir("bench-campaign")

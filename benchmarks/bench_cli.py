@@ -16,7 +16,7 @@ wall time, measured with ``bare_plant_rate`` before and after each repeat, the m
 for the telemetry command also the flight's own real-time factor and tick over the bare
 step (from its ``summary.json``: the loop alone, without process start or writing the
 results); the size of what the command left on disk.  ``--baseline DIR`` runs the same
-commands with ``python -m autopilot.cli`` from DIR (its own code on ``PYTHONPATH``, the
+commands with ``python -m autopilot.app.cli`` from DIR (its own code on ``PYTHONPATH``, the
 same interpreter and packages), e.g. ``git worktree add /tmp/old <commit>``.
 Nothing is asserted.
 """
@@ -44,7 +44,7 @@ from _common import (
     say,
 )
 
-from autopilot.control.params import params_for
+from autopilot.model.params import params_for
 
 STEPS = 65_000  # the paper mission at 1 kHz
 
@@ -66,7 +66,7 @@ def _run(code_dir: Path | None, args: list[str], out: Path) -> dict[str, Any]:
         cwd = REPO_ROOT
     else:
         env["PYTHONPATH"] = str(code_dir)
-        cmd = [sys.executable, "-m", "autopilot.cli", "fly", *args, "--out", str(out)]
+        cmd = [sys.executable, "-m", "autopilot.app.cli", "fly", *args, "--out", str(out)]
         cwd = code_dir
     t0 = time.perf_counter()
     p = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, check=False)

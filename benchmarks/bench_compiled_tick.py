@@ -19,7 +19,7 @@ Sections:
     wind and fault writes, flywing's measurement arithmetic (a copy of
     ``FlywingPlant.measure``), the compiled scheme (``kernel.scheme_tick``), the heading hold
     (``kernel.lateral_law``), the command writes, ``Run()``, the 26 reads (the measurement
-    is :func:`autopilot.burst._measure`, which mirrors it), and a row of 48
+    is :func:`autopilot.tick.step._measure`, which mirrors it), and a row of 48
     values written into a preallocated block **every tick**; against ``Flight.step`` (no
     logging, no bridge) and the bare step in the same run.  ``compiled_no_rows`` is the same
     loop keeping only h, V, δe and δt; ``row_every_tick_us`` the difference (what the row
@@ -54,14 +54,14 @@ import numba
 import numpy as np
 from _common import CONTROLLER, PAPER_MISSION, emit, load_average, say
 
-from autopilot import burst
-from autopilot.control import kernel
-from autopilot.loop import Flight
-from autopilot.messages import Command
-from autopilot.mission import load_mission
-from autopilot.plant import properties as P  # noqa: N812 (as jsbsim_plant.py names it)
-from autopilot.plant.jsbsim_plant import (
-    _MEASURED,
+from autopilot.core.messages import Command
+from autopilot.flight.loop import Flight
+from autopilot.mission.mission import load_mission
+from autopilot.tick import kernel
+from autopilot.tick import step as burst
+from autopilot.world import properties as P  # noqa: N812 (as jsbsim_plant.py names it)
+from autopilot.world.plant import (
+    MEASURED,
     FlywingPlant,
     InitialState,
 )
@@ -101,7 +101,7 @@ def _cxx_pointers(plant: FlywingPlant) -> tuple[int, Any, Any, Any]:
     fdm = plant._fdm
     if _word(fdm, 16) != _word(fdm, 24) or not _word(fdm, 24):
         raise RuntimeError("jsbsim.FGFDMExec's layout is not the one this experiment knows")
-    nodes = [plant._node[p.name] for p in _MEASURED]
+    nodes = [plant._node[p.name] for p in MEASURED]
     if len({_word(n, 16) for n in nodes}) != 1 or len({_word(n, 24) for n in nodes}) != len(
             nodes):
         raise RuntimeError("jsbsim.FGPropertyNode's layout is not the one this experiment knows")
@@ -114,7 +114,7 @@ def _cxx_pointers(plant: FlywingPlant) -> tuple[int, Any, Any, Any]:
                 raise RuntimeError(f"the C++ read of {p.name} differs from the Python one")
         return out
 
-    return _word(fdm, 24), ptrs(_MEASURED), ptrs(_COMMANDS), ptrs(_SCENARIO)
+    return _word(fdm, 24), ptrs(MEASURED), ptrs(_COMMANDS), ptrs(_SCENARIO)
 
 
 # ------------------------------------------------------------------------------ io floor
@@ -132,7 +132,7 @@ def _io_loop(n: int, fdm: int, meas: Any, cmds: Any, raw: Any) -> float:
 
 
 # ------------------------------------------------------------------------------ the tick
-# the measurement is autopilot/burst.py's (its layout: Measurement's fields in order)
+# the measurement is autopilot/tick/step.py's (its layout: Measurement's fields in order)
 M_SIZE = burst.M_SIZE
 M_VD, M_HDD, M_VDOT = (burst.M_FIELDS.index("vd_mps"), burst.M_FIELDS.index("h_ddot_mps2"),
                        burst.M_FIELDS.index("v_dot_mps2"))

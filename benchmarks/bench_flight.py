@@ -2,13 +2,13 @@
 
     python benchmarks/bench_flight.py [--repeats 2] [--duration S] [--log-rate 100] [--profile 25]
 
-Variants, each a full ``autopilot.runner.fly`` of missions/paper.toml
+Variants, each a full ``autopilot.output.runner.fly`` of missions/paper.toml
 (plant + observers + law + reference + lateral hold), rows streamed to a
 temporary CSV at ``--log-rate`` (default 100 Hz, the CLI's default since issue 16;
 logging's own cost per row is in bench_rows.py):
 
 * ``plain``: nothing else;
-* ``telemetry``: ``autopilot.serve.TelemetryStreamer`` hooked in as ``on_tick``,
+* ``telemetry``: ``autopilot.app.serve.TelemetryStreamer`` hooked in as ``on_tick``,
   streaming MAVLink to a loopback endpoint where another process counts the
   datagrams (reported ``"unavailable"`` with the reason while that module
   cannot be imported: no figure is made up);
@@ -61,13 +61,13 @@ from _common import (
     temp_dir,
 )
 
-from autopilot.control.params import params_for
-from autopilot.messages import Command
-from autopilot.mission import Mission, load_mission
-from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
-from autopilot.runner import FlightResult, fly
-from autopilot.sim import initial_state
-from autopilot.sinks.rerun_sink import RerunSink
+from autopilot.core.messages import Command
+from autopilot.mission.mission import Mission, load_mission
+from autopilot.model.params import params_for
+from autopilot.output.runner import FlightResult, fly
+from autopilot.output.sinks.rerun_sink import RerunSink
+from autopilot.world.plant import FlywingPlant, InitialState
+from autopilot.world.sim import initial_state
 
 
 class _LoopClock:
@@ -129,7 +129,7 @@ def fly_timed(mission: Mission, bare: FlywingPlant, sinks: list[Any] | None = No
     (R = ``log_rate_hz``; None = every tick, -1 = the --log-rate option).
     """
     rate = LOG_RATE_HZ[0] if log_rate_hz == -1.0 else log_rate_hz
-    clock = _LoopClock(bare, initial_state(mission))
+    clock = _LoopClock(bare, initial_state(mission.initial))
     tmp = temp_dir("bench-csv")
     w0, c0 = now_ns()
     with tmp as d:
@@ -255,7 +255,7 @@ def main() -> None:
             ap.error(f"--duration must be in [2, {mission.duration_s}] s")
         mission = replace(mission, duration_s=args.duration)
     params = params_for(mission.drag)  # type: ignore[arg-type]
-    ic = initial_state(mission)
+    ic = initial_state(mission.initial)
 
     say("bench_flight: bare JSBSim step")
     bare = FlywingPlant(params, dt_s=mission.dt_s)
@@ -318,7 +318,7 @@ def main() -> None:
         figures["profile_top_by_tottime"] = profile(mission, args.profile)
     emit(
         "bench_flight",
-        "missions/paper.toml flown by autopilot.runner.fly with ccntsm-hsmo: µs per tick "
+        "missions/paper.toml flown by autopilot.output.runner.fly with ccntsm-hsmo: µs per tick "
         "(wall and process CPU, inside the loop), x_realtime = simulated s per wall s "
         "(x_realtime_cpu per CPU s), overhead_vs_bare = CPU tick time ÷ CPU bare "
         "plant.advance step time sampled during the same flight (200 steps on a second plant "

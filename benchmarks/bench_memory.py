@@ -7,7 +7,7 @@ imports the flight stack, builds one Flight and flies it 10 ticks (JSBSim's
 model and libraries and the compiled kernel loaded), drops it, reads its
 resident set size as the baseline, flies
 missions/paper.toml (or a copy with a longer ``duration_s``) with ccntsm-hsmo
-through ``autopilot.runner.fly`` and reads the peak RSS
+through ``autopilot.output.runner.fly`` and reads the peak RSS
 (``resource.getrusage(RUSAGE_SELF).ru_maxrss``).  ``growth_mb`` = peak −
 baseline; ``rows_mb`` is the memory of the rows that ``fly`` keeps in
 ``FlightResult.rows`` (tuples and float objects, counted with
@@ -64,9 +64,9 @@ def child(mission_path: str, log_rate_hz: float | None, trace: bool, streamed: b
     import tempfile
     import tracemalloc
 
-    from autopilot.mission import load_mission
-    from autopilot.report import summarise
-    from autopilot.runner import Flight, fly
+    from autopilot.mission.mission import load_mission
+    from autopilot.output.report import summarise
+    from autopilot.output.runner import Flight, fly
 
     mission = load_mission(mission_path)
     warm = Flight(mission, CONTROLLER)  # loads JSBSim's model and libraries …

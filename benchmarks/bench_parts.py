@@ -6,14 +6,14 @@ The paper mission is flown for ``--record-s`` simulated seconds with
 ccntsm-hsmo (through the throttle fault at 15 s) while a recorder around the
 scheme keeps every tick's measurement and reference.  Then:
 
-``compiled`` — the parts of the compiled kernel (autopilot/control/kernel.py),
+``compiled`` — the parts of the compiled kernel (autopilot/tick/kernel.py),
     each replayed on the recorded inputs **inside a compiled loop**, so the
     figure is the part's own cost with no Python call around it:
     ``f_G`` (the generated Lie terms), ``hsmo_altitude`` (order 5),
     ``hsmo_velocity`` (order 4), ``law_ccntsm`` (guarded inversion included)
     and ``scheme_tick`` (all of them, with limits and bookkeeping);
 ``native_vs_jit`` — ``Scheme.update`` and one ``Flight.step`` with the kernel compiled ahead
-    of time (autopilot/native.py: no dispatcher between Python and the code) and with
+    of time (autopilot/aot/native.py: no dispatcher between Python and the code) and with
     numba's JIT, in fresh processes run alternately, and the ratios (this process itself
     runs on the JIT: its compiled loops call the kernel from numba code);
 ``python_boundary`` — what a tick pays to reach the kernel from Python:
@@ -69,11 +69,11 @@ from _common import (
 )
 from numba import njit
 
-from autopilot.control import kernel
-from autopilot.control.scheme import Scheme
-from autopilot.loop import Flight
-from autopilot.messages import Measurement
-from autopilot.mission import Mission, load_mission
+from autopilot.controllers.paper.scheme import Scheme
+from autopilot.core.messages import Measurement
+from autopilot.flight.loop import Flight
+from autopilot.mission.mission import Mission, load_mission
+from autopilot.tick import kernel
 
 # --------------------------------------------------------------------------- recording
 
@@ -244,8 +244,8 @@ _INTERPRETED = r"""
 import json, sys, time
 sys.path.insert(0, sys.argv[1])
 import bench_parts as bp
-from autopilot.mission import load_mission
-from autopilot.control.scheme import Scheme
+from autopilot.mission.mission import load_mission
+from autopilot.controllers.paper.scheme import Scheme
 fl, log = bp.record(load_mission(sys.argv[2]), float(sys.argv[3]))
 best = 1e9
 for _ in range(int(sys.argv[4])):
@@ -310,8 +310,8 @@ _PATH = r"""
 import json, sys
 sys.path.insert(0, sys.argv[1])
 import bench_parts as bp
-from autopilot.control import kernel
-from autopilot.mission import load_mission
+from autopilot.tick import kernel
+from autopilot.mission.mission import load_mission
 mission = load_mission(sys.argv[2])
 fl, log = bp.record(mission, float(sys.argv[3]))
 repeats = int(sys.argv[4])
@@ -322,10 +322,10 @@ print(json.dumps({"kernel": kernel.COMPILED,
 
 
 def time_native_vs_jit(repeats: int, record_s: float) -> dict[str, Any]:
-    """Scheme.update and Flight.step with the native kernel (autopilot/native.py, built first
+    """Scheme.update and Flight.step with the native kernel (autopilot/aot/native.py, built first
     if need be) and with numba's JIT, each in fresh processes run alternately (two each; the
     least disturbed CPU figure of each path), and their ratios."""
-    built = subprocess.run([sys.executable, "-m", "autopilot.native", "build"], cwd=REPO_ROOT,
+    built = subprocess.run([sys.executable, "-m", "autopilot.aot.native", "build"], cwd=REPO_ROOT,
                            env=dict(os.environ, FLYWING_NATIVE="1"), capture_output=True,
                            text=True, check=False)
     if built.returncode != 0:
@@ -548,7 +548,7 @@ def time_logging(fl: Flight, repeats: int) -> dict[str, Any]:
     import tempfile
     from pathlib import Path
 
-    from autopilot.rowlog import CsvBlockWriter
+    from autopilot.output.rowlog import CsvBlockWriter
 
     row = fl.row
     n = 8192  # two blocks

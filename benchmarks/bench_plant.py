@@ -9,7 +9,7 @@ untimed; the aircraft stays airborne):
 * ``advance``: ``FlywingPlant.advance(n)``, JSBSim's ``run()`` and nothing else
   (the bare figure that ``overhead_vs_bare`` divides by);
 * ``step``: ``FlywingPlant.step(cmd)`` per step, which also writes the four
-  commands and builds the SI :class:`~autopilot.messages.Measurement`.
+  commands and builds the SI :class:`~autopilot.core.messages.Measurement`.
 
 The difference is what the adapter costs per tick.  Nothing is asserted.
 """
@@ -21,9 +21,9 @@ import statistics
 
 from _common import bare_plant_rate, emit, load_average, now_ns, say, spread
 
-from autopilot.control.params import params_for
-from autopilot.messages import Command
-from autopilot.plant.jsbsim_plant import DEFAULT_DT_S, FlywingPlant, InitialState
+from autopilot.core.messages import Command
+from autopilot.model.params import params_for
+from autopilot.world.plant import DEFAULT_DT_S, FlywingPlant, InitialState
 
 
 def step_rate(plant: FlywingPlant, ic: InitialState, chunks: int) -> dict[str, object]:

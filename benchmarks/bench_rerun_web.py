@@ -2,7 +2,7 @@
 
     python benchmarks/bench_rerun_web.py [--repeats 3] [--duration S] [--sink-only]
 
-The paper mission flown with ccntsm-hsmo by ``autopilot.runner.fly`` three ways,
+The paper mission flown with ccntsm-hsmo by ``autopilot.output.runner.fly`` three ways,
 interleaved, ``--repeats`` times each (bench_flight.py's ``fly_timed``: CSV rows at
 100 Hz, per-tick time inside the loop, the bare step sampled in the same flight):
 
@@ -43,11 +43,11 @@ from typing import Any
 from _common import CONTROLLER, PAPER_MISSION, emit, load_average, now_ns, say, temp_dir
 from bench_flight import best, fly_rrd, fly_timed
 
-from autopilot.control.params import params_for
-from autopilot.mission import Mission, load_mission
-from autopilot.plant.jsbsim_plant import FlywingPlant
-from autopilot.signals import clean_row
-from autopilot.sinks.rerun_sink import RerunSink
+from autopilot.core.signals import clean_row
+from autopilot.mission.mission import Mission, load_mission
+from autopilot.model.params import params_for
+from autopilot.output.sinks.rerun_sink import RerunSink
+from autopilot.world.plant import FlywingPlant
 
 
 def fly_web(mission: Mission, bare: FlywingPlant) -> dict[str, Any]:
@@ -74,8 +74,8 @@ def _thread_cpu_s() -> dict[int, float]:
 
 def sink_only(mission: Mission, repeats: int) -> dict[str, Any]:
     """The save and serve sinks fed a flight's rows directly (see the module's docstring)."""
-    from autopilot.loop import Flight, run
-    from autopilot.runner import ListWriter
+    from autopilot.flight.loop import Flight, run
+    from autopilot.output.runner import ListWriter
 
     fl = Flight(mission, CONTROLLER)
     rows: list[tuple[float, ...]] = []

@@ -1,5 +1,5 @@
 """What a logged row costs: the one-``%``-a-row CSV writer (before issue 16) against the
-block writer (:mod:`autopilot.rowlog`), on rows of a real flight, in one run.
+block writer (:mod:`autopilot.output.rowlog`), on rows of a real flight, in one run.
 
     python benchmarks/bench_rows.py [--rows 20000] [--repeats 5]
 
@@ -24,7 +24,7 @@ A flight of the paper mission (``ccntsm-hsmo``) is stepped 2 s in; then, per row
 ``in_burst_parts``: the same row's parts each timed alone (the compiled row, its copy, the
 writer's ``write_array``): the share of a tick too small for whole flights on this host to
 resolve.  ``in_bursts``: a row every tick made inside the compiled bursts
-(``autopilot/burst.py``) of a whole flight — what ``fly --every-tick`` pays with the native
+(``autopilot/tick/step.py``) of a whole flight — what ``fly --every-tick`` pays with the native
 module: no Python builds it.
 
 "A row every tick" costs ``build`` + one of the others per control tick (tick by tick).
@@ -46,15 +46,15 @@ from typing import Any
 import numpy as np
 from _common import CONTROLLER, PAPER_MISSION, bare_plant_rate, emit, load_average, say
 
-from autopilot.control import kernel
-from autopilot.control.params import params_for
-from autopilot.csvformat import BlockFormatter, python_csv
-from autopilot.loop import Flight
-from autopilot.mission import load_mission
-from autopilot.plant.jsbsim_plant import FlywingPlant
-from autopilot.rowlog import CsvBlockWriter, ParquetBlockWriter
-from autopilot.runner import CsvWriter
-from autopilot.signals import clean_row
+from autopilot.core.signals import clean_row
+from autopilot.flight.loop import Flight
+from autopilot.mission.mission import load_mission
+from autopilot.model.params import params_for
+from autopilot.output.rowlog import CsvBlockWriter, ParquetBlockWriter
+from autopilot.output.runner import CsvWriter
+from autopilot.tick import kernel
+from autopilot.tick.csvformat import BlockFormatter, python_csv
+from autopilot.world.plant import FlywingPlant
 
 
 def _rows(n: int) -> tuple[Flight, list[tuple[float, ...]]]:
@@ -88,15 +88,15 @@ class _Slotted:
 
 
 def _in_bursts(repeats: int, seconds: float = 20.0) -> dict[str, Any]:
-    """A row every tick made inside bursts (autopilot/burst.py), as ``fly --every-tick``
+    """A row every tick made inside bursts (autopilot/tick/step.py), as ``fly --every-tick``
     flies the paper mission: whole flights through ``loop.run`` with no writer, with a
     ``RowBlocks`` that drops its blocks (the row made, copied into the block, cleaned), and
     with the CSV block writer inline and on its thread, and with the Parquet writer (when
     pyarrow is installed); per row = (flight − flight without
     rows) ÷ ticks, CPU of all threads (and the flight's wall for the writer thread)."""
-    from autopilot import burst
-    from autopilot.loop import run
-    from autopilot.rowlog import RowBlocks
+    from autopilot.flight.loop import run
+    from autopilot.output.rowlog import RowBlocks
+    from autopilot.tick import step as burst
 
     m = replace(load_mission(PAPER_MISSION), duration_s=seconds)
     n = round(seconds / m.dt_s)
@@ -147,8 +147,8 @@ def _in_burst_parts(repeats: int, n_rows: int = 200_000) -> dict[str, Any]:
     copy into the writer's blocks and the bulk cleaning — per row, in 4096-row calls."""
     import numba
 
-    from autopilot import burst
-    from autopilot.rowlog import RowBlocks
+    from autopilot.output.rowlog import RowBlocks
+    from autopilot.tick import step as burst
 
     fl = Flight(load_mission(PAPER_MISSION), CONTROLLER)
     for _ in range(2000):

@@ -4,7 +4,7 @@
 
 The mission is missions/paper.toml shortened to ``--duration`` simulated
 seconds (a temporary copy, so that this stays quick), flown with ccntsm-hsmo
-by ``autopilot.runner.fly`` exactly as ``flywing fly`` would (rows at the
+by ``autopilot.output.runner.fly`` exactly as ``flywing fly`` would (rows at the
 control rate).  For each N a pool of N worker processes is started, every
 worker flies one untimed warm-up mission (imports, JSBSim's model load), then
 ``--missions`` missions are handed out one at a time and the wall time until
@@ -31,13 +31,13 @@ from _common import CONTROLLER, emit, load_average, machine, paper_variant, say,
 
 def _warm() -> None:
     """Pool initializer: import the flight stack once per worker."""
-    import autopilot.runner  # noqa: F401
+    import autopilot.output.runner  # noqa: F401
 
 
 def fly_one(path: str) -> dict[str, Any]:
     """Fly the mission at ``path`` once; return its times and the worker's pid."""
-    from autopilot.mission import load_mission
-    from autopilot.runner import fly
+    from autopilot.mission.mission import load_mission
+    from autopilot.output.runner import fly
 
     c0 = time.process_time()
     r = fly(load_mission(path), CONTROLLER)
@@ -96,7 +96,8 @@ def main() -> None:
     emit(
         "bench_scale",
         f"missions per minute flying {args.missions} copies of missions/paper.toml shortened "
-        f"to {args.duration:g} s (ccntsm-hsmo, autopilot.runner.fly, rows at the control rate) "
+        f"to {args.duration:g} s (ccntsm-hsmo, autopilot.output.runner.fly, rows at the "
+        "control rate) "
         "on a process pool of N workers after one untimed warm-up mission per worker; "
         f"speedup_vs_first = missions_per_min ÷ that of N={args.workers[0]}, efficiency = "
         "speedup ÷ min(N, cores); cpu_s_per_mission_mean = CPU time of one fly() in its "

@@ -1,6 +1,6 @@
 """How long a ``flywing`` process takes before it does anything: ``--help``, importing the
 CLI, and the first tick of a warm flight after the process starts, with the control kernel
-compiled ahead of time (``autopilot/native.py``) and with numba's JIT.
+compiled ahead of time (``autopilot/aot/native.py``) and with numba's JIT.
 
     python benchmarks/bench_startup.py [--repeats 5]
 
@@ -11,7 +11,7 @@ host inflates less than wall time:
 
 * ``help``: ``flywing --help`` (the console script) to its exit;
 * ``python_bare``: ``python -c pass``, the interpreter's own start, for scale;
-* ``import_cli``: ``python -c "import autopilot.cli"`` to its exit;
+* ``import_cli``: ``python -c "import autopilot.app.cli"`` to its exit;
 * ``first_tick_native`` / ``first_tick_jit``: a process that does what ``flywing fly
   missions/paper.toml`` does up to its first control tick (import, load the mission, build
   the flight: JSBSim, the compiled kernel), from its start until it reports that tick; the
@@ -49,8 +49,8 @@ from _common import PAPER_MISSION, REPO_ROOT, emit, load_average, say
 FIRST_TICK = r"""
 import time
 t0 = time.perf_counter()
-from autopilot.mission import load_mission
-from autopilot.loop import Flight
+from autopilot.mission.mission import load_mission
+from autopilot.flight.loop import Flight
 t1 = time.perf_counter()
 m = load_mission(MISSION)
 fl = Flight(m, "ccntsm-hsmo")
@@ -58,7 +58,7 @@ t2 = time.perf_counter()
 fl.step()
 t3 = time.perf_counter()
 import sys
-from autopilot.control import kernel
+from autopilot.tick import kernel
 mods = ",".join(m for m in ("numba", "llvmlite", "scipy", "scipy.linalg") if m in sys.modules)
 print("TICK", t1 - t0, t2 - t1, t3 - t2, time.process_time(), kernel.COMPILED, mods or "-",
       flush=True)
@@ -70,7 +70,7 @@ NUMBA_FLOOR = ("import numba\n"
 HEAVY = ("numba", "scipy", "matplotlib", "rerun", "jsbsim", "pymavlink", "numpy")
 PROBE = (r"import sys, runpy; sys.argv = ['flywing', '--help']" "\n"
          r"try:" "\n"
-         r"    runpy.run_module('autopilot.cli', run_name='__main__')" "\n"
+         r"    runpy.run_module('autopilot.app.cli', run_name='__main__')" "\n"
          r"except SystemExit:" "\n"
          r"    pass" "\n"
          r"print('MODULES', ' '.join(m for m in %r if m in sys.modules), file=sys.stderr)")
@@ -142,11 +142,11 @@ def main() -> None:
     flywing = shutil.which("flywing") or str(Path(sys.executable).parent / "flywing")
     say("flywing --help")
     fig: dict[str, Any] = {"help": _wall([flywing, "--help"], args.repeats)}
-    say("python -c pass / import autopilot.cli")
+    say("python -c pass / import autopilot.app.cli")
     fig["python_bare"] = _wall([sys.executable, "-c", "pass"], args.repeats)
-    fig["import_cli"] = _wall([sys.executable, "-c", "import autopilot.cli"], args.repeats)
+    fig["import_cli"] = _wall([sys.executable, "-c", "import autopilot.app.cli"], args.repeats)
     say("the native kernel in the cache (flywing kernel build)")
-    built = subprocess.run([sys.executable, "-m", "autopilot.native", "build"], cwd=REPO_ROOT,
+    built = subprocess.run([sys.executable, "-m", "autopilot.aot.native", "build"], cwd=REPO_ROOT,
                            capture_output=True, text=True, check=False)
     if built.returncode != 0:
         raise SystemExit(f"bench_startup: {built.stderr.strip()}")

@@ -29,10 +29,10 @@ sys.path.insert(0, str(_REPO / "tests"))
 
 from odesim import OdeRun, OdeScenario, simulate  # noqa: E402
 
-from autopilot.control.params import params_for  # noqa: E402
-from autopilot.control.reference import REFERENCE_MODES, PaperReference  # noqa: E402
-from autopilot.control.scheme import SCHEMES, make_scheme  # noqa: E402
-from autopilot.messages import Command, Measurement  # noqa: E402
+from autopilot.controllers.paper.scheme import SCHEMES, make_scheme  # noqa: E402
+from autopilot.core.messages import Command, Measurement  # noqa: E402
+from autopilot.guidance.shaping import REFERENCE_MODES, PaperReference  # noqa: E402
+from autopilot.model.params import params_for  # noqa: E402
 
 WINDOWS_S = ((0.0, 15.0), (15.0, 35.0), (35.0, 65.0))
 

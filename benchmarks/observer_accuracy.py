@@ -36,8 +36,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from autopilot.control.eso import ESO_ALT_PAPER, ESO_METHODS, ESO_VEL_PAPER, Eso, EsoParams
-from autopilot.control.hsmo import (
+from autopilot.controllers.paper.eso import (
+    ESO_ALT_PAPER,
+    ESO_METHODS,
+    ESO_VEL_PAPER,
+    Eso,
+    EsoParams,
+)
+from autopilot.controllers.paper.hsmo import (
     HSMO_ALT_PAPER,
     HSMO_METHODS,
     HSMO_VEL_PAPER,

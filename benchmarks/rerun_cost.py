@@ -3,7 +3,7 @@
     python benchmarks/rerun_cost.py [--seconds 60] [--tick-hz 1000] [--decimate-hz 50]
 
 Synthetic ticks carry every key of the runner's rows (the schema of a ``ccntsm-hsmo``
-flight, :mod:`autopilot.signals`);
+flight, :mod:`autopilot.core.signals`);
 two controllers are flown into ``.rrd`` files in a temporary directory.  As in a
 mission, the second flies the same commands, wind and faults, which the sink logs
 once (under ``/truth``); a last line gives the cost when they differ (each
@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from autopilot import controllers
-from autopilot.signals import flight_schema
-from autopilot.sinks.rerun_sink import (
+from autopilot.core.signals import flight_schema
+from autopilot.output.sinks.rerun_sink import (
     SERIES,
     TIMELINE,
     RerunSink,

@@ -1,8 +1,8 @@
-"""A small closed-loop simulator for tests: the reference ODE of :mod:`autopilot.control.model`
-flown by a :class:`~autopilot.control.scheme.Scheme`, without JSBSim.
+"""A small closed-loop simulator for tests: the reference ODE of :mod:`autopilot.model.dynamics`
+flown by a :class:`~autopilot.controllers.paper.scheme.Scheme`, without JSBSim.
 
 One tick at ``t_k = k·dt``: the full state is handed to the scheme as a
-:class:`~autopilot.messages.Measurement`, the reference is sampled at ``t_k``, and the
+:class:`~autopilot.core.messages.Measurement`, the reference is sampled at ``t_k``, and the
 command it returns is held over ``[t_k, t_k + dt]`` (zero-order hold, as in the JSBSim
 plant) while the state is advanced by one classical RK4 step of ``model.rhs``.
 
@@ -12,7 +12,7 @@ field of :class:`OdeScenario`:
 * Along-path headwind ``w(t) = A sin(ω t)``.  The plant state V is airspeed (as V is in the
   paper), so the wind does not appear as an airspeed offset: it enters only through the
   air-mass acceleration, ``Disturbance.wind_rate_mps2 = ẇ = A ω cos(ω t)`` (``+ẇ cos γ`` in
-  V̇, ``−ẇ sin γ / V`` in γ̇; see :mod:`autopilot.control.model`).  It is evaluated at
+  V̇, ``−ẇ sin γ / V`` in γ̇; see :mod:`autopilot.model.dynamics`).  It is evaluated at
   the RK4 stage times.
 * Throttle fault: from ``throttle_fault_s`` the command into the engine lag is scaled by
   ``throttle_eff`` (``Disturbance.throttle_eff``, like ``fcs/throttle-effectiveness``).
@@ -40,11 +40,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.control.model import Disturbance, rhs
-from autopilot.control.params import AircraftParams
-from autopilot.control.reference import LongitudinalReference, LongitudinalShaper, ShaperParams
-from autopilot.control.scheme import Scheme, TickDiagnostics
-from autopilot.messages import Command, Measurement
+from autopilot.controllers.paper.scheme import Scheme, TickDiagnostics
+from autopilot.core.messages import Command, LongitudinalReference, Measurement
+from autopilot.guidance.shaping import LongitudinalShaper, ShaperParams
+from autopilot.model.dynamics import Disturbance, rhs
+from autopilot.model.params import AircraftParams
 
 #: The paper's initial state (docs/model.md#scenario): [H, V, γ, α, q, δT, δ̇T].
 PAPER_X0: tuple[float, ...] = (15.0, 25.0, math.radians(5.0), 0.0, 0.0, 0.4, 0.0)

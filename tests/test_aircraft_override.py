@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 from test_plant_fidelity import excite, residuals
 
-from autopilot.control.params import AircraftParams, params_for
-from autopilot.loop import Flight
-from autopilot.mission import MissionError, parse_mission
-from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
+from autopilot.flight.loop import Flight
+from autopilot.mission.mission import MissionError, parse_mission
+from autopilot.model.params import AircraftParams, params_for
+from autopilot.world.plant import FlywingPlant, InitialState
 
 #: Every parameter the [aircraft] table takes, changed by 6 … 15 % (signs mixed).
 CHANGED = {"mass_kg": 13.5 * 1.12, "iyy_kgm2": 1.135 * 0.88, "cl_alpha": 3.45 * 1.1,

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.control.params import AircraftParams, params_for
-from autopilot.messages import Command
-from autopilot.plant.jsbsim_plant import (
+from autopilot.core.messages import Command
+from autopilot.model.params import AircraftParams, params_for
+from autopilot.world.plant import (
     FlywingPlant,
     InitialState,
     PlantInputError,
@@ -179,7 +179,7 @@ def test_loads_from_repo_root_and_any_cwd(tmp_path: Path) -> None:
     assert fdm.load_model("flywing")
     assert find_root_dir().joinpath("aircraft", "flywing", "flywing.xml").is_file()
     code = (
-        "from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState;"
+        "from autopilot.world.plant import FlywingPlant, InitialState;"
         "p = FlywingPlant(); m = p.reset(InitialState()); print(round(m.h_m, 6))"
     )
     env_path = str(REPO)

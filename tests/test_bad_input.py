@@ -17,8 +17,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from autopilot.cli import main
-from autopilot.mission import MissionError, load_mission, parse_mission
+from autopilot.app.cli import main
+from autopilot.mission.mission import MissionError, load_mission, parse_mission
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 SHORT = '''[mission]

@@ -12,9 +12,9 @@ from typing import Any
 import pytest
 
 from autopilot import controllers
-from autopilot.batch import Progress, default_jobs, run_batch
-from autopilot.cli import main
-from autopilot.progress import ProgressLine
+from autopilot.app.cli import main
+from autopilot.output.batch import Progress, default_jobs, run_batch
+from autopilot.output.progress import ProgressLine
 
 REPO = Path(__file__).resolve().parents[1]
 #: Depend on the host's speed only, never asserted.
@@ -50,7 +50,7 @@ def test_parallel_controller_all_writes_what_a_serial_run_writes(tmp_path: Path)
     assert (par / "comparison.md").read_bytes() == (ser / "comparison.md").read_bytes()
     import matplotlib.image as mpimg
 
-    from autopilot.report import FIGURES
+    from autopilot.output.report import FIGURES
 
     for f, _, _ in FIGURES:  # --jobs 2 draws half of them in a child process: same pixels
         assert (par / f).stat().st_size > 1000 and (ser / f).stat().st_size > 1000
@@ -113,7 +113,7 @@ def test_order_says_which_items_start_first_and_results_stay_in_index_order() ->
 
 
 def test_controller_all_starts_the_flights_whose_tick_is_not_compiled_whole_first() -> None:
-    from autopilot.cli import _longest_first
+    from autopilot.app.cli import _longest_first
 
     names = list(controllers.names())
     order = _longest_first(names)
@@ -150,7 +150,7 @@ class _Tty(io.StringIO):
 
 
 def test_progress_line_on_a_terminal_only(monkeypatch: pytest.MonkeyPatch) -> None:
-    import autopilot.progress as progress
+    import autopilot.output.progress as progress
 
     monkeypatch.setattr(progress, "SHOW_AFTER_S", 0.0)
     monkeypatch.setattr(progress, "REDRAW_EVERY_S", 0.0)

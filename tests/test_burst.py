@@ -1,4 +1,4 @@
-"""Bursts (autopilot/burst.py): ticks flown in one compiled call must be the ticks Flight.step
+"""Bursts (autopilot/tick/step.py): ticks flown in one compiled call must be the ticks Flight.step
 flies — the same rows, events, metrics, counters and outcome — and the copies of Python code
 they carry (the measurement's arithmetic, the envelope) must compute what the originals do.
 
@@ -19,16 +19,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from autopilot import burst
-from autopilot.control import kernel
-from autopilot.envelope import Envelope
-from autopilot.loop import Flight, run
-from autopilot.messages import Measurement
-from autopilot.mission import Mission, load_mission, parse_mission
-from autopilot.plant import cxx
-from autopilot.plant.jsbsim_plant import _MEASURED
-from autopilot.rowlog import CsvBlockWriter, PlotRows
-from autopilot.runner import ListWriter
+from autopilot.core.messages import Measurement
+from autopilot.flight.loop import Flight, run
+from autopilot.mission.mission import Mission, load_mission, parse_mission
+from autopilot.output.rowlog import CsvBlockWriter, PlotRows
+from autopilot.output.runner import ListWriter
+from autopilot.tick import kernel
+from autopilot.tick import step as burst
+from autopilot.world import cxx
+from autopilot.world.envelope import Envelope
+from autopilot.world.plant import MEASURED
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "missions" / "paper.toml"
@@ -273,7 +273,7 @@ def test_the_switch_and_a_foreign_layout_give_python_ticks_and_a_reason(
     monkeypatch.undo()
     h, why = cxx.handles(fl.plant)
     assert h is not None and why == ""
-    assert len(set(h.measured.tolist())) == len(_MEASURED)
+    assert len(set(h.measured.tolist())) == len(MEASURED)
 
 
 def test_the_measurement_copy_computes_what_the_plant_computes() -> None:
@@ -286,7 +286,7 @@ def test_the_measurement_copy_computes_what_the_plant_computes() -> None:
     vfilt = np.array(plant._last_v, dtype=np.float64)
     t = 0.0
     for i in range(300):
-        raw = rng.normal(size=len(_MEASURED)) * 10.0 ** rng.integers(-3, 3, len(_MEASURED))
+        raw = rng.normal(size=len(MEASURED)) * 10.0 ** rng.integers(-3, 3, len(MEASURED))
         t += 0.001 if i % 17 else 0.0  # an unchanged time now and then: the filter holds
         raw[0] = t
         plant._meas_getters = tuple((lambda v=v: v) for v in raw.tolist())

@@ -5,6 +5,7 @@ command line), a killed worker, --resume, the report, and bad campaign files."""
 from __future__ import annotations
 
 import contextlib
+import datetime as dt
 import json
 import math
 import os
@@ -20,12 +21,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from autopilot.campaign import tomlw
-from autopilot.campaign.report import wilson, write_report, write_worst_missions
-from autopilot.campaign.run import read_rows, run_campaign
-from autopilot.campaign.spec import Campaign, CampaignError, load_campaign
-from autopilot.cli import main
+from autopilot.app.cli import main
+from autopilot.output.campaign import tomlw
+from autopilot.output.campaign.report import wilson, write_report, write_worst_missions
+from autopilot.output.campaign.run import read_rows, run_campaign
+from autopilot.output.campaign.spec import Campaign, CampaignError, load_campaign
 
 REPO = Path(__file__).resolve().parent.parent
 PAPER = REPO / "missions" / "paper.toml"
@@ -104,6 +107,31 @@ def test_toml_writer_round_trips_every_mission() -> None:
     odd = {"t": {"a b": 1, "x": [1.5, -0.0, 1e-300, float("inf")], "s": 'q"\\\n',
                  "n": {"k": True}}, "arr": [{"v": 1}, {"v": 2, "w": {"z": "é"}}]}
     assert tomllib.loads(tomlw.dumps(odd)) == odd
+
+
+@given(st.recursive(
+    st.one_of(st.text(st.characters(codec="utf-8")), st.booleans(),
+              st.integers(min_value=-(2**63), max_value=2**63 - 1), st.floats(),
+              st.datetimes(timezones=st.just(dt.UTC)), st.datetimes(), st.dates(),
+              st.times()),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(
+        st.text(st.characters(codec="utf-8"), min_size=1), inner, max_size=3),
+    max_leaves=10).flatmap(lambda v: st.just({"t": {"v": v}})))
+@settings(max_examples=500, deadline=None)
+def test_toml_writer_round_trips_any_toml_value(doc: dict[str, object]) -> None:
+    """Any value TOML holds comes back equal: characters beyond U+FFFF in keys and strings,
+    control characters, date-times (a fuzzed campaign found the first and the last)."""
+    back = tomllib.loads(tomlw.dumps(doc))
+    assert _same_tree(back, doc), (doc, back)
+
+
+def _same_tree(a: object, b: object) -> bool:
+    """Equality of nested tables and arrays, with NaN equal to NaN."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_tree(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_tree(x, y) for x, y in zip(a, b, strict=True))
+    return _same(a, b)
 
 
 def test_samples_depend_on_the_seed_and_index_alone(tmp_path: Path) -> None:

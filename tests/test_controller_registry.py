@@ -12,15 +12,14 @@ from pathlib import Path
 import pytest
 
 from autopilot import controllers
-from autopilot.cli import main
-from autopilot.control.model import trim
-from autopilot.control.params import AircraftParams
-from autopilot.control.reference import LongitudinalReference
+from autopilot.app.cli import main
 from autopilot.controllers import ControllerSpec
-from autopilot.messages import Command, Measurement
-from autopilot.mission import load_mission
-from autopilot.parameters import Param, ParamTable
-from autopilot.signals import Signal, signal
+from autopilot.core.messages import Command, LongitudinalReference, Measurement
+from autopilot.core.parameters import Param, ParamTable
+from autopilot.core.signals import Signal, signal
+from autopilot.mission.mission import load_mission
+from autopilot.model.dynamics import trim
+from autopilot.model.params import AircraftParams
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 NAME = "pd-test"
@@ -171,8 +170,8 @@ def test_controller_all_flies_a_law_registered_at_run_time(pd_registered: None,
 
 
 def test_the_registry_is_what_every_list_of_controllers_reads(pd_registered: None) -> None:
-    from autopilot.cli import build_parser
-    from autopilot.mission import parse_mission
+    from autopilot.app.cli import build_parser
+    from autopilot.mission.mission import parse_mission
 
     assert NAME in controllers.names()
     args = build_parser().parse_args(["fly", "x.toml", "--controller", NAME])
@@ -196,7 +195,7 @@ def test_a_name_taken_or_unknown_is_refused() -> None:
 
 def test_each_scheme_logs_its_own_columns(tmp_path: Path) -> None:
     """CCNTSM's sliding variables and switching terms are columns only where CCNTSM flies."""
-    from autopilot.runner import fly
+    from autopilot.output.runner import fly
 
     ms = replace(load_mission(MISSIONS / "calm_steps.toml"), duration_s=0.05)
     for name, has_sliding in (("ccntsm-hsmo", True), ("cndi-eso", False)):

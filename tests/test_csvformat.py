@@ -1,6 +1,6 @@
 """The block writers write what the one-``%``-a-row reference writes, byte for byte.
 
-The compiled %.9g formatter (autopilot/csvformat.py) is checked against Python's own
+The compiled %.9g formatter (autopilot/tick/csvformat.py) is checked against Python's own
 ``'%.9g' % x`` — an independent, correctly rounded implementation — on values chosen to
 reach every branch: every decimal exponent the scaling covers and beyond it, short
 decimals, values one ulp either side of a rounding tie, powers of ten and the 9-digit
@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.csvformat import BlockFormatter, python_csv
-from autopilot.mission import load_mission
-from autopilot.rowlog import CsvBlockWriter, PlotRows, RowBlocks
-from autopilot.runner import CsvWriter, fly
-from autopilot.signals import Schema, _sig
+from autopilot.core.signals import Schema, _sig
+from autopilot.mission.mission import load_mission
+from autopilot.output.rowlog import CsvBlockWriter, PlotRows, RowBlocks
+from autopilot.output.runner import CsvWriter, fly
+from autopilot.tick.csvformat import BlockFormatter, python_csv
 
 REPO = Path(__file__).resolve().parents[1]
 N_COLS = 16
@@ -89,7 +89,7 @@ def test_block_writer_matches_the_reference_writer_with_partial_blocks(tmp_path:
     rows[17] = (float("nan"), 1.0, float("inf"), -2.0, 3.0)  # cleaned as clean_row does
     ref = io.StringIO()
     w_ref = CsvWriter(ref, schema)
-    from autopilot.signals import clean_row
+    from autopilot.core.signals import clean_row
 
     for r in rows:
         w_ref.write(clean_row(r))

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from autopilot import controllers
-from autopilot.docs import generated_files
-from autopilot.parameters import ENVELOPE_PARAMS
+from autopilot.app.docs import generated_files
+from autopilot.core.parameters import ENVELOPE_PARAMS
 
 
 @pytest.mark.parametrize("path", list(generated_files()), ids=lambda p: p.name)

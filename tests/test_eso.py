@@ -1,4 +1,4 @@
-"""ESO (autopilot/control/eso.py) against linear theory.
+"""ESO (autopilot/controllers/paper/eso.py) against linear theory.
 
 Checks: the paper's gains are (s + 20)ⁿ; the discrete update, probed as a black
 box, is the Euler (or exact) discretisation of a system with all poles at −20;
@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from autopilot.control.eso import (
+from autopilot.controllers.paper.eso import (
     ESO_ALT_PAPER,
     ESO_METHODS,
     ESO_VEL_PAPER,
@@ -23,7 +23,7 @@ from autopilot.control.eso import (
     EsoMethod,
     EsoParams,
 )
-from autopilot.control.hsmo import ObserverDivergedError
+from autopilot.controllers.paper.hsmo import ObserverDivergedError
 
 CHANNELS = {"altitude": ESO_ALT_PAPER, "velocity": ESO_VEL_PAPER}
 

@@ -13,7 +13,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from autopilot.control.gains import (
+from autopilot.controllers.paper.gains import (
     PAPER_A_H,
     PAPER_A_V,
     PAPER_C_H,

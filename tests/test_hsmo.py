@@ -1,4 +1,4 @@
-"""HSMO (autopilot/control/hsmo.py) against Levant's theory and the paper's eq. 6-7.
+"""HSMO (autopilot/controllers/paper/hsmo.py) against Levant's theory and the paper's eq. 6-7.
 
 References used here are independent of the implementation: closed-form
 derivatives of known signals, an RK4 simulation of the chain
@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from autopilot.control.hsmo import (
+from autopilot.controllers.paper.hsmo import (
     DEFAULT_HSMO_METHOD,
     HSMO_ALT_PAPER,
     HSMO_METHODS,

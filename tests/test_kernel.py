@@ -1,6 +1,6 @@
-"""The compiled kernel (autopilot/control/kernel.py) against the same source run interpreted.
+"""The compiled kernel (autopilot/tick/kernel.py) against the same source run interpreted.
 
-numba compiles the per-tick functions (its JIT, or ahead of time: autopilot/native.py, whose
+numba compiles the per-tick functions (its JIT, or ahead of time: autopilot/aot/native.py, whose
 own flights tests/test_native.py compares with the JIT's); with NUMBA_DISABLE_JIT=1 the very
 same Python source runs in CPython.  Flying a mission both ways must give the same
 flight — bit for bit, since the kernel keeps IEEE arithmetic (no fast-math)
@@ -23,24 +23,24 @@ from typing import Any
 import numpy as np
 import pytest
 
-import autopilot.control.reference as reference_mod
-import autopilot.control.scheme as scheme_mod
-import autopilot.core as core_mod
-from autopilot.control import kernel
-from autopilot.mission import load_mission
-from autopilot.runner import Flight, fly
+import autopilot.controllers.paper.scheme as scheme_mod
+import autopilot.flight.autopilot as core_mod
+import autopilot.guidance.shaping as reference_mod
+from autopilot.mission.mission import load_mission
+from autopilot.output.runner import Flight, fly
+from autopilot.tick import kernel
 
 REPO = Path(__file__).resolve().parents[1]
 
 _FLY = """
 import json, sys
 from dataclasses import replace
-import autopilot.control.reference as reference_mod
-import autopilot.control.scheme as scheme_mod
-import autopilot.core as core_mod
-from autopilot.control import kernel
-from autopilot.mission import load_mission
-from autopilot.runner import Flight, fly
+import autopilot.guidance.shaping as reference_mod
+import autopilot.controllers.paper.scheme as scheme_mod
+import autopilot.flight.autopilot as core_mod
+from autopilot.tick import kernel
+from autopilot.mission.mission import load_mission
+from autopilot.output.runner import Flight, fly
 ms = replace(load_mission(sys.argv[1]), duration_s=float(sys.argv[3]))
 r = fly(ms, sys.argv[2], log_rate_hz=100.0)
 print(json.dumps({"compiled": kernel.COMPILED != "interpreted",
@@ -63,7 +63,7 @@ _FUNCTIONS = ("scheme_tick", "measurement_ok", "hsmo_step", "eso_step", "observe
 
 
 def test_the_compiled_path_is_in_use() -> None:
-    """numba's JIT, or the native module (autopilot/native.py) when the cache holds it."""
+    """numba's JIT, or the native module (autopilot/aot/native.py) when the cache holds it."""
     assert kernel.COMPILED in ("jit", "native"), "numba is a dependency: pip install -e ."
     assert kernel.JIT_AVAILABLE
     for name in _FUNCTIONS:
@@ -87,7 +87,7 @@ def test_the_compiled_path_is_in_use() -> None:
 def test_every_function_python_calls_is_exported_by_the_native_module() -> None:
     """The native module holds every compiled function that code outside the kernel imports
     from it or calls as ``kernel.<name>`` (the kernel's own helpers are compiled into them)."""
-    from autopilot import native
+    from autopilot.tick import native
 
     exported = {name for mod, name, _ in native.EXPORTS if mod == "kernel"}
     assert exported == set(_FUNCTIONS)
@@ -96,7 +96,7 @@ def test_every_function_python_calls_is_exported_by_the_native_module() -> None:
     for path in [*(REPO / "autopilot").rglob("*.py"), *(REPO / "benchmarks").glob("*.py"),
                  *(REPO / "tools").glob("*.py")]:
         for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.module == "autopilot.control.kernel":
+            if isinstance(node, ast.ImportFrom) and node.module == "autopilot.tick.kernel":
                 used |= {a.name for a in node.names}
             elif (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
                   and node.value.id == "kernel"):
@@ -107,15 +107,15 @@ def test_every_function_python_calls_is_exported_by_the_native_module() -> None:
 
 def _all_compiled() -> list[str]:
     """The names of kernel.py's functions under @_compile."""
-    tree = ast.parse((REPO / "autopilot" / "control" / "kernel.py").read_text())
+    tree = ast.parse((REPO / "autopilot" / "tick" / "kernel.py").read_text())
     return [f.name for f in tree.body if isinstance(f, ast.FunctionDef)
             and any(isinstance(d, ast.Name) and d.id == "_compile" for d in f.decorator_list)]
 
 
 def test_the_cache_key_follows_the_generated_lie_terms() -> None:
     """numba's cache of kernel.py is keyed on kernel.py alone: the hash line ties it to
-    _lie_generated.py, whose code scheme_tick compiles in."""
-    src = (REPO / "autopilot" / "control" / "_lie_generated.py").read_bytes()
+    lie_generated.py, whose code scheme_tick compiles in."""
+    src = (REPO / "autopilot" / "model" / "lie_generated.py").read_bytes()
     assert hashlib.sha256(src).hexdigest() == kernel.LIE_GENERATED_SHA256, (
         "run python tools/gen_lie.py (it rewrites the hash in kernel.py)")
 

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from autopilot.control.lateral import LateralGains, lateral_hold, wrap_pi
-from autopilot.control.params import AircraftParams
+from autopilot.controllers.lateral import LateralGains, lateral_hold, wrap_pi
+from autopilot.model.params import AircraftParams
 
 P = AircraftParams()
 V = 25.0

@@ -24,9 +24,9 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from autopilot.control.ccntsm import PAPER_EXACT_CCNTSM, Ccntsm, CcntsmConfig, CcntsmState
-from autopilot.control.cndi import Cndi
-from autopilot.control.gains import (
+from autopilot.controllers.paper.ccntsm import PAPER_EXACT_CCNTSM, Ccntsm, CcntsmConfig, CcntsmState
+from autopilot.controllers.paper.cndi import Cndi
+from autopilot.controllers.paper.gains import (
     FLYWING_GUARD,
     PAPER_EXACT_GUARD,
     InversionGuard,
@@ -225,7 +225,7 @@ def test_ccntsm_commands_are_continuous() -> None:
 
 
 def _g_of_throttle(dT: float) -> tuple[float, float, float, float]:
-    # the shape of this aircraft's G (autopilot.control.lie at trim): g12, g22 ∝ δT
+    # the shape of this aircraft's G (autopilot.model.lie at trim): g12, g22 ∝ δT
     return -910.0, 3800.0 * dT, 2590.0, 48600.0 * dT
 
 

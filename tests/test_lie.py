@@ -30,15 +30,15 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from autopilot.control import _lie_generated
-from autopilot.control.lie import (
+from autopilot.model import lie_generated
+from autopilot.model.dynamics import rhs, trim
+from autopilot.model.lie import (
     ErrorDynamics,
     error_dynamics,
     param_constants,
     with_reference,
 )
-from autopilot.control.model import rhs, trim
-from autopilot.control.params import AircraftParams, DragReading, params_for
+from autopilot.model.params import AircraftParams, DragReading, params_for
 
 ROOT = Path(__file__).resolve().parent.parent
 N_STATES_PER_READING = 200
@@ -287,7 +287,7 @@ def test_constants_follow_the_params_object() -> None:
     assert param_constants(p) != param_constants(q)
     x = [0.0, 25.0, 0.0, 0.05, 0.0, 0.5, 0.0]
     assert error_dynamics(x, q, 1.2).g22 == pytest.approx(error_dynamics(x, p, 1.2).g22 / 16.0)
-    assert param_constants(p) == tuple(float(getattr(p, n)) for n in _lie_generated.PARAM_FIELDS)
+    assert param_constants(p) == tuple(float(getattr(p, n)) for n in lie_generated.PARAM_FIELDS)
 
 
 @pytest.mark.parametrize(
@@ -312,15 +312,15 @@ def test_generated_file_is_up_to_date() -> None:
     assert spec is not None and spec.loader is not None
     gen_lie = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen_lie)
-    committed = (ROOT / "autopilot" / "control" / "_lie_generated.py").read_text(encoding="utf-8")
+    committed = (ROOT / "autopilot" / "model" / "lie_generated.py").read_text(encoding="utf-8")
     import sympy
 
     made_with = committed.splitlines()[0]
     assert gen_lie.generate_source() == committed, (
-        f"_lie_generated.py is out of date: run python tools/gen_lie.py "
+        f"lie_generated.py is out of date: run python tools/gen_lie.py "
         f"(committed header: {made_with!r}; installed sympy {sympy.__version__})"
     )
-    assert tuple(gen_lie.PARAM_FIELDS) == _lie_generated.PARAM_FIELDS
+    assert tuple(gen_lie.PARAM_FIELDS) == lie_generated.PARAM_FIELDS
 
 
 def _report() -> None:

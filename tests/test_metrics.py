@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.metrics import OnlineMetrics
-from autopilot.mission import load_mission
-from autopilot.report import expectation_values, summarise
-from autopilot.runner import fly
+from autopilot.flight.metrics import OnlineMetrics
+from autopilot.mission.mission import load_mission
+from autopilot.output.report import expectation_values, summarise
+from autopilot.output.runner import fly
 
 MISSION = """
 [mission]
@@ -103,7 +103,7 @@ def test_streamed_csv_equals_kept_rows(tmp_path: Path) -> None:
     r1 = fly(mission, "ccntsm-hsmo", csv_path=streamed, keep_rows=False, log_rate_hz=100.0)
     r2 = fly(mission, "ccntsm-hsmo", log_rate_hz=100.0)
     assert r1.rows == []
-    from autopilot.report import write_csv
+    from autopilot.output.report import write_csv
 
     kept = tmp_path / "k.csv"
     write_csv(kept, r2)
@@ -121,7 +121,7 @@ def test_a_block_of_samples_adds_what_add_adds_sample_by_sample(accumulate: str)
     """OnlineMetrics.add_block with burst.metrics_block (a burst's metrics) leaves every
     segment, rate and total variation with add()'s bits: blocks that cross boundaries, start
     and end on them, hold a non-finite sample, go in and out of the settling bands."""
-    from autopilot import burst
+    from autopilot.tick import step as burst
 
     fn = burst.metrics_block if accumulate == "compiled" else burst._metrics_block_py
     rng = np.random.default_rng(7)

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.cli import main
-from autopilot.mission import MissionError, load_mission
+from autopilot.app.cli import main
+from autopilot.mission.mission import MissionError, load_mission
 
 VALID = """\
 [mission]

@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.control.params import AircraftParams
-from autopilot.control.scheme import Scheme, default_config
-from autopilot.controllers.paper import with_gains
-from autopilot.mission import MissionError, load_mission
-from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
-from autopilot.runner import Flight
+from autopilot.controllers.paper.registry import with_gains
+from autopilot.controllers.paper.scheme import Scheme, default_config
+from autopilot.mission.mission import MissionError, load_mission
+from autopilot.model.params import AircraftParams
+from autopilot.output.runner import Flight
+from autopilot.world.plant import FlywingPlant, InitialState
 
 BASE = """
 [mission]

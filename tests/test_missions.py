@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from autopilot.flight.navmetrics import CAPTURE_S
 from autopilot.guidance.navigator import NavParams
-from autopilot.mission import EXPECT_KEYS, Mission, MissionError, load_mission
-from autopilot.navmetrics import CAPTURE_S
-from autopilot.report import check_expectations
-from autopilot.runner import FlightResult, fly
+from autopilot.mission.mission import EXPECT_KEYS, Mission, MissionError, load_mission
+from autopilot.output.report import check_expectations
+from autopilot.output.runner import FlightResult, fly
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 

@@ -1,4 +1,5 @@
-"""The native kernel (autopilot/native.py): the control kernel and the CSV formatter compiled
+"""The native kernel (autopilot/aot/native.py builds it, autopilot/tick/native.py loads it): the
+control kernel and the CSV formatter compiled
 ahead of time, loaded without numba.
 
 Built once per test session into a temporary cache shared by the xdist workers (the build
@@ -20,7 +21,8 @@ from typing import Any
 
 import pytest
 
-from autopilot import native
+from autopilot.aot import native as builder
+from autopilot.tick import native
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -28,10 +30,10 @@ _FLY = """
 import json, sys
 from dataclasses import replace
 from pathlib import Path
-from autopilot import csvformat
-from autopilot.control import kernel
-from autopilot.mission import load_mission
-from autopilot.runner import fly
+from autopilot.tick import csvformat
+from autopilot.tick import kernel
+from autopilot.mission.mission import load_mission
+from autopilot.output.runner import fly
 m = replace(load_mission(sys.argv[1]), duration_s=float(sys.argv[2]))
 for ctl in sys.argv[4].split(","):
     fly(m, ctl, csv_path=Path(sys.argv[3]) / f"{ctl}.csv", keep_rows=False)
@@ -44,7 +46,7 @@ _CSV = """
 import json, sys
 sys.path.insert(0, "tests")
 import test_csvformat as t
-from autopilot import csvformat
+from autopilot.tick import csvformat
 t.test_random_values_over_every_exponent()
 t.test_short_decimals_and_integers()
 t.test_values_next_to_rounding_ties()
@@ -53,15 +55,16 @@ print(json.dumps({"native": csvformat._NATIVE is not None, "numba": "numba" in s
 """
 
 #: A flight logged at 100 Hz (as the CLI logs): with the native module its ticks are bursts
-#: (autopilot/burst.py), rows made in them; the counts say how many ticks Python flew and how
+#: (autopilot/tick/step.py), rows made in them; the counts say how many ticks Python flew and how
 #: many bursts the rest were.
 _FLY_BURSTS = """
 import json, sys
 from dataclasses import replace
 from pathlib import Path
-from autopilot import burst, loop
-from autopilot.mission import load_mission
-from autopilot.runner import fly
+from autopilot.tick import step as burst
+from autopilot.flight import loop
+from autopilot.mission.mission import load_mission
+from autopilot.output.runner import fly
 n = {"python_ticks": 0, "bursts": 0}
 step, step_burst = loop.Flight.step, loop.Flight.step_burst
 def counted_step(self):
@@ -96,7 +99,7 @@ def native_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     base = tmp_path_factory.getbasetemp()
     # under xdist each worker has its own basetemp in the session's: share the session's
     cache = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "native-cache"
-    r = _run(["-m", "autopilot.native", "build"], _env(cache, "1"), timeout=1200)
+    r = _run(["-m", "autopilot.aot.native", "build"], _env(cache, "1"), timeout=1200)
     assert r.returncode == 0, f"the native build failed: {r.stdout}{r.stderr}"
     yield cache
 
@@ -144,7 +147,7 @@ def test_a_stale_module_is_not_loaded(native_cache: Path, tmp_path: Path) -> Non
     built = next(native_cache.glob(f"{native.MODULE_NAME}-*.so"))
     (stale / built.name.replace(built.name.split("-")[1][:32], "0" * 32)).write_bytes(
         built.read_bytes())
-    r = _run(["-c", "from autopilot.control import kernel; from autopilot import native; "
+    r = _run(["-c", "from autopilot.tick import kernel, native; "
               "print(kernel.COMPILED, '|', native.load_problem)"], _env(stale))
     assert r.returncode == 0, r.stderr
     path, why = r.stdout.strip().split(" | ")
@@ -154,14 +157,14 @@ def test_a_stale_module_is_not_loaded(native_cache: Path, tmp_path: Path) -> Non
 def test_a_module_that_does_not_load_falls_back(tmp_path: Path) -> None:
     """Garbage where this key's module should be (a damaged disk, a copied cache): the JIT
     flies, the status says why, and an automatic build does not overwrite it."""
-    r = _run(["-c", "from autopilot import native; print(native.module_path())"],
+    r = _run(["-c", "from autopilot.tick import native; print(native.module_path())"],
              _env(tmp_path))
     path = Path(r.stdout.strip())
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(b"not an ELF file")
-    r = _run(["-c", "from autopilot.control import kernel; from autopilot import native; "
+    r = _run(["-c", "from autopilot.tick import kernel, native; "
               "print(kernel.COMPILED, '|', native.load_problem); "
-              "print(native.build(force=False))"], _env(tmp_path))
+              "from autopilot.aot import native as b; print(b.build(force=False))"], _env(tmp_path))
     assert r.returncode == 0, r.stderr
     first, second = r.stdout.strip().splitlines()
     compiled, why = first.split(" | ")
@@ -171,19 +174,30 @@ def test_a_module_that_does_not_load_falls_back(tmp_path: Path) -> None:
 
 
 def test_the_key_follows_every_source_and_version() -> None:
-    sources = {rel: (REPO / "autopilot" / rel).read_bytes() for rel in native.SOURCES}
+    sources = native.sources()
     versions = ("numba x", "llvmlite y", "2.4.6", "3.11.7")
     base = native.key_of(sources, versions)
-    for rel in native.SOURCES:
+    for rel in sources:
         changed = dict(sources, **{rel: sources[rel] + b"\n"})
         assert native.key_of(changed, versions) != base, rel
     for i in range(len(versions)):
         other = tuple(v + "!" if j == i else v for j, v in enumerate(versions))
         assert native.key_of(sources, other) != base
     assert native.key_of(dict(sources), tuple(versions)) == base
-    assert native.build_key() == native.key_of(
-        {rel: (Path(native.__file__).parent / rel).read_bytes() for rel in native.SOURCES},
-        native.build_key_versions())
+    assert native.build_key() == native.key_of(sources, native.build_key_versions())
+
+
+def test_the_key_covers_every_tick_source_found_by_package() -> None:
+    """Every file of the packages the native module is compiled from is in the key, and the
+    builder; a file of a layer above is not (it cannot change the module)."""
+    pkg = REPO / "autopilot"
+    want = {p.relative_to(pkg).as_posix() for d in ("core", "model", "tick")
+            for p in (pkg / d).rglob("*.py")} | {"aot/native.py"}
+    got = set(native.sources())
+    assert got == want
+    assert {"tick/kernel.py", "tick/step.py", "tick/csvformat.py", "model/lie_generated.py",
+            "tick/tecs.py", "tick/plant_terms.py"} <= got
+    assert not any(rel.startswith(("world/", "flight/", "app/")) for rel in got)
 
 
 def test_a_failed_build_is_recorded_falls_back_and_is_not_retried(tmp_path: Path) -> None:
@@ -193,7 +207,7 @@ def test_a_failed_build_is_recorded_falls_back_and_is_not_retried(tmp_path: Path
     (fake / "numba" / "__init__.py").write_text("raise ImportError('no numba here')\n")
     cache = tmp_path / "cache"
     env = _env(cache, "1", PYTHONPATH=f"{fake}{os.pathsep}{REPO}")
-    r = _run(["-m", "autopilot.native", "build"], env)
+    r = _run(["-m", "autopilot.aot.native", "build"], env)
     assert r.returncode == 1
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
@@ -203,13 +217,13 @@ def test_a_failed_build_is_recorded_falls_back_and_is_not_retried(tmp_path: Path
     assert record.startswith("build failed (") and "numba.pycc is not available" in record
     # a run in the default mode falls back (here: no numba at all, so interpreted), and at its
     # exit starts no build: the record stops it
-    r = _run(["-c", "from autopilot.control import kernel; print(kernel.COMPILED)"], env)
+    r = _run(["-c", "from autopilot.tick import kernel; print(kernel.COMPILED)"], env)
     assert r.returncode == 0 and r.stdout.strip() == "interpreted", r.stderr
     assert r.stderr == "", "a failure shown by `kernel build` is not shown again"
     assert not list(cache.glob("*.so"))
     # had nobody seen it (a background build), the next run says it once, in one line
     next(cache.glob("*.reported")).unlink()
-    said = [_run(["-c", "from autopilot.control import kernel"], env).stderr
+    said = [_run(["-c", "from autopilot.tick import kernel"], env).stderr
             for _ in range(2)]
     assert said[0].startswith("flywing: the native kernel is not built, flights use numba's "
                               "JIT: build failed (") and said[0].count("\n") == 1, said
@@ -225,11 +239,11 @@ def test_the_background_build_starts_once_and_a_failure_is_told_once(
     monkeypatch.setattr(native.subprocess, "Popen", lambda args, **kw: started.append(args))
     for _ in range(3):  # three processes of a pool ending together
         native.build_in_background()
-    assert started == [[sys.executable, "-m", "autopilot.native", "build", "--background"]]
+    assert started == [[sys.executable, "-m", "autopilot.aot.native", "build", "--background"]]
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith("flywing: compiling the control kernel")
     # the build fails: the next run says why, once; no run starts another
-    native._record_path(native.build_key()).write_text("build failed (no gcc); log x\n")
+    native.record_path(native.build_key()).write_text("build failed (no gcc); log x\n")
     for _ in range(3):
         native.build_in_background()
     assert len(started) == 1
@@ -260,7 +274,7 @@ def test_clean_removes_only_other_keys(tmp_path: Path, monkeypatch: pytest.Monke
     other = tmp_path / mine.name.replace(native.build_key()[:32], "f" * 32)
     for p in (mine, other, other.with_suffix(".lock"), tmp_path / "expm.keep"):
         p.write_bytes(b"x")
-    assert sorted(native.prune()) == sorted([other, other.with_suffix(".lock")])
+    assert sorted(builder.prune()) == sorted([other, other.with_suffix(".lock")])
     assert mine.exists() and (tmp_path / "expm.keep").exists() and not other.exists()
 
 

@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from autopilot.flight.navmetrics import planned_waypoints, waypoints_in_order
 from autopilot.guidance.l1 import L1Params, l1_loiter, l1_waypoint
 from autopilot.guidance.navigator import NAV_MAX_ITEMS, Navigator, NavParams, with_params
 from autopilot.guidance.navitems import NavItem, latlon_to_ne, ne_to_latlon
-from autopilot.mission import MissionError, load_mission
-from autopilot.navfiles import NavFileError, load_nav_file, load_plan, load_wpl
-from autopilot.navmetrics import planned_waypoints, waypoints_in_order
+from autopilot.mission.mission import MissionError, load_mission
+from autopilot.mission.navfiles import NavFileError, load_nav_file, load_plan, load_wpl
 
 G = 9.81
 
@@ -517,7 +517,7 @@ def test_shipped_nav_missions_load() -> None:
 
 def test_cli_nav_file_errors_are_one_line_usage_errors(tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
-    from autopilot.cli import main
+    from autopilot.app.cli import main
 
     bad = tmp_path / "bad.waypoints"
     bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\t1\n"

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.mission import load_mission
-from autopilot.runner import FlightResult, fly
+from autopilot.mission.mission import load_mission
+from autopilot.output.runner import FlightResult, fly
 
 PAPER = Path(__file__).resolve().parent.parent / "missions" / "paper.toml"
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.control.scheme import SCHEMES
-from autopilot.mission import load_mission
-from autopilot.runner import FlightResult, fly
+from autopilot.controllers.paper.scheme import SCHEMES
+from autopilot.mission.mission import load_mission
+from autopilot.output.runner import FlightResult, fly
 
 PAPER = Path(__file__).resolve().parent.parent / "missions" / "paper.toml"
 QUIET = ((5.0, 10.0), (20.0, 35.0), (40.0, 50.0), (56.0, 65.0))

@@ -13,10 +13,10 @@ import pytest
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
-from autopilot.control.model import STATE_NAMES, rhs, trim
-from autopilot.control.params import AircraftParams, params_for
-from autopilot.messages import Command
-from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
+from autopilot.core.messages import Command
+from autopilot.model.dynamics import STATE_NAMES, rhs, trim
+from autopilot.model.params import AircraftParams, params_for
+from autopilot.world.plant import FlywingPlant, InitialState
 
 DT = 0.001
 SKIP = 5  # JSBSim's multistep integrators start from zero history: skip the first frames

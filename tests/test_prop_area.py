@@ -7,16 +7,16 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.control.model import thrust_n
-from autopilot.control.params import (
+from autopilot.flight.loop import Flight
+from autopilot.mission.mission import MissionError, parse_mission
+from autopilot.model.dynamics import thrust_n
+from autopilot.model.params import (
     PROP_AREA_AEROSONDE_M2,
     PROP_AREA_PRINTED_M2,
     AircraftParams,
     params_for,
 )
-from autopilot.loop import Flight
-from autopilot.mission import MissionError, parse_mission
-from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
+from autopilot.world.plant import FlywingPlant, InitialState
 
 DOC = {"mission": {"name": "sp", "duration_s": 0.01}}
 

@@ -16,7 +16,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy.integrate import quad
 
-from autopilot.control.reference import (
+from autopilot.guidance.shaping import (
     AxisShaper,
     AxisShaperConfig,
     LongitudinalShaper,

@@ -24,9 +24,9 @@ from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
 from autopilot import controllers
-from autopilot.signals import flight_schema
-from autopilot.sinks import ROW_KEYS, RerunSink, Sink
-from autopilot.sinks import rerun_sink as rs
+from autopilot.core.signals import flight_schema
+from autopilot.output.sinks import ROW_KEYS, RerunSink, Sink
+from autopilot.output.sinks import rerun_sink as rs
 
 REPO = Path(__file__).resolve().parents[1]
 CONTROLLERS = ("ccntsm-hsmo", "cndi-eso")
@@ -103,7 +103,7 @@ def two_controllers(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Rer
 
 
 def test_importing_sinks_does_not_import_rerun() -> None:
-    code = "import sys, autopilot.sinks; print('rerun' in sys.modules)"
+    code = "import sys, autopilot.output.sinks; print('rerun' in sys.modules)"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, check=True,
                          capture_output=True, text=True)

@@ -32,9 +32,9 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.cli import main
-from autopilot.sinks.rerun_sink import _PALETTE, RerunSink, path_segment, series_path
-from autopilot.sinks.web import DEFAULT_WEB_PORT, WebAddress, _proc_address, viewer_peers
+from autopilot.app.cli import main
+from autopilot.output.sinks.rerun_sink import _PALETTE, RerunSink, path_segment, series_path
+from autopilot.output.sinks.web import DEFAULT_WEB_PORT, WebAddress, _proc_address, viewer_peers
 
 REPO = Path(__file__).resolve().parent.parent
 ARTIFACTS = REPO / "runs" / "test-artifacts"
@@ -157,7 +157,7 @@ def test_wall_time_chunks_of_a_served_flight_wait_for_what_the_last_one_cost(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """A chunk costs the same whatever its rows: after one that took 0.1 s the next
     wall-time chunk waits 50 × 0.1 s = 5 s, not SERVE_FLUSH_S (a clock of the test's)."""
-    from autopilot.sinks import rerun_sink as rs
+    from autopilot.output.sinks import rerun_sink as rs
 
     now = [1000.0]
     monkeypatch.setattr(rs.time, "monotonic", lambda: now[0])
@@ -325,7 +325,7 @@ def live_flight(tmp_path: Path) -> Iterator[tuple[subprocess.Popen[str], _Lines,
     """
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "autopilot.cli", "fly", str(_mission(tmp_path, FLIGHT_S)),
+        [sys.executable, "-m", "autopilot.app.cli", "fly", str(_mission(tmp_path, FLIGHT_S)),
          "--out", str(out), "--no-plots", "--realtime", "--log-rate", "50",
          "--rerun-web", "127.0.0.1:0"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_CHILD_ENV,
@@ -425,7 +425,7 @@ def test_the_web_viewer_shows_the_flight_in_a_browser_and_the_flight_survives_it
 def test_fly_keeps_serving_after_the_flight_until_ctrl_c(tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "autopilot.cli", "fly", str(_mission(tmp_path, 1.0)),
+        [sys.executable, "-m", "autopilot.app.cli", "fly", str(_mission(tmp_path, 1.0)),
          "--out", str(out), "--no-plots", "--rerun-web", "127.0.0.1:0"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_CHILD_ENV,
         preexec_fn=_ctrl_c_default)

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.mission import load_mission
-from autopilot.runner import fly
+from autopilot.mission.mission import load_mission
+from autopilot.output.runner import fly
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = {"paper-default": "default", "paper-full-order": "full-order",

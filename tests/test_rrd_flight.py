@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.cli import main
-from autopilot.sinks.rerun_sink import path_segment, series_path
+from autopilot.app.cli import main
+from autopilot.output.sinks.rerun_sink import path_segment, series_path
 
 SHORT = """
 [mission]

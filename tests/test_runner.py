@@ -18,12 +18,12 @@ from pathlib import Path
 import pytest
 
 from autopilot import controllers
-from autopilot.cli import main
-from autopilot.envelope import Envelope
-from autopilot.messages import Measurement
-from autopilot.mission import CONFIGS, load_mission, parse_mission
-from autopilot.report import write_run
-from autopilot.runner import fly
+from autopilot.app.cli import main
+from autopilot.core.messages import Measurement
+from autopilot.mission.mission import CONFIGS, load_mission, parse_mission
+from autopilot.output.report import write_run
+from autopilot.output.runner import fly
+from autopilot.world.envelope import Envelope
 
 REPO = Path(__file__).resolve().parents[1]
 MISSIONS = REPO / "missions"
@@ -114,7 +114,7 @@ def test_same_mission_and_seed_give_byte_identical_csv(tmp_path: Path) -> None:
     # the same again in a fresh process, through the command line
     c = tmp_path / "c"
     proc = subprocess.run(
-        [sys.executable, "-m", "autopilot.cli", "fly", str(m.path), "--out", str(c),
+        [sys.executable, "-m", "autopilot.app.cli", "fly", str(m.path), "--out", str(c),
          "--no-plots", "--every-tick"], cwd=REPO, capture_output=True, text=True, timeout=120,
         check=False)
     assert proc.returncode == 0, proc.stderr
@@ -320,7 +320,7 @@ def test_a_paced_flight_writes_its_rows_while_it_flies(tmp_path: Path) -> None:
     """``tail -f`` on a paced flight's CSV shows rows as it flies: at a tick 1.2 s of simulated
     time in, a flight paced at real time has been flying at least 1.2 s of wall time (pacing
     never runs ahead), more than the loop's flush interval, so its file holds rows by then."""
-    from autopilot.loop import FLUSH_WALL_S
+    from autopilot.flight.loop import FLUSH_WALL_S
 
     path = tmp_path / "short.toml"
     path.write_text(SHORT.format(duration=1.5, config=""))

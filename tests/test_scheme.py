@@ -21,12 +21,12 @@ import numpy as np
 import pytest
 from odesim import OdeRun, OdeScenario, simulate, step_reference
 
-from autopilot.control.model import trim
-from autopilot.control.params import AircraftParams, params_for
-from autopilot.control.reference import PaperReference
-from autopilot.control.scheme import SCHEMES, default_config, make_scheme
-from autopilot.controllers.paper import PAPER_PARAMS, gain_values, with_gains
-from autopilot.messages import Measurement
+from autopilot.controllers.paper.registry import PAPER_PARAMS, gain_values, with_gains
+from autopilot.controllers.paper.scheme import SCHEMES, default_config, make_scheme
+from autopilot.core.messages import Measurement
+from autopilot.guidance.shaping import PaperReference
+from autopilot.model.dynamics import trim
+from autopilot.model.params import AircraftParams, params_for
 
 DT_S = 0.001
 #: Covers both faults (15 s throttle, 35 s elevator) and keeps CI time reasonable.

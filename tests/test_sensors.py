@@ -10,10 +10,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from autopilot.estimation.filters import NavigationFilter
-from autopilot.messages import Measurement
-from autopilot.sensors.presets import PRESETS, SensorSpec, spec_for
-from autopilot.sensors.suite import P0_PA, SensorFault, SensorFrame, SensorSuite
+from autopilot.core.messages import Measurement
+from autopilot.world.estimation import NavigationFilter
+from autopilot.world.sensors.presets import PRESETS, SensorSpec, spec_for
+from autopilot.world.sensors.suite import P0_PA, SensorFault, SensorFrame, SensorSuite
 
 DT = 0.001
 G = 9.81

@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from autopilot.serve import Server
+from autopilot.app.serve import Server
 
 mavlink = mavutil.mavlink
 
@@ -171,7 +171,7 @@ def test_bad_fs_timeout_is_a_one_line_usage_error(value: str) -> None:
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-m", "autopilot.cli", "serve", "--fs-timeout", value,
+    out = subprocess.run([sys.executable, "-m", "autopilot.app.cli", "serve", "--fs-timeout", value,
                           "--duration", "1"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out
     lines = out.stderr.strip().splitlines()

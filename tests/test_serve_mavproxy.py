@@ -58,7 +58,7 @@ def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)
         server = subprocess.Popen(
-            [sys.executable, "-m", "autopilot.cli", "serve", "--mavlink",
+            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
              f"udpout:127.0.0.1:{port}", "--speed", "2", "--duration", "300",
              "--tlog", str(tlog)],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
@@ -113,7 +113,7 @@ def _wpl(home_lat: float, home_lon: float) -> str:
 
 
 def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) -> None:
-    from autopilot.plant.jsbsim_plant import InitialState
+    from autopilot.world.plant import InitialState
 
     ic = InitialState()
     home_lat_rad, home_lon_rad = ic.lat_rad, ic.lon_rad
@@ -133,7 +133,7 @@ def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) ->
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)
         server = subprocess.Popen(
-            [sys.executable, "-m", "autopilot.cli", "serve", "--mavlink",
+            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
              f"udpout:127.0.0.1:{port}", "--speed", str(SPEED), "--duration", "400",
              "--fs-timeout", str(5 * SPEED), "--tlog", str(tlog)],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,

@@ -41,9 +41,9 @@ from mavsdk.plugins.action import Action, ActionError, ActionResult  # noqa: E40
 from mavsdk.plugins.param import Param, ParamError, ParamResult  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 
-from autopilot.control.reference import ShaperParams  # noqa: E402
-from autopilot.control.scheme import default_config  # noqa: E402
-from autopilot.controllers.paper import gain_values  # noqa: E402
+from autopilot.controllers.paper.registry import gain_values  # noqa: E402
+from autopilot.controllers.paper.scheme import default_config  # noqa: E402
+from autopilot.guidance.shaping import ShaperParams  # noqa: E402
 
 M = mavutil.mavlink
 REPO = Path(__file__).resolve().parent.parent
@@ -210,7 +210,7 @@ def _fly(tmp: Path) -> Session:
         assert drone.add_any_connection(f"udpin://127.0.0.1:{port}") == ConnectionResult.SUCCESS
         with out_path.open("w") as out:
             server = subprocess.Popen(
-                [sys.executable, "-m", "autopilot.cli", "serve", str(mission), "--mavlink",
+                [sys.executable, "-m", "autopilot.app.cli", "serve", str(mission), "--mavlink",
                  f"udpout:127.0.0.1:{port}", "--speed", str(SPEED), "--duration", "400",
                  "--tlog", str(tlog)],
                 stdout=out, stderr=subprocess.STDOUT, cwd=tmp, env=env,

@@ -72,7 +72,7 @@ def _fly(tmp: Path) -> tuple[Session, dict[str, Any]]:
         assert drone.add_any_connection(f"udpin://127.0.0.1:{port}") == ConnectionResult.SUCCESS
         with out_path.open("w") as out:
             server = subprocess.Popen(
-                [sys.executable, "-m", "autopilot.cli", "serve", "--mavlink",
+                [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
                  f"udpout:127.0.0.1:{port}", "--speed", str(SPEED), "--duration", "600",
                  "--fs-timeout", str(5 * SPEED), "--tlog", str(tlog)],
                 stdout=out, stderr=subprocess.STDOUT, cwd=tmp, env=env,

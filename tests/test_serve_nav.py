@@ -1,6 +1,6 @@
 """A pymavlink ground station sends the served JSBSim wing somewhere, over real UDP on loopback.
 
-The server (``flywing serve``'s :class:`~autopilot.serve.Server`: the real
+The server (``flywing serve``'s :class:`~autopilot.app.serve.Server`: the real
 flight, controller, navigator and bridge) is stepped in the test's own thread,
 as fast as it computes; the ground station is a pymavlink connection that
 sends a GCS HEARTBEAT every simulated second unless told to fall silent.  The
@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from autopilot.serve import Server
+from autopilot.app.serve import Server
 
 M = mavutil.mavlink
 EARTH_R_M = 6_371_000.0  # any sphere radius within 0.5 % gives the same verdicts here

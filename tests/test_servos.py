@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.control.params import AircraftParams
-from autopilot.messages import Command
-from autopilot.plant.jsbsim_plant import FlywingPlant, InitialState
+from autopilot.core.messages import Command
+from autopilot.model.params import AircraftParams
+from autopilot.world.plant import FlywingPlant, InitialState
 
 TAU_S, RATE_RADPS = 0.030, math.radians(60.0) / 0.1
 DEADBAND_RAD, TRAVEL_RAD = math.radians(0.1), math.radians(25.0)

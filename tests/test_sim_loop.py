@@ -9,11 +9,11 @@ from typing import Any
 
 import pytest
 
-from autopilot.loop import ExitStatus, Flight, run
-from autopilot.messages import Measurement
-from autopilot.mission import parse_mission
-from autopilot.runner import ListWriter, fly
-from autopilot.serve import Server
+from autopilot.app.serve import Server
+from autopilot.core.messages import Measurement
+from autopilot.flight.loop import ExitStatus, Flight, run
+from autopilot.mission.mission import parse_mission
+from autopilot.output.runner import ListWriter, fly
 
 HOLD = {  # level flight held at the start state, with a wind step and a throttle fault
     "mission": {"name": "hold", "duration_s": 3.0, "dt_s": 0.001, "drag": "printed",
@@ -69,7 +69,7 @@ def test_fly_and_serve_run_the_same_loop_and_give_the_same_rows(tmp_path: Path) 
     try:
         rows: list[tuple[float, ...]] = []
         fl = srv.flight
-        from autopilot.signals import clean_row
+        from autopilot.core.signals import clean_row
 
         rows.append(clean_row(fl.row()))
         outcome = run(fl, round(3.0 / 0.001), 1, [ListWriter(rows)], on_tick=srv)
@@ -123,7 +123,7 @@ def test_a_tick_count_already_reached_flies_nothing(tmp_path: Path) -> None:
 @pytest.mark.parametrize("duration", ["-1", "0", "nan", "inf"])
 def test_serve_refuses_a_duration_that_is_not_a_positive_time(
         duration: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from autopilot.cli import main
+    from autopilot.app.cli import main
 
     tlog = tmp_path / "runs" / "s.tlog"
     rc = main(["serve", "--duration", duration, "--mavlink", "udpout:127.0.0.1:9",
@@ -159,8 +159,8 @@ def test_a_partial_setpoint_while_following_the_mission_keeps_the_reference(
 def test_the_setpoint_envelope_is_the_env_parameters() -> None:
     """FlightEnvelope takes its defaults and ranges from the ENV_* parameters, and keeps
     floor below ceiling and minimum below maximum."""
-    from autopilot.envelope import FlightEnvelope
-    from autopilot.parameters import ENVELOPE_PARAMS
+    from autopilot.core.parameters import ENVELOPE_PARAMS
+    from autopilot.world.envelope import FlightEnvelope
 
     env = FlightEnvelope()
     for p in ENVELOPE_PARAMS:

@@ -13,13 +13,12 @@ import pytest
 from odesim import OdeScenario, rk4_step
 
 from autopilot import controllers
-from autopilot.control.model import trim
-from autopilot.control.params import params_for
-from autopilot.control.reference import LongitudinalReference
-from autopilot.control.tecs import G_MPS2, PitchGains, PitchRateLoop, TecsCore, TecsGains
-from autopilot.controllers import tecs as tecs_ctl
-from autopilot.messages import Measurement
-from autopilot.mission import load_mission
+from autopilot.controllers.tecs import registry as tecs_ctl
+from autopilot.controllers.tecs.law import G_MPS2, PitchGains, PitchRateLoop, TecsCore, TecsGains
+from autopilot.core.messages import LongitudinalReference, Measurement
+from autopilot.mission.mission import load_mission
+from autopilot.model.dynamics import trim
+from autopilot.model.params import params_for
 
 DT_TECS = 0.02  # the energy loops' period (50 Hz)
 
@@ -303,9 +302,9 @@ def test_ground_station_parameters_reach_the_flying_law() -> None:
     one out of range is refused with its range and the old value kept."""
     from pathlib import Path
 
-    from autopilot.loop import Flight
-    from autopilot.mission import load_mission
-    from autopilot.serve import FlightVehicle
+    from autopilot.app.serve import FlightVehicle
+    from autopilot.flight.loop import Flight
+    from autopilot.mission.mission import load_mission
 
     mission = load_mission(Path(__file__).resolve().parents[1] / "missions" / "calm_steps.toml")
     fl = Flight(replace(mission, duration_s=0.1), "tecs")
@@ -325,7 +324,7 @@ def test_ground_station_parameters_reach_the_flying_law() -> None:
 def test_flies_through_the_cli_with_its_own_columns(tmp_path: object) -> None:
     from pathlib import Path
 
-    from autopilot.cli import main
+    from autopilot.app.cli import main
 
     out = Path(str(tmp_path)) / "run"
     mission = Path(__file__).resolve().parents[1] / "missions" / "tecs_tuning.toml"

@@ -1,4 +1,4 @@
-"""``flywing fly --mavlink`` (autopilot.serve.TelemetryStreamer) over real UDP.
+"""``flywing fly --mavlink`` (autopilot.app.serve.TelemetryStreamer) over real UDP.
 
 The streamer ticks its bridge only when something is due (``MavlinkBridge.busy``)
 and otherwise polls for ground-station requests every ``STREAMER_POLL_S`` of
@@ -26,9 +26,9 @@ import itertools
 
 from pymavlink.dialects.v20 import common as mavlink
 
-import autopilot.serve as serve
-from autopilot.mission import load_mission
-from autopilot.runner import Flight, fly
+import autopilot.app.serve as serve
+from autopilot.mission.mission import load_mission
+from autopilot.output.runner import Flight, fly
 from mavlink_bridge import BridgeConfig, MavlinkBridge, Severity
 from mavlink_bridge import telemetry as tm
 from mavlink_bridge.bridge import MAX_DATAGRAM_BYTES, coalesce

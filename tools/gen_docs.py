@@ -8,7 +8,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from autopilot.docs import generated_files
+from autopilot.app.docs import generated_files
 
 
 def main() -> int:

@@ -26,9 +26,9 @@ from typing import Any
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from autopilot.mission import load_mission  # noqa: E402
-from autopilot.navmetrics import waypoints_in_order  # noqa: E402
-from autopilot.runner import fly  # noqa: E402
+from autopilot.flight.navmetrics import waypoints_in_order  # noqa: E402
+from autopilot.mission.mission import load_mission  # noqa: E402
+from autopilot.output.runner import fly  # noqa: E402
 
 SCHEMES = ("ccntsm-hsmo", "cndi-hsmo", "ccntsm-eso", "cndi-eso")
 MISSIONS = ("loiter.toml", "square_wind.toml")

@@ -25,16 +25,16 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from autopilot import controllers  # noqa: E402
-from autopilot.cli import main as cli_main  # noqa: E402
-from autopilot.control.ccntsm import PAPER_EXACT_CCNTSM  # noqa: E402
-from autopilot.control.gains import FLYWING_GUARD, PAPER_EXACT_GUARD  # noqa: E402
-from autopilot.control.scheme import (  # noqa: E402
+from autopilot.app.cli import main as cli_main  # noqa: E402
+from autopilot.controllers.paper.ccntsm import PAPER_EXACT_CCNTSM  # noqa: E402
+from autopilot.controllers.paper.gains import FLYWING_GUARD, PAPER_EXACT_GUARD  # noqa: E402
+from autopilot.controllers.paper.scheme import (  # noqa: E402
     SchemeConfig,
     full_order_config,
     paper_exact_config,
 )
-from autopilot.mission import load_mission  # noqa: E402
-from autopilot.runner import FlightResult, fly  # noqa: E402
+from autopilot.mission.mission import load_mission  # noqa: E402
+from autopilot.output.runner import FlightResult, fly  # noqa: E402
 
 WINDOWS = ((5.0, 10.0), (20.0, 35.0), (40.0, 50.0), (56.0, 65.0))
 

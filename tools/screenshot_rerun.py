@@ -106,7 +106,7 @@ def tail(path: Path, lines: int = 15) -> str:
 def fly_paper(workdir: Path) -> Path:
     """Fly missions/paper.toml with all four controllers into ``workdir``; the .rrd's path."""
     rrd = workdir / "paper.rrd"
-    cmd = [sys.executable, "-m", "autopilot.cli", "fly", "missions/paper.toml",
+    cmd = [sys.executable, "-m", "autopilot.app.cli", "fly", "missions/paper.toml",
            "--controller", "all", "--out", str(workdir / "run"), "--no-plots", "--rrd", str(rrd)]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     print("flying:", " ".join(cmd), flush=True)

@@ -61,7 +61,7 @@ def shoot(url: str, out: Path, controllers: list[str], until_s: float, size: tup
           timeout_s: float, min_pixels: int, poll_s: float = 180.0) -> dict[str, int]:
     """Open ``url``, wait for the whole flight, check and save the screenshot; each
     controller's pixel count."""
-    from autopilot.sinks.rerun_sink import _PALETTE, path_segment, series_path
+    from autopilot.output.sinks.rerun_sink import _PALETTE, path_segment, series_path
 
     exe = find_chromium()
     if exe is None:

@@ -30,7 +30,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from autopilot.paths import file_problem  # noqa: E402
+from autopilot.core.paths import file_problem  # noqa: E402
 
 MISSION = ROOT / "missions" / "paper_sensors.toml"
 
@@ -54,9 +54,10 @@ def fly_one(args: tuple[str, str, int, float],
             variant: str | None = None) -> dict[str, object]:
     """One flight: (controller, config, seed, noise scale) → its figures; ``variant``: one of
     :data:`ABLATION`."""
-    from autopilot.estimation.filters import NavigationFilter
-    from autopilot.loop import Flight, run
-    from autopilot.mission import Sensors, load_mission
+    from autopilot.flight.loop import Flight, run
+    from autopilot.mission.mission import load_mission
+    from autopilot.world.estimation import NavigationFilter
+    from autopilot.world.sensors.base import Sensors
 
     controller, config, seed, scale = args
     ms = load_mission(MISSION)
@@ -141,7 +142,7 @@ def sweep(scales: list[float], n: int, jobs: int, png: Path | None,
           schemes: list[str] | None = None) -> int:
     """The noise-scale table (and figure) for every configuration and scheme (or those of
     ``schemes``)."""
-    from autopilot.control.scheme import SCHEMES as ALL_SCHEMES
+    from autopilot.controllers.paper.scheme import SCHEMES as ALL_SCHEMES
 
     SCHEMES = schemes or list(ALL_SCHEMES)
     configs = ("default", "full-order", "paper-exact")
@@ -237,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--scales: comma-separated numbers, got {ns.scales!r}")
     if any(not (math.isfinite(k) and k >= 0) for k in scales):
         ap.error("--scales: finite numbers ≥ 0")
-    from autopilot.control.scheme import SCHEMES
+    from autopilot.controllers.paper.scheme import SCHEMES
 
     schemes = [x for x in ns.schemes.split(",") if x]
     unknown = sorted(set(schemes) - set(SCHEMES))

@@ -32,9 +32,9 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from autopilot import controllers  # noqa: E402
-from autopilot.mission import Mission, load_mission  # noqa: E402
-from autopilot.report import summarise  # noqa: E402
-from autopilot.runner import FlightResult, fly  # noqa: E402
+from autopilot.mission.mission import Mission, load_mission  # noqa: E402
+from autopilot.output.report import summarise  # noqa: E402
+from autopilot.output.runner import FlightResult, fly  # noqa: E402
 
 SKIP = ("tecs_tuning.toml", "paper_exact.toml")
 RATE_WINDOW_S = 0.02

@@ -13,7 +13,7 @@ over the whole flight, the command rates taken over 20 ms (TECS's update period)
 held command is not counted as a jump.  Every flight is deterministic (JSBSim, no noise):
 the same command prints the same result.  The evaluation missions are never flown here.
 Prints each evaluation and, at the end, the best flight's values (to paste into
-``autopilot/controllers/tecs.py``, TUNED_TECS / TUNED_PITCH) and the cost of the start and
+``autopilot/controllers/tecs/registry.py``, TUNED_TECS / TUNED_PITCH) and the cost of the start and
 of the best.  ``--maxfev`` bounds the optimiser's flights (one more is flown at the start);
 the sequence of flights does not depend on it, so a shorter run's result is the best of the
 first flights of a longer one.
@@ -33,13 +33,13 @@ from scipy.optimize import minimize
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from autopilot.controllers import tecs  # noqa: E402
-from autopilot.loop import Flight  # noqa: E402
-from autopilot.mission import Mission, load_mission  # noqa: E402
-from autopilot.runner import fly  # noqa: E402
+from autopilot.controllers.tecs import registry as tecs  # noqa: E402
+from autopilot.flight.loop import Flight  # noqa: E402
+from autopilot.mission.mission import Mission, load_mission  # noqa: E402
+from autopilot.output.runner import fly  # noqa: E402
 
 MISSION = REPO / "missions" / "tecs_tuning.toml"
-#: The flywing's cruise throttle (book drag, level at 25 m/s: autopilot.control.model.trim),
+#: The flywing's cruise throttle (book drag, level at 25 m/s: autopilot.model.dynamics.trim),
 #: as an ArduPlane user measures and sets TRIM_THROTTLE before tuning.
 TRIM_THROTTLE_PCT = 33.4
 #: (parameter, lower bound, upper bound): the values tuned (ArduPlane units).

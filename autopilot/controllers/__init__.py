@@ -3,13 +3,11 @@
 ``from autopilot import controllers; controllers.get("ccntsm-hsmo")`` gives a
 :class:`~autopilot.controllers.base.ControllerSpec`; :func:`names` lists every
 registered controller (the CLI's choices, ``--controller all``).  The paper's
-four schemes are registered by :mod:`autopilot.controllers.paper`, the TECS baseline by
-:mod:`autopilot.controllers.tecs`; see
+four schemes are registered by :mod:`autopilot.controllers.paper.registry`, the TECS baseline by
+:mod:`autopilot.controllers.tecs.registry`; see
 :mod:`autopilot.controllers.base` for how to add one.
 """
 
-from autopilot.controllers import paper as _paper  # noqa: F401  (registers the paper's schemes)
-from autopilot.controllers import tecs as _tecs  # noqa: F401  (registers the TECS baseline)
 from autopilot.controllers.base import (
     ControllerSpec,
     Diagnostics,
@@ -19,6 +17,8 @@ from autopilot.controllers.base import (
     register,
     unregister,
 )
+from autopilot.controllers.paper import registry as _paper  # noqa: F401  (registers the paper's schemes)
+from autopilot.controllers.tecs import registry as _tecs  # noqa: F401  (registers the TECS baseline)
 
 __all__ = ["ControllerSpec", "Diagnostics", "LongitudinalController", "get", "names",
            "register", "unregister"]

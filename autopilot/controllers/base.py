@@ -9,7 +9,7 @@ throttle commands once per control tick.  To add one, write a module with
   and ``reconfigure(config)``, whose diagnostics record carries the common
   flags of :class:`Diagnostics` plus whatever the law wants logged,
 * a :class:`ControllerSpec`: its name, its parameters (with metadata, see
-  :mod:`autopilot.parameters`), its logged signals (see :mod:`autopilot.signals`)
+  :mod:`autopilot.core.parameters`), its logged signals (see :mod:`autopilot.core.signals`)
   and the functions that build it,
 
 and call :func:`register` with the spec.  The CLI's choices, ``--controller
@@ -23,11 +23,10 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
-from autopilot.control.params import AircraftParams
-from autopilot.control.reference import LongitudinalReference
-from autopilot.messages import Command, Measurement
-from autopilot.parameters import ParamTable
-from autopilot.signals import Signal
+from autopilot.core.messages import Command, LongitudinalReference, Measurement
+from autopilot.core.parameters import ParamTable
+from autopilot.core.signals import Signal
+from autopilot.model.params import AircraftParams
 
 
 @runtime_checkable
@@ -92,7 +91,7 @@ class ControllerSpec:
     config_type: type | None = None
     #: Shown in result files ("paper-exact" / "default" / the controller's own label).
     config_label: Callable[[Any], str] = str
-    #: Its whole tick is compiled (autopilot/burst.py: a paper scheme; TECS's energy loops stay
+    #: Its whole tick is compiled (autopilot/tick/step.py: a paper scheme; TECS's energy loops stay
     #: in Python): such a flight takes a fraction of another's, so a batch starts the others
     #: first (the longest first: the cores stay busy to the end).
     compiled_tick: bool = False
@@ -134,8 +133,8 @@ def register(spec: ControllerSpec) -> ControllerSpec:
     ValueError if the name is taken (or is ``all``, which means every controller), if a
     parameter would shadow a vehicle parameter, or a signal a column of every flight.
     """
-    from autopilot.parameters import ENVELOPE_PARAMS
-    from autopilot.signals import FLAG_SIGNALS, STATE_SIGNALS, TRUTH_SIGNALS
+    from autopilot.core.parameters import ENVELOPE_PARAMS
+    from autopilot.core.signals import FLAG_SIGNALS, STATE_SIGNALS, TRUTH_SIGNALS
 
     if spec.name in _REGISTRY or spec.name == "all":
         raise ValueError(f"a controller named {spec.name!r} is already registered"

@@ -1,14 +1,14 @@
 """Lateral guidance of today: hold a heading, or the wings level.
 
-The guidance stage of :class:`autopilot.core.Autopilot` turns the lateral
-intent of a :class:`~autopilot.messages.Setpoint` into the heading the lateral
+The guidance stage of :class:`autopilot.flight.autopilot.Autopilot` turns the lateral
+intent of a :class:`~autopilot.core.messages.Setpoint` into the heading the lateral
 loop holds.  Path following (waypoints, loiter) is another guidance of the
 same shape: ``heading_command(measurement, setpoint) -> heading or None``.
 """
 
 from __future__ import annotations
 
-from autopilot.messages import Measurement, Setpoint
+from autopilot.core.messages import Measurement, Setpoint
 
 
 class HeadingHold:

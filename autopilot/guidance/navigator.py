@@ -31,10 +31,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
-from autopilot.envelope import FlightEnvelope
+from autopilot.core.parameters import NAV_PARAMS
 from autopilot.guidance.l1 import L1Output, L1Params, l1_loiter, l1_waypoint
 from autopilot.guidance.navitems import LOITER_KINDS, NavItem
-from autopilot.parameters import NAV_PARAMS
+from autopilot.world.envelope import FlightEnvelope
 
 NAV_MODES = ("GUIDED", "AUTO", "LOITER", "RTL")
 #: Most items a mission may hold (ground stations are refused beyond it).

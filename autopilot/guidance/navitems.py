@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-from autopilot.frames import EARTH_R_M
+from autopilot.core.frames import EARTH_R_M
 
 NavKind = Literal["waypoint", "loiter_unlim", "loiter_turns", "loiter_time",
                   "loiter_to_alt", "rtl", "change_speed", "jump"]
@@ -124,7 +124,7 @@ class NavItem:
 def latlon_to_ne(lat_rad: float, lon_rad: float, home_lat_rad: float,
                  home_lon_rad: float) -> tuple[float, float]:
     """(north_m, east_m) of a geodetic point from home: the local tangent plane on the planet's
-    sphere, the projection :meth:`autopilot.sim.Simulation.position_ne` uses."""
+    sphere, the projection :meth:`autopilot.world.sim.Simulation.position_ne` uses."""
     dlon = (lon_rad - home_lon_rad + math.pi) % (2.0 * math.pi) - math.pi
     return ((lat_rad - home_lat_rad) * EARTH_R_M,
             dlon * EARTH_R_M * math.cos(home_lat_rad))

@@ -1,0 +1,592 @@
+"""Wiring between a :class:`~autopilot.flight.loop.Flight` and the MAVLink bridge.
+
+``flywing serve`` flies until stopped, paced to the wall clock, where ground
+stations send it: altitude/airspeed setpoints, missions, go-to points, loiter
+and RTL (the flight's :class:`~autopilot.guidance.navigator.Navigator` flies
+them); ``flywing fly --mavlink`` streams the same telemetry during a scripted
+run (where commands are refused: the mission is in charge).  The bridge only
+sees plain data (:mod:`mavlink_bridge.types`); this module is the adapter: it
+converts the bridge's items (lat/lon in radians, altitudes MSL) to the
+navigator's (metres north/east of home) and its exceptions to refusals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import cast
+
+from autopilot.core.messages import Command, Measurement
+from autopilot.core.parameters import ENVELOPE_PARAMS, NAV_PARAMS, Param
+from autopilot.core.paths import file_problem
+from autopilot.flight.loop import EventLog, ExitStatus, Flight, run
+from autopilot.guidance.navigator import Navigator, with_params
+from autopilot.guidance.navitems import NavItem, NavKind, latlon_to_ne
+from autopilot.mission.mission import MissionError, load_mission, parse_mission
+from autopilot.output.sinks.factory import announce, check_linger, linger, viewer_sinks
+from autopilot.world.envelope import FlightEnvelope
+from mavlink_bridge import (
+    DEFAULT_GCS_TIMEOUT_S,
+    BridgeConfig,
+    MavlinkBridge,
+    MissionItem,
+    ParamInfo,
+    Result,
+    SetpointRequest,
+    Severity,
+    VehicleTelemetry,
+    load_signing_key,
+)
+
+DEFAULT_ENDPOINT = "udpout:127.0.0.1:14550"
+#: The bridge may tick every this many simulated seconds: twice the fastest stream
+#: rate a ground station may ask for (50 Hz), so every message goes out on time, while a
+#: 1 kHz flight does not pay for MAVLink 1000 times a second.  ``serve`` ticks it every
+#: period (a command waits at most 10 ms); ``fly --mavlink`` only when something is due
+#: and otherwise every STREAMER_POLL_S.
+BRIDGE_PERIOD_S = 0.01
+#: ``fly --mavlink`` (a scripted flight: setpoints are refused) ticks its bridge when something
+#: is due and otherwise looks for ground-station requests this long (simulated) after its last
+#: tick, or at the next BRIDGE_PERIOD_S when that tick read something (an exchange under way
+#: goes at the bridge's pace).  So an idle link costs no tick besides the 10 Hz ATTITUDE's,
+#: and a first request waits at most 0.1 s of simulated time.
+STREAMER_POLL_S = 0.1
+SIGNING_ENV = "FLYWING_MAVLINK_KEY"
+#: The link-loss timeout should span this many ground-station heartbeat periods (1 s of wall
+#: clock each, ``--speed`` s of simulated time), as ArduPlane's 5 s spans five at real time.
+GCS_HEARTBEAT_MARGIN = 3.0
+
+
+def _field(reason: str) -> str:
+    """Which MAVLink item field a refusal's reason is about ("" if none in particular)."""
+    r = reason.lower()
+    if "jump" in r:
+        return "param1"
+    if "altitude" in r or "alt_msl" in r:
+        return "alt"
+    if "airspeed" in r or "speed" in r:
+        return "param2"
+    if "position" in r or "home" in r or "north" in r or "east" in r:
+        return "lat"
+    if "radius" in r:
+        return "param3"
+    return ""
+
+
+class FlightVehicle:
+    """The :class:`mavlink_bridge.Vehicle` protocol on top of a flight (and its navigator)."""
+
+    def __init__(self, flight: Flight, scripted: bool = False,
+                 envelope: FlightEnvelope | None = None, follow_mission: bool = False) -> None:
+        self.flight = flight
+        self.scripted = scripted
+        self.envelope = envelope or FlightEnvelope()
+        self.armed = True
+        h0 = flight.measurement.h_m
+        self.setpoint = (h0, flight.measurement.v_mps)
+        #: Flying the mission's own reference until a ground station sends a setpoint.
+        self.following = scripted or follow_mission
+        #: The navigator flew the mission to its end (reported as MISSION_STATE_COMPLETE).
+        self.mission_complete = False
+        if not self.following:
+            flight.reference.set_target(*self.setpoint)
+
+    def request_setpoint(self, request: SetpointRequest) -> Result:
+        if self.scripted:
+            return Result(False, "a scripted mission is flying (AUTO): setpoints refused")
+        home = self.flight.plant.home[2]
+        reason = self.envelope.check(request.altitude_msl_m, request.airspeed_mps, home)
+        if reason is not None:
+            # the bridge tells the ground station in its ACK and STATUSTEXT: log it only
+            self.flight.event(f"setpoint refused ({request.source}): {reason}", "warn",
+                              notify=False)
+            return Result(False, reason)
+        if self.following:  # the first ground-station setpoint: the rest starts from the reference
+            self.setpoint = (self.flight.ref.h_m, self.flight.ref.v_mps)
+        h = request.altitude_msl_m if request.altitude_msl_m is not None else self.setpoint[0]
+        v = request.airspeed_mps if request.airspeed_mps is not None else self.setpoint[1]
+        self.setpoint = (h, v)
+        self.following = False
+        self.flight.reference.set_target(h, v)
+        self.flight.event(f"setpoint accepted ({request.source}): {h:.1f} m, {v:.1f} m/s",
+                          notify=False)
+        return Result(True)
+
+    def params(self) -> Sequence[ParamInfo]:
+        spec = self.flight.spec
+        vals = spec.param_values(self.flight.config)
+        env = self.envelope
+        out = [ParamInfo(p.name, vals[p.name], False, _doc(p)) for p in spec.parameters] + [
+            ParamInfo(p.name, env.value(p.name), False, _doc(p))
+            for p in ENVELOPE_PARAMS
+        ]
+        if not self.scripted and self.navigator is not None:
+            nav_values = self.navigator.params.values()
+            out += [ParamInfo(p.name, nav_values[p.name], False, _doc(p)) for p in NAV_PARAMS]
+        return out
+
+    def set_param(self, name: str, value: float) -> Result:
+        spec = self.flight.spec
+        if name in ENVELOPE_PARAMS:
+            try:
+                env = self.envelope.with_value(name, float(value))
+            except ValueError as exc:
+                return Result(False, f"{name}: {exc}" if not str(exc).startswith(name)
+                              else str(exc))
+            self.envelope = env
+            self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
+            return Result(True)
+        if name in NAV_PARAMS and not self.scripted and self.navigator is not None:
+            try:
+                with_params(self.navigator, {name: float(value)})
+            except ValueError as exc:
+                return Result(False, str(exc))
+            self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
+            return Result(True)
+        if name not in spec.parameters:
+            return Result(False, f"unknown parameter {name!r}")
+        try:
+            cfg = spec.with_params(self.flight.config, {name: float(value)})
+            self.flight.reconfigure(cfg)
+        except ValueError as exc:
+            return Result(False, str(exc))
+        self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
+        return Result(True)
+
+    def set_armed(self, armed: bool) -> Result:
+        if not armed:
+            return Result(False, "cannot disarm in flight: the simulated wing is airborne")
+        self.armed = True
+        return Result(True)
+
+    # -- navigation -------------------------------------------------------------------
+
+    @property
+    def navigator(self) -> Navigator | None:
+        """The flight's mission executor (None: a flight without one)."""
+        nav: Navigator | None = getattr(self.flight, "navigator", None)
+        return nav
+
+    def _ne(self, lat_rad: float, lon_rad: float) -> tuple[float, float]:
+        lat0, lon0, _ = self.flight.plant.home
+        return latlon_to_ne(lat_rad, lon_rad, lat0, lon0)
+
+    def _nav(self, what: str, call: Callable[[], object]) -> Result:
+        """Run a navigator command; a ValueError is the refusal's reason (nothing changed)."""
+        if self.scripted:
+            return Result(False, "a scripted mission is flying: navigation commands refused")
+        if self.navigator is None:
+            return Result(False, "this flight has no navigator")
+        try:
+            call()
+        except ValueError as exc:
+            return Result(False, str(exc))
+        self.following = False  # navigation targets replace the mission's own profile
+        self.flight.event(f"{what} (ground station)", notify=False)  # the bridge says it
+        return Result(True)
+
+    def _need(self) -> Navigator:
+        nav = self.navigator
+        assert nav is not None  # _nav checked
+        return nav
+
+    def nav_item(self, it: MissionItem) -> NavItem:
+        """The navigator's item for the bridge's ``it`` (ValueError: why it cannot be)."""
+        n: float | None = None
+        e: float | None = None
+        if it.lat_rad is not None and it.lon_rad is not None:
+            n, e = self._ne(it.lat_rad, it.lon_rad)
+        return NavItem(cast(NavKind, it.kind), n, e, it.alt_msl_m, acceptance_m=it.acceptance_m,
+                       pass_by_m=it.pass_by_m, radius_m=it.radius_m, turns=it.turns,
+                       time_s=it.time_s, speed_mps=it.speed_mps, jump_to=it.jump_to,
+                       repeat=it.repeat)
+
+    def load_mission(self, items: Sequence[MissionItem]) -> Result:
+        if self.scripted:
+            return Result(False, "a scripted mission is flying: uploads refused")
+        nav = self.navigator
+        if nav is None:
+            return Result(False, "this flight has no navigator")
+        converted: list[NavItem] = []
+        for i, it in enumerate(items):
+            try:
+                item = self.nav_item(it)
+            except ValueError as exc:
+                return Result(False, f"item {i} ({it.kind}): {exc}", i, _field(str(exc)))
+            reason = nav.check_item(i, item, len(items))
+            if reason is not None:
+                return Result(False, reason, i, _field(reason))
+            converted.append(item)
+        try:
+            nav.load_mission(converted)
+        except ValueError as exc:
+            return Result(False, str(exc), -1, _field(str(exc)))
+        self.flight.event(f"mission of {len(converted)} items loaded (ground station)",
+                          notify=False)
+        return Result(True)
+
+    def clear_mission(self) -> Result:
+        return self._nav("mission cleared", lambda: self._need().clear_mission())
+
+    def set_current(self, index: int) -> Result:
+        return self._nav(f"current item {index}", lambda: self._need().set_current(index))
+
+    def start_mission(self, first: int = 0) -> Result:
+        return self._nav(f"mission started at item {first}",
+                         lambda: self._need().start_mission(first))
+
+    def pause(self) -> Result:
+        return self._nav("paused", lambda: self._need().pause())
+
+    def resume(self) -> Result:
+        return self._nav("resumed", lambda: self._need().resume())
+
+    def goto(self, lat_rad: float, lon_rad: float, alt_msl_m: float | None,
+             radius_m: float = 0.0) -> Result:
+        n, e = self._ne(lat_rad, lon_rad)
+        return self._nav(f"go to {n:.0f} m N, {e:.0f} m E",
+                         lambda: self._need().goto(n, e, alt_msl_m, radius_m))
+
+    def loiter_here(self, radius_m: float = 0.0) -> Result:
+        return self._nav("loiter here", lambda: self._need().loiter_here(radius_m))
+
+    def return_to_launch(self) -> Result:
+        return self._nav("return to launch", lambda: self._need().return_to_launch())
+
+    def set_mode(self, mode: str) -> Result:
+        if self.scripted:
+            return (Result(True) if mode == "AUTO"
+                    else Result(False, "a scripted mission is flying: only AUTO"))
+        return self._nav(f"mode {mode}", lambda: self._need().set_mode(mode))
+
+    def nav_state(self) -> tuple[str, int, tuple[int, ...], float]:
+        """(mode, active item or -1, items reached since the last call, bank command rad)."""
+        nav = self.navigator
+        if self.scripted or nav is None:
+            return ("AUTO" if self.scripted else "GUIDED"), -1, (), 0.0
+        reached: list[int] = []
+        for ev in nav.pop_events():
+            if ev.kind == "reached":
+                reached.append(ev.seq)
+            elif ev.kind == "mission_end":
+                self.mission_complete = True
+            elif ev.kind == "current" or (ev.kind == "mode" and ev.text == "AUTO"):
+                self.mission_complete = False
+        phi = nav.last.phi_cmd_rad
+        return nav.mode, nav.current if nav.mission else -1, tuple(reached), phi or 0.0
+
+
+def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
+    """The bridge's view of the flight at its current tick."""
+    m: Measurement = fl.measurement
+    c: Command = fl.command
+    tr = fl.plant.truth()
+    lat0, lon0, h_home = fl.plant.home
+    d = fl.diag
+    h_sp, v_sp = vehicle.setpoint if not vehicle.following else (fl.ref.h_m, fl.ref.v_mps)
+    target = fl.reference.target
+    if target is not None and not vehicle.following:
+        h_sp, v_sp = target  # navigation may have moved it (mission items, RTL altitude)
+    mode, current, reached, phi_sp = vehicle.nav_state()
+    named: dict[str, float] = {}
+    if d is not None:
+        values = fl.spec.diag_values(d)
+        named = {s.mavlink: (v if math.isfinite(v) else 0.0)
+                 for s, v in zip(fl.spec.signals, values, strict=True) if s.mavlink}
+    healthy = d is None or not (d.guard_active or d.bad_measurement)
+    return VehicleTelemetry(
+        time_s=fl.t_s, lat_rad=m.lat_rad, lon_rad=m.lon_rad, alt_msl_m=m.h_m,
+        home_lat_rad=lat0, home_lon_rad=lon0, home_alt_msl_m=h_home,
+        roll_rad=m.phi_rad, pitch_rad=m.theta_rad, yaw_rad=m.psi_rad,
+        p_radps=m.p_radps, q_radps=m.q_radps, r_radps=m.r_radps,
+        airspeed_mps=m.v_mps, vn_mps=m.vn_mps, ve_mps=m.ve_mps, vd_mps=m.vd_mps,
+        throttle=m.throttle_pos, alt_setpoint_msl_m=h_sp, airspeed_setpoint_mps=v_sp,
+        elevator_rad=c.elevator_rad, aileron_rad=c.aileron_rad, rudder_rad=c.rudder_rad,
+        throttle_cmd=c.throttle, wind_n_mps=tr.wind_n_mps, wind_e_mps=tr.wind_e_mps,
+        roll_setpoint_rad=phi_sp, heading_setpoint_rad=fl.heading_ref_rad, named_values=named,
+        armed=vehicle.armed, mode=mode, healthy=healthy, mission_current=current,
+        mission_reached=reached, mission_complete=vehicle.mission_complete,
+    )
+
+
+_LEVEL = {"info": Severity.INFO, "warn": Severity.WARNING, "error": Severity.ERROR}
+
+
+class EventForwarder:
+    """Sends a flight's events as STATUSTEXT, each once, in order."""
+
+    def __init__(self) -> None:
+        self._log: EventLog | None = None
+        self._cursor = 0
+
+    def pending(self, fl: Flight) -> bool:
+        """Whether ``fl`` recorded events that :meth:`forward` has not looked at yet."""
+        return self._log is not fl.log or self._cursor < len(fl.log)
+
+    def forward(self, bridge: MavlinkBridge, fl: Flight) -> None:
+        """Send the events ``fl`` recorded since the last call (a new flight starts over)."""
+        if self._log is not fl.log:
+            self._log, self._cursor = fl.log, 0
+        new, self._cursor = fl.log.to_relay(self._cursor)
+        for _, text, level in new:
+            bridge.statustext(text[:200], _LEVEL.get(level, Severity.INFO))
+
+
+class TelemetryStreamer:
+    """``fly --mavlink``: stream the scripted flight's telemetry (setpoints refused)."""
+
+    def __init__(self, urls: Sequence[str], tlog_path: str | Path | None = None,
+                 period_s: float = BRIDGE_PERIOD_S) -> None:
+        self.urls = list(urls)
+        self.period_s = period_s
+        self.tlog_path = tlog_path
+        self._bridge: MavlinkBridge | None = None
+        self._vehicle: FlightVehicle | None = None
+        self._flight: Flight | None = None
+        self._events = EventForwarder()
+        self._every = 1  # the bridge may tick every this many control ticks …
+        self._poll_every = 1  # … and does at least every this many (to read requests)
+        self._poll_at = 0  # the tick at which it looks for requests next, if nothing is due
+
+    @property
+    def bridge(self) -> MavlinkBridge | None:
+        """The bridge (None before the first tick)."""
+        return self._bridge
+
+    def next_tick(self, fl: Flight) -> int:
+        """The next tick at which :meth:`on_tick` acts (the loop may fly the ticks before it
+        without calling it): the first stream period at which an event is waiting, the
+        bridge is busy or it polls; the next tick for a new flight.
+
+        Exact, not a bound: the bridge's state changes only in :meth:`on_tick` and events
+        are recorded only by ticks the loop flies in Python (after each of which it calls
+        :meth:`on_tick`), so the periods skipped are ones at which :meth:`on_tick` would
+        have returned at once.
+        """
+        if self._flight is not fl or fl.diverged is not None or self._bridge is None:
+            return fl.sim.k + 1
+        every, k = self._every, fl.sim.k
+        nxt = (k // every + 1) * every
+        if self._events.pending(fl):
+            return nxt
+        poll = self._poll_at
+        busy, dt = self._bridge.busy, fl.dt_s
+        while nxt < poll and not busy(nxt * dt):  # the same test as on_tick's
+            nxt += every
+        return nxt
+
+    def on_tick(self, fl: Flight) -> None:
+        """Loop hook, called after every tick (or at least at every :meth:`next_tick`)."""
+        new_flight = self._flight is not fl
+        if new_flight:
+            self._flight = fl
+            self._every = max(1, round(self.period_s / fl.dt_s))
+            self._poll_every = self._every * max(1, round(STREAMER_POLL_S / self.period_s))
+            self._vehicle = FlightVehicle(fl, scripted=True)
+            if self._bridge is None:
+                self._bridge = MavlinkBridge(self._vehicle, self.urls, tlog_path=self.tlog_path)
+            else:
+                self._bridge.vehicle = self._vehicle
+        assert self._bridge is not None and self._vehicle is not None
+        k = fl.sim.k
+        if k % self._every and fl.diverged is None and not new_flight:
+            return
+        self._events.forward(self._bridge, fl)
+        if (not new_flight and fl.diverged is None and k < self._poll_at
+                and not self._bridge.busy(k * fl.dt_s)):
+            return  # nothing to send: build the telemetry only when it goes out, or to poll
+        heard = self._bridge.tick(telemetry(fl, self._vehicle))
+        # (from the period grid: a new flight's first tick is not on it)
+        self._poll_at = k - k % self._every + (self._every if heard else self._poll_every)
+
+    __call__ = on_tick  # the object is the loop's hook (TickHook), with its next_tick
+
+    def close(self) -> None:
+        """Close the sockets and the tlog."""
+        if self._bridge is not None:
+            self._bridge.close()
+
+
+SERVE_DEFAULT = {
+    "mission": {"name": "serve", "duration_s": 3600.0, "dt_s": 0.001, "drag": "printed",
+                "controllers": ["ccntsm-hsmo"]},
+    "initial": {"h_m": 100.0, "v_mps": 25.0, "gamma_deg": 0.0, "alpha_deg": 4.5,
+                "throttle_pos": 0.54},
+    "reference": {"kind": "schedule", "shaped": True,
+                  "altitude": {"points": [[0.0, 100.0]]},
+                  "airspeed": {"points": [[0.0, 25.0]]}},
+}
+
+
+class Server:
+    """A flight held on ground-station setpoints, with its bridge (used by ``serve`` and tests).
+
+    :meth:`on_tick` is the loop hook (MAVLink every BRIDGE_PERIOD_S); :meth:`step` is one
+    tick of flight and hook, for tests that drive it by hand.
+    """
+
+    def __init__(self, mission_path: Path | None, endpoints: Sequence[str], controller: str,
+                 config: str | None = None, tlog_path: str | Path | None = None,
+                 signing_key: bytes | None = None, follow_mission: bool = False,
+                 gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S) -> None:
+        mission = (load_mission(mission_path) if mission_path is not None
+                   else parse_mission(SERVE_DEFAULT, Path("<serve default>")))
+        cfg = BridgeConfig(gcs_timeout_s=gcs_timeout_s)  # ValueError names a bad timeout
+        self.flight = Flight(mission, controller, config)
+        self.vehicle = FlightVehicle(self.flight, follow_mission=follow_mission)
+        self.bridge = MavlinkBridge(self.vehicle, list(endpoints), config=cfg,
+                                    tlog_path=tlog_path, signing_key=signing_key)
+        self._events = EventForwarder()
+        self._every = max(1, round(BRIDGE_PERIOD_S / self.flight.dt_s))
+
+    def next_tick(self, fl: Flight) -> int:
+        """The next tick at which :meth:`on_tick` acts (every BRIDGE_PERIOD_S)."""
+        return (fl.sim.k // self._every + 1) * self._every
+
+    def on_tick(self, fl: Flight) -> None:
+        """After each tick of the flight (or at least at every :meth:`next_tick`): MAVLink in
+        and out every BRIDGE_PERIOD_S."""
+        if fl.sim.k % self._every == 0 or fl.diverged is not None:
+            self._events.forward(self.bridge, fl)
+            self.bridge.tick(telemetry(fl, self.vehicle))
+
+    __call__ = on_tick  # the object is the loop's hook (TickHook), with its next_tick
+
+    def step(self) -> bool:
+        """One tick of flight (and of MAVLink every BRIDGE_PERIOD_S); False once diverged."""
+        alive = self.flight.step()
+        self.on_tick(self.flight)
+        return alive
+
+    def close(self) -> None:
+        """Close sockets and files."""
+        self.bridge.close()
+
+
+#: Rows per simulated second that ``serve`` hands its viewer sinks.
+SERVE_SINK_RATE_HZ = 50.0
+
+
+def serve(args: argparse.Namespace) -> int:
+    """``flywing serve``: fly until Ctrl-C (or ``--duration``), paced to ``--speed``."""
+    speed = float(args.speed)
+    if not (math.isfinite(speed) and speed > 0):
+        print(f"flywing: --speed must be > 0, got {args.speed}", file=sys.stderr)
+        return 2
+    fs_timeout = getattr(args, "fs_timeout", None)
+    if fs_timeout is None:
+        fs_timeout = DEFAULT_GCS_TIMEOUT_S
+    if not (math.isfinite(fs_timeout) and (fs_timeout == 0.0 or 1.0 <= fs_timeout <= 3600.0)):
+        print(f"flywing: --fs-timeout must be 0 (off) or in [1, 3600] simulated seconds, got "
+              f"{fs_timeout}", file=sys.stderr)
+        return 2
+    if 0.0 < fs_timeout < GCS_HEARTBEAT_MARGIN * speed:
+        print(f"flywing serve: note: at --speed {speed:g} a ground station's 1-Hz heartbeat "
+              f"comes every {speed:g} s of simulated time; the link-loss failsafe "
+              f"(--fs-timeout {fs_timeout:g} s, simulated) may trigger while the link is fine: "
+              f"give --fs-timeout {GCS_HEARTBEAT_MARGIN * speed:g} or more (or 0: off)",
+              file=sys.stderr)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        print(f"flywing: --duration must be a number of simulated seconds > 0, got "
+              f"{args.duration}", file=sys.stderr)
+        return 2
+    try:
+        check_linger(args.rerun_web_linger, args.rerun_web)
+    except ValueError as exc:
+        print(f"flywing: {exc}", file=sys.stderr)
+        return 2
+    try:
+        key = load_signing_key(args.signing_key, SIGNING_ENV)
+    except (OSError, ValueError) as exc:
+        print(f"flywing: signing key: {exc}", file=sys.stderr)
+        return 2
+    tlog = args.tlog or Path("runs") / f"serve-{time.strftime('%Y%m%d-%H%M%S')}.tlog"
+    problem = file_problem("--tlog", Path(tlog)) or (
+        file_problem("--rrd", args.rrd) if args.rrd else None)
+    if problem:
+        print(f"flywing: {problem}", file=sys.stderr)
+        return 2
+    try:
+        Path(tlog).parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # what the checks above cannot see (a file system that refuses)
+        print(f"flywing: --tlog {tlog}: cannot create its folder: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 2
+    try:
+        srv = Server(args.mission, args.mavlink or [DEFAULT_ENDPOINT], args.controller,
+                     args.config, tlog, key,
+                     follow_mission=bool(getattr(args, "follow_mission", False)),
+                     gcs_timeout_s=fs_timeout)
+    except (MissionError, ValueError, OSError) as exc:
+        print(f"flywing: {exc}", file=sys.stderr)
+        return 2
+    fl = srv.flight
+    floor = srv.vehicle.envelope.alt_floor_agl_m
+    agl = fl.measurement.h_m - fl.plant.home[2]
+    if agl < floor:
+        print(f"flywing serve: note: the flight starts {agl:.1f} m above home, below the "
+              f"{floor:g} m floor that ground-station altitude setpoints must respect "
+              "(ENV_ALT_MIN_M); it holds its start until a setpoint arrives", file=sys.stderr)
+    try:
+        sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate,
+                             web=args.rerun_web)
+        for s in sinks:
+            s.begin(fl.controller, {"mission": "serve"})
+    except ValueError as exc:
+        srv.close()
+        print(f"flywing: {exc}", file=sys.stderr)
+        return 2
+    except BaseException:
+        srv.close()
+        raise
+    announce(sinks)
+    stop = {"now": False}
+
+    def on_signal(_sig: int, _frm: object) -> None:
+        stop["now"] = True
+
+    old_int = signal.signal(signal.SIGINT, on_signal)
+    old_term = signal.signal(signal.SIGTERM, on_signal)
+    print(f"flywing serve: {fl.controller} ({fl.spec.config_label(fl.config)}), MAVLink "
+          f"{', '.join(args.mavlink or [DEFAULT_ENDPOINT])}, tlog {tlog}; Ctrl-C stops",
+          file=sys.stderr)
+    n_ticks = (math.ceil(args.duration / fl.dt_s - 1e-9) if args.duration is not None
+               else None)
+    every = max(1, round(1.0 / (fl.dt_s * SERVE_SINK_RATE_HZ)))
+    ended_by_itself = False  # --duration or a divergence, not Ctrl-C
+    try:
+        outcome = run(fl, n_ticks, every, sinks=sinks, on_tick=srv, speed=speed,
+                      stop=lambda: stop["now"], min_sleep_s=0.002)
+        if outcome.status is ExitStatus.DIVERGED:
+            print(f"flywing serve: flight ended: {outcome.reason}", file=sys.stderr)
+        ended_by_itself = not stop["now"]
+    finally:
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+        srv.close()
+        try:
+            if ended_by_itself:  # --rerun-web: the whole flight, to scrub
+                linger(sinks, args.rerun_web_linger)
+        finally:
+            for s in sinks:
+                s.end()
+                s.close()
+    c = srv.bridge.counters
+    print(f"flywing serve: stopped at t = {fl.t_s:.1f} s; {c.packets_received} packets "
+          f"in, {c.bad_datagrams} bad datagrams dropped, {c.acks_sent} acks", file=sys.stderr)
+    return 1 if fl.diverged is not None else 0
+
+
+def _doc(p: Param) -> str:
+    """A parameter's description with its unit, for the ground station."""
+    unit = f" ({p.unit})" if p.unit not in ("", "1") else ""
+    return f"{p.description}{unit}"
+
+
+__all__ = ["FlightEnvelope", "FlightVehicle", "Server", "TelemetryStreamer", "serve",
+           "telemetry"]

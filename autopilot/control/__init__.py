@@ -1,1 +1,0 @@
-"""Pure control code: the paper's model, observers, laws, reference shaping (numpy/scipy only)."""

@@ -1,0 +1,847 @@
+"""The one loop: sense → autopilot → actuate → plant step → log, paced or as fast as the CPU
+allows.  ``flywing fly``, ``flywing serve`` and batch runs all call :func:`run`.
+
+A :class:`Flight` is one controller flying one mission: the simulation
+(:mod:`autopilot.world.sim`), the autopilot core (:mod:`autopilot.flight.autopilot`), the
+flight's reference, its events, online metrics and saturation statistics.
+Nothing advances unless the loop steps it; simulated time is the one clock
+everything is stamped with.  A flight that leaves the envelope or produces
+non-finite values stops cleanly at that tick with its time and cause.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from functools import cache
+from typing import Any, Protocol
+
+import numpy as np
+
+from autopilot import controllers
+from autopilot.controllers.base import ControllerSpec, LongitudinalController
+from autopilot.controllers.lateral import LateralGains
+from autopilot.controllers.paper.scheme import Scheme
+from autopilot.controllers.tecs.registry import TecsController
+from autopilot.core.frames import EARTH_R_M
+from autopilot.core.messages import Command, Measurement, Setpoint
+from autopilot.core.signals import SENSOR_SIGNALS, Schema, clean_row, flight_schema
+from autopilot.core.sink import Sink
+from autopilot.flight.autopilot import Autopilot
+from autopilot.flight.metrics import OnlineMetrics
+from autopilot.flight.navmetrics import CAPTURE_S, NavScore
+from autopilot.guidance.heading import HeadingHold
+from autopilot.guidance.navigator import NAV_MODES, Navigator, NavOutput, NavParams
+from autopilot.guidance.reference import ReferenceSource
+from autopilot.guidance.shaping import LongitudinalShaper, ShaperParams, paper_profile
+from autopilot.mission.mission import Mission
+from autopilot.model.params import params_for
+from autopilot.tick import kernel
+from autopilot.tick import step as burst
+from autopilot.tick.kernel import lateral_law
+from autopilot.world import cxx
+from autopilot.world import properties as P  # noqa: N812 - short catalogue alias
+from autopilot.world.envelope import Envelope, FlightEnvelope
+from autopilot.world.estimation import NavigationFilter
+from autopilot.world.plant import MEASURED, FlywingPlant, InitialState
+from autopilot.world.sensors.base import IdealSensors, SensorModel
+from autopilot.world.sensors.suite import SensorFrame
+from autopilot.world.sim import Simulation
+
+
+class ExitStatus(enum.Enum):
+    """How a flight ended."""
+
+    COMPLETED = "completed"  # flew to the end of its mission (or its duration)
+    DIVERGED = "diverged"  # left the envelope (the reason says how)
+    STOPPED = "stopped"  # stopped from outside (Ctrl-C, a stop request) before its end
+
+
+@dataclass(frozen=True, slots=True)
+class Outcome:
+    """The exit status of a flight, with the reason and time for a divergence."""
+
+    status: ExitStatus
+    reason: str | None = None
+    t_s: float | None = None
+
+
+class EventLog:
+    """A flight's events (t_s, text, level), in order; readers keep their own cursor."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[float, str, str]] = []
+        self._told: set[int] = set()
+
+    def add(self, t_s: float, text: str, level: str = "info", notify: bool = True) -> None:
+        """Record an event at simulated time ``t_s``; ``notify=False``: it was already told to
+        whoever caused it (a ground station's refused request), so it is not relayed again."""
+        if not notify:
+            self._told.add(len(self.items))
+        self.items.append((t_s, text, level))
+
+    def to_relay(self, cursor: int) -> tuple[list[tuple[float, str, str]], int]:
+        """Like :meth:`since`, without the events added with ``notify=False``."""
+        n = len(self.items)
+        return [e for i, e in enumerate(self.items[cursor:n], cursor) if i not in self._told], n
+
+    def since(self, cursor: int) -> tuple[list[tuple[float, str, str]], int]:
+        """The events after ``cursor`` and the cursor to pass next time."""
+        n = len(self.items)
+        return (self.items[cursor:n] if cursor < n else []), n
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+
+@cache
+def warm_up_kernel() -> None:
+    """Compile the control kernel (or load it from numba's cache) once per process.
+
+    numba compiles on the first call; without this the first tick of the first
+    flight would stall for that (~4 s on a machine that has not compiled it yet,
+    ~0.2 s to load it from the cache), inside a paced or served flight.  Each
+    compiled function is called once here with the argument types a flight uses.  Nothing
+    to do with the native kernel (autopilot/aot/native.py: compiled ahead of time) or interpreted.
+    """
+    from autopilot.tick import kernel
+
+    if kernel.COMPILED != "jit":
+        return
+    from autopilot.controllers.paper.scheme import Scheme, config_named
+
+    p = params_for("printed")
+    ref = LongitudinalShaper(ShaperParams(), 100.0, 25.0).update(100.0, 25.0, 0.001)
+    m = Measurement(0.0, 100.0, 25.0, 0.0, 0.08, 0.0, 0.54, 0.0)
+    Scheme("ccntsm-hsmo", p, config_named("default"), 0.001).update(m, ref)
+    lateral_law(0.0, 0.0, 0.0, 25.0, 0.0, True, 0.0, 0.0, 0.0, LateralGains().vector())
+
+
+class Flight:
+    """One controller flying one mission, stepped tick by tick.
+
+    controller: a registered name (:func:`autopilot.controllers.names`);
+    config: a configuration name ('default' / 'paper-exact', default: the
+    mission's) or the controller's own configuration record (used as it is);
+    sensors: a sensor model in place of the mission's;
+    nav_columns: log the navigation columns (default: when the mission has [[nav]] items;
+    a served flight that may be sent somewhere passes True).
+    """
+
+    def __init__(
+        self,
+        mission: Mission,
+        controller: str,
+        config: Any = None,
+        seed: int | None = None,
+        envelope: Envelope | None = None,
+        sensors: SensorModel | None = None,
+        nav_columns: bool | None = None,
+    ) -> None:
+        warm_up_kernel()
+        self.spec: ControllerSpec = controllers.get(controller)
+        self.mission = mission
+        self.controller = controller
+        self.params = params_for(mission.drag, mission.prop_area)  # type: ignore[arg-type]
+        own = self.spec.own_params(mission.gains)
+        self.config = self.spec.config_for(config or mission.config, own)
+        ignored = sorted(set(mission.gains) - set(own))
+        self.dt_s = mission.dt_s
+        self.log = EventLog()
+        #: What the plant flies: the nominal parameters changed by the mission's [aircraft]
+        #: table (the controller keeps the nominal ones: model error).
+        self.plant_params = (replace(self.params, **mission.aircraft) if mission.aircraft
+                             else self.params)
+        self.sim = Simulation(mission.world(), self.plant_params, seed, sensors, envelope,
+                              event=self.event)
+        self.autopilot = Autopilot(self.spec.build(self.params, self.config, self.dt_s))
+        self._autopilot_step = self.autopilot.step
+        #: The estimator between a realistic sensor suite and the autopilot (None: the
+        #: sensor model gives the autopilot its measurement directly).
+        self.estimator: NavigationFilter | None = None
+        self.frame: SensorFrame | None = None
+        if self.sim.suite is not None and self.sim.sensor_spec is not None:
+            self.estimator = NavigationFilter(self.sim.sensor_spec, self.dt_s, event=self.event)
+        # the paper's configuration keeps ideal surfaces, whatever the mission says
+        self.servos = mission.servos == "servo" and self.spec.config_label(self.config) \
+            != "paper-exact"
+        self.sim.plant.set_servo_model(self.servos)
+        # the ideal model returns the truth itself: skip its call on the hot path
+        self._ideal_sensors = (type(self.sim.sensors) is IdealSensors
+                               and self.estimator is None)
+        #: The mission executor (home: the start point); idle (heading hold) without items.
+        self.navigator = Navigator(self.sim.plant.home[2], FlightEnvelope(),
+                                   NavParams.from_values(mission.nav_params))
+        self.nav_out: NavOutput = self.navigator.last
+        self._nav_pushed: tuple[float | None, float | None] = (None, None)
+        self._nav_logged = 0
+        self.nav_columns = bool(mission.nav) if nav_columns is None else nav_columns
+        #: The cross-track score of the legs ([expect] xtrack_*), while navigating.
+        self.nav_score = NavScore(float(mission.expect_for(controller).get(
+            "xtrack_capture_s", CAPTURE_S)))
+        self.schema: Schema = flight_schema(self.spec.signals, self.estimator is not None,
+                                            self.nav_columns)
+        self._diag_values = self.spec.diag_values
+        self.heading_ref_rad: float | None = (
+            math.radians(mission.heading_deg) if mission.heading_deg is not None
+            else self.sim.ic.heading_rad)
+        m0 = self.sim.state
+        self.reference = ReferenceSource(mission.reference_spec(), m0.h_m, m0.v_mps)
+        self.ref = self.reference.sample(0.0, 0.0)
+        after_s = float(mission.expect_for(controller).get("after_s", mission.score_from_s))
+        self.metrics = OnlineMetrics(
+            [mission.score_from_s, after_s, *(te for te, _ in mission.events())],
+            mission.settle_band_h_m, mission.settle_band_v_mps,
+        )
+        self.metrics.add(0.0, m0.h_m - self.ref.h_m, m0.v_mps - self.ref.v_mps, 0.0, 0.0,
+                         commanded=False)
+        self.command = Command(0.0, self.sim.ic.throttle_pos)
+        self.diag: Any = None
+        self.diverged: str | None = None
+        if ignored:
+            self.event(f"[controller] {', '.join(ignored)} not parameters of {controller}: "
+                       "ignored", "warn")
+        if mission.nav:
+            self.navigator.load_mission(mission.nav)
+            self.navigator.start_mission(0)
+            self._log_nav()
+        self.saturated_ticks = 0
+        self.guard_ticks = 0
+        self._sat_run = 0
+        self.longest_sat_ticks = 0
+        #: The burst's arrays (made when first asked), or why this flight has none.
+        self._burst: _Burst | str | None = None
+
+    # -- what the rest of the program reads ------------------------------------------------
+    @property
+    def k(self) -> int:
+        """Index of the current tick."""
+        return self.sim.k
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time of the current tick (s)."""
+        return self.sim.t_s
+
+    @property
+    def measurement(self) -> Measurement:
+        """The true state at the current tick."""
+        return self.sim.state
+
+    @property
+    def plant(self) -> FlywingPlant:
+        """The JSBSim plant (tests and the MAVLink adapter read its home and truth)."""
+        return self.sim.plant
+
+    @property
+    def ic(self) -> InitialState:
+        """The initial state the plant started from."""
+        return self.sim.ic
+
+    @property
+    def envelope(self) -> Envelope:
+        """The divergence envelope."""
+        return self.sim.envelope
+
+    @property
+    def scheme(self) -> LongitudinalController:
+        """The longitudinal controller instance flying."""
+        return self.autopilot.controller
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        """Every event so far: (t_s, text, level)."""
+        return self.log.items
+
+    @property
+    def truth_derivs(self) -> tuple[float, ...]:
+        """(ė_h, ë_h, e_h⁽³⁾, ė_v, ë_v, D_h, D_v) true, of the last tick."""
+        return self.sim.truth_derivs.values
+
+    @property
+    def lateral_gains(self) -> LateralGains:
+        """The lateral loop's gains (assign a new LateralGains to change them)."""
+        return self.autopilot.lateral_gains
+
+    @lateral_gains.setter
+    def lateral_gains(self, gains: LateralGains) -> None:
+        self.autopilot.lateral_gains = gains
+
+    @property
+    def bank_model(self) -> bool:
+        """The longitudinal controller models the bank in f and G (docs/navigation.md); only
+        the paper's schemes can (others: always False)."""
+        return bool(getattr(self.scheme, "bank_model", False))
+
+    @bank_model.setter
+    def bank_model(self, on: bool) -> None:
+        if not hasattr(self.scheme, "bank_model"):
+            raise ValueError(f"{self.controller} has no bank model (only the paper's schemes)")
+        self.scheme.bank_model = on
+
+    def outcome(self, stopped: bool = False) -> Outcome:
+        """The flight's exit status as it stands."""
+        if self.diverged is not None:
+            return Outcome(ExitStatus.DIVERGED, self.diverged, self.t_s)
+        return Outcome(ExitStatus.STOPPED if stopped else ExitStatus.COMPLETED)
+
+    def event(self, text: str, level: str = "info", notify: bool = True) -> None:
+        """Record a mission/ground-station event at the current simulated time (see
+        :meth:`EventLog.add` for ``notify``)."""
+        self.log.add(self.sim.t_s, text, level, notify)
+
+    def reconfigure(self, config: Any) -> None:
+        """Fly with a new configuration record of the controller from the next tick on."""
+        self.autopilot.controller.reconfigure(config)
+        self.config = config
+
+    # -- one tick ---------------------------------------------------------------------------
+    def step(self) -> bool:
+        """One tick; False once the flight has diverged (then nothing more is stepped)."""
+        if self.diverged is not None:
+            return False
+        sim = self.sim
+        sim.apply_scenario()
+        m_true = sim.state
+        ref = self.ref  # the reference at t (sampled when the state at t was reached)
+        if self._ideal_sensors:
+            m = m_true
+        elif self.estimator is not None:
+            self.frame = sim.sense_frame()
+            m = self.estimator.update(self.frame)
+        else:
+            m = sim.sense()
+        nav = self.navigator
+        n_m, e_m = sim.position_ne(m)
+        out = self.nav_out = nav.update(sim.k * self.dt_s, n_m, e_m, m.h_m, m.vn_mps, m.ve_mps)
+        if (nav.alt_target_msl_m, nav.speed_target_mps) != self._nav_pushed:
+            self._push_nav_targets()
+        if len(nav.history) > self._nav_logged:
+            self._log_nav()
+        if out.path is not None:
+            self.nav_score.add(sim.k * self.dt_s, out.seq, out.path[0] == "line", out.xtrack_m)
+        cmd, diag = self._autopilot_step(m, Setpoint(ref, self.heading_ref_rad,
+                                                     out.phi_cmd_rad))
+        self.command, self.diag = cmd, diag
+        sim.truth_derivs.update(m_true, ref, (diag.u_h_known, diag.u_v_known))
+        if diag.elevator_saturated or diag.throttle_saturated:
+            self.saturated_ticks += 1
+            self._sat_run += 1
+            self.longest_sat_ticks = max(self.longest_sat_ticks, self._sat_run)
+        else:
+            self._sat_run = 0
+        if diag.guard_active:
+            self.guard_ticks += 1
+        if diag.bad_measurement:
+            self.event("non-finite measurement or estimate: last good command held", "warn")
+        m = sim.step(cmd)
+        t = sim.k * self.dt_s
+        ref = self.ref = self.reference.sample(t, self.dt_s)
+        self.metrics.add(t, m.h_m - ref.h_m, m.v_mps - ref.v_mps, cmd.elevator_rad,
+                         cmd.throttle)
+        cause = sim.violation()
+        if cause is not None:
+            self.diverged = cause
+            self.event(f"diverged: {cause}", "error")
+            return False
+        return True
+
+    # -- bursts: many ticks in one compiled call (autopilot/tick/step.py) ---------------------
+    def burst_reason(self) -> str:
+        """'' when the next ticks can be flown as a burst (:meth:`step_burst`), else why not
+        (for ``benchmarks`` and tests; the loop only asks whether it is empty)."""
+        b = self._burst
+        if b is None:
+            b = self._burst = _Burst.for_flight(self)
+        if isinstance(b, str):
+            return b
+        if self.diverged is not None:
+            return "the flight has diverged"
+        why = b.law_ready(self)
+        if why:
+            return why
+        ref = self.reference
+        if ref._paper is None or ref._paper.mode != "paper-exact" or ref._target is not None:
+            return "the reference is not the paper's printed profile"
+        nav = self.navigator
+        if (nav._path is not None or (nav.alt_target_msl_m, nav.speed_target_mps)
+                != self._nav_pushed or len(nav.history) > self._nav_logged):
+            return "navigating"
+        if type(self.autopilot.guidance) is not HeadingHold:
+            return "another lateral guidance"
+        return ""
+
+    def step_burst(self, n: int, log_every: int = 0) -> bool:
+        """Up to ``n`` ticks (at least one) as :meth:`step` would fly them, in one compiled
+        call; False once the flight has diverged.  Stops early at the tick before a
+        scheduled fault or wind step, and where the compiled tick leaves a tick to Python
+        (which then flies it); call only when :meth:`burst_reason` is ''.  With
+        ``log_every`` > 0 the rows of the states at its multiples, all but the last state
+        reached, are made in the burst: :meth:`burst_rows` (raw, as :meth:`row` builds them)."""
+        b = self._burst
+        assert isinstance(b, _Burst)
+        sim = self.sim
+        sim.apply_scenario()
+        n = max(1, min(n, b.ticks_before_scenario_change(sim), b.law_ticks()))
+        k0 = sim.k
+        b.load(self)
+        done = b.fly(n, k0, self.autopilot._lateral_vec, log_every)
+        reason = int(b.counters[burst.C_REASON])
+        if done:
+            b.store(self, k0, done)
+        if reason == burst.STOP_PYTHON:
+            return self.step()
+        if reason == burst.STOP_JSBSIM:
+            raise RuntimeError("JSBSim stopped (run() returned False)")
+        if reason == burst.STOP_DIVERGED:
+            cause = sim.violation()
+            if cause is None:
+                raise RuntimeError("a burst's envelope disagrees with Envelope.violation at "
+                                   f"t = {self.t_s} s: autopilot/tick/step.py is out of step")
+            self.diverged = cause
+            self.event(f"diverged: {cause}", "error")
+            return False
+        return True
+
+    def bursts_make_rows(self) -> bool:
+        """Whether this flight's bursts make its logged rows (a paper scheme's do; TECS's
+        diagnostics are not in a burst's arrays: its rows are made in Python, a burst ending
+        at each)."""
+        self.burst_reason()  # (makes the burst's arrays, or says why there are none)
+        b = self._burst
+        return isinstance(b, _Burst) and b.makes_rows
+
+    def burst_rows(self) -> Any:
+        """The rows the last :meth:`step_burst` made (an array, rows × columns)."""
+        b = self._burst
+        assert isinstance(b, _Burst)
+        return b.rows[:int(b.counters[burst.C_ROWS])]
+
+    def _push_nav_targets(self) -> None:
+        """Navigation's new altitude/airspeed targets into the reference shaper."""
+        nav, (h0, v0) = self.navigator, self._nav_pushed
+        h, v = nav.alt_target_msl_m, nav.speed_target_mps
+        self.reference.set_target(h if h != h0 else None, v if v != v0 else None)
+        self._nav_pushed = (h, v)
+
+    def _log_nav(self) -> None:
+        """The navigator's new events into the flight's event log."""
+        hist = self.navigator.history
+        for _t, ev in hist[self._nav_logged:]:
+            if ev.kind == "reached":
+                text = f"[nav] item {ev.seq} reached"
+            elif ev.kind == "current":
+                text = f"[nav] item {ev.seq} ({self.navigator.mission[ev.seq].kind})" \
+                    if 0 <= ev.seq < len(self.navigator.mission) else f"[nav] item {ev.seq}"
+            elif ev.kind == "mode":
+                text = f"[nav] mode {ev.text}"
+            elif ev.kind == "mission_end":
+                text = f"[nav] mission complete (item {ev.seq})"
+            else:
+                text = f"[nav] {ev.text}"
+            self.event(text)
+        self._nav_logged = len(hist)
+
+    def row(self) -> tuple[float, ...]:
+        """The current time t as a row of :attr:`schema` (non-finite values not yet cleaned).
+
+        State and reference are those at t; the commands, wind, faults, controller
+        diagnostics and true derivatives are those of the tick that produced this
+        state (set or computed at t − dt, acting over the step).
+        """
+        sim = self.sim
+        m, ref, c, d = sim.state, self.ref, self.command, self.diag
+        tr = sim.plant.truth()
+        x_n, y_e = sim.position_ne(m)
+        if d is not None:
+            sat = 1.0 if d.elevator_saturated or d.throttle_saturated else 0.0
+            guard = 1.0 if d.guard_active else 0.0
+        else:
+            sat = guard = 0.0
+        row = (
+            sim.k * self.dt_s, m.h_m, ref.h_m, m.v_mps, ref.v_mps, m.gamma_rad, m.alpha_rad,
+            m.q_radps, m.theta_rad, m.phi_rad, m.psi_rad, x_n, y_e, m.throttle_pos,
+            m.throttle_rate_ps, c.elevator_rad, c.throttle, c.aileron_rad, c.rudder_rad,
+            tr.elevator_eff, tr.throttle_eff, tr.wind_along_mps, tr.wind_n_mps, tr.wind_e_mps,
+            tr.wind_d_mps, m.h_m - ref.h_m, m.v_mps - ref.v_mps, *self._diag_values(d),
+            *sim.truth_derivs.values, sat, guard,
+        )
+        # the optional column groups (absent in most flights: no call for them then)
+        if self.estimator is not None:
+            row += self._sensor_values()
+        if self.nav_columns:
+            row += self._nav_values()
+        return row
+
+    def _nav_values(self) -> tuple[float, ...]:
+        """The navigation columns (none unless :attr:`nav_columns`)."""
+        if not self.nav_columns:
+            return ()
+        o, nav = self.nav_out, self.navigator
+        if o.phi_cmd_rad is None:
+            return (0.0, 0.0, float(o.seq), float(NAV_MODES.index(nav.mode)), 0.0)
+        leg = 1.0 if o.path is not None and o.path[0] == "line" else 0.0
+        return (o.xtrack_m, o.phi_cmd_rad, float(o.seq), float(NAV_MODES.index(nav.mode)), leg)
+
+    def _sensor_values(self) -> tuple[float, ...]:
+        """The sensor and estimate columns (none without a realistic suite)."""
+        est, fr = self.estimator, self.frame
+        if est is None:
+            return ()
+        if fr is None:
+            return (math.nan,) * len(SENSOR_SIGNALS)
+        return (fr.baro_h_m, est.h, est.hdot, fr.pitot_v_mps, est.v, est.gamma, est.alpha,
+                fr.ahrs_theta_rad, fr.gyro_q_radps, 1.0 if fr.gps_valid else 0.0,
+                1.0 if est.pitot_failed else 0.0)
+
+
+#: Called after every tick (the MAVLink bridge hooks in here).  A hook that acts only at some
+#: ticks may say which with a ``next_tick(flight) -> int`` method (the next tick index at which
+#: it must be called); :func:`run` then flies the ticks before it as bursts.  The hooks of
+#: :mod:`autopilot.app.serve` are such objects: pass the object, not its bound ``on_tick``.
+TickHook = Callable[[Flight], None]
+
+#: The most ticks one burst flies (a bound on the arrays it fills); paced or stoppable flights:
+#: at most BURST_PACED_S of simulated time a burst, so pacing and a stop request act as soon.
+BURST_MAX_TICKS = 4096
+BURST_PACED_S = 0.01
+#: A paced flight (``speed``) hands its writers' rows to their files at least this often (s of
+#: wall time): ``tail -f`` on its CSV shows the flight as it flies.
+FLUSH_WALL_S = 0.5
+
+
+class RowWriter(Protocol):
+    """Where logged rows go (a CSV file, a list): one call per row, in time order."""
+
+    def write(self, row: tuple[float, ...]) -> None:
+        """Take one cleaned row of the flight's schema."""
+        ...
+
+
+def run(
+    fl: Flight,
+    n_ticks: int | None,
+    log_every: int = 1,
+    writers: Sequence[RowWriter] = (),
+    sinks: Sequence[Sink] = (),
+    on_tick: TickHook | None = None,
+    speed: float | None = None,
+    progress: Callable[[float], None] | None = None,
+    stop: Callable[[], bool] | None = None,
+    min_sleep_s: float = 0.0,
+) -> Outcome:
+    """Step ``fl`` until ``n_ticks`` (None: until stopped or diverged).
+
+    Every ``log_every``-th tick (and the last) becomes a row for ``writers`` and
+    ``sinks``; events go to the sinks as they happen; ``on_tick`` runs after every
+    tick; ``speed`` paces to that many times the wall clock (None: as fast as
+    possible; it sleeps only when ahead by more than ``min_sleep_s``); ``stop`` is asked after
+    every tick and ends the flight as STOPPED.
+    The first row (the initial state) is the caller's to log.
+    """
+    if log_every < 1:
+        raise ValueError(f"log_every must be ≥ 1, got {log_every}")
+    n_events = 0
+    t_wall0 = time.perf_counter()
+    end = n_ticks if n_ticks is not None else math.inf
+    logging = bool(writers or sinks)
+    # writers that clean their rows in bulk (autopilot.output.rowlog) take them as built
+    raw = [w.write for w in writers if getattr(w, "takes_raw_rows", False)]
+    cleaned = [w.write for w in writers if not getattr(w, "takes_raw_rows", False)]
+    clean_needed = bool(cleaned or sinks)
+    row = fl.row
+    stopped = False
+    sim = fl.sim  # its k is the flight's tick (read here without the property's call)
+    # bursts (Flight.step_burst) fly the ticks between two that Python must see: a logged
+    # row, the hook's next tick (a hook that cannot say which: every tick), the progress
+    # line; when paced or stoppable, a few ticks at a time
+    hook_next: Callable[[Flight], int] | None = getattr(on_tick, "next_tick", None)
+    bursts = on_tick is None or hook_next is not None
+    burst_cap = BURST_MAX_TICKS
+    if speed is not None or stop is not None:
+        burst_cap = max(1, min(burst_cap, round(BURST_PACED_S / fl.dt_s)))
+    last_tick = n_ticks if n_ticks is not None else 1 << 62
+    # the rows of a burst made in it when every writer takes arrays and no sink needs dicts
+    arrays = [w.write_array for w in writers if hasattr(w, "write_array")]
+    rows_in_bursts = (logging and not sinks and len(arrays) == len(writers)
+                      and fl.bursts_make_rows())
+    burst_log = log_every if rows_in_bursts else 0
+    # a paced flight's rows reach their files at least every FLUSH_WALL_S of wall time
+    flushes = [w.flush for w in writers if hasattr(w, "flush")] if speed is not None else []
+    flushed_at = t_wall0
+    while sim.k < end:
+        n = 1
+        if bursts and not fl.burst_reason():
+            k = sim.k
+            lim = min(last_tick, k + burst_cap)
+            if logging and not rows_in_bursts:
+                lim = min(lim, (k // log_every + 1) * log_every)
+            if hook_next is not None:
+                lim = min(lim, hook_next(fl))
+            if progress is not None and n_ticks:
+                lim = min(lim, (k // 1000 + 1) * 1000)
+            n = lim - k
+        if n > 1:
+            alive = fl.step_burst(n, burst_log)
+            if burst_log:
+                made = fl.burst_rows()
+                if len(made):
+                    for write_array in arrays:
+                        write_array(made)
+        else:
+            alive = fl.step()
+        if on_tick is not None:
+            on_tick(fl)
+        if logging and (sim.k % log_every == 0 or not alive):
+            r = row()
+            for write in raw:
+                write(r)
+            if clean_needed:
+                r = clean_row(r)
+                for write in cleaned:
+                    write(r)
+                if sinks:
+                    d = fl.schema.as_dict(r)
+                    for s in sinks:
+                        s.log_tick(d)
+        if sinks and n_events < len(fl.log):
+            new, n_events = fl.log.since(n_events)
+            for t_e, text, level in new:
+                for s in sinks:
+                    s.log_event(t_e, text, level)
+        if speed is not None:
+            now = time.perf_counter()
+            lag = sim.k * fl.dt_s / speed - (now - t_wall0)
+            if flushes and now - flushed_at >= FLUSH_WALL_S:
+                for flush in flushes:
+                    flush()
+                flushed_at = now
+            if lag > min_sleep_s:
+                time.sleep(lag)
+        if progress is not None and n_ticks and sim.k % 1000 == 0:
+            progress(sim.k / n_ticks)
+        if not alive:
+            break
+        if stop is not None and stop():
+            stopped = True
+            break
+    return fl.outcome(stopped=stopped and sim.k < end)
+
+
+class _Burst:
+    """A flight's arrays for :func:`autopilot.tick.step.fly_burst` (its layouts), and the moves
+    between them and the flight's Python objects before and after a burst."""
+
+    @classmethod
+    def for_flight(cls, fl: Flight) -> _Burst | str:
+        """The arrays of ``fl``, or why it cannot fly bursts at all."""
+        if not burst.AVAILABLE:
+            return "bursts need the compiled kernel (native or numba's JIT)"
+        if not fl._ideal_sensors:
+            return "a sensor model or estimator sits between the plant and the autopilot"
+        if type(fl.autopilot.controller) not in (Scheme, TecsController):
+            return f"{fl.controller} is neither one of the paper's schemes nor TECS"
+        if any(w.kind not in ("constant", "sine", "step", "turbulence")
+               for w in fl.mission.wind):
+            return "a wind term a burst does not know"
+        if fl.sim._sensor_faults:
+            return "sensor faults are scheduled"
+        if not burst.hypot_matches_python():
+            return "this Python's math.hypot is not the one a burst mirrors (CPython 3.11's)"
+        if tuple(p.name for p in MEASURED) != tuple(getattr(P, n).name
+                                                      for n in burst.RAW_ORDER):
+            return "the plant reads its measurement in another order than a burst"
+        handles, why = cxx.handles(fl.plant)
+        if handles is None:
+            return why
+        return cls(fl, handles)
+
+    def __init__(self, fl: Flight, handles: cxx.CxxHandles) -> None:
+        self.h = handles
+        ctl = self.controller = fl.autopilot.controller  # for_flight checked its type
+        #: A paper scheme's compiled law, or TECS's (its pitch loop flown in bursts, between
+        #: two ticks of its energy loops).
+        self.scheme = ctl if type(ctl) is Scheme else None
+        self.tecs = ctl.law if isinstance(ctl, TecsController) else None
+        if self.scheme is not None:
+            self.law, self.st, self.prm, self.out = (
+                burst.LAW_SCHEME, self.scheme._st, self.scheme._prm, self.scheme._out)
+        else:
+            self.law, self.st, self.prm, self.out = (
+                burst.LAW_TECS_PITCH, np.zeros(burst.PS_SIZE), np.zeros(burst.PL_SIZE),
+                np.zeros(kernel.OUT_SIZE))
+        self.dt = fl.dt_s
+        terms = fl.mission.wind
+        self.wind = np.zeros(burst.WIND_HEAD + burst.WIND_TERM * len(terms))
+        self.wind[2] = len(terms)
+        kinds = {"constant": burst.WIND_CONSTANT, "sine": burst.WIND_SINE,
+                 "step": burst.WIND_STEP}
+        for i, w in enumerate(terms):
+            self.wind[burst.WIND_HEAD + i * burst.WIND_TERM:
+                      burst.WIND_HEAD + (i + 1) * burst.WIND_TERM] = (
+                kinds.get(w.kind, burst.WIND_OTHER), w.headwind_mps, w.amplitude_mps,
+                w.omega_radps, w.phase_rad, w.start_s, w.at_s, *w.ned_mps)
+        self.raw = np.zeros(len(MEASURED))
+        self.m = np.zeros(burst.M_SIZE)
+        self.m_prev = np.zeros(burst.M_SIZE)
+        self.vfilt = np.zeros(3)
+        self.save = np.zeros(len(self.st) + kernel.OUT_SIZE)
+        self.lat = np.zeros(burst.LAT_SIZE)
+        self.td = np.zeros(burst.TD_SIZE)
+        self.counters = np.zeros(burst.C_SIZE)
+        env, sim = fl.sim.envelope, fl.sim
+        self.env = np.array([env.v_min_mps, env.v_max_mps, env.gamma_max_rad, env.alpha_min_rad,
+                             env.alpha_max_rad, sim.ic.terrain_m, env.h_min_above_terrain_m,
+                             env.h_max_m])
+        self.rec = np.zeros((0, burst.REC_COLS))
+        self._m_of: Measurement | None = None  # the Measurement self.m holds
+        n_cols = len(fl.schema)
+        self.rows = np.zeros((0, n_cols))
+        self.pend = np.zeros(n_cols)
+        #: Rows are made in a burst of a scheme only (its diagnostics are in its outputs).
+        self.makes_rows = self.scheme is not None
+        self.diag_idx = np.array([kernel.SCHEME_OUT[s.name] for s in fl.spec.signals]
+                                 if self.makes_rows else [], dtype=np.int64)
+        self.rc = np.zeros(burst.RC_SIZE)
+
+    def law_ready(self, fl: Flight) -> str:
+        """'' when the law can fly the next tick in a burst, else why not."""
+        if fl.autopilot.controller is not self.controller:
+            return "the controller changed"
+        sch, law = self.scheme, self.tecs
+        if sch is not None:
+            if not sch._initialised or sch.bank_model:
+                return "the controller is starting its observers or models the bank"
+        elif law is not None and (not law.core.started or law.k % law.every == 0):
+            return "TECS's energy loops run this tick (in Python)"
+        return ""
+
+    def law_ticks(self) -> int:
+        """How many ticks from now the law can fly in one burst (TECS: until the next tick of
+        its energy loops)."""
+        law = self.tecs
+        return 1 << 62 if law is None else law.every - law.k % law.every
+
+    def ticks_before_scenario_change(self, sim: Simulation) -> int:
+        """How many ticks from now (this one included) come before the next scheduled fault or
+        wind step (their ticks are flown in Python, which announces them)."""
+        scen = sim.scenario
+        t_next = scen._next_fault_s
+        if sim.world.wind:
+            t_next = min(t_next, scen._next_wind_s)
+        if not math.isfinite(t_next):
+            return 1 << 62
+        dt, k = self.dt, sim.k
+        j = max(k + 1, math.ceil(t_next / dt))  # the first tick at or after t_next
+        while j - 1 > k and (j - 1) * dt >= t_next:
+            j -= 1
+        while j * dt < t_next:
+            j += 1
+        return j - k
+
+    def load(self, fl: Flight) -> None:
+        """The flight's state into the arrays (the measurement only when Python changed it)."""
+        sim, ap = fl.sim, fl.autopilot
+        state = sim.state
+        if state is not self._m_of:
+            self.m[:] = [getattr(state, f) for f in burst.M_FIELDS]
+            self._m_of = state
+        self.vfilt[:] = fl.plant._last_v
+        self.wind[0], self.wind[1] = fl.plant._az_cos, fl.plant._az_sin  # the headwind's azimuth
+        last = sim.scenario._wind_now
+        self.wind[3:7] = (math.nan,) * 4 if last is None else (last[0], *last[1])
+        hdg = fl.heading_ref_rad
+        self.lat[:] = (0.0 if hdg is None else 1.0, 0.0 if hdg is None else hdg,
+                       *ap._last_lateral)
+        td, x = sim.truth_derivs, self.td
+        if td._prev is None:
+            x[burst.TD_HAS] = 0.0
+        else:
+            x[:8] = td._prev
+            x[burst.TD_HAS] = 1.0
+        x[burst.TD_KNOWN_PREV:burst.TD_KNOWN_PREV + 2] = td._known_prev
+        x[burst.TD_KNOWN_USED:burst.TD_KNOWN_USED + 2] = td._known_used
+        x[burst.TD_N], x[burst.TD_INV] = td._n, td._inv
+        self.counters[:4] = (fl.saturated_ticks, fl._sat_run, fl.longest_sat_ticks,
+                             fl.guard_ticks)
+        home, rc = fl.plant.home, self.rc
+        rc[burst.RC_HOME], rc[burst.RC_HOME + 1] = home[0], home[1]
+        rc[burst.RC_R], rc[burst.RC_COS] = EARTH_R_M, math.cos(home[0])
+        # the faults change between bursts only (a burst ends before a scheduled one)
+        rc[burst.RC_EFF], rc[burst.RC_EFF + 1] = fl.plant.effectiveness()
+        rc[burst.RC_HAS_NAV] = 1.0 if fl.nav_columns else 0.0
+        if fl.nav_columns:
+            rc[burst.RC_NAV:burst.RC_NAV + 5] = fl._nav_values()
+        law = self.tecs
+        if law is not None:
+            p, g, core = law.pitch, law.pitch.gains, law.core
+            self.st[:] = (p.integ, math.nan if p.err_last is None else p.err_last, p.q_dem,
+                          1.0 if p.saturated else 0.0, law.k)
+            self.prm[:] = (g.tconst_s, g.roll_ff, g.scaling_speed_mps, g.rate_p, g.rate_i,
+                           g.rate_d, g.rate_ff, g.rate_imax, p.limit, p.trim, p.dt_s,
+                           core.pitch_dem, core.throttle_dem,
+                           1.0 if law.throttle_at_limit() else 0.0)
+
+    def fly(self, n: int, k0: int, lateral_vec: Any, log_every: int) -> int:
+        """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains' vector, rows at
+        multiples of ``log_every`` (0: none); how many were flown."""
+        if self.rec.shape[0] < n:
+            self.rec = np.zeros((n, burst.REC_COLS))
+        if log_every > 0 and self.rows.shape[0] < n // log_every + 1:
+            self.rows = np.zeros((n // log_every + 1, self.rows.shape[1]))
+        h = self.h
+        return int(burst.fly_burst(
+            n, h.fns, h.fdm, h.measured, h.commands, h.wind, k0, self.dt, self.wind, self.raw,
+            self.m, self.m_prev, self.vfilt, self.st, self.save, self.prm, self.out,
+            lateral_vec, self.lat, self.td, self.counters, self.env, self.rec,
+            log_every if self.makes_rows else 0, self.rows, self.pend, self.diag_idx, self.rc,
+            self.law))
+
+    def store(self, fl: Flight, k0: int, done: int) -> None:
+        """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as
+        :meth:`Flight.step` would have left them."""
+        sim, plant, dt = fl.sim, fl.plant, self.dt
+        k_end = k0 + done
+        sim.k = k_end
+        plant._raw = self.raw.tolist()
+        plant._last_v = tuple(self.vfilt.tolist())  # type: ignore[assignment]
+        state = sim.state = Measurement(*self.m.tolist())
+        self._m_of = state
+        if self.scheme is not None:
+            lon, fl.diag = self.scheme.last_output()
+        else:
+            law = self.tecs
+            assert law is not None
+            p, x = law.pitch, self.st.tolist()
+            p.integ, p.q_dem, p.saturated = x[burst.PS_INTEG], x[burst.PS_Q_DEM], bool(
+                x[burst.PS_SATURATED])
+            e = x[burst.PS_ERR_LAST]
+            p.err_last = None if math.isnan(e) else e
+            law.k = int(x[burst.PS_K])
+            lon = law.last = Command(float(self.out[burst.O_DE]), law.core.throttle_dem)
+            fl.diag = law.diagnostics()
+        a, r = float(self.lat[2]), float(self.lat[3])
+        fl.autopilot._last_lateral = (a, r)
+        fl.command = Command(lon.elevator_rad, lon.throttle, a, r)
+        x, td = self.td.tolist(), sim.truth_derivs
+        td._prev = tuple(x[:8])
+        td._known_prev = (x[burst.TD_KNOWN_PREV], x[burst.TD_KNOWN_PREV + 1])
+        td._known_used = (x[burst.TD_KNOWN_USED], x[burst.TD_KNOWN_USED + 1])
+        td._n = int(x[burst.TD_N])
+        td._ref = paper_profile((k_end - 1) * dt)
+        td._values = None
+        c = self.counters
+        fl.saturated_ticks, fl._sat_run = int(c[burst.C_SAT]), int(c[burst.C_RUN])
+        fl.longest_sat_ticks, fl.guard_ticks = int(c[burst.C_LONGEST]), int(c[burst.C_GUARD])
+        fl.ref = fl.reference.sample(k_end * dt, dt)
+        fl.metrics.add_block(self.rec[:done], burst.metrics_block)
+        prev = Measurement(*self.m_prev.tolist())
+        n_m, e_m = sim.position_ne(prev)
+        fl.nav_out = fl.navigator.update((k_end - 1) * dt, n_m, e_m, prev.h_m, prev.vn_mps,
+                                         prev.ve_mps)
+        if sim.world.wind and not math.isnan(self.wind[3]):
+            w = self.wind[3:7].tolist()
+            sim.scenario._wind_now = (w[0], (w[1], w[2], w[3]))

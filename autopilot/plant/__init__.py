@@ -1,1 +1,0 @@
-"""The one place that talks to JSBSim."""

@@ -1,0 +1,489 @@
+"""A burst: consecutive ticks of a flight flown in one compiled call, JSBSim stepped through its
+C++ (:mod:`autopilot.world.cxx`), with no Python between the ticks.
+
+:func:`fly_burst` does, tick for tick and in the same order and IEEE arithmetic, what
+:meth:`autopilot.flight.loop.Flight.step` does for a flight that
+:meth:`~autopilot.flight.loop.Flight.burst_reason` finds eligible, and stops before a tick it
+leaves to Python (an observer restart, a non-finite command, a held command).  It is compiled
+into the native module (:mod:`autopilot.aot.native`), or by numba's JIT when
+``FLYWING_BURST=jit`` asks; never interpreted; ``FLYWING_BURST=0``: no bursts.  Why bursts,
+what they cost and gain, and what they still copy: ``docs/design/compiled.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from functools import cache
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.core.units import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
+from autopilot.model.profile import PAPER_V_MPS, paper_altitude
+from autopilot.tick import kernel
+from autopilot.tick import native as _native
+from autopilot.tick.plant_terms import V_DOT_WIND_TAU_S, difference_chain
+from autopilot.tick.tecs import pitch_rate_step, tecs_inputs_ok
+
+Vec = NDArray[np.float64]
+
+# --- layouts (Python fills and reads these by name: autopilot.flight.loop) ---
+#: The measurement vector: Measurement's fields in its order.
+M_FIELDS = ("t_s", "h_m", "v_mps", "gamma_rad", "alpha_rad", "q_radps", "throttle_pos",
+            "throttle_rate_ps", "theta_rad", "phi_rad", "psi_rad", "p_radps", "r_radps",
+            "beta_rad", "rho_kgm3", "lat_rad", "lon_rad", "vn_mps", "ve_mps", "vd_mps",
+            "h_ddot_mps2", "v_dot_mps2")
+M_SIZE = len(M_FIELDS)
+_MT, _MH, _MV, _MGAM, _MALPHA, _MQ, _MTHR, _MTHRD, _MTHETA, _MPHI, _MPSI = range(11)
+_MP, _MR, _MBETA, _MRHO, _MLAT, _MLON, _MVN, _MVE, _MVD, _MHDD, _MVDOT = range(11, 22)
+
+#: The raw reads, in FlywingPlant's MEASURED order (checked in autopilot.flight.loop).
+RAW_ORDER = ("SIM_TIME", "H_SL", "VT", "VN", "VE", "VD", "TOTAL_WIND_N", "TOTAL_WIND_E",
+             "TOTAL_WIND_D", "ALPHA", "Q", "THROTTLE_POS", "THROTTLE_RATE", "THETA", "PHI", "PSI",
+             "P", "R", "BETA", "RHO", "LAT", "LON", "ACC_PILOT_X", "ACC_PILOT_Y", "ACC_PILOT_Z",
+             "GRAVITY")
+
+#: Wind: [cos az, sin az, number of terms, the wind last written (headwind, n, e, d; NaN: none),
+#: then WIND_TERM values a term].
+WIND_HEAD = 7
+WIND_TERM = 10  # kind, headwind, amplitude, omega, phase, start, at, ned n, e, d
+WIND_CONSTANT, WIND_SINE, WIND_STEP, WIND_OTHER = 0.0, 1.0, 2.0, 3.0
+
+#: Lateral: [has heading (1/0), heading (rad), last aileron, last rudder].
+LAT_SIZE = 4
+#: Truth derivatives: prev (8), known_prev (2), known_used (2), n, has_prev, 1/dt.
+TD_PREV, TD_KNOWN_PREV, TD_KNOWN_USED, TD_N, TD_HAS, TD_INV = 0, 8, 10, 12, 13, 14
+TD_SIZE = 15
+#: Counters: saturated ticks, current saturated run, longest run, guard ticks, why it stopped.
+C_SAT, C_RUN, C_LONGEST, C_GUARD, C_REASON = 0, 1, 2, 3, 4
+C_SIZE = 6
+#: Envelope: v min, v max, |γ| max, α min, α max, terrain, h min above terrain, h max.
+ENV_SIZE = 8
+#: What each flown tick leaves for the metrics: t, e_h, e_v, δe, δt (the state after it).
+REC_COLS = 5
+
+#: Why a burst stopped (counters[C_REASON]).
+DONE, STOP_PYTHON, STOP_DIVERGED, STOP_JSBSIM = 0, 1, 2, 3
+#: Rows: counters[C_ROWS] rows written into ``rows``; row constants: home latitude and
+#: longitude (rad), the earth radius (m), cos(home latitude), the elevator's and the
+#: throttle's effectiveness, has navigation columns (1/0), then the 5 navigation values.
+C_ROWS = 5
+RC_HOME, RC_R, RC_COS, RC_EFF, RC_HAS_NAV, RC_NAV = 0, 2, 3, 4, 6, 7
+RC_SIZE = 12
+
+#: The law a burst flies: a paper scheme (kernel.scheme_tick) or TECS's pitch loop between two
+#: ticks of its energy loops (autopilot.controllers.tecs.law).
+LAW_SCHEME, LAW_TECS_PITCH = 0, 1
+#: TECS's pitch state: PitchRateLoop's integ, err_last (NaN: none), q_dem, saturated (1/0), and
+#: TecsLaw's tick count k.
+PS_INTEG, PS_ERR_LAST, PS_Q_DEM, PS_SATURATED, PS_K = range(5)
+PS_SIZE = 5
+#: Its constants: PitchGains' (tconst, roll_ff, scaling speed, P, I, D, FF, IMAX), the elevator
+#: limit and trim, dt, and the energy loops' held outputs: θ_dem, δt_dem, δt at a limit (1/0).
+(PL_TCONST, PL_ROLL_FF, PL_SCALING, PL_P, PL_I, PL_D, PL_FF, PL_IMAX, PL_LIMIT, PL_TRIM, PL_DT,
+ PL_PITCH_DEM, PL_THROTTLE_DEM, PL_THROTTLE_SAT) = range(14)
+PL_SIZE = 14
+
+_O = kernel.SCHEME_OUT.offset
+O_DE, _O_DT = _O["elevator_rad"], _O["throttle"]
+_O_SAT_E, _O_SAT_T, _O_GUARD = (_O["elevator_saturated"], _O["throttle_saturated"],
+                                _O["guard_active"])
+_O_BAD, _O_UH, _O_UV = _O["bad_measurement"], _O["u_h_known"], _O["u_v_known"]
+
+_compile_any, COMPILED = _native.compiler()
+cxx_run: Any
+cxx_get: Any
+cxx_set: Any
+if COMPILED == "jit":  # the intrinsics exist only where numba compiles
+    from autopilot.tick import _cxx_calls
+
+    cxx_run, cxx_get, cxx_set = _cxx_calls.cxx_run, _cxx_calls.cxx_get, _cxx_calls.cxx_set
+else:  # native (the module holds the compiled burst) or interpreted (no bursts)
+    def _interpreted(*args: Any) -> Any:
+        raise RuntimeError("a burst runs only compiled")
+
+    cxx_run = cxx_get = cxx_set = _interpreted
+
+
+_paper_h = paper_altitude  # (H_d, Ḣ_d); V_d = PAPER_V_MPS, every higher derivative 0
+_chain = difference_chain
+_pitch_step, _tecs_ok = pitch_rate_step, tecs_inputs_ok
+
+
+def _dl_mul(x: float, y: float) -> tuple[float, float]:
+    """x·y as an unevaluated sum hi + lo (Dekker's product with Veltkamp's split)."""
+    t = x * 134217729.0  # 2**27 + 1
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+def hypot2(a: float, b: float) -> float:
+    """√(a² + b²) exactly as CPython 3.11's ``math.hypot(a, b)`` computes it (its
+    ``vector_norm``: lossless scaling and squaring, a differential correction), so that a burst
+    and :meth:`FlywingPlant.measure` agree to the bit; the C library's ``hypot`` differs from
+    it in the last bit now and then.  :func:`hypot_matches_python` checks this Python's."""
+    a, b = abs(a), abs(b)
+    mx = max(a, b)
+    if math.isinf(mx):
+        return mx
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    tiny = 2.2250738585072014e-308  # DBL_MIN
+    _, e = math.frexp(mx)
+    if e < -1023:  # subnormal: CPython scales to normal numbers first
+        a, b, mx = a / tiny, b / tiny, mx / tiny
+        _, e = math.frexp(mx)
+        outer = tiny
+    else:
+        outer = 1.0
+    scale = math.ldexp(1.0, -e)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for x in (a * scale, b * scale):
+        hi, lo = _dl_mul(x, x)
+        s = csum + hi
+        frac2 += hi - (s - csum)
+        csum = s
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _dl_mul(-h, h)
+    s = csum + hi
+    frac2 += hi - (s - csum)
+    csum = s
+    frac1 += lo
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return outer * (h / scale)
+
+
+def _measure(raw: Vec, m: Vec, vfilt: Vec) -> None:
+    """(mirror of FlywingPlant.measure) The measurement from the raw reads into ``m``;
+    ``vfilt`` = the airspeed-rate filter's (t, V, wind's dV/dt)."""
+    f = FT_TO_M
+    t = raw[0]
+    vn, ve, vd = raw[3] * f, raw[4] * f, raw[5] * f
+    an, ae, ad = vn - raw[6] * f, ve - raw[7] * f, vd - raw[8] * f
+    v = raw[2] * f
+    alpha, theta, phi, beta = raw[9], raw[13], raw[14], raw[18]
+    fx, fy, fz, grav = raw[22], raw[23], raw[24], raw[25]
+    ct = math.cos(theta)
+    down = -math.sin(theta) * fx + math.sin(phi) * ct * fy + math.cos(phi) * ct * fz
+    h_ddot = -(down + grav) * f
+    gam_air = math.atan2(-ad, hypot2(an, ae))
+    cb = math.cos(beta)
+    along = fx * math.cos(alpha) * cb + fy * math.sin(beta) + fz * math.sin(alpha) * cb
+    a_w = along * f - grav * f * math.sin(gam_air)
+    last_t, last_v, wind_part = vfilt[0], vfilt[1], vfilt[2]
+    if t > last_t:
+        if math.isfinite(last_v):
+            dt = t - last_t
+            wind_part += ((v - last_v) / dt - a_w - wind_part) * min(1.0, dt / V_DOT_WIND_TAU_S)
+        vfilt[0], vfilt[1], vfilt[2] = t, v, wind_part
+    m[_MT], m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ] = t, raw[1] * f, v, gam_air, alpha, \
+        raw[10]
+    m[_MTHR], m[_MTHRD], m[_MTHETA], m[_MPHI], m[_MPSI] = raw[11], raw[12], theta, phi, raw[15]
+    m[_MP], m[_MR], m[_MBETA], m[_MRHO] = raw[16], raw[17], beta, raw[19] * SLUGFT3_TO_KGM3
+    m[_MLAT], m[_MLON], m[_MVN], m[_MVE], m[_MVD] = raw[20], raw[21], vn, ve, vd
+    m[_MHDD], m[_MVDOT] = h_ddot, a_w + wind_part
+
+
+def _violates(m: Vec, env: Vec) -> bool:
+    """(mirror of Envelope.violation) Whether the state ``m`` is outside the envelope."""
+    if not math.isfinite(m[_MH] + m[_MV] + m[_MGAM] + m[_MALPHA] + m[_MQ] + m[_MTHR]
+                         + m[_MTHRD] + m[_MTHETA] + m[_MPHI]):
+        return True
+    if not env[0] <= m[_MV] <= env[1]:
+        return True
+    if abs(m[_MGAM]) > env[2]:
+        return True
+    if not env[3] <= m[_MALPHA] <= env[4]:
+        return True
+    if m[_MH] < env[5] + env[6]:
+        return True
+    return m[_MH] > env[7]
+
+
+def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
+    """(mirror of Scenario.apply's wind, FlywingPlant.set_wind) The wind at t, written when
+    it differs from the last written (as Scenario.apply: JSBSim's wind setters are not
+    idempotent in the last bit)."""
+    n_terms = int(wind[2])
+    if n_terms == 0:
+        return
+    h = 0.0
+    n = e = d = 0.0
+    for i in range(n_terms):
+        w = wind[WIND_HEAD + i * WIND_TERM:WIND_HEAD + (i + 1) * WIND_TERM]
+        kind = w[0]
+        if kind == WIND_CONSTANT:
+            h += w[1]
+        elif kind == WIND_SINE:
+            h += 0.0 if t < w[5] else w[2] * math.sin(w[3] * t + w[4])
+        elif kind == WIND_STEP:
+            h += w[1] if t >= w[6] else 0.0
+        else:
+            h += 0.0
+        if kind == WIND_CONSTANT or (kind == WIND_STEP and t >= w[6]):
+            n, e, d = n + w[7], e + w[8], d + w[9]
+        else:
+            n, e, d = n + 0.0, e + 0.0, d + 0.0
+    if h == wind[3] and n == wind[4] and e == wind[5] and d == wind[6]:
+        return
+    wind[3], wind[4], wind[5], wind[6] = h, n, e, d
+    cxx_set(fns[2], nodes[0], (-h * wind[0] + n) * M_TO_FT)
+    cxx_set(fns[2], nodes[1], (-h * wind[1] + e) * M_TO_FT)
+    cxx_set(fns[2], nodes[2], d * M_TO_FT)
+
+
+def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: float, a: float,
+         r: float, out: Vec, diag_idx: Any, td: Vec, hd_ref: float, rc: Vec) -> None:
+    """(mirror of Flight.row, a paper scheme's) The row of the state ``m`` at t1 into ``row``:
+    the reference at t1 (h1, PAPER_V_MPS), the command of the tick before, its diagnostics, the
+    true derivatives of that tick (its reference's Ḣ_d ``hd_ref``)."""
+    f = FT_TO_M
+    row[0], row[1], row[2], row[3], row[4] = t1, m[_MH], h1, m[_MV], PAPER_V_MPS
+    row[5], row[6], row[7], row[8], row[9], row[10] = (m[_MGAM], m[_MALPHA], m[_MQ],
+                                                       m[_MTHETA], m[_MPHI], m[_MPSI])
+    row[11] = (m[_MLAT] - rc[RC_HOME]) * rc[RC_R]
+    row[12] = (m[_MLON] - rc[RC_HOME + 1]) * rc[RC_R] * rc[RC_COS]
+    row[13], row[14], row[15], row[16], row[17], row[18] = m[_MTHR], m[_MTHRD], de, dthr, a, r
+    wn, we, wd, psi = raw[6] * f, raw[7] * f, raw[8] * f, raw[15]
+    row[19], row[20] = rc[RC_EFF], rc[RC_EFF + 1]
+    row[21], row[22], row[23], row[24] = -(wn * math.cos(psi) + we * math.sin(psi)), wn, we, wd
+    row[25], row[26] = m[_MH] - h1, m[_MV] - PAPER_V_MPS
+    j = 27
+    for i in range(diag_idx.shape[0]):
+        row[j] = out[diag_idx[i]]
+        j += 1
+    # (mirror of TruthDerivatives.values; the paper's reference: every higher derivative 0)
+    row[j] = td[0] - hd_ref
+    if td[TD_N] <= 4.0:
+        row[j + 1] = row[j + 2] = row[j + 3] = row[j + 4] = row[j + 5] = row[j + 6] = 0.0
+    else:
+        row[j + 1], row[j + 2], row[j + 3], row[j + 4] = (td[1] - 0.0, td[2] - 0.0,
+                                                          td[5] - 0.0, td[6] - 0.0)
+        row[j + 5] = (td[3] - 0.0) - td[TD_KNOWN_USED]
+        row[j + 6] = (td[7] - 0.0) - td[TD_KNOWN_USED + 1]
+    j += 7
+    row[j] = 1.0 if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0 else 0.0
+    row[j + 1] = 1.0 if out[_O_GUARD] != 0.0 else 0.0
+    if rc[RC_HAS_NAV] != 0.0:
+        for i in range(5):
+            row[j + 2 + i] = rc[RC_NAV + i]
+
+
+def _pitch_law(m: Vec, st: Vec, prm: Vec, out: Vec, h_ref: float, hd_ref: float) -> bool:
+    """(TecsLaw.update between two ticks of its energy loops) One tick of TECS's pitch loop
+    on the held θ_dem and δt_dem, by the functions TecsLaw itself calls (tecs_inputs_ok,
+    pitch_rate_step of :mod:`autopilot.controllers.tecs.law`); its command and flags into ``out``
+    at the scheme's offsets, so that the rest of the tick is the scheme's.  False (nothing
+    changed): the measurement is one TecsLaw holds on."""
+    v, theta, q, phi = m[_MV], m[_MTHETA], m[_MQ], m[_MPHI]
+    if not _tecs_ok(m[_MH], -m[_MVD], v, theta, q, phi, h_ref, hd_ref, PAPER_V_MPS, 0.0):
+        return False
+    de, st[PS_INTEG], st[PS_ERR_LAST], st[PS_Q_DEM], saturated = _pitch_step(
+        prm[PL_PITCH_DEM], theta, q, v, phi, st[PS_INTEG], st[PS_ERR_LAST], prm[PL_TCONST],
+        prm[PL_ROLL_FF], prm[PL_SCALING], prm[PL_P], prm[PL_I], prm[PL_D], prm[PL_FF],
+        prm[PL_IMAX], prm[PL_LIMIT], prm[PL_TRIM], prm[PL_DT])
+    st[PS_SATURATED] = 1.0 if saturated else 0.0
+    st[PS_K] += 1.0
+    out[O_DE] = de
+    out[_O_DT] = prm[PL_THROTTLE_DEM]
+    out[_O_SAT_E] = st[PS_SATURATED]
+    out[_O_SAT_T] = prm[PL_THROTTLE_SAT]
+    out[_O_GUARD] = out[_O_BAD] = out[_O_UH] = out[_O_UV] = 0.0  # (TecsDiagnostics' values)
+    return True
+
+
+def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_nodes: Any,
+              k0: int, dt: float, wind: Vec, raw: Vec, m: Vec, m_prev: Vec, vfilt: Vec,
+              st: Vec, save: Vec, prm: Vec, out: Vec, lvec: Vec, lat: Vec, td: Vec,
+              counters: Vec, env: Vec, rec: Any, log_every: int, rows: Any, pend: Vec,
+              diag_idx: Any, rc: Vec, law: int) -> int:
+    """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
+    already applied); returns how many were flown, and why it stopped in
+    ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
+    (n × REC_COLS) gets each tick's metrics inputs, ``m_prev`` the measurement each last tick
+    started from; ``save`` (state size + output size) is scratch.  With ``log_every`` > 0,
+    the row of every state at a multiple of it goes into ``rows`` (counters[C_ROWS] of
+    them) — every state but the last one reached, whose row the caller writes; ``pend``
+    holds a row until the next tick is sure to be flown.  ``law``: LAW_SCHEME (``st``,
+    ``prm``, ``out``: the compiled scheme's) or LAW_TECS_PITCH (``st``: PS_*, ``prm``:
+    PL_*, ``out``: the scheme's layout, as :func:`_pitch_law` fills it; no rows)."""
+    counters[C_REASON] = DONE
+    counters[C_ROWS] = 0.0
+    pending = False
+    ns = st.shape[0]
+    for i in range(n):
+        k = k0 + i
+        t = k * dt
+        if i > 0:
+            _write_wind(t, wind, fns, wind_nodes)
+        h_ref, hd_ref = _paper_h(t)
+        save[:ns] = st
+        save[ns:] = out
+        if law == LAW_SCHEME:
+            status = kernel.scheme_tick(
+                m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ], m[_MTHR], m[_MTHRD], m[_MRHO],
+                h_ref, hd_ref, 0.0, 0.0, 0.0, PAPER_V_MPS, 0.0, 0.0, 0.0, st, prm, out,
+                -m[_MVD], m[_MHDD], m[_MVDOT])
+            flown = status == kernel.TICK_OK and out[_O_BAD] == 0.0
+        else:
+            flown = _pitch_law(m, st, prm, out, h_ref, hd_ref)
+        if not flown:
+            st[:] = save[:ns]
+            out[:] = save[ns:]
+            counters[C_REASON] = STOP_PYTHON
+            return i
+        de, dthr = out[O_DE], out[_O_DT]
+        has_hdg = lat[0] != 0.0
+        hdg = lat[1] if has_hdg else 0.0
+        a, r = lat[2], lat[3]
+        if math.isfinite(m[_MPHI] + m[_MP] + m[_MR] + m[_MV] + m[_MPSI] + m[_MBETA]
+                         + m[_MTHETA] + hdg):
+            a, r, _, _, _, _ = kernel.lateral_law(m[_MPHI], m[_MP], m[_MR], m[_MV], m[_MPSI],
+                                                  has_hdg, hdg, m[_MBETA], m[_MTHETA], lvec)
+        if not math.isfinite(de + dthr + a + r):
+            st[:] = save[:ns]
+            out[:] = save[ns:]
+            counters[C_REASON] = STOP_PYTHON
+            return i
+        lat[2], lat[3] = a, r
+        if pending:  # this tick is flown: the row of the state it started from is final
+            rows[int(counters[C_ROWS])] = pend
+            counters[C_ROWS] += 1.0
+            pending = False
+        # (mirror of TruthDerivatives.update, its difference_chain shared)
+        hd, v = -m[_MVD], m[_MV]
+        if td[TD_HAS] == 0.0:
+            c = (hd, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0)
+        else:
+            c = _chain((td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7]), hd, v,
+                       td[TD_INV])
+        td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7] = c
+        td[TD_KNOWN_USED], td[TD_KNOWN_USED + 1] = td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1]
+        td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1] = out[_O_UH], out[_O_UV]
+        td[TD_N] += 1.0
+        td[TD_HAS] = 1.0
+        if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0:
+            counters[C_SAT] += 1.0
+            counters[C_RUN] += 1.0
+            counters[C_LONGEST] = max(counters[C_LONGEST], counters[C_RUN])
+        else:
+            counters[C_RUN] = 0.0
+        if out[_O_GUARD] != 0.0:
+            counters[C_GUARD] += 1.0
+        cxx_set(fns[2], cmd_nodes[0], de)
+        cxx_set(fns[2], cmd_nodes[1], dthr)
+        cxx_set(fns[2], cmd_nodes[2], a)
+        cxx_set(fns[2], cmd_nodes[3], r)
+        m_prev[:] = m
+        if cxx_run(fns[0], fdm) == 0:
+            counters[C_REASON] = STOP_JSBSIM
+            return i
+        for j in range(meas_nodes.shape[0]):
+            raw[j] = cxx_get(fns[1], meas_nodes[j])
+        _measure(raw, m, vfilt)
+        t1 = (k + 1) * dt
+        h1, _ = _paper_h(t1)
+        rec[i, 0], rec[i, 1], rec[i, 2], rec[i, 3], rec[i, 4] = (
+            t1, m[_MH] - h1, m[_MV] - PAPER_V_MPS, de, dthr)
+        if _violates(m, env):
+            counters[C_REASON] = STOP_DIVERGED
+            return i + 1
+        if log_every > 0 and (k + 1) % log_every == 0 and i < n - 1:
+            _row(pend, m, raw, t1, h1, de, dthr, a, r, out, diag_idx, td, hd_ref, rc)
+            pending = True
+    return n
+
+
+def metrics_block(rec: Any, i0: int, i1: int, seg: Vec, rates: Vec, band_h: float,
+                  band_v: float) -> None:
+    """(mirror of OnlineMetrics.add, commanded) Rows i0 … i1 − 1 of ``rec`` (t, e_h, e_v,
+    elevator, throttle), all in one segment, into that segment's sums ``seg``
+    (metrics.SEGMENT_FIELDS) and the command-rate sums ``rates`` (metrics.RATE_FIELDS); None
+    is NaN in both (OnlineMetrics.add_block)."""
+    for i in range(i0, i1):
+        t, e_h, e_v, elevator, throttle = rec[i, 0], rec[i, 1], rec[i, 2], rec[i, 3], rec[i, 4]
+        if not math.isfinite(e_h + e_v + elevator + throttle):
+            continue
+        if math.isnan(seg[5]):
+            seg[5] = t
+        seg[0] += 1.0
+        seg[1] += e_h * e_h
+        seg[2] += e_v * e_v
+        ah, av = abs(e_h), abs(e_v)
+        if ah > seg[3]:
+            seg[3] = ah
+        if av > seg[4]:
+            seg[4] = av
+        if ah > band_h:
+            seg[6], seg[7] = t, math.nan
+        elif not math.isnan(seg[6]) and math.isnan(seg[7]):
+            seg[7] = t
+        if av > band_v:
+            seg[8], seg[9] = t, math.nan
+        elif not math.isnan(seg[8]) and math.isnan(seg[9]):
+            seg[9] = t
+        if not math.isnan(rates[0]) and t > rates[0]:
+            dt = t - rates[0]
+            de, dth = abs(elevator - rates[1]), abs(throttle - rates[2])
+            rates[5] += de
+            rates[6] += dth
+            re, rt = de / dt, dth / dt
+            if re > rates[3]:
+                rates[3] = re
+            if rt > rates[4]:
+                rates[4] = rt
+        rates[0], rates[1], rates[2] = t, elevator, throttle
+
+
+_fly_burst_py, _metrics_block_py = fly_burst, metrics_block
+if COMPILED == "native":
+    fly_burst = _compile_any(fly_burst)
+    hypot2 = _compile_any(hypot2)
+    metrics_block = _compile_any(metrics_block)
+elif COMPILED == "jit":
+    from numba import njit
+
+    _dl_mul = njit(_dl_mul)
+    hypot2 = njit(hypot2)
+    _paper_h = njit(paper_altitude)
+    _chain = njit(difference_chain)
+    _measure = njit(_measure)
+    _violates = njit(_violates)
+    _row = njit(_row)
+    _write_wind = njit(_write_wind)
+    _pitch_step = njit(pitch_rate_step)
+    _tecs_ok = njit(tecs_inputs_ok)
+    _pitch_law = njit(_pitch_law)
+    fly_burst = njit(nogil=True)(fly_burst)
+    metrics_block = njit(metrics_block)
+
+
+
+@cache
+def hypot_matches_python() -> bool:
+    """Whether :func:`hypot2` (as this process runs it) gives ``math.hypot``'s bits on 4096
+    pseudo-random pairs of the magnitudes a flight's velocities have (another CPython's hypot
+    would differ somewhere: then no bursts, autopilot.flight.loop)."""
+    rng = np.random.default_rng(20261218)
+    a = rng.uniform(-60.0, 60.0, 4096) * 10.0 ** rng.integers(-4, 2, 4096)
+    b = rng.uniform(-60.0, 60.0, 4096) * 10.0 ** rng.integers(-7, 2, 4096)
+    return all(hypot2(x, y) == math.hypot(x, y) for x, y in zip(a.tolist(), b.tolist(),
+                                                                 strict=True))
+
+
+#: Whether bursts are flown in this process: with the native module; on numba's JIT only when
+#: ``FLYWING_BURST=jit`` asks (tests: the JIT compiles a burst in ~10 s, once a process).
+AVAILABLE = (COMPILED == "native" and fly_burst is not _fly_burst_py) or (
+    COMPILED == "jit" and os.environ.get("FLYWING_BURST", "").strip().lower() == "jit")

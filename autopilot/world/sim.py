@@ -1,0 +1,204 @@
+"""The simulated world of one flight: the JSBSim plant, the mission's scenario, the sensors,
+the truth, and the envelope past which the flight counts as diverged.
+
+The autopilot never sees this object: it receives :meth:`Simulation.sense`'s
+measurement, and its commands come back through :meth:`Simulation.step`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from autopilot.core.frames import EARTH_R_M
+from autopilot.core.messages import Command, LongitudinalReference, Measurement
+from autopilot.model.params import AircraftParams
+from autopilot.tick.plant_terms import difference_chain
+from autopilot.world.envelope import Envelope
+from autopilot.world.plant import FlywingPlant, InitialState
+from autopilot.world.scenario import EventFn, Fault, Scenario, WindTerm
+from autopilot.world.sensors.base import Noise, SensorModel, Sensors, sensor_model_for
+from autopilot.world.sensors.presets import SensorSpec, spec_for
+from autopilot.world.sensors.suite import SensorFrame, SensorSuite
+
+
+def initial_state(ini: Mapping[str, float]) -> InitialState:
+    """A mission's [initial] table (h_m, v_mps, gamma_deg, alpha_deg, q_radps, throttle_pos,
+    throttle_rate_ps, heading_deg) as a plant initial state (paper §5.1 where absent)."""
+    base = InitialState()
+    return replace(
+        base,
+        h_m=ini.get("h_m", base.h_m),
+        v_mps=ini.get("v_mps", base.v_mps),
+        gamma_rad=math.radians(ini["gamma_deg"]) if "gamma_deg" in ini else base.gamma_rad,
+        alpha_rad=math.radians(ini["alpha_deg"]) if "alpha_deg" in ini else base.alpha_rad,
+        q_radps=ini.get("q_radps", base.q_radps),
+        throttle_pos=ini.get("throttle_pos", base.throttle_pos),
+        throttle_rate_ps=ini.get("throttle_rate_ps", base.throttle_rate_ps),
+        heading_rad=math.radians(ini.get("heading_deg", 0.0)),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class WorldSpec:
+    """What the world of one flight is made of: the control period (s), the seed of its
+    sensor noise and turbulence, the plant's initial state, the wind terms, the actuator
+    faults, the additive noise and the sensor suite (a mission's parts: ``Mission.world()``)."""
+
+    dt_s: float
+    seed: int
+    initial: InitialState = field(default_factory=InitialState)
+    wind: tuple[WindTerm, ...] = ()
+    faults: tuple[Fault, ...] = ()
+    noise: Noise = field(default_factory=Noise)
+    sensors: Sensors = field(default_factory=Sensors)
+
+
+class TruthDerivatives:
+    """True ė_h … e_h⁽³⁾, ė_v, ë_v and the lumped disturbances D_h, D_v, tick by tick.
+
+    Backward differences of the true Ḣ (−v_down) and V at the control rate
+    (each difference lags half a tick), minus the reference's derivatives;
+    D = e⁽ⁿ⁾ − (f − ref⁽ⁿ⁾ + g·u), with the known input the observers were
+    given one tick earlier (where the differences are centred).  For plots
+    and tests against D̂; the controller never sees them.
+    """
+
+    def __init__(self, dt_s: float) -> None:
+        self._inv = 1.0 / dt_s
+        self._prev: tuple[float, ...] | None = None
+        self._known_prev = (0.0, 0.0)
+        self._n = 0
+        # what the last update's values are made of (computed when first read: most ticks
+        # of a flight logged at 100 Hz never read them, and the chain must still advance)
+        self._ref: LongitudinalReference | None = None
+        self._known_used = (0.0, 0.0)
+        self._values: tuple[float, ...] | None = (0.0,) * 7
+
+    @property
+    def values(self) -> tuple[float, ...]:
+        """(ė_h, ë_h, e_h⁽³⁾, ė_v, ë_v, D_h, D_v) of the last update."""
+        vals = self._values
+        if vals is None:
+            raw, ref = self._prev, self._ref
+            assert raw is not None and ref is not None
+            if self._n <= 4:  # the difference chain is not filled yet
+                vals = (raw[0] - ref.h_dot_mps, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            else:
+                u_h, u_v = self._known_used
+                e_h4 = raw[3] - ref.h_d4_mps4
+                e_v3 = raw[7] - ref.v_d3_mps4
+                vals = (
+                    raw[0] - ref.h_dot_mps, raw[1] - ref.h_ddot_mps2,
+                    raw[2] - ref.h_dddot_mps3, raw[5] - ref.v_dot_mps2,
+                    raw[6] - ref.v_ddot_mps3, e_h4 - u_h, e_v3 - u_v,
+                )
+            self._values = vals
+        return vals
+
+    def update(self, m: Measurement, ref: LongitudinalReference,
+               known_now: tuple[float, float]) -> None:
+        """Add the true state of one tick, its reference, and the known input (u_h, u_v)
+        the controller computed this tick."""
+        hd, v = -m.vd_mps, m.v_mps  # Ḣ is the inertial climb rate (vertical wind moves γ_air)
+        prev = self._prev
+        self._prev = ((hd, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0) if prev is None
+                      else difference_chain(prev, hd, v, self._inv))
+        self._known_used = self._known_prev
+        self._known_prev = known_now
+        self._ref = ref
+        self._n += 1
+        self._values = None
+
+
+class Simulation:
+    """Plant + scenario + sensors + truth for one flight, stepped in lockstep.
+
+    sensors: the sensor model (default: the mission's, :func:`sensor_model_for`)
+    seed: seeds the sensor noise and JSBSim's turbulence (default: the mission's).
+    """
+
+    def __init__(self, world: WorldSpec, params: AircraftParams, seed: int | None = None,
+                 sensors: SensorModel | None = None, envelope: Envelope | None = None,
+                 event: EventFn | None = None) -> None:
+        self.world = world
+        self.params = params
+        self.dt_s = world.dt_s
+        self.seed = world.seed if seed is None else seed
+        self.rng = np.random.default_rng(self.seed)
+        self.sensors: SensorModel = sensors or sensor_model_for(world.noise, self.rng)
+        #: The realistic sensor suite (None: ``sensors`` gives the measurement directly).
+        self.suite: SensorSuite | None = None
+        self.sensor_spec: SensorSpec | None = None
+        if sensors is None and world.sensors.preset != "ideal":
+            self.sensor_spec = spec_for(world.sensors.preset, dict(world.sensors.overrides))
+            self.suite = SensorSuite(self.sensor_spec, self.dt_s, self.seed,
+                                     world.sensors.faults)
+        self._sensor_faults = list(world.sensors.faults)
+        self.envelope = envelope or Envelope()
+        self.ic = world.initial
+        self.scenario = Scenario(world.wind, world.faults)
+        self._event: EventFn = event or (lambda _text, _level: None)
+        self.plant = FlywingPlant(params, dt_s=self.dt_s)
+        #: The true state at the current tick.
+        self.state: Measurement = self.plant.reset(
+            self.ic, headwind_mps=self.scenario.headwind(0.0),
+            wind_ned_mps=self.scenario.wind_ned(0.0))
+        self.scenario.start(self.plant, self.seed)
+        self.truth_derivs = TruthDerivatives(self.dt_s)
+        self.k = 0
+        # position_ne's last answer, for the measurement object it was computed from
+        self._pos_of: Measurement | None = None
+        self._pos = (0.0, 0.0)
+        self._pos_home: tuple[float, float, float] | None = None
+        self._cos_lat0 = 1.0
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time of the current tick (s)."""
+        return self.k * self.dt_s
+
+    def apply_scenario(self) -> None:
+        """Write the scenario's wind and faults at the current time to the plant."""
+        t = self.k * self.dt_s
+        self.scenario.apply(t, self.plant, self._event)
+        while self._sensor_faults and self._sensor_faults[0].at_s <= t:
+            self._event(f"sensor fault: {self._sensor_faults.pop(0).label()}", "warn")
+
+    def sense_frame(self) -> SensorFrame:
+        """The realistic sensors' readings now (only with a realistic preset)."""
+        assert self.suite is not None
+        return self.suite.read(self.state, self.plant.specific_force())
+
+    def sense(self) -> Measurement:
+        """What the autopilot measures now (the sensor model applied to the true state)."""
+        return self.sensors.measure(self.state)
+
+    def step(self, cmd: Command) -> Measurement:
+        """Hold ``cmd`` over one control tick; the true state at the new tick."""
+        self.state = self.plant.step(cmd)
+        self.k += 1
+        return self.state
+
+    def violation(self) -> str | None:
+        """None while the true state is inside the envelope, else the cause in words."""
+        return self.envelope.violation(self.state, self.ic.terrain_m)
+
+    def position_ne(self, m: Measurement) -> tuple[float, float]:
+        """Position north and east of home (m), flat-earth about home on the planet's sphere.
+
+        The last answer is kept: a logged row and the next tick's navigation ask for the
+        same (ideal) measurement's position.
+        """
+        if m is self._pos_of:
+            return self._pos
+        home = self.plant.home
+        if home is not self._pos_home:
+            self._pos_home, self._cos_lat0 = home, math.cos(home[0])
+        pos = self._pos = ((m.lat_rad - home[0]) * EARTH_R_M,
+                           (m.lon_rad - home[1]) * EARTH_R_M * self._cos_lat0)
+        self._pos_of = m
+        return pos
