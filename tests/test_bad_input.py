@@ -94,6 +94,29 @@ def test_out_under_a_read_only_filesystem_is_refused(
     assert rc == 2 and "--out /proc/self/flywing-out" in _one_line_no_traceback(err)
 
 
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_a_full_disk_mid_flight_says_which_file_and_what_was_saved(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], fmt: str) -> None:
+    """The flight's data file is on a full file system (here: a link to /dev/full, which
+    refuses every write with ENOSPC): a two-line error that names the file and lists what
+    was saved, exit status 74, no traceback and no "this is a bug"."""
+    if not Path("/dev/full").exists():
+        pytest.skip("no /dev/full on this system")
+    out = tmp_path / "o"
+    (out / "ccntsm-hsmo").mkdir(parents=True)
+    (out / "ccntsm-hsmo" / f"timeseries.{fmt}").symlink_to("/dev/full")
+    rc, err = _run(capsys, "fly", str(_mission(tmp_path)), "--out", str(out),
+                   "--controller", "ccntsm-hsmo", "--format", fmt)
+    assert rc == 74, err
+    assert "Traceback" not in err and "bug" not in err, err
+    lines = err.strip().splitlines()
+    assert lines[0].startswith(
+        f"flywing: cannot write {out / 'ccntsm-hsmo' / f'timeseries.{fmt}'}: "), err
+    assert "No space left on device" in lines[0], err
+    assert lines[1].startswith(f"flywing: saved in {out}: "), err
+    assert not (out / "summary.json").exists()
+
+
 def test_rrd_on_a_directory_or_below_a_file_is_refused(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     m, out = _mission(tmp_path), tmp_path / "o"

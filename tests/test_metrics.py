@@ -146,3 +146,48 @@ def test_a_block_of_samples_adds_what_add_adds_sample_by_sample(accumulate: str)
     assert _state(blocks) == _state(one)
     assert one.segments[2].n == 1 and one.segments[3].n > 0  # t = 1.0 alone in [1, 1.0005)
     assert one.segments[1].in_after_out_h is not None  # the bands were left and re-entered
+
+
+#: A flight that hits the ground at ~1 s, long before its scoring window opens at 5 s.
+EARLY_CRASH = """
+[mission]
+name = "early-crash"
+duration_s = 10.0
+controllers = ["ccntsm-hsmo"]
+score_from_s = 5.0
+[initial]
+h_m = 2.0
+gamma_deg = -30.0
+[reference]
+kind = "paper"
+[expect]
+e_h_rms_max_m = 1.0
+e_h_max_m = 5.0
+"""
+
+
+def test_a_flight_with_no_tick_to_score_has_no_figures_and_fails(tmp_path: Path) -> None:
+    """Diverged before score_from_s: the summary's figures are null (not 0.0, which reads as
+    perfect tracking), the table shows — and marks the flight diverged, and every criterion
+    that needs a figure fails (issue #31)."""
+    from autopilot.output.report import write_comparison
+
+    p = tmp_path / "m.toml"
+    p.write_text(EARLY_CRASH)
+    ms = load_mission(p)
+    r = fly(ms, "ccntsm-hsmo")
+    assert r.diverged and r.divergence_time_s is not None and r.divergence_time_s < 5.0
+    assert r.metrics is not None and r.metrics.window(5.0).n == 0
+    s = summarise(ms, r)
+    for key in ("e_h_rms_m", "e_h_max_m", "e_v_rms_mps", "e_v_max_mps"):
+        assert s[key] is None, key
+    for key in ("e_h_rms_max_m", "e_h_max_m"):
+        assert s["expect"][key]["passed"] is False and s["expect"][key]["measured"] is None
+    assert s["passed"] is False
+    write_comparison(tmp_path / "comparison.md", ms, {"ccntsm-hsmo": s})
+    row = next(ln for ln in (tmp_path / "comparison.md").read_text().splitlines()
+               if ln.startswith("| ccntsm-hsmo"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[0] == "ccntsm-hsmo (diverged)"
+    assert cells[1:5] == ["—"] * 4, row
+    assert "0.0000" not in row and "**diverged** at" in row and cells[-1] == "FAIL"

@@ -343,3 +343,53 @@ def test_a_paced_flight_writes_its_rows_while_it_flies(tmp_path: Path) -> None:
             keep_rows=False, on_tick=Peek())
     assert r.outcome.status.value == "completed"
     assert seen and seen[0] >= 10, seen  # rows of at least the first 0.2 s were on disk
+
+
+def test_a_killed_paced_flight_leaves_readable_rows_and_no_summary(tmp_path: Path) -> None:
+    """SIGKILL mid-flight (nothing of the process runs after it): the CSV holds a header and
+    whole rows up to at least the last row seen on disk before the kill (a paced flight
+    flushes every FLUSH_WALL_S of wall time), and no summary.json claims a finished flight.
+    Waits on the rows themselves, never on how fast this machine flies."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "autopilot.app.cli", "fly", str(REPO / "missions/paper.toml"),
+         "--controller", "ccntsm-hsmo", "--realtime", "--out", str(out)],
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    csv_path = out / "ccntsm-hsmo" / "timeseries.csv"
+    t_seen = -1.0
+    try:
+        deadline = time.monotonic() + 300.0  # generous: a slow machine starts slowly
+        while time.monotonic() < deadline and proc.poll() is None:
+            lines = csv_path.read_text().splitlines() if csv_path.exists() else []
+            whole = lines[1:-1]  # the last line may still be being written
+            if whole:
+                t_seen = float(whole[-1].split(",")[0])
+                if t_seen >= 1.5:
+                    break
+            time.sleep(0.2)
+        assert t_seen >= 1.5, f"no rows past 1.5 s appeared; stderr: {proc.stderr}"
+        time.sleep(1.0)  # fly on a little: the kill comes mid-block
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    text = csv_path.read_text()
+    lines = text.splitlines()
+    if not text.endswith("\n"):
+        lines = lines[:-1]  # a line cut by the kill is not a row
+    header = lines[0].split(",")
+    assert header[0] == "t_s"
+    rows = [[float(x) for x in ln.split(",")] for ln in lines[1:]]
+    assert all(len(r) == len(header) for r in rows)
+    ts = [r[0] for r in rows]
+    assert ts == sorted(ts) and ts[-1] >= t_seen
+    assert not (out / "ccntsm-hsmo" / "summary.json").exists()
+    assert not (out / "summary.json").exists()

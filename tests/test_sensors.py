@@ -5,7 +5,8 @@ suite ignored (or applied twice) fails its test."""
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import fields, replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,8 @@ from autopilot.world.sensors.suite import P0_PA, SensorFault, SensorFrame, Senso
 DT = 0.001
 G = 9.81
 RHO = 1.2682
+
+REPO = Path(__file__).resolve().parent.parent
 
 
 def level(t: float, h: float = 100.0, v: float = 25.0, q: float = 0.0) -> Measurement:
@@ -215,3 +218,105 @@ def test_estimator_beats_the_raw_sensors() -> None:
     assert rms[1] < 0.1  # climb rate (no sensor measures it directly but the GPS, 0.05 m/s)
     assert rms[2] < raw_v * 1.2  # gusts need the pitot: it is filtered little
     assert rms[3] < math.radians(0.3)
+
+
+# -- the presets pinned to their sources (issue #31: a wrong preset value passed every test) --
+
+#: Every field of the ``beard-mclain`` preset, written here from its source in that source's
+#: own units (the preset's docstring cites each), or marked chosen.  A new field needs a row.
+_DEG, _G0, _KPA, _MBAR = math.pi / 180.0, 9.80665, 1000.0, 100.0
+BEARD_MCLAIN_SOURCES: dict[str, tuple[float, str]] = {
+    "gyro_sigma_radps": (0.13 * _DEG, "[BM] §7.1.2: 0.13 deg/s"),
+    "gyro_bias_rw_radps2": (1e-3 / 10, "chosen: a tenth of [PX4] EKF2_GYR_B_NOISE 1e-3"),
+    "accel_sigma_mps2": (0.0025 * _G0, "[BM] §7.1.1: 0.0025 g"),
+    "accel_bias_rw_mps3": (3e-3 / 10, "chosen: a tenth of [PX4] EKF2_ACC_B_NOISE 3e-3"),
+    "baro_rate_hz": (50.0, "chosen"),
+    "baro_sigma_pa": (0.01 * _KPA, "[BM] §7.2.1: 0.01 kPa"),
+    "baro_bias_rw_pa_sqrt_s": (0.5, "chosen"),
+    "baro_quantum_pa": (0.012 * _MBAR, "[MS5611]: 0.012 mbar at OSR 4096"),
+    "pitot_rate_hz": (50.0, "chosen"),
+    "pitot_sigma_pa": (0.002 * _KPA, "[BM] §7.2.2: 0.002 kPa"),
+    "pitot_bias_pa": (0.0, "[BM]'s 0.020 kPa removed by the zero-airspeed calibration"),
+    "pitot_lag_s": (0.02, "chosen"),
+    "gps_rate_hz": (5.0, "[UBX]: 5 Hz multi-GNSS"),
+    "gps_latency_s": (0.15, "[UBX]/[PX4] EKF2_GPS_DELAY order"),
+    "gps_gm_tau_s": (1100.0, "[BM] §7.5.1: 1/k_GPS = 1100 s"),
+    "gps_sigma_ne_m": (0.21, "[BM] §7.5.1: 0.21 m"),
+    "gps_sigma_d_m": (0.40, "[BM] §7.5.1: 0.40 m"),
+    "gps_vel_sigma_mps": (0.05, "[BM] §7.5.1: 0.05 m/s"),
+    "ahrs_sigma_rad": (0.05 * _DEG, "chosen: the VN-100's static 0.05 deg"),
+    "ahrs_gm_sigma_rad": (0.5 * _DEG, "[VN100]: 0.5 deg RMS dynamic"),
+    "ahrs_gm_tau_s": (30.0, "chosen"),
+    "noise_scale": (1.0, "not a sensor value: the sweep's factor"),
+}
+
+
+def test_every_preset_value_is_its_sources() -> None:
+    spec = PRESETS["beard-mclain"]
+    assert set(BEARD_MCLAIN_SOURCES) == {f.name for f in fields(spec)}, "pin every field"
+    for name, (want, source) in BEARD_MCLAIN_SOURCES.items():
+        assert getattr(spec, name) == pytest.approx(want, rel=1e-12), f"{name}: {source}"
+
+
+def test_every_cited_value_is_in_the_presets_docstring() -> None:
+    """The docstring states each sourced number as the code uses it (a changed value with
+    an unchanged citation would lie)."""
+    from autopilot.world.sensors import presets
+
+    doc = presets.__doc__ or ""
+    for phrase in ("0.13 °/s", "0.0025 g", "σ = 0.01 kPa", "σ = 0.002 kPa", "1100 s",
+                   "0.21 m", "0.40 m", "0.05 m/s", "0.012 mbar", "5 Hz", "0.15 s", "0.5°"):
+        assert phrase in doc, phrase
+
+
+# -- the estimator against the truth, in flight (issue #31) ------------------------------------
+
+def _estimator_errors(seed: int, duration_s: float = 40.0) -> dict[str, np.ndarray]:
+    """paper_sensors (realistic sensors, servos, the paper's wind and faults) flown for
+    ``duration_s``: at each tick from 5 s on, the estimate minus the truth (height, climb
+    rate, airspeed, V̇) and the height and airspeed errors over the filter's own σ."""
+    from autopilot.flight.loop import Flight
+    from autopilot.mission.mission import load_mission
+
+    ms = replace(load_mission(REPO / "missions" / "paper_sensors.toml"), duration_s=duration_s,
+                 seed=seed)
+    fl = Flight(ms, "ccntsm-hsmo")
+    est = fl.estimator
+    assert est is not None
+    seen: list[Measurement] = []
+    update = est.update
+
+    def kept(fr: SensorFrame) -> Measurement:
+        seen.append(update(fr))
+        return seen[-1]
+
+    est.update = kept  # type: ignore[method-assign]
+    rows = []
+    while fl.sim.k * fl.dt_s < duration_s:
+        truth = fl.sim.state
+        assert fl.step(), fl.diverged
+        m = seen[-1]
+        if truth.t_s >= 5.0:
+            rows.append((m.h_m - truth.h_m, truth.vd_mps - m.vd_mps, m.v_mps - truth.v_mps,
+                         m.v_dot_mps2 - truth.v_dot_mps2, (m.h_m - truth.h_m) / est.h_sigma_m,
+                         (m.v_mps - truth.v_mps) / est.v_sigma_mps))
+    e = np.array(rows)
+    return {k: e[:, i] for i, k in enumerate(("h", "climb", "v", "v_dot", "h_z", "v_z"))}
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_the_estimate_is_within_its_bounds_of_the_truth_in_flight(seed: int) -> None:
+    """Bounds about twice the RMS measured on seeds 0, 1, 2 (h 0.07–0.17 m, climb rate
+    0.022–0.028 m/s, airspeed 0.043–0.048 m/s, V̇ 0.22–0.23 m/s²).  And the filter's own σ
+    tells the truth within a factor of five: its height error over its σ has an RMS of
+    1.3–3.4 (over-confident: the baro's bias walk is not in its model), its airspeed's
+    1.2–1.3 — an estimator that trusted the baro 100× less states a height σ ~10× too wide
+    (RMS 0.2–0.34) and fails here though its error is no larger."""
+    e = _estimator_errors(seed)
+    rms = {k: float(np.sqrt(np.mean(v * v))) for k, v in e.items()}
+    assert rms["h"] <= 0.35, rms
+    assert rms["climb"] <= 0.06, rms
+    assert rms["v"] <= 0.1, rms
+    assert rms["v_dot"] <= 0.45, rms
+    assert 0.7 <= rms["h_z"] <= 5.0, rms
+    assert 0.7 <= rms["v_z"] <= 5.0, rms

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import functools
 import math
 import os
@@ -86,8 +87,40 @@ def _add_viewer_args(p: argparse.ArgumentParser) -> None:
                    help="Rerun logging rate in simulated Hz (default 50)")
 
 
+#: What a file system says when it cannot take what is written (full, quota, read-only, …).
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO, errno.EROFS,
+                          errno.EACCES, errno.EPERM})
+
+
+def write_failure(exc: OSError, out: Path | None) -> str | None:
+    """The lines that say a write failed and what was saved, or None when ``exc`` is not a
+    failed write of a named file."""
+    if exc.filename is None or exc.errno not in WRITE_ERRNOS:
+        return None
+    lines = [f"flywing: cannot write {exc.filename}: {exc.strerror or exc}"]
+    if out is not None and Path(out).is_dir():
+        kept = sorted(str(p.relative_to(out)) for p in Path(out).rglob("*") if p.is_file()
+                      and str(p) != str(exc.filename))
+        lines.append(f"flywing: saved in {out}: {', '.join(kept) if kept else 'nothing'}; "
+                     f"{Path(exc.filename).name} ends at its last whole block of rows, and "
+                     "no summary.json or report was written")
+    return "\n".join(lines)
+
+
 def cmd_fly(args: argparse.Namespace) -> int:
-    """Fly a mission with one or all controllers and write the results."""
+    """Fly a mission with one or all controllers and write the results; a file system that
+    refuses a write mid-flight (full, read-only) ends it with what was saved (exit 74)."""
+    try:
+        return _fly(args)
+    except OSError as exc:
+        said = write_failure(exc, getattr(args, "resolved_out", None))
+        if said is None:
+            raise
+        print(said, file=sys.stderr)
+        return 74  # EX_IOERR
+
+
+def _fly(args: argparse.Namespace) -> int:
     from autopilot.mission.mission import MissionError, load_mission, with_nav_file
 
     try:
@@ -108,6 +141,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     else:
         flown = mission.controllers
     out = args.out or Path("runs") / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    args.resolved_out = Path(out)
     # Every argument is checked before anything is flown or written.
     if args.seed is not None and args.seed < 0:
         return _usage(f"--seed must be an integer ≥ 0, got {args.seed}")

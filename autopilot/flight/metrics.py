@@ -47,13 +47,16 @@ class Segment:
 
 @dataclass(frozen=True, slots=True)
 class WindowStats:
-    """RMS and max of e_h (m), e_v (m/s) over a window, and settling times (s, None = never)."""
+    """RMS and max of e_h (m), e_v (m/s) over a window, and settling times (s, None = never).
+
+    A window without a tick (``n`` 0: the flight ended or diverged before it) has no figures:
+    its RMS and max are None, never a 0 that reads as perfect tracking."""
 
     n: int
-    e_h_rms_m: float
-    e_h_max_m: float
-    e_v_rms_mps: float
-    e_v_max_mps: float
+    e_h_rms_m: float | None
+    e_h_max_m: float | None
+    e_v_rms_mps: float | None
+    e_v_max_mps: float | None
     settling_h_s: float | None
     settling_v_s: float | None
 
@@ -186,7 +189,7 @@ class OnlineMetrics:
         segs = [s for s in self.segments if t0 <= s.t0 < t1 and s.n > 0]
         n = sum(s.n for s in segs)
         if n == 0:
-            return WindowStats(0, 0.0, 0.0, 0.0, 0.0, None, None)
+            return WindowStats(0, None, None, None, None, None, None)
         return WindowStats(
             n,
             math.sqrt(sum(s.ss_h for s in segs) / n), max(s.max_h for s in segs),

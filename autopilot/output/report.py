@@ -46,12 +46,12 @@ def write_csv(path: Path, result: FlightResult) -> None:
             fh.write(result.schema.csv_line(r))
 
 
-def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(x * x))) if x.size else 0.0
+def _rms(x: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(x * x))) if x.size else None
 
 
-def _amax(x: np.ndarray) -> float:
-    return float(np.max(np.abs(x))) if x.size else 0.0
+def _amax(x: np.ndarray) -> float | None:
+    return float(np.max(np.abs(x))) if x.size else None
 
 
 def _metrics(result: FlightResult) -> OnlineMetrics:
@@ -127,9 +127,10 @@ def summarise(mission: Mission, result: FlightResult) -> dict[str, Any]:
 def expectation_values(
     mission: Mission, result: FlightResult, t: np.ndarray | None = None,
     eh: np.ndarray | None = None, ev: np.ndarray | None = None,
-) -> dict[str, float]:
+) -> dict[str, float | None]:
     """What each numeric [expect] criterion measures: from logged arrays when given
-    (an independent path, used by the tests), else from the online metrics."""
+    (an independent path, used by the tests), else from the online metrics.  None: no tick
+    in the criterion's window."""
     exp = mission.expect_for(result.controller)
     after = float(exp.get("after_s", mission.score_from_s))
     if t is not None and eh is not None and ev is not None:
@@ -150,7 +151,7 @@ def expectation_values(
     }
 
 
-def nav_values(mission: Mission, result: FlightResult) -> dict[str, float]:
+def nav_values(mission: Mission, result: FlightResult) -> dict[str, float | None]:
     """The navigation criteria's measured values (none for a flight without [[nav]])."""
     if result.nav_score is None:
         return {}
@@ -184,7 +185,7 @@ def check_expectations(
     for key, value in expectation_values(mission, result, t, eh, ev).items():
         if key in exp:
             limit = float(exp[key])
-            if empty.get(key, False):  # no tick in the window: nothing to judge, no pass
+            if value is None or empty.get(key, False):  # no tick: nothing to judge, no pass
                 checks[key] = {"limit": limit, "measured": None, "passed": False,
                                "doc": EXPECT_KEYS[key], "note": "no tick in the window"}
                 continue
@@ -192,6 +193,11 @@ def check_expectations(
             checks[key] = {"limit": limit, "measured": value, "passed": ok,
                            "doc": EXPECT_KEYS[key]}
     return checks
+
+
+def figure(x: float | None, digits: int = 4) -> str:
+    """A table's figure: ``—`` where there is none (no tick in its window, or NaN)."""
+    return "—" if x is None or math.isnan(x) else f"{x:.{digits}f}"
 
 
 def write_comparison(path: Path, mission: Mission, summaries: Mapping[str, Mapping[str, Any]]
@@ -209,11 +215,12 @@ def write_comparison(path: Path, mission: Mission, summaries: Mapping[str, Mappi
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, s in summaries.items():
-        outcome = (f"diverged at {s['divergence_time_s']:.3f} s: {s['divergence_cause']}"
+        outcome = (f"**diverged** at {s['divergence_time_s']:.3f} s: {s['divergence_cause']}"
                    if s["diverged"] else "completed")
         lines.append(
-            f"| {name} | {s['e_h_rms_m']:.4f} | {s['e_h_max_m']:.4f} | {s['e_v_rms_mps']:.4f} "
-            f"| {s['e_v_max_mps']:.4f} | {s['saturated_s']:.3f} | {outcome} "
+            f"| {name}{' (diverged)' if s['diverged'] else ''} | {figure(s['e_h_rms_m'])} "
+            f"| {figure(s['e_h_max_m'])} | {figure(s['e_v_rms_mps'])} "
+            f"| {figure(s['e_v_max_mps'])} | {s['saturated_s']:.3f} | {outcome} "
             f"| {'pass' if s['passed'] else 'FAIL'} |"
         )
     events = mission.events()
@@ -233,8 +240,9 @@ def write_comparison(path: Path, mission: Mission, summaries: Mapping[str, Mappi
                 def fmt(x: float | None) -> str:
                     return "never" if x is None else f"{x:.2f}"
                 lines.append(
-                    f"| {name} | {ev['event']} at {ev['t_s']:g} s | {ev['e_h_rms_m']:.4f} "
-                    f"| {ev['e_h_max_m']:.4f} | {ev['e_v_rms_mps']:.4f} | {ev['e_v_max_mps']:.4f} "
+                    f"| {name}{' (diverged)' if s['diverged'] else ''} | {ev['event']} at "
+                    f"{ev['t_s']:g} s | {figure(ev['e_h_rms_m'])} | {figure(ev['e_h_max_m'])} "
+                    f"| {figure(ev['e_v_rms_mps'])} | {figure(ev['e_v_max_mps'])} "
                     f"| {fmt(ev['settling_h_s'])} | {fmt(ev['settling_v_s'])} |"
                 )
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -403,7 +411,8 @@ def write_map(path: Path, mission: Mission, results: Sequence[FlightResult]) -> 
         ax.annotate(str(seq), (e, n), xytext=(4, 4), textcoords="offset points", fontsize=8)
     for i, res in enumerate(results):
         cols = _plot_columns(res, ["x_n_m", "y_e_m"])
-        ax.plot(cols["y_e_m"], cols["x_n_m"], lw=1.0, color=f"C{i % 10}", label=res.controller)
+        ax.plot(cols["y_e_m"], cols["x_n_m"], lw=1.0, color=f"C{i % 10}",
+                label=res.controller + (" (diverged)" if res.diverged else ""))
     ax.plot(0.0, 0.0, "^", color="black", ms=8, label="home")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east of home (m)")

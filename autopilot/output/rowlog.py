@@ -20,10 +20,11 @@ per-row :func:`~autopilot.core.signals.clean_row` for them.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import queue
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -200,6 +201,18 @@ def _compiled_formatter() -> bool:
     return csvformat.COMPILED
 
 
+@contextlib.contextmanager
+def _writing(path: Path) -> Iterator[None]:
+    """Name ``path`` in an OSError that does not name its file (a full disk's ENOSPC on a
+    write or a close names none): the user is told which file could not be written."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+        raise
+
+
 class CsvBlockWriter:
     """Rows to a CSV file in the schema's one format (header first), a block at a time.
 
@@ -217,7 +230,8 @@ class CsvBlockWriter:
 
         self.path = Path(path)
         self._fh = self.path.open("wb")  # closed in close()
-        self._fh.write(schema.csv_header.encode())
+        with _writing(self.path):
+            self._fh.write(schema.csv_header.encode())
         self._row_format = schema.row_format
         self._fmt = BlockFormatter(len(schema), schema.row_format) if _compiled_formatter() \
             else None
@@ -234,13 +248,14 @@ class CsvBlockWriter:
         self._blocks.give_back(block)
 
     def _write_block(self, block: Block, n: int) -> None:
-        if self._fmt is not None:
-            self._fh.write(self._fmt.to_csv(block, n))
-        else:
-            fmt = self._row_format
-            self._fh.write("".join(fmt % tuple(r) for r in block[:n].tolist()).encode())
-        if n < self.block_rows:  # a flushed, partial block: to the file system now
-            self._fh.flush()
+        with _writing(self.path):
+            if self._fmt is not None:
+                self._fh.write(self._fmt.to_csv(block, n))
+            else:
+                fmt = self._row_format
+                self._fh.write("".join(fmt % tuple(r) for r in block[:n].tolist()).encode())
+            if n < self.block_rows:  # a flushed, partial block: to the file system now
+                self._fh.flush()
 
     def _on_block(self, block: Block, n: int) -> None:
         if self._bg is not None:
@@ -261,7 +276,8 @@ class CsvBlockWriter:
                 if self._bg is not None:
                     self._bg.close()
             finally:
-                self._fh.close()
+                with _writing(self.path):
+                    self._fh.close()
 
 
 class ParquetBlockWriter:
@@ -285,8 +301,9 @@ class ParquetBlockWriter:
         self._pa = pa
         self._names = list(schema.names)
         self._schema = pa.schema([(n, pa.float64()) for n in self._names])
-        self._writer: Any = pq.ParquetWriter(str(self.path), self._schema, compression="zstd",
-                                             use_dictionary=False)
+        with _writing(self.path):
+            self._writer: Any = pq.ParquetWriter(str(self.path), self._schema,
+                                                 compression="zstd", use_dictionary=False)
         self._blocks = RowBlocks(len(schema), self._on_block, block_rows)
         self.write = self._blocks.write
         self.write_array = self._blocks.write_array
@@ -296,7 +313,8 @@ class ParquetBlockWriter:
     def _on_block(self, block: Block, n: int) -> None:
         pa = self._pa
         cols = [pa.array(np.ascontiguousarray(block[:n, j])) for j in range(block.shape[1])]
-        self._writer.write_table(pa.Table.from_arrays(cols, schema=self._schema))
+        with _writing(self.path):
+            self._writer.write_table(pa.Table.from_arrays(cols, schema=self._schema))
         self._blocks.give_back(block)
 
     def close(self) -> None:
@@ -307,7 +325,8 @@ class ParquetBlockWriter:
         try:
             self._blocks.close()
         finally:
-            self._writer.close()
+            with _writing(self.path):
+                self._writer.close()
 
 
 class PlotRows:

@@ -184,6 +184,21 @@ class NavigationFilter:
         """Estimated true airspeed (m/s)."""
         return self.x_v[0]
 
+    @property
+    def h_sigma_m(self) -> float:
+        """The filter's own 1σ of its altitude estimate (m), as of its last baro update."""
+        return math.sqrt(float(self._kh.P[0, 0]))
+
+    @property
+    def hdot_sigma_mps(self) -> float:
+        """The filter's own 1σ of its climb-rate estimate (m/s)."""
+        return math.sqrt(float(self._kh.P[1, 1]))
+
+    @property
+    def v_sigma_mps(self) -> float:
+        """The filter's own 1σ of its airspeed estimate (m/s), as of its last pitot update."""
+        return math.sqrt(float(self._kv.P[0, 0]))
+
     def _start(self, fr: SensorFrame) -> None:
         """Height and airspeed from the first samples, the climb rate from the GPS (its
         uncertainty then the GPS's, not the 3 m/s of not knowing it)."""

@@ -95,6 +95,7 @@ def summarise(camp: Campaign, rows: Sequence[Mapping[str, Any]]) -> dict[str, An
         pct = {}
         for m in METRICS:
             vals = np.array([float(r[m]) for r in ok])
+            vals = vals[~np.isnan(vals)]  # a completed run with no tick to score: no figure
             pct[m] = ({f"p{q}": float(np.percentile(vals, q)) for q in PERCENTILES}
                       | {"max": float(vals.max())} if vals.size else None)
         per[c] = {"runs": n, "completed": len(ok), "diverged": len(div),

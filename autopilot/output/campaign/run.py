@@ -78,6 +78,11 @@ def columns(camp: Campaign) -> list[tuple[str, str]]:
     return cols
 
 
+def _nan(x: float | None) -> float:
+    """A figure for a float64 column: NaN for none."""
+    return math.nan if x is None else x
+
+
 def fly_run(task: RunTask, sinks: Sequence[Any] = ()) -> dict[str, Any]:
     """Fly one task in this process and return its row (a Dask task function); ``sinks``
     (a Rerun recording of a replay) see the flight as ``flywing fly``'s do."""
@@ -99,8 +104,9 @@ def fly_run(task: RunTask, sinks: Sequence[Any] = ()) -> dict[str, Any]:
         "sample": task.sample, "controller": task.controller, "seed": task.seed,
         "outcome": r.status.value, "divergence_reason": r.divergence_cause or "",
         "divergence_time_s": r.divergence_time_s if r.diverged else math.nan,
-        "e_h_rms_m": score.e_h_rms_m, "e_h_max_m": score.e_h_max_m,
-        "e_v_rms_mps": score.e_v_rms_mps, "e_v_max_mps": score.e_v_max_mps,
+        # (NaN where the scoring window holds no tick: the flight diverged before it)
+        "e_h_rms_m": _nan(score.e_h_rms_m), "e_h_max_m": _nan(score.e_h_max_m),
+        "e_v_rms_mps": _nan(score.e_v_rms_mps), "e_v_max_mps": _nan(score.e_v_max_mps),
         "saturated_s": r.saturated_s, "longest_saturation_s": r.longest_saturation_s,
         "elevator_tv_rad": met.tv_elevator_rad, "throttle_tv": met.tv_throttle,
         "max_elevator_rate_radps": met.max_elevator_rate_radps,
