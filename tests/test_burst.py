@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from autopilot.core.messages import Measurement
 from autopilot.flight.loop import Flight, run
 from autopilot.mission.mission import Mission, load_mission, parse_mission
 from autopilot.output.rowlog import CsvBlockWriter, PlotRows
@@ -27,7 +26,6 @@ from autopilot.output.runner import ListWriter
 from autopilot.tick import kernel
 from autopilot.tick import step as burst
 from autopilot.world import cxx
-from autopilot.world.envelope import Envelope
 from autopilot.world.plant import MEASURED
 
 REPO = Path(__file__).resolve().parents[1]
@@ -274,64 +272,6 @@ def test_the_switch_and_a_foreign_layout_give_python_ticks_and_a_reason(
     h, why = cxx.handles(fl.plant)
     assert h is not None and why == ""
     assert len(set(h.measured.tolist())) == len(MEASURED)
-
-
-def test_the_measurement_copy_computes_what_the_plant_computes() -> None:
-    """burst._measure (compiled) against FlywingPlant.measure (Python) on random reads, the
-    airspeed-rate filter carried over several calls."""
-    fl = Flight(replace(load_mission(PAPER), duration_s=1.0), "ccntsm-hsmo")
-    plant = fl.plant
-    rng = np.random.default_rng(7)
-    m = np.zeros(burst.M_SIZE)
-    vfilt = np.array(plant._last_v, dtype=np.float64)
-    t = 0.0
-    for i in range(300):
-        raw = rng.normal(size=len(MEASURED)) * 10.0 ** rng.integers(-3, 3, len(MEASURED))
-        t += 0.001 if i % 17 else 0.0  # an unchanged time now and then: the filter holds
-        raw[0] = t
-        plant._meas_getters = tuple((lambda v=v: v) for v in raw.tolist())
-        expected = plant.measure()
-        burst._measure(raw, m, vfilt)
-        got = Measurement(*m.tolist())
-        assert _same([getattr(got, f) for f in burst.M_FIELDS],
-                     [getattr(expected, f) for f in burst.M_FIELDS]), i
-        assert _same(list(vfilt), list(plant._last_v)), i
-
-
-def test_the_envelope_copy_decides_what_the_envelope_decides() -> None:
-    env = Envelope()
-    terrain = 3.0
-    arr = np.array([env.v_min_mps, env.v_max_mps, env.gamma_max_rad, env.alpha_min_rad,
-                    env.alpha_max_rad, terrain, env.h_min_above_terrain_m, env.h_max_m])
-    rng = np.random.default_rng(3)
-    base = dict(h_m=100.0, v_mps=25.0, gamma_rad=0.0, alpha_rad=0.05, q_radps=0.0,
-                throttle_pos=0.5, throttle_rate_ps=0.0)
-    edges = {"h_m": [terrain + 0.5, terrain + 0.49, 5000.0, 5000.01, math.nan],
-             "v_mps": [8.0, 7.99, 60.0, 60.01, math.inf],
-             "gamma_rad": [env.gamma_max_rad, -env.gamma_max_rad * 1.001],
-             "alpha_rad": [env.alpha_min_rad, env.alpha_max_rad, env.alpha_max_rad + 1e-9],
-             "theta_rad": [math.nan]}
-    cases = [dict(base, **{k: v}) for k, vs in edges.items() for v in vs]
-    cases += [dict(base, h_m=float(rng.uniform(0, 6000)), v_mps=float(rng.uniform(0, 70)),
-                   gamma_rad=float(rng.uniform(-1.2, 1.2)),
-                   alpha_rad=float(rng.uniform(-0.4, 0.7))) for _ in range(500)]
-    for c in cases:
-        meas = Measurement(t_s=0.0, **c)
-        vec = np.array([getattr(meas, f) for f in burst.M_FIELDS])
-        assert burst._violates(vec, arr) == (env.violation(meas, terrain) is not None), c
-
-
-def test_hypot2_is_this_pythons_hypot_to_the_bit() -> None:
-    rng = np.random.default_rng(11)
-    a = rng.normal(size=100_000) * 10.0 ** rng.integers(-8, 8, 100_000)
-    b = rng.normal(size=100_000) * 10.0 ** rng.integers(-8, 8, 100_000)
-    pairs = list(zip(a.tolist(), b.tolist(), strict=True))
-    pairs += [(0.0, 0.0), (-0.0, 0.0), (5e-324, 3e-320), (1e-310, -2e-310), (1e308, 1e308),
-              (3.0, -4.0), (math.inf, math.nan), (math.nan, 1.0), (-math.inf, 2.0), (1.0, 0.0)]
-    for x, y in pairs:
-        got, want = burst.hypot2(x, y), math.hypot(x, y)
-        assert got == want or (math.isnan(got) and math.isnan(want)), (x, y, got, want)
-    assert burst.hypot_matches_python()
 
 
 @pytest.mark.slow

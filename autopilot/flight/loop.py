@@ -42,11 +42,11 @@ from autopilot.model.params import params_for
 from autopilot.tick import kernel
 from autopilot.tick import step as burst
 from autopilot.tick.kernel import lateral_law
+from autopilot.tick.plant_terms import M_SIZE
 from autopilot.world import cxx
-from autopilot.world import properties as P  # noqa: N812 - short catalogue alias
 from autopilot.world.envelope import Envelope, FlightEnvelope
 from autopilot.world.estimation import NavigationFilter
-from autopilot.world.plant import MEASURED, FlywingPlant, InitialState
+from autopilot.world.plant import FlywingPlant, InitialState
 from autopilot.world.sensors.base import IdealSensors, SensorModel
 from autopilot.world.sensors.suite import SensorFrame
 from autopilot.world.sim import Simulation
@@ -649,11 +649,6 @@ class _Burst:
             return "a wind term a burst does not know"
         if fl.sim._sensor_faults:
             return "sensor faults are scheduled"
-        if not burst.hypot_matches_python():
-            return "this Python's math.hypot is not the one a burst mirrors (CPython 3.11's)"
-        if tuple(p.name for p in MEASURED) != tuple(getattr(P, n).name
-                                                      for n in burst.RAW_ORDER):
-            return "the plant reads its measurement in another order than a burst"
         handles, why = cxx.handles(fl.plant)
         if handles is None:
             return why
@@ -684,20 +679,16 @@ class _Burst:
                       burst.WIND_HEAD + (i + 1) * burst.WIND_TERM] = (
                 kinds.get(w.kind, burst.WIND_OTHER), w.headwind_mps, w.amplitude_mps,
                 w.omega_radps, w.phase_rad, w.start_s, w.at_s, *w.ned_mps)
-        self.raw = np.zeros(len(MEASURED))
-        self.m = np.zeros(burst.M_SIZE)
-        self.m_prev = np.zeros(burst.M_SIZE)
-        self.vfilt = np.zeros(3)
+        # the plant's own arrays: a burst measures into them in place
+        plant = fl.plant
+        self.raw, self.m, self.vfilt = plant.raw, plant.m_vec, plant.vfilt
+        self.m_prev = np.zeros(M_SIZE)
         self.save = np.zeros(len(self.st) + kernel.OUT_SIZE)
         self.lat = np.zeros(burst.LAT_SIZE)
         self.td = np.zeros(burst.TD_SIZE)
         self.counters = np.zeros(burst.C_SIZE)
-        env, sim = fl.sim.envelope, fl.sim
-        self.env = np.array([env.v_min_mps, env.v_max_mps, env.gamma_max_rad, env.alpha_min_rad,
-                             env.alpha_max_rad, sim.ic.terrain_m, env.h_min_above_terrain_m,
-                             env.h_max_m])
+        self.env = fl.sim.env_vec  # the limits Simulation.violation tests, the same array
         self.rec = np.zeros((0, burst.REC_COLS))
-        self._m_of: Measurement | None = None  # the Measurement self.m holds
         n_cols = len(fl.schema)
         self.rows = np.zeros((0, n_cols))
         self.pend = np.zeros(n_cols)
@@ -745,11 +736,6 @@ class _Burst:
     def load(self, fl: Flight) -> None:
         """The flight's state into the arrays (the measurement only when Python changed it)."""
         sim, ap = fl.sim, fl.autopilot
-        state = sim.state
-        if state is not self._m_of:
-            self.m[:] = [getattr(state, f) for f in burst.M_FIELDS]
-            self._m_of = state
-        self.vfilt[:] = fl.plant._last_v
         self.wind[0], self.wind[1] = fl.plant._az_cos, fl.plant._az_sin  # the headwind's azimuth
         last = sim.scenario._wind_now
         self.wind[3:7] = (math.nan,) * 4 if last is None else (last[0], *last[1])
@@ -806,10 +792,8 @@ class _Burst:
         sim, plant, dt = fl.sim, fl.plant, self.dt
         k_end = k0 + done
         sim.k = k_end
-        plant._raw = self.raw.tolist()
-        plant._last_v = tuple(self.vfilt.tolist())  # type: ignore[assignment]
-        state = sim.state = Measurement(*self.m.tolist())
-        self._m_of = state
+        plant.raw_current = True
+        sim.state = Measurement(*self.m.tolist())
         if self.scheme is not None:
             lon, fl.diag = self.scheme.last_output()
         else:

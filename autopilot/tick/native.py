@@ -58,7 +58,8 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("csvformat", "format_block", ("f8[:, :]", "i8", "u1[:]", "i8[:]", _A, "u1[:, :]")),
     ("step", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
      + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")),
-    ("step", "hypot2", ("f8", "f8")),
+    ("plant_terms", "measure_raw", (_A, _A, _A)),
+    ("plant_terms", "envelope_code", (_A, _A)),
     ("step", "metrics_block", ("f8[:, :]", "i8", "i8", _A, _A, "f8", "f8")),
 )
 #: Exports that release the GIL around the call, as numba's ``nogil=True`` does under the JIT:

@@ -14,36 +14,54 @@ from __future__ import annotations
 
 import math
 import os
-from functools import cache
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.core.units import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
+from autopilot.core.units import FT_TO_M, M_TO_FT
 from autopilot.model.profile import PAPER_V_MPS, paper_altitude
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
-from autopilot.tick.plant_terms import V_DOT_WIND_TAU_S, difference_chain
+from autopilot.tick.plant_terms import (
+    ENV_INSIDE,
+    M_ALPHA,
+    M_BETA,
+    M_GAM,
+    M_H,
+    M_HDD,
+    M_LAT,
+    M_LON,
+    M_P,
+    M_PHI,
+    M_PSI,
+    M_Q,
+    M_R,
+    M_RHO,
+    M_T,
+    M_THETA,
+    M_THR,
+    M_THRD,
+    M_V,
+    M_VD,
+    M_VDOT,
+    M_VE,
+    M_VN,
+    difference_chain,
+    envelope_code,
+    measure_raw,
+)
 from autopilot.tick.tecs import pitch_rate_step, tecs_inputs_ok
 
 Vec = NDArray[np.float64]
 
 # --- layouts (Python fills and reads these by name: autopilot.flight.loop) ---
-#: The measurement vector: Measurement's fields in its order.
-M_FIELDS = ("t_s", "h_m", "v_mps", "gamma_rad", "alpha_rad", "q_radps", "throttle_pos",
-            "throttle_rate_ps", "theta_rad", "phi_rad", "psi_rad", "p_radps", "r_radps",
-            "beta_rad", "rho_kgm3", "lat_rad", "lon_rad", "vn_mps", "ve_mps", "vd_mps",
-            "h_ddot_mps2", "v_dot_mps2")
-M_SIZE = len(M_FIELDS)
-_MT, _MH, _MV, _MGAM, _MALPHA, _MQ, _MTHR, _MTHRD, _MTHETA, _MPHI, _MPSI = range(11)
-_MP, _MR, _MBETA, _MRHO, _MLAT, _MLON, _MVN, _MVE, _MVD, _MHDD, _MVDOT = range(11, 22)
-
-#: The raw reads, in FlywingPlant's MEASURED order (checked in autopilot.flight.loop).
-RAW_ORDER = ("SIM_TIME", "H_SL", "VT", "VN", "VE", "VD", "TOTAL_WIND_N", "TOTAL_WIND_E",
-             "TOTAL_WIND_D", "ALPHA", "Q", "THROTTLE_POS", "THROTTLE_RATE", "THETA", "PHI", "PSI",
-             "P", "R", "BETA", "RHO", "LAT", "LON", "ACC_PILOT_X", "ACC_PILOT_Y", "ACC_PILOT_Z",
-             "GRAVITY")
+#: The measurement's and the raw reads' layouts are plant_terms' (the plant measures into the
+#: same arrays).
+_MT, _MH, _MV, _MGAM, _MALPHA, _MQ, _MTHR, _MTHRD, _MTHETA, _MPHI, _MPSI = (
+    M_T, M_H, M_V, M_GAM, M_ALPHA, M_Q, M_THR, M_THRD, M_THETA, M_PHI, M_PSI)
+_MP, _MR, _MBETA, _MRHO, _MLAT, _MLON, _MVN, _MVE, _MVD, _MHDD, _MVDOT = (
+    M_P, M_R, M_BETA, M_RHO, M_LAT, M_LON, M_VN, M_VE, M_VD, M_HDD, M_VDOT)
 
 #: Wind: [cos az, sin az, number of terms, the wind last written (headwind, n, e, d; NaN: none),
 #: then WIND_TERM values a term].
@@ -59,8 +77,6 @@ TD_SIZE = 15
 #: Counters: saturated ticks, current saturated run, longest run, guard ticks, why it stopped.
 C_SAT, C_RUN, C_LONGEST, C_GUARD, C_REASON = 0, 1, 2, 3, 4
 C_SIZE = 6
-#: Envelope: v min, v max, |γ| max, α min, α max, terrain, h min above terrain, h max.
-ENV_SIZE = 8
 #: What each flown tick leaves for the metrics: t, e_h, e_v, δe, δt (the state after it).
 REC_COLS = 5
 
@@ -110,106 +126,6 @@ else:  # native (the module holds the compiled burst) or interpreted (no bursts)
 _paper_h = paper_altitude  # (H_d, Ḣ_d); V_d = PAPER_V_MPS, every higher derivative 0
 _chain = difference_chain
 _pitch_step, _tecs_ok = pitch_rate_step, tecs_inputs_ok
-
-
-def _dl_mul(x: float, y: float) -> tuple[float, float]:
-    """x·y as an unevaluated sum hi + lo (Dekker's product with Veltkamp's split)."""
-    t = x * 134217729.0  # 2**27 + 1
-    xh = t - (t - x)
-    xl = x - xh
-    t = y * 134217729.0
-    yh = t - (t - y)
-    yl = y - yh
-    p = xh * yh
-    q = xh * yl + xl * yh
-    z = p + q
-    return z, p - z + q + xl * yl
-
-
-def hypot2(a: float, b: float) -> float:
-    """√(a² + b²) exactly as CPython 3.11's ``math.hypot(a, b)`` computes it (its
-    ``vector_norm``: lossless scaling and squaring, a differential correction), so that a burst
-    and :meth:`FlywingPlant.measure` agree to the bit; the C library's ``hypot`` differs from
-    it in the last bit now and then.  :func:`hypot_matches_python` checks this Python's."""
-    a, b = abs(a), abs(b)
-    mx = max(a, b)
-    if math.isinf(mx):
-        return mx
-    if math.isnan(a) or math.isnan(b):
-        return math.nan
-    if mx == 0.0:
-        return mx
-    tiny = 2.2250738585072014e-308  # DBL_MIN
-    _, e = math.frexp(mx)
-    if e < -1023:  # subnormal: CPython scales to normal numbers first
-        a, b, mx = a / tiny, b / tiny, mx / tiny
-        _, e = math.frexp(mx)
-        outer = tiny
-    else:
-        outer = 1.0
-    scale = math.ldexp(1.0, -e)
-    csum, frac1, frac2 = 1.0, 0.0, 0.0
-    for x in (a * scale, b * scale):
-        hi, lo = _dl_mul(x, x)
-        s = csum + hi
-        frac2 += hi - (s - csum)
-        csum = s
-        frac1 += lo
-    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
-    hi, lo = _dl_mul(-h, h)
-    s = csum + hi
-    frac2 += hi - (s - csum)
-    csum = s
-    frac1 += lo
-    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
-    return outer * (h / scale)
-
-
-def _measure(raw: Vec, m: Vec, vfilt: Vec) -> None:
-    """(mirror of FlywingPlant.measure) The measurement from the raw reads into ``m``;
-    ``vfilt`` = the airspeed-rate filter's (t, V, wind's dV/dt)."""
-    f = FT_TO_M
-    t = raw[0]
-    vn, ve, vd = raw[3] * f, raw[4] * f, raw[5] * f
-    an, ae, ad = vn - raw[6] * f, ve - raw[7] * f, vd - raw[8] * f
-    v = raw[2] * f
-    alpha, theta, phi, beta = raw[9], raw[13], raw[14], raw[18]
-    fx, fy, fz, grav = raw[22], raw[23], raw[24], raw[25]
-    ct = math.cos(theta)
-    down = -math.sin(theta) * fx + math.sin(phi) * ct * fy + math.cos(phi) * ct * fz
-    h_ddot = -(down + grav) * f
-    gam_air = math.atan2(-ad, hypot2(an, ae))
-    cb = math.cos(beta)
-    along = fx * math.cos(alpha) * cb + fy * math.sin(beta) + fz * math.sin(alpha) * cb
-    a_w = along * f - grav * f * math.sin(gam_air)
-    last_t, last_v, wind_part = vfilt[0], vfilt[1], vfilt[2]
-    if t > last_t:
-        if math.isfinite(last_v):
-            dt = t - last_t
-            wind_part += ((v - last_v) / dt - a_w - wind_part) * min(1.0, dt / V_DOT_WIND_TAU_S)
-        vfilt[0], vfilt[1], vfilt[2] = t, v, wind_part
-    m[_MT], m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ] = t, raw[1] * f, v, gam_air, alpha, \
-        raw[10]
-    m[_MTHR], m[_MTHRD], m[_MTHETA], m[_MPHI], m[_MPSI] = raw[11], raw[12], theta, phi, raw[15]
-    m[_MP], m[_MR], m[_MBETA], m[_MRHO] = raw[16], raw[17], beta, raw[19] * SLUGFT3_TO_KGM3
-    m[_MLAT], m[_MLON], m[_MVN], m[_MVE], m[_MVD] = raw[20], raw[21], vn, ve, vd
-    m[_MHDD], m[_MVDOT] = h_ddot, a_w + wind_part
-
-
-def _violates(m: Vec, env: Vec) -> bool:
-    """(mirror of Envelope.violation) Whether the state ``m`` is outside the envelope."""
-    if not math.isfinite(m[_MH] + m[_MV] + m[_MGAM] + m[_MALPHA] + m[_MQ] + m[_MTHR]
-                         + m[_MTHRD] + m[_MTHETA] + m[_MPHI]):
-        return True
-    if not env[0] <= m[_MV] <= env[1]:
-        return True
-    if abs(m[_MGAM]) > env[2]:
-        return True
-    if not env[3] <= m[_MALPHA] <= env[4]:
-        return True
-    if m[_MH] < env[5] + env[6]:
-        return True
-    return m[_MH] > env[7]
 
 
 def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
@@ -392,12 +308,12 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             return i
         for j in range(meas_nodes.shape[0]):
             raw[j] = cxx_get(fns[1], meas_nodes[j])
-        _measure(raw, m, vfilt)
+        measure_raw(raw, m, vfilt)
         t1 = (k + 1) * dt
         h1, _ = _paper_h(t1)
         rec[i, 0], rec[i, 1], rec[i, 2], rec[i, 3], rec[i, 4] = (
             t1, m[_MH] - h1, m[_MV] - PAPER_V_MPS, de, dthr)
-        if _violates(m, env):
+        if envelope_code(m, env) != ENV_INSIDE:
             counters[C_REASON] = STOP_DIVERGED
             return i + 1
         if log_every > 0 and (k + 1) % log_every == 0 and i < n - 1:
@@ -450,17 +366,12 @@ def metrics_block(rec: Any, i0: int, i1: int, seg: Vec, rates: Vec, band_h: floa
 _fly_burst_py, _metrics_block_py = fly_burst, metrics_block
 if COMPILED == "native":
     fly_burst = _compile_any(fly_burst)
-    hypot2 = _compile_any(hypot2)
     metrics_block = _compile_any(metrics_block)
 elif COMPILED == "jit":
     from numba import njit
 
-    _dl_mul = njit(_dl_mul)
-    hypot2 = njit(hypot2)
     _paper_h = njit(paper_altitude)
     _chain = njit(difference_chain)
-    _measure = njit(_measure)
-    _violates = njit(_violates)
     _row = njit(_row)
     _write_wind = njit(_write_wind)
     _pitch_step = njit(pitch_rate_step)
@@ -469,18 +380,6 @@ elif COMPILED == "jit":
     fly_burst = njit(nogil=True)(fly_burst)
     metrics_block = njit(metrics_block)
 
-
-
-@cache
-def hypot_matches_python() -> bool:
-    """Whether :func:`hypot2` (as this process runs it) gives ``math.hypot``'s bits on 4096
-    pseudo-random pairs of the magnitudes a flight's velocities have (another CPython's hypot
-    would differ somewhere: then no bursts, autopilot.flight.loop)."""
-    rng = np.random.default_rng(20261218)
-    a = rng.uniform(-60.0, 60.0, 4096) * 10.0 ** rng.integers(-4, 2, 4096)
-    b = rng.uniform(-60.0, 60.0, 4096) * 10.0 ** rng.integers(-7, 2, 4096)
-    return all(hypot2(x, y) == math.hypot(x, y) for x, y in zip(a.tolist(), b.tolist(),
-                                                                 strict=True))
 
 
 #: Whether bursts are flown in this process: with the native module; on numba's JIT only when

@@ -5,8 +5,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+import numpy as np
+from numpy.typing import NDArray
+
 from autopilot.core.messages import Measurement
 from autopilot.core.parameters import ENVELOPE_PARAMS
+from autopilot.tick.plant_terms import (
+    ENV_AIRSPEED,
+    ENV_ALPHA,
+    ENV_GAMMA,
+    ENV_GROUND,
+    ENV_INSIDE,
+    ENV_NONFINITE,
+    M_ALPHA,
+    M_FIELDS,
+    M_GAM,
+    M_H,
+    M_V,
+    envelope_code,
+)
+
+Vec = NDArray[np.float64]
 
 #: The ENV_* parameters ground stations see, and the FlightEnvelope field each sets.
 ENVELOPE_FIELDS: dict[str, str] = {
@@ -29,22 +48,39 @@ class Envelope:
     h_min_above_terrain_m: float = 0.5
     h_max_m: float = 5000.0
 
+    def vector(self, terrain_m: float) -> Vec:
+        """These limits as :func:`autopilot.tick.plant_terms.envelope_code` reads them, over
+        terrain at ``terrain_m``."""
+        return np.array([self.v_min_mps, self.v_max_mps, self.gamma_max_rad, self.alpha_min_rad,
+                         self.alpha_max_rad, terrain_m, self.h_min_above_terrain_m,
+                         self.h_max_m])
+
     def violation(self, m: Measurement, terrain_m: float) -> str | None:
         """None inside the envelope, else the cause in words."""
-        if not math.isfinite(m.h_m + m.v_mps + m.gamma_rad + m.alpha_rad + m.q_radps
-                             + m.throttle_pos + m.throttle_rate_ps + m.theta_rad + m.phi_rad):
+        return self.violation_of(np.array([getattr(m, f) for f in M_FIELDS]),
+                                 self.vector(terrain_m))
+
+    def violation_of(self, m: Vec, env: Vec) -> str | None:
+        """:meth:`violation` of a measurement vector (:data:`~autopilot.tick.plant_terms.M_FIELDS`)
+        against :meth:`vector`'s limits: the one test a burst runs too."""
+        code = envelope_code(m, env)
+        if code == ENV_INSIDE:
+            return None
+        return self.cause(code, m)
+
+    def cause(self, code: int, m: Vec) -> str:
+        """The words for :func:`~autopilot.tick.plant_terms.envelope_code`'s ``code`` on ``m``."""
+        if code == ENV_NONFINITE:
             return "non-finite state"
-        if not self.v_min_mps <= m.v_mps <= self.v_max_mps:
-            return f"airspeed {m.v_mps:.2f} m/s outside [{self.v_min_mps}, {self.v_max_mps}]"
-        if abs(m.gamma_rad) > self.gamma_max_rad:
-            return f"flight-path angle {math.degrees(m.gamma_rad):.1f} deg beyond ±60"
-        if not self.alpha_min_rad <= m.alpha_rad <= self.alpha_max_rad:
-            return f"angle of attack {math.degrees(m.alpha_rad):.1f} deg outside [-20, 35]"
-        if m.h_m < terrain_m + self.h_min_above_terrain_m:
-            return f"altitude {m.h_m:.2f} m: ground contact"
-        if m.h_m > self.h_max_m:
-            return f"altitude {m.h_m:.1f} m above {self.h_max_m} m"
-        return None
+        if code == ENV_AIRSPEED:
+            return f"airspeed {m[M_V]:.2f} m/s outside [{self.v_min_mps}, {self.v_max_mps}]"
+        if code == ENV_GAMMA:
+            return f"flight-path angle {math.degrees(m[M_GAM]):.1f} deg beyond ±60"
+        if code == ENV_ALPHA:
+            return f"angle of attack {math.degrees(m[M_ALPHA]):.1f} deg outside [-20, 35]"
+        if code == ENV_GROUND:
+            return f"altitude {m[M_H]:.2f} m: ground contact"
+        return f"altitude {m[M_H]:.1f} m above {self.h_max_m} m"
 
 
 @dataclass(frozen=True, slots=True)

@@ -37,11 +37,10 @@ import jsbsim
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.core.frames import air_path_specific_force, down_specific_force
 from autopilot.core.messages import Command, Measurement, Truth
 from autopilot.core.units import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
 from autopilot.model.params import AircraftParams
-from autopilot.tick.plant_terms import V_DOT_WIND_TAU_S
+from autopilot.tick.plant_terms import M_SIZE, RAW_ORDER, RAW_SIZE, measure_raw, vfilt_reset
 from autopilot.world import properties as P  # noqa: N812 - short catalogue alias
 
 AIRCRAFT = "flywing"
@@ -178,7 +177,12 @@ class FlywingPlant:
         self._set_azimuth(0.0)
         self._home = (0.0, 0.0, 0.0)
         self._initialised = False
-        self._last_v = (-math.inf, math.nan, 0.0)  # (t_s, V, wind's dV/dt) of the last measure()
+        #: The V̇ filter's state (autopilot.tick.plant_terms.VFILT_SIZE), the raw reads of
+        #: the last measure() and the measurement it made (M_FIELDS): arrays a burst flies on
+        #: in place.
+        self.vfilt = vfilt_reset()
+        self.raw = np.zeros(RAW_SIZE)
+        self.m_vec = np.zeros(M_SIZE)
 
     def _load(self) -> None:
         """A new JSBSim instance with the planet and the aircraft (about 2 ms)."""
@@ -209,11 +213,10 @@ class FlywingPlant:
         self._eff_getters = tuple(self._node[p.name].get_double_value for p in
                                   (P.ELEVATOR_EFF, P.THROTTLE_EFF))
         self._sf_getters = tuple(self._node[p.name].get_double_value for p in _SPECIFIC_FORCE)
-        #: The values measure() read (in MEASURED's order) while no JSBSim frame has run
-        #: since; None otherwise.  truth() and specific_force() take what they share with
-        #: it from here: those properties change only in run(), so a second read would
-        #: return the same floats.
-        self._raw: list[float] | None = None
+        #: Whether ``raw`` holds what measure() read with no JSBSim frame run since.
+        #: truth() and specific_force() take what they share with it from there: those
+        #: properties change only in run(), so a second read would return the same floats.
+        self.raw_current = False
         self._cmd_setters = tuple(self._node[p.name].set_double_value for p in
                                   (P.ELEVATOR_CMD, P.THROTTLE_CMD, P.AILERON_CMD, P.RUDDER_CMD))
         self._wind_setters = tuple(self._node[p.name].set_double_value for p in
@@ -330,7 +333,7 @@ class FlywingPlant:
         self._set(P.THROTTLE_RATE, ic.throttle_rate_ps)
         self._home = (ic.lat_rad, ic.lon_rad, ic.terrain_m)
         self._initialised = True
-        self._last_v = (-math.inf, math.nan, 0.0)
+        self.vfilt[:] = vfilt_reset()
         return self.measure()
 
     @property
@@ -425,7 +428,7 @@ class FlywingPlant:
             raise RuntimeError("call reset() before step()")
         if cmd is not None:
             self.set_command(cmd)
-        self._raw = None
+        self.raw_current = False
         run = self._fdm.run
         for _ in range(n_steps):
             if not run():
@@ -434,46 +437,20 @@ class FlywingPlant:
 
     def advance(self, n_steps: int = 1) -> None:
         """Advance by ``n_steps`` without building a measurement (hot loops, benchmarks)."""
-        self._raw = None
+        self.raw_current = False
         run = self._fdm.run
         for _ in range(n_steps):
             run()
 
     def measure(self) -> Measurement:
-        """The autopilot's measurement at the current time, SI units.
-
-        Ḧ is the inertial vertical acceleration from the specific force and gravity.  V̇ is
-        what perfect sensors give: its inertial share (the specific force along the
-        air-relative velocity, less gravity's) exactly, plus the wind's share — seen only
-        in the airspeed itself — through a first-order filter of V_DOT_WIND_TAU_S (an
-        air-data computer does not differentiate turbulence raw; the flight's estimator
-        with real sensors does the same with its gust state).
-        """
-        raw = self._raw = [g() for g in self._meas_getters]
-        (t, h, vt, vn, ve, vd, wn, we, wd, alpha, q, thr, thr_rate, theta, phi, psi, p, r, beta,
-         rho, lat, lon, fx, fy, fz, grav) = raw
-        f = FT_TO_M
-        vn, ve, vd = vn * f, ve * f, vd * f
-        an, ae, ad = vn - wn * f, ve - we * f, vd - wd * f
-        v = vt * f
-        h_ddot = -(down_specific_force(phi, theta, fx, fy, fz) + grav) * f
-        gam_air = math.atan2(-ad, math.hypot(an, ae))  # CPython's hypot: see burst.hypot2
-        # the inertial share of dV/dt: specific force along the air-relative velocity
-        a_w = (air_path_specific_force(alpha, beta, fx, fy, fz) * f
-               - grav * f * math.sin(gam_air))
-        last_t, last_v, wind_part = self._last_v
-        if t > last_t:
-            if math.isfinite(last_v):
-                dt = t - last_t
-                wind_part += ((v - last_v) / dt - a_w - wind_part) * min(
-                    1.0, dt / V_DOT_WIND_TAU_S)
-            self._last_v = (t, v, wind_part)
-        v_dot = a_w + wind_part
-        return Measurement(
-            t, h * f, v, gam_air, alpha, q, thr, thr_rate,
-            theta, phi, psi, p, r, beta, rho * SLUGFT3_TO_KGM3, lat, lon, vn, ve, vd, h_ddot,
-            v_dot,
-        )
+        """The autopilot's measurement at the current time, SI units: JSBSim's properties
+        read into :attr:`raw` and turned into a measurement by
+        :func:`autopilot.tick.plant_terms.measure_raw` (Ḧ from the specific force and gravity,
+        V̇ with its wind share filtered; see there), the one a burst computes too."""
+        self.raw[:] = [g() for g in self._meas_getters]
+        self.raw_current = True
+        measure_raw(self.raw, self.m_vec, self.vfilt)
+        return Measurement(*self.m_vec.tolist())
 
     def set_servo_model(self, servo: bool) -> None:
         """Surfaces through the servo model (lag, rate limit, deadband) or ideal (the paper)."""
@@ -482,9 +459,9 @@ class FlywingPlant:
     def specific_force(self) -> tuple[float, float, float]:
         """The specific force at the pilot point, body axes (m/s²): what an accelerometer
         there reads (total non-gravitational force / mass; level flight: z ≈ −g)."""
-        raw = self._raw
-        if raw is not None:  # what measure() read, no frame since
-            return (raw[_I_FX] * FT_TO_M, raw[_I_FX + 1] * FT_TO_M, raw[_I_FX + 2] * FT_TO_M)
+        if self.raw_current:  # what measure() read, no frame since
+            fx, fy, fz = self.raw[_I_FX:_I_FX + 3].tolist()
+            return (fx * FT_TO_M, fy * FT_TO_M, fz * FT_TO_M)
         x, y, z = [g() * FT_TO_M for g in self._sf_getters]
         return (x, y, z)
 
@@ -496,10 +473,11 @@ class FlywingPlant:
 
     def truth(self) -> Truth:
         """Wind, faults and local gravity (for logging and tests only)."""
-        raw = self._raw
-        if raw is not None:  # the wind, ψ and gravity as measure() read them, no frame since
-            wn, we, wd, psi, grav = (raw[_I_WN], raw[_I_WN + 1], raw[_I_WN + 2], raw[_I_PSI],
-                                     raw[_I_GRAV])
+        if self.raw_current:  # the wind, ψ and gravity as measure() read them, no frame since
+            raw = self.raw
+            wn, we, wd, psi, grav = (float(raw[_I_WN]), float(raw[_I_WN + 1]),
+                                     float(raw[_I_WN + 2]), float(raw[_I_PSI]),
+                                     float(raw[_I_GRAV]))
         else:
             wn, we, wd, psi, grav = [g() for g in self._truth_getters]
         e_eff, t_eff = self.effectiveness()
@@ -526,13 +504,8 @@ class FlywingPlant:
 
 
 _ALL_PROPS = [v for v in vars(P).values() if isinstance(v, P.Prop)]
-#: What measure() reads, in its order (positional construction of Measurement).
-MEASURED = (
-    P.SIM_TIME, P.H_SL, P.VT, P.VN, P.VE, P.VD, P.TOTAL_WIND_N, P.TOTAL_WIND_E,
-    P.TOTAL_WIND_D, P.ALPHA, P.Q, P.THROTTLE_POS, P.THROTTLE_RATE, P.THETA, P.PHI, P.PSI,
-    P.P, P.R, P.BETA, P.RHO, P.LAT, P.LON, P.ACC_PILOT_X, P.ACC_PILOT_Y, P.ACC_PILOT_Z,
-    P.GRAVITY,
-)
+#: What measure() reads, in the order autopilot.tick.plant_terms.measure_raw takes it.
+MEASURED = tuple(getattr(P, name) for name in RAW_ORDER)
 #: What truth() reads when measure()'s values are stale, in its order.
 _TRUTH = (P.TOTAL_WIND_N, P.TOTAL_WIND_E, P.TOTAL_WIND_D, P.PSI, P.GRAVITY)
 _SPECIFIC_FORCE = (P.ACC_PILOT_X, P.ACC_PILOT_Y, P.ACC_PILOT_Z)

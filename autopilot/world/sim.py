@@ -140,6 +140,8 @@ class Simulation:
         self._sensor_faults = list(world.sensors.faults)
         self.envelope = envelope or Envelope()
         self.ic = world.initial
+        #: The envelope's limits over this flight's terrain, as its compiled test reads them.
+        self.env_vec = self.envelope.vector(self.ic.terrain_m)
         self.scenario = Scenario(world.wind, world.faults)
         self._event: EventFn = event or (lambda _text, _level: None)
         self.plant = FlywingPlant(params, dt_s=self.dt_s)
@@ -185,7 +187,8 @@ class Simulation:
 
     def violation(self) -> str | None:
         """None while the true state is inside the envelope, else the cause in words."""
-        return self.envelope.violation(self.state, self.ic.terrain_m)
+        # the plant's measurement vector is the state's (both are its last measure())
+        return self.envelope.violation_of(self.plant.m_vec, self.env_vec)
 
     def position_ne(self, m: Measurement) -> tuple[float, float]:
         """Position north and east of home (m), flat-earth about home on the planet's sphere.

@@ -1,0 +1,231 @@
+"""A small mutation tester: does the suite notice when the code is wrong?
+
+For each target file it makes mutants — one small change each, of the kinds a slip of the
+hand makes: a comparison loosened or flipped (``<`` → ``<=``, ``==`` → ``!=``), an arithmetic
+operator swapped (``+`` ↔ ``-``, ``*`` ↔ ``/``), a sign dropped (``-x`` → ``x``), a number
+changed (an integer + 1, a float × 1.5, a zero → 1), ``and`` ↔ ``or``, a condition negated —
+picks a fixed, evenly spread sample of them (seeded), and runs the target's tests against
+each on a copy of the repository (``git archive HEAD``: the working tree is never touched).
+A mutant is *killed* when a test fails (or the run times out), *survives* when every test
+passes.  Survivors are printed for a person to judge: some are equivalent (no behaviour
+changes) or harmless, some are missing tests.
+
+    python tools/mutate.py                      # every target, the default sample
+    python tools/mutate.py --per-file 4 --only tick/kernel.py
+    python tools/mutate.py --report docs/mutation.md
+
+Why not mutmut: mutmut 3 rewrites every function of a module into trampolines to switch
+mutants at run time, which numba cannot compile (the tick parts are numba functions) and
+which subprocess-spawning tests bypass; a copy per run and a plain file rewrite work with
+both, at the cost of a pytest start per mutant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+
+#: Target file (relative to the repository) → the tests that should notice a mutant of it.
+TARGETS: dict[str, tuple[str, ...]] = {
+    "autopilot/tick/kernel.py": ("tests/test_laws.py", "tests/test_hsmo.py", "tests/test_eso.py",
+                                 "tests/test_lateral.py", "tests/test_kernel.py",
+                                 "tests/test_scheme.py", "tests/test_reference.py"),
+    "autopilot/tick/tecs.py": ("tests/test_tecs.py",),
+    "autopilot/tick/plant_terms.py": ("tests/test_observer_truth.py", "tests/test_sim_loop.py",
+                                      "tests/test_plant_fidelity.py"),
+    "autopilot/world/estimation.py": ("tests/test_sensors.py",),
+    "autopilot/guidance/navigator.py": ("tests/test_navigation.py",),
+    "autopilot/guidance/l1.py": ("tests/test_navigation.py",),
+    "mavlink_bridge/mission.py": ("tests/test_bridge_mission.py",),
+    "mavlink_bridge/setpoints.py": ("tests/test_bridge_units.py", "tests/test_bridge_udp.py",
+                                    "tests/test_bridge_abuse.py"),
+    "mavlink_bridge/telemetry.py": ("tests/test_bridge_units.py", "tests/test_bridge_udp.py"),
+}
+#: The default sample per target file.
+PER_FILE = 8
+
+
+@dataclass(frozen=True)
+class Mutant:
+    """One change: in ``file`` at ``line``:``col``, ``what`` (e.g. '< → <=')."""
+
+    file: str
+    index: int  # among the file's candidates, in source order
+    line: int
+    col: int
+    what: str
+
+
+_CMP = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq,
+        ast.NotEq: ast.Eq}
+_BIN = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult}
+_SYM = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!=",
+        ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
+
+
+def _in_functions(tree: ast.Module) -> Iterator[ast.AST]:
+    """Nodes inside function bodies (module-level tables and docstrings are not mutated:
+    their tests are of another kind), docstrings and type annotations excluded."""
+    skip: set[int] = set()
+    for fn in ast.walk(tree):
+        if isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
+            body = fn.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                skip.add(id(body[0].value))
+            for a in [*fn.args.args, *fn.args.kwonlyargs, *fn.args.posonlyargs]:
+                if a.annotation is not None:
+                    skip |= {id(n) for n in ast.walk(a.annotation)}
+            if fn.returns is not None:
+                skip |= {id(n) for n in ast.walk(fn.returns)}
+            for stmt in body:
+                for n in ast.walk(stmt):
+                    if isinstance(n, ast.AnnAssign):
+                        skip |= {id(m) for m in ast.walk(n.annotation)}
+                    if id(n) not in skip:
+                        yield n
+
+
+def candidates(tree: ast.Module) -> list[tuple[ast.AST, str, str]]:
+    """(node, kind, description) of every mutable spot, in source order."""
+    seen: set[int] = set()
+    out = []
+    for n in _in_functions(tree):
+        if id(n) in seen:
+            continue
+        seen.add(id(n))
+        if isinstance(n, ast.Compare) and type(n.ops[0]) in _CMP:
+            op = type(n.ops[0])
+            out.append((n, "cmp", f"{_SYM[op]} → {_SYM[_CMP[op]]}"))
+        elif isinstance(n, ast.BinOp) and type(n.op) in _BIN:
+            op = type(n.op)
+            out.append((n, "bin", f"{_SYM[op]} → {_SYM[_BIN[op]]}"))
+        elif isinstance(n, ast.UnaryOp) and isinstance(n.op, ast.USub):
+            out.append((n, "neg", "-x → x"))
+        elif isinstance(n, ast.BoolOp):
+            out.append((n, "bool", "and → or" if isinstance(n.op, ast.And) else "or → and"))
+        elif isinstance(n, ast.If):
+            out.append((n, "if", "if c → if not c"))
+        elif (isinstance(n, ast.Constant) and type(n.value) in (int, float)
+              and not isinstance(n.value, bool)):
+            v = n.value
+            new = v + 1 if isinstance(v, int) else (1.0 if v == 0.0 else v * 1.5)
+            out.append((n, "num", f"{v!r} → {new!r}"))
+    out.sort(key=lambda c: (getattr(c[0], "lineno", 0), getattr(c[0], "col_offset", 0)))
+    return out
+
+
+def mutate_source(src: str, index: int) -> tuple[str, Mutant]:
+    """The source with candidate ``index`` mutated (``ast.unparse``: formatting is lost,
+    behaviour is not)."""
+    tree = ast.parse(src)
+    node, kind, what = candidates(tree)[index]
+    if kind == "cmp":
+        node.ops[0] = _CMP[type(node.ops[0])]()  # type: ignore[attr-defined]
+    elif kind == "bin":
+        node.op = _BIN[type(node.op)]()  # type: ignore[attr-defined]
+    elif kind == "neg":
+        node.op = ast.UAdd()  # type: ignore[attr-defined]
+    elif kind == "bool":
+        node.op = ast.Or() if isinstance(node.op, ast.And) else ast.And()  # type: ignore
+    elif kind == "if":
+        node.test = ast.UnaryOp(ast.Not(), node.test)  # type: ignore[attr-defined]
+    else:
+        v = node.value  # type: ignore[attr-defined]
+        node.value = v + 1 if isinstance(v, int) else (1.0 if v == 0.0 else v * 1.5)  # type: ignore
+    ast.fix_missing_locations(tree)
+    m = Mutant("", index, getattr(node, "lineno", 0), getattr(node, "col_offset", 0), what)
+    return ast.unparse(tree), m
+
+
+def sample(n_candidates: int, k: int, seed: int) -> list[int]:
+    """k indices spread over the file: one drawn at random from each of k equal strata."""
+    if k >= n_candidates:
+        return list(range(n_candidates))
+    rng = random.Random(seed)
+    edges = [round(i * n_candidates / k) for i in range(k + 1)]
+    return [rng.randrange(edges[i], edges[i + 1]) for i in range(k)]
+
+
+def run_tests(copy: Path, tests: tuple[str, ...], timeout_s: float) -> tuple[str, float, str]:
+    """('killed' | 'survived' | 'timeout', seconds, the last line of pytest's output)."""
+    env = dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1")
+    t0 = time.perf_counter()
+    try:
+        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
+                            "-m", "not slow", *tests], cwd=copy, env=env, capture_output=True,
+                           text=True, timeout=timeout_s, check=False)
+    except subprocess.TimeoutExpired:
+        return "timeout", time.perf_counter() - t0, ""
+    last = (r.stdout.strip().splitlines() or [""])[-1]
+    return ("survived" if r.returncode == 0 else "killed"), time.perf_counter() - t0, last
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--per-file", type=int, default=PER_FILE)
+    ap.add_argument("--seed", type=int, default=31)
+    ap.add_argument("--only", action="append", default=[],
+                    help="a target (relative to autopilot/ or the repository); repeatable")
+    ap.add_argument("--results", type=Path, default=Path("runs/mutation.jsonl"),
+                    help="one JSON line per mutant, appended as they finish")
+    ap.add_argument("--timeout", type=float, default=900.0, help="per mutant run (s)")
+    args = ap.parse_args(argv)
+    targets = {f: t for f, t in TARGETS.items()
+               if not args.only or any(f.endswith(o) for o in args.only)}
+    work = Path(tempfile.mkdtemp(prefix="flywing-mutate-"))
+    copy = work / "repo"
+    copy.mkdir()
+    subprocess.run(f"git archive HEAD | tar -x -C {copy}", shell=True, cwd=REPO, check=True)
+    args.results.parent.mkdir(parents=True, exist_ok=True)
+    done = {(r["file"], r["index"]) for r in map(json.loads, args.results.read_text()
+                                                    .splitlines())} \
+        if args.results.exists() else set()
+    try:
+        for f, tests in targets.items():
+            status, secs, last = run_tests(copy, tests, args.timeout)
+            if status != "survived":
+                print(f"{f}: its tests fail unmutated ({last}); skipped", flush=True)
+                continue
+            print(f"{f}: tests green unmutated in {secs:.0f} s", flush=True)
+            src = (copy / f).read_text()
+            n = len(candidates(ast.parse(src)))
+            for i in sample(n, args.per_file, args.seed + len(f)):
+                if (f, i) in done:
+                    continue
+                text, m = mutate_source(src, i)
+                (copy / f).write_text(text)
+                try:
+                    status, secs, last = run_tests(copy, tests, args.timeout)
+                finally:
+                    (copy / f).write_text(src)
+                rec = asdict(m) | {"file": f, "status": status, "seconds": round(secs, 1),
+                                   "tests": list(tests), "pytest": last}
+                with args.results.open("a") as fh:
+                    fh.write(json.dumps(rec) + "\n")
+                print(f"  {status:8s} {f}:{m.line} {m.what}  ({secs:.0f} s)", flush=True)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    rows = [json.loads(x) for x in args.results.read_text().splitlines()]
+    killed = sum(r["status"] != "survived" for r in rows)
+    print(f"{killed} of {len(rows)} mutants killed ({100 * killed / max(len(rows), 1):.0f} %)")
+    for r in rows:
+        if r["status"] == "survived":
+            print(f"  survived: {r['file']}:{r['line']} {r['what']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
