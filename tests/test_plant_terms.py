@@ -148,3 +148,34 @@ def test_the_envelope_says_which_bound_in_words() -> None:
     assert env.cause(pt.ENV_AIRSPEED, m) == "airspeed 7.50 m/s outside [8.0, 60.0]"
     m[pt.M_H] = 1.25
     assert env.cause(pt.ENV_GROUND, m) == "altitude 1.25 m: ground contact"
+
+
+def test_the_true_derivatives_are_backward_differences_less_the_reference() -> None:
+    """On Ḣ = sin t and V = 25 + t³/6 at 1 kHz the chain's Ḧ, H⁽³⁾, V̇, V̈ are numpy's
+    repeated backward differences of the samples, the values subtract the reference's
+    derivatives, and D subtracts the known input of the tick before."""
+    from autopilot.core.messages import LongitudinalReference, Measurement
+    from autopilot.world.sim import TruthDerivatives
+
+    dt = 1e-3
+    td = TruthDerivatives(dt)
+    t = np.arange(200) * dt
+    hd, v = np.sin(t), 25.0 + t ** 3 / 6.0
+    ref = LongitudinalReference(0.0, 0.1, 0.2, 0.3, 0.4, 25.0, 0.5, 0.6, 0.7)
+    known = [(0.01 * k, -0.02 * k) for k in range(len(t))]
+    for k in range(len(t)):
+        td.update(Measurement(float(t[k]), 100.0, float(v[k]), 0.0, 0.0, 0.0, 0.5, 0.0,
+                              vd_mps=-float(hd[k])), ref,
+                  known[k])
+        if k < 4:
+            assert td.values[1:] == (0.0,) * 6
+    d1h, d2h, d3h = (np.diff(hd, n) / dt ** n for n in (1, 2, 3))
+    d1v, d2v, d3v = (np.diff(v, n) / dt ** n for n in (1, 2, 3))
+    e = td.values
+    assert e[0] == pytest.approx(hd[-1] - 0.1, abs=1e-12)
+    assert e[1] == pytest.approx(d1h[-1] - 0.2, rel=1e-6)
+    assert e[2] == pytest.approx(d2h[-1] - 0.3, rel=1e-4)
+    assert e[3] == pytest.approx(d1v[-1] - 0.5, rel=1e-6)
+    assert e[4] == pytest.approx(d2v[-1] - 0.6, rel=1e-4)
+    assert e[5] == pytest.approx(d3h[-1] - 0.4 - known[-2][0], rel=1e-3, abs=1e-3)
+    assert e[6] == pytest.approx(d3v[-1] - 0.7 - known[-2][1], rel=1e-3, abs=1e-3)

@@ -685,7 +685,7 @@ class _Burst:
         self.m_prev = np.zeros(M_SIZE)
         self.save = np.zeros(len(self.st) + kernel.OUT_SIZE)
         self.lat = np.zeros(burst.LAT_SIZE)
-        self.td = np.zeros(burst.TD_SIZE)
+        self.td = fl.sim.truth_derivs.td  # the chain's own state, advanced in place
         self.counters = np.zeros(burst.C_SIZE)
         self.env = fl.sim.env_vec  # the limits Simulation.violation tests, the same array
         self.rec = np.zeros((0, burst.REC_COLS))
@@ -742,15 +742,6 @@ class _Burst:
         hdg = fl.heading_ref_rad
         self.lat[:] = (0.0 if hdg is None else 1.0, 0.0 if hdg is None else hdg,
                        *ap._last_lateral)
-        td, x = sim.truth_derivs, self.td
-        if td._prev is None:
-            x[burst.TD_HAS] = 0.0
-        else:
-            x[:8] = td._prev
-            x[burst.TD_HAS] = 1.0
-        x[burst.TD_KNOWN_PREV:burst.TD_KNOWN_PREV + 2] = td._known_prev
-        x[burst.TD_KNOWN_USED:burst.TD_KNOWN_USED + 2] = td._known_used
-        x[burst.TD_N], x[burst.TD_INV] = td._n, td._inv
         self.counters[:4] = (fl.saturated_ticks, fl._sat_run, fl.longest_sat_ticks,
                              fl.guard_ticks)
         home, rc = fl.plant.home, self.rc
@@ -810,13 +801,7 @@ class _Burst:
         a, r = float(self.lat[2]), float(self.lat[3])
         fl.autopilot._last_lateral = (a, r)
         fl.command = Command(lon.elevator_rad, lon.throttle, a, r)
-        x, td = self.td.tolist(), sim.truth_derivs
-        td._prev = tuple(x[:8])
-        td._known_prev = (x[burst.TD_KNOWN_PREV], x[burst.TD_KNOWN_PREV + 1])
-        td._known_used = (x[burst.TD_KNOWN_USED], x[burst.TD_KNOWN_USED + 1])
-        td._n = int(x[burst.TD_N])
-        td._ref = paper_profile((k_end - 1) * dt)
-        td._values = None
+        sim.truth_derivs.advanced(paper_profile((k_end - 1) * dt))  # (its td: in place)
         c = self.counters
         fl.saturated_ticks, fl._sat_run = int(c[burst.C_SAT]), int(c[burst.C_RUN])
         fl.longest_sat_ticks, fl.guard_ticks = int(c[burst.C_LONGEST]), int(c[burst.C_GUARD])

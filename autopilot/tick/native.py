@@ -60,6 +60,8 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
      + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")),
     ("plant_terms", "measure_raw", (_A, _A, _A)),
     ("plant_terms", "envelope_code", (_A, _A)),
+    ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),
+    ("plant_terms", "truth_values", (_A,) + _F8 * 7 + (_A,)),
     ("step", "metrics_block", ("f8[:, :]", "i8", "i8", _A, _A, "f8", "f8")),
 )
 #: Exports that release the GIL around the call, as numba's ``nogil=True`` does under the JIT:

@@ -1,8 +1,9 @@
 """The world's per-tick arithmetic, written once: the measurement from JSBSim's raw reads
 (:func:`measure_raw`), the flight envelope's test (:func:`envelope_code`) and the truth's
-backward-difference chain (:func:`difference_chain`).  :class:`~autopilot.world.plant.FlywingPlant`,
-:class:`~autopilot.world.envelope.Envelope` and :class:`~autopilot.world.sim.TruthDerivatives`
-call these, and a burst (:mod:`autopilot.tick.step`) compiles the same functions in.
+backward-difference chain (:func:`truth_update`, :func:`truth_values`).
+:class:`~autopilot.world.plant.FlywingPlant`, :class:`~autopilot.world.envelope.Envelope` and
+:class:`~autopilot.world.sim.TruthDerivatives` call these, and a burst
+(:mod:`autopilot.tick.step`) compiles the same functions in.
 
 Arrays, SI units and radians; the raw reads are JSBSim's (feet, slugs), in
 :data:`RAW_ORDER`.
@@ -121,16 +122,58 @@ def envelope_code(m: Vec, env: Vec) -> int:
     return ENV_INSIDE
 
 
-def difference_chain(prev: tuple[float, ...], hd: float, v: float,
-                     inv_dt: float) -> tuple[float, float, float, float, float, float, float,
-                                             float]:
-    """(Ḣ, Ḧ, H⁽³⁾, H⁽⁴⁾, V, V̇, V̈, V⁽³⁾) from this tick's Ḣ ``hd`` and V ``v`` and the
-    previous tick's chain ``prev``, by backward differences at 1/``inv_dt`` (plain float
-    arithmetic: :class:`TruthDerivatives` calls it, and autopilot/tick/step.py compiles it)."""
-    h2 = (hd - prev[0]) * inv_dt
-    h3 = (h2 - prev[1]) * inv_dt
-    h4 = (h3 - prev[2]) * inv_dt
-    v1 = (v - prev[4]) * inv_dt
-    v2 = (v1 - prev[5]) * inv_dt
-    v3 = (v2 - prev[6]) * inv_dt
-    return (hd, h2, h3, h4, v, v1, v2, v3)
+#: The true derivatives' state (:class:`~autopilot.world.sim.TruthDerivatives` holds one, a
+#: burst advances it in place): the difference chain (Ḣ, Ḧ, H⁽³⁾, H⁽⁴⁾, V, V̇, V̈, V⁽³⁾),
+#: the known input given this tick and the one before (u_h, u_v each), the number of
+#: updates, whether the chain has a first value (1/0), and 1/dt.
+TD_PREV, TD_KNOWN_PREV, TD_KNOWN_USED, TD_N, TD_HAS, TD_INV = 0, 8, 10, 12, 13, 14
+TD_SIZE = 15
+#: What :func:`truth_values` gives: ė_h, ë_h, e_h⁽³⁾, ė_v, ë_v, D_h, D_v.
+TV_SIZE = 7
+
+
+def truth_reset(dt_s: float) -> Vec:
+    """The true derivatives' state before the first update, at control period ``dt_s``."""
+    td = np.zeros(TD_SIZE)
+    td[TD_INV] = 1.0 / dt_s
+    return td
+
+
+@_compile
+def truth_update(td: Vec, hd: float, v: float, u_h: float, u_v: float) -> None:
+    """Add one tick's true Ḣ ``hd`` (m/s) and V ``v`` (m/s) to the backward-difference chain
+    ``td`` (:data:`TD_SIZE`) and the known input (u_h, u_v) the controller computed this
+    tick (the values use the one of the tick before, where the differences are centred)."""
+    if td[TD_HAS] == 0.0:
+        td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7] = (hd, 0.0, 0.0, 0.0, v, 0.0,
+                                                                  0.0, 0.0)
+    else:
+        inv = td[TD_INV]
+        h2 = (hd - td[0]) * inv
+        h3 = (h2 - td[1]) * inv
+        h4 = (h3 - td[2]) * inv
+        v1 = (v - td[4]) * inv
+        v2 = (v1 - td[5]) * inv
+        v3 = (v2 - td[6]) * inv
+        td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7] = hd, h2, h3, h4, v, v1, v2, v3
+    td[TD_KNOWN_USED], td[TD_KNOWN_USED + 1] = td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1]
+    td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1] = u_h, u_v
+    td[TD_N] += 1.0
+    td[TD_HAS] = 1.0
+
+
+@_compile
+def truth_values(td: Vec, h_dot: float, h_ddot: float, h_dddot: float, h_d4: float,
+                 v_dot: float, v_ddot: float, v_d3: float, out: Vec) -> None:
+    """The true ė_h, ë_h, e_h⁽³⁾, ė_v, ë_v and the lumped disturbances D_h, D_v into ``out``
+    (:data:`TV_SIZE`), from the chain ``td`` and the reference's derivatives at the last
+    update: e⁽ⁿ⁾ = chain − ref⁽ⁿ⁾, D = e⁽ⁿ⁾ − u (the known input of the tick before).  Until
+    the chain is filled (four updates) only ė_h is known; the rest are 0."""
+    out[0] = td[0] - h_dot
+    if td[TD_N] <= 4.0:
+        out[1] = out[2] = out[3] = out[4] = out[5] = out[6] = 0.0
+        return
+    out[1], out[2], out[3], out[4] = td[1] - h_ddot, td[2] - h_dddot, td[5] - v_dot, \
+        td[6] - v_ddot
+    out[5] = (td[3] - h_d4) - td[TD_KNOWN_USED]
+    out[6] = (td[7] - v_d3) - td[TD_KNOWN_USED + 1]

@@ -47,9 +47,11 @@ from autopilot.tick.plant_terms import (
     M_VDOT,
     M_VE,
     M_VN,
-    difference_chain,
+    TV_SIZE,
     envelope_code,
     measure_raw,
+    truth_update,
+    truth_values,
 )
 from autopilot.tick.tecs import pitch_rate_step, tecs_inputs_ok
 
@@ -72,8 +74,6 @@ WIND_CONSTANT, WIND_SINE, WIND_STEP, WIND_OTHER = 0.0, 1.0, 2.0, 3.0
 #: Lateral: [has heading (1/0), heading (rad), last aileron, last rudder].
 LAT_SIZE = 4
 #: Truth derivatives: prev (8), known_prev (2), known_used (2), n, has_prev, 1/dt.
-TD_PREV, TD_KNOWN_PREV, TD_KNOWN_USED, TD_N, TD_HAS, TD_INV = 0, 8, 10, 12, 13, 14
-TD_SIZE = 15
 #: Counters: saturated ticks, current saturated run, longest run, guard ticks, why it stopped.
 C_SAT, C_RUN, C_LONGEST, C_GUARD, C_REASON = 0, 1, 2, 3, 4
 C_SIZE = 6
@@ -124,7 +124,6 @@ else:  # native (the module holds the compiled burst) or interpreted (no bursts)
 
 
 _paper_h = paper_altitude  # (H_d, Ḣ_d); V_d = PAPER_V_MPS, every higher derivative 0
-_chain = difference_chain
 _pitch_step, _tecs_ok = pitch_rate_step, tecs_inputs_ok
 
 
@@ -180,16 +179,10 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: floa
     for i in range(diag_idx.shape[0]):
         row[j] = out[diag_idx[i]]
         j += 1
-    # (mirror of TruthDerivatives.values; the paper's reference: every higher derivative 0)
-    row[j] = td[0] - hd_ref
-    if td[TD_N] <= 4.0:
-        row[j + 1] = row[j + 2] = row[j + 3] = row[j + 4] = row[j + 5] = row[j + 6] = 0.0
-    else:
-        row[j + 1], row[j + 2], row[j + 3], row[j + 4] = (td[1] - 0.0, td[2] - 0.0,
-                                                          td[5] - 0.0, td[6] - 0.0)
-        row[j + 5] = (td[3] - 0.0) - td[TD_KNOWN_USED]
-        row[j + 6] = (td[7] - 0.0) - td[TD_KNOWN_USED + 1]
-    j += 7
+    # the true derivatives (TruthDerivatives.values' function; the paper's reference: every
+    # higher derivative 0)
+    truth_values(td, hd_ref, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, row[j:j + TV_SIZE])
+    j += TV_SIZE
     row[j] = 1.0 if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0 else 0.0
     row[j + 1] = 1.0 if out[_O_GUARD] != 0.0 else 0.0
     if rc[RC_HAS_NAV] != 0.0:
@@ -278,18 +271,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             rows[int(counters[C_ROWS])] = pend
             counters[C_ROWS] += 1.0
             pending = False
-        # (mirror of TruthDerivatives.update, its difference_chain shared)
-        hd, v = -m[_MVD], m[_MV]
-        if td[TD_HAS] == 0.0:
-            c = (hd, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0)
-        else:
-            c = _chain((td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7]), hd, v,
-                       td[TD_INV])
-        td[0], td[1], td[2], td[3], td[4], td[5], td[6], td[7] = c
-        td[TD_KNOWN_USED], td[TD_KNOWN_USED + 1] = td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1]
-        td[TD_KNOWN_PREV], td[TD_KNOWN_PREV + 1] = out[_O_UH], out[_O_UV]
-        td[TD_N] += 1.0
-        td[TD_HAS] = 1.0
+        truth_update(td, -m[_MVD], m[_MV], out[_O_UH], out[_O_UV])
         if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0:
             counters[C_SAT] += 1.0
             counters[C_RUN] += 1.0
@@ -371,7 +353,6 @@ elif COMPILED == "jit":
     from numba import njit
 
     _paper_h = njit(paper_altitude)
-    _chain = njit(difference_chain)
     _row = njit(_row)
     _write_wind = njit(_write_wind)
     _pitch_step = njit(pitch_rate_step)

@@ -16,7 +16,7 @@ import numpy as np
 from autopilot.core.frames import EARTH_R_M
 from autopilot.core.messages import Command, LongitudinalReference, Measurement
 from autopilot.model.params import AircraftParams
-from autopilot.tick.plant_terms import difference_chain
+from autopilot.tick.plant_terms import TV_SIZE, truth_reset, truth_update, truth_values
 from autopilot.world.envelope import Envelope
 from autopilot.world.plant import FlywingPlant, InitialState
 from autopilot.world.scenario import EventFn, Fault, Scenario, WindTerm
@@ -68,14 +68,12 @@ class TruthDerivatives:
     """
 
     def __init__(self, dt_s: float) -> None:
-        self._inv = 1.0 / dt_s
-        self._prev: tuple[float, ...] | None = None
-        self._known_prev = (0.0, 0.0)
-        self._n = 0
-        # what the last update's values are made of (computed when first read: most ticks
-        # of a flight logged at 100 Hz never read them, and the chain must still advance)
+        #: The chain's state (autopilot.tick.plant_terms.TD_SIZE): a burst advances it in place.
+        self.td = truth_reset(dt_s)
+        # the reference of the last update; the values are computed when first read (most
+        # ticks of a flight logged at 100 Hz never read them, and the chain must still advance)
         self._ref: LongitudinalReference | None = None
-        self._known_used = (0.0, 0.0)
+        self._out = np.zeros(TV_SIZE)
         self._values: tuple[float, ...] | None = (0.0,) * 7
 
     @property
@@ -83,34 +81,26 @@ class TruthDerivatives:
         """(ė_h, ë_h, e_h⁽³⁾, ė_v, ë_v, D_h, D_v) of the last update."""
         vals = self._values
         if vals is None:
-            raw, ref = self._prev, self._ref
-            assert raw is not None and ref is not None
-            if self._n <= 4:  # the difference chain is not filled yet
-                vals = (raw[0] - ref.h_dot_mps, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            else:
-                u_h, u_v = self._known_used
-                e_h4 = raw[3] - ref.h_d4_mps4
-                e_v3 = raw[7] - ref.v_d3_mps4
-                vals = (
-                    raw[0] - ref.h_dot_mps, raw[1] - ref.h_ddot_mps2,
-                    raw[2] - ref.h_dddot_mps3, raw[5] - ref.v_dot_mps2,
-                    raw[6] - ref.v_ddot_mps3, e_h4 - u_h, e_v3 - u_v,
-                )
-            self._values = vals
+            ref = self._ref
+            assert ref is not None
+            truth_values(self.td, ref.h_dot_mps, ref.h_ddot_mps2, ref.h_dddot_mps3,
+                         ref.h_d4_mps4, ref.v_dot_mps2, ref.v_ddot_mps3, ref.v_d3_mps4,
+                         self._out)
+            vals = self._values = tuple(self._out.tolist())
         return vals
 
     def update(self, m: Measurement, ref: LongitudinalReference,
                known_now: tuple[float, float]) -> None:
         """Add the true state of one tick, its reference, and the known input (u_h, u_v)
         the controller computed this tick."""
-        hd, v = -m.vd_mps, m.v_mps  # Ḣ is the inertial climb rate (vertical wind moves γ_air)
-        prev = self._prev
-        self._prev = ((hd, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0) if prev is None
-                      else difference_chain(prev, hd, v, self._inv))
-        self._known_used = self._known_prev
-        self._known_prev = known_now
+        # Ḣ is the inertial climb rate (vertical wind moves γ_air)
+        truth_update(self.td, -m.vd_mps, m.v_mps, known_now[0], known_now[1])
+        self.advanced(ref)
+
+    def advanced(self, ref: LongitudinalReference) -> None:
+        """The chain was advanced (by :meth:`update`, or by a burst in place); ``ref`` is the
+        reference of its last tick."""
         self._ref = ref
-        self._n += 1
         self._values = None
 
 
