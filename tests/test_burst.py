@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Iterator
-from dataclasses import fields, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -105,11 +105,8 @@ def _both(mission: Mission, controller: str, log_every: int = 10) -> tuple[dict[
 
 def _metrics(m: Any) -> Any:
     """Everything the online metrics hold, as plain values: every segment's sums and the
-    scalar attributes."""
-    segs = [tuple(getattr(s, f.name) for f in fields(s)) for s in m.segments]
-    names = [n for c in type(m).__mro__ for n in getattr(c, "__slots__", ())]
-    return [segs, [(n, getattr(m, n)) for n in names
-                   if isinstance(getattr(m, n, None), float | int)]]
+    command rates."""
+    return [m.seg.tolist(), m.rates.tolist()]
 
 
 @pytest.mark.slow

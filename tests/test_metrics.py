@@ -112,18 +112,14 @@ def test_streamed_csv_equals_kept_rows(tmp_path: Path) -> None:
 
 
 def _state(m: OnlineMetrics) -> tuple[object, ...]:
-    return (repr(m.segments), m._prev, m._i, m.max_elevator_rate_radps, m.max_throttle_rate_ps,
-            m.tv_elevator_rad, m.tv_throttle)
+    return (repr(m.segments), m.seg.tobytes(), m.rates.tobytes())
 
 
-@pytest.mark.parametrize("accumulate", ["compiled", "python"])
-def test_a_block_of_samples_adds_what_add_adds_sample_by_sample(accumulate: str) -> None:
-    """OnlineMetrics.add_block with burst.metrics_block (a burst's metrics) leaves every
-    segment, rate and total variation with add()'s bits: blocks that cross boundaries, start
-    and end on them, hold a non-finite sample, go in and out of the settling bands."""
-    from autopilot.tick import step as burst
-
-    fn = burst.metrics_block if accumulate == "compiled" else burst._metrics_block_py
+def test_a_block_of_samples_adds_what_add_adds_sample_by_sample() -> None:
+    """OnlineMetrics.add_block (a burst's samples, cut at the segment boundaries in one
+    piece of code) leaves every segment, rate and total variation with add()'s bits (cut
+    sample by sample in another): blocks that cross boundaries, start and end on them, hold a
+    non-finite sample, go in and out of the settling bands."""
     rng = np.random.default_rng(7)
     n = 3000
     samples = np.column_stack((
@@ -142,7 +138,7 @@ def test_a_block_of_samples_adds_what_add_adds_sample_by_sample(accumulate: str)
         one.add(*row)
     cuts = [0, 1, 7, 499, 500, 1000, 1001, 1700, 2699, 2700, n]  # 500: t = 0.501
     for a, b in itertools.pairwise(cuts):
-        blocks.add_block(samples[a:b], fn)
+        blocks.add_block(samples[a:b])
     assert _state(blocks) == _state(one)
     assert one.segments[2].n == 1 and one.segments[3].n > 0  # t = 1.0 alone in [1, 1.0005)
     assert one.segments[1].in_after_out_h is not None  # the bands were left and re-entered

@@ -806,7 +806,7 @@ class _Burst:
         fl.saturated_ticks, fl._sat_run = int(c[burst.C_SAT]), int(c[burst.C_RUN])
         fl.longest_sat_ticks, fl.guard_ticks = int(c[burst.C_LONGEST]), int(c[burst.C_GUARD])
         fl.ref = fl.reference.sample(k_end * dt, dt)
-        fl.metrics.add_block(self.rec[:done], burst.metrics_block)
+        fl.metrics.add_block(self.rec[:done])
         prev = Measurement(*self.m_prev.tolist())
         n_m, e_m = sim.position_ne(prev)
         fl.nav_out = fl.navigator.update((k_end - 1) * dt, n_m, e_m, prev.h_m, prev.vn_mps,

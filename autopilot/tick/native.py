@@ -62,7 +62,8 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("plant_terms", "envelope_code", (_A, _A)),
     ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),
     ("plant_terms", "truth_values", (_A,) + _F8 * 7 + (_A,)),
-    ("step", "metrics_block", ("f8[:, :]", "i8", "i8", _A, _A, "f8", "f8")),
+    ("metrics", "metrics_sample", (_A, _A) + _F8 * 5 + ("b1", "f8", "f8")),
+    ("metrics", "metrics_block", ("f8[:, :]", "i8", "i8", _A, _A, "f8", "f8")),
 )
 #: Exports that release the GIL around the call, as numba's ``nogil=True`` does under the JIT:
 #: the CSV writer's background thread formats while a burst flies (a burst calls no Python:

@@ -304,51 +304,9 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     return n
 
 
-def metrics_block(rec: Any, i0: int, i1: int, seg: Vec, rates: Vec, band_h: float,
-                  band_v: float) -> None:
-    """(mirror of OnlineMetrics.add, commanded) Rows i0 … i1 − 1 of ``rec`` (t, e_h, e_v,
-    elevator, throttle), all in one segment, into that segment's sums ``seg``
-    (metrics.SEGMENT_FIELDS) and the command-rate sums ``rates`` (metrics.RATE_FIELDS); None
-    is NaN in both (OnlineMetrics.add_block)."""
-    for i in range(i0, i1):
-        t, e_h, e_v, elevator, throttle = rec[i, 0], rec[i, 1], rec[i, 2], rec[i, 3], rec[i, 4]
-        if not math.isfinite(e_h + e_v + elevator + throttle):
-            continue
-        if math.isnan(seg[5]):
-            seg[5] = t
-        seg[0] += 1.0
-        seg[1] += e_h * e_h
-        seg[2] += e_v * e_v
-        ah, av = abs(e_h), abs(e_v)
-        if ah > seg[3]:
-            seg[3] = ah
-        if av > seg[4]:
-            seg[4] = av
-        if ah > band_h:
-            seg[6], seg[7] = t, math.nan
-        elif not math.isnan(seg[6]) and math.isnan(seg[7]):
-            seg[7] = t
-        if av > band_v:
-            seg[8], seg[9] = t, math.nan
-        elif not math.isnan(seg[8]) and math.isnan(seg[9]):
-            seg[9] = t
-        if not math.isnan(rates[0]) and t > rates[0]:
-            dt = t - rates[0]
-            de, dth = abs(elevator - rates[1]), abs(throttle - rates[2])
-            rates[5] += de
-            rates[6] += dth
-            re, rt = de / dt, dth / dt
-            if re > rates[3]:
-                rates[3] = re
-            if rt > rates[4]:
-                rates[4] = rt
-        rates[0], rates[1], rates[2] = t, elevator, throttle
-
-
-_fly_burst_py, _metrics_block_py = fly_burst, metrics_block
+_fly_burst_py = fly_burst
 if COMPILED == "native":
     fly_burst = _compile_any(fly_burst)
-    metrics_block = _compile_any(metrics_block)
 elif COMPILED == "jit":
     from numba import njit
 
@@ -359,7 +317,6 @@ elif COMPILED == "jit":
     _tecs_ok = njit(tecs_inputs_ok)
     _pitch_law = njit(_pitch_law)
     fly_burst = njit(nogil=True)(fly_burst)
-    metrics_block = njit(metrics_block)
 
 
 
