@@ -186,4 +186,4 @@ def test_a_flight_with_no_tick_to_score_has_no_figures_and_fails(tmp_path: Path)
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[0] == "ccntsm-hsmo (diverged)"
     assert cells[1:5] == ["—"] * 4, row
-    assert "0.0000" not in row and "**diverged** at" in row and cells[-1] == "FAIL"
+    assert "0.0000" not in row and "diverged at" in row and cells[-1] == "FAIL"

@@ -179,3 +179,29 @@ def test_the_true_derivatives_are_backward_differences_less_the_reference() -> N
     assert e[4] == pytest.approx(d2v[-1] - 0.6, rel=1e-4)
     assert e[5] == pytest.approx(d3h[-1] - 0.4 - known[-2][0], rel=1e-3, abs=1e-3)
     assert e[6] == pytest.approx(d3v[-1] - 0.7 - known[-2][1], rel=1e-3, abs=1e-3)
+
+
+def test_the_wind_is_its_terms_summed_as_the_mission_file_says() -> None:
+    """A constant, a sine from its start and a step from its time, written out here from
+    the mission format's words (docs: [[wind]]), against Scenario's sum; turbulence adds
+    nothing to the steady wind; the vector JSBSim gets puts the headwind against the
+    azimuth."""
+    from autopilot.tick.wind import wind_vector
+    from autopilot.world.scenario import Scenario, WindTerm
+
+    terms = (WindTerm("constant", headwind_mps=2.0, ned_mps=(0.5, -0.25, 0.1)),
+             WindTerm("sine", amplitude_mps=3.0, omega_radps=1.3, phase_rad=0.4, start_s=2.0),
+             WindTerm("step", headwind_mps=-1.5, ned_mps=(0.0, 4.0, 0.0), at_s=5.0),
+             WindTerm("turbulence", severity=3, wind_at_6m_mps=5.0))
+    sc = Scenario(terms, ())
+    for t in np.linspace(0.0, 10.0, 1001):
+        want_h = 2.0 + (3.0 * math.sin(1.3 * t + 0.4) if t >= 2.0 else 0.0) \
+            + (-1.5 if t >= 5.0 else 0.0)
+        want_ned = (0.5, -0.25 + (4.0 if t >= 5.0 else 0.0), 0.1)
+        assert sc.headwind(float(t)) == pytest.approx(want_h, abs=1e-12), t
+        assert sc.wind_ned(float(t)) == pytest.approx(want_ned, abs=1e-12), t
+    az = 0.7
+    wn, we, wd = wind_vector(3.0, 1.0, 2.0, -0.5, math.cos(az), math.sin(az))
+    # a headwind blows against the nose: towards the azimuth's opposite
+    assert (wn, we, wd) == pytest.approx((1.0 - 3.0 * math.cos(az), 2.0 - 3.0 * math.sin(az),
+                                          -0.5), abs=1e-15)

@@ -43,6 +43,7 @@ from autopilot.tick import kernel
 from autopilot.tick import step as burst
 from autopilot.tick.kernel import lateral_law
 from autopilot.tick.plant_terms import M_SIZE
+from autopilot.tick.wind import W_AZ_COS
 from autopilot.world import cxx
 from autopilot.world.envelope import Envelope, FlightEnvelope
 from autopilot.world.estimation import NavigationFilter
@@ -669,16 +670,7 @@ class _Burst:
                 burst.LAW_TECS_PITCH, np.zeros(burst.PS_SIZE), np.zeros(burst.PL_SIZE),
                 np.zeros(kernel.OUT_SIZE))
         self.dt = fl.dt_s
-        terms = fl.mission.wind
-        self.wind = np.zeros(burst.WIND_HEAD + burst.WIND_TERM * len(terms))
-        self.wind[2] = len(terms)
-        kinds = {"constant": burst.WIND_CONSTANT, "sine": burst.WIND_SINE,
-                 "step": burst.WIND_STEP}
-        for i, w in enumerate(terms):
-            self.wind[burst.WIND_HEAD + i * burst.WIND_TERM:
-                      burst.WIND_HEAD + (i + 1) * burst.WIND_TERM] = (
-                kinds.get(w.kind, burst.WIND_OTHER), w.headwind_mps, w.amplitude_mps,
-                w.omega_radps, w.phase_rad, w.start_s, w.at_s, *w.ned_mps)
+        self.wind = fl.sim.scenario.vec  # the scenario's own terms, flown in place
         # the plant's own arrays: a burst measures into them in place
         plant = fl.plant
         self.raw, self.m, self.vfilt = plant.raw, plant.m_vec, plant.vfilt
@@ -735,10 +727,8 @@ class _Burst:
 
     def load(self, fl: Flight) -> None:
         """The flight's state into the arrays (the measurement only when Python changed it)."""
-        sim, ap = fl.sim, fl.autopilot
-        self.wind[0], self.wind[1] = fl.plant._az_cos, fl.plant._az_sin  # the headwind's azimuth
-        last = sim.scenario._wind_now
-        self.wind[3:7] = (math.nan,) * 4 if last is None else (last[0], *last[1])
+        ap = fl.autopilot
+        self.wind[W_AZ_COS:W_AZ_COS + 2] = fl.plant.azimuth_cs  # the headwind's azimuth
         hdg = fl.heading_ref_rad
         self.lat[:] = (0.0 if hdg is None else 1.0, 0.0 if hdg is None else hdg,
                        *ap._last_lateral)
@@ -811,6 +801,3 @@ class _Burst:
         n_m, e_m = sim.position_ne(prev)
         fl.nav_out = fl.navigator.update((k_end - 1) * dt, n_m, e_m, prev.h_m, prev.vn_mps,
                                          prev.ve_mps)
-        if sim.world.wind and not math.isnan(self.wind[3]):
-            w = self.wind[3:7].tolist()
-            sim.scenario._wind_now = (w[0], (w[1], w[2], w[3]))

@@ -215,7 +215,7 @@ def write_comparison(path: Path, mission: Mission, summaries: Mapping[str, Mappi
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, s in summaries.items():
-        outcome = (f"**diverged** at {s['divergence_time_s']:.3f} s: {s['divergence_cause']}"
+        outcome = (f"diverged at {s['divergence_time_s']:.3f} s: {s['divergence_cause']}"
                    if s["diverged"] else "completed")
         lines.append(
             f"| {name}{' (diverged)' if s['diverged'] else ''} | {figure(s['e_h_rms_m'])} "

@@ -62,6 +62,8 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("plant_terms", "envelope_code", (_A, _A)),
     ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),
     ("plant_terms", "truth_values", (_A,) + _F8 * 7 + (_A,)),
+    ("wind", "wind_sum", (_A, "f8")),
+    ("wind", "wind_vector", _F8 * 6),
     ("metrics", "metrics_sample", (_A, _A) + _F8 * 5 + ("b1", "f8", "f8")),
     ("metrics", "metrics_block", ("f8[:, :]", "i8", "i8", _A, _A, "f8", "f8")),
 )

@@ -54,6 +54,7 @@ from autopilot.tick.plant_terms import (
     truth_values,
 )
 from autopilot.tick.tecs import pitch_rate_step, tecs_inputs_ok
+from autopilot.tick.wind import W_AZ_COS, W_AZ_SIN, W_LAST, W_N_TERMS, wind_sum, wind_vector
 
 Vec = NDArray[np.float64]
 
@@ -64,12 +65,6 @@ _MT, _MH, _MV, _MGAM, _MALPHA, _MQ, _MTHR, _MTHRD, _MTHETA, _MPHI, _MPSI = (
     M_T, M_H, M_V, M_GAM, M_ALPHA, M_Q, M_THR, M_THRD, M_THETA, M_PHI, M_PSI)
 _MP, _MR, _MBETA, _MRHO, _MLAT, _MLON, _MVN, _MVE, _MVD, _MHDD, _MVDOT = (
     M_P, M_R, M_BETA, M_RHO, M_LAT, M_LON, M_VN, M_VE, M_VD, M_HDD, M_VDOT)
-
-#: Wind: [cos az, sin az, number of terms, the wind last written (headwind, n, e, d; NaN: none),
-#: then WIND_TERM values a term].
-WIND_HEAD = 7
-WIND_TERM = 10  # kind, headwind, amplitude, omega, phase, start, at, ned n, e, d
-WIND_CONSTANT, WIND_SINE, WIND_STEP, WIND_OTHER = 0.0, 1.0, 2.0, 3.0
 
 #: Lateral: [has heading (1/0), heading (rad), last aileron, last rudder].
 LAT_SIZE = 4
@@ -128,35 +123,20 @@ _pitch_step, _tecs_ok = pitch_rate_step, tecs_inputs_ok
 
 
 def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
-    """(mirror of Scenario.apply's wind, FlywingPlant.set_wind) The wind at t, written when
-    it differs from the last written (as Scenario.apply: JSBSim's wind setters are not
+    """The scenario's wind at t (tick.wind's functions, the ones Scenario.apply calls) written
+    to JSBSim when it differs from the last written (JSBSim's wind setters are not
     idempotent in the last bit)."""
-    n_terms = int(wind[2])
-    if n_terms == 0:
+    if wind[W_N_TERMS] == 0.0:
         return
-    h = 0.0
-    n = e = d = 0.0
-    for i in range(n_terms):
-        w = wind[WIND_HEAD + i * WIND_TERM:WIND_HEAD + (i + 1) * WIND_TERM]
-        kind = w[0]
-        if kind == WIND_CONSTANT:
-            h += w[1]
-        elif kind == WIND_SINE:
-            h += 0.0 if t < w[5] else w[2] * math.sin(w[3] * t + w[4])
-        elif kind == WIND_STEP:
-            h += w[1] if t >= w[6] else 0.0
-        else:
-            h += 0.0
-        if kind == WIND_CONSTANT or (kind == WIND_STEP and t >= w[6]):
-            n, e, d = n + w[7], e + w[8], d + w[9]
-        else:
-            n, e, d = n + 0.0, e + 0.0, d + 0.0
-    if h == wind[3] and n == wind[4] and e == wind[5] and d == wind[6]:
+    h, n, e, d = wind_sum(wind, t)
+    if h == wind[W_LAST] and n == wind[W_LAST + 1] and e == wind[W_LAST + 2] \
+            and d == wind[W_LAST + 3]:
         return
-    wind[3], wind[4], wind[5], wind[6] = h, n, e, d
-    cxx_set(fns[2], nodes[0], (-h * wind[0] + n) * M_TO_FT)
-    cxx_set(fns[2], nodes[1], (-h * wind[1] + e) * M_TO_FT)
-    cxx_set(fns[2], nodes[2], d * M_TO_FT)
+    wind[W_LAST], wind[W_LAST + 1], wind[W_LAST + 2], wind[W_LAST + 3] = h, n, e, d
+    wn, we, wd = wind_vector(h, n, e, d, wind[W_AZ_COS], wind[W_AZ_SIN])
+    cxx_set(fns[2], nodes[0], wn * M_TO_FT)
+    cxx_set(fns[2], nodes[1], we * M_TO_FT)
+    cxx_set(fns[2], nodes[2], wd * M_TO_FT)
 
 
 def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: float, a: float,

@@ -41,6 +41,7 @@ from autopilot.core.messages import Command, Measurement, Truth
 from autopilot.core.units import FT_TO_M, M_TO_FT, SLUGFT3_TO_KGM3
 from autopilot.model.params import AircraftParams
 from autopilot.tick.plant_terms import M_SIZE, RAW_ORDER, RAW_SIZE, measure_raw, vfilt_reset
+from autopilot.tick.wind import wind_vector
 from autopilot.world import properties as P  # noqa: N812 - short catalogue alias
 
 AIRCRAFT = "flywing"
@@ -380,6 +381,11 @@ class FlywingPlant:
         se(we * M_TO_FT)
         sd(wd * M_TO_FT)
 
+    @property
+    def azimuth_cs(self) -> tuple[float, float]:
+        """(cos, sin) of the azimuth a headwind blows against."""
+        return self._az_cos, self._az_sin
+
     def _set_azimuth(self, azimuth_rad: float) -> None:
         """The direction a headwind is taken against (rad), with its cosine and sine."""
         self._wind_azimuth_rad = azimuth_rad
@@ -399,8 +405,8 @@ class FlywingPlant:
             _in_range("headwind_mps", headwind_mps, -60.0, 60.0)
             for i, v in enumerate(ned_mps):
                 _in_range(f"ned_mps[{i}]", v, -60.0, 60.0)
-        w = float(w)
-        return (-w * self._az_cos + e[0], -w * self._az_sin + e[1], e[2])
+        return wind_vector(float(w), float(e[0]), float(e[1]), float(e[2]), self._az_cos,
+                           self._az_sin)
 
     def set_turbulence(
         self, severity: int = 0, wind_at_6m_mps: float = 0.0, seed: int | None = None

@@ -7,6 +7,21 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.tick.wind import (
+    W_AZ_COS,
+    W_LAST,
+    W_N_TERMS,
+    WIND_CONSTANT,
+    WIND_HEAD,
+    WIND_OTHER,
+    WIND_SINE,
+    WIND_STEP,
+    WIND_TERM,
+    wind_sum,
+)
 from autopilot.world.plant import FlywingPlant
 
 
@@ -31,24 +46,6 @@ class WindTerm:
     severity: int = 0
     wind_at_6m_mps: float = 0.0
 
-    def headwind(self, t_s: float) -> float:
-        """Along-path headwind contribution at t_s (m/s)."""
-        if self.kind == "constant":
-            return self.headwind_mps
-        if self.kind == "sine":
-            if t_s < self.start_s:
-                return 0.0
-            return self.amplitude_mps * math.sin(self.omega_radps * t_s + self.phase_rad)
-        if self.kind == "step":
-            return self.headwind_mps if t_s >= self.at_s else 0.0
-        return 0.0
-
-    def ned(self, t_s: float) -> tuple[float, float, float]:
-        """Extra NED wind contribution at t_s (m/s)."""
-        if self.kind == "constant" or (self.kind == "step" and t_s >= self.at_s):
-            return self.ned_mps
-        return (0.0, 0.0, 0.0)
-
 
 @dataclass(frozen=True, slots=True)
 class Fault:
@@ -57,6 +54,20 @@ class Fault:
     surface: str
     at_s: float
     effectiveness: float
+
+
+def wind_terms_vector(terms: tuple[WindTerm, ...]) -> NDArray[np.float64]:
+    """The wind terms in :mod:`autopilot.tick.wind`'s layout (azimuth cos 1, sin 0 until the
+    plant's is known; nothing written yet)."""
+    kinds = {"constant": WIND_CONSTANT, "sine": WIND_SINE, "step": WIND_STEP}
+    v = np.zeros(WIND_HEAD + WIND_TERM * len(terms))
+    v[W_AZ_COS], v[W_N_TERMS] = 1.0, len(terms)
+    v[W_LAST:W_LAST + 4] = math.nan
+    for i, w in enumerate(terms):
+        v[WIND_HEAD + i * WIND_TERM:WIND_HEAD + (i + 1) * WIND_TERM] = (
+            kinds.get(w.kind, WIND_OTHER), w.headwind_mps, w.amplitude_mps, w.omega_radps,
+            w.phase_rad, w.start_s, w.at_s, *w.ned_mps)
+    return v
 
 
 #: Records an event: (text, level).
@@ -74,7 +85,9 @@ class Scenario:
         self.wind = wind
         self.faults = faults
         self._announced: set[object] = set()
-        self._wind_now: tuple[float, tuple[float, float, float]] | None = None
+        #: The wind terms as :mod:`autopilot.tick.wind` sums them (a burst flies on this
+        #: array in place); its slots W_LAST… hold the wind last written (NaN: none).
+        self.vec = wind_terms_vector(wind)
         self._wind_varies = any(w.kind == "sine" for w in wind)
         self._next_wind_s = 0.0  # the next wind step to announce (0: look at the first tick)
         self._faults_now = (1.0, 1.0)
@@ -82,17 +95,11 @@ class Scenario:
 
     def headwind(self, t: float) -> float:
         """The along-path headwind at t (m/s), all wind terms summed."""
-        h = 0.0
-        for w in self.wind:
-            h += w.headwind(t)
-        return h
+        return float(wind_sum(self.vec, t)[0])
 
     def wind_ned(self, t: float) -> tuple[float, float, float]:
         """The extra NED wind at t (m/s), all wind terms summed."""
-        n = e = d = 0.0
-        for w in self.wind:
-            a, b, c = w.ned(t)
-            n, e, d = n + a, e + b, d + c
+        _, n, e, d = wind_sum(self.vec, t)
         return (n, e, d)
 
     def start(self, plant: FlywingPlant, seed: int) -> None:
@@ -112,10 +119,11 @@ class Scenario:
                               f"NED {w.ned_mps} m/s", "info")
                 self._next_wind_s = min((w.at_s for w in self.wind if w.kind == "step"
                                          and w.at_s > t), default=math.inf)
-            wind = (self.headwind(t), self.wind_ned(t))
-            if wind != self._wind_now:
-                plant.set_wind(wind[0], None, wind[1])
-                self._wind_now = wind
+            h, n, e, d = wind_sum(self.vec, t)
+            last = self.vec[W_LAST:W_LAST + 4].tolist()
+            if [h, n, e, d] != last:  # (JSBSim's wind setters are not idempotent in the last
+                plant.set_wind(h, None, (n, e, d))  # bit: write only a change)
+                self.vec[W_LAST:W_LAST + 4] = (h, n, e, d)
         if t < self._next_fault_s:
             return
         eff = {"elevator": 1.0, "throttle": 1.0}
