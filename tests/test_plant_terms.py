@@ -205,3 +205,19 @@ def test_the_wind_is_its_terms_summed_as_the_mission_file_says() -> None:
     # a headwind blows against the nose: towards the azimuth's opposite
     assert (wn, we, wd) == pytest.approx((1.0 - 3.0 * math.cos(az), 2.0 - 3.0 * math.sin(az),
                                           -0.5), abs=1e-15)
+
+
+def test_the_counters_count_saturated_ticks_their_longest_run_and_guard_ticks() -> None:
+    """Against itertools.groupby over a random pattern of saturated and guarded ticks."""
+    import itertools
+
+    from autopilot.tick.metrics import C_GUARD, C_LONGEST, C_SAT, COUNTERS_SIZE, count_tick
+
+    rng = np.random.default_rng(9)
+    sat = (rng.random(5000) < 0.3).tolist()
+    guard = (rng.random(5000) < 0.1).tolist()
+    c = np.zeros(COUNTERS_SIZE)
+    for s, g in zip(sat, guard, strict=True):
+        count_tick(c, s, g)
+    runs = [len(list(grp)) for key, grp in itertools.groupby(sat) if key]
+    assert c[C_SAT] == sum(sat) and c[C_GUARD] == sum(guard) and c[C_LONGEST] == max(runs)

@@ -42,6 +42,7 @@ from autopilot.model.params import params_for
 from autopilot.tick import kernel
 from autopilot.tick import step as burst
 from autopilot.tick.kernel import lateral_law
+from autopilot.tick.metrics import C_GUARD, C_LONGEST, C_SAT, count_tick
 from autopilot.tick.plant_terms import M_SIZE
 from autopilot.tick.wind import W_AZ_COS
 from autopilot.world import cxx
@@ -209,10 +210,9 @@ class Flight:
             self.navigator.load_mission(mission.nav)
             self.navigator.start_mission(0)
             self._log_nav()
-        self.saturated_ticks = 0
-        self.guard_ticks = 0
-        self._sat_run = 0
-        self.longest_sat_ticks = 0
+        #: The actuator counters (autopilot.tick.metrics.C_SAT …; a burst's C_SIZE, its
+        #: reason and rows after them), counted by tick.metrics.count_tick here and in bursts.
+        self.counters = np.zeros(burst.C_SIZE)
         #: The burst's arrays (made when first asked), or why this flight has none.
         self._burst: _Burst | str | None = None
 
@@ -299,6 +299,21 @@ class Flight:
         self.autopilot.controller.reconfigure(config)
         self.config = config
 
+    @property
+    def saturated_ticks(self) -> int:
+        """Ticks with an actuator at a controller limit."""
+        return int(self.counters[C_SAT])
+
+    @property
+    def longest_sat_ticks(self) -> int:
+        """The longest run of saturated ticks."""
+        return int(self.counters[C_LONGEST])
+
+    @property
+    def guard_ticks(self) -> int:
+        """Ticks with the gain guard active."""
+        return int(self.counters[C_GUARD])
+
     # -- one tick ---------------------------------------------------------------------------
     def step(self) -> bool:
         """One tick; False once the flight has diverged (then nothing more is stepped)."""
@@ -328,14 +343,8 @@ class Flight:
                                                      out.phi_cmd_rad))
         self.command, self.diag = cmd, diag
         sim.truth_derivs.update(m_true, ref, (diag.u_h_known, diag.u_v_known))
-        if diag.elevator_saturated or diag.throttle_saturated:
-            self.saturated_ticks += 1
-            self._sat_run += 1
-            self.longest_sat_ticks = max(self.longest_sat_ticks, self._sat_run)
-        else:
-            self._sat_run = 0
-        if diag.guard_active:
-            self.guard_ticks += 1
+        count_tick(self.counters, diag.elevator_saturated or diag.throttle_saturated,
+                   diag.guard_active)
         if diag.bad_measurement:
             self.event("non-finite measurement or estimate: last good command held", "warn")
         m = sim.step(cmd)
@@ -678,7 +687,7 @@ class _Burst:
         self.save = np.zeros(len(self.st) + kernel.OUT_SIZE)
         self.lat = np.zeros(burst.LAT_SIZE)
         self.td = fl.sim.truth_derivs.td  # the chain's own state, advanced in place
-        self.counters = np.zeros(burst.C_SIZE)
+        self.counters = fl.counters  # the flight's own counters, counted in place
         self.env = fl.sim.env_vec  # the limits Simulation.violation tests, the same array
         self.rec = np.zeros((0, burst.REC_COLS))
         n_cols = len(fl.schema)
@@ -732,8 +741,6 @@ class _Burst:
         hdg = fl.heading_ref_rad
         self.lat[:] = (0.0 if hdg is None else 1.0, 0.0 if hdg is None else hdg,
                        *ap._last_lateral)
-        self.counters[:4] = (fl.saturated_ticks, fl._sat_run, fl.longest_sat_ticks,
-                             fl.guard_ticks)
         home, rc = fl.plant.home, self.rc
         rc[burst.RC_HOME], rc[burst.RC_HOME + 1] = home[0], home[1]
         rc[burst.RC_R], rc[burst.RC_COS] = EARTH_R_M, math.cos(home[0])
@@ -792,9 +799,6 @@ class _Burst:
         fl.autopilot._last_lateral = (a, r)
         fl.command = Command(lon.elevator_rad, lon.throttle, a, r)
         sim.truth_derivs.advanced(paper_profile((k_end - 1) * dt))  # (its td: in place)
-        c = self.counters
-        fl.saturated_ticks, fl._sat_run = int(c[burst.C_SAT]), int(c[burst.C_RUN])
-        fl.longest_sat_ticks, fl.guard_ticks = int(c[burst.C_LONGEST]), int(c[burst.C_GUARD])
         fl.ref = fl.reference.sample(k_end * dt, dt)
         fl.metrics.add_block(self.rec[:done])
         prev = Measurement(*self.m_prev.tolist())

@@ -1,7 +1,8 @@
 """The tracking metrics' per-tick arithmetic, written once: one sample into its segment's sums
-and the command-rate sums (:func:`metrics_sample`), and a block of samples the same way
-(:func:`metrics_block`, what a burst leaves).  :class:`~autopilot.flight.metrics.OnlineMetrics`
-holds the arrays and calls both.
+and the command-rate sums (:func:`metrics_sample`), a block of samples the same way
+(:func:`metrics_block`, what a burst leaves), and the actuator counters (:func:`count_tick`).
+:class:`~autopilot.flight.metrics.OnlineMetrics` and :class:`~autopilot.flight.loop.Flight`
+hold the arrays and call these; a burst calls the same on the same arrays.
 
 A segment is a float vector of :data:`SEGMENT_FIELDS` (NaN where there is no time yet); the
 command rates are a float vector of :data:`RATE_FIELDS` (``prev_t`` NaN: no command yet).
@@ -32,6 +33,11 @@ SEG_SIZE = len(SEGMENT_FIELDS)
 RATE_FIELDS = ("prev_t", "prev_elevator", "prev_throttle", "max_elevator_rate_radps",
                "max_throttle_rate_ps", "tv_elevator_rad", "tv_throttle")
 RATE_SIZE = len(RATE_FIELDS)
+
+#: A flight's actuator counters: saturated ticks, the current run of them, the longest run,
+#: ticks with the gain guard active.  (A burst's counters array extends these.)
+C_SAT, C_RUN, C_LONGEST, C_GUARD = range(4)
+COUNTERS_SIZE = 4
 
 _compile, COMPILED = _native.compiler()
 
@@ -100,3 +106,17 @@ def metrics_block(rec: Any, i0: int, i1: int, seg: Vec, rates: Vec, band_h: floa
     for i in range(i0, i1):
         metrics_sample(seg, rates, rec[i, 0], rec[i, 1], rec[i, 2], rec[i, 3], rec[i, 4], True,
                 band_h, band_v)
+
+
+@_compile
+def count_tick(counters: Vec, saturated: bool, guard: bool) -> None:
+    """One control tick into the counters (:data:`C_SAT` …): an actuator at a limit
+    (``saturated``) extends the current run, else ends it; the guard's ticks are counted."""
+    if saturated:
+        counters[C_SAT] += 1.0
+        counters[C_RUN] += 1.0
+        counters[C_LONGEST] = max(counters[C_LONGEST], counters[C_RUN])
+    else:
+        counters[C_RUN] = 0.0
+    if guard:
+        counters[C_GUARD] += 1.0

@@ -65,6 +65,7 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("wind", "wind_sum", (_A, "f8")),
     ("wind", "wind_vector", _F8 * 6),
     ("metrics", "metrics_sample", (_A, _A) + _F8 * 5 + ("b1", "f8", "f8")),
+    ("metrics", "count_tick", (_A, "b1", "b1")),
     ("metrics", "metrics_block", ("f8[:, :]", "i8", "i8", _A, _A, "f8", "f8")),
 )
 #: Exports that release the GIL around the call, as numba's ``nogil=True`` does under the JIT:

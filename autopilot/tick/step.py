@@ -23,6 +23,7 @@ from autopilot.core.units import FT_TO_M, M_TO_FT
 from autopilot.model.profile import PAPER_V_MPS, paper_altitude
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
+from autopilot.tick.metrics import COUNTERS_SIZE, count_tick
 from autopilot.tick.plant_terms import (
     ENV_INSIDE,
     M_ALPHA,
@@ -70,7 +71,7 @@ _MP, _MR, _MBETA, _MRHO, _MLAT, _MLON, _MVN, _MVE, _MVD, _MHDD, _MVDOT = (
 LAT_SIZE = 4
 #: Truth derivatives: prev (8), known_prev (2), known_used (2), n, has_prev, 1/dt.
 #: Counters: saturated ticks, current saturated run, longest run, guard ticks, why it stopped.
-C_SAT, C_RUN, C_LONGEST, C_GUARD, C_REASON = 0, 1, 2, 3, 4
+C_REASON = COUNTERS_SIZE
 C_SIZE = 6
 #: What each flown tick leaves for the metrics: t, e_h, e_v, δe, δt (the state after it).
 REC_COLS = 5
@@ -252,14 +253,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             counters[C_ROWS] += 1.0
             pending = False
         truth_update(td, -m[_MVD], m[_MV], out[_O_UH], out[_O_UV])
-        if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0:
-            counters[C_SAT] += 1.0
-            counters[C_RUN] += 1.0
-            counters[C_LONGEST] = max(counters[C_LONGEST], counters[C_RUN])
-        else:
-            counters[C_RUN] = 0.0
-        if out[_O_GUARD] != 0.0:
-            counters[C_GUARD] += 1.0
+        count_tick(counters, out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0, out[_O_GUARD] != 0.0)
         cxx_set(fns[2], cmd_nodes[0], de)
         cxx_set(fns[2], cmd_nodes[1], dthr)
         cxx_set(fns[2], cmd_nodes[2], a)
