@@ -221,3 +221,36 @@ def test_the_counters_count_saturated_ticks_their_longest_run_and_guard_ticks() 
         count_tick(c, s, g)
     runs = [len(list(grp)) for key, grp in itertools.groupby(sat) if key]
     assert c[C_SAT] == sum(sat) and c[C_GUARD] == sum(guard) and c[C_LONGEST] == max(runs)
+
+
+def test_the_rows_head_is_the_state_the_command_the_wind_and_the_errors() -> None:
+    """row_head's columns against the schema's names, each from its definition: position
+    north/east on the sphere (radius EARTH_R_M) about home, the headwind as minus the
+    wind's component along the heading, feet to metres at the edge."""
+    from autopilot.controllers.paper import registry
+    from autopilot.core.frames import EARTH_R_M
+    from autopilot.core.signals import flight_schema
+    from autopilot.tick.row import ROW_HEAD, row_head
+
+    names = flight_schema(registry.CCNTSM_SIGNALS).names[:ROW_HEAD]
+    rng = np.random.default_rng(4)
+    raw = _raw(rng, 1.0)
+    m = np.zeros(pt.M_SIZE)
+    pt.measure_raw(raw, m, pt.vfilt_reset())
+    row = np.zeros(ROW_HEAD)
+    lat0, lon0 = m[pt.M_LAT] - 1e-4, m[pt.M_LON] + 2e-4
+    row_head(row, m, raw, 1.0, 101.0, 24.0, -0.05, 0.4, 0.01, 0.0, 0.8, 1.0, lat0, lon0,
+             math.cos(lat0))
+    got = dict(zip(names, row.tolist(), strict=True))
+    psi = m[pt.M_PSI]
+    wn, we = raw[pt.RAW_ORDER.index("TOTAL_WIND_N")] * FT_TO_M, \
+        raw[pt.RAW_ORDER.index("TOTAL_WIND_E")] * FT_TO_M
+    assert got["t_s"] == 1.0 and got["h_m"] == m[pt.M_H]
+    assert got["x_n_m"] == pytest.approx(1e-4 * EARTH_R_M, rel=1e-9)
+    assert got["y_e_m"] == pytest.approx(-2e-4 * EARTH_R_M * math.cos(lat0), rel=1e-9)
+    assert got["e_h_m"] == pytest.approx(m[pt.M_H] - 101.0, abs=1e-12)
+    assert got["e_v_mps"] == pytest.approx(m[pt.M_V] - 24.0, abs=1e-12)
+    along = np.array([math.cos(psi), math.sin(psi)]) @ np.array([wn, we])
+    assert got["wind_along_mps"] == pytest.approx(-along, abs=1e-12)
+    assert (got["wind_n_mps"], got["wind_e_mps"]) == (wn, we)
+    assert (got["elevator_cmd_rad"], got["throttle_cmd"], got["elevator_eff"]) == (-0.05, 0.4, 0.8)

@@ -158,10 +158,11 @@ def _builder(key: str) -> None:
         raise RuntimeError(f"numba.pycc is not available ({e})") from e
     from numba.core import sigutils
 
-    from autopilot.tick import csvformat, kernel, metrics, plant_terms, step, wind
+    from autopilot.tick import csvformat, kernel, metrics, plant_terms, row, step, wind
 
     modules = {"kernel": kernel, "csvformat": csvformat, "step": step,
-               "plant_terms": plant_terms, "metrics": metrics, "wind": wind}
+               "plant_terms": plant_terms, "metrics": metrics, "wind": wind,
+               "row": row}
     path = module_path(key)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f"{MODULE_NAME}-build-", dir=cache_dir()))
     try:

@@ -44,6 +44,7 @@ from autopilot.tick import step as burst
 from autopilot.tick.kernel import lateral_law
 from autopilot.tick.metrics import C_GUARD, C_LONGEST, C_SAT, count_tick
 from autopilot.tick.plant_terms import M_SIZE
+from autopilot.tick.row import ROW_HEAD, row_head
 from autopilot.tick.wind import W_AZ_COS
 from autopilot.world import cxx
 from autopilot.world.envelope import Envelope, FlightEnvelope
@@ -213,6 +214,7 @@ class Flight:
         #: The actuator counters (autopilot.tick.metrics.C_SAT …; a burst's C_SIZE, its
         #: reason and rows after them), counted by tick.metrics.count_tick here and in bursts.
         self.counters = np.zeros(burst.C_SIZE)
+        self._row_head = np.zeros(ROW_HEAD)  # Flight.row's computed columns
         #: The burst's arrays (made when first asked), or why this flight has none.
         self._burst: _Burst | str | None = None
 
@@ -463,22 +465,21 @@ class Flight:
         state (set or computed at t − dt, acting over the step).
         """
         sim = self.sim
-        m, ref, c, d = sim.state, self.ref, self.command, self.diag
-        tr = sim.plant.truth()
-        x_n, y_e = sim.position_ne(m)
+        plant, ref, c, d = sim.plant, self.ref, self.command, self.diag
+        if not plant.raw_current:  # (the state's own reads: measure() again at the same t)
+            plant.measure()
         if d is not None:
             sat = 1.0 if d.elevator_saturated or d.throttle_saturated else 0.0
             guard = 1.0 if d.guard_active else 0.0
         else:
             sat = guard = 0.0
-        row = (
-            sim.k * self.dt_s, m.h_m, ref.h_m, m.v_mps, ref.v_mps, m.gamma_rad, m.alpha_rad,
-            m.q_radps, m.theta_rad, m.phi_rad, m.psi_rad, x_n, y_e, m.throttle_pos,
-            m.throttle_rate_ps, c.elevator_rad, c.throttle, c.aileron_rad, c.rudder_rad,
-            tr.elevator_eff, tr.throttle_eff, tr.wind_along_mps, tr.wind_n_mps, tr.wind_e_mps,
-            tr.wind_d_mps, m.h_m - ref.h_m, m.v_mps - ref.v_mps, *self._diag_values(d),
-            *sim.truth_derivs.values, sat, guard,
-        )
+        head = self._row_head
+        eff_e, eff_t = plant.effectiveness()
+        # sim.state is the plant's last measurement: its vector is plant.m_vec
+        row_head(head, plant.m_vec, plant.raw, sim.k * self.dt_s, ref.h_m, ref.v_mps,
+                 c.elevator_rad, c.throttle, c.aileron_rad, c.rudder_rad, eff_e, eff_t,
+                 *sim.home_lat_lon_cos)
+        row = (*head.tolist(), *self._diag_values(d), *sim.truth_derivs.values, sat, guard)
         # the optional column groups (absent in most flights: no call for them then)
         if self.estimator is not None:
             row += self._sensor_values()

@@ -62,6 +62,8 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("plant_terms", "envelope_code", (_A, _A)),
     ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),
     ("plant_terms", "truth_values", (_A,) + _F8 * 7 + (_A,)),
+    ("row", "position_ne", _F8 * 5),
+    ("row", "row_head", (_A, _A, _A) + _F8 * 12),
     ("wind", "wind_sum", (_A, "f8")),
     ("wind", "wind_vector", _F8 * 6),
     ("metrics", "metrics_sample", (_A, _A) + _F8 * 5 + ("b1", "f8", "f8")),

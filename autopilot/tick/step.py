@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.core.units import FT_TO_M, M_TO_FT
+from autopilot.core.units import M_TO_FT
 from autopilot.model.profile import PAPER_V_MPS, paper_altitude
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
@@ -54,6 +54,7 @@ from autopilot.tick.plant_terms import (
     truth_update,
     truth_values,
 )
+from autopilot.tick.row import ROW_HEAD, row_head
 from autopilot.tick.tecs import pitch_rate_step, tecs_inputs_ok
 from autopilot.tick.wind import W_AZ_COS, W_AZ_SIN, W_LAST, W_N_TERMS, wind_sum, wind_vector
 
@@ -142,21 +143,12 @@ def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
 
 def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: float, a: float,
          r: float, out: Vec, diag_idx: Any, td: Vec, hd_ref: float, rc: Vec) -> None:
-    """(mirror of Flight.row, a paper scheme's) The row of the state ``m`` at t1 into ``row``:
+    """The row of the state ``m`` at t1 into ``row``, as Flight.row makes a paper scheme's:
     the reference at t1 (h1, PAPER_V_MPS), the command of the tick before, its diagnostics, the
     true derivatives of that tick (its reference's Ḣ_d ``hd_ref``)."""
-    f = FT_TO_M
-    row[0], row[1], row[2], row[3], row[4] = t1, m[_MH], h1, m[_MV], PAPER_V_MPS
-    row[5], row[6], row[7], row[8], row[9], row[10] = (m[_MGAM], m[_MALPHA], m[_MQ],
-                                                       m[_MTHETA], m[_MPHI], m[_MPSI])
-    row[11] = (m[_MLAT] - rc[RC_HOME]) * rc[RC_R]
-    row[12] = (m[_MLON] - rc[RC_HOME + 1]) * rc[RC_R] * rc[RC_COS]
-    row[13], row[14], row[15], row[16], row[17], row[18] = m[_MTHR], m[_MTHRD], de, dthr, a, r
-    wn, we, wd, psi = raw[6] * f, raw[7] * f, raw[8] * f, raw[15]
-    row[19], row[20] = rc[RC_EFF], rc[RC_EFF + 1]
-    row[21], row[22], row[23], row[24] = -(wn * math.cos(psi) + we * math.sin(psi)), wn, we, wd
-    row[25], row[26] = m[_MH] - h1, m[_MV] - PAPER_V_MPS
-    j = 27
+    row_head(row, m, raw, t1, h1, PAPER_V_MPS, de, dthr, a, r, rc[RC_EFF], rc[RC_EFF + 1],
+             rc[RC_HOME], rc[RC_HOME + 1], rc[RC_COS])
+    j = ROW_HEAD
     for i in range(diag_idx.shape[0]):
         row[j] = out[diag_idx[i]]
         j += 1

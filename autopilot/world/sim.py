@@ -13,10 +13,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from autopilot.core.frames import EARTH_R_M
 from autopilot.core.messages import Command, LongitudinalReference, Measurement
 from autopilot.model.params import AircraftParams
 from autopilot.tick.plant_terms import TV_SIZE, truth_reset, truth_update, truth_values
+from autopilot.tick.row import position_ne
 from autopilot.world.envelope import Envelope
 from autopilot.world.plant import FlywingPlant, InitialState
 from autopilot.world.scenario import EventFn, Fault, Scenario, WindTerm
@@ -180,6 +180,14 @@ class Simulation:
         # the plant's measurement vector is the state's (both are its last measure())
         return self.envelope.violation_of(self.plant.m_vec, self.env_vec)
 
+    @property
+    def home_lat_lon_cos(self) -> tuple[float, float, float]:
+        """Home's latitude and longitude (rad) and the cosine of its latitude."""
+        home = self.plant.home
+        if home is not self._pos_home:
+            self._pos_home, self._cos_lat0 = home, math.cos(home[0])
+        return home[0], home[1], self._cos_lat0
+
     def position_ne(self, m: Measurement) -> tuple[float, float]:
         """Position north and east of home (m), flat-earth about home on the planet's sphere.
 
@@ -188,10 +196,7 @@ class Simulation:
         """
         if m is self._pos_of:
             return self._pos
-        home = self.plant.home
-        if home is not self._pos_home:
-            self._pos_home, self._cos_lat0 = home, math.cos(home[0])
-        pos = self._pos = ((m.lat_rad - home[0]) * EARTH_R_M,
-                           (m.lon_rad - home[1]) * EARTH_R_M * self._cos_lat0)
+        lat0, lon0, cos0 = self.home_lat_lon_cos
+        pos = self._pos = position_ne(m.lat_rad, m.lon_rad, lat0, lon0, cos0)
         self._pos_of = m
         return pos
