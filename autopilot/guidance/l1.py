@@ -146,5 +146,7 @@ def l1_loiter(p: L1Params, c_n: float, c_e: float, radius_m: float, pos_n: float
     out_bearing = math.atan2(-u_e, -u_n)
     if xerr > 0.0 and direction * a_cap < direction * a_circ:
         return L1Output(a_cap, _bank(p, a_cap), xerr, out_bearing, False)
-    return L1Output(a_circ, _bank(p, a_circ), xerr, out_bearing + direction * 0.5 * math.pi,
+    # on the circle: the tangent the motion follows (clockwise: the bearing to the centre
+    # turned a quarter anticlockwise; north of the centre that is east)
+    return L1Output(a_circ, _bank(p, a_circ), xerr, out_bearing - direction * 0.5 * math.pi,
                     True)
