@@ -12,7 +12,7 @@ changes) or harmless, some are missing tests.
 
     python tools/mutate.py                      # every target, the default sample
     python tools/mutate.py --per-file 4 --only tick/kernel.py
-    python tools/mutate.py --report docs/mutation.md
+    python tools/mutate.py --second-pass        # the survivors against the mission tests
 
 Why not mutmut: mutmut 3 rewrites every function of a module into trampolines to switch
 mutants at run time, which numba cannot compile (the tick parts are numba functions) and
@@ -58,6 +58,12 @@ TARGETS: dict[str, tuple[str, ...]] = {
 }
 #: The default sample per target file.
 PER_FILE = 8
+#: What a survivor of its mapped tests is run against next (``--second-pass``): every
+#: mission flown to its pass criteria, the paper's claims, the flights on sensors and the
+#: MAVLink vehicle — the suite's behaviour tests, in parallel.
+SECOND_PASS = ("tests/test_missions.py", "tests/test_paper_claims.py",
+               "tests/test_serve_nav.py", "tests/test_serve.py", "tests/test_bridge_mission.py",
+               "tests/test_sensors.py", "tests/test_navigation.py")
 
 
 @dataclass(frozen=True)
@@ -161,18 +167,41 @@ def sample(n_candidates: int, k: int, seed: int) -> list[int]:
     return [rng.randrange(edges[i], edges[i + 1]) for i in range(k)]
 
 
-def run_tests(copy: Path, tests: tuple[str, ...], timeout_s: float) -> tuple[str, float, str]:
-    """('killed' | 'survived' | 'timeout', seconds, the last line of pytest's output)."""
+def run_tests(copy: Path, tests: tuple[str, ...], timeout_s: float, workers: int = 0
+              ) -> tuple[str, float, str]:
+    """('killed' | 'survived' | 'timeout', seconds, the last line of pytest's output);
+    ``workers`` > 0: that many xdist workers, every test (slow ones too)."""
     env = dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1")
     t0 = time.perf_counter()
+    opts = ["-n", str(workers)] if workers else ["-x", "-m", "not slow"]
     try:
-        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
-                            "-m", "not slow", *tests], cwd=copy, env=env, capture_output=True,
+        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                            *opts, *tests], cwd=copy, env=env, capture_output=True,
                            text=True, timeout=timeout_s, check=False)
     except subprocess.TimeoutExpired:
         return "timeout", time.perf_counter() - t0, ""
     last = (r.stdout.strip().splitlines() or [""])[-1]
     return ("survived" if r.returncode == 0 else "killed"), time.perf_counter() - t0, last
+
+
+def _second_pass(copy: Path, results: Path, timeout_s: float) -> None:
+    """Each survivor of ``results`` again, against :data:`SECOND_PASS`; its record gains
+    ``second`` ('killed' | 'survived' | 'timeout') and ``second_pytest``."""
+    rows = [json.loads(x) for x in results.read_text().splitlines()]
+    for r in rows:
+        if r["status"] != "survived" or "second" in r:
+            continue
+        f = r["file"]
+        src = (copy / f).read_text()
+        text, m = mutate_source(src, r["index"])
+        (copy / f).write_text(text)
+        try:
+            status, secs, last = run_tests(copy, SECOND_PASS, timeout_s, workers=2)
+        finally:
+            (copy / f).write_text(src)
+        r["second"], r["second_pytest"] = status, last
+        print(f"  second pass: {status:8s} {f}:{m.line} {m.what}  ({secs:.0f} s)", flush=True)
+        results.write_text("".join(json.dumps(x) + "\n" for x in rows))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -184,6 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", type=Path, default=Path("runs/mutation.jsonl"),
                     help="one JSON line per mutant, appended as they finish")
     ap.add_argument("--timeout", type=float, default=900.0, help="per mutant run (s)")
+    ap.add_argument("--second-pass", action="store_true",
+                    help="run the recorded survivors again against SECOND_PASS (2 workers)")
     args = ap.parse_args(argv)
     targets = {f: t for f, t in TARGETS.items()
                if not args.only or any(f.endswith(o) for o in args.only)}
@@ -196,6 +227,9 @@ def main(argv: list[str] | None = None) -> int:
                                                     .splitlines())} \
         if args.results.exists() else set()
     try:
+        if args.second_pass:
+            _second_pass(copy, args.results, args.timeout)
+            return 0
         for f, tests in targets.items():
             status, secs, last = run_tests(copy, tests, args.timeout)
             if status != "survived":
@@ -220,13 +254,22 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  {status:8s} {f}:{m.line} {m.what}  ({secs:.0f} s)", flush=True)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    rows = [json.loads(x) for x in args.results.read_text().splitlines()]
-    killed = sum(r["status"] != "survived" for r in rows)
-    print(f"{killed} of {len(rows)} mutants killed ({100 * killed / max(len(rows), 1):.0f} %)")
-    for r in rows:
-        if r["status"] == "survived":
-            print(f"  survived: {r['file']}:{r['line']} {r['what']}")
+    summarise(args.results)
     return 0
+
+
+def summarise(results: Path) -> None:
+    """Kill counts, first pass and with the second, and the survivors."""
+    rows = [json.loads(x) for x in results.read_text().splitlines()]
+    first = sum(r["status"] != "survived" for r in rows)
+    both = sum(r["status"] != "survived" or r.get("second") in ("killed", "timeout")
+               for r in rows)
+    n = max(len(rows), 1)
+    print(f"{first} of {len(rows)} mutants killed by their tests ({100 * first / n:.0f} %), "
+          f"{both} with the second pass ({100 * both / n:.0f} %)")
+    for r in rows:
+        if r["status"] == "survived" and r.get("second") not in ("killed", "timeout"):
+            print(f"  survived: {r['file']}:{r['line']} {r['what']}")
 
 
 if __name__ == "__main__":
