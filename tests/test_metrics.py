@@ -80,6 +80,14 @@ def test_online_equals_offline(tmp_path: Path) -> None:
         assert ev_s["settling_v_s"] == settling_offline(t, ev, t0, 0.02, t1)
     de = np.diff(r.column("elevator_cmd_rad")[1:]) / np.diff(t[1:])
     assert s["max_elevator_rate_radps"] == pytest.approx(np.max(np.abs(de)), rel=1e-9)
+    dth = np.diff(r.column("throttle_cmd")[1:]) / np.diff(t[1:])
+    assert s["max_throttle_rate_ps"] == pytest.approx(np.max(np.abs(dth)), rel=1e-9)
+    met = r.metrics
+    assert met is not None
+    assert met.tv_elevator_rad == pytest.approx(
+        np.sum(np.abs(np.diff(r.column("elevator_cmd_rad")[1:]))), rel=1e-9)
+    assert met.tv_throttle == pytest.approx(
+        np.sum(np.abs(np.diff(r.column("throttle_cmd")[1:]))), rel=1e-9)
 
 
 def test_settling_across_segments() -> None:

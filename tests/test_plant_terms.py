@@ -252,5 +252,13 @@ def test_the_rows_head_is_the_state_the_command_the_wind_and_the_errors() -> Non
     assert got["e_v_mps"] == pytest.approx(m[pt.M_V] - 24.0, abs=1e-12)
     along = np.array([math.cos(psi), math.sin(psi)]) @ np.array([wn, we])
     assert got["wind_along_mps"] == pytest.approx(-along, abs=1e-12)
-    assert (got["wind_n_mps"], got["wind_e_mps"]) == (wn, we)
+    wd = raw[pt.RAW_ORDER.index("TOTAL_WIND_D")] * FT_TO_M
+    assert (got["wind_n_mps"], got["wind_e_mps"], got["wind_d_mps"]) == (wn, we, wd)
+    for name, j in (("gamma_rad", pt.M_GAM), ("alpha_rad", pt.M_ALPHA), ("q_radps", pt.M_Q),
+                    ("theta_rad", pt.M_THETA), ("phi_rad", pt.M_PHI), ("psi_rad", pt.M_PSI),
+                    ("throttle_pos", pt.M_THR), ("throttle_rate_ps", pt.M_THRD),
+                    ("v_mps", pt.M_V)):
+        assert got[name] == m[j], name
+    assert (got["h_ref_m"], got["v_ref_mps"], got["aileron_cmd_rad"],
+            got["rudder_cmd_rad"], got["throttle_eff"]) == (101.0, 24.0, 0.01, 0.0, 1.0)
     assert (got["elevator_cmd_rad"], got["throttle_cmd"], got["elevator_eff"]) == (-0.05, 0.4, 0.8)

@@ -52,3 +52,16 @@ def test_at_the_elevator_limit_the_integrator_stops_growing_the_way_it_pushes() 
     q_dem = 0.002 / 0.5
     out = GAINS["rate_p"] * err_small + GAINS["rate_ff"] * q_dem * s + small[1]
     assert small[0] == pytest.approx(-out / SERVO_FULL_RAD * GAINS["limit"], rel=1e-12)
+
+
+def test_at_the_nose_down_limit_the_integrator_holds_only_what_pushes_further_down() -> None:
+    """The mirror case at +limit (nose down): an error asking for more nose-down holds the
+    integrator; an error asking for nose-up (however small) integrates."""
+    down = _step(-1.0, 0.0, 0.0, 25.0, 0.0, -0.5)  # far above the demand, I pushing down
+    assert down[4] and down[0] == GAINS["limit"] and down[1] == -0.5
+    # at the limit, an error the other way (a small nose-up ask) is integrated
+    # (the integrator alone holds the elevator past +limit: −0.8 of ±1.0 allowed)
+    g = GAINS | {"rate_p": 0.0, "rate_ff": 0.0, "rate_imax": 1.0}
+    de, integ, err, _, at = pitch_rate_step(0.0, -0.004, 0.0, 25.0, 0.0, -0.8, math.nan, **g)
+    assert at and de == GAINS["limit"] and err > 0.0
+    assert integ == pytest.approx(-0.8 + GAINS["rate_i"] * err * GAINS["dt_s"], rel=1e-12)

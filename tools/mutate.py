@@ -173,7 +173,7 @@ def run_tests(copy: Path, tests: tuple[str, ...], timeout_s: float, workers: int
     ``workers`` > 0: that many xdist workers, every test (slow ones too)."""
     env = dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1")
     t0 = time.perf_counter()
-    opts = ["-n", str(workers)] if workers else ["-x", "-m", "not slow"]
+    opts = ["-x", "-n", str(workers)] if workers else ["-x", "-m", "not slow"]
     try:
         r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                             *opts, *tests], cwd=copy, env=env, capture_output=True,
