@@ -13,6 +13,7 @@ changes) or harmless, some are missing tests.
     python tools/mutate.py                      # every target, the default sample
     python tools/mutate.py --per-file 4 --only tick/kernel.py
     python tools/mutate.py --second-pass        # the survivors against the mission tests
+    python tools/mutate.py --per-file 6 --exclude mavlink_bridge/mission.py
 
 Why not mutmut: mutmut 3 rewrites every function of a module into trampolines to switch
 mutants at run time, which numba cannot compile (the tick parts are numba functions) and
@@ -210,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=31)
     ap.add_argument("--only", action="append", default=[],
                     help="a target (relative to autopilot/ or the repository); repeatable")
+    ap.add_argument("--exclude", action="append", default=[],
+                    help="a target to leave out (matched like --only); repeatable")
     ap.add_argument("--results", type=Path, default=Path("runs/mutation.jsonl"),
                     help="one JSON line per mutant, appended as they finish")
     ap.add_argument("--timeout", type=float, default=900.0, help="per mutant run (s)")
@@ -217,7 +220,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="run the recorded survivors again against SECOND_PASS (2 workers)")
     args = ap.parse_args(argv)
     targets = {f: t for f, t in TARGETS.items()
-               if not args.only or any(f.endswith(o) for o in args.only)}
+               if (not args.only or any(f.endswith(o) for o in args.only))
+               and not any(f.endswith(x) for x in args.exclude)}
     work = Path(tempfile.mkdtemp(prefix="flywing-mutate-"))
     copy = work / "repo"
     copy.mkdir()
