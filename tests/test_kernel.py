@@ -135,3 +135,20 @@ def test_compiled_flight_equals_interpreted_flight(mission: str, controller: str
     assert compiled.shape[0] == round(duration_s * 100) + 1
     # JSON carries floats exactly (repr round-trips), so equality here is bit equality.
     np.testing.assert_array_equal(compiled, interpreted)
+
+
+def test_lie_constants_are_the_aircraft_params_named_in_param_fields() -> None:
+    """scheme_tick unpacks the airframe's constants from its parameter vector with
+    lie_constants: each must be the AircraftParams value of that name (a swapped slot, e.g.
+    the chord read from the propeller area's, flew every mission within its bounds)."""
+    from autopilot.controllers.paper.scheme import default_config, scheme_params
+    from autopilot.model.lie_generated import PARAM_FIELDS
+    from autopilot.model.params import params_for
+
+    p = params_for("printed")
+    for name in ("ccntsm-hsmo", "cndi-eso"):
+        got = kernel.lie_constants(scheme_params(name, p, default_config(), 0.001))
+        want = tuple(float(getattr(p, f)) for f in PARAM_FIELDS)
+        assert len(set(want)) == len(want)  # distinct values: a swap cannot go unseen
+        assert dict(zip(PARAM_FIELDS, got, strict=True)) == dict(zip(PARAM_FIELDS, want,
+                                                                     strict=True))
