@@ -160,8 +160,13 @@ class BridgeConfig:
     max_peers: int = 8  # ground stations remembered per udpin endpoint (and param fetches)
     peer_timeout_s: float = 10.0  # wall-clock silence after which a udpin peer is dropped
     mission_capacity: int = 64  # items an uploaded mission may hold
-    mission_timeout_s: float = 2.0  # wall clock before an upload request is repeated
-    mission_retries: int = 5
+    #: An upload's awaited item is re-requested after this long without it (the bridge's
+    #: clock: wall clock when served), at most ``mission_retries`` times for one item before
+    #: the upload is given up (OPERATION_CANCELLED).  250 ms is the MAVLink mission
+    #: protocol's recommended item timeout; 20 re-requests span 5 s (PX4's protocol
+    #: timeout) and keep an upload going through 30-40 % loss each way (docs/mavlink.md).
+    mission_timeout_s: float = 0.25
+    mission_retries: int = 20
     #: Ground-station link-loss failsafe: RTL after this much simulated time without a GCS
     #: HEARTBEAT (once one was heard); 0 = off.  Served as the FS_LONG_TIMEOUT parameter.
     gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S

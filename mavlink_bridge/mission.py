@@ -19,11 +19,25 @@ but not flown, and the vehicle's item i is then MAVLink seq i + 1.  Fence and
 rally lists are always empty; uploading them is refused as unsupported.
 Guided-mode MISSION_ITEMs (current = 2 or 3) are not handled here but by the
 bridge.
+
+Over a lossy link (docs/mavlink.md, "Lossy links"): the awaited item is
+re-requested every ``timeout_s`` until it comes, and the upload is given up
+with MISSION_ACK OPERATION_CANCELLED after ``retries`` re-requests of one
+item.  An item already received again (a duplicate) is dropped; an item ahead
+of the awaited one is dropped and the awaited one re-requested at once; a
+repeated MISSION_COUNT from the uploader starts its upload again from seq 0;
+the final MISSION_ACK of an upload the vehicle ended is sent again when the
+ground station repeats an item of it (its copy was lost).  One upload at a
+time: a MISSION_COUNT or MISSION_CLEAR_ALL from another ground station meanwhile
+gets MISSION_ACK DENIED, and the upload in progress goes on.  Nothing of an
+upload reaches the vehicle before its last item: the stored mission is the old
+one or the whole new one, never a part.
 """
 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -224,13 +238,32 @@ class _Upload:
     legacy: bool = False  # the sender answers with MISSION_ITEM: ask with MISSION_REQUEST
 
 
+@dataclass(frozen=True, slots=True)
+class _Ended:
+    """How the vehicle ended a ground station's last upload: its final MISSION_ACK.
+
+    ``seq`` is the item whose arrival ended it (the last one when accepted, the
+    refused one), or None when it timed out (then any item of it is answered).
+    """
+
+    count: int
+    seq: int | None
+    code: int
+
+
+#: Ground stations whose last upload's final MISSION_ACK is remembered (to send it again).
+_ENDED_KEPT = 8
+
+
 class MissionServer:
     """Serves the mission list to ground stations and loads uploads into the vehicle.
 
     ``send`` replies to an origin, ``notify`` queues a STATUSTEXT, ``vehicle``
     and ``telemetry`` return the current vehicle and its latest telemetry
-    (home, for relative altitudes); ``clock`` is wall-clock seconds, for the
-    upload's re-requests.
+    (home, for relative altitudes); ``clock`` (seconds: the wall clock when
+    served, simulated time in lockstep tests) times the upload's re-requests:
+    every ``timeout_s`` without the awaited item, at most ``retries`` times for
+    one item, after which the upload is given up.
     """
 
     def __init__(
@@ -257,6 +290,7 @@ class MissionServer:
         #: 1 when the stored mission's seq 0 is the home slot (vehicle item i = seq i + 1).
         self.offset = 0
         self._upload: _Upload | None = None
+        self._ended: OrderedDict[Any, _Ended] = OrderedDict()
         self.accepted = 0  # uploads loaded into the vehicle
         self.refused = 0  # uploads refused (by the bridge or the vehicle)
 
@@ -309,22 +343,48 @@ class MissionServer:
         self._send(origin, out)
 
     def on_ack(self, origin: Origin, msg: Any) -> None:
-        """A ground station's MISSION_ACK ends its download; nothing to do."""
+        """A ground station's MISSION_ACK: the end of its download (nothing to do), or, with
+        OPERATION_CANCELLED during its upload, the upload cancelled (previous mission kept)."""
+        up = self._upload
+        if (up is None or origin != up.origin
+                or getattr(msg, "mission_type", _MISSION) != _MISSION
+                or msg.type != M.MAV_MISSION_OPERATION_CANCELLED):
+            return
+        self._upload = None
+        self._ended.pop(origin, None)  # the ground station ended it: nothing to say again
+        self._notify(f"mission upload cancelled by the ground station after {len(up.items)} "
+                     f"of {up.count} items; previous mission kept", Severity.WARNING)
 
     # -- upload and clear -------------------------------------------------------
 
+    def _busy_with_another(self, origin: Origin, what: str) -> bool:
+        """True (and ``origin`` told DENIED) if another ground station's upload is running."""
+        up = self._upload
+        if up is None or origin == up.origin:
+            return False
+        self._ack(origin, M.MAV_MISSION_DENIED, _MISSION)
+        self._notify(f"{what} from {origin.sysid}/{origin.compid} refused: an upload from "
+                     f"{up.origin.sysid}/{up.origin.compid} is in progress", Severity.WARNING)
+        return True
+
     def on_count(self, origin: Origin, msg: Any) -> None:
         mission_type = getattr(msg, "mission_type", _MISSION)
-        if msg.count == 0:
-            self._upload = None
-            if mission_type == _MISSION:
-                self._clear(origin)
-            else:
+        if mission_type != _MISSION:  # fence/rally: never touches a mission upload
+            if msg.count == 0:
                 self._ack(origin, M.MAV_MISSION_ACCEPTED, mission_type)
+            else:
+                self._ack(origin, M.MAV_MISSION_UNSUPPORTED, mission_type)
+                self._notify("fence/rally upload refused: not supported", Severity.WARNING)
             return
-        if mission_type != _MISSION:
-            self._ack(origin, M.MAV_MISSION_UNSUPPORTED, mission_type)
-            self._notify("fence/rally upload refused: not supported", Severity.WARNING)
+        if self._busy_with_another(origin, f"mission upload of {msg.count} items"):
+            return
+        # A MISSION_COUNT from the uploader itself (its retry after our request was lost, a
+        # duplicate, or a new upload) starts again from seq 0: what is stored then comes from
+        # one upload attempt only, never half from an older one.
+        self._upload = None
+        self._ended.pop(origin, None)
+        if msg.count == 0:
+            self._clear(origin)
             return
         if msg.count > self._capacity:
             self.refused += 1
@@ -340,13 +400,22 @@ class MissionServer:
     def on_item(self, origin: Origin, msg: Any, as_int: bool) -> None:
         up = self._upload
         if up is None or origin != up.origin:
-            return  # not an upload we are running: ignore (the sender will time out)
-        if getattr(msg, "mission_type", _MISSION) != _MISSION:
+            ended = self._ended.get(origin)
+            if ended is not None and 0 <= msg.seq < ended.count and ended.seq in (None, msg.seq):
+                # the ground station repeats an item: our final MISSION_ACK was lost
+                self._ack(origin, ended.code, _MISSION)
+            return  # not an upload we are running: ignore
+        mission_type = getattr(msg, "mission_type", _MISSION)
+        if mission_type != _MISSION:
+            self._refuse(f"item {msg.seq} refused: its mission_type {mission_type} is not "
+                         f"that of the upload (0, mission)", M.MAV_MISSION_INVALID, msg.seq)
             return
         up.legacy = not as_int
         expected = len(up.items)
+        if msg.seq < expected:
+            return  # a duplicate of an item we have (the re-request timer covers a lost request)
         if msg.seq != expected:
-            self._request_next()  # duplicate or out of order: ask again for the one we need
+            self._request_next()  # ahead of the awaited one: dropped, the awaited one asked again
             return
         if as_int:
             scale = 1e-7 if _is_global(msg.frame) else 1e-4
@@ -364,7 +433,7 @@ class MissionServer:
             converted = convert(it, t)
         if isinstance(converted, Refusal):
             self._refuse(f"item {msg.seq} ({command_name(it.command)}) refused: "
-                         f"{converted.reason}", converted.code)
+                         f"{converted.reason}", converted.code, msg.seq)
             return
         up.items.append(it)
         up.converted.append(converted)
@@ -375,6 +444,7 @@ class MissionServer:
         self._finish(up)
 
     def _finish(self, up: _Upload) -> None:
+        last = up.count - 1
         offset = 1 if up.converted and up.converted[0] is None else 0
         flown: list[MissionItem] = []
         for seq, item in enumerate(up.converted):
@@ -387,33 +457,40 @@ class MissionServer:
                         "itself" if target == seq - offset else "a missing item")
                     self._refuse(f"item {seq} (DO_JUMP) refused: jump to {item.jump_to} is "
                                  f"{what} (items 0..{len(up.converted) - 1})",
-                                 M.MAV_MISSION_INVALID_PARAM1)
+                                 M.MAV_MISSION_INVALID_PARAM1, last)
                     return
                 item = MissionItem("jump", jump_to=target, repeat=item.repeat)
             flown.append(item)
         if not flown:
             self._refuse("mission refused: nothing to fly besides the home slot",
-                         M.MAV_MISSION_INVALID)
+                         M.MAV_MISSION_INVALID, last)
             return
         answer: Result = self._vehicle().load_mission(flown)
         if not answer.accepted:
             where = f"item {answer.item + offset}: " if answer.item >= 0 else ""
             code = FIELD_CODES.get(answer.field, M.MAV_MISSION_INVALID)
-            self._refuse(f"mission refused: {where}{answer.reason}", code)
+            self._refuse(f"mission refused: {where}{answer.reason}", code, last)
             return
         self.items, self.offset = up.items, offset
-        self._upload = None
+        self._end(up, M.MAV_MISSION_ACCEPTED, last)
         self.accepted += 1
-        self._ack(up.origin, M.MAV_MISSION_ACCEPTED, _MISSION)
         home = " (item 0 is the home slot, not flown)" if offset else ""
         self._notify(f"mission of {len(up.items)} items accepted{home}", Severity.INFO)
 
-    def _refuse(self, text: str, code: int) -> None:
+    def _end(self, up: _Upload, code: int, seq: int | None) -> None:
+        """End the upload with MISSION_ACK ``code``, remembered to be said again if lost."""
+        self._upload = None
+        self._ended[up.origin] = _Ended(up.count, seq, code)
+        self._ended.move_to_end(up.origin)
+        while len(self._ended) > _ENDED_KEPT:
+            self._ended.popitem(last=False)
+        self._ack(up.origin, code, _MISSION)
+
+    def _refuse(self, text: str, code: int, seq: int) -> None:
         up = self._upload
         assert up is not None
-        self._upload = None
         self.refused += 1
-        self._ack(up.origin, code, _MISSION)
+        self._end(up, code, seq)
         self._notify(f"{text}; previous mission kept", Severity.WARNING)
 
     def _clear(self, origin: Origin) -> None:
@@ -428,11 +505,18 @@ class MissionServer:
 
     def on_clear_all(self, origin: Origin, msg: Any) -> None:
         mission_type = getattr(msg, "mission_type", _MISSION)
-        self._upload = None
-        if mission_type in (_MISSION, M.MAV_MISSION_TYPE_ALL):
-            self._clear(origin)
-        else:
-            self._ack(origin, M.MAV_MISSION_ACCEPTED, mission_type)
+        if mission_type not in (_MISSION, M.MAV_MISSION_TYPE_ALL):
+            self._ack(origin, M.MAV_MISSION_ACCEPTED, mission_type)  # fence/rally: always empty
+            return
+        if self._busy_with_another(origin, "MISSION_CLEAR_ALL"):
+            return
+        up = self._upload
+        if up is not None:  # the uploader clears: its upload ends with it
+            self._upload = None
+            self._notify(f"mission upload cancelled by MISSION_CLEAR_ALL after "
+                         f"{len(up.items)} of {up.count} items", Severity.WARNING)
+        self._ended.pop(origin, None)
+        self._clear(origin)
 
     def on_partial_list(self, origin: Origin, msg: Any) -> None:
         self._ack(origin, M.MAV_MISSION_UNSUPPORTED, getattr(msg, "mission_type", _MISSION))
@@ -443,14 +527,14 @@ class MissionServer:
         return self._upload is not None
 
     def tick(self) -> None:
-        """Re-ask for the awaited item after a timeout; give up after a few tries."""
+        """Re-ask for the awaited item after ``timeout_s``; give up after ``retries`` re-asks."""
         up = self._upload
         if up is None or self._clock() - up.last_request_s < self._timeout_s:
             return
         if up.retries >= self._retries:
-            self._upload = None
-            self._ack(up.origin, M.MAV_MISSION_OPERATION_CANCELLED, _MISSION)
-            self._notify("mission upload timed out; previous mission kept", Severity.WARNING)
+            self._end(up, M.MAV_MISSION_OPERATION_CANCELLED, None)
+            self._notify(f"mission upload timed out waiting for item {len(up.items)} of "
+                         f"{up.count}; previous mission kept", Severity.WARNING)
             return
         up.retries += 1
         self._request_next()
