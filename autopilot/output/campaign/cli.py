@@ -58,6 +58,7 @@ def campaign(args: argparse.Namespace) -> int:
     if problem:
         return _usage(problem)
     from autopilot.mission.mission import parse_mission
+    from autopilot.output.campaign.files import Owned, atomic_write_text
     from autopilot.output.campaign.report import write_report
     from autopilot.output.campaign.run import run_campaign
     from autopilot.output.progress import ProgressLine
@@ -85,8 +86,10 @@ def campaign(args: argparse.Namespace) -> int:
     timing = {"runs": len(res.rows), "flown": res.flown, "reused": res.reused,
               "workers": res.workers, "wall_s": res.wall_s,
               "runs_per_min": 60.0 * res.flown / res.wall_s if res.wall_s > 0 else None}
-    (Path(out) / "timing.json").write_text(json.dumps(timing, indent=2) + "\n",
-                                           encoding="utf-8")
+    for note in res.notes:
+        print(f"flywing: {note}", file=sys.stderr)
+    Owned(Path(out)).claim(["timing.json"])
+    atomic_write_text(Path(out) / "timing.json", json.dumps(timing, indent=2) + "\n")
     write_report(camp, Path(out), res.rows, plots=not args.no_plots)
     print((Path(out) / "report.md").read_text(encoding="utf-8"))
     print(f"{res.flown} runs flown ({res.reused} already in {out}) on {res.workers} workers in "

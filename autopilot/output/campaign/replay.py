@@ -94,7 +94,7 @@ def replay_worst(camp: Campaign, out: Path, worst: Sequence[tuple[int, str]],
                  sinks: Sequence[Any] = ()) -> list[Replay]:
     """Fly the ``worst`` runs (:func:`worst_of` ``out``) again into ``sinks`` (not closed
     here); the replays."""
-    rows = read_rows(out)
+    rows = read_rows(out, camp)
     replays = []
     for sample, controller in worst:
         recorded = rows.get((sample, controller))

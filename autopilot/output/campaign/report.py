@@ -10,6 +10,7 @@ and the one ``flywing fly`` command that re-flies each exactly.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import re
@@ -19,6 +20,14 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.output.campaign.files import (
+    FIGURES,
+    REPORT_FILES,
+    Owned,
+    atomic_write,
+    atomic_write_text,
+    is_report_file,
+)
 from autopilot.output.campaign.spec import Campaign
 
 METRICS = ("e_h_rms_m", "e_h_max_m", "e_v_rms_mps", "e_v_max_mps", "saturated_s",
@@ -125,19 +134,22 @@ def worst_runs(camp: Campaign, rows: Sequence[Mapping[str, Any]]) -> list[Mappin
 
 def write_worst_missions(camp: Campaign, out: Path, worst: Sequence[Mapping[str, Any]]
                          ) -> dict[tuple[int, str], str]:
-    """A mission file per worst sample under ``out/worst/``; the fly command of each row."""
-    folder = out / "worst"
-    folder.mkdir(parents=True, exist_ok=True)
-    keep = {f"{camp.name}-s{int(r['sample']):05d}.toml" for r in worst}
-    for stale in folder.glob(f"{camp.name}-s*.toml"):  # an earlier report's worst runs
-        if stale.name not in keep:
-            stale.unlink()
+    """A mission file per worst sample under ``out/worst/``; the fly command of each row.
+
+    The worst-run files of an earlier report that this one does not list are removed — those
+    campaign.json's manifest lists, never another file (``files.py``)."""
+    own = Owned(out)
+    earlier = {f for f in own.files if f.startswith("worst/") and is_report_file(f)}
+    names = {f"worst/{camp.name}-s{int(r['sample']):05d}.toml" for r in worst}
+    own.claim(names)
     cmds = {}
     for r in worst:
         i, c = int(r["sample"]), str(r["controller"])
-        path = folder / f"{camp.name}-s{i:05d}.toml"
-        path.write_text(camp.mission_text(camp.sample(i)), encoding="utf-8")
+        path = out / "worst" / f"{camp.name}-s{i:05d}.toml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, camp.mission_text(camp.sample(i)))
         cmds[(i, c)] = f"flywing fly {path} --controller {c}"
+    own.release(earlier - names)
     return cmds
 
 
@@ -154,13 +166,15 @@ def write_report(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
     """summary.json, report.md, worst/*.toml and the figures in ``out``; the summary."""
     summary = summarise(camp, rows)
     worst = worst_runs(camp, rows)
+    earlier = {f for f in Owned(out).files if is_report_file(f) and not f.startswith("worst/")}
+    claimed = {*REPORT_FILES, *(FIGURES if plots else ())}
+    Owned(out).claim(claimed)  # listed before they are written (a kill mid-report)
     cmds = write_worst_missions(camp, out, worst)
     summary["worst"] = [{"sample": int(r["sample"]), "controller": r["controller"],
                          "outcome": r["outcome"], camp.rank_by: float(r[camp.rank_by]),
                          "command": cmds[(int(r["sample"]), str(r["controller"]))]}
                         for r in worst]
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n",
-                                      encoding="utf-8")
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True) + "\n")
     lines = [f"# Campaign {camp.name}", "", camp.description, "",
              f"{summary['samples']} samples ({camp.sampling}, seed {camp.seed}) of "
              f"`{camp.mission_path.name}`, dispersed: "
@@ -196,10 +210,12 @@ def write_report(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
         lines.append(f"| {r['controller']} | {int(r['sample'])} | {what} | "
                      f"{_fmt(float(r[camp.rank_by]))} | {ps} | "
                      f"`{cmds[(int(r['sample']), str(r['controller']))]}` |")
-    if plots:
-        figs = write_figures(camp, out, rows, summary["influence"])
+    figs = write_figures(camp, out, rows, summary["influence"]) if plots else []
+    if figs:
         lines += ["", "## Figures", ""] + [f"![{f.stem}]({f.name})" for f in figs]
-    (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
+    # an earlier report's figures that this one did not draw (--no-plots, no fig_top2.png)
+    Owned(out).release((earlier | claimed) - {*REPORT_FILES, *(f.name for f in figs)})
     return summary
 
 
@@ -218,10 +234,12 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
     paths = []
 
     def save(fig: Any, name: str) -> None:
-        """Write ``fig`` as out/name (reproducible bytes) and close it."""
+        """Write ``fig`` as out/name (reproducible bytes, atomically) and close it."""
         paths.append(out / name)
-        fig.savefig(paths[-1], dpi=90, metadata=meta)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=90, metadata=meta)
         plt.close(fig)
+        atomic_write(paths[-1], buf.getvalue())
 
     fig, axs = plt.subplots(2, 2, figsize=(10, 7), layout="constrained")
     for ax, m in zip(axs.flat, ("e_h_rms_m", "e_h_max_m", "e_v_rms_mps", "e_v_max_mps"),

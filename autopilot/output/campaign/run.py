@@ -4,11 +4,18 @@ running scheduler by address — the same code path.
 Each task is one (sample, controller): the sample's mission text, parsed by the worker as
 ``flywing fly`` parses a file, flown by :func:`autopilot.output.runner.fly` with no rows logged
 (the online metrics give every number).  Its row is appended to ``DIR/runs.jsonl`` (one
-line, flushed) as soon as it arrives, and ``DIR/runs.parquet`` is rewritten atomically
-(at most every :data:`PARQUET_EVERY_S`, and at the end) sorted by sample and controller,
-so a crash loses nothing that finished and the file does not depend on the order in
-which runs complete.  A worker that dies takes only its running task with it: Dask runs
-it again on another worker.  ``--resume`` flies only the rows missing from both files.
+line, flushed and fsynced) as soon as it arrives, and ``DIR/runs.parquet`` is replaced
+atomically (at most every :data:`PARQUET_EVERY_S`, and at the end) sorted by sample and
+controller, so a crash loses nothing that finished and the file does not depend on the
+order in which runs complete.  A worker that dies takes only its running task with it: Dask
+runs it again on another worker, and its row is written once.
+
+``--resume`` flies only the rows missing from both files.  A kill mid-write can cut only
+the journal's last line: ``--resume`` drops that part line (saying so) and flies its run
+again; any other damage (a journal line that is not a row, a runs.parquet that does not
+read, an unreadable campaign.json) is refused naming the file and the fault, before
+anything is changed.  What the campaign writes in ``DIR`` is listed in campaign.json
+(``files.py``).
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from autopilot.output.campaign.files import RESULT_FILES, Owned, atomic_write
 from autopilot.output.campaign.spec import Campaign, CampaignError
 
 #: Least wall time between two rewrites of runs.parquet while the campaign runs (s).
@@ -93,7 +101,7 @@ def fly_run(task: RunTask, sinks: Sequence[Any] = ()) -> dict[str, Any]:
     mission = parse_mission(raw, Path(f"{raw['mission']['name']}.toml"))
     rows = None
     if task.rows_hz is not None and task.rows_dir is not None:
-        rows = Path(task.rows_dir) / f"s{task.sample:05d}-{task.controller}.parquet"
+        rows = Path(task.rows_dir) / rows_name(task.sample, task.controller)
         rows.parent.mkdir(parents=True, exist_ok=True)
     r = fly(mission, task.controller, keep_rows=False, parquet_path=rows,
             log_rate_hz=task.rows_hz if rows is not None else None, sinks=sinks)
@@ -127,6 +135,11 @@ def fly_run(task: RunTask, sinks: Sequence[Any] = ()) -> dict[str, Any]:
     for name, v in task.params.items():
         row[f"p_{name}"] = v if isinstance(v, str) else float(v)
     return row
+
+
+def rows_name(sample: int, controller: str) -> str:
+    """The name of one run's ``--rows`` file (in ``DIR/rows/``)."""
+    return f"s{sample:05d}-{controller}.parquet"
 
 
 def tasks_for(camp: Campaign, runs: int, rows_hz: float | None = None,
@@ -163,11 +176,31 @@ def _warm_plugin() -> Any:
 
 
 @contextlib.contextmanager
+def local_cluster(workers: int) -> Iterator[Any]:
+    """A ``LocalCluster`` of ``workers`` single-threaded worker processes, each under a nanny
+    (which starts a new worker if one dies), as a campaign without ``--scheduler`` flies on."""
+    import dask
+    from distributed import LocalCluster
+
+    # Dask's statistical profiler samples every worker thread every 10 ms: a flight does
+    # not need it (a cluster of your own keeps your configuration).  Each nanny hands its
+    # worker the configuration it was started with.
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", scheduler_kwargs={"dashboard": False},
+                               silence_logs=logging.CRITICAL)  # (shutdown heartbeat races)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+@contextlib.contextmanager
 def dask_client(workers: int | None, scheduler: str | None,
                 timeout_s: float = 10.0) -> Iterator[Any]:
-    """A Dask client: on ``scheduler`` (an address) if given, else on a new LocalCluster of
-    ``workers`` single-threaded worker processes (default: one a core)."""
-    from distributed import Client, LocalCluster
+    """A Dask client: on ``scheduler`` (an address) if given, else on a new
+    :func:`local_cluster` of ``workers`` worker processes (default: one a core)."""
+    from distributed import Client
 
     from autopilot.output.batch import default_jobs
 
@@ -184,24 +217,12 @@ def dask_client(workers: int | None, scheduler: str | None,
         finally:
             client.close()
         return
-    n = workers or default_jobs(10**9)
-    import dask
-
-    # Dask's statistical profiler samples every worker thread every 10 ms: a flight does
-    # not need it (a cluster of your own keeps your configuration).  Each nanny hands its
-    # worker the configuration it was started with.
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", scheduler_kwargs={"dashboard": False},
-                               silence_logs=logging.CRITICAL)  # (shutdown heartbeat races)
-    try:
+    with local_cluster(workers or default_jobs(10**9)) as cluster:
         client = Client(cluster)
         try:
             yield client
         finally:
             client.close()
-    finally:
-        cluster.close()
 
 
 def campaign_digest(camp: Campaign) -> str:
@@ -212,23 +233,126 @@ def campaign_digest(camp: Campaign) -> str:
     return h.hexdigest()
 
 
-def read_rows(out: Path) -> dict[tuple[int, str], dict[str, Any]]:
-    """The finished rows in ``out`` (runs.parquet and the runs.jsonl journal), by key."""
-    rows: dict[tuple[int, str], dict[str, Any]] = {}
-    pq = out / "runs.parquet"
-    if pq.is_file():
-        import pyarrow.parquet as papq
+JOURNAL = "runs.jsonl"
+RESULTS = "runs.parquet"
 
-        for r in papq.read_table(pq).to_pylist():
+
+def _parse_row(line: bytes, cols: Sequence[tuple[str, str]] | None) -> dict[str, Any]:
+    """One journal line as a row; raises ValueError saying what is wrong with it."""
+    try:
+        r = json.loads(line)
+    except ValueError as exc:  # (UnicodeDecodeError is one)
+        raise ValueError(f"not a JSON row ({exc})") from None
+    if not isinstance(r, dict):
+        raise ValueError(f"not a JSON object but {type(r).__name__}")
+    names = [n for n, _ in cols] if cols is not None else ["sample", "controller"]
+    missing = [n for n in names if n not in r]
+    if missing:
+        raise ValueError(f"a row without {', '.join(missing)}")
+    if type(r["sample"]) is not int or not isinstance(r["controller"], str):
+        raise ValueError(f"sample {r['sample']!r} / controller {r['controller']!r} are not "
+                         "an integer and a name")
+    return r
+
+
+@dataclass
+class Journal:
+    """What ``runs.jsonl`` holds: its rows by key, and its end after the last whole line."""
+
+    path: Path
+    rows: dict[tuple[int, str], dict[str, Any]]
+    #: Bytes up to and including the last newline (the whole lines).
+    whole_bytes: int
+    #: What follows the last newline: "" nothing, "row" a whole row without its newline
+    #: (kept), "cut" a line cut short by a kill mid-write (dropped).
+    tail: str
+    tail_bytes: int
+
+    def repair(self) -> str | None:
+        """Make the file end with a whole line (before more are appended); what was done."""
+        if self.tail == "row":
+            with self.path.open("ab") as f:
+                f.write(b"\n")
+                f.flush()
+                os.fsync(f.fileno())
+            return f"{self.path}: its last row had no newline: added"
+        if self.tail == "cut":
+            os.truncate(self.path, self.whole_bytes)
+            return (f"{self.path}: its last line ({self.tail_bytes} bytes) was cut short by a "
+                    "kill mid-write: dropped, and that run is flown again")
+        return None
+
+
+def read_journal(path: Path, cols: Sequence[tuple[str, str]] | None = None) -> Journal:
+    """Parse the journal (nothing is changed; see :meth:`Journal.repair`).
+
+    A kill mid-write can cut only the last line, which is reported in ``tail``; any other
+    line that is not a row (``cols``: every column, if given) raises :class:`CampaignError`
+    naming the file, the line and what is wrong.
+    """
+    data = path.read_bytes()
+    end = data.rfind(b"\n") + 1
+    rows: dict[tuple[int, str], dict[str, Any]] = {}
+    for i, line in enumerate(data[:end].split(b"\n")[:-1], 1):
+        if not line.strip():
+            continue
+        try:
+            r = _parse_row(line, cols)
+        except ValueError as exc:
+            raise CampaignError(
+                f"{path}, line {i}: {exc}. A kill cuts only a journal's last line, so "
+                "something else changed this one; nothing was changed: move the file away "
+                "and --resume keeps the rows of runs.parquet and flies the others again"
+            ) from None
+        rows[(int(r["sample"]), str(r["controller"]))] = r
+    tail, n_tail = "", len(data) - end
+    if n_tail:
+        try:
+            r = _parse_row(data[end:], cols)
+        except ValueError:
+            tail = "cut"
+        else:
+            tail = "row"
             rows[(int(r["sample"]), str(r["controller"]))] = r
-    journal = out / "runs.jsonl"
+    return Journal(path, rows, end, tail, n_tail)
+
+
+def read_results_table(path: Path, camp: Campaign | None = None) -> list[dict[str, Any]]:
+    """runs.parquet's rows; raises :class:`CampaignError` naming the file if it is not a
+    readable Parquet file or (``camp`` given) has not the campaign's columns."""
+    import pyarrow as pa
+    import pyarrow.parquet as papq
+
+    try:
+        table = papq.read_table(path)
+    except (OSError, ValueError, pa.ArrowException) as exc:
+        raise CampaignError(
+            f"{path} is not a readable Parquet file ({exc}); the campaign replaces it whole, "
+            "so it was damaged after it was written. Nothing was changed: move it away and "
+            "--resume rebuilds it from runs.jsonl, flying again any run the journal lacks"
+        ) from None
+    if camp is not None and table.schema.names != [n for n, _ in columns(camp)]:
+        raise CampaignError(f"{path}'s columns are not this campaign's (it has "
+                            f"{', '.join(table.schema.names)}); nothing was changed")
+    return table.to_pylist()
+
+
+def read_rows(out: Path, camp: Campaign | None = None
+              ) -> dict[tuple[int, str], dict[str, Any]]:
+    """The finished rows in ``out`` (runs.parquet and the runs.jsonl journal, whose line
+    wins), by key; a journal line cut short by a kill is left out (its run is missing).
+
+    Raises :class:`CampaignError` (naming the file and what is wrong) for a damaged file.
+    """
+    cols = columns(camp) if camp is not None else None
+    rows: dict[tuple[int, str], dict[str, Any]] = {}
+    pq = out / RESULTS
+    if pq.is_file():
+        for r in read_results_table(pq, camp):
+            rows[(int(r["sample"]), str(r["controller"]))] = r
+    journal = out / JOURNAL
     if journal.is_file():
-        for line in journal.read_text(encoding="utf-8").splitlines():
-            try:
-                r = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a line cut short by a crash: that run is flown again
-            rows[(int(r["sample"]), str(r["controller"]))] = r
+        rows.update(read_journal(journal, cols).rows)
     return rows
 
 
@@ -243,9 +367,9 @@ def write_parquet(path: Path, camp: Campaign, rows: Sequence[Mapping[str, Any]])
     schema = pa.schema([(n, getattr(pa, t)()) for n, t in cols])
     data = {n: [_cell(r.get(n), t) for r in rows] for n, t in cols}
     table = pa.Table.from_pydict(data, schema=schema)
-    tmp = path.with_suffix(".parquet.tmp")
-    papq.write_table(table, tmp)
-    os.replace(tmp, path)
+    buf = pa.BufferOutputStream()
+    papq.write_table(table, buf)
+    atomic_write(path, buf.getvalue().to_pybytes())
 
 
 def _cell(v: Any, t: str) -> Any:
@@ -266,6 +390,8 @@ class CampaignRun:
     failed: list[tuple[str, str]]
     wall_s: float
     workers: int
+    #: What was found and repaired in ``out`` before flying (a journal line cut by a kill).
+    notes: list[str] = field(default_factory=list)
 
 
 def run_campaign(
@@ -284,41 +410,57 @@ def run_campaign(
     (written by the worker: on a cluster, ``out`` must be on a disk the workers share).
 
     on_row(done, total): called after each finished row (the progress bar).
-    Raises :class:`CampaignError` for what the user must fix (before anything runs).
+    Raises :class:`CampaignError` for what the user must fix (before anything runs): another
+    campaign's folder, results without ``resume``, a damaged results file.
     """
     n = runs if runs is not None else camp.runs
-    manifest = out / "campaign.json"
     digest = campaign_digest(camp)
+    own = Owned(out)  # (raises for an unreadable campaign.json: nothing is changed)
     if resume:
-        if not manifest.is_file():
+        if not (out / "campaign.json").is_file():
             raise CampaignError(f"--resume: {out} holds no campaign (no campaign.json)")
-        old = json.loads(manifest.read_text(encoding="utf-8"))
-        if old.get("digest") != digest:
+        if own.manifest.get("digest") != digest:
             raise CampaignError(f"--resume: {out} holds another campaign (or another seed, "
                                 "or its campaign or mission file changed)")
-    elif (out / "runs.parquet").exists() or (out / "runs.jsonl").exists():
+    elif (out / RESULTS).exists() or (out / JOURNAL).exists():
         raise CampaignError(f"{out} already holds campaign results: --resume to finish "
                             "them, or another --out")
     camp.check_samples(n)
+    cols = columns(camp)
+    done: dict[tuple[int, str], dict[str, Any]] = {}
+    journal_state = None
+    if resume:  # every file checked before anything is changed
+        if (out / RESULTS).is_file():
+            for r in read_results_table(out / RESULTS, camp):
+                done[(int(r["sample"]), str(r["controller"]))] = r
+        if (out / JOURNAL).is_file():
+            journal_state = read_journal(out / JOURNAL, cols)
+            done.update(journal_state.rows)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:  # nothing flown yet: nothing lost
         raise CampaignError(f"--out {out}: cannot create it: {err.strerror or err}") from err
-    manifest.write_text(json.dumps({"campaign": str(camp.path), "name": camp.name,
-                                    "seed": camp.seed, "runs": n, "digest": digest},
-                                   indent=2) + "\n", encoding="utf-8")
-    done = read_rows(out) if resume else {}
     wanted = tasks_for(camp, n, rows_hz, out / "rows" if rows_hz is not None else None)
     todo = [t for t in wanted if (t.sample, t.controller) not in done]
+    own.files |= {f for f in RESULT_FILES if f != "timing.json"}
+    if rows_hz is not None:
+        own.files |= {f"rows/{rows_name(t.sample, t.controller)}" for t in todo}
+    own.save({"campaign": str(camp.path), "name": camp.name, "seed": camp.seed, "runs": n,
+              "digest": digest})
+    notes = []
+    if journal_state is not None:
+        note = journal_state.repair()
+        if note:
+            notes.append(note)
     keep = {(t.sample, t.controller) for t in wanted}
     rows = [r for k, r in done.items() if k in keep]
     failed: list[tuple[str, str]] = []
     t0 = time.perf_counter()
     n_workers = 0
-    pq = out / "runs.parquet"
+    pq = out / RESULTS
     if todo:
         with dask_client(workers, scheduler) as client, \
-                (out / "runs.jsonl").open("a", encoding="utf-8") as journal:
+                (out / JOURNAL).open("a", encoding="utf-8") as journal:
             with contextlib.suppress(Exception):  # an older distributed: warm per run
                 client.register_plugin(_warm_plugin())
             n_workers = len(client.scheduler_info().get("workers", {}))
@@ -336,6 +478,7 @@ def run_campaign(
                         rows.append(row)
                         journal.write(json.dumps(row, allow_nan=True) + "\n")
                         journal.flush()
+                        os.fsync(journal.fileno())
                     fut.release()
                     now = time.perf_counter()
                     if now - last_write >= PARQUET_EVERY_S:
@@ -349,8 +492,9 @@ def run_campaign(
         write_parquet(pq, camp, rows)
     wall = time.perf_counter() - t0
     return CampaignRun(rows, len(todo) - len(failed), len(wanted) - len(todo), failed, wall,
-                       n_workers)
+                       n_workers, notes)
 
 
-__all__ = ["BASE_COLUMNS", "CampaignRun", "RunTask", "columns", "dask_client", "fly_run",
-           "read_rows", "run_campaign", "tasks_for", "write_parquet"]
+__all__ = ["BASE_COLUMNS", "CampaignRun", "Journal", "RunTask", "columns", "dask_client",
+           "fly_run", "local_cluster", "read_journal", "read_results_table", "read_rows",
+           "run_campaign", "tasks_for", "write_parquet"]
