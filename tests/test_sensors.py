@@ -320,3 +320,120 @@ def test_the_estimate_is_within_its_bounds_of_the_truth_in_flight(seed: int) -> 
     assert rms["v_dot"] <= 0.45, rms
     assert 0.7 <= rms["h_z"] <= 5.0, rms
     assert 0.7 <= rms["v_z"] <= 5.0, rms
+
+
+# -- the estimator's model and failure handling against their definitions (issue #31, a
+# mutation run: each test below failed a mutant the others let pass) --------------------------
+
+def _van_loan(a: np.ndarray, w: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """F = exp(A T) and Q = ∫₀ᵀ exp(A s) W exp(A s)ᵀ ds of x' = A x + white noise of PSD W, by
+    Van Loan's block exponential (C. F. Van Loan, IEEE TAC 23(3), 1978)."""
+    from scipy.linalg import expm
+
+    n = a.shape[0]
+    m = np.zeros((2 * n, 2 * n))
+    m[:n, :n], m[:n, n:], m[n:, n:] = -a, w, a.T
+    e = expm(m * t_s)
+    f = e[n:, n:].T
+    return f, f @ e[:n, n:]
+
+
+@pytest.mark.parametrize("t_s", [0.02, 0.2, 1.0])
+def test_the_filters_transition_and_process_noise_are_their_models_discretised(
+        t_s: float) -> None:
+    """Height [h, ḣ, b]: ḣ' = a − b + w_a, b' = w_b (PSDs σ_a²·dt and the bias walks');
+    airspeed [V, b_x]: V' = f − b_x + w, b_x' = w_b.  F and Q over T against Van Loan's
+    discretisation (T = 1 s: the baro refused or a slow sensor, where a truncated Q is off
+    by percents)."""
+    spec, dt = PRESETS["beard-mclain"], 0.02
+    nav = NavigationFilter(spec, dt, wind_accel_psd=0.01, wind_jerk_psd=1.0,
+                           tilt_bias_rw_mps3=0.01)
+    sa2 = spec.accel_sigma_mps2 ** 2 * dt
+    sb2 = spec.accel_bias_rw_mps3 ** 2 + 0.01 ** 2
+    a3 = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, 0.0]])
+    f3, q3 = _van_loan(a3, np.diag([0.0, sa2, sb2]), t_s)
+    a2 = np.array([[0.0, -1.0], [0.0, 0.0]])
+    f2, q2 = _van_loan(a2, np.diag([sa2 + 0.01, 1.0 + sb2]), t_s)
+    for got, want in ((nav._kh._F(t_s), f3), (nav._kh._Q(t_s), q3), (nav._kv._F(t_s), f2),
+                      (nav._kv._Q(t_s), q2)):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-18)
+
+
+def test_the_baro_noise_the_filter_assumes_is_the_sensors_noise() -> None:
+    """R of the baro (m²) against the variance measured from the suite's readings: noise σ
+    plus a quantiser of step q adds q²/12 (uniform rounding error).  A coarse quantiser
+    (q = 12 Pa against σ = 0.5 Pa) makes the rounding term dominant."""
+    spec = replace(SensorSpec(), baro_sigma_pa=0.5, baro_quantum_pa=12.0,
+                   baro_bias_rw_pa_sqrt_s=0.0)
+    nav = NavigationFilter(spec, DT)
+    suite = SensorSuite(spec, DT, 7)
+    err = []
+    for k in range(200_000):  # 200 s, climbing 0.37 m/s: the truth crosses ~80 steps
+        t = k * DT
+        fr = suite.read(level(t, h=100.0 + 0.37 * t), (0.0, 0.0, -G))
+        if fr.baro_fresh:
+            err.append(fr.baro_h_m - (100.0 + 0.37 * t))
+    measured = float(np.var(err))
+    assert measured == pytest.approx((0.5 ** 2 + 12.0 ** 2 / 12.0) / (RHO * G) ** 2, rel=0.05)
+    assert nav._r_baro == pytest.approx(measured, rel=0.05)
+
+
+def test_a_baro_step_is_refused_then_the_height_reset_to_the_baro() -> None:
+    """A +20 m baro step at 5 s: refused (innovation > 5σ), the height held by the IMU for
+    reset_after_s = 1 s, then reset to the baro with one warning."""
+    events: list[tuple[str, str]] = []
+    suite = SensorSuite(QUIET, DT, 1, (SensorFault("baro_step", 5.0, value=20.0),))
+    nav = NavigationFilter(SensorSpec(), DT, event=lambda t, lvl: events.append((t, lvl)))
+    h = {}
+    for k in range(8000):
+        e = nav.update(suite.read(level(k * DT), (0.0, 0.0, -G)))
+        h[k] = e.h_m
+    assert h[4999] == pytest.approx(100.0, abs=0.01)
+    assert all(abs(h[k] - 100.0) < 0.01 for k in range(5000, 5980))  # refused, not followed
+    assert [lvl for _t, lvl in events] == ["warn"] and "baro refused" in events[0][0]
+    assert h[7999] == pytest.approx(120.0, abs=0.05)  # the baro is the only height reference
+
+
+def test_alpha_in_a_steep_bank_is_held_from_wings_level() -> None:
+    """α̂ = θ − γ̂ holds wings level only; past 1.2 rad of bank α̂ keeps its last wings-level
+    value, and a filter started in such a bank has none yet: 0, not a made-up angle."""
+    def banked(t: float, phi: float) -> Measurement:
+        return replace(level(t), phi_rad=phi)
+
+    nav = NavigationFilter(SensorSpec(), DT)
+    suite = SensorSuite(QUIET, DT, 1)
+    e = nav.update(suite.read(banked(0.0, 1.3), (0.0, 0.0, -G)))
+    assert e.alpha_rad == 0.0
+    nav = NavigationFilter(SensorSpec(), DT)
+    suite = SensorSuite(QUIET, DT, 1)
+    for k in range(2000):
+        e = nav.update(suite.read(banked(k * DT, 0.0 if k < 1000 else 1.3), (0.0, 0.0, -G)))
+        if k == 999:
+            wings_level = e.alpha_rad
+    assert wings_level == pytest.approx(0.05, abs=1e-3)
+    assert e.alpha_rad == wings_level
+
+
+def test_a_frozen_pitot_is_replaced_by_gps_ground_speed_plus_the_wind() -> None:
+    """25 m/s into a 5 m/s headwind (ground speed 20 m/s) for 60 s, the pitot blocked at
+    60 s, then the airspeed ramps to 28 m/s over 3 s: the frozen reading is declared
+    failed, and V̂ follows the IMU corrected by ground speed + the 5 m/s wind estimated
+    while the pitot worked."""
+    def truth(t: float) -> tuple[Measurement, tuple[float, float, float]]:
+        v_dot = 1.0 if 61.0 <= t < 64.0 else 0.0
+        v = 25.0 + min(max(t - 61.0, 0.0), 3.0)
+        m = replace(level(t, v=v), vn_mps=v - 5.0)
+        th = m.theta_rad  # γ = 0: the path is horizontal, θ = α
+        return m, (math.cos(th) * v_dot + math.sin(th) * G, 0.0,
+                   math.sin(th) * v_dot - math.cos(th) * G)
+
+    events: list[tuple[str, str]] = []
+    suite = SensorSuite(QUIET, DT, 1, (SensorFault("pitot_blocked", 60.0),))
+    nav = NavigationFilter(SensorSpec(), DT, event=lambda t, lvl: events.append((t, lvl)))
+    for k in range(round(80.0 / DT)):
+        m, f = truth(k * DT)
+        e = nav.update(suite.read(m, f))
+        if k == round(59.0 / DT):
+            assert e.v_mps == pytest.approx(25.0, abs=0.05) and not nav.pitot_failed
+    assert nav.pitot_failed and any("declared failed" in t for t, _l in events)
+    assert e.v_mps == pytest.approx(28.0, abs=0.3)

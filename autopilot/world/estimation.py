@@ -133,8 +133,12 @@ class NavigationFilter:
             return np.array([[1.0, T, -0.5 * T * T], [0.0, 1.0, -T], [0.0, 0.0, 1.0]])
 
         def q3(T: float) -> np.ndarray:
-            return np.array([[sa2 * T ** 3 / 3, sa2 * T ** 2 / 2, -sb2 * T ** 3 / 6],
-                             [sa2 * T ** 2 / 2, sa2 * T + sb2 * T ** 3 / 3, -sb2 * T ** 2 / 2],
+            # ∫₀ᵀ F(s) diag(0, sa2, sb2) F(s)ᵀ ds: the bias walk reaches h through ḣ too
+            # (its T⁵/20 and T⁴/8 terms: 0.05 % of Q_hh at 50 Hz, 55 % over a second)
+            q_hh = sa2 * T ** 3 / 3 + sb2 * T ** 5 / 20
+            q_hv = sa2 * T ** 2 / 2 + sb2 * T ** 4 / 8
+            return np.array([[q_hh, q_hv, -sb2 * T ** 3 / 6],
+                             [q_hv, sa2 * T + sb2 * T ** 3 / 3, -sb2 * T ** 2 / 2],
                              [-sb2 * T ** 3 / 6, -sb2 * T ** 2 / 2, sb2 * T]])
 
         # The IMU does not see a gust: the airspeed's rate differs from the inertial one by
