@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -248,7 +248,7 @@ def test_what_a_burst_does_not_fly_is_named() -> None:
     shaped = Flight(replace(load_mission(REPO / "missions" / "calm_steps.toml"), duration_s=1.0),
                     "ccntsm-hsmo")
     shaped.step()
-    assert "reference" in shaped.burst_reason()
+    assert shaped.burst_reason() == ""  # a shaped schedule is a tick part: it flies in bursts
     fresh = Flight(replace(load_mission(PAPER), duration_s=1.0), "ccntsm-hsmo")
     assert "observers" in fresh.burst_reason()  # the first tick starts them, in Python
     fresh.step()
@@ -303,3 +303,65 @@ def test_rows_every_tick_are_made_in_bursts_and_written_as_python_writes_them(
     assert np.array_equal(pa, pb)
     assert _same(ra, rb)
     assert nb == 16000 and na <= 3, na  # every row made in bursts, not tick by tick
+
+
+class _Target:
+    """A ground station's altitude and airspeed setpoints, sent between two bursts at the
+    ticks ``at`` (a hook that names its ticks, as serve's do)."""
+
+    def __init__(self, at: Mapping[int, tuple[float | None, float | None]]) -> None:
+        self.at = at
+
+    def next_tick(self, fl: Flight) -> int:
+        later = [k for k in self.at if k > fl.sim.k]
+        return min(later) if later else 1 << 62
+
+    def __call__(self, fl: Flight) -> None:
+        if fl.sim.k in self.at:
+            fl.reference.set_target(*self.at[fl.sim.k])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["ccntsm-hsmo", "tecs"])
+def test_a_shaped_schedule_in_bursts_is_the_flight_tick_by_tick(controller: str) -> None:
+    """calm_steps' shaper through both steps (100 → 150 m at 5 s, 25 → 30 m/s at 25 s): the
+    reference is sampled in the burst on the flight's own state, as Python samples it."""
+    m = replace(load_mission(REPO / "missions" / "calm_steps.toml"), duration_s=28.0)
+    a, b = _both(m, controller)
+    assert b["python_ticks"] == 28000
+    limit = 3 if controller != "tecs" else 28000 // a["flight"].autopilot.controller.law.every + 3
+    assert a["python_ticks"] <= limit, a["python_ticks"]
+    fa, fb = a["flight"], b["flight"]
+    assert fa.ref == fb.ref and fa.ref.v_mps > 25.5 and fa.ref.h_m > 149.0  # both steps on
+    assert _same(fa.truth_derivs, fb.truth_derivs)
+    assert np.array_equal(fa.reference.state, fb.reference.state)
+
+
+@pytest.mark.slow
+def test_ground_station_setpoints_between_bursts_are_flown_as_python_flies_them() -> None:
+    """Targets sent at 1 s and 2.5 s (then one axis only) on the paper mission: the shaper
+    starts where the printed profile is, and the bursts fly the rest as Python does."""
+    m = replace(load_mission(PAPER), duration_s=6.0)
+    at = {1000: (40.0, 27.0), 2500: (None, 24.0)}
+    a = _fly(m, "ccntsm-hsmo", bursts=True, hook=_Target(at))
+    b = _fly(m, "ccntsm-hsmo", bursts=False, hook=_Target(at))
+    _compare(a, b)
+    assert a["python_ticks"] <= 4, a["python_ticks"]
+    assert a["flight"].reference.target == (40.0, 24.0)
+    assert a["flight"].ref.h_m > 21.0  # climbing towards 40 m, off the printed profile
+
+
+@pytest.mark.slow
+def test_an_unshaped_ramp_schedule_in_bursts_is_the_flight_tick_by_tick(tmp_path: Path) -> None:
+    """A piecewise-linear schedule as given (its slope by a forward difference, no shaper)."""
+    raw = tomllib.loads((REPO / "missions" / "calm_steps.toml").read_text())
+    raw["mission"]["duration_s"] = 6.0
+    raw["reference"] = {"kind": "schedule", "shaped": False,
+                        "altitude": {"kind": "piecewise-linear",
+                                     "points": [[0.0, 100.0], [2.0, 100.0], [7.0, 105.0]]},
+                        "airspeed": {"kind": "piecewise-linear",
+                                     "points": [[0.0, 25.0], [3.0, 25.0], [6.0, 25.6]]}}
+    m = parse_mission(raw, tmp_path / "ramp.toml")
+    a, _ = _both(m, "ccntsm-hsmo")
+    assert a["python_ticks"] <= 3, a["python_ticks"]
+    assert a["flight"].ref.h_dot_mps == pytest.approx(1.0, rel=1e-6)

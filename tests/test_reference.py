@@ -16,6 +16,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy.integrate import quad
 
+from autopilot.guidance.reference import ReferenceSource, ReferenceSpec, Schedule
 from autopilot.guidance.shaping import (
     AxisShaper,
     AxisShaperConfig,
@@ -250,13 +251,14 @@ def test_paper_smoothed_mode() -> None:
     cfg = PARAMS.altitude_axis()
     dt = 0.01
     n = int(70.0 / dt)
-    assert ref.shaper is not None
     rows = []
     top = []
     for k in range(n + 1):
         r = ref.update(k * dt)
         rows.append((r.h_m, r.h_dot_mps, r.h_ddot_mps2, r.h_dddot_mps3, r.h_d4_mps4))
-        top.append(top_derivative(cfg, ref.shaper.altitude.state))
+        state = ref.altitude_state
+        assert state is not None
+        top.append(top_derivative(cfg, state))
         assert (r.v_mps, r.v_dot_mps2) == pytest.approx((25.0, 0.0), abs=1e-9)
     ys = np.array(rows)
     t = np.arange(n + 1) * dt
@@ -278,3 +280,66 @@ def test_paper_smoothed_mode() -> None:
         ref.update(1.0)
     with pytest.raises(ValueError, match="mode"):
         PaperReference("smoothish")  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------------------------------
+# (d) a flight's reference: autopilot.tick.reference.reference_tick on ReferenceSource's state
+
+
+def _schedule_by_definition(kind: str, pts: list[tuple[float, float]], t: float) -> float:
+    """A schedule's value written out: hold the first value before the first point and the
+    last after the last; between two points, the earlier value ('steps') or the straight line
+    through both ('piecewise-linear')."""
+    if t <= pts[0][0]:
+        return pts[0][1]
+    if t >= pts[-1][0]:
+        return pts[-1][1]
+    i = max(j for j in range(len(pts)) if pts[j][0] <= t)
+    (t0, v0), (t1, v1) = pts[i], pts[i + 1]
+    return v0 if kind == "steps" else v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+
+
+@pytest.mark.parametrize("kind", ["steps", "piecewise-linear"])
+def test_a_schedule_is_its_definition(kind: str) -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        n = int(rng.integers(1, 7))
+        times = np.cumsum(rng.uniform(0.1, 20.0, n)) - 5.0
+        pts = [(float(t), float(v)) for t, v in zip(times, rng.uniform(-50, 300, n),
+                                                    strict=True)]
+        sched = Schedule(kind, tuple(pts))
+        for t in np.concatenate([rng.uniform(times[0] - 10, times[-1] + 10, 40), times]):
+            assert sched.value(float(t)) == pytest.approx(
+                _schedule_by_definition(kind, pts, float(t)), rel=1e-12, abs=1e-9)
+
+
+def test_a_shaped_schedule_is_the_shaper_driven_by_the_schedule() -> None:
+    """ReferenceSource (the tick part) against LongitudinalShaper stepped by hand on the
+    schedule's values at each tick's time: the same numbers, bit for bit."""
+    alt = Schedule("steps", ((0.0, 100.0), (2.0, 140.0), (9.0, 90.0)))
+    spd = Schedule("piecewise-linear", ((0.0, 25.0), (3.0, 25.0), (6.0, 29.0)))
+    src = ReferenceSource(ReferenceSpec("schedule", True, alt, spd), 100.0, 25.0)
+    by_hand = LongitudinalShaper(PARAMS, 100.0, 25.0)
+    dt = 0.01
+    assert src.sample(0.0, 0.0) == by_hand.output()
+    for k in range(1, 1500):
+        t = k * dt
+        assert src.sample(t, dt) == by_hand.update(alt.value(t), spd.value(t), dt), k
+
+
+def test_an_unshaped_schedule_reports_its_slope_and_a_target_starts_where_it_is() -> None:
+    alt = Schedule("piecewise-linear", ((0.0, 100.0), (10.0, 130.0)))
+    spd = Schedule("steps", ((0.0, 25.0), (4.0, 28.0)))
+    src = ReferenceSource(ReferenceSpec("schedule", False, alt, spd), 100.0, 25.0)
+    r = src.sample(5.0, 0.01)
+    assert (r.h_m, r.v_mps, r.v_dot_mps2) == pytest.approx((115.0, 28.0, 0.0))
+    assert r.h_dot_mps == pytest.approx(3.0, rel=1e-6)  # the ramp's slope
+    assert r.h_ddot_mps2 == r.h_d4_mps4 == r.v_ddot_mps3 == 0.0
+    src.set_target(None, 22.0)  # the shaper starts on the ramp the reference is on now
+    after = src.sample(5.01, 0.01)
+    assert after.h_m == pytest.approx(115.03, abs=1e-3) and after.h_dot_mps == pytest.approx(
+        3.0, abs=1e-3)
+    assert src.target == (115.0, 22.0) and after.v_mps < 28.0
+    for k in range(2, 4000):
+        last = src.sample(5.0 + k * 0.01, 0.01)
+    assert (last.h_m, last.v_mps) == pytest.approx((115.0, 22.0), abs=1e-3)

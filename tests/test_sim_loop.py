@@ -11,7 +11,7 @@ import pytest
 
 from autopilot.app.serve import Server
 from autopilot.core.messages import Measurement
-from autopilot.flight.loop import ExitStatus, Flight, run
+from autopilot.flight.loop import BURST_PACED_S, ExitStatus, Flight, run
 from autopilot.mission.mission import parse_mission
 from autopilot.output.runner import ListWriter, fly
 
@@ -84,7 +84,13 @@ def test_fly_and_serve_run_the_same_loop_and_give_the_same_rows(tmp_path: Path) 
 def test_a_stop_request_ends_the_loop_as_stopped(tmp_path: Path) -> None:
     fl = Flight(_mission(tmp_path), "ccntsm-hsmo")  # type: ignore[arg-type]
     out = run(fl, None, stop=lambda: fl.k >= 250)
-    assert out.status is ExitStatus.STOPPED and fl.k == 250
+    # asked after every tick or burst: a burst of a stoppable flight is at most BURST_PACED_S
+    cap = round(BURST_PACED_S / fl.dt_s)
+    assert out.status is ExitStatus.STOPPED and 250 <= fl.k < 250 + cap
+    fl2 = Flight(_mission(tmp_path), "ccntsm-hsmo")  # type: ignore[arg-type]
+    fl2._burst = "tick by tick (the test)"
+    out = run(fl2, None, stop=lambda: fl2.k >= 250)
+    assert out.status is ExitStatus.STOPPED and fl2.k == 250  # tick by tick: that very tick
 
 
 def _toml(doc: dict[str, Any]) -> str:

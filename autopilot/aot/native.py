@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import contextlib
+import importlib
 import json
 import os
 import subprocess
@@ -158,11 +159,8 @@ def _builder(key: str) -> None:
         raise RuntimeError(f"numba.pycc is not available ({e})") from e
     from numba.core import sigutils
 
-    from autopilot.tick import csvformat, kernel, metrics, plant_terms, row, step, wind
-
-    modules = {"kernel": kernel, "csvformat": csvformat, "step": step,
-               "plant_terms": plant_terms, "metrics": metrics, "wind": wind,
-               "row": row}
+    # the tick modules named by the exports, imported by name (no list kept by hand)
+    modules = {m: importlib.import_module(f"autopilot.tick.{m}") for m, _, _ in EXPORTS}
     path = module_path(key)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f"{MODULE_NAME}-build-", dir=cache_dir()))
     try:
@@ -178,7 +176,7 @@ def _builder(key: str) -> None:
         _release_gil_for(pycc_compiler, NOGIL)
         cc.compile()
         built = tmp_dir / path.name
-        _check_against_jit(import_file(built), kernel, csvformat)
+        _check_against_jit(import_file(built), modules["kernel"], modules["csvformat"])
         os.replace(built, path)
     finally:
         for p in tmp_dir.glob("*"):

@@ -36,7 +36,7 @@ from autopilot.flight.navmetrics import CAPTURE_S, NavScore
 from autopilot.guidance.heading import HeadingHold
 from autopilot.guidance.navigator import NAV_MODES, Navigator, NavOutput, NavParams
 from autopilot.guidance.reference import ReferenceSource
-from autopilot.guidance.shaping import LongitudinalShaper, ShaperParams, paper_profile
+from autopilot.guidance.shaping import LongitudinalShaper, ShaperParams
 from autopilot.mission.mission import Mission
 from autopilot.model.params import params_for
 from autopilot.tick import kernel
@@ -217,6 +217,8 @@ class Flight:
         self._row_head = np.zeros(ROW_HEAD)  # Flight.row's computed columns
         #: The burst's arrays (made when first asked), or why this flight has none.
         self._burst: _Burst | str | None = None
+        #: How many ticks were flown in bursts (the rest, one by one in :meth:`step`).
+        self.burst_ticks = 0
 
     # -- what the rest of the program reads ------------------------------------------------
     @property
@@ -375,9 +377,6 @@ class Flight:
         why = b.law_ready(self)
         if why:
             return why
-        ref = self.reference
-        if ref._paper is None or ref._paper.mode != "paper-exact" or ref._target is not None:
-            return "the reference is not the paper's printed profile"
         nav = self.navigator
         if (nav._path is not None or (nav.alt_target_msl_m, nav.speed_target_mps)
                 != self._nav_pushed or len(nav.history) > self._nav_logged):
@@ -404,6 +403,7 @@ class Flight:
         reason = int(b.counters[burst.C_REASON])
         if done:
             b.store(self, k0, done)
+            self.burst_ticks += done
         if reason == burst.STOP_PYTHON:
             return self.step()
         if reason == burst.STOP_JSBSIM:
@@ -550,7 +550,8 @@ def run(
     ``sinks``; events go to the sinks as they happen; ``on_tick`` runs after every
     tick; ``speed`` paces to that many times the wall clock (None: as fast as
     possible; it sleeps only when ahead by more than ``min_sleep_s``); ``stop`` is asked after
-    every tick and ends the flight as STOPPED.
+    every tick or burst (a stoppable flight's bursts are at most BURST_PACED_S of simulated
+    time) and ends the flight as STOPPED.
     The first row (the initial state) is the caller's to log.
     """
     if log_every < 1:
@@ -699,6 +700,10 @@ class _Burst:
         self.diag_idx = np.array([kernel.SCHEME_OUT[s.name] for s in fl.spec.signals]
                                  if self.makes_rows else [], dtype=np.int64)
         self.rc = np.zeros(burst.RC_SIZE)
+        #: The flight's reference, sampled in a burst on its own state, with the shaper's
+        #: discretisation for the flight's dt.
+        self.reference = fl.reference
+        self.ref_disc = fl.reference.discretisation(fl.dt_s)
 
     def law_ready(self, fl: Flight) -> str:
         """'' when the law can fly the next tick in a burst, else why not."""
@@ -767,13 +772,13 @@ class _Burst:
             self.rec = np.zeros((n, burst.REC_COLS))
         if log_every > 0 and self.rows.shape[0] < n // log_every + 1:
             self.rows = np.zeros((n // log_every + 1, self.rows.shape[1]))
-        h = self.h
+        h, ref = self.h, self.reference
         return int(burst.fly_burst(
             n, h.fns, h.fdm, h.measured, h.commands, h.wind, k0, self.dt, self.wind, self.raw,
             self.m, self.m_prev, self.vfilt, self.st, self.save, self.prm, self.out,
             lateral_vec, self.lat, self.td, self.counters, self.env, self.rec,
             log_every if self.makes_rows else 0, self.rows, self.pend, self.diag_idx, self.rc,
-            self.law))
+            self.law, ref.state, ref.sched_h, ref.sched_v, *self.ref_disc))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as
@@ -799,8 +804,9 @@ class _Burst:
         a, r = float(self.lat[2]), float(self.lat[3])
         fl.autopilot._last_lateral = (a, r)
         fl.command = Command(lon.elevator_rad, lon.throttle, a, r)
-        sim.truth_derivs.advanced(paper_profile((k_end - 1) * dt))  # (its td: in place)
-        fl.ref = fl.reference.sample(k_end * dt, dt)
+        # (the chain's td and the reference's state were advanced in place)
+        sim.truth_derivs.advanced(fl.reference.previous())
+        fl.ref = fl.reference.advanced()
         fl.metrics.add_block(self.rec[:done])
         prev = Measurement(*self.m_prev.tolist())
         n_m, e_m = sim.position_ne(prev)

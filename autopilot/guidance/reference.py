@@ -3,31 +3,54 @@ shaped steps), or a held ground-station target reached through the shaper."""
 
 from __future__ import annotations
 
-import itertools
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
 
 from autopilot.core.messages import LongitudinalReference
-from autopilot.guidance.shaping import LongitudinalShaper, PaperReference, ShaperParams
+from autopilot.guidance.shaping import ShaperParams, discretisation, load_shaper, paper_profile
+from autopilot.tick.reference import (
+    LINEAR,
+    PAPER_EXACT,
+    PAPER_SMOOTHED,
+    R_HT,
+    R_MODE,
+    R_OUT,
+    R_PREV,
+    R_VT,
+    REF,
+    REF_VALUES,
+    SCHED_HEAD,
+    SCHEDULE,
+    SCHEDULE_SHAPED,
+    STEPS,
+    TARGET,
+    reference_tick,
+    schedule_value,
+)
 
 
 @dataclass(frozen=True, slots=True)
 class Schedule:
-    """A command schedule: ``kind`` 'piecewise-linear' or 'steps' over (t_s, value) points."""
+    """A command schedule: ``kind`` 'piecewise-linear' or 'steps' over (t_s, value) points
+    (times increasing; validated where it is read, :mod:`autopilot.mission.mission`)."""
 
     kind: str
     points: tuple[tuple[float, float], ...]
+    #: The schedule as :func:`autopilot.tick.reference.schedule_value` reads it.
+    vector: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        v = np.array([STEPS if self.kind == "steps" else LINEAR, float(len(self.points)),
+                      *(x for pt in self.points for x in pt)], dtype=float)
+        v.flags.writeable = False
+        object.__setattr__(self, "vector", v)
 
     def value(self, t_s: float) -> float:
         """The scheduled value at time t_s (held before the first and after the last point)."""
-        pts = self.points
-        if t_s <= pts[0][0]:
-            return pts[0][1]
-        for (t0, v0), (t1, v1) in itertools.pairwise(pts):
-            if t_s < t1:
-                if self.kind == "steps":
-                    return v0
-                return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
-        return pts[-1][1]
+        return float(schedule_value(self.vector, t_s))
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,64 +67,91 @@ class ReferenceSpec:
 class ReferenceSource:
     """H_d, V_d and derivatives for a mission's reference, or for ground-station targets.
 
-    ``set_target`` replaces the schedule by a held target (a ground station's
+    The reference is a state vector (:data:`autopilot.tick.reference.REF`, :attr:`state`)
+    that :func:`~autopilot.tick.reference.reference_tick` advances, here tick by tick and in a
+    burst in place.  ``set_target`` replaces the schedule by a held target (a ground station's
     setpoint); the shaper then takes the reference there within its limits.
     """
 
     def __init__(self, spec: ReferenceSpec, h0_m: float, v0_mps: float,
                  shaper: ShaperParams | None = None) -> None:
         self.spec = spec
-        self._paper: PaperReference | None = None
-        self._shaper: LongitudinalShaper | None = None
-        self._target: tuple[float, float] | None = None
         self._params = shaper or ShaperParams()
+        self._axes = (self._params.altitude_axis(), self._params.airspeed_axis())
+        #: The reference's state: ``reference_tick`` advances it (a burst, in place).
+        self.state = np.zeros(REF.size)
+        none = np.zeros(SCHED_HEAD + 2)
+        none[1] = 1.0
+        #: The schedules as vectors (a one-point dummy for a paper reference).
+        self.sched_h = spec.altitude.vector if spec.altitude is not None else none
+        self.sched_v = spec.airspeed.vector if spec.airspeed is not None else none
+        self._target: tuple[float, float] | None = None
+        st = self.state
         if spec.kind == "paper":
-            self._paper = PaperReference("paper-smoothed" if spec.shaped else "paper-exact",
-                                         self._params)
+            st[R_MODE] = PAPER_SMOOTHED if spec.shaped else PAPER_EXACT
+            if spec.shaped:
+                p0 = paper_profile(0.0)
+                load_shaper(st, self._params, p0.h_m, p0.v_mps, p0.h_dot_mps, 0.0)
+        elif spec.shaped:
+            st[R_MODE] = SCHEDULE_SHAPED
+            load_shaper(st, self._params, h0_m, v0_mps)
         else:
-            self._shaper = LongitudinalShaper(self._params, h0_m, v0_mps)
+            st[R_MODE] = SCHEDULE
+        self._dt = math.nan
+        self._disc = self.discretisation(1.0)
         self._last: LongitudinalReference | None = None
+
+    def discretisation(self, dt_s: float) -> tuple[NDArray[np.float64], ...]:
+        """(Φ_H, Γ_H, Φ_V, Γ_V) of a step of dt_s > 0 (:func:`~autopilot.guidance.shaping.
+        discretisation`)."""
+        h_cfg, v_cfg = self._axes
+        return (*discretisation(h_cfg, dt_s), *discretisation(v_cfg, dt_s))
 
     def set_target(self, h_m: float | None, v_mps: float | None) -> None:
         """Hold (h, v) from now on, reached through the shaper (None keeps the current one)."""
         base = self._last or self.sample(0.0, 0.0)
         held = self._target or (base.h_m, base.v_mps)
-        if self._target is None and (self._shaper is None or not self.spec.shaped):
+        st = self.state
+        if self._target is None and st[R_MODE] != SCHEDULE_SHAPED:
             # the first ground-station target: start the shaper where the reference is now
-            self._shaper = LongitudinalShaper(self._params, base.h_m, base.v_mps,
-                                              base.h_dot_mps, base.v_dot_mps2)
-            self._paper = None
+            load_shaper(st, self._params, base.h_m, base.v_mps, base.h_dot_mps,
+                        base.v_dot_mps2)
         self._target = (h_m if h_m is not None else held[0],
                         v_mps if v_mps is not None else held[1])
+        st[R_MODE] = TARGET
+        st[R_HT], st[R_VT] = self._target
 
     @property
     def target(self) -> tuple[float, float] | None:
         """The held ground-station target, if any."""
         return self._target
 
+    @property
+    def is_paper_exact(self) -> bool:
+        """Whether this is the paper's printed profile (no target, no shaping)."""
+        return bool(self.state[R_MODE] == PAPER_EXACT)
+
     def sample(self, t_s: float, dt_s: float) -> LongitudinalReference:
-        """The reference at t_s (called once per tick, t increasing)."""
-        if self._paper is not None:
-            ref = self._paper.update(t_s)
-        elif self._target is None and not self.spec.shaped:
-            ref = _unshaped(self.spec, t_s)
-        else:
-            assert self._shaper is not None
-            if self._target is not None:
-                h_t, v_t = self._target
-            else:
-                ms = self.spec
-                assert ms.altitude is not None and ms.airspeed is not None
-                h_t, v_t = ms.altitude.value(t_s), ms.airspeed.value(t_s)
-            ref = self._shaper.update(h_t, v_t, dt_s) if dt_s > 0.0 else self._shaper.output()
-        self._last = ref
+        """The reference at t_s (called once per tick, t increasing; dt_s > 0 steps the
+        shaper by dt_s, 0 reads it)."""
+        if dt_s > 0.0 and dt_s != self._dt:
+            self._disc = self.discretisation(dt_s)
+            self._dt = dt_s
+        phi_h, g_h, phi_v, g_v = self._disc
+        reference_tick(self.state, self.sched_h, self.sched_v, phi_h, g_h, phi_v, g_v, t_s,
+                       dt_s)
+        ref = self._last = self.current()
         return ref
 
+    def advanced(self) -> LongitudinalReference:
+        """The state was advanced in place (by a burst): its reference, now the last sample."""
+        ref = self._last = self.current()
+        return ref
 
-def _unshaped(ms: ReferenceSpec, t: float) -> LongitudinalReference:
-    assert ms.altitude is not None and ms.airspeed is not None
-    h, v = ms.altitude.value(t), ms.airspeed.value(t)
-    eps = 1e-6
-    hd = (ms.altitude.value(t + eps) - h) / eps if ms.altitude.kind != "steps" else 0.0
-    vd = (ms.airspeed.value(t + eps) - v) / eps if ms.airspeed.kind != "steps" else 0.0
-    return LongitudinalReference(h, hd, 0.0, 0.0, 0.0, v, vd, 0.0, 0.0)
+    def current(self) -> LongitudinalReference:
+        """The reference the state holds now (of the last sample, or of a burst's last tick)."""
+        return LongitudinalReference(*self.state[R_OUT:R_OUT + REF_VALUES].tolist())
+
+    def previous(self) -> LongitudinalReference:
+        """The reference of the sample before the last one."""
+        return LongitudinalReference(*self.state[R_PREV:R_PREV + REF_VALUES].tolist())

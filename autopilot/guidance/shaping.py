@@ -64,6 +64,25 @@ from autopilot.core.messages import LongitudinalReference
 from autopilot.model.expm import expm
 from autopilot.model.profile import PAPER_V_MPS, paper_altitude
 from autopilot.tick.kernel import shaper_axis_step
+from autopilot.tick.reference import (
+    PAPER_EXACT,
+    PAPER_SMOOTHED,
+    R_HDELAY,
+    R_HLIM,
+    R_HR,
+    R_HY,
+    R_MODE,
+    R_OUT,
+    R_T,
+    R_VDELAY,
+    R_VLIM,
+    R_VR,
+    R_VY,
+    REF,
+    REF_VALUES,
+    SCHED_HEAD,
+    reference_tick,
+)
 
 __all__ = [
     "PAPER_PROFILE_END_S",
@@ -77,7 +96,9 @@ __all__ = [
     "ReferenceMode",
     "ShaperParams",
     "axis_step",
+    "discretisation",
     "erlang_derivative_l1",
+    "load_shaper",
     "paper_profile",
     "steady_state",
     "top_derivative",
@@ -424,49 +445,84 @@ class PaperReference:
     """The paper's scenario reference, ``mode`` "paper-exact" (as printed) or "paper-smoothed".
 
     ``update(t_s)`` is called once per tick with non-decreasing times from 0.
-    "paper-smoothed" feeds paper_profile(t + n/p) to a :class:`LongitudinalShaper`
-    built from ``params`` (whose limits the profile respects: slopes 0.5 and
-    2.5 m/s ≤ climb_rate_mps), so ramps come out without lag and the corners
-    with four continuous derivatives.
+    "paper-smoothed" feeds paper_profile(t + n/p) to the shaper built from ``params``
+    (whose limits the profile respects: slopes 0.5 and 2.5 m/s ≤ climb_rate_mps), so ramps
+    come out without lag and the corners with four continuous derivatives.  Both are
+    :func:`autopilot.tick.reference.reference_tick` on this object's state vector.
     """
 
-    __slots__ = ("_shaper", "_t_s", "mode")
+    __slots__ = ("_axes", "_none", "_st", "mode")
 
     def __init__(self, mode: ReferenceMode = "paper-smoothed",
                  params: ShaperParams | None = None) -> None:
         if mode not in REFERENCE_MODES:
             raise ValueError(f"mode must be one of {REFERENCE_MODES}, got {mode!r}")
         self.mode = mode
-        self._t_s = 0.0
-        self._shaper: LongitudinalShaper | None = None
+        params = params or ShaperParams()
+        self._axes = (params.altitude_axis(), params.airspeed_axis())
+        self._st = np.zeros(REF.size)
+        self._none = np.zeros(SCHED_HEAD + 2)
         if mode == "paper-smoothed":
+            self._st[R_MODE] = PAPER_SMOOTHED
             p0 = paper_profile(0.0)
-            self._shaper = LongitudinalShaper(params or ShaperParams(), p0.h_m, p0.v_mps,
-                                              h0_rate_mps=p0.h_dot_mps)
+            load_shaper(self._st, params, p0.h_m, p0.v_mps, p0.h_dot_mps, 0.0)
+        else:
+            self._st[R_MODE] = PAPER_EXACT
+        self._tick(0.0, 0.0)
+
+    def _tick(self, t_s: float, dt_s: float) -> None:
+        h_cfg, v_cfg = self._axes
+        if self.mode == "paper-smoothed" and dt_s > 0.0:
+            (phi_h, g_h), (phi_v, g_v) = discretisation(h_cfg, dt_s), discretisation(v_cfg, dt_s)
+        else:  # (not stepped: any arrays of the right shapes)
+            (phi_h, g_h), (phi_v, g_v) = _UNUSED_H, _UNUSED_V
+        reference_tick(self._st, self._none, self._none, phi_h, g_h, phi_v, g_v, t_s, dt_s)
 
     @property
     def t_s(self) -> float:
         """Time of the last update (s)."""
-        return self._t_s
+        return float(self._st[R_T])
 
     @property
-    def shaper(self) -> LongitudinalShaper | None:
-        """The shaper behind "paper-smoothed" (None for "paper-exact"), for inspection."""
-        return self._shaper
+    def altitude_state(self) -> AxisShaperState | None:
+        """The state of the shaper's altitude axis behind "paper-smoothed" (None for
+        "paper-exact"), for inspection."""
+        if self.mode != "paper-smoothed":
+            return None
+        st = self._st
+        return AxisShaperState(r=float(st[R_HR]), y=tuple(st[R_HY:R_HY + 5].tolist()))
 
     def update(self, t_s: float) -> LongitudinalReference:
         """The reference at time t_s (≥ the previous call's; equal returns the same value)."""
-        if not (math.isfinite(t_s) and t_s >= self._t_s):
-            raise ValueError(f"t_s must be finite and ≥ the previous time {self._t_s!r} s, "
+        if not (math.isfinite(t_s) and t_s >= self._st[R_T]):
+            raise ValueError(f"t_s must be finite and ≥ the previous time {self.t_s!r} s, "
                              f"got {t_s!r}")
-        if self._shaper is None:
-            self._t_s = t_s
-            return paper_profile(t_s)
-        if t_s == self._t_s:
-            return self._shaper.output()
-        dt = t_s - self._t_s
-        h_ahead = paper_profile(t_s + self._shaper.altitude.config.delay_s).h_m
-        v_ahead = paper_profile(t_s + self._shaper.airspeed.config.delay_s).v_mps
-        out = self._shaper.update(h_ahead, v_ahead, dt)
-        self._t_s = t_s
-        return out
+        self._tick(t_s, t_s - float(self._st[R_T]))
+        return LongitudinalReference(*self._st[R_OUT:R_OUT + REF_VALUES].tolist())
+
+
+#: Discretisations for a reference tick that does not step its shaper.
+_UNUSED_H = (np.zeros((6, 6)), np.zeros(6))
+_UNUSED_V = (np.zeros((5, 5)), np.zeros(5))
+
+
+def load_shaper(st: NDArray[np.float64], params: ShaperParams, h_m: float, v_mps: float,
+                h_rate_mps: float = 0.0, v_rate_mps2: float = 0.0) -> None:
+    """Start the shaper of the reference state ``st`` (:data:`autopilot.tick.reference.REF`)
+    on the steady ramps through (h_m, h_rate_mps) and (v_mps, v_rate_mps2), with the axes'
+    delays and rate limits of ``params``; its output into ``st[out]``."""
+    h_cfg, v_cfg = params.altitude_axis(), params.airspeed_axis()
+    hs, vs = steady_state(h_cfg, h_m, h_rate_mps), steady_state(v_cfg, v_mps, v_rate_mps2)
+    st[R_HR], st[R_HY:R_HY + 5] = hs.r, hs.y
+    st[R_VR], st[R_VY:R_VY + 4] = vs.r, vs.y
+    st[R_HDELAY], st[R_VDELAY] = h_cfg.delay_s, v_cfg.delay_s
+    st[R_HLIM], st[R_VLIM] = h_cfg.rate_limit, v_cfg.rate_limit
+    st[R_OUT:R_OUT + 5] = hs.y
+    st[R_OUT + 5:R_OUT + REF_VALUES] = vs.y
+
+
+def discretisation(config: AxisShaperConfig, dt_s: float
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(Φ, Γ) of an axis's step of dt_s (read-only arrays, remembered):
+    z = [r, y, y′, …, y⁽ⁿ⁻¹⁾] advances as z⁺ = Φz + Γw with ṙ = w held over dt_s."""
+    return _discretisation_arrays(config.order, config.bandwidth_radps, dt_s)

@@ -57,11 +57,14 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("kernel", "bank_law", _F8 * 7 + (_A,)),
     ("csvformat", "format_block", ("f8[:, :]", "i8", "u1[:]", "i8[:]", _A, "u1[:, :]")),
     ("step", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
-     + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")),
+     + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")
+     + (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A)),
     ("plant_terms", "measure_raw", (_A, _A, _A)),
     ("plant_terms", "envelope_code", (_A, _A)),
     ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),
     ("plant_terms", "truth_values", (_A,) + _F8 * 7 + (_A,)),
+    ("reference", "schedule_value", (_A, "f8")),
+    ("reference", "reference_tick", (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A, "f8", "f8")),
     ("row", "position_ne", _F8 * 5),
     ("row", "row_head", (_A, _A, _A) + _F8 * 12),
     ("wind", "wind_sum", (_A, "f8")),

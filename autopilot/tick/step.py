@@ -20,7 +20,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.core.units import M_TO_FT
-from autopilot.model.profile import PAPER_V_MPS, paper_altitude
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
 from autopilot.tick.metrics import COUNTERS_SIZE, count_tick
@@ -54,6 +53,7 @@ from autopilot.tick.plant_terms import (
     truth_update,
     truth_values,
 )
+from autopilot.tick.reference import R_OUT, R_PREV, reference_tick
 from autopilot.tick.row import ROW_HEAD, row_head
 from autopilot.tick.tecs import pitch_rate_step, tecs_inputs_ok
 from autopilot.tick.wind import W_AZ_COS, W_AZ_SIN, W_LAST, W_N_TERMS, wind_sum, wind_vector
@@ -120,7 +120,6 @@ else:  # native (the module holds the compiled burst) or interpreted (no bursts)
     cxx_run = cxx_get = cxx_set = _interpreted
 
 
-_paper_h = paper_altitude  # (H_d, Ḣ_d); V_d = PAPER_V_MPS, every higher derivative 0
 _pitch_step, _tecs_ok = pitch_rate_step, tecs_inputs_ok
 
 
@@ -141,20 +140,22 @@ def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
     cxx_set(fns[2], nodes[2], wd * M_TO_FT)
 
 
-def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: float, a: float,
-         r: float, out: Vec, diag_idx: Any, td: Vec, hd_ref: float, rc: Vec) -> None:
+def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float,
+         r: float, out: Vec, diag_idx: Any, td: Vec, ref: Vec, rc: Vec) -> None:
     """The row of the state ``m`` at t1 into ``row``, as Flight.row makes a paper scheme's:
-    the reference at t1 (h1, PAPER_V_MPS), the command of the tick before, its diagnostics, the
-    true derivatives of that tick (its reference's Ḣ_d ``hd_ref``)."""
-    row_head(row, m, raw, t1, h1, PAPER_V_MPS, de, dthr, a, r, rc[RC_EFF], rc[RC_EFF + 1],
-             rc[RC_HOME], rc[RC_HOME + 1], rc[RC_COS])
+    the reference at t1 (``ref``'s values now), the command of the tick before, its
+    diagnostics, the true derivatives of that tick (against its reference: ``ref``'s
+    previous values)."""
+    row_head(row, m, raw, t1, ref[R_OUT], ref[R_OUT + 5], de, dthr, a, r, rc[RC_EFF],
+             rc[RC_EFF + 1], rc[RC_HOME], rc[RC_HOME + 1], rc[RC_COS])
     j = ROW_HEAD
     for i in range(diag_idx.shape[0]):
         row[j] = out[diag_idx[i]]
         j += 1
-    # the true derivatives (TruthDerivatives.values' function; the paper's reference: every
-    # higher derivative 0)
-    truth_values(td, hd_ref, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, row[j:j + TV_SIZE])
+    # the true derivatives (TruthDerivatives.values' function)
+    p = R_PREV
+    truth_values(td, ref[p + 1], ref[p + 2], ref[p + 3], ref[p + 4], ref[p + 6], ref[p + 7],
+                 ref[p + 8], row[j:j + TV_SIZE])
     j += TV_SIZE
     row[j] = 1.0 if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0 else 0.0
     row[j + 1] = 1.0 if out[_O_GUARD] != 0.0 else 0.0
@@ -163,14 +164,15 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, h1: float, de: float, dthr: floa
             row[j + 2 + i] = rc[RC_NAV + i]
 
 
-def _pitch_law(m: Vec, st: Vec, prm: Vec, out: Vec, h_ref: float, hd_ref: float) -> bool:
+def _pitch_law(m: Vec, st: Vec, prm: Vec, out: Vec, h_ref: float, hd_ref: float,
+               v_ref: float, vd_ref: float) -> bool:
     """(TecsLaw.update between two ticks of its energy loops) One tick of TECS's pitch loop
     on the held θ_dem and δt_dem, by the functions TecsLaw itself calls (tecs_inputs_ok,
     pitch_rate_step of :mod:`autopilot.controllers.tecs.law`); its command and flags into ``out``
     at the scheme's offsets, so that the rest of the tick is the scheme's.  False (nothing
     changed): the measurement is one TecsLaw holds on."""
     v, theta, q, phi = m[_MV], m[_MTHETA], m[_MQ], m[_MPHI]
-    if not _tecs_ok(m[_MH], -m[_MVD], v, theta, q, phi, h_ref, hd_ref, PAPER_V_MPS, 0.0):
+    if not _tecs_ok(m[_MH], -m[_MVD], v, theta, q, phi, h_ref, hd_ref, v_ref, vd_ref):
         return False
     de, st[PS_INTEG], st[PS_ERR_LAST], st[PS_Q_DEM], saturated = _pitch_step(
         prm[PL_PITCH_DEM], theta, q, v, phi, st[PS_INTEG], st[PS_ERR_LAST], prm[PL_TCONST],
@@ -190,7 +192,8 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
               k0: int, dt: float, wind: Vec, raw: Vec, m: Vec, m_prev: Vec, vfilt: Vec,
               st: Vec, save: Vec, prm: Vec, out: Vec, lvec: Vec, lat: Vec, td: Vec,
               counters: Vec, env: Vec, rec: Any, log_every: int, rows: Any, pend: Vec,
-              diag_idx: Any, rc: Vec, law: int) -> int:
+              diag_idx: Any, rc: Vec, law: int, ref: Vec, sched_h: Vec, sched_v: Vec,
+              phi_h: Any, gamma_h: Vec, phi_v: Any, gamma_v: Vec) -> int:
     """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
     already applied); returns how many were flown, and why it stopped in
     ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
@@ -200,7 +203,10 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     them) — every state but the last one reached, whose row the caller writes; ``pend``
     holds a row until the next tick is sure to be flown.  ``law``: LAW_SCHEME (``st``,
     ``prm``, ``out``: the compiled scheme's) or LAW_TECS_PITCH (``st``: PS_*, ``prm``:
-    PL_*, ``out``: the scheme's layout, as :func:`_pitch_law` fills it; no rows)."""
+    PL_*, ``out``: the scheme's layout, as :func:`_pitch_law` fills it; no rows).  ``ref``
+    is the flight's reference state (:data:`autopilot.tick.reference.REF`, holding the
+    reference at k0) with its schedules and its shaper's discretisation for dt: each tick's
+    reference is sampled in it after the plant step, as Flight.step samples it."""
     counters[C_REASON] = DONE
     counters[C_ROWS] = 0.0
     pending = False
@@ -210,17 +216,21 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
         t = k * dt
         if i > 0:
             _write_wind(t, wind, fns, wind_nodes)
-        h_ref, hd_ref = _paper_h(t)
+        o = R_OUT
+        h_ref, hd_ref, hdd_ref, h3_ref, h4_ref = ref[o], ref[o + 1], ref[o + 2], ref[o + 3], \
+            ref[o + 4]
+        v_ref, vd_ref, vdd_ref, v3_ref = ref[o + 5], ref[o + 6], ref[o + 7], ref[o + 8]
         save[:ns] = st
         save[ns:] = out
         if law == LAW_SCHEME:
             status = kernel.scheme_tick(
                 m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ], m[_MTHR], m[_MTHRD], m[_MRHO],
-                h_ref, hd_ref, 0.0, 0.0, 0.0, PAPER_V_MPS, 0.0, 0.0, 0.0, st, prm, out,
+                h_ref, hd_ref, hdd_ref, h3_ref, h4_ref, v_ref, vd_ref, vdd_ref, v3_ref, st,
+                prm, out,
                 -m[_MVD], m[_MHDD], m[_MVDOT])
             flown = status == kernel.TICK_OK and out[_O_BAD] == 0.0
         else:
-            flown = _pitch_law(m, st, prm, out, h_ref, hd_ref)
+            flown = _pitch_law(m, st, prm, out, h_ref, hd_ref, v_ref, vd_ref)
         if not flown:
             st[:] = save[:ns]
             out[:] = save[ns:]
@@ -258,14 +268,14 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             raw[j] = cxx_get(fns[1], meas_nodes[j])
         measure_raw(raw, m, vfilt)
         t1 = (k + 1) * dt
-        h1, _ = _paper_h(t1)
+        reference_tick(ref, sched_h, sched_v, phi_h, gamma_h, phi_v, gamma_v, t1, dt)
         rec[i, 0], rec[i, 1], rec[i, 2], rec[i, 3], rec[i, 4] = (
-            t1, m[_MH] - h1, m[_MV] - PAPER_V_MPS, de, dthr)
+            t1, m[_MH] - ref[o], m[_MV] - ref[o + 5], de, dthr)
         if envelope_code(m, env) != ENV_INSIDE:
             counters[C_REASON] = STOP_DIVERGED
             return i + 1
         if log_every > 0 and (k + 1) % log_every == 0 and i < n - 1:
-            _row(pend, m, raw, t1, h1, de, dthr, a, r, out, diag_idx, td, hd_ref, rc)
+            _row(pend, m, raw, t1, de, dthr, a, r, out, diag_idx, td, ref, rc)
             pending = True
     return n
 
@@ -276,7 +286,6 @@ if COMPILED == "native":
 elif COMPILED == "jit":
     from numba import njit
 
-    _paper_h = njit(paper_altitude)
     _row = njit(_row)
     _write_wind = njit(_write_wind)
     _pitch_step = njit(pitch_rate_step)
