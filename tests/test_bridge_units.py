@@ -461,3 +461,99 @@ def test_the_encoder_frames_every_message_of_the_dialect_as_pymavlink_does() -> 
             assert got == expected, f"{cls.msgname} ({case}): {got.hex()} != {expected.hex()}"
             n += 1
     assert n == 3 * len(classes) and ours.mav.seq == n % 256
+
+
+# --------------------------------------------------------------------------- from a mutation run
+# (issue #31: each test below failed a mutant of setpoints.py / telemetry.py the others passed)
+
+
+def test_horizontal_target_reads_dege7_or_degrees_and_knows_no_position() -> None:
+    """COMMAND_INT x/y are degE7 integers, INT32_MAX in either meaning "unchanged";
+    COMMAND_LONG's are degrees, NaN "unchanged"; 0, 0 is no position (PX4 and ArduPilot),
+    one 0 alone is a place (the equator or the prime meridian)."""
+    lat, lon = math.radians(47.397742), math.radians(8.545594)
+    assert sp.horizontal_target(473977420, 85455940, True) == pytest.approx((lat, lon))
+    assert sp.horizontal_target(47.397742, 8.545594, False) == pytest.approx((lat, lon))
+    assert sp.horizontal_target(0, 85455940, True) == pytest.approx((0.0, lon))
+    assert sp.horizontal_target(473977420, 0, True) == pytest.approx((lat, 0.0))
+    for x, y in ((sp.INT32_MAX, 85455940), (473977420, sp.INT32_MAX),
+                 (sp.INT32_MAX, sp.INT32_MAX), (0, 0)):
+        assert sp.horizontal_target(x, y, True) is None, (x, y)
+    for fx, fy in ((math.nan, 8.5), (47.4, math.nan), (0.0, 0.0)):
+        assert sp.horizontal_target(fx, fy, False) is None, (fx, fy)
+    for x, y, is_int in ((910000000, 0, True), (0, 1810000000, True), (-90.5, 8.5, False),
+                         (47.4, math.inf, False)):
+        assert isinstance(sp.horizontal_target(x, y, is_int), sp.Denied), (x, y)
+
+
+def test_do_reposition_notes_a_horizontal_target_only_when_one_was_given() -> None:
+    t = telem()
+    for x, y in ((0, 0), (sp.INT32_MAX, 85455940), (473977420, sp.INT32_MAX)):
+        out = sp.do_reposition(-1, x, y, HOME + 140, 0, True, t)
+        assert isinstance(out, sp.Setpoints) and not out.notes, (x, y)
+    for x, y in ((0, 85455940), (473977420, 0)):
+        out = sp.do_reposition(-1, x, y, HOME + 140, 0, True, t)
+        assert isinstance(out, sp.Setpoints) and any("horizontal" in n for n in out.notes)
+    for fx, fy in ((0.0, 0.0), (math.nan, 8.5)):
+        out = sp.do_reposition(-1, fx, fy, HOME + 140, 0, False, t)
+        assert isinstance(out, sp.Setpoints) and not out.notes, (fx, fy)
+
+
+def test_global_position_target_notes_the_position_it_ignores() -> None:
+    """type_mask bits 1 and 2 ignore x and y (POSITION_TARGET_TYPEMASK): with either one
+    used and a position given the note says it is ignored; both masked, or 0, 0: none."""
+    t = telem()
+    for mask, lat, lon, noted in ((0xFF8, 473977420, 85455940, True),
+                                  (0xFF9, 473977420, 85455940, True),  # y used
+                                  (0xFFA, 473977420, 85455940, True),  # x used
+                                  (0xFFB, 473977420, 85455940, False),  # both ignored
+                                  (0xFF8, 0, 0, False)):
+        out = sp.position_target_global(6, mask, lat, lon, 120.0, t)
+        assert isinstance(out, sp.Setpoints) and out.altitude_msl_m == HOME + 120
+        assert bool(out.notes) == noted, hex(mask)
+        assert all("horizontal" in n for n in out.notes)
+
+
+def test_sys_status_drop_rate_is_errors_over_datagrams_in_centipercent() -> None:
+    """drop_rate_comm is in c% (MAVLink: 10000 = all dropped); errors_comm counts them."""
+    c = BridgeCounters(datagrams_received=200, bad_datagrams=3, datagrams_over_budget=1)
+    m = tm.sys_status(telem(), _ctx(), c)
+    assert (m.drop_rate_comm, m.errors_comm) == (200, 4)  # 4 of 200 = 2 % = 200 c%
+    none = tm.sys_status(telem(), _ctx(), BridgeCounters())  # nothing received yet
+    assert (none.drop_rate_comm, none.errors_comm) == (0, 0)
+    worst = tm.sys_status(telem(), _ctx(), BridgeCounters(datagrams_received=5,
+                                                           bad_datagrams=5))
+    assert worst.drop_rate_comm == 10000
+
+
+def test_home_position_is_the_local_origin_level_and_north() -> None:
+    """HOME_POSITION: home's lat/lon in degE7 and altitude in mm, the local origin (x, y, z 0),
+    q the identity quaternion (w, x, y, z) = (1, 0, 0, 0): level ground, heading north."""
+    m = tm.home_position(telem(), _ctx(), BridgeCounters())
+    assert (m.latitude, m.longitude, m.altitude) == (473900000, 85000000, 488000)
+    assert (m.x, m.y, m.z) == (0.0, 0.0, 0.0)
+    assert list(m.q) == [1.0, 0.0, 0.0, 0.0]
+    assert m.time_usec == 12_500_000
+
+
+def test_servo_throttle_is_1000_to_2000_and_idle_when_unknown() -> None:
+    """Channel 3 (throttle): 0..1 → 1000..2000 µs, clamped; a non-finite command reports
+    the idle 1000 µs (the motor off), never a value above it."""
+    for cmd, us in ((0.0, 1000), (1.0, 2000), (0.25, 1250), (-0.3, 1000), (1.7, 2000),
+                    (math.nan, 1000), (math.inf, 1000)):
+        m = tm.servo_output_raw(telem(throttle_cmd=cmd), _ctx(), BridgeCounters())
+        assert m.servo3_raw == us, cmd
+
+
+def test_autopilot_version_reports_the_software_and_no_hardware() -> None:
+    """flight_sw_version packs (major, minor, patch, FIRMWARE_VERSION_TYPE) one byte each, as
+    MAVLink's AUTOPILOT_VERSION defines it; middleware, OS, board, vendor and product do
+    not exist here: 0, "not reported"."""
+    ctx = tm.TelemetryContext(1.7e9, math.radians(25), (2, 7, 13), 0x1234)
+    m = tm.autopilot_version(ctx)
+    v = m.flight_sw_version
+    assert (v >> 24, (v >> 16) & 0xFF, (v >> 8) & 0xFF, v & 0xFF) == (
+        2, 7, 13, mavlink.FIRMWARE_VERSION_TYPE_DEV)
+    assert (m.middleware_sw_version, m.os_sw_version, m.board_version, m.vendor_id,
+            m.product_id) == (0, 0, 0, 0, 0)
+    assert m.uid == 0x1234 and m.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
