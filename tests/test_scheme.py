@@ -417,6 +417,42 @@ def test_non_finite_reference_is_refused_and_leaves_the_scheme_as_it_was(
     assert da == db and not da.bad_measurement
 
 
+@pytest.mark.parametrize(("meas_h", "meas_v", "bad"), [
+    (1, 0, "vd_mps"), (2, 0, "vd_mps"), (2, 0, "h_ddot_mps2"), (0, 1, "v_dot_mps2"),
+    (2, 1, "v_dot_mps2")])
+@pytest.mark.parametrize("name", ["ccntsm-hsmo", "cndi-hsmo"])
+def test_a_non_finite_measured_derivative_is_a_bad_input_that_changes_nothing(
+        name: str, meas_h: int, meas_v: int, bad: str) -> None:
+    """With OBS_MEAS_H / OBS_MEAS_V the law reads the measured Ḣ (−v_down), Ḧ, V̇: one of
+    them NaN is a bad measurement — the last command held, the observers and integrators
+    as they were, and the next good tick flies as if the bad one had not been (scheme_tick's
+    TICK_BAD_INPUT "without changing anything")."""
+    p = _params()
+    x0 = trim(p, 25.0)
+    cfg = with_gains(default_config(), {"OBS_MEAS_H": float(meas_h),
+                                        "OBS_MEAS_V": float(meas_v)})
+    ref, ref2 = PaperReference("paper-exact"), PaperReference("paper-exact")
+    m = Measurement(t_s=0.0, h_m=15.2, v_mps=25.1, gamma_rad=0.0, alpha_rad=x0.alpha_rad,
+                    q_radps=0.0, throttle_pos=x0.throttle, throttle_rate_ps=0.0,
+                    vd_mps=-0.3, h_ddot_mps2=0.02, v_dot_mps2=-0.01)
+    a, b = make_scheme(name, p, cfg, DT_S), make_scheme(name, p, cfg, DT_S)
+    for k in range(20):
+        a.update(m, ref.update(k * DT_S))
+        b.update(m, ref2.update(k * DT_S))
+    held, _ = a.last_output()
+    states = (a.observer_states, a.switching_integrators)
+    good = ref.update(20 * DT_S)
+    ref2.update(20 * DT_S)
+    c, d = a.update(dataclasses.replace(m, **{bad: math.nan}), good)
+    assert d.bad_measurement and (c.elevator_rad, c.throttle) == (held.elevator_rad,
+                                                                   held.throttle)
+    assert (a.observer_states, a.switching_integrators) == states
+    ca, da = a.update(m, good)
+    cb, db = b.update(m, good)
+    assert (ca.elevator_rad, ca.throttle) == (cb.elevator_rad, cb.throttle)
+    assert da == db and not da.bad_measurement
+
+
 # ---------------------------------------------------------------------------------------------
 # Gain overrides
 
