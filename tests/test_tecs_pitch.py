@@ -65,3 +65,24 @@ def test_at_the_nose_down_limit_the_integrator_holds_only_what_pushes_further_do
     de, integ, err, _, at = pitch_rate_step(0.0, -0.004, 0.0, 25.0, 0.0, -0.8, math.nan, **g)
     assert at and de == GAINS["limit"] and err > 0.0
     assert integ == pytest.approx(-0.8 + GAINS["rate_i"] * err * GAINS["dt_s"], rel=1e-12)
+
+
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+def test_the_integrator_takes_a_step_only_if_it_keeps_the_elevator_within_the_limit(
+        side: float) -> None:
+    """The hold is decided on this tick's output with the step taken: δe_trial = trim −
+    (P·err + D + FF + I + rate_i·err·dt)/SERVO_FULL·limit.  Half a step short of the limit
+    (nose up, side −1; nose down, +1) the step that would cross it is not taken; a step and
+    a half short, it is (and ends half a step inside)."""
+    g = GAINS | {"rate_p": 0.0, "rate_ff": 0.0, "rate_imax": 10.0 * SERVO_FULL_RAD}
+    q = side * 0.1  # err = (q_dem − q)·s² with q_dem = 0, s = 1: pushes δe towards ±limit
+    grow = g["rate_i"] * (-q) * g["dt_s"]
+    for short_steps, taken in ((0.5, False), (1.5, True)):
+        integ0 = -side * (SERVO_FULL_RAD - short_steps * abs(grow))
+        de, integ, err, _, _ = pitch_rate_step(0.0, 0.0, q, 25.0, 0.0, integ0, math.nan, **g)
+        assert err == pytest.approx(-q, rel=1e-12)
+        assert integ == (integ0 + grow if taken else integ0), short_steps
+        assert abs(de) <= g["limit"]
+        if taken:
+            assert de == pytest.approx(side * g["limit"] * (1.0 - 0.5 * abs(grow)
+                                                            / SERVO_FULL_RAD), rel=1e-12)
