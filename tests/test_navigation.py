@@ -309,6 +309,28 @@ def test_set_current_pause_resume_goto_loiter_here_rtl() -> None:
     assert modes == ["AUTO", "GUIDED", "LOITER", "RTL"]
 
 
+def test_setting_the_mode_flown_already_changes_nothing() -> None:
+    """set_mode of the mode flown already (a ground station repeating its command): the
+    path, the item and the events stay as they were; GUIDED with no target stays idle."""
+    nav = Navigator(0.0)
+    nav.set_mode("GUIDED")
+    assert not nav.active and nav.update(0.0, 5.0, 5.0, 100.0, 25.0, 0.0).path is None
+    nav.load_mission(_square())
+    k = Kinematic()
+    t = 0.0
+    for mode, enter in (("AUTO", nav.start_mission), ("LOITER", nav.loiter_here),
+                        ("RTL", nav.return_to_launch)):
+        enter()
+        fly(nav, k, t + 20.0, t0=t)  # 500 m on: a restarted leg or circle would move
+        t += 20.0
+        before = nav.update(t, k.n, k.e, k.h, *k.vel)
+        seen = len(nav.history)
+        nav.set_mode(mode)
+        after = nav.update(t, k.n, k.e, k.h, *k.vel)
+        assert nav.mode == mode and after.path == before.path and after.seq == before.seq
+        assert len(nav.history) == seen, nav.history[seen:]
+
+
 def test_refused_missions_keep_the_old_one() -> None:
     nav = Navigator(0.0)
     nav.load_mission(_square())
