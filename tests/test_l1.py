@@ -80,3 +80,20 @@ def test_over_the_centre_the_radial_direction_is_the_velocitys() -> None:
     at = l1_loiter(p, 0.0, 0.0, 100.0, 0.0, 0.0, 20.0, 0.0)
     assert at.a_lat_mps2 == pytest.approx(-100.0 * w * w + 20.0 * 2.0 * p.damping * w,
                                           rel=1e-12)
+
+
+@pytest.mark.parametrize("heading_deg", [45.0, 90.0, 200.0, -60.0])
+def test_over_the_centre_the_law_is_the_same_whatever_the_heading(heading_deg: float) -> None:
+    """A circle has no preferred direction: at its centre, flying at V on any heading, the
+    velocity is radial (no tangential part), so a = −R·ω² + V·2ζω as flying north, and
+    the nav bearing turns with the heading."""
+    p = L1Params()
+    w = 2.0 * math.pi / p.period_s
+    psi = math.radians(heading_deg)
+    at = l1_loiter(p, 0.0, 0.0, 100.0, 0.0, 0.0, 20.0 * math.cos(psi), 20.0 * math.sin(psi))
+    north = l1_loiter(p, 0.0, 0.0, 100.0, 0.0, 0.0, 20.0, 0.0)
+    assert at.a_lat_mps2 == pytest.approx(-100.0 * w * w + 20.0 * 2.0 * p.damping * w,
+                                          rel=1e-12)
+    assert at.xtrack_m == pytest.approx(north.xtrack_m, abs=1e-12)
+    turned = (at.nav_bearing_rad - north.nav_bearing_rad - psi + math.pi) % (2 * math.pi)
+    assert turned - math.pi == pytest.approx(0.0, abs=1e-12)
