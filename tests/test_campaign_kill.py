@@ -303,6 +303,22 @@ def test_a_journal_line_cut_by_a_kill_is_dropped_and_flown_again(
     _assert_same_results(out, ref)
 
 
+def test_a_journal_whose_last_row_lost_only_its_newline_keeps_the_row(
+        uninterrupted: tuple[Path, Path], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A kill between a row and its newline: the row is whole, so it is kept, the newline is
+    added before anything more is appended, and nothing is flown again."""
+    camp_path, ref = uninterrupted
+    out = tmp_path / "nl"
+    shutil.copytree(ref, out)
+    (out / "runs.jsonl").write_bytes((out / "runs.jsonl").read_bytes().rstrip(b"\n"))
+    assert main(["campaign", str(camp_path), "--out", str(out), "--resume"]) == 0
+    cap = capsys.readouterr()
+    assert f"{out / 'runs.jsonl'}: its last row had no newline: added" in cap.err
+    assert f"0 runs flown ({N_RUNS} already in {out})" in cap.out
+    _assert_each_run_once(out)
+
+
 def _cut_parquet(out: Path) -> None:
     data = (out / "runs.parquet").read_bytes()
     (out / "runs.parquet").write_bytes(data[: len(data) // 2])
