@@ -226,6 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     copy = work / "repo"
     copy.mkdir()
     subprocess.run(f"git archive HEAD | tar -x -C {copy}", shell=True, cwd=REPO, check=True)
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, check=True,
+                          capture_output=True, text=True).stdout.strip()
+    print(f"mutants of commit {head}", flush=True)
     args.results.parent.mkdir(parents=True, exist_ok=True)
     done = {(r["file"], r["index"]) for r in map(json.loads, args.results.read_text()
                                                     .splitlines())} \
@@ -252,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
                 finally:
                     (copy / f).write_text(src)
                 rec = asdict(m) | {"file": f, "status": status, "seconds": round(secs, 1),
-                                   "tests": list(tests), "pytest": last}
+                                   "tests": list(tests), "pytest": last, "commit": head}
                 with args.results.open("a") as fh:
                     fh.write(json.dumps(rec) + "\n")
                 print(f"  {status:8s} {f}:{m.line} {m.what}  ({secs:.0f} s)", flush=True)
@@ -269,8 +272,16 @@ def summarise(results: Path) -> None:
     both = sum(r["status"] != "survived" or r.get("second") in ("killed", "timeout")
                for r in rows)
     n = max(len(rows), 1)
+    commits = sorted({r.get("commit", "?") for r in rows})
+    print(f"commit{'s' if len(commits) > 1 else ''} {', '.join(commits)}")
     print(f"{first} of {len(rows)} mutants killed by their tests ({100 * first / n:.0f} %), "
           f"{both} with the second pass ({100 * both / n:.0f} %)")
+    for f in dict.fromkeys(r["file"] for r in rows):
+        mine = [r for r in rows if r["file"] == f]
+        k1 = sum(r["status"] != "survived" for r in mine)
+        k2 = sum(r["status"] != "survived" or r.get("second") in ("killed", "timeout")
+                 for r in mine)
+        print(f"  {f}: {k1} of {len(mine)} killed, {k2} with the second pass")
     for r in rows:
         if r["status"] == "survived" and r.get("second") not in ("killed", "timeout"):
             print(f"  survived: {r['file']}:{r['line']} {r['what']}")
