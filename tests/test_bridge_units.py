@@ -481,9 +481,11 @@ def test_horizontal_target_reads_dege7_or_degrees_and_knows_no_position() -> Non
         assert sp.horizontal_target(x, y, True) is None, (x, y)
     for fx, fy in ((math.nan, 8.5), (47.4, math.nan), (0.0, 0.0)):
         assert sp.horizontal_target(fx, fy, False) is None, (fx, fy)
-    for x, y, is_int in ((910000000, 0, True), (0, 1810000000, True), (-90.5, 8.5, False),
-                         (47.4, math.inf, False)):
-        assert isinstance(sp.horizontal_target(x, y, is_int), sp.Denied), (x, y)
+    out_of_range: list[tuple[float, float, bool]] = [
+        (910000000, 0, True), (0, 1810000000, True), (-90.5, 8.5, False),
+        (47.4, math.inf, False)]
+    for bx, by, is_int in out_of_range:
+        assert isinstance(sp.horizontal_target(bx, by, is_int), sp.Denied), (bx, by)
 
 
 def test_do_reposition_notes_a_horizontal_target_only_when_one_was_given() -> None:
