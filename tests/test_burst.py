@@ -365,3 +365,55 @@ def test_an_unshaped_ramp_schedule_in_bursts_is_the_flight_tick_by_tick(tmp_path
     a, _ = _both(m, "ccntsm-hsmo")
     assert a["python_ticks"] <= 3, a["python_ticks"]
     assert a["flight"].ref.h_dot_mps == pytest.approx(1.0, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_a_navigated_flight_in_bursts_is_the_flight_tick_by_tick() -> None:
+    """square_wind's legs (L1 on a line, each waypoint's test, the turn anticipation) in a
+    crosswind: the items are reached at the same ticks, by the same test, and the rows, the
+    events and the cross-track score are those of the flight tick by tick.  A tick that
+    reaches an item is Python's (it moves the mission on); its row is not lost."""
+    m = replace(load_mission(REPO / "missions" / "square_wind.toml"), duration_s=45.0)
+    a, b = _both(m, "ccntsm-hsmo")
+    na, nb = a["flight"].navigator, b["flight"].navigator
+    assert len(na.reached_log) >= 2 and na.reached_log == nb.reached_log
+    assert a["python_ticks"] <= 3 + 2 * len(na.reached_log), a["python_ticks"]
+    sa, sb = a["flight"].nav_score, b["flight"].nav_score
+    assert sa.xtrack_n > 0 and np.array_equal(sa.vec, sb.vec, equal_nan=True)
+    assert np.array_equal(na.vec, nb.vec, equal_nan=True) and na.last == nb.last
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["ccntsm-hsmo", "tecs"])
+def test_loiters_in_bursts_are_flown_as_python_flies_them(controller: str) -> None:
+    """loiter.toml: a circle's capture and the angle swept about it, a loiter for a time and
+    one to an altitude, each ended at the tick Python ends it."""
+    m = load_mission(REPO / "missions" / "loiter.toml")
+    a, b = _both(m, controller)
+    ha = [ev for _, ev in a["flight"].navigator.history]
+    assert ha == [ev for _, ev in b["flight"].navigator.history]
+    assert sum(ev.kind == "reached" for ev in ha) >= 2
+
+
+class _Modes:
+    """A ground station's mode changes between two bursts: RTL at 5 s, LOITER at 20 s."""
+
+    def __init__(self) -> None:
+        self.at = {5000: "RTL", 20000: "LOITER"}
+
+    def next_tick(self, fl: Flight) -> int:
+        later = [k for k in self.at if k > fl.sim.k]
+        return min(later) if later else 1 << 62
+
+    def __call__(self, fl: Flight) -> None:
+        if fl.sim.k in self.at:
+            fl.navigator.set_mode(self.at[fl.sim.k])
+
+
+@pytest.mark.slow
+def test_mode_changes_between_bursts_are_flown_as_python_flies_them() -> None:
+    m = replace(load_mission(REPO / "missions" / "square_wind.toml"), duration_s=30.0)
+    a = _fly(m, "ccntsm-hsmo", bursts=True, log_every=10, hook=_Modes())
+    b = _fly(m, "ccntsm-hsmo", bursts=False, log_every=10, hook=_Modes())
+    _compare(a, b)
+    assert a["flight"].navigator.mode == "LOITER" and a["python_ticks"] <= 12

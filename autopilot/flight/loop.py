@@ -378,9 +378,9 @@ class Flight:
         if why:
             return why
         nav = self.navigator
-        if (nav._path is not None or (nav.alt_target_msl_m, nav.speed_target_mps)
-                != self._nav_pushed or len(nav.history) > self._nav_logged):
-            return "navigating"
+        if ((nav.alt_target_msl_m, nav.speed_target_mps) != self._nav_pushed
+                or len(nav.history) > self._nav_logged):
+            return "navigation has news for the flight (its targets, its events)"
         if type(self.autopilot.guidance) is not HeadingHold:
             return "another lateral guidance"
         return ""
@@ -686,7 +686,10 @@ class _Burst:
         plant = fl.plant
         self.raw, self.m, self.vfilt = plant.raw, plant.m_vec, plant.vfilt
         self.m_prev = np.zeros(M_SIZE)
-        self.save = np.zeros(len(self.st) + kernel.OUT_SIZE)
+        #: The navigator and the cross-track score, flown on their own vectors.
+        self.nav, self.score = fl.navigator, fl.nav_score
+        self.save = np.zeros(len(self.st) + kernel.OUT_SIZE + len(self.nav.vec)
+                             + len(self.score.vec))
         self.lat = np.zeros(burst.LAT_SIZE)
         self.td = fl.sim.truth_derivs.td  # the chain's own state, advanced in place
         self.counters = fl.counters  # the flight's own counters, counted in place
@@ -753,8 +756,8 @@ class _Burst:
         # the faults change between bursts only (a burst ends before a scheduled one)
         rc[burst.RC_EFF], rc[burst.RC_EFF + 1] = fl.plant.effectiveness()
         rc[burst.RC_HAS_NAV] = 1.0 if fl.nav_columns else 0.0
-        if fl.nav_columns:
-            rc[burst.RC_NAV:burst.RC_NAV + 5] = fl._nav_values()
+        rc[burst.RC_MODE] = NAV_MODES.index(fl.navigator.mode)
+        fl.navigator.sync()  # (the navigator's vector, flown in place)
         law = self.tecs
         if law is not None:
             p, g, core = law.pitch, law.pitch.gains, law.core
@@ -778,7 +781,8 @@ class _Burst:
             self.m, self.m_prev, self.vfilt, self.st, self.save, self.prm, self.out,
             lateral_vec, self.lat, self.td, self.counters, self.env, self.rec,
             log_every if self.makes_rows else 0, self.rows, self.pend, self.diag_idx, self.rc,
-            self.law, ref.state, ref.sched_h, ref.sched_v, *self.ref_disc))
+            self.law, ref.state, ref.sched_h, ref.sched_v, *self.ref_disc, self.nav.vec,
+            self.score.vec))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as
@@ -810,5 +814,6 @@ class _Burst:
         fl.metrics.add_block(self.rec[:done])
         prev = Measurement(*self.m_prev.tolist())
         n_m, e_m = sim.position_ne(prev)
-        fl.nav_out = fl.navigator.update((k_end - 1) * dt, n_m, e_m, prev.h_m, prev.vn_mps,
-                                         prev.ve_mps)
+        if math.isfinite(n_m + e_m + prev.h_m):  # (Navigator.update keeps its last good ones)
+            fl.navigator.advanced((k_end - 1) * dt, n_m, e_m, prev.h_m)
+        fl.nav_out = fl.navigator.last

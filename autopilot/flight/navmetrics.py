@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+
+import numpy as np
 
 from autopilot.guidance.navitems import NavItem
+from autopilot.tick.nav import S_CAPTURE, S_MAX, S_N, S_SEQ, S_SQ, S_T0, SCORE, score_add
 
 #: Default of [expect] xtrack_capture_s: a leg's first seconds (the turn onto it) do not count.
 CAPTURE_S = 15.0
@@ -43,32 +45,44 @@ def planned_waypoints(items: Sequence[NavItem], limit: int = 10_000) -> list[int
     return order
 
 
-@dataclass
 class NavScore:
-    """The running score (see the module docstring)."""
+    """The running score (see the module docstring), held in :attr:`vec`
+    (:data:`autopilot.tick.nav.SCORE`) that :func:`~autopilot.tick.nav.score_add` advances,
+    tick by tick here and in a burst in place."""
 
-    capture_s: float = CAPTURE_S
-    xtrack_sq_sum: float = 0.0
-    xtrack_n: int = 0
-    xtrack_max_m: float = 0.0
-    _leg: tuple[int, float] | None = None  # (seq, start time) of the leg flown
+    def __init__(self, capture_s: float = CAPTURE_S) -> None:
+        self.vec = np.zeros(SCORE.size)
+        self.vec[S_CAPTURE], self.vec[S_T0], self.vec[S_SEQ] = capture_s, math.nan, -1.0
 
     def add(self, t_s: float, seq: int, on_leg: bool, xtrack_m: float) -> None:
         """One tick: the active item, whether it is a straight leg, its cross-track error."""
-        if not on_leg:
-            self._leg = None
-            return
-        if self._leg is None or self._leg[0] != seq:
-            self._leg = (seq, t_s)
-        if t_s - self._leg[1] >= self.capture_s and math.isfinite(xtrack_m):
-            self.xtrack_sq_sum += xtrack_m * xtrack_m
-            self.xtrack_n += 1
-            self.xtrack_max_m = max(self.xtrack_max_m, abs(xtrack_m))
+        score_add(self.vec, t_s, float(seq), on_leg, xtrack_m)
+
+    @property
+    def capture_s(self) -> float:
+        """A leg's first seconds that do not count (s)."""
+        return float(self.vec[S_CAPTURE])
+
+    @property
+    def xtrack_sq_sum(self) -> float:
+        """Σ xtrack² over the ticks counted (m²)."""
+        return float(self.vec[S_SQ])
+
+    @property
+    def xtrack_n(self) -> int:
+        """The ticks counted."""
+        return int(self.vec[S_N])
+
+    @property
+    def xtrack_max_m(self) -> float:
+        """The largest |xtrack| counted (m)."""
+        return float(self.vec[S_MAX])
 
     @property
     def xtrack_rms_m(self) -> float:
         """RMS cross-track error on the legs after capture (m; NaN if no tick counted)."""
-        return math.sqrt(self.xtrack_sq_sum / self.xtrack_n) if self.xtrack_n else math.nan
+        n = self.xtrack_n
+        return math.sqrt(self.xtrack_sq_sum / n) if n else math.nan
 
 
 def waypoints_in_order(items: Sequence[NavItem],

@@ -22,8 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-#: ArduPilot's 1/π in L1 = (1/π)·ζ·T·V.
-_INV_PI = 1.0 / math.pi
+from autopilot.tick.nav import l1_circle, l1_distance, l1_line
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,7 +46,7 @@ class L1Params:
 
     def l1_distance_m(self, ground_speed_mps: float) -> float:
         """L1 = ζ·T·V/π (m) at ground speed V (floored at 1 m)."""
-        return max(_INV_PI * self.damping * self.period_s * ground_speed_mps, 1.0)
+        return float(l1_distance(self.period_s, self.damping, ground_speed_mps))
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,89 +63,25 @@ class L1Output:
     on_circle: bool = False
 
 
-def _bank(p: L1Params, a: float) -> float:
-    lim = p.roll_limit_rad
-    return min(max(math.atan(a / p.g_mps2), -lim), lim)
-
-
-def _speed(vn: float, ve: float) -> float:
-    return max(math.hypot(vn, ve), 0.1)
-
-
 def l1_waypoint(p: L1Params, a_n: float, a_e: float, b_n: float, b_e: float,
                 pos_n: float, pos_e: float, vn_mps: float, ve_mps: float) -> L1Output:
     """L1 along the leg A → B from position ``pos`` with ground velocity (vn, ve) (SI).
 
     Behind A (more than L1 away and more than 45° behind): fly to A first; more than three
     seconds past B: fly back to B; otherwise follow the line (ArduPilot's three cases).
+    The arithmetic: :func:`autopilot.tick.nav.l1_line`.
     """
-    v = _speed(vn_mps, ve_mps)
-    l1 = p.l1_distance_m(v)
-    k = 4.0 * p.damping * p.damping
-    ab_n, ab_e = b_n - a_n, b_e - a_e
-    ab_len = math.hypot(ab_n, ab_e)
-    if ab_len < 1e-6:  # a degenerate leg: the direction from here to B
-        ab_n, ab_e = b_n - pos_n, b_e - pos_e
-        ab_len = max(math.hypot(ab_n, ab_e), 1e-6)
-    ab_n, ab_e = ab_n / ab_len, ab_e / ab_len
-    pa_n, pa_e = pos_n - a_n, pos_e - a_e  # from A to the vehicle
-    xtrack = pa_n * ab_e - pa_e * ab_n  # > 0: left of the path (ArduPilot's sign)
-    dist_a = math.hypot(pa_n, pa_e)
-    along = pa_n * ab_n + pa_e * ab_e
-    if dist_a > l1 and along / max(dist_a, 1.0) < -0.7071:
-        u_n, u_e = -pa_n / dist_a, -pa_e / dist_a  # towards A
-        eta = math.atan2(vn_mps * u_e - ve_mps * u_n, vn_mps * u_n + ve_mps * u_e)
-        bearing = math.atan2(u_e, u_n)
-    elif along > math.hypot(b_n - a_n, b_e - a_e) + 3.0 * v:
-        pb_n, pb_e = pos_n - b_n, pos_e - b_e
-        d = max(math.hypot(pb_n, pb_e), 1e-6)
-        u_n, u_e = -pb_n / d, -pb_e / d  # back towards B
-        eta = math.atan2(vn_mps * u_e - ve_mps * u_n, vn_mps * u_n + ve_mps * u_e)
-        bearing = math.atan2(u_e, u_n)
-    else:
-        eta2 = math.atan2(vn_mps * ab_e - ve_mps * ab_n, vn_mps * ab_n + ve_mps * ab_e)
-        eta1 = math.asin(min(max(xtrack / max(l1, 0.1), -0.7071), 0.7071))
-        eta = eta1 + eta2
-        bearing = math.atan2(ab_e, ab_n) + eta1
-    eta = min(max(eta, -0.5 * math.pi), 0.5 * math.pi)
-    # the velocity cross the path is > 0 when it points left of it: steer right (a > 0)
-    a = k * v * v / l1 * math.sin(eta)
-    return L1Output(a, _bank(p, a), -xtrack, bearing)
+    a, phi, xt, bearing = l1_line(p.period_s, p.damping, p.roll_limit_rad, p.g_mps2, a_n, a_e,
+                                  b_n, b_e, pos_n, pos_e, vn_mps, ve_mps)
+    return L1Output(a, phi, xt, bearing)
 
 
 def l1_loiter(p: L1Params, c_n: float, c_e: float, radius_m: float, pos_n: float,
               pos_e: float, vn_mps: float, ve_mps: float) -> L1Output:
     """L1 loiter about the centre ``c`` with ``radius_m`` (> 0 clockwise, < 0 counter-clockwise)
-    from position ``pos`` with ground velocity (vn, ve) (SI)."""
-    direction = 1.0 if radius_m >= 0.0 else -1.0
-    r = max(abs(radius_m), 1.0)
-    v = _speed(vn_mps, ve_mps)
-    omega = 2.0 * math.pi / p.period_s
-    kx, kv = omega * omega, 2.0 * p.damping * omega
-    k = 4.0 * p.damping * p.damping
-    l1 = p.l1_distance_m(v)
-    ra_n, ra_e = pos_n - c_n, pos_e - c_e
-    d = math.hypot(ra_n, ra_e)
-    if d > 0.1:
-        u_n, u_e = ra_n / d, ra_e / d
-    else:  # on the centre: any radial direction, the velocity's
-        u_n, u_e = vn_mps / v, ve_mps / v
-    xvel_cap = u_n * ve_mps - u_e * vn_mps  # the velocity's tangential part (> 0 clockwise)
-    lvel_cap = -(vn_mps * u_n + ve_mps * u_e)  # its part towards the centre
-    eta = min(max(math.atan2(xvel_cap, lvel_cap), -0.5 * math.pi), 0.5 * math.pi)
-    a_cap = k * v * v / l1 * math.sin(eta)
-    xerr = d - r
-    xvel = -lvel_cap  # outward speed
-    a_pd = xerr * kx + xvel * kv
-    v_tan = xvel_cap * direction
-    if lvel_cap < 0.0 and v_tan < 0.0:  # moving out and the wrong way round: no outward pull
-        a_pd = max(a_pd, 0.0)
-    a_ctr = v_tan * v_tan / max(0.5 * r, r + xerr)
-    a_circ = direction * (a_pd + a_ctr)
-    out_bearing = math.atan2(-u_e, -u_n)
-    if xerr > 0.0 and direction * a_cap < direction * a_circ:
-        return L1Output(a_cap, _bank(p, a_cap), xerr, out_bearing, False)
-    # on the circle: the tangent the motion follows (clockwise: the bearing to the centre
-    # turned a quarter anticlockwise; north of the centre that is east)
-    return L1Output(a_circ, _bank(p, a_circ), xerr, out_bearing - direction * 0.5 * math.pi,
-                    True)
+    from position ``pos`` with ground velocity (vn, ve) (SI).  The arithmetic:
+    :func:`autopilot.tick.nav.l1_circle`."""
+    a, phi, xt, bearing, on_circle = l1_circle(p.period_s, p.damping, p.roll_limit_rad,
+                                               p.g_mps2, c_n, c_e, radius_m, pos_n, pos_e,
+                                               vn_mps, ve_mps)
+    return L1Output(a, phi, xt, bearing, bool(on_circle))

@@ -31,9 +31,47 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
+import numpy as np
+
 from autopilot.core.parameters import NAV_PARAMS
-from autopilot.guidance.l1 import L1Output, L1Params, l1_loiter, l1_waypoint
+from autopilot.guidance.l1 import L1Params
 from autopilot.guidance.navitems import LOITER_KINDS, NavItem
+from autopilot.tick.nav import (
+    CHECK_ALT,
+    CHECK_LOITER,
+    CHECK_NONE,
+    CHECK_TIME,
+    CHECK_TURNS,
+    CHECK_WAYPOINT,
+    HOW_NAMES,
+    N_ALT_TOL,
+    N_BEAR,
+    N_CAPT,
+    N_CHECK,
+    N_DAMP,
+    N_DIST,
+    N_G,
+    N_GOAL,
+    N_HOW,
+    N_ITEM,
+    N_P,
+    N_PASS_BY,
+    N_PATH,
+    N_PERIOD,
+    N_PHI,
+    N_ROLL,
+    N_SEQ,
+    N_SWEPT,
+    N_SWITCH,
+    N_XT,
+    NAV,
+    NAV_BAD_INPUT,
+    NAV_DONE,
+    PATH_CIRCLE,
+    PATH_LINE,
+    PATH_NONE,
+    nav_tick,
+)
 from autopilot.world.envelope import FlightEnvelope
 
 NAV_MODES = ("GUIDED", "AUTO", "LOITER", "RTL")
@@ -137,9 +175,12 @@ class Navigator:
         self._last_point: tuple[float, float] | None = None  # last waypoint reached
         self._jumps: dict[int, int] = {}
         self._guided: tuple[float, float, float] | None = None  # GUIDED's point, radius
-        self._captured_t: float | None = None
-        self._swept_rad = 0.0
-        self._bearing: float | None = None
+        #: The path, the active item's test and a loiter's capture and sweep, as
+        #: :func:`autopilot.tick.nav.nav_tick` reads and advances them (a burst, in place):
+        #: written from the Python state by :meth:`sync` whenever that changed.
+        self.vec = np.zeros(NAV.size)
+        self._synced: tuple[object, ...] | None = None
+        self._reset_loiter()
         self.last: NavOutput = _IDLE
 
     # -- state read by the flight and the ground-station side -------------------------------
@@ -309,89 +350,91 @@ class Navigator:
                ve_mps: float) -> NavOutput:
         """One tick: the bank command for the present position (m), altitude (m MSL) and ground
         velocity (m/s).  A non-finite input keeps the last output (the last good state)."""
-        if not math.isfinite(north_m + east_m + h_m + vn_mps + ve_mps + t_s):
+        self.sync()
+        v = self.vec
+        got = nav_tick(v, t_s, north_m, east_m, h_m, vn_mps, ve_mps, True)
+        if got == NAV_BAD_INPUT:
             return self.last
         self._pos, self._h_m, self._t_s = (north_m, east_m), h_m, t_s
         if self._path is None:
             self.last = _IDLE
             return _IDLE
-        out = self._fly(north_m, east_m, vn_mps, ve_mps)
-        if self.mode == "AUTO" and not self.paused and self._advance(out, north_m, east_m, h_m):
-            out = self._fly(north_m, east_m, vn_mps, ve_mps) if self._path else _IDLE
-        seq = self.current if self.mode == "AUTO" else -1
-        self.last = NavOutput(out.phi_cmd_rad, out.xtrack_m, seq, self._path)
+        if got == NAV_DONE:
+            self._advance()
+            self.sync()
+            nav_tick(v, t_s, north_m, east_m, h_m, vn_mps, ve_mps, False)  # the new path's law
+        self.last = self.output()
         return self.last
 
-    # -- inside ----------------------------------------------------------------------------
-    def _fly(self, n: float, e: float, vn: float, ve: float) -> NavOutput:
-        p = self._path
-        assert p is not None
-        l1 = self.params.l1
-        o: L1Output
-        if p[0] == "line":
-            _, an, ae, bn, be = p
-            o = l1_waypoint(l1, float(an), float(ae), float(bn), float(be), n, e, vn, ve)  # type: ignore[arg-type]
-        else:
-            _, cn, ce, r = p
-            o = l1_loiter(l1, float(cn), float(ce), float(r), n, e, vn, ve)  # type: ignore[arg-type]
-            self._track_loiter(o, float(cn), float(ce), float(r), n, e)  # type: ignore[arg-type]
-        return NavOutput(o.phi_cmd_rad, o.xtrack_m, self.current, p)
+    def output(self) -> NavOutput:
+        """The navigation output the state vector holds (of the last tick, or of a burst's)."""
+        if self._path is None:
+            return _IDLE
+        v = self.vec
+        return NavOutput(float(v[N_PHI]), float(v[N_XT]), int(v[N_SEQ]), self._path)
 
-    def _track_loiter(self, o: L1Output, cn: float, ce: float, r: float, n: float,
-                      e: float) -> None:
-        captured = o.on_circle and abs(o.xtrack_m) <= max(10.0, 0.1 * abs(r))
-        if self._captured_t is None:
-            if captured:
-                self._captured_t = self._t_s
-                self._bearing = math.atan2(e - ce, n - cn)
+    def advanced(self, t_s: float, north_m: float, east_m: float, h_m: float) -> None:
+        """The vector was advanced in place (a burst) to the tick at t_s, flown from (north,
+        east) m and h_m (m MSL): the last inputs and output as :meth:`update` leaves them."""
+        self._pos, self._h_m, self._t_s = (north_m, east_m), h_m, t_s
+        self.last = self.output()
+
+    def sync(self) -> None:
+        """Write the path, the L1 parameters and the active item's test to :attr:`vec` (when
+        any of them changed since the last call)."""
+        key = (self._path, self.mission, self.params, self.current, self.mode, self.paused)
+        old = self._synced
+        if (old is not None and key[0] is old[0] and key[1] is old[1] and key[2] is old[2]
+                and key[3:] == old[3:]):
             return
-        b = math.atan2(e - ce, n - cn)
-        if self._bearing is not None:
-            d = (b - self._bearing + math.pi) % (2.0 * math.pi) - math.pi
-            self._swept_rad += d if r >= 0.0 else -d
-        self._bearing = b
-
-    def _advance(self, out: NavOutput, n: float, e: float, h: float) -> bool:
-        """Check the active item; on completion start the next. True if the path changed."""
-        it = self.item
-        if it is None:
-            return False
-        done = False
-        if it.kind == "waypoint":
-            p = self._path
-            assert p is not None and p[0] == "line"
-            _, an, ae, bn, be = p
+        self._synced = key
+        v, p, l1 = self.vec, self._path, self.params.l1
+        v[N_PERIOD], v[N_DAMP], v[N_ROLL], v[N_G] = (l1.period_s, l1.damping,
+                                                     l1.roll_limit_rad, l1.g_mps2)
+        if p is None:
+            v[N_PATH] = PATH_NONE
+        else:
+            v[N_PATH] = PATH_LINE if p[0] == "line" else PATH_CIRCLE
+            v[N_P:N_P + len(p) - 1] = [float(x) for x in p[1:]]  # type: ignore[arg-type]
+        v[N_SEQ] = self.current if self.mode == "AUTO" else -1
+        it = self.item if not self.paused else None
+        v[N_CHECK] = CHECK_NONE
+        if it is None or p is None:
+            return
+        if it.kind == "waypoint" and p[0] == "line":
             assert it.north_m is not None and it.east_m is not None
-            dist = math.hypot(n - it.north_m, e - it.east_m)  # to the item's own point
-            acc = self._switch_distance(it.acceptance_m or self.params.wp_radius_m,
-                                        ab_dir=(float(bn) - float(an), float(be) - float(ae)))  # type: ignore[arg-type]
-            ab_n, ab_e = float(bn) - float(an), float(be) - float(ae)  # type: ignore[arg-type]
-            past = (n - float(bn)) * ab_n + (e - float(be)) * ab_e > 0.0  # type: ignore[arg-type]
-            if it.pass_by_m:  # flown by at its offset: counted abeam the point
-                how = "pass-by" if past else ""
-            else:
-                how = "radius" if dist <= acc else ("finish line" if past else "")
-            if how:
-                self.reached_log.append((self.current, self._t_s, dist, how))
-                self._last_point = (float(bn), float(be))  # type: ignore[arg-type]
-                done = True
-        elif it.kind in LOITER_KINDS and self._captured_t is not None:
-            if it.kind == "loiter_turns":
-                done = self._swept_rad >= 2.0 * math.pi * it.turns
-            elif it.kind == "loiter_time":
-                done = self._t_s - self._captured_t >= it.time_s
-            elif it.kind == "loiter_to_alt":
-                assert it.alt_msl_m is not None
-                done = abs(h - it.alt_msl_m) <= self.params.alt_tolerance_m
-            if done:
-                p = self._path
-                assert p is not None
-                self._last_point = (float(p[1]), float(p[2]))  # type: ignore[arg-type]
-        if not done:
-            return False
+            _, an, ae, bn, be = p
+            v[N_CHECK] = CHECK_WAYPOINT
+            v[N_ITEM], v[N_ITEM + 1] = it.north_m, it.east_m
+            v[N_SWITCH] = self._switch_distance(it.acceptance_m or self.params.wp_radius_m,
+                                                ab_dir=(float(bn) - float(an),  # type: ignore[arg-type]
+                                                        float(be) - float(ae)))  # type: ignore[arg-type]
+            v[N_PASS_BY] = 1.0 if it.pass_by_m else 0.0
+        elif it.kind == "loiter_turns":
+            v[N_CHECK], v[N_GOAL] = CHECK_TURNS, 2.0 * math.pi * it.turns
+        elif it.kind == "loiter_time":
+            v[N_CHECK], v[N_GOAL] = CHECK_TIME, it.time_s
+        elif it.kind == "loiter_to_alt":
+            assert it.alt_msl_m is not None
+            v[N_CHECK], v[N_GOAL] = CHECK_ALT, it.alt_msl_m
+            v[N_ALT_TOL] = self.params.alt_tolerance_m
+        elif it.kind in LOITER_KINDS:
+            v[N_CHECK] = CHECK_LOITER
+
+    # -- inside ----------------------------------------------------------------------------
+    def _advance(self) -> None:
+        """The active item is done (:func:`~autopilot.tick.nav.nav_tick` said so): log it and
+        start the next."""
+        p, v = self._path, self.vec
+        assert p is not None
+        if v[N_HOW] != 0.0:  # a waypoint: how and how far from its point
+            self.reached_log.append((self.current, self._t_s, float(v[N_DIST]),
+                                     HOW_NAMES[int(v[N_HOW])]))
+            self._last_point = (float(p[3]), float(p[4]))  # type: ignore[arg-type]
+        else:  # a loiter: about its centre
+            self._last_point = (float(p[1]), float(p[2]))  # type: ignore[arg-type]
         self._emit(NavEvent("reached", self.current))
         self._next(self.current + 1)
-        return True
 
     def _switch_distance(self, acc: float, ab_dir: tuple[float, float]) -> float:
         """ArduPilot's turn anticipation: the full radius before a turn of 90° or more onto the
@@ -478,7 +521,8 @@ class Navigator:
         self._reset_loiter()
 
     def _reset_loiter(self) -> None:
-        self._captured_t, self._swept_rad, self._bearing = None, 0.0, None
+        v = self.vec
+        v[N_CAPT], v[N_SWEPT], v[N_BEAR] = math.nan, 0.0, math.nan
 
     def _set_current(self, seq: int) -> None:
         if seq != self.current:

@@ -58,11 +58,16 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("csvformat", "format_block", ("f8[:, :]", "i8", "u1[:]", "i8[:]", _A, "u1[:, :]")),
     ("step", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
      + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")
-     + (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A)),
+     + (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A) + (_A,) * 2),
     ("plant_terms", "measure_raw", (_A, _A, _A)),
     ("plant_terms", "envelope_code", (_A, _A)),
     ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),
     ("plant_terms", "truth_values", (_A,) + _F8 * 7 + (_A,)),
+    ("nav", "l1_distance", _F8 * 3),
+    ("nav", "l1_line", _F8 * 12),
+    ("nav", "l1_circle", _F8 * 11),
+    ("nav", "nav_tick", (_A,) + _F8 * 6 + ("b1",)),
+    ("nav", "score_add", (_A, "f8", "f8", "b1", "f8")),
     ("reference", "schedule_value", (_A, "f8")),
     ("reference", "reference_tick", (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A, "f8", "f8")),
     ("row", "position_ne", _F8 * 5),

@@ -23,6 +23,17 @@ from autopilot.core.units import M_TO_FT
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
 from autopilot.tick.metrics import COUNTERS_SIZE, count_tick
+from autopilot.tick.nav import (
+    N_PATH,
+    N_PHI,
+    N_SEQ,
+    N_XT,
+    NAV_OK,
+    PATH_LINE,
+    PATH_NONE,
+    nav_tick,
+    score_add,
+)
 from autopilot.tick.plant_terms import (
     ENV_INSIDE,
     M_ALPHA,
@@ -54,7 +65,7 @@ from autopilot.tick.plant_terms import (
     truth_values,
 )
 from autopilot.tick.reference import R_OUT, R_PREV, reference_tick
-from autopilot.tick.row import ROW_HEAD, row_head
+from autopilot.tick.row import ROW_HEAD, position_ne, row_head
 from autopilot.tick.tecs import pitch_rate_step, tecs_inputs_ok
 from autopilot.tick.wind import W_AZ_COS, W_AZ_SIN, W_LAST, W_N_TERMS, wind_sum, wind_vector
 
@@ -81,10 +92,10 @@ REC_COLS = 5
 DONE, STOP_PYTHON, STOP_DIVERGED, STOP_JSBSIM = 0, 1, 2, 3
 #: Rows: counters[C_ROWS] rows written into ``rows``; row constants: home latitude and
 #: longitude (rad), the earth radius (m), cos(home latitude), the elevator's and the
-#: throttle's effectiveness, has navigation columns (1/0), then the 5 navigation values.
+#: throttle's effectiveness, has navigation columns (1/0), the navigation mode's index.
 C_ROWS = 5
-RC_HOME, RC_R, RC_COS, RC_EFF, RC_HAS_NAV, RC_NAV = 0, 2, 3, 4, 6, 7
-RC_SIZE = 12
+RC_HOME, RC_R, RC_COS, RC_EFF, RC_HAS_NAV, RC_MODE = 0, 2, 3, 4, 6, 7
+RC_SIZE = 8
 
 #: The law a burst flies: a paper scheme (kernel.scheme_tick) or TECS's pitch loop between two
 #: ticks of its energy loops (autopilot.controllers.tecs.law).
@@ -141,7 +152,7 @@ def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
 
 
 def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float,
-         r: float, out: Vec, diag_idx: Any, td: Vec, ref: Vec, rc: Vec) -> None:
+         r: float, out: Vec, diag_idx: Any, td: Vec, ref: Vec, rc: Vec, nav: Vec) -> None:
     """The row of the state ``m`` at t1 into ``row``, as Flight.row makes a paper scheme's:
     the reference at t1 (``ref``'s values now), the command of the tick before, its
     diagnostics, the true derivatives of that tick (against its reference: ``ref``'s
@@ -159,9 +170,14 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float
     j += TV_SIZE
     row[j] = 1.0 if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0 else 0.0
     row[j + 1] = 1.0 if out[_O_GUARD] != 0.0 else 0.0
-    if rc[RC_HAS_NAV] != 0.0:
-        for i in range(5):
-            row[j + 2 + i] = rc[RC_NAV + i]
+    if rc[RC_HAS_NAV] != 0.0:  # (Flight._nav_values: the navigation of the tick before)
+        j += 2
+        if nav[N_PATH] == PATH_NONE:
+            row[j], row[j + 1], row[j + 2], row[j + 4] = 0.0, 0.0, -1.0, 0.0
+        else:
+            row[j], row[j + 1], row[j + 2] = nav[N_XT], nav[N_PHI], nav[N_SEQ]
+            row[j + 4] = 1.0 if nav[N_PATH] == PATH_LINE else 0.0
+        row[j + 3] = rc[RC_MODE]
 
 
 def _pitch_law(m: Vec, st: Vec, prm: Vec, out: Vec, h_ref: float, hd_ref: float,
@@ -188,29 +204,60 @@ def _pitch_law(m: Vec, st: Vec, prm: Vec, out: Vec, h_ref: float, hd_ref: float,
     return True
 
 
+def _restore(st: Vec, out: Vec, nav: Vec, score: Vec, save: Vec, navigating: bool) -> None:
+    """A tick left to Python: its state as before the tick (``save``: st, out, nav, score)."""
+    ns = st.shape[0]
+    no = ns + out.shape[0]
+    nn = no + nav.shape[0]
+    st[:] = save[:ns]
+    out[:] = save[ns:no]
+    if navigating:
+        nav[:] = save[no:nn]
+        score[:] = save[nn:nn + score.shape[0]]
+
+
+def _to_python(counters: Vec, rows: Any, pend: Vec, pending: bool) -> None:
+    """Stop: the next tick is Python's.  The state reached is final, and Python flies on
+    from it, so its pending row is the burst's to give (the caller writes only the row of
+    the state after Python's tick)."""
+    counters[C_REASON] = STOP_PYTHON
+    if pending:
+        rows[int(counters[C_ROWS])] = pend
+        counters[C_ROWS] += 1.0
+
+
 def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_nodes: Any,
               k0: int, dt: float, wind: Vec, raw: Vec, m: Vec, m_prev: Vec, vfilt: Vec,
               st: Vec, save: Vec, prm: Vec, out: Vec, lvec: Vec, lat: Vec, td: Vec,
               counters: Vec, env: Vec, rec: Any, log_every: int, rows: Any, pend: Vec,
               diag_idx: Any, rc: Vec, law: int, ref: Vec, sched_h: Vec, sched_v: Vec,
-              phi_h: Any, gamma_h: Vec, phi_v: Any, gamma_v: Vec) -> int:
+              phi_h: Any, gamma_h: Vec, phi_v: Any, gamma_v: Vec, nav: Vec,
+              score: Vec) -> int:
     """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
     already applied); returns how many were flown, and why it stopped in
     ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
     (n × REC_COLS) gets each tick's metrics inputs, ``m_prev`` the measurement each last tick
     started from; ``save`` (state size + output size) is scratch.  With ``log_every`` > 0,
     the row of every state at a multiple of it goes into ``rows`` (counters[C_ROWS] of
-    them) — every state but the last one reached, whose row the caller writes; ``pend``
+    them) — every state but the last one reached, whose row the caller writes (a stop
+    for Python gives that one too: Python flies on from it); ``pend``
     holds a row until the next tick is sure to be flown.  ``law``: LAW_SCHEME (``st``,
     ``prm``, ``out``: the compiled scheme's) or LAW_TECS_PITCH (``st``: PS_*, ``prm``:
     PL_*, ``out``: the scheme's layout, as :func:`_pitch_law` fills it; no rows).  ``ref``
     is the flight's reference state (:data:`autopilot.tick.reference.REF`, holding the
     reference at k0) with its schedules and its shaper's discretisation for dt: each tick's
-    reference is sampled in it after the plant step, as Flight.step samples it."""
+    reference is sampled in it after the plant step, as Flight.step samples it.  ``nav`` is
+    the navigator's vector (:data:`autopilot.tick.nav.NAV`), ``score`` the cross-track
+    score's: with a path, each tick flies its L1 law and tests the item (one done, or a bad
+    input: the tick is left to Python), and the bank it commands replaces the heading hold.
+    ``save`` holds st, out, nav and score (scratch)."""
     counters[C_REASON] = DONE
     counters[C_ROWS] = 0.0
     pending = False
     ns = st.shape[0]
+    no = ns + out.shape[0]
+    nn = no + nav.shape[0]
+    nsc = nn + score.shape[0]
     for i in range(n):
         k = k0 + i
         t = k * dt
@@ -221,7 +268,18 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             ref[o + 4]
         v_ref, vd_ref, vdd_ref, v3_ref = ref[o + 5], ref[o + 6], ref[o + 7], ref[o + 8]
         save[:ns] = st
-        save[ns:] = out
+        save[ns:no] = out
+        navigating = nav[N_PATH] != PATH_NONE
+        if navigating:  # (Flight.step: navigation before the autopilot)
+            save[no:nn] = nav
+            save[nn:nsc] = score
+            n_m, e_m = position_ne(m[_MLAT], m[_MLON], rc[RC_HOME], rc[RC_HOME + 1],
+                                   rc[RC_COS])
+            if nav_tick(nav, t, n_m, e_m, m[_MH], m[_MVN], m[_MVE], True) != NAV_OK:
+                nav[:] = save[no:nn]
+                _to_python(counters, rows, pend, pending)
+                return i
+            score_add(score, t, nav[N_SEQ], nav[N_PATH] == PATH_LINE, nav[N_XT])
         if law == LAW_SCHEME:
             status = kernel.scheme_tick(
                 m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ], m[_MTHR], m[_MTHRD], m[_MRHO],
@@ -232,22 +290,28 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
         else:
             flown = _pitch_law(m, st, prm, out, h_ref, hd_ref, v_ref, vd_ref)
         if not flown:
-            st[:] = save[:ns]
-            out[:] = save[ns:]
-            counters[C_REASON] = STOP_PYTHON
+            _restore(st, out, nav, score, save, navigating)
+            _to_python(counters, rows, pend, pending)
             return i
         de, dthr = out[O_DE], out[_O_DT]
-        has_hdg = lat[0] != 0.0
-        hdg = lat[1] if has_hdg else 0.0
         a, r = lat[2], lat[3]
-        if math.isfinite(m[_MPHI] + m[_MP] + m[_MR] + m[_MV] + m[_MPSI] + m[_MBETA]
-                         + m[_MTHETA] + hdg):
-            a, r, _, _, _, _ = kernel.lateral_law(m[_MPHI], m[_MP], m[_MR], m[_MV], m[_MPSI],
-                                                  has_hdg, hdg, m[_MBETA], m[_MTHETA], lvec)
+        if navigating:  # (Autopilot._bank: navigation's bank command)
+            phi_cmd = nav[N_PHI]
+            if math.isfinite(m[_MPHI] + m[_MP] + m[_MR] + m[_MV] + m[_MBETA] + m[_MTHETA]
+                             + phi_cmd):
+                a, r, _, _ = kernel.bank_law(m[_MPHI], m[_MP], m[_MR], m[_MV], phi_cmd,
+                                             m[_MBETA], m[_MTHETA], lvec)
+        else:
+            has_hdg = lat[0] != 0.0
+            hdg = lat[1] if has_hdg else 0.0
+            if math.isfinite(m[_MPHI] + m[_MP] + m[_MR] + m[_MV] + m[_MPSI] + m[_MBETA]
+                             + m[_MTHETA] + hdg):
+                a, r, _, _, _, _ = kernel.lateral_law(m[_MPHI], m[_MP], m[_MR], m[_MV],
+                                                      m[_MPSI], has_hdg, hdg, m[_MBETA],
+                                                      m[_MTHETA], lvec)
         if not math.isfinite(de + dthr + a + r):
-            st[:] = save[:ns]
-            out[:] = save[ns:]
-            counters[C_REASON] = STOP_PYTHON
+            _restore(st, out, nav, score, save, navigating)
+            _to_python(counters, rows, pend, pending)
             return i
         lat[2], lat[3] = a, r
         if pending:  # this tick is flown: the row of the state it started from is final
@@ -275,7 +339,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             counters[C_REASON] = STOP_DIVERGED
             return i + 1
         if log_every > 0 and (k + 1) % log_every == 0 and i < n - 1:
-            _row(pend, m, raw, t1, de, dthr, a, r, out, diag_idx, td, ref, rc)
+            _row(pend, m, raw, t1, de, dthr, a, r, out, diag_idx, td, ref, rc, nav)
             pending = True
     return n
 
@@ -291,6 +355,8 @@ elif COMPILED == "jit":
     _pitch_step = njit(pitch_rate_step)
     _tecs_ok = njit(tecs_inputs_ok)
     _pitch_law = njit(_pitch_law)
+    _restore = njit(_restore)
+    _to_python = njit(_to_python)
     fly_burst = njit(nogil=True)(fly_burst)
 
 
