@@ -776,13 +776,14 @@ class _Burst:
         if log_every > 0 and self.rows.shape[0] < n // log_every + 1:
             self.rows = np.zeros((n // log_every + 1, self.rows.shape[1]))
         h, ref = self.h, self.reference
+        phi_h, g_h, phi_v, g_v = self.ref_disc
         return int(burst.fly_burst(
             n, h.fns, h.fdm, h.measured, h.commands, h.wind, k0, self.dt, self.wind, self.raw,
             self.m, self.m_prev, self.vfilt, self.st, self.save, self.prm, self.out,
             lateral_vec, self.lat, self.td, self.counters, self.env, self.rec,
             log_every if self.makes_rows else 0, self.rows, self.pend, self.diag_idx, self.rc,
-            self.law, ref.state, ref.sched_h, ref.sched_v, *self.ref_disc, self.nav.vec,
-            self.score.vec))
+            self.law, ref.state, ref.sched_h, ref.sched_v, phi_h, g_h, phi_v, g_v,
+            self.nav.vec, self.score.vec))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as
