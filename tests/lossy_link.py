@@ -378,7 +378,7 @@ class MissionClient:
         self._send(self._item_message(seq))
         if b.twice:
             self._send(self._item_message(seq))
-        self._highest_sent = max(self._highest_sent, seq)
+        self._highest_sent = max(self._highest_sent, seq, *before)
         self._last_sent = seq
 
         def send_last() -> None:
@@ -479,6 +479,25 @@ class Station:
     #: The vehicle's mission-protocol messages to this station as sent (before the link):
     #: (simulated time, message).
     heard: list[tuple[float, Any]] = field(default_factory=list)
+    #: The vehicle's STATUSTEXTs to this station as sent (chunks joined): (time, text).
+    texts: list[tuple[float, str]] = field(default_factory=list)
+    _chunks: dict[int, str] = field(default_factory=dict)
+
+    def hear_text(self, now_s: float, msg: Any) -> None:
+        """Keep a STATUSTEXT (its chunks joined: MAVLink 2 splits texts of over 50 characters)."""
+        if msg.id == 0:
+            self.texts.append((now_s, msg.text))
+            return
+        text = self._chunks.get(msg.id, "") + msg.text
+        if len(msg.text) < 50:
+            self._chunks.pop(msg.id, None)
+            self.texts.append((now_s, text))
+        else:
+            self._chunks[msg.id] = text
+
+    def said(self, part: str) -> bool:
+        """Whether the vehicle sent this station a STATUSTEXT containing ``part``."""
+        return any(part in text for _, text in self.texts)
 
 
 class LossyRig:
@@ -568,6 +587,8 @@ class LossyRig:
                             continue
                         if msg.get_type() in PROTOCOL_TYPES:
                             st.heard.append((self.now_s, msg))
+                        elif msg.get_type() == "STATUSTEXT":
+                            st.hear_text(self.now_s, msg)
                         st.down.put(self.now_s, msg)
 
     def run_until(self, done: Callable[[], bool], what: str, limit_s: float = 120.0) -> None:
