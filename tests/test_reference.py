@@ -343,3 +343,44 @@ def test_an_unshaped_schedule_reports_its_slope_and_a_target_starts_where_it_is(
     for k in range(2, 4000):
         last = src.sample(5.0 + k * 0.01, 0.01)
     assert (last.h_m, last.v_mps) == pytest.approx((115.0, 22.0), abs=1e-3)
+
+
+# (e) from a mutation run (issue #31): each test below failed a mutant of tick/reference.py
+# the others passed
+
+
+@pytest.mark.parametrize("spec", [
+    ReferenceSpec("paper", False),
+    ReferenceSpec("schedule", False, Schedule("piecewise-linear", ((0.0, 100.0), (10.0, 130.0))),
+                  Schedule("steps", ((0.0, 25.0), (4.0, 28.0)))),
+    ReferenceSpec("schedule", True, Schedule("steps", ((0.0, 100.0), (2.0, 140.0))),
+                  Schedule("piecewise-linear", ((0.0, 25.0), (6.0, 29.0))))],
+    ids=["paper-exact", "schedule", "schedule-shaped"])
+def test_previous_is_the_sample_before_and_every_value_is_set(spec: ReferenceSpec) -> None:
+    """previous() (what a flight's true derivatives read a tick late) is the sample before
+    the last one, all nine values; an unshaped reference's derivatives above the slope are 0
+    and the printed profile's V_d 25 m/s."""
+    src = ReferenceSource(spec, 100.0, 25.0)
+    before = src.sample(0.0, 0.0)
+    for k in range(1, 600):
+        now = src.sample(k * 0.01, 0.01)
+        assert src.previous() == before, k
+        if not spec.shaped:
+            assert (now.h_ddot_mps2, now.h_dddot_mps3, now.h_d4_mps4, now.v_ddot_mps3,
+                    now.v_d3_mps4) == (0.0, 0.0, 0.0, 0.0, 0.0), k
+        if spec.kind == "paper":
+            assert now == paper_profile(k * 0.01)
+        before = now
+
+
+def test_an_unshaped_step_has_no_slope_even_just_before_it() -> None:
+    """A step's derivatives are 0 at every time — also within the slope's forward difference
+    (1 µs) before the step, where a difference quotient would read ~3e6 m/s²."""
+    step_at = 4.0
+    alt = Schedule("steps", ((0.0, 100.0), (step_at, 130.0)))
+    spd = Schedule("steps", ((0.0, 25.0), (step_at, 28.0)))
+    src = ReferenceSource(ReferenceSpec("schedule", False, alt, spd), 100.0, 25.0)
+    for t in (1.0, step_at - 5e-7, step_at - 1e-9, step_at, step_at + 1.0):
+        r = src.sample(t, 0.0)
+        assert (r.h_dot_mps, r.v_dot_mps2) == (0.0, 0.0), t
+        assert (r.h_m, r.v_mps) == ((100.0, 25.0) if t < step_at else (130.0, 28.0)), t
