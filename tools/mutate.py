@@ -50,6 +50,8 @@ TARGETS: dict[str, tuple[str, ...]] = {
     "autopilot/tick/metrics.py": ("tests/test_plant_terms.py", "tests/test_metrics.py"),
     "autopilot/tick/row.py": ("tests/test_plant_terms.py", "tests/test_runner.py"),
     "autopilot/tick/reference.py": ("tests/test_reference.py", "tests/test_burst.py"),
+    "autopilot/tick/nav.py": ("tests/test_l1.py", "tests/test_navigation.py",
+                              "tests/test_burst.py"),
     "autopilot/world/estimation.py": ("tests/test_sensors.py",),
     "autopilot/guidance/navigator.py": ("tests/test_navigation.py",),
     "autopilot/guidance/l1.py": ("tests/test_l1.py", "tests/test_navigation.py"),
