@@ -19,6 +19,13 @@ def test_the_parameter_ranges_include_their_ends() -> None:
     for bad in (math.nextafter(1.0, 0.0), math.nextafter(60.0, 99.0), math.nan):
         with pytest.raises(ValueError, match="period_s"):
             L1Params(period_s=bad)
+    for bad in (math.nextafter(0.6, 0.0), math.nextafter(1.0, 2.0), math.nan):
+        with pytest.raises(ValueError, match="damping"):
+            L1Params(damping=bad)
+    L1Params(roll_limit_rad=math.radians(60.0))
+    for bad in (0.0, math.nextafter(math.radians(60.0), 2.0), math.nan):
+        with pytest.raises(ValueError, match="roll_limit_rad"):
+            L1Params(roll_limit_rad=bad)
 
 
 def test_past_the_end_of_a_leg_by_more_than_three_seconds_it_turns_back() -> None:

@@ -331,6 +331,30 @@ def test_setting_the_mode_flown_already_changes_nothing() -> None:
         assert len(nav.history) == seen, nav.history[seen:]
 
 
+def test_loiter_here_circles_the_present_point_at_the_radius_asked_or_wp_loiter_rad() -> None:
+    """LOITER about where the vehicle is: radius 0 is WP_LOITER_RAD (clockwise), a radius
+    given is flown as given, < 0 counter-clockwise."""
+    for asked, flown in ((0.0, NavParams().loiter_radius_m), (80.0, 80.0), (-80.0, -80.0)):
+        nav = Navigator(0.0)
+        nav.update(0.0, 120.0, -40.0, 100.0, 25.0, 0.0)
+        nav.loiter_here(asked)
+        out = nav.update(0.02, 120.5, -40.0, 100.0, 25.0, 0.0)
+        assert out.path == ("circle", 120.0, -40.0, flown), asked
+
+
+def test_a_waypoint_is_reached_at_exactly_its_acceptance_radius() -> None:
+    """Within the acceptance radius counts, its edge included (ArduPlane: distance <=
+    radius): 30 m short of a last waypoint with a 30 m radius it is reached, 30.01 m not."""
+    for short_m, reached in ((30.01, False), (30.0, True)):
+        nav = Navigator(0.0)
+        nav.load_mission([NavItem("waypoint", 600.0, 0.0, acceptance_m=30.0)])
+        nav.start_mission()
+        nav.update(0.0, 0.0, 0.0, 100.0, 25.0, 0.0)
+        nav.update(0.02, 600.0 - short_m, 0.0, 100.0, 25.0, 0.0)
+        assert [(s, how, d) for s, _t, d, how in nav.reached_log] == (
+            [(0, "radius", short_m)] if reached else []), short_m
+
+
 def test_refused_missions_keep_the_old_one() -> None:
     nav = Navigator(0.0)
     nav.load_mission(_square())
