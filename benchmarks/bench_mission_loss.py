@@ -26,6 +26,7 @@ machine's speed: every figure is in simulated time or messages.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import statistics
 import sys
@@ -108,6 +109,7 @@ def main() -> None:
     ap.add_argument("--vehicle-retries", type=int, default=BridgeConfig().mission_retries,
                     help="the bridge's mission_retries")
     args = ap.parse_args()
+    logging.getLogger("mavlink_bridge").setLevel(logging.ERROR)  # its WARNING STATUSTEXTs
     cfg = BridgeConfig(mission_timeout_s=args.vehicle_timeout,
                        mission_retries=args.vehicle_retries)
     load = load_average()
