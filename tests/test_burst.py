@@ -242,9 +242,12 @@ def test_what_a_burst_does_not_fly_is_named() -> None:
     assert tecs.burst_reason() == ""
     tecs.step_burst(100)  # (stops before the energy loops' next tick: 19 ticks)
     assert tecs.sim.k == 20 and "energy loops" in tecs.burst_reason()
-    sensors = Flight(replace(load_mission(REPO / "missions" / "paper_sensors.toml"),
-                             duration_s=1.0), "ccntsm-hsmo")
-    assert "sensor" in sensors.burst_reason()
+    noisy = Flight(replace(load_mission(REPO / "missions" / "noise.toml"), duration_s=1.0),
+                   "ccntsm-hsmo")
+    assert "noise" in noisy.burst_reason()  # additive noise: drawn tick by tick in Python
+    faulty = Flight(replace(load_mission(REPO / "missions" / "sensor_faults.toml"),
+                            duration_s=1.0), "ccntsm-hsmo")
+    assert "sensor faults" in faulty.burst_reason()
     shaped = Flight(replace(load_mission(REPO / "missions" / "calm_steps.toml"), duration_s=1.0),
                     "ccntsm-hsmo")
     shaped.step()
@@ -417,3 +420,28 @@ def test_mode_changes_between_bursts_are_flown_as_python_flies_them() -> None:
     b = _fly(m, "ccntsm-hsmo", bursts=False, log_every=10, hook=_Modes())
     _compare(a, b)
     assert a["flight"].navigator.mode == "LOITER" and a["python_ticks"] <= 12
+
+
+@pytest.mark.slow
+def test_realistic_sensors_and_the_estimator_in_bursts_are_flown_as_python_flies_them() -> None:
+    """paper_sensors through the throttle fault: the sensor suite (its noise drawn ahead, a
+    new block every 4096 ticks: a Python tick) and the estimator between it and the law,
+    the servos, the rows' sensor columns: bursts and ticks are the same flight."""
+    m = replace(load_mission(REPO / "missions" / "paper_sensors.toml"), duration_s=17.0)
+    a, b = _both(m, "ccntsm-hsmo")
+    assert a["python_ticks"] <= 3 + 17000 // 4096 + 1, a["python_ticks"]
+    fa, fb = a["flight"], b["flight"]
+    assert np.array_equal(fa.sim.suite.vec, fb.sim.suite.vec, equal_nan=True)
+    assert np.array_equal(fa.estimator.vec, fb.estimator.vec, equal_nan=True)
+    assert fa.frame == fb.frame and fa.frame is not None
+
+
+@pytest.mark.slow
+def test_the_survey_on_sensors_with_navigation_in_bursts_is_the_flight_tick_by_tick() -> None:
+    """The survey's first leg and turn (the first waypoint at ~59 s): navigation flown on the
+    estimate (GPS position, estimated height), in wind and turbulence, on the servos."""
+    m = replace(load_mission(REPO / "missions" / "long" / "survey.toml"), duration_s=66.0)
+    a, b = _both(m, "ccntsm-hsmo")
+    na, nb = a["flight"].navigator, b["flight"].navigator
+    assert len(na.reached_log) >= 1 and na.reached_log == nb.reached_log
+    assert a["python_ticks"] <= 3 + 66000 // 4096 + 2 * len(na.reached_log) + 2

@@ -284,13 +284,14 @@ def _estimator_errors(seed: int, duration_s: float = 40.0) -> dict[str, np.ndarr
     est = fl.estimator
     assert est is not None
     seen: list[Measurement] = []
-    update = est.update
+    tick = est.tick
 
-    def kept(fr: SensorFrame) -> Measurement:
-        seen.append(update(fr))
-        return seen[-1]
+    def kept(fr: np.ndarray) -> np.ndarray:  # (Flight.step's call: the frame as a vector)
+        out = tick(fr)
+        seen.append(Measurement(*out.tolist()))
+        return out
 
-    est.update = kept  # type: ignore[method-assign]
+    est.tick = kept  # type: ignore[method-assign]
     rows = []
     while fl.sim.k * fl.dt_s < duration_s:
         truth = fl.sim.state
@@ -354,8 +355,8 @@ def test_the_filters_transition_and_process_noise_are_their_models_discretised(
     f3, q3 = _van_loan(a3, np.diag([0.0, sa2, sb2]), t_s)
     a2 = np.array([[0.0, -1.0], [0.0, 0.0]])
     f2, q2 = _van_loan(a2, np.diag([sa2 + 0.01, 1.0 + sb2]), t_s)
-    for got, want in ((nav._kh._F(t_s), f3), (nav._kh._Q(t_s), q3), (nav._kv._F(t_s), f2),
-                      (nav._kv._Q(t_s), q2)):
+    (hf, hq), (af, aq) = nav.height_model(t_s), nav.airspeed_model(t_s)
+    for got, want in ((hf, f3), (hq, q3), (af, f2), (aq, q2)):
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-18)
 
 
@@ -375,7 +376,7 @@ def test_the_baro_noise_the_filter_assumes_is_the_sensors_noise() -> None:
             err.append(fr.baro_h_m - (100.0 + 0.37 * t))
     measured = float(np.var(err))
     assert measured == pytest.approx((0.5 ** 2 + 12.0 ** 2 / 12.0) / (RHO * G) ** 2, rel=0.05)
-    assert nav._r_baro == pytest.approx(measured, rel=0.05)
+    assert nav.r_baro == pytest.approx(measured, rel=0.05)
 
 
 def test_a_baro_step_is_refused_then_the_height_reset_to_the_baro() -> None:

@@ -41,10 +41,12 @@ from autopilot.mission.mission import Mission
 from autopilot.model.params import params_for
 from autopilot.tick import kernel
 from autopilot.tick import step as burst
+from autopilot.tick.estimator import SENSOR_COLUMNS, sensor_row
 from autopilot.tick.kernel import lateral_law
 from autopilot.tick.metrics import C_GUARD, C_LONGEST, C_SAT, count_tick
 from autopilot.tick.plant_terms import M_SIZE
 from autopilot.tick.row import ROW_HEAD, row_head
+from autopilot.tick.sensors import FAULT_COLS, FRAME, TICK_DRAWS
 from autopilot.tick.wind import W_AZ_COS
 from autopilot.world import cxx
 from autopilot.world.envelope import Envelope, FlightEnvelope
@@ -165,7 +167,8 @@ class Flight:
         #: The estimator between a realistic sensor suite and the autopilot (None: the
         #: sensor model gives the autopilot its measurement directly).
         self.estimator: NavigationFilter | None = None
-        self.frame: SensorFrame | None = None
+        self._framed = False  # a sensor frame was read (the first tick on)
+        self._sensor_cols = np.zeros(SENSOR_COLUMNS)
         if self.sim.suite is not None and self.sim.sensor_spec is not None:
             self.estimator = NavigationFilter(self.sim.sensor_spec, self.dt_s, event=self.event)
         # the paper's configuration keeps ideal surfaces, whatever the mission says
@@ -230,6 +233,13 @@ class Flight:
     def t_s(self) -> float:
         """Simulated time of the current tick (s)."""
         return self.sim.t_s
+
+    @property
+    def frame(self) -> SensorFrame | None:
+        """The realistic sensors' readings of the current tick (None: no suite, or before the
+        first tick)."""
+        suite = self.sim.suite
+        return suite.frame() if suite is not None and self._framed else None
 
     @property
     def measurement(self) -> Measurement:
@@ -330,8 +340,8 @@ class Flight:
         if self._ideal_sensors:
             m = m_true
         elif self.estimator is not None:
-            self.frame = sim.sense_frame()
-            m = self.estimator.update(self.frame)
+            self._framed = True
+            m = Measurement(*self.estimator.tick(sim.sense_frame_vec()).tolist())
         else:
             m = sim.sense()
         nav = self.navigator
@@ -499,14 +509,14 @@ class Flight:
 
     def _sensor_values(self) -> tuple[float, ...]:
         """The sensor and estimate columns (none without a realistic suite)."""
-        est, fr = self.estimator, self.frame
-        if est is None:
+        est, suite = self.estimator, self.sim.suite
+        if est is None or suite is None:
             return ()
-        if fr is None:
+        if not self._framed:
             return (math.nan,) * len(SENSOR_SIGNALS)
-        return (fr.baro_h_m, est.h, est.hdot, fr.pitot_v_mps, est.v, est.gamma, est.alpha,
-                fr.ahrs_theta_rad, fr.gyro_q_radps, 1.0 if fr.gps_valid else 0.0,
-                1.0 if est.pitot_failed else 0.0)
+        out = self._sensor_cols
+        sensor_row(suite.frame_vec, est.vec, out)
+        return tuple(out.tolist())
 
 
 #: Called after every tick (the MAVLink bridge hooks in here).  A hook that acts only at some
@@ -652,8 +662,8 @@ class _Burst:
         """The arrays of ``fl``, or why it cannot fly bursts at all."""
         if not burst.AVAILABLE:
             return "bursts need the compiled kernel (native or numba's JIT)"
-        if not fl._ideal_sensors:
-            return "a sensor model or estimator sits between the plant and the autopilot"
+        if not fl._ideal_sensors and fl.estimator is None:
+            return "additive measurement noise ([noise]) sits between the plant and the autopilot"
         if type(fl.autopilot.controller) not in (Scheme, TecsController):
             return f"{fl.controller} is neither one of the paper's schemes nor TECS"
         if any(w.kind not in ("constant", "sine", "step", "turbulence")
@@ -688,8 +698,19 @@ class _Burst:
         self.m_prev = np.zeros(M_SIZE)
         #: The navigator and the cross-track score, flown on their own vectors.
         self.nav, self.score = fl.navigator, fl.nav_score
+        #: The sensor suite and the estimator, flown on their own vectors (none: empty ones).
+        self.suite, self.estimator = fl.sim.suite, fl.estimator
+        if self.suite is not None and self.estimator is not None:
+            self.ss, self.est = self.suite.vec, self.estimator.vec
+            self.fr, self.mest = self.suite.frame_vec, self.estimator.out_vec
+            self.faults = self.suite.fault_table
+        else:
+            self.ss, self.est = np.zeros(0), np.zeros(0)
+            self.fr, self.mest = np.zeros(FRAME.size), np.zeros(M_SIZE)
+            self.faults = np.zeros((0, FAULT_COLS))
+        self.no_block, self.no_draws = np.zeros((0, TICK_DRAWS)), np.zeros(0)
         self.save = np.zeros(len(self.st) + kernel.OUT_SIZE + len(self.nav.vec)
-                             + len(self.score.vec))
+                             + len(self.score.vec) + len(self.ss) + len(self.est))
         self.lat = np.zeros(burst.LAT_SIZE)
         self.td = fl.sim.truth_derivs.td  # the chain's own state, advanced in place
         self.counters = fl.counters  # the flight's own counters, counted in place
@@ -757,6 +778,7 @@ class _Burst:
         rc[burst.RC_EFF], rc[burst.RC_EFF + 1] = fl.plant.effectiveness()
         rc[burst.RC_HAS_NAV] = 1.0 if fl.nav_columns else 0.0
         rc[burst.RC_MODE] = NAV_MODES.index(fl.navigator.mode)
+        rc[burst.RC_HAS_SENS] = 1.0 if len(self.ss) else 0.0
         fl.navigator.sync()  # (the navigator's vector, flown in place)
         law = self.tecs
         if law is not None:
@@ -777,13 +799,17 @@ class _Burst:
             self.rows = np.zeros((n // log_every + 1, self.rows.shape[1]))
         h, ref = self.h, self.reference
         phi_h, g_h, phi_v, g_v = self.ref_disc
+        suite = self.suite  # (its noise arrays are new ones after each refill)
+        block, draws = ((suite.block, suite.draws) if suite is not None and len(self.ss)
+                        else (self.no_block, self.no_draws))
         return int(burst.fly_burst(
             n, h.fns, h.fdm, h.measured, h.commands, h.wind, k0, self.dt, self.wind, self.raw,
             self.m, self.m_prev, self.vfilt, self.st, self.save, self.prm, self.out,
             lateral_vec, self.lat, self.td, self.counters, self.env, self.rec,
             log_every if self.makes_rows else 0, self.rows, self.pend, self.diag_idx, self.rc,
             self.law, ref.state, ref.sched_h, ref.sched_v, phi_h, g_h, phi_v, g_v,
-            self.nav.vec, self.score.vec))
+            self.nav.vec, self.score.vec, self.ss, block, draws, self.faults, self.fr, self.est,
+            self.mest))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as
@@ -813,7 +839,9 @@ class _Burst:
         sim.truth_derivs.advanced(fl.reference.previous())
         fl.ref = fl.reference.advanced()
         fl.metrics.add_block(self.rec[:done])
-        prev = Measurement(*self.m_prev.tolist())
+        fl._framed = fl._framed or bool(len(self.ss))
+        # what navigation flew on at the last tick: the truth, or the estimate
+        prev = Measurement(*(self.mest if len(self.ss) else self.m_prev).tolist())
         n_m, e_m = sim.position_ne(prev)
         if math.isfinite(n_m + e_m + prev.h_m):  # (Navigator.update keeps its last good ones)
             fl.navigator.advanced((k_end - 1) * dt, n_m, e_m, prev.h_m)

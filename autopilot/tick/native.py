@@ -58,11 +58,18 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("csvformat", "format_block", ("f8[:, :]", "i8", "u1[:]", "i8[:]", _A, "u1[:, :]")),
     ("step", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
      + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")
-     + (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A) + (_A,) * 2),
+     + (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A) + (_A,) * 2
+     + (_A, "f8[:, :]", _A, "f8[:, :]", _A, _A, _A)),
     ("plant_terms", "measure_raw", (_A, _A, _A)),
     ("plant_terms", "envelope_code", (_A, _A)),
     ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),
     ("plant_terms", "truth_values", (_A,) + _F8 * 7 + (_A,)),
+    ("sensors", "sensors_tick", (_A, "f8[:, :]", _A, "f8[:, :]", _A) + _F8 * 3 + (_A,)),
+    ("sensors", "sample_draws", ("i8",) * 5),
+    ("estimator", "estimator_tick", (_A,) * 3),
+    ("estimator", "height_model", _F8 * 3 + ("f8[:, :]",) * 2),
+    ("estimator", "airspeed_model", _F8 * 3 + ("f8[:, :]",) * 2),
+    ("estimator", "sensor_row", (_A,) * 3),
     ("nav", "l1_distance", _F8 * 3),
     ("nav", "l1_line", _F8 * 12),
     ("nav", "l1_circle", _F8 * 11),

@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.core.units import M_TO_FT
+from autopilot.core.units import FT_TO_M, M_TO_FT
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
+from autopilot.tick.estimator import SENSOR_COLUMNS, estimator_tick, sensor_row
 from autopilot.tick.metrics import COUNTERS_SIZE, count_tick
 from autopilot.tick.nav import (
     N_PATH,
@@ -58,6 +59,7 @@ from autopilot.tick.plant_terms import (
     M_VDOT,
     M_VE,
     M_VN,
+    RAW_ORDER,
     TV_SIZE,
     envelope_code,
     measure_raw,
@@ -66,6 +68,7 @@ from autopilot.tick.plant_terms import (
 )
 from autopilot.tick.reference import R_OUT, R_PREV, reference_tick
 from autopilot.tick.row import ROW_HEAD, position_ne, row_head
+from autopilot.tick.sensors import SENS_OK, sensors_tick
 from autopilot.tick.tecs import pitch_rate_step, tecs_inputs_ok
 from autopilot.tick.wind import W_AZ_COS, W_AZ_SIN, W_LAST, W_N_TERMS, wind_sum, wind_vector
 
@@ -78,6 +81,10 @@ _MT, _MH, _MV, _MGAM, _MALPHA, _MQ, _MTHR, _MTHRD, _MTHETA, _MPHI, _MPSI = (
     M_T, M_H, M_V, M_GAM, M_ALPHA, M_Q, M_THR, M_THRD, M_THETA, M_PHI, M_PSI)
 _MP, _MR, _MBETA, _MRHO, _MLAT, _MLON, _MVN, _MVE, _MVD, _MHDD, _MVDOT = (
     M_P, M_R, M_BETA, M_RHO, M_LAT, M_LON, M_VN, M_VE, M_VD, M_HDD, M_VDOT)
+
+#: Where the accelerometer's reads (JSBSim's pilot-point specific force, ft/s²) are in the raw
+#: reads.
+_RFX = RAW_ORDER.index("ACC_PILOT_X")
 
 #: Lateral: [has heading (1/0), heading (rad), last aileron, last rudder].
 LAT_SIZE = 4
@@ -92,10 +99,11 @@ REC_COLS = 5
 DONE, STOP_PYTHON, STOP_DIVERGED, STOP_JSBSIM = 0, 1, 2, 3
 #: Rows: counters[C_ROWS] rows written into ``rows``; row constants: home latitude and
 #: longitude (rad), the earth radius (m), cos(home latitude), the elevator's and the
-#: throttle's effectiveness, has navigation columns (1/0), the navigation mode's index.
+#: throttle's effectiveness, has navigation columns (1/0), the navigation mode's index, has
+#: sensor columns (1/0).
 C_ROWS = 5
-RC_HOME, RC_R, RC_COS, RC_EFF, RC_HAS_NAV, RC_MODE = 0, 2, 3, 4, 6, 7
-RC_SIZE = 8
+RC_HOME, RC_R, RC_COS, RC_EFF, RC_HAS_NAV, RC_MODE, RC_HAS_SENS = 0, 2, 3, 4, 6, 7, 8
+RC_SIZE = 9
 
 #: The law a burst flies: a paper scheme (kernel.scheme_tick) or TECS's pitch loop between two
 #: ticks of its energy loops (autopilot.controllers.tecs.law).
@@ -152,7 +160,8 @@ def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
 
 
 def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float,
-         r: float, out: Vec, diag_idx: Any, td: Vec, ref: Vec, rc: Vec, nav: Vec) -> None:
+         r: float, out: Vec, diag_idx: Any, td: Vec, ref: Vec, rc: Vec, nav: Vec, fr: Vec,
+         est: Vec) -> None:
     """The row of the state ``m`` at t1 into ``row``, as Flight.row makes a paper scheme's:
     the reference at t1 (``ref``'s values now), the command of the tick before, its
     diagnostics, the true derivatives of that tick (against its reference: ``ref``'s
@@ -170,8 +179,11 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float
     j += TV_SIZE
     row[j] = 1.0 if out[_O_SAT_E] != 0.0 or out[_O_SAT_T] != 0.0 else 0.0
     row[j + 1] = 1.0 if out[_O_GUARD] != 0.0 else 0.0
+    j += 2
+    if rc[RC_HAS_SENS] != 0.0:  # (Flight._sensor_values: the readings of the tick before)
+        sensor_row(fr, est, row[j:j + SENSOR_COLUMNS])
+        j += SENSOR_COLUMNS
     if rc[RC_HAS_NAV] != 0.0:  # (Flight._nav_values: the navigation of the tick before)
-        j += 2
         if nav[N_PATH] == PATH_NONE:
             row[j], row[j + 1], row[j + 2], row[j + 4] = 0.0, 0.0, -1.0, 0.0
         else:
@@ -204,16 +216,23 @@ def _pitch_law(m: Vec, st: Vec, prm: Vec, out: Vec, h_ref: float, hd_ref: float,
     return True
 
 
-def _restore(st: Vec, out: Vec, nav: Vec, score: Vec, save: Vec, navigating: bool) -> None:
-    """A tick left to Python: its state as before the tick (``save``: st, out, nav, score)."""
-    ns = st.shape[0]
-    no = ns + out.shape[0]
-    nn = no + nav.shape[0]
-    st[:] = save[:ns]
-    out[:] = save[ns:no]
+def _restore(st: Vec, out: Vec, nav: Vec, score: Vec, ss: Vec, est: Vec, save: Vec,
+             navigating: bool) -> None:
+    """A tick left to Python: its state as before the tick (``save``: st, out, nav, score,
+    the sensors' and the estimator's states)."""
+    a = st.shape[0]
+    b = a + out.shape[0]
+    st[:] = save[:a]
+    out[:] = save[a:b]
+    c = b + nav.shape[0]
+    d = c + score.shape[0]
     if navigating:
-        nav[:] = save[no:nn]
-        score[:] = save[nn:nn + score.shape[0]]
+        nav[:] = save[b:c]
+        score[:] = save[c:d]
+    e = d + ss.shape[0]
+    if ss.shape[0] > 0:
+        ss[:] = save[d:e]
+        est[:] = save[e:e + est.shape[0]]
 
 
 def _to_python(counters: Vec, rows: Any, pend: Vec, pending: bool) -> None:
@@ -232,7 +251,8 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
               counters: Vec, env: Vec, rec: Any, log_every: int, rows: Any, pend: Vec,
               diag_idx: Any, rc: Vec, law: int, ref: Vec, sched_h: Vec, sched_v: Vec,
               phi_h: Any, gamma_h: Vec, phi_v: Any, gamma_v: Vec, nav: Vec,
-              score: Vec) -> int:
+              score: Vec, ss: Vec, block: Any, draws: Vec, faults: Any, fr: Vec, est: Vec,
+              mest: Vec) -> int:
     """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
     already applied); returns how many were flown, and why it stopped in
     ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
@@ -250,7 +270,12 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     the navigator's vector (:data:`autopilot.tick.nav.NAV`), ``score`` the cross-track
     score's: with a path, each tick flies its L1 law and tests the item (one done, or a bad
     input: the tick is left to Python), and the bank it commands replaces the heading hold.
-    ``save`` holds st, out, nav and score (scratch)."""
+    With a realistic sensor suite (``ss`` not empty: :data:`autopilot.tick.sensors.SENS`,
+    its noise ``block`` and sample ``draws``, its ``faults``; the readings into ``fr``), the
+    estimator ``est`` (:data:`autopilot.tick.estimator.EST`) turns each tick's readings into
+    the estimate ``mest`` that navigation and the laws fly on; a block of noise used up, or
+    an estimator event, leaves the tick to Python.  ``save`` holds st, out, nav, score, ss
+    and est (scratch)."""
     counters[C_REASON] = DONE
     counters[C_ROWS] = 0.0
     pending = False
@@ -258,6 +283,8 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     no = ns + out.shape[0]
     nn = no + nav.shape[0]
     nsc = nn + score.shape[0]
+    nss = nsc + ss.shape[0]
+    sensing = ss.shape[0] > 0
     for i in range(n):
         k = k0 + i
         t = k * dt
@@ -269,48 +296,63 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
         v_ref, vd_ref, vdd_ref, v3_ref = ref[o + 5], ref[o + 6], ref[o + 7], ref[o + 8]
         save[:ns] = st
         save[ns:no] = out
+        mm = m  # what the autopilot flies on: the truth, or the estimate
+        if sensing:  # (Flight.step: the sensors read the truth, the estimator follows them)
+            save[nsc:nss] = ss
+            save[nss:nss + est.shape[0]] = est
+            f = FT_TO_M
+            got = sensors_tick(ss, block, draws, faults, m, raw[_RFX] * f, raw[_RFX + 1] * f,
+                               raw[_RFX + 2] * f, fr)
+            if got != SENS_OK or estimator_tick(est, fr, mest) != 0:
+                ss[:] = save[nsc:nss]
+                est[:] = save[nss:nss + est.shape[0]]
+                _to_python(counters, rows, pend, pending)
+                return i
+            mm = mest
         navigating = nav[N_PATH] != PATH_NONE
         if navigating:  # (Flight.step: navigation before the autopilot)
             save[no:nn] = nav
             save[nn:nsc] = score
-            n_m, e_m = position_ne(m[_MLAT], m[_MLON], rc[RC_HOME], rc[RC_HOME + 1],
+            n_m, e_m = position_ne(mm[_MLAT], mm[_MLON], rc[RC_HOME], rc[RC_HOME + 1],
                                    rc[RC_COS])
-            if nav_tick(nav, t, n_m, e_m, m[_MH], m[_MVN], m[_MVE], True) != NAV_OK:
+            if nav_tick(nav, t, n_m, e_m, mm[_MH], mm[_MVN], mm[_MVE], True) != NAV_OK:
                 nav[:] = save[no:nn]
+                if sensing:
+                    ss[:] = save[nsc:nss]
+                    est[:] = save[nss:nss + est.shape[0]]
                 _to_python(counters, rows, pend, pending)
                 return i
             score_add(score, t, nav[N_SEQ], nav[N_PATH] == PATH_LINE, nav[N_XT])
         if law == LAW_SCHEME:
             status = kernel.scheme_tick(
-                m[_MH], m[_MV], m[_MGAM], m[_MALPHA], m[_MQ], m[_MTHR], m[_MTHRD], m[_MRHO],
-                h_ref, hd_ref, hdd_ref, h3_ref, h4_ref, v_ref, vd_ref, vdd_ref, v3_ref, st,
-                prm, out,
-                -m[_MVD], m[_MHDD], m[_MVDOT])
+                mm[_MH], mm[_MV], mm[_MGAM], mm[_MALPHA], mm[_MQ], mm[_MTHR], mm[_MTHRD],
+                mm[_MRHO], h_ref, hd_ref, hdd_ref, h3_ref, h4_ref, v_ref, vd_ref, vdd_ref,
+                v3_ref, st, prm, out, -mm[_MVD], mm[_MHDD], mm[_MVDOT])
             flown = status == kernel.TICK_OK and out[_O_BAD] == 0.0
         else:
-            flown = _pitch_law(m, st, prm, out, h_ref, hd_ref, v_ref, vd_ref)
+            flown = _pitch_law(mm, st, prm, out, h_ref, hd_ref, v_ref, vd_ref)
         if not flown:
-            _restore(st, out, nav, score, save, navigating)
+            _restore(st, out, nav, score, ss, est, save, navigating)
             _to_python(counters, rows, pend, pending)
             return i
         de, dthr = out[O_DE], out[_O_DT]
         a, r = lat[2], lat[3]
         if navigating:  # (Autopilot._bank: navigation's bank command)
             phi_cmd = nav[N_PHI]
-            if math.isfinite(m[_MPHI] + m[_MP] + m[_MR] + m[_MV] + m[_MBETA] + m[_MTHETA]
-                             + phi_cmd):
-                a, r, _, _ = kernel.bank_law(m[_MPHI], m[_MP], m[_MR], m[_MV], phi_cmd,
-                                             m[_MBETA], m[_MTHETA], lvec)
+            if math.isfinite(mm[_MPHI] + mm[_MP] + mm[_MR] + mm[_MV] + mm[_MBETA]
+                             + mm[_MTHETA] + phi_cmd):
+                a, r, _, _ = kernel.bank_law(mm[_MPHI], mm[_MP], mm[_MR], mm[_MV], phi_cmd,
+                                             mm[_MBETA], mm[_MTHETA], lvec)
         else:
             has_hdg = lat[0] != 0.0
             hdg = lat[1] if has_hdg else 0.0
-            if math.isfinite(m[_MPHI] + m[_MP] + m[_MR] + m[_MV] + m[_MPSI] + m[_MBETA]
-                             + m[_MTHETA] + hdg):
-                a, r, _, _, _, _ = kernel.lateral_law(m[_MPHI], m[_MP], m[_MR], m[_MV],
-                                                      m[_MPSI], has_hdg, hdg, m[_MBETA],
-                                                      m[_MTHETA], lvec)
+            if math.isfinite(mm[_MPHI] + mm[_MP] + mm[_MR] + mm[_MV] + mm[_MPSI] + mm[_MBETA]
+                             + mm[_MTHETA] + hdg):
+                a, r, _, _, _, _ = kernel.lateral_law(mm[_MPHI], mm[_MP], mm[_MR], mm[_MV],
+                                                      mm[_MPSI], has_hdg, hdg, mm[_MBETA],
+                                                      mm[_MTHETA], lvec)
         if not math.isfinite(de + dthr + a + r):
-            _restore(st, out, nav, score, save, navigating)
+            _restore(st, out, nav, score, ss, est, save, navigating)
             _to_python(counters, rows, pend, pending)
             return i
         lat[2], lat[3] = a, r
@@ -339,7 +381,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             counters[C_REASON] = STOP_DIVERGED
             return i + 1
         if log_every > 0 and (k + 1) % log_every == 0 and i < n - 1:
-            _row(pend, m, raw, t1, de, dthr, a, r, out, diag_idx, td, ref, rc, nav)
+            _row(pend, m, raw, t1, de, dthr, a, r, out, diag_idx, td, ref, rc, nav, fr, est)
             pending = True
     return n
 

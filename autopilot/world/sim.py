@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 from autopilot.core.messages import Command, LongitudinalReference, Measurement
 from autopilot.model.params import AircraftParams
@@ -163,7 +164,16 @@ class Simulation:
     def sense_frame(self) -> SensorFrame:
         """The realistic sensors' readings now (only with a realistic preset)."""
         assert self.suite is not None
-        return self.suite.read(self.state, self.plant.specific_force())
+        self.sense_frame_vec()
+        return self.suite.frame()
+
+    def sense_frame_vec(self) -> NDArray[np.float64]:
+        """The realistic sensors' readings now as the suite's frame vector
+        (autopilot.tick.sensors.FRAME; only with a realistic preset)."""
+        suite = self.suite
+        assert suite is not None
+        suite.tick(self.plant.m_vec, *self.plant.specific_force())
+        return suite.frame_vec
 
     def sense(self) -> Measurement:
         """What the autopilot measures now (the sensor model applied to the true state)."""

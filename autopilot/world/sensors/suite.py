@@ -23,17 +23,57 @@ an accelerometer at the pilot point measures (checked against total force / mass
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
-from autopilot.core.frames import EARTH_R_M, G_MPS2
 from autopilot.core.messages import Measurement
+from autopilot.tick.sensors import (
+    BLOCK,
+    F_BARO_FRESH,
+    F_GPS_FRESH,
+    F_GPS_VALID,
+    F_PITOT_FRESH,
+    FAULT_COLS,
+    FRAME,
+    NEED_NOISE,
+    P0_PA,
+    Q_ENTRY,
+    S_AHRS_A,
+    S_AHRS_E,
+    S_BARO_H,
+    S_BARO_N,
+    S_BARO_Q,
+    S_BARO_SIG,
+    S_DRAW,
+    S_DT,
+    S_GPS_A,
+    S_GPS_DRIVE,
+    S_GPS_E,
+    S_GPS_LAG,
+    S_GPS_N,
+    S_GPS_VSIG,
+    S_GYRO_FROZEN,
+    S_K,
+    S_PITOT_BIAS,
+    S_PITOT_FROZEN,
+    S_PITOT_LAG,
+    S_PITOT_LQ,
+    S_PITOT_N,
+    S_PITOT_SIG,
+    S_PITOT_V,
+    S_ROW,
+    S_SCALE,
+    SENS,
+    TICK_DRAWS,
+    sample_draws,
+    sensors_tick,
+)
 from autopilot.world.sensors.presets import SensorSpec
 
-P0_PA = 101325.0  # the baro's reference pressure (the altitude it reads is relative to it)
-_BLOCK = 4096  # ticks of per-tick noise drawn at once
+__all__ = ["FAULT_KINDS", "P0_PA", "SensorFault", "SensorFrame", "SensorSuite", "frame_of",
+           "period_ticks"]
 
 
 @dataclass(slots=True)
@@ -111,7 +151,10 @@ class SensorSuite:
     """The sensors of :class:`SensorSpec` reading the truth, tick by tick.
 
     ``read(state, specific_force)`` is called once per control tick with the true state
-    and the true specific force (body axes, m/s²) at that tick, t increasing by dt_s.
+    and the true specific force (body axes, m/s²) at that tick, t increasing by dt_s.  The
+    arithmetic is :func:`autopilot.tick.sensors.sensors_tick` on this object's vectors
+    (:attr:`vec`, the noise drawn ahead: :attr:`block`, :attr:`draws`), which a burst
+    advances in place.
     """
 
     def __init__(self, spec: SensorSpec, dt_s: float, seed: int,
@@ -121,14 +164,11 @@ class SensorSuite:
         self.faults = faults
         self._rng = np.random.default_rng([seed, 0x5E45])
         s = spec.noise_scale
-        self._s = s
-        self._k = 0
-        self._baro_n = period_ticks(spec.baro_rate_hz, dt_s)
-        self._pitot_n = period_ticks(spec.pitot_rate_hz, dt_s)
-        self._gps_n = period_ticks(spec.gps_rate_hz, dt_s)
-        self._gps_lag_ticks = round(spec.gps_latency_s / dt_s)
+        baro_n = period_ticks(spec.baro_rate_hz, dt_s)
+        pitot_n = period_ticks(spec.pitot_rate_hz, dt_s)
+        gps_n = period_ticks(spec.gps_rate_hz, dt_s)
+        lag_ticks = round(spec.gps_latency_s / dt_s)
         a = math.exp(-dt_s / spec.ahrs_gm_tau_s)
-        self._ahrs_a = a
         sq = math.sqrt(dt_s)
         # per-tick draws, scaled: gyro white 3, gyro-bias walk 3, accel white 3, accel-bias
         # walk 3, AHRS white 3, AHRS Gauss-Markov drive 3, baro-bias walk 1
@@ -138,128 +178,77 @@ class SensorSuite:
             + [spec.ahrs_sigma_rad] * 3
             + [spec.ahrs_gm_sigma_rad * math.sqrt(1.0 - a * a)] * 3
             + [spec.baro_bias_rw_pa_sqrt_s * sq], dtype=float) * s
-        self._noise = np.empty((0, self._sig.size))
-        self._row = 0
-        # state of the slow errors
-        self._gyro_b = [0.0, 0.0, 0.0]
-        self._acc_b = [0.0, 0.0, 0.0]
-        # the AHRS error starts from its stationary distribution
-        self._ahrs_e = list(self._rng.standard_normal(3) * spec.ahrs_gm_sigma_rad * s)
-        self._baro_b_pa = 0.0
-        self._baro_step_pa = 0.0
-        self._pitot_lag_q = math.nan  # lagged dynamic pressure
-        self._pitot_frozen: float | None = None
-        self._gyro_frozen: dict[str, float] = {}
         tg = 1.0 / spec.gps_rate_hz
         ag = math.exp(-tg / spec.gps_gm_tau_s)
         a1 = math.exp(-1.0 / spec.gps_gm_tau_s)
         # [BM]'s driving noise is per 1-s sample; keep the process (its stationary σ) at the
         # GPS rate: σ_drive(T) = σ_drive(1 s) · √((1 − a_T²)/(1 − a_1²))
         r = math.sqrt((1.0 - ag * ag) / (1.0 - a1 * a1))
-        self._gps_a = ag
-        self._gps_drive = np.array([spec.gps_sigma_ne_m, spec.gps_sigma_ne_m,
-                                    spec.gps_sigma_d_m]) * r * s
+        drive = np.array([spec.gps_sigma_ne_m, spec.gps_sigma_ne_m, spec.gps_sigma_d_m]) * r * s
+        # the fixes in flight: one per GPS sample within the latency, and one being delivered
+        cap = lag_ticks // gps_n + 2
+        #: The suite's constants and state (autopilot.tick.sensors.SENS, then the ring of
+        #: pending fixes).
+        v = self.vec = np.zeros(SENS.size + cap * Q_ENTRY)
+        v[S_DT], v[S_BARO_N], v[S_PITOT_N], v[S_GPS_N], v[S_GPS_LAG] = (
+            dt_s, baro_n, pitot_n, gps_n, lag_ticks)
+        v[S_AHRS_A], v[S_GPS_A], v[S_GPS_DRIVE:S_GPS_DRIVE + 3] = a, ag, drive
+        v[S_BARO_SIG], v[S_BARO_Q] = spec.baro_sigma_pa * s, spec.baro_quantum_pa
+        v[S_PITOT_LAG], v[S_PITOT_BIAS] = spec.pitot_lag_s, spec.pitot_bias_pa
+        v[S_PITOT_SIG], v[S_GPS_VSIG], v[S_SCALE] = (spec.pitot_sigma_pa * s,
+                                                     spec.gps_vel_sigma_mps, s)
+        # the AHRS error and the GPS error start from their stationary distributions
+        v[S_AHRS_E:S_AHRS_E + 3] = self._rng.standard_normal(3) * spec.ahrs_gm_sigma_rad * s
         stat = np.array([spec.gps_sigma_ne_m, spec.gps_sigma_ne_m, spec.gps_sigma_d_m]) \
             / math.sqrt(1.0 - a1 * a1) * s
-        self._gps_e = self._rng.standard_normal(3) * stat
-        self._gps_queue: deque[tuple[int, tuple[float, ...]]] = deque()
-        self._last: SensorFrame | None = None
-        self._baro_h = math.nan
-        self._pitot_v = math.nan
-        self._gps: tuple[float, ...] | None = None
+        v[S_GPS_E:S_GPS_E + 3] = self._rng.standard_normal(3) * stat
+        v[S_BARO_H] = v[S_PITOT_LQ] = v[S_PITOT_FROZEN] = v[S_PITOT_V] = math.nan
+        v[S_GYRO_FROZEN:S_GYRO_FROZEN + 3] = math.nan
+        #: The per-tick draws of the current block and its sample ticks' draws.
+        self.block = np.zeros((0, TICK_DRAWS))
+        self.draws = np.zeros(0)
+        #: The timed faults as a table (autopilot.tick.sensors.FAULT_COLS).
+        self.fault_table = np.array(
+            [[float(FAULT_KINDS.index(f.kind)), f.at_s, f.duration_s, f.value,
+              float("pqr".index(f.axis))] for f in faults], dtype=float).reshape(-1, FAULT_COLS)
+        #: The last readings (autopilot.tick.sensors.FRAME).
+        self.frame_vec = np.zeros(FRAME.size)
 
-    # -- faults --------------------------------------------------------------------------
-    def _fault_active(self, kind: str, t: float) -> SensorFault | None:
-        for f in self.faults:
-            if f.kind == kind and f.at_s <= t < f.at_s + f.duration_s:
-                return f
-        return None
+    def refill(self) -> None:
+        """Draw the next block of per-tick noise and its sample ticks' draws (in the order
+        the suite has always drawn them: the block, then each sample's in tick order)."""
+        v = self.vec
+        k0 = int(v[S_K])
+        self.block = self._rng.standard_normal((BLOCK, TICK_DRAWS)) * self._sig
+        n = sample_draws(k0, BLOCK, int(v[S_BARO_N]), int(v[S_PITOT_N]), int(v[S_GPS_N]))
+        self.draws = self._rng.standard_normal(n)
+        v[S_ROW] = v[S_DRAW] = 0.0
 
-    # -- one tick ------------------------------------------------------------------------
+    def tick(self, m_vec: NDArray[np.float64], fx: float, fy: float, fz: float) -> None:
+        """The readings at the true state ``m_vec`` (M_FIELDS) and specific force into
+        :attr:`frame_vec`."""
+        args = (self.fault_table, m_vec, fx, fy, fz, self.frame_vec)
+        if sensors_tick(self.vec, self.block, self.draws, *args) == NEED_NOISE:
+            self.refill()
+            sensors_tick(self.vec, self.block, self.draws, *args)
+
+    def frame(self) -> SensorFrame:
+        """The last readings as a :class:`SensorFrame`."""
+        return frame_of(self.frame_vec)
+
     def read(self, m: Measurement, f_body: tuple[float, float, float]) -> SensorFrame:
         """The readings at ``m.t_s`` from the true state and specific force there."""
-        spec, k, t = self.spec, self._k, m.t_s
-        if self._row >= self._noise.shape[0]:
-            self._noise = self._rng.standard_normal((_BLOCK, self._sig.size)) * self._sig
-            self._row = 0
-        n = self._noise[self._row].tolist()
-        self._row += 1
-        gb, ab, ae, a = self._gyro_b, self._acc_b, self._ahrs_e, self._ahrs_a
-        for i in range(3):
-            gb[i] += n[3 + i]
-            ab[i] += n[9 + i]
-            ae[i] = a * ae[i] + n[15 + i]
-        gyro = [m.p_radps + gb[0] + n[0], m.q_radps + gb[1] + n[1], m.r_radps + gb[2] + n[2]]
-        stuck = self._fault_active("gyro_stuck", t)
-        if stuck is not None:
-            i = "pqr".index(stuck.axis)
-            gyro[i] = self._gyro_frozen.setdefault(stuck.axis, gyro[i])
-        acc = (f_body[0] + ab[0] + n[6], f_body[1] + ab[1] + n[7], f_body[2] + ab[2] + n[8])
-        rho, grav = m.rho_kgm3, G_MPS2
-        # barometer: static pressure (linear in h, as [BM] 7.2.1), drifting, quantised
-        baro_fresh = k % self._baro_n == 0
-        self._baro_b_pa += n[18]
-        if baro_fresh:
-            f = self._fault_active("baro_step", t)
-            step_pa = -f.value * rho * grav if f is not None else 0.0
-            p = (P0_PA - rho * grav * m.h_m + self._baro_b_pa + step_pa
-                 + spec.baro_sigma_pa * self._s * self._rng.standard_normal())
-            q = spec.baro_quantum_pa
-            if q > 0.0:
-                p = round(p / q) * q
-            self._baro_h = (P0_PA - p) / (rho * grav)
-        # pitot: differential pressure through a first-order tubing lag
-        qbar = 0.5 * rho * m.v_mps * m.v_mps
-        lag = self._pitot_lag_q
-        if math.isnan(lag):
-            lag = qbar
-        elif spec.pitot_lag_s > 0.0:
-            lag += (qbar - lag) * min(1.0, self.dt_s / spec.pitot_lag_s)
-        else:
-            lag = qbar
-        self._pitot_lag_q = lag
-        pitot_fresh = k % self._pitot_n == 0
-        if pitot_fresh:
-            if self._fault_active("pitot_blocked", t) is not None:
-                if self._pitot_frozen is None:
-                    self._pitot_frozen = lag
-                dp = self._pitot_frozen
-            else:
-                self._pitot_frozen = None
-                dp = lag + spec.pitot_bias_pa + spec.pitot_sigma_pa * self._s \
-                    * self._rng.standard_normal()
-            self._pitot_v = math.sqrt(2.0 * max(dp, 0.0) / rho)
-        # GPS: sampled at its rate, delivered after its latency, Gauss-Markov position error
-        if k % self._gps_n == 0:
-            self._gps_e = self._gps_a * self._gps_e + self._gps_drive \
-                * self._rng.standard_normal(3)
-            vel = self._rng.standard_normal(3) * spec.gps_vel_sigma_mps * self._s
-            en, ee, ed = self._gps_e
-            lat = m.lat_rad + en / EARTH_R_M
-            lon = m.lon_rad + ee / (EARTH_R_M * math.cos(m.lat_rad))
-            if self._fault_active("gps_dropout", t) is None:
-                self._gps_queue.append((k + self._gps_lag_ticks, (
-                    t, lat, lon, m.h_m - ed, m.vn_mps + vel[0], m.ve_mps + vel[1],
-                    m.vd_mps + vel[2])))
-        gps_fresh = False
-        if k == 0 and self._gps_queue:
-            # the receiver was tracking before the simulation began: at t = 0 it reports the
-            # state then (every later fix arrives gps_latency_s after its time of validity)
-            self._gps = self._gps_queue.popleft()[1]
-            gps_fresh = True
-        while self._gps_queue and self._gps_queue[0][0] <= k:
-            self._gps = self._gps_queue.popleft()[1]
-            gps_fresh = True
-        dropout = self._fault_active("gps_dropout", t) is not None
-        g_ = self._gps
-        self._k = k + 1
-        gt, glat, glon, galt, gvn, gve, gvd = g_ if g_ is not None else (math.nan,) * 7
-        return SensorFrame(
-            t, gyro[0], gyro[1], gyro[2], acc[0], acc[1], acc[2],
-            self._baro_h, baro_fresh, self._pitot_v, pitot_fresh,
-            g_ is not None and not dropout, gps_fresh and not dropout,
-            gt, glat, glon, galt, gvn, gve, gvd,
-            m.phi_rad + ae[0] + n[12], m.theta_rad + ae[1] + n[13],
-            m.psi_rad + ae[2] + n[14],
-            m.throttle_pos, m.throttle_rate_ps, rho,
-        )
+        self.tick(np.array(astuple(m), dtype=float), *f_body)
+        return self.frame()
+
+
+def frame_of(fr: NDArray[np.float64]) -> SensorFrame:
+    """A :class:`SensorFrame` of the readings vector ``fr`` (:data:`autopilot.tick.sensors.
+    FRAME`)."""
+    v = fr.tolist()
+    for i in _FLAGS:
+        v[i] = v[i] != 0.0
+    return SensorFrame(*v)
+
+
+_FLAGS = (F_BARO_FRESH, F_PITOT_FRESH, F_GPS_VALID, F_GPS_FRESH)

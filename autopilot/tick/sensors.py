@@ -1,0 +1,279 @@
+"""The realistic sensor suite's tick, written once: :func:`sensors_tick` turns the true state
+and specific force of one tick into the readings of the IMU, barometer, pitot, GPS and AHRS
+(a :data:`FRAME` vector), advancing the suite's state (:data:`SENS`) in place.
+:class:`~autopilot.world.sensors.suite.SensorSuite` calls it tick by tick and a burst
+(:mod:`autopilot.tick.step`) calls it on the suite's own vectors.  What each sensor models
+and why: :mod:`autopilot.world.sensors.suite`.
+
+The noise is drawn in Python, ahead, from the flight's seeded generator, in the order the
+suite has always drawn it: at the first tick of every :data:`BLOCK` ticks, a block of the
+per-tick draws (gyro, gyro-bias walk, accelerometer, its bias walk, AHRS white noise, AHRS
+Gauss–Markov drive, baro-bias walk: :data:`TICK_DRAWS` columns), then, in tick order, the
+draws of that block's sample ticks: the baro's one, the pitot's one, the GPS's three
+(position drive) and three (velocity).  :func:`sample_draws` counts the latter; a tick that
+finds its block used up returns :data:`NEED_NOISE` and changes nothing.
+
+A GPS fix is delivered ``gps_latency_s`` after its time of validity: a ring of pending fixes
+after the fixed fields of :data:`SENS` ((due tick, t, lat, lon, alt, vn, ve, vd) each).
+Timed sensor faults are rows of a fault table (:data:`FAULT_COLS`: kind, start s, duration s,
+value, axis), evaluated here at the reading's time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.core.frames import EARTH_R_M, G_MPS2
+from autopilot.tick import native as _native
+from autopilot.tick.kernel import Layout
+from autopilot.tick.plant_terms import (
+    M_H,
+    M_LAT,
+    M_LON,
+    M_P,
+    M_PHI,
+    M_PSI,
+    M_Q,
+    M_R,
+    M_RHO,
+    M_T,
+    M_THETA,
+    M_THR,
+    M_THRD,
+    M_V,
+    M_VD,
+    M_VE,
+    M_VN,
+)
+
+Vec = NDArray[np.float64]
+
+_compile, COMPILED = _native.compiler()
+
+#: The baro's reference pressure (Pa): the altitude it reads is relative to it.
+P0_PA = 101325.0
+#: Ticks of per-tick noise drawn at once, and the columns of a tick's draws.
+BLOCK = 4096
+TICK_DRAWS = 19
+#: Draws of a sample tick: baro, pitot, GPS (position drive 3 + velocity 3).
+GPS_DRAWS = 6
+
+#: The suite's constants and state.  Constants: dt (s), the samples' periods in ticks (baro,
+#: pitot, GPS), the GPS latency in ticks, the AHRS and GPS Gauss-Markov factors, the GPS
+#: drive σ (north, east, down m), the baro σ and quantum (Pa), the pitot lag (s), bias and σ
+#: (Pa) — each σ times the flight's noise scale — the GPS velocity σ (m/s) and that scale.
+#: State: the tick count k, the cursors into the per-tick block and the samples' draws, the gyro and
+#: accelerometer biases, the AHRS error (rad), the baro bias (Pa), the last baro altitude (m),
+#: the lagged dynamic pressure (Pa; NaN: none yet), the frozen pitot pressure (Pa; NaN: not
+#: frozen), the last pitot airspeed (m/s), the frozen gyro rates (NaN: not frozen), the GPS
+#: error (north, east, down m), the last delivered fix (has one, t, lat, lon, alt, vn, ve,
+#: vd), the ring of pending fixes (head, count).
+SENS = Layout("sensors", (
+    ("dt_s", 1), ("baro_n", 1), ("pitot_n", 1), ("gps_n", 1), ("gps_lag", 1), ("ahrs_a", 1),
+    ("gps_a", 1), ("gps_drive", 3), ("baro_sigma_pa", 1), ("baro_quantum_pa", 1),
+    ("pitot_lag_s", 1), ("pitot_bias_pa", 1), ("pitot_sigma_pa", 1), ("gps_vel_sigma", 1),
+    ("noise_scale", 1), ("k", 1), ("row", 1), ("draw", 1), ("gyro_b", 3), ("acc_b", 3),
+    ("ahrs_e", 3),
+    ("baro_b_pa", 1), ("baro_h", 1), ("pitot_lag_q", 1), ("pitot_frozen", 1), ("pitot_v", 1),
+    ("gyro_frozen", 3), ("gps_e", 3), ("has_gps", 1), ("gps", 7), ("q_head", 1),
+    ("q_count", 1),
+))
+_S = SENS.offset
+S_DT, S_BARO_N, S_PITOT_N, S_GPS_N, S_GPS_LAG = (_S["dt_s"], _S["baro_n"], _S["pitot_n"],
+                                                 _S["gps_n"], _S["gps_lag"])
+S_AHRS_A, S_GPS_A, S_GPS_DRIVE = _S["ahrs_a"], _S["gps_a"], _S["gps_drive"]
+S_BARO_SIG, S_BARO_Q, S_PITOT_LAG, S_PITOT_BIAS, S_PITOT_SIG, S_GPS_VSIG, S_SCALE = (
+    _S["baro_sigma_pa"], _S["baro_quantum_pa"], _S["pitot_lag_s"], _S["pitot_bias_pa"],
+    _S["pitot_sigma_pa"], _S["gps_vel_sigma"], _S["noise_scale"])
+S_K, S_ROW, S_DRAW, S_GYRO_B, S_ACC_B, S_AHRS_E = (_S["k"], _S["row"], _S["draw"],
+                                                   _S["gyro_b"], _S["acc_b"], _S["ahrs_e"])
+S_BARO_B, S_BARO_H, S_PITOT_LQ, S_PITOT_FROZEN, S_PITOT_V = (
+    _S["baro_b_pa"], _S["baro_h"], _S["pitot_lag_q"], _S["pitot_frozen"], _S["pitot_v"])
+S_GYRO_FROZEN, S_GPS_E, S_HAS_GPS, S_GPS, S_Q_HEAD, S_Q_COUNT = (
+    _S["gyro_frozen"], _S["gps_e"], _S["has_gps"], _S["gps"], _S["q_head"], _S["q_count"])
+#: Where the ring of pending fixes starts; an entry: due tick, then the fix's seven values.
+S_RING = SENS.size
+Q_ENTRY = 8
+
+#: The readings of one tick, in the order of
+#: :class:`~autopilot.world.sensors.suite.SensorFrame`'s fields (flags 1/0).
+FRAME = Layout("sensor frame", tuple((name, 1) for name in (
+    "t_s", "gyro_p_radps", "gyro_q_radps", "gyro_r_radps", "acc_x_mps2", "acc_y_mps2",
+    "acc_z_mps2", "baro_h_m", "baro_fresh", "pitot_v_mps", "pitot_fresh", "gps_valid",
+    "gps_fresh", "gps_time_s", "gps_lat_rad", "gps_lon_rad", "gps_alt_m", "gps_vn_mps",
+    "gps_ve_mps", "gps_vd_mps", "ahrs_phi_rad", "ahrs_theta_rad", "ahrs_psi_rad",
+    "throttle_pos", "throttle_rate_ps", "rho_kgm3")))
+_F = FRAME.offset
+F_T, F_GP, F_GQ, F_GR, F_AX, F_AY, F_AZ = (_F["t_s"], _F["gyro_p_radps"], _F["gyro_q_radps"],
+                                          _F["gyro_r_radps"], _F["acc_x_mps2"],
+                                          _F["acc_y_mps2"], _F["acc_z_mps2"])
+F_BARO, F_BARO_FRESH, F_PITOT, F_PITOT_FRESH = (_F["baro_h_m"], _F["baro_fresh"],
+                                                _F["pitot_v_mps"], _F["pitot_fresh"])
+F_GPS_VALID, F_GPS_FRESH, F_GPS_T = _F["gps_valid"], _F["gps_fresh"], _F["gps_time_s"]
+F_GPS_LAT, F_GPS_LON, F_GPS_ALT = _F["gps_lat_rad"], _F["gps_lon_rad"], _F["gps_alt_m"]
+F_GPS_VN, F_GPS_VE, F_GPS_VD = _F["gps_vn_mps"], _F["gps_ve_mps"], _F["gps_vd_mps"]
+F_PHI, F_THETA, F_PSI = _F["ahrs_phi_rad"], _F["ahrs_theta_rad"], _F["ahrs_psi_rad"]
+F_THR, F_THRD, F_RHO = _F["throttle_pos"], _F["throttle_rate_ps"], _F["rho_kgm3"]
+
+#: The fault table's columns and kinds (the order of suite.FAULT_KINDS).
+FAULT_COLS = 5
+FAULT_GPS_DROPOUT, FAULT_BARO_STEP, FAULT_PITOT_BLOCKED, FAULT_GYRO_STUCK = 0.0, 1.0, 2.0, 3.0
+
+#: What :func:`sensors_tick` did.
+SENS_OK, NEED_NOISE = 0, 1
+
+
+@_compile
+def _active(faults: NDArray[np.float64], kind: float, t: float) -> int:
+    """The row of the first fault of ``kind`` active at t (-1: none)."""
+    for i in range(faults.shape[0]):
+        if faults[i, 0] == kind and faults[i, 1] <= t < faults[i, 1] + faults[i, 2]:
+            return i
+    return -1
+
+
+@_compile
+def sample_draws(k0: int, n: int, baro_n: int, pitot_n: int, gps_n: int) -> int:
+    """How many sample draws the ticks k0 … k0 + n − 1 take (baro 1, pitot 1, GPS 6 at each
+    of their sample ticks)."""
+    total = 0
+    for k in range(k0, k0 + n):
+        if k % baro_n == 0:
+            total += 1
+        if k % pitot_n == 0:
+            total += 1
+        if k % gps_n == 0:
+            total += GPS_DRAWS
+    return total
+
+
+@_compile
+def sensors_tick(ss: Vec, block: NDArray[np.float64], draws: Vec,
+                 faults: NDArray[np.float64], m: Vec, fx: float, fy: float, fz: float,
+                 fr: Vec) -> int:
+    """The readings (into ``fr``, :data:`FRAME`) at the true state ``m`` (M_FIELDS) with the
+    true specific force (fx, fy, fz) (body axes, m/s²); advances ``ss`` (:data:`SENS`).
+    ``block`` holds the per-tick draws of the current block (rows × TICK_DRAWS, scaled),
+    ``draws`` the block's sample draws (unit normal).  NEED_NOISE: the block is used up
+    (nothing changed; draw the next and call again)."""
+    row = int(ss[S_ROW])
+    if row >= block.shape[0]:
+        return NEED_NOISE
+    k, t = int(ss[S_K]), m[M_T]
+    n = block[row]
+    ss[S_ROW] = row + 1.0
+    a = ss[S_AHRS_A]
+    for i in range(3):
+        ss[S_GYRO_B + i] += n[3 + i]
+        ss[S_ACC_B + i] += n[9 + i]
+        ss[S_AHRS_E + i] = a * ss[S_AHRS_E + i] + n[15 + i]
+    gb, ab, ae = S_GYRO_B, S_ACC_B, S_AHRS_E
+    gp = m[M_P] + ss[gb] + n[0]
+    gq = m[M_Q] + ss[gb + 1] + n[1]
+    gr = m[M_R] + ss[gb + 2] + n[2]
+    j = _active(faults, FAULT_GYRO_STUCK, t)
+    if j >= 0:
+        axis = int(faults[j, 4])
+        if math.isnan(ss[S_GYRO_FROZEN + axis]):
+            ss[S_GYRO_FROZEN + axis] = gp if axis == 0 else (gq if axis == 1 else gr)
+        if axis == 0:
+            gp = ss[S_GYRO_FROZEN]
+        elif axis == 1:
+            gq = ss[S_GYRO_FROZEN + 1]
+        else:
+            gr = ss[S_GYRO_FROZEN + 2]
+    rho, grav = m[M_RHO], G_MPS2
+    d = int(ss[S_DRAW])
+    # barometer: static pressure (linear in h), drifting, quantised
+    baro_fresh = k % int(ss[S_BARO_N]) == 0
+    ss[S_BARO_B] += n[18]
+    if baro_fresh:
+        j = _active(faults, FAULT_BARO_STEP, t)
+        step_pa = -faults[j, 3] * rho * grav if j >= 0 else 0.0
+        p = (P0_PA - rho * grav * m[M_H] + ss[S_BARO_B] + step_pa
+             + ss[S_BARO_SIG] * draws[d])
+        d += 1
+        q = ss[S_BARO_Q]
+        if q > 0.0:
+            p = round(p / q) * q
+        ss[S_BARO_H] = (P0_PA - p) / (rho * grav)
+    # pitot: differential pressure through a first-order tubing lag
+    v = m[M_V]
+    qbar = 0.5 * rho * v * v
+    lag = ss[S_PITOT_LQ]
+    if math.isnan(lag):
+        lag = qbar
+    elif ss[S_PITOT_LAG] > 0.0:
+        lag += (qbar - lag) * min(1.0, ss[S_DT] / ss[S_PITOT_LAG])
+    else:
+        lag = qbar
+    ss[S_PITOT_LQ] = lag
+    pitot_fresh = k % int(ss[S_PITOT_N]) == 0
+    if pitot_fresh:
+        noise = draws[d]  # drawn whether or not the pitot is blocked: the stream is the clock's
+        d += 1
+        if _active(faults, FAULT_PITOT_BLOCKED, t) >= 0:
+            if math.isnan(ss[S_PITOT_FROZEN]):
+                ss[S_PITOT_FROZEN] = lag
+            dp = ss[S_PITOT_FROZEN]
+        else:
+            ss[S_PITOT_FROZEN] = math.nan
+            dp = lag + ss[S_PITOT_BIAS] + ss[S_PITOT_SIG] * noise
+        ss[S_PITOT_V] = math.sqrt(2.0 * max(dp, 0.0) / rho)
+    # GPS: sampled at its rate, delivered after its latency, Gauss-Markov position error
+    q0 = S_RING
+    cap = (ss.shape[0] - q0) // Q_ENTRY
+    dropout = _active(faults, FAULT_GPS_DROPOUT, t) >= 0
+    if k % int(ss[S_GPS_N]) == 0:
+        ga = ss[S_GPS_A]
+        for i in range(3):
+            ss[S_GPS_E + i] = ga * ss[S_GPS_E + i] + ss[S_GPS_DRIVE + i] * draws[d + i]
+        vs, sc = ss[S_GPS_VSIG], ss[S_SCALE]
+        vel_n, vel_e, vel_d = (draws[d + 3] * vs * sc, draws[d + 4] * vs * sc,
+                               draws[d + 5] * vs * sc)
+        d += GPS_DRAWS
+        en, ee, ed = ss[S_GPS_E], ss[S_GPS_E + 1], ss[S_GPS_E + 2]
+        lat = m[M_LAT] + en / EARTH_R_M
+        lon = m[M_LON] + ee / (EARTH_R_M * math.cos(m[M_LAT]))
+        if not dropout:
+            cnt = int(ss[S_Q_COUNT])
+            e = q0 + ((int(ss[S_Q_HEAD]) + cnt) % cap) * Q_ENTRY
+            ss[e] = k + ss[S_GPS_LAG]
+            ss[e + 1], ss[e + 2], ss[e + 3], ss[e + 4] = t, lat, lon, m[M_H] - ed
+            ss[e + 5], ss[e + 6], ss[e + 7] = m[M_VN] + vel_n, m[M_VE] + vel_e, m[M_VD] + vel_d
+            ss[S_Q_COUNT] = cnt + 1.0
+    ss[S_DRAW] = d
+    gps_fresh = False
+    while ss[S_Q_COUNT] > 0.0:
+        e = q0 + int(ss[S_Q_HEAD]) * Q_ENTRY
+        # at k = 0 the receiver was tracking before the simulation began: it reports the
+        # state then (every later fix arrives gps_latency_s after its time of validity)
+        if not (k == 0 or ss[e] <= k):
+            break
+        for i in range(7):
+            ss[S_GPS + i] = ss[e + 1 + i]
+        ss[S_HAS_GPS] = 1.0
+        ss[S_Q_HEAD] = (int(ss[S_Q_HEAD]) + 1) % cap
+        ss[S_Q_COUNT] -= 1.0
+        gps_fresh = True
+        if k == 0:
+            break
+    ss[S_K] = k + 1.0
+    has = ss[S_HAS_GPS] != 0.0
+    fr[F_T], fr[F_GP], fr[F_GQ], fr[F_GR] = t, gp, gq, gr
+    fr[F_AX], fr[F_AY], fr[F_AZ] = fx + ss[ab] + n[6], fy + ss[ab + 1] + n[7], \
+        fz + ss[ab + 2] + n[8]
+    fr[F_BARO], fr[F_BARO_FRESH] = ss[S_BARO_H], 1.0 if baro_fresh else 0.0
+    fr[F_PITOT], fr[F_PITOT_FRESH] = ss[S_PITOT_V], 1.0 if pitot_fresh else 0.0
+    fr[F_GPS_VALID] = 1.0 if has and not dropout else 0.0
+    fr[F_GPS_FRESH] = 1.0 if gps_fresh and not dropout else 0.0
+    for i in range(7):
+        fr[F_GPS_T + i] = ss[S_GPS + i] if has else math.nan
+    fr[F_PHI] = m[M_PHI] + ss[ae] + n[12]
+    fr[F_THETA] = m[M_THETA] + ss[ae + 1] + n[13]
+    fr[F_PSI] = m[M_PSI] + ss[ae + 2] + n[14]
+    fr[F_THR], fr[F_THRD], fr[F_RHO] = m[M_THR], m[M_THRD], rho
+    return SENS_OK
