@@ -5,7 +5,8 @@ hand makes: a comparison loosened or flipped (``<`` → ``<=``, ``==`` → ``!=`
 operator swapped (``+`` ↔ ``-``, ``*`` ↔ ``/``), a sign dropped (``-x`` → ``x``), a number
 changed (an integer + 1, a float × 1.5, a zero → 1), ``and`` ↔ ``or``, a condition negated —
 picks a fixed, evenly spread sample of them (seeded), and runs the target's tests against
-each on a copy of the repository (``git archive HEAD``: the working tree is never touched).
+each on a copy of the repository (``git archive HEAD``: the working tree is never touched;
+only committed code and tests count).
 A mutant is *killed* when a test fails (or the run times out), *survives* when every test
 passes.  Survivors are printed for a person to judge: some are equivalent (no behaviour
 changes) or harmless, some are missing tests.
@@ -13,6 +14,7 @@ changes) or harmless, some are missing tests.
     python tools/mutate.py                      # every target, the default sample
     python tools/mutate.py --per-file 4 --only tick/kernel.py
     python tools/mutate.py --second-pass        # the survivors against the mission tests
+                                                # (at the commit the records name)
     python tools/mutate.py --per-file 6 --exclude mavlink_bridge/mission.py
 
 Why not mutmut: mutmut 3 rewrites every function of a module into trampolines to switch
@@ -225,17 +227,28 @@ def main(argv: list[str] | None = None) -> int:
     targets = {f: t for f, t in TARGETS.items()
                if (not args.only or any(f.endswith(o) for o in args.only))
                and not any(f.endswith(x) for x in args.exclude)}
+    old = [json.loads(x) for x in args.results.read_text().splitlines()] \
+        if args.results.exists() else []
+    recorded = {r.get("commit") for r in old}
+    # a mutant is an index into its file's candidates: only meaningful at its own commit
+    rev = "HEAD"
+    if args.second_pass:
+        if len(recorded) != 1 or None in recorded:
+            ap.error(f"{args.results}: records of commits {sorted(map(str, recorded))}; the "
+                     "second pass needs the records of one commit")
+        rev = str(recorded.pop())
+    head = subprocess.run(["git", "rev-parse", "--short", rev], cwd=REPO, check=True,
+                          capture_output=True, text=True).stdout.strip()
+    if not args.second_pass and recorded - {head}:
+        ap.error(f"{args.results} holds mutants of {sorted(map(str, recorded))}, not of "
+                 f"{head}: give a new --results file")
     work = Path(tempfile.mkdtemp(prefix="flywing-mutate-"))
     copy = work / "repo"
     copy.mkdir()
-    subprocess.run(f"git archive HEAD | tar -x -C {copy}", shell=True, cwd=REPO, check=True)
-    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, check=True,
-                          capture_output=True, text=True).stdout.strip()
+    subprocess.run(f"git archive {head} | tar -x -C {copy}", shell=True, cwd=REPO, check=True)
     print(f"mutants of commit {head}", flush=True)
     args.results.parent.mkdir(parents=True, exist_ok=True)
-    done = {(r["file"], r["index"]) for r in map(json.loads, args.results.read_text()
-                                                    .splitlines())} \
-        if args.results.exists() else set()
+    done = {(r["file"], r["index"]) for r in old}
     try:
         if args.second_pass:
             _second_pass(copy, args.results, args.timeout)
