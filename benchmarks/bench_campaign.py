@@ -3,8 +3,10 @@ campaign machinery's per-run overhead against flying the same missions bare, and
 ``missions/campaigns/paper_robustness.toml`` takes here and on a 64-core cluster.
 
     python benchmarks/bench_campaign.py [--samples 8] [--duration 10] [--robustness DIR]
+                                        [--mission paper_sensors]
 
-The campaign is missions/paper.toml shortened to ``--duration`` simulated seconds with
+The campaign is missions/paper.toml (``--mission paper_sensors``: the same scenario on the
+realistic sensors, servos and estimator) shortened to ``--duration`` simulated seconds with
 its mass, wind amplitude and throttle-fault time dispersed, flown by ``ccntsm-hsmo``:
 N = ``--samples`` runs.  For each worker count a local cluster is started (``startup_s``),
 every worker flies one untimed run (its imports and JSBSim's first load are not a
@@ -71,6 +73,9 @@ def main() -> int:
     ap.add_argument("--samples", type=int, default=8)
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--robustness", type=Path, metavar="DIR")
+    ap.add_argument("--mission", default="paper", metavar="NAME",
+                    help="the campaign's base mission under missions/ (default paper; "
+                         "paper_sensors: the same scenario on realistic sensors and servos)")
     args = ap.parse_args()
     if args.samples < 1 or not args.duration > 0:
         print("bench_campaign: --samples ≥ 1 and --duration > 0", file=sys.stderr)
@@ -83,12 +88,13 @@ def main() -> int:
     load0 = load_average()
     tmp = temp_dir("bench-campaign")
     path = Path(tmp.name) / "bench.toml"
-    path.write_text(CAMPAIGN.format(mission=REPO_ROOT / "missions" / "paper.toml",
+    path.write_text(CAMPAIGN.format(mission=REPO_ROOT / "missions" / f"{args.mission}.toml",
                                     runs=args.samples, duration=args.duration,
                                     f_lo=0.3 * args.duration, f_hi=0.6 * args.duration),
                     encoding="utf-8")
     camp = load_campaign(path)
-    figures: dict[str, Any] = {"samples": args.samples, "duration_s": args.duration}
+    figures: dict[str, Any] = {"samples": args.samples, "duration_s": args.duration,
+                               "mission": args.mission}
 
     warm_up_kernel()
     n = args.samples
