@@ -438,3 +438,46 @@ def test_a_frozen_pitot_is_replaced_by_gps_ground_speed_plus_the_wind() -> None:
             assert e.v_mps == pytest.approx(25.0, abs=0.05) and not nav.pitot_failed
     assert nav.pitot_failed and any("declared failed" in t for t, _l in events)
     assert e.v_mps == pytest.approx(28.0, abs=0.3)
+
+
+def test_a_filter_started_in_a_climb_knows_its_climb_rate_from_the_first_fix() -> None:
+    """Started at 3 m/s of climb (the GPS fix at t = 0 gives it), the climb-rate estimate
+    holds the truth from the first tick on: the first fix is compared with the estimate of
+    gps_latency_s before it, which at the start is the estimate itself (a history holding
+    anything else turns the first fix into a kick of ~K·3 m/s)."""
+    err = run_estimator(replace(QUIET, baro_quantum_pa=0.0), 2.0)
+    assert np.abs(err[:, 1]).max() < 0.02
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_climb_rate_estimate_is_as_good_as_its_own_sigma_says(seed: int) -> None:
+    """With the realistic suite on the climbing truth, the climb-rate error over the filter's
+    own σ has an RMS about 1 (measured 0.75–0.93 on seeds 1, 2: the model's GPS velocity
+    noise is the sensor's), and the estimate (0.016–0.020 m/s RMS) beats the GPS's 0.05 m/s.
+    A filter that trusted the GPS velocity 20× too much follows its noise (0.050–0.059 m/s)
+    and states a σ 3× too small (RMS 5.0)."""
+    spec = SensorSpec()
+    suite, nav = SensorSuite(spec, DT, seed), NavigationFilter(spec, DT)
+    err, z = [], []
+    for k in range(round(40.0 / DT)):
+        m, f = climbing(k * DT)
+        e = nav.update(suite.read(m, f))
+        if k * DT > 10.0:
+            err.append(m.vd_mps - e.vd_mps)
+            z.append(err[-1] / nav.hdot_sigma_mps)
+    assert float(np.sqrt(np.mean(np.square(err)))) < 0.03
+    assert 0.6 < float(np.sqrt(np.mean(np.square(z)))) < 1.6
+
+
+def test_the_filters_states_are_what_their_estimates_read() -> None:
+    """x_h = [ĥ, ḣ̂, vertical bias], x_v = [V̂, along-track bias]: the estimates the laws fly
+    on, and biases near 0 on quiet sensors in still air."""
+    nav = NavigationFilter(SensorSpec(), DT)
+    suite = SensorSuite(QUIET, DT, 1)
+    for k in range(3000):
+        m, f = climbing(k * DT)
+        e = nav.update(suite.read(m, f))
+    assert len(nav.x_h) == 3 and len(nav.x_v) == 2
+    assert nav.x_h[:2] == [nav.h, nav.hdot] == [e.h_m, -e.vd_mps]
+    assert nav.x_v[0] == nav.v == e.v_mps
+    assert abs(nav.x_h[2]) < 0.05 and abs(nav.x_v[1]) < 0.05
