@@ -54,6 +54,8 @@ TARGETS: dict[str, tuple[str, ...]] = {
     "autopilot/tick/reference.py": ("tests/test_reference.py", "tests/test_burst.py"),
     "autopilot/tick/nav.py": ("tests/test_l1.py", "tests/test_navigation.py",
                               "tests/test_burst.py"),
+    "autopilot/tick/sensors.py": ("tests/test_sensors.py",),
+    "autopilot/tick/estimator.py": ("tests/test_sensors.py",),
     "autopilot/world/estimation.py": ("tests/test_sensors.py",),
     "autopilot/guidance/navigator.py": ("tests/test_navigation.py",),
     "autopilot/guidance/l1.py": ("tests/test_l1.py", "tests/test_navigation.py"),
