@@ -245,9 +245,6 @@ def test_what_a_burst_does_not_fly_is_named() -> None:
     noisy = Flight(replace(load_mission(REPO / "missions" / "noise.toml"), duration_s=1.0),
                    "ccntsm-hsmo")
     assert "noise" in noisy.burst_reason()  # additive noise: drawn tick by tick in Python
-    faulty = Flight(replace(load_mission(REPO / "missions" / "sensor_faults.toml"),
-                            duration_s=1.0), "ccntsm-hsmo")
-    assert "sensor faults" in faulty.burst_reason()
     shaped = Flight(replace(load_mission(REPO / "missions" / "calm_steps.toml"), duration_s=1.0),
                     "ccntsm-hsmo")
     shaped.step()
@@ -445,3 +442,18 @@ def test_the_survey_on_sensors_with_navigation_in_bursts_is_the_flight_tick_by_t
     na, nb = a["flight"].navigator, b["flight"].navigator
     assert len(na.reached_log) >= 1 and na.reached_log == nb.reached_log
     assert a["python_ticks"] <= 3 + 66000 // 4096 + 2 * len(na.reached_log) + 2
+
+
+@pytest.mark.slow
+def test_sensor_faults_in_bursts_are_flown_as_python_flies_them() -> None:
+    """sensor_faults.toml: a GPS dropout, a baro step and a pitot blockage.  A burst ends
+    before each fault's start (Python announces it); the suite applies them in its tick;
+    the estimator's warnings (here: the pitot declared failed) are
+    ticks it leaves to Python, which words them: the same events at the same times (the
+    +3 m baro step is within the gate: followed, not refused)."""
+    m = load_mission(REPO / "missions" / "sensor_faults.toml")
+    a, b = _both(m, "ccntsm-hsmo")
+    texts = [text for _, text, _ in a["events"]]
+    assert sum("sensor fault" in t for t in texts) == 3
+    assert any("declared failed" in t for t in texts)
+    assert a["python_ticks"] < b["python_ticks"] // 100, a["python_ticks"]

@@ -669,8 +669,6 @@ class _Burst:
         if any(w.kind not in ("constant", "sine", "step", "turbulence")
                for w in fl.mission.wind):
             return "a wind term a burst does not know"
-        if fl.sim._sensor_faults:
-            return "sensor faults are scheduled"
         handles, why = cxx.handles(fl.plant)
         if handles is None:
             return why
@@ -748,10 +746,10 @@ class _Burst:
         return 1 << 62 if law is None else law.every - law.k % law.every
 
     def ticks_before_scenario_change(self, sim: Simulation) -> int:
-        """How many ticks from now (this one included) come before the next scheduled fault or
-        wind step (their ticks are flown in Python, which announces them)."""
+        """How many ticks from now (this one included) come before the next scheduled fault,
+        sensor fault or wind step (their ticks are flown in Python, which announces them)."""
         scen = sim.scenario
-        t_next = scen._next_fault_s
+        t_next = min(scen._next_fault_s, sim.next_sensor_fault_s)
         if sim.world.wind:
             t_next = min(t_next, scen._next_wind_s)
         if not math.isfinite(t_next):

@@ -161,6 +161,11 @@ class Simulation:
         while self._sensor_faults and self._sensor_faults[0].at_s <= t:
             self._event(f"sensor fault: {self._sensor_faults.pop(0).label()}", "warn")
 
+    @property
+    def next_sensor_fault_s(self) -> float:
+        """When the next sensor fault starts (s; inf: none left to announce)."""
+        return self._sensor_faults[0].at_s if self._sensor_faults else math.inf
+
     def sense_frame(self) -> SensorFrame:
         """The realistic sensors' readings now (only with a realistic preset)."""
         assert self.suite is not None
