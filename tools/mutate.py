@@ -192,12 +192,12 @@ def run_tests(copy: Path, tests: tuple[str, ...], timeout_s: float, workers: int
     return ("survived" if r.returncode == 0 else "killed"), time.perf_counter() - t0, last
 
 
-def _second_pass(copy: Path, results: Path, timeout_s: float) -> None:
-    """Each survivor of ``results`` again, against :data:`SECOND_PASS`; its record gains
-    ``second`` ('killed' | 'survived' | 'timeout') and ``second_pytest``."""
+def _second_pass(copy: Path, results: Path, timeout_s: float, files: set[str]) -> None:
+    """Each survivor of ``results`` in ``files`` again, against :data:`SECOND_PASS`; its
+    record gains ``second`` ('killed' | 'survived' | 'timeout') and ``second_pytest``."""
     rows = [json.loads(x) for x in results.read_text().splitlines()]
     for r in rows:
-        if r["status"] != "survived" or "second" in r:
+        if r["status"] != "survived" or "second" in r or r["file"] not in files:
             continue
         f = r["file"]
         src = (copy / f).read_text()
@@ -224,7 +224,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="one JSON line per mutant, appended as they finish")
     ap.add_argument("--timeout", type=float, default=900.0, help="per mutant run (s)")
     ap.add_argument("--second-pass", action="store_true",
-                    help="run the recorded survivors again against SECOND_PASS (2 workers)")
+                    help="run the recorded survivors (of the --only / --exclude targets) "
+                         "again against SECOND_PASS (2 workers)")
     args = ap.parse_args(argv)
     targets = {f: t for f, t in TARGETS.items()
                if (not args.only or any(f.endswith(o) for o in args.only))
@@ -253,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     done = {(r["file"], r["index"]) for r in old}
     try:
         if args.second_pass:
-            _second_pass(copy, args.results, args.timeout)
+            _second_pass(copy, args.results, args.timeout, set(targets))
             return 0
         for f, tests in targets.items():
             status, secs, last = run_tests(copy, tests, args.timeout)
