@@ -158,6 +158,20 @@ def test_overflow_raises_diverged_and_keeps_state() -> None:
     assert obs.z == before
 
 
+
+@pytest.mark.parametrize("method", HSMO_METHODS)
+@pytest.mark.parametrize("channel", CHANNELS)
+def test_at_rest_on_a_constant_it_stays_at_rest_exactly(channel: str, method: str) -> None:
+    """z = (y, 0, …, 0) on a constant y with no known input is an equilibrium of eq. 6 (every
+    injection term is λ·|0|^a·sign(0) = 0): each state stays exactly where it is."""
+    obs = Hsmo(replace(CHANNELS[channel], method=method), 3.25)  # type: ignore[arg-type]
+    rest = obs.z
+    assert rest == (3.25, *([0.0] * (len(rest) - 1)))
+    for _ in range(200):
+        obs.update(3.25, 0.0, 1e-3)
+    assert obs.z == rest
+
+
 # --------------------------------------------------------------------------- the equations
 
 

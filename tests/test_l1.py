@@ -104,3 +104,33 @@ def test_over_the_centre_the_law_is_the_same_whatever_the_heading(heading_deg: f
     assert at.xtrack_m == pytest.approx(north.xtrack_m, abs=1e-12)
     turned = (at.nav_bearing_rad - north.nav_bearing_rad - psi + math.pi) % (2 * math.pi)
     assert turned - math.pi == pytest.approx(0.0, abs=1e-12)
+
+
+#: (pos_n, pos_e, vn, ve) on the leg A (0, 0) → B (1000 m, 0) at 20 m/s: behind A (flying
+#: to A), on the line, 2 s past B (still the line), 4 s past B (back to B); each velocity off
+#: the axes.
+_CASES = [(-300.0, 40.0, 12.0, 16.0), (400.0, -15.0, 19.0, 6.245), (1040.0, 10.0, 16.0, -12.0),
+          (1080.0, 10.0, 12.0, 16.0)]
+
+
+@pytest.mark.parametrize("case", range(len(_CASES)))
+@pytest.mark.parametrize("turn_deg", [37.0, 123.0, -150.0])
+def test_each_case_is_the_same_law_on_a_leg_of_any_direction(case: int, turn_deg: float
+                                                             ) -> None:
+    """The geometry turned about A by an angle: the lateral acceleration, bank and cross-track
+    error are the same, and the nav bearing turns by that angle."""
+    p = L1Params()
+    c, s_ = math.cos(math.radians(turn_deg)), math.sin(math.radians(turn_deg))
+
+    def turn(n: float, e: float) -> tuple[float, float]:
+        return c * n - s_ * e, s_ * n + c * e
+
+    pn, pe, vn, ve = _CASES[case]
+    base = l1_waypoint(p, 0.0, 0.0, 1000.0, 0.0, pn, pe, vn, ve)
+    out = l1_waypoint(p, 0.0, 0.0, *turn(1000.0, 0.0), *turn(pn, pe), *turn(vn, ve))
+    assert out.a_lat_mps2 == pytest.approx(base.a_lat_mps2, rel=1e-9, abs=1e-9)
+    assert out.phi_cmd_rad == pytest.approx(base.phi_cmd_rad, rel=1e-9, abs=1e-12)
+    assert out.xtrack_m == pytest.approx(base.xtrack_m, rel=1e-9, abs=1e-9)
+    d = out.nav_bearing_rad - base.nav_bearing_rad - math.radians(turn_deg)
+    assert math.remainder(d, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    assert abs(base.a_lat_mps2) > 0.1  # each case turns: the law is exercised

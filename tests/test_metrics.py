@@ -152,6 +152,22 @@ def test_a_block_of_samples_adds_what_add_adds_sample_by_sample() -> None:
     assert one.segments[1].in_after_out_h is not None  # the bands were left and re-entered
 
 
+
+def test_a_second_sample_at_the_same_instant_is_no_command_step() -> None:
+    """The command rates and total variations are over steps forward in time: a second sample
+    at the same instant adds no step (and divides by no zero interval); it replaces the last
+    sample, from which the next step is taken."""
+    m = OnlineMetrics([10.0], band_h_m=0.1, band_v_mps=1.0)
+    m.add(0.0, 0.0, 0.0, 0.00, 0.50)
+    m.add(0.1, 0.0, 0.0, 0.01, 0.52)  # 0.1 rad/s, 0.2 /s
+    m.add(0.1, 0.0, 0.0, 0.03, 0.56)  # the same instant: no step
+    m.add(0.2, 0.0, 0.0, 0.04, 0.57)  # from (0.03, 0.56): 0.1 rad/s, 0.1 /s
+    assert m.max_elevator_rate_radps == pytest.approx(0.1, rel=1e-9)
+    assert m.max_throttle_rate_ps == pytest.approx(0.2, rel=1e-9)
+    assert m.tv_elevator_rad == pytest.approx(0.02, rel=1e-9)
+    assert m.tv_throttle == pytest.approx(0.03, rel=1e-9)
+
+
 #: A flight that hits the ground at ~1 s, long before its scoring window opens at 5 s.
 EARLY_CRASH = """
 [mission]

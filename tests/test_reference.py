@@ -27,6 +27,7 @@ from autopilot.guidance.shaping import (
     paper_profile,
     top_derivative,
 )
+from autopilot.tick.reference import R_OUT
 
 PARAMS = ShaperParams()
 
@@ -384,3 +385,20 @@ def test_an_unshaped_step_has_no_slope_even_just_before_it() -> None:
         r = src.sample(t, 0.0)
         assert (r.h_dot_mps, r.v_dot_mps2) == (0.0, 0.0), t
         assert (r.h_m, r.v_mps) == ((100.0, 25.0) if t < step_at else (130.0, 28.0)), t
+
+
+def test_the_paper_reference_sampled_again_at_the_same_time_is_read_not_stepped() -> None:
+    """The smoothed paper reference follows the advanced profile by time: a second sample at
+    the time of the last (the first tick's t = 0, or a tick taken again) returns the same
+    reference and leaves the shaper's state bit for bit; the next time steps it on."""
+    src = ReferenceSource(ReferenceSpec("paper", True), 100.0, 25.0)
+    start = src.state[:R_OUT].copy()
+    assert src.sample(0.0, 0.01) == src.sample(0.0, 0.0)
+    assert np.array_equal(src.state[:R_OUT], start)
+    for k in range(1, 1200):  # past the 10 s corner: the shaper is working
+        src.sample(k * 0.01, 0.01)
+    t = 1199 * 0.01
+    before, state = src.current(), src.state[:R_OUT].copy()
+    assert src.sample(t, 0.01) == before
+    assert np.array_equal(src.state[:R_OUT], state)
+    assert src.sample(t + 0.01, 0.01) != before

@@ -287,13 +287,17 @@ def test_parameters_in_arduplane_units_and_refused_out_of_range() -> None:
         spec.make_config("default", {"AIRSPEED_MIN": 40.0})
 
 
-def test_a_bad_measurement_holds_the_last_command() -> None:
+@pytest.mark.parametrize(("field", "value"), [("h_m", math.nan), ("q_radps", math.inf),
+                                              ("v_mps", 0.0), ("v_mps", -1.0)])
+def test_a_bad_measurement_holds_the_last_command(field: str, value: float) -> None:
+    """A non-finite value, or an airspeed that is not > 0 (the energies divide by it), holds
+    the last command."""
     ctl = tecs_ctl.TecsController(params_for("book"), tecs_ctl.config_named("default"), 0.001)
     x = _level(25.0)
     m = Measurement(0.0, x[0], x[1], x[2], x[3], x[4], x[5], x[6], theta_rad=x[3])
     good, d = ctl.update(m, ref(100.0, 25.0))
     assert not d.bad_measurement
-    bad, d = ctl.update(replace(m, t_s=0.001, h_m=math.nan), ref(100.0, 25.0))
+    bad, d = ctl.update(replace(m, t_s=0.001, **{field: value}), ref(100.0, 25.0))
     assert d.bad_measurement and bad == good
 
 
