@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from autopilot.core.frames import EARTH_R_M
 from autopilot.core.messages import Measurement
 from autopilot.world.estimation import NavigationFilter
 from autopilot.world.sensors.presets import PRESETS, SensorSpec, spec_for
@@ -122,6 +123,24 @@ def test_gps_rate_latency_and_gauss_markov() -> None:
     # [BM]'s driving σ is per 1-s sample; the suite keeps the process's stationary σ
     stat = spec.gps_sigma_d_m / math.sqrt(1 - math.exp(-2.0 / tau))
     assert np.std(e) == pytest.approx(stat, rel=0.15)
+
+
+
+def test_gps_horizontal_error_in_metres_has_its_sigma_north_and_east() -> None:
+    """At latitude 0.8 rad (cos = 0.70) the fix's latitude and longitude errors, turned back
+    into metres (north R·Δlat, east R·cos(lat)·Δlon), both have the configured stationary σ:
+    the longitude carries the east error over the parallel's radius, not the equator's."""
+    tau, rate = 0.2, 50.0
+    spec = replace(SensorSpec(), gps_gm_tau_s=tau, gps_rate_hz=rate, gps_vel_sigma_mps=0.0)
+    truth = level(0.0)
+    fr = fly(spec, 100000)
+    fixes = [f for f in fr if f.gps_fresh]
+    north = np.array([(f.gps_lat_rad - truth.lat_rad) * EARTH_R_M for f in fixes])
+    east = np.array([(f.gps_lon_rad - truth.lon_rad) * EARTH_R_M * math.cos(truth.lat_rad)
+                     for f in fixes])
+    stat = spec.gps_sigma_ne_m / math.sqrt(1 - math.exp(-2.0 / tau))
+    assert np.std(north) == pytest.approx(stat, rel=0.15)
+    assert np.std(east) == pytest.approx(stat, rel=0.15)
 
 
 def test_ahrs_error_is_gauss_markov_plus_white() -> None:
