@@ -146,9 +146,14 @@ def test_gps_horizontal_error_in_metres_has_its_sigma_north_and_east() -> None:
 def test_ahrs_error_is_gauss_markov_plus_white() -> None:
     spec = replace(SensorSpec(), ahrs_gm_tau_s=0.5)
     fr = fly(spec, 100000)
-    e = np.array([f.ahrs_theta_rad - 0.05 for f in fr])
-    assert np.std(e) == pytest.approx(math.hypot(spec.ahrs_gm_sigma_rad, spec.ahrs_sigma_rad),
-                                      rel=0.1)
+    e = np.array([(f.ahrs_phi_rad, f.ahrs_theta_rad - 0.05, f.ahrs_psi_rad) for f in fr])
+    want = math.hypot(spec.ahrs_gm_sigma_rad, spec.ahrs_sigma_rad)
+    for axis in range(3):
+        assert np.std(e[:, axis]) == pytest.approx(want, rel=0.1), axis
+    # each axis's white noise is its own: the tick-to-tick changes (white-dominated) of the
+    # three errors are uncorrelated
+    corr = np.corrcoef(np.diff(e, axis=0).T)
+    assert np.max(np.abs(corr[np.triu_indices(3, 1)])) < 0.05
 
 
 def test_same_seed_same_readings_and_quiet_reads_truth() -> None:
