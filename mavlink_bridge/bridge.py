@@ -9,8 +9,9 @@ latest :class:`~mavlink_bridge.types.VehicleTelemetry`.  Each tick the bridge
    navigation go to the :class:`~mavlink_bridge.types.Vehicle`; every
    COMMAND_LONG/COMMAND_INT gets exactly one COMMAND_ACK, sent to its sender;
 2. continues any parameter list being streamed, a few values per tick;
-3. watches the ground-station link (GCS HEARTBEATs, simulated time): silence
-   for FS_LONG_TIMEOUT after one was heard → RTL (the link-loss failsafe);
+3. watches the ground-station link (GCS HEARTBEATs, on simulated time or the wall clock,
+   ``BridgeConfig.link_clock``): silence for FS_LONG_TIMEOUT after one was heard → RTL (the
+   link-loss failsafe);
 4. sends the telemetry that is due by its rate, in simulated time, and
    MISSION_CURRENT / MISSION_ITEM_REACHED when the mission progresses;
 5. sends queued STATUSTEXTs (events, and why a request was refused).
@@ -87,6 +88,8 @@ _PX4_SUB_LOITER, _PX4_SUB_MISSION, _PX4_SUB_RTL = 3, 4, 5
 _PLANE_MODES = {v: k for k, v in tm.PLANE_MODES.items()}
 #: The failsafe parameter the bridge itself serves (after the vehicle's parameters).
 FS_TIMEOUT_PARAM = "FS_LONG_TIMEOUT"
+#: What the link-loss silence may be counted on (BridgeConfig.link_clock).
+LINK_CLOCKS = ("simulated", "wall")
 FS_TIMEOUT_MAX_S = 3600.0
 #: ArduPlane's FS_LONG_TIMEOUT default (s).
 DEFAULT_GCS_TIMEOUT_S = 5.0
@@ -167,9 +170,14 @@ class BridgeConfig:
     #: timeout) and keep an upload going through 30-40 % loss each way (docs/mavlink.md).
     mission_timeout_s: float = 0.25
     mission_retries: int = 20
-    #: Ground-station link-loss failsafe: RTL after this much simulated time without a GCS
-    #: HEARTBEAT (once one was heard); 0 = off.  Served as the FS_LONG_TIMEOUT parameter.
+    #: Ground-station link-loss failsafe: RTL after this long without a GCS HEARTBEAT (once
+    #: one was heard); 0 = off.  Served as the FS_LONG_TIMEOUT parameter.
     gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S
+    #: The clock that silence is counted on: "simulated" (the vehicle's time: a ground station
+    #: stepped with the flight, as in lockstep tests) or "wall" (the bridge's ``clock``: a
+    #: real ground station, whose 1-Hz heartbeats are 1 s of wall clock apart at any
+    #: ``--speed``; ``flywing serve`` counts on it).
+    link_clock: str = "simulated"
     statustext_queue: int = 32  # waiting STATUSTEXTs; more are dropped and counted
     statustexts_per_tick: int = 8
     max_named_values: int = 32  # NAMED_VALUE_FLOATs per period
@@ -206,6 +214,8 @@ class BridgeConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+        if self.link_clock not in LINK_CLOCKS:
+            raise ValueError(f"link_clock must be one of {LINK_CLOCKS}, got {self.link_clock!r}")
         if not (math.isfinite(self.gcs_timeout_s)
                 and (self.gcs_timeout_s == 0.0 or 1.0 <= self.gcs_timeout_s <= FS_TIMEOUT_MAX_S)):
             raise ValueError(f"gcs_timeout_s must be 0 (off) or in [1, {FS_TIMEOUT_MAX_S:g}] s, "
@@ -273,7 +283,8 @@ class MavlinkBridge:
     ``udpin:127.0.0.1:14540``); ``tlog_path`` records all traffic;
     ``signing_key`` (32 bytes, see :func:`~mavlink_bridge.transport.load_signing_key`)
     turns MAVLink 2 signing on; ``clock`` (wall-clock seconds) only times
-    network matters: peer expiry and mission-upload retries.
+    network matters: peer expiry, mission-upload retries and, with ``link_clock`` "wall",
+    the ground station's silence.
     """
 
     def __init__(
@@ -338,7 +349,10 @@ class MavlinkBridge:
             telemetry=lambda: self._t,
         )
         self._gcs_timeout_s = cfg.gcs_timeout_s
-        self._gcs_heard_s: float | None = None  # simulated time of the last GCS HEARTBEAT
+        #: The time of the last GCS HEARTBEAT, on the link clock (simulated or wall).
+        self._gcs_heard_s: float | None = None
+        self._wall_link = cfg.link_clock == "wall"
+        self._clock = clock
         self._link_lost = False
         self._mission_seq_sent: int | None = None  # the last MISSION_CURRENT seq sent
         self._errors_logged = 0
@@ -702,7 +716,7 @@ class MavlinkBridge:
         if m.type != M.MAV_TYPE_GCS:
             return
         t = self._t
-        self._gcs_heard_s = t.time_s if t is not None else 0.0
+        self._gcs_heard_s = self._link_now(t.time_s if t is not None else 0.0)
         if self._link_lost:
             self._link_lost = False
             mode = t.mode if t is not None else "RTL"
@@ -710,22 +724,27 @@ class MavlinkBridge:
                 f"GCS link back: commands obeyed again; staying in {mode} until a mode is "
                 "commanded", Severity.NOTICE)
 
+    def _link_now(self, time_s: float) -> float:
+        """Now on the link clock: the wall clock, or the simulated ``time_s``."""
+        return self._clock() if self._wall_link else time_s
+
     def _gcs_due(self, time_s: float) -> bool:
         heard = self._gcs_heard_s
         return (heard is not None and not self._link_lost and self._gcs_timeout_s > 0.0
-                and time_s - heard >= self._gcs_timeout_s)
+                and self._link_now(time_s) - heard >= self._gcs_timeout_s)
 
     def _watch_gcs_link(self, t: VehicleTelemetry) -> None:
         heard = self._gcs_heard_s
-        if heard is not None and t.time_s < heard:
-            self._gcs_heard_s = t.time_s  # simulated time went back (a new flight): restart
+        now = self._link_now(t.time_s)
+        if heard is not None and now < heard:
+            self._gcs_heard_s = now  # simulated time went back (a new flight): restart
             return
         if not self._gcs_due(t.time_s):
             return
         assert heard is not None
         self._link_lost = True
         self._counters.failsafes += 1
-        silence = t.time_s - heard
+        silence = now - heard
         try:
             answer = self._vehicle.return_to_launch()
         except Exception as exc:
@@ -1147,8 +1166,9 @@ class MavlinkBridge:
     def _fs_param(self) -> ParamInfo:
         return ParamInfo(
             FS_TIMEOUT_PARAM, self._gcs_timeout_s, False,
-            "GCS link-loss failsafe: RTL after this long without a ground-station heartbeat, "
-            f"simulated time (s); 0 = off, else [1, {FS_TIMEOUT_MAX_S:g}]")
+            "GCS link-loss failsafe: RTL after this long without a ground-station heartbeat "
+            f"(s, {'wall clock' if self._wall_link else 'simulated time'}); 0 = off, else "
+            f"[1, {FS_TIMEOUT_MAX_S:g}]")
 
     def _set_fs_timeout(self, value: float) -> Result:
         if not (value == 0.0 or 1.0 <= value <= FS_TIMEOUT_MAX_S):

@@ -10,6 +10,7 @@ was asked to do (its ``mission`` and ``nav_calls``).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -32,9 +33,11 @@ def _seq_is(seq: int) -> Callable[[Any], bool]:
 class Rig:
     """Bridge + fake vehicle + pymavlink GCS, stepped together by the test."""
 
-    def __init__(self, config: BridgeConfig | None = None) -> None:
+    def __init__(self, config: BridgeConfig | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.vehicle = FakeVehicle()
-        self.bridge = MavlinkBridge(self.vehicle, ["udpin:127.0.0.1:0"], config=config)
+        self.bridge = MavlinkBridge(self.vehicle, ["udpin:127.0.0.1:0"], config=config,
+                                    clock=clock)
         port = self.bridge.local_addresses[0][1]
         self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
                                               source_component=190, dialect="common")
@@ -385,6 +388,49 @@ def test_link_loss_failsafe_in_simulated_time(rig: Rig) -> None:
     assert v.mode == "RTL" and not rig.bridge.gcs_link_lost
     assert rig.command(M.MAV_CMD_DO_SET_MODE, 1, 10).result == M.MAV_RESULT_ACCEPTED
     assert v.mode == "AUTO"  # control is back
+
+
+
+def test_link_loss_failsafe_on_the_wall_clock_at_eight_times_real_time() -> None:
+    """link_clock "wall" (``flywing serve``): a ground station beating at 1 Hz of wall clock
+    while the flight runs at 8x real time (a heartbeat every 8 simulated s, beyond the 5 s
+    timeout) keeps the link; FS_LONG_TIMEOUT of wall-clock silence starts the RTL."""
+    wall = [0.0]
+    rig = Rig(BridgeConfig(link_clock="wall"), clock=lambda: wall[0])
+    try:
+        v = rig.vehicle
+        rig.heartbeats = False
+        last_hb = -math.inf
+
+        def fly_until(wall_s: float, beat: bool) -> None:
+            """Tick (8x real time: DT_S / 8 of wall clock a tick) until the wall clock is at
+            wall_s, the ground station beating every wall-clock second if ``beat``."""
+            nonlocal last_hb
+            while wall[0] < wall_s:
+                if beat and wall[0] >= last_hb + 1.0:
+                    rig.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                    last_hb = wall[0]
+                wall[0] += DT_S / 8.0
+                rig.run(1)
+
+        fly_until(1.0, True)
+        assert rig.upload([_wp()]).type == M.MAV_MISSION_ACCEPTED
+        rig.command(M.MAV_CMD_MISSION_START)
+        t0 = v.t_s
+        fly_until(7.0, True)
+        assert v.t_s - t0 > 40.0  # 48 s of flight, heartbeats 8 s of it apart: link kept
+        assert v.mode == "AUTO" and not rig.bridge.gcs_link_lost
+        assert rig.bridge.counters.failsafes == 0
+        fly_until(last_hb + 4.9, False)
+        assert v.mode == "AUTO", "no failsafe before 5 s of wall-clock silence"
+        fly_until(last_hb + 5.2, False)
+        assert v.mode == "RTL" and rig.bridge.gcs_link_lost
+        lost = [t for t in rig.texts() if t.startswith("GCS link lost: no heartbeat for")]
+        assert len(lost) == 1, rig.texts()
+        silence = float(lost[0].split("for ")[1].split(" s")[0])
+        assert 5.0 <= silence <= 5.1, lost[0]  # from the last heartbeat, on the wall clock
+    finally:
+        rig.close()
 
 
 def test_no_failsafe_before_a_gcs_was_heard_or_when_off() -> None:

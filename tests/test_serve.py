@@ -30,7 +30,9 @@ class Rig:
 
     def __init__(self) -> None:
         port = _free_port()
-        self.srv = Server(None, [f"udpin:127.0.0.1:{port}"], "ccntsm-hsmo")
+        # the rig's ground station beats on simulated time: so does the failsafe's clock
+        self.srv = Server(None, [f"udpin:127.0.0.1:{port}"], "ccntsm-hsmo",
+                          link_clock="simulated")
         self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
                                               source_component=190)
         self.msgs: list[Any] = []

@@ -135,6 +135,8 @@ def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) ->
         server = subprocess.Popen(
             [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
              f"udpout:127.0.0.1:{port}", "--speed", str(SPEED), "--duration", "400",
+             # the failsafe counts wall clock: generous, as a starved machine may hold
+             # MAVProxy's 1-Hz heartbeat back for seconds
              "--fs-timeout", str(5 * SPEED), "--tlog", str(tlog)],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
         )

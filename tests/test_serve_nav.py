@@ -42,8 +42,9 @@ class Rig:
     """The served flight plus a pymavlink ground station, stepped together."""
 
     def __init__(self, fs_timeout_s: float = 5.0) -> None:
+        # the rig's ground station beats on simulated time: so does the failsafe's clock
         self.srv = Server(None, ["udpin:127.0.0.1:0"], "ccntsm-hsmo",
-                          gcs_timeout_s=fs_timeout_s)
+                          gcs_timeout_s=fs_timeout_s, link_clock="simulated")
         port = self.srv.bridge.local_addresses[0][1]
         self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
                                               source_component=190, dialect="common")

@@ -397,9 +397,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fly the mission's own altitude/airspeed profile until a ground station "
                         "sends a setpoint (default: hold the start state)")
     s.add_argument("--fs-timeout", type=float, metavar="S",
-                   help="link-loss failsafe: RTL after S simulated seconds without a ground-"
-                        "station heartbeat (default 5, as ArduPlane's FS_LONG_TIMEOUT; 0 off; "
-                        "at --speed X give at least 3*X); also the FS_LONG_TIMEOUT parameter")
+                   help="link-loss failsafe: RTL after S seconds of wall clock without a "
+                        "ground-station heartbeat, at any --speed (default 5, as ArduPlane's "
+                        "FS_LONG_TIMEOUT; 0 off); also the FS_LONG_TIMEOUT parameter")
     _add_viewer_args(s)
     s.set_defaults(func=cmd_serve)
     k = sub.add_parser("kernel", help="the control kernel compiled ahead of time (a cache: "

@@ -57,9 +57,6 @@ BRIDGE_PERIOD_S = 0.01
 #: and a first request waits at most 0.1 s of simulated time.
 STREAMER_POLL_S = 0.1
 SIGNING_ENV = "FLYWING_MAVLINK_KEY"
-#: The link-loss timeout should span this many ground-station heartbeat periods (1 s of wall
-#: clock each, ``--speed`` s of simulated time), as ArduPlane's 5 s spans five at real time.
-GCS_HEARTBEAT_MARGIN = 3.0
 
 
 def _field(reason: str) -> str:
@@ -433,10 +430,12 @@ class Server:
     def __init__(self, mission_path: Path | None, endpoints: Sequence[str], controller: str,
                  config: str | None = None, tlog_path: str | Path | None = None,
                  signing_key: bytes | None = None, follow_mission: bool = False,
-                 gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S) -> None:
+                 gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S, link_clock: str = "wall"
+                 ) -> None:
         mission = (load_mission(mission_path) if mission_path is not None
                    else parse_mission(SERVE_DEFAULT, Path("<serve default>")))
-        cfg = BridgeConfig(gcs_timeout_s=gcs_timeout_s)  # ValueError names a bad timeout
+        # ValueError names a bad timeout or clock
+        cfg = BridgeConfig(gcs_timeout_s=gcs_timeout_s, link_clock=link_clock)
         self.flight = Flight(mission, controller, config)
         self.vehicle = FlightVehicle(self.flight, follow_mission=follow_mission)
         self.bridge = MavlinkBridge(self.vehicle, list(endpoints), config=cfg,
@@ -482,15 +481,9 @@ def serve(args: argparse.Namespace) -> int:
     if fs_timeout is None:
         fs_timeout = DEFAULT_GCS_TIMEOUT_S
     if not (math.isfinite(fs_timeout) and (fs_timeout == 0.0 or 1.0 <= fs_timeout <= 3600.0)):
-        print(f"flywing: --fs-timeout must be 0 (off) or in [1, 3600] simulated seconds, got "
-              f"{fs_timeout}", file=sys.stderr)
+        print(f"flywing: --fs-timeout must be 0 (off) or in [1, 3600] seconds of wall clock, "
+              f"got {fs_timeout}", file=sys.stderr)
         return 2
-    if 0.0 < fs_timeout < GCS_HEARTBEAT_MARGIN * speed:
-        print(f"flywing serve: note: at --speed {speed:g} a ground station's 1-Hz heartbeat "
-              f"comes every {speed:g} s of simulated time; the link-loss failsafe "
-              f"(--fs-timeout {fs_timeout:g} s, simulated) may trigger while the link is fine: "
-              f"give --fs-timeout {GCS_HEARTBEAT_MARGIN * speed:g} or more (or 0: off)",
-              file=sys.stderr)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print(f"flywing: --duration must be a number of simulated seconds > 0, got "
               f"{args.duration}", file=sys.stderr)
