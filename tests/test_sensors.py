@@ -505,3 +505,26 @@ def test_the_filters_states_are_what_their_estimates_read() -> None:
     assert nav.x_h[:2] == [nav.h, nav.hdot] == [e.h_m, -e.vd_mps]
     assert nav.x_v[0] == nav.v == e.v_mps
     assert abs(nav.x_h[2]) < 0.05 and abs(nav.x_v[1]) < 0.05
+
+
+def test_the_rows_flags_say_when_there_was_no_gps_fix_and_when_the_pitot_was_failed() -> None:
+    """sensor_faults.toml, flown: the row's gps_valid is 0 through the dropout (15-25 s) and 1
+    outside it; pitot_failed is 0 until the estimator declares the blocked pitot (from 40 s)
+    failed, and 1 from that event on."""
+    from autopilot.flight.loop import Flight, run
+    from autopilot.mission.mission import load_mission
+    from autopilot.output.runner import ListWriter
+
+    m = load_mission(REPO / "missions" / "sensor_faults.toml")
+    fl = Flight(m, "ccntsm-hsmo")
+    rows: list[tuple[float, ...]] = []
+    run(fl, round(m.duration_s / m.dt_s), 10, [ListWriter(rows)])
+    names = fl.schema.names
+    t, gps, pitot = (np.array([r[names.index(c)] for r in rows])
+                     for c in ("t_s", "gps_valid", "pitot_failed"))
+    declared = [te for te, text, _ in fl.events if "declared failed" in text]
+    assert len(declared) == 1 and 40.0 < declared[0] < 43.0, list(fl.events)
+    assert np.all(gps[(t > 15.01) & (t < 24.99)] == 0.0)
+    assert np.all(gps[(t < 14.99) | (t > 25.5)] == 1.0)
+    assert np.all(pitot[t < declared[0] - 0.011] == 0.0)
+    assert np.all(pitot[t > declared[0] + 0.011] == 1.0)
