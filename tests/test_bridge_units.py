@@ -559,3 +559,16 @@ def test_autopilot_version_reports_the_software_and_no_hardware() -> None:
     assert (m.middleware_sw_version, m.os_sw_version, m.board_version, m.vendor_id,
             m.product_id) == (0, 0, 0, 0, 0)
     assert m.uid == 0x1234 and m.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+
+
+def test_a_loiter_radius_beyond_its_limit_is_refused_either_way_round() -> None:
+    """0 or NaN: the default (0.0); within ±MAX_LOITER_RADIUS_M: as given, the sign the
+    direction; beyond it, or not finite: refused with the limit in the message."""
+    lim = sp.MAX_LOITER_RADIUS_M
+    assert sp.loiter_radius(math.nan) == 0.0 and sp.loiter_radius(0.0) == 0.0
+    for r in (80.0, -80.0, lim, -lim):
+        assert sp.loiter_radius(r) == r
+    for r in (math.nextafter(lim, math.inf), -lim - 1.0, 1e9, math.inf, -math.inf):
+        out = sp.loiter_radius(r)
+        assert isinstance(out, sp.Denied), r
+        assert f"±{lim:g} m" in out.reason
