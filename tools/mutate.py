@@ -16,6 +16,8 @@ changes) or harmless, some are missing tests.
     python tools/mutate.py --second-pass        # the survivors against the mission tests
                                                 # (at the commit the records name)
     python tools/mutate.py --per-file 6 --exclude mavlink_bridge/mission.py
+    python tools/mutate.py --recheck --results runs/mutation-X.jsonl
+                                                # its survivors against HEAD's tests
 
 Why not mutmut: mutmut 3 rewrites every function of a module into trampolines to switch
 mutants at run time, which numba cannot compile (the tick parts are numba functions) and
@@ -38,6 +40,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -117,17 +120,17 @@ def _in_functions(tree: ast.Module) -> Iterator[ast.AST]:
 def candidates(tree: ast.Module) -> list[tuple[ast.AST, str, str]]:
     """(node, kind, description) of every mutable spot, in source order."""
     seen: set[int] = set()
-    out = []
+    out: list[tuple[ast.AST, str, str]] = []
     for n in _in_functions(tree):
         if id(n) in seen:
             continue
         seen.add(id(n))
         if isinstance(n, ast.Compare) and type(n.ops[0]) in _CMP:
-            op = type(n.ops[0])
-            out.append((n, "cmp", f"{_SYM[op]} → {_SYM[_CMP[op]]}"))
+            cmp = type(n.ops[0])
+            out.append((n, "cmp", f"{_SYM[cmp]} → {_SYM[_CMP[cmp]]}"))
         elif isinstance(n, ast.BinOp) and type(n.op) in _BIN:
-            op = type(n.op)
-            out.append((n, "bin", f"{_SYM[op]} → {_SYM[_BIN[op]]}"))
+            bop = type(n.op)
+            out.append((n, "bin", f"{_SYM[bop]} → {_SYM[_BIN[bop]]}"))
         elif isinstance(n, ast.UnaryOp) and isinstance(n.op, ast.USub):
             out.append((n, "neg", "-x → x"))
         elif isinstance(n, ast.BoolOp):
@@ -137,6 +140,7 @@ def candidates(tree: ast.Module) -> list[tuple[ast.AST, str, str]]:
         elif (isinstance(n, ast.Constant) and type(n.value) in (int, float)
               and not isinstance(n.value, bool)):
             v = n.value
+            assert isinstance(v, int | float)
             new = v + 1 if isinstance(v, int) else (1.0 if v == 0.0 else v * 1.5)
             out.append((n, "num", f"{v!r} → {new!r}"))
     out.sort(key=lambda c: (getattr(c[0], "lineno", 0), getattr(c[0], "col_offset", 0)))
@@ -212,6 +216,51 @@ def _second_pass(copy: Path, results: Path, timeout_s: float, files: set[str]) -
         results.write_text("".join(json.dumps(x) + "\n" for x in rows))
 
 
+def _recheck(results: Path, timeout_s: float, files: set[str]) -> None:
+    """Each survivor of ``results`` in ``files`` again, at its own commit's code but against
+    the tests of the working tree's HEAD (tests written since the run, for its survivors);
+    its record gains ``recheck`` ('killed' | 'survived' | 'timeout'), ``recheck_tests`` (the
+    commit of those tests) and ``recheck_pytest``."""
+    rows = [json.loads(x) for x in results.read_text().splitlines()]
+    tests_at = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, check=True,
+                              capture_output=True, text=True).stdout.strip()
+    by_commit: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        if r["status"] == "survived" and r["file"] in files:
+            by_commit.setdefault(r["commit"], []).append(r)
+    for commit, todo in by_commit.items():
+        work = Path(tempfile.mkdtemp(prefix="flywing-recheck-"))
+        try:
+            copy = work / "repo"
+            copy.mkdir()
+            subprocess.run(f"git archive {commit} | tar -x -C {copy}", shell=True, cwd=REPO,
+                           check=True)
+            shutil.rmtree(copy / "tests")
+            subprocess.run(f"git archive {tests_at} tests | tar -x -C {copy}", shell=True,
+                           cwd=REPO, check=True)
+            for r in todo:
+                f = r["file"]
+                src = (copy / f).read_text()
+                text, m = mutate_source(src, r["index"])
+                (copy / f).write_text(text)
+                try:
+                    status, secs, last = run_tests(copy, tuple(r["tests"]), timeout_s)
+                finally:
+                    (copy / f).write_text(src)
+                r["recheck"], r["recheck_tests"], r["recheck_pytest"] = status, tests_at, last
+                print(f"  recheck: {status:8s} {f}:{m.line} {m.what}  ({secs:.0f} s)",
+                      flush=True)
+                results.write_text("".join(json.dumps(x) + "\n" for x in rows))
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def _killed(r: dict[str, Any]) -> bool:
+    """Killed by its tests, by the second pass or by the recheck's later tests."""
+    return (r["status"] != "survived" or r.get("second") in ("killed", "timeout")
+            or r.get("recheck") in ("killed", "timeout"))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--per-file", type=int, default=PER_FILE)
@@ -226,12 +275,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--second-pass", action="store_true",
                     help="run the recorded survivors (of the --only / --exclude targets) "
                          "again against SECOND_PASS (2 workers)")
+    ap.add_argument("--recheck", action="store_true",
+                    help="run the recorded survivors (of the --only / --exclude targets), at "
+                         "their commit's code, against the tests of HEAD (tests written for "
+                         "them since)")
     args = ap.parse_args(argv)
     targets = {f: t for f, t in TARGETS.items()
                if (not args.only or any(f.endswith(o) for o in args.only))
                and not any(f.endswith(x) for x in args.exclude)}
     old = [json.loads(x) for x in args.results.read_text().splitlines()] \
         if args.results.exists() else []
+    if args.recheck:
+        if not old:
+            ap.error(f"{args.results}: no records to recheck")
+        _recheck(args.results, args.timeout, set(targets))
+        summarise(args.results)
+        return 0
     recorded = {r.get("commit") for r in old}
     # a mutant is an index into its file's candidates: only meaningful at its own commit
     rev = "HEAD"
@@ -288,21 +347,21 @@ def summarise(results: Path) -> None:
     """Kill counts, first pass and with the second, and the survivors."""
     rows = [json.loads(x) for x in results.read_text().splitlines()]
     first = sum(r["status"] != "survived" for r in rows)
-    both = sum(r["status"] != "survived" or r.get("second") in ("killed", "timeout")
-               for r in rows)
+    both = sum(_killed(r) for r in rows)
     n = max(len(rows), 1)
     commits = sorted({r.get("commit", "?") for r in rows})
-    print(f"commit{'s' if len(commits) > 1 else ''} {', '.join(commits)}")
+    later = sorted({r["recheck_tests"] for r in rows if "recheck_tests" in r})
+    print(f"commit{'s' if len(commits) > 1 else ''} {', '.join(commits)}"
+          + (f"; rechecked against the tests of {', '.join(later)}" if later else ""))
     print(f"{first} of {len(rows)} mutants killed by their tests ({100 * first / n:.0f} %), "
-          f"{both} with the second pass ({100 * both / n:.0f} %)")
+          f"{both} with the second pass and the recheck ({100 * both / n:.1f} %)")
     for f in dict.fromkeys(r["file"] for r in rows):
         mine = [r for r in rows if r["file"] == f]
         k1 = sum(r["status"] != "survived" for r in mine)
-        k2 = sum(r["status"] != "survived" or r.get("second") in ("killed", "timeout")
-                 for r in mine)
-        print(f"  {f}: {k1} of {len(mine)} killed, {k2} with the second pass")
+        k2 = sum(_killed(r) for r in mine)
+        print(f"  {f}: {k1} of {len(mine)} killed, {k2} with the second pass and the recheck")
     for r in rows:
-        if r["status"] == "survived" and r.get("second") not in ("killed", "timeout"):
+        if not _killed(r):
             print(f"  survived: {r['file']}:{r['line']} {r['what']}")
 
 
