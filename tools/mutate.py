@@ -238,13 +238,23 @@ def _recheck(results: Path, timeout_s: float, files: set[str]) -> None:
             shutil.rmtree(copy / "tests")
             subprocess.run(f"git archive {tests_at} tests | tar -x -C {copy}", shell=True,
                            cwd=REPO, check=True)
+            green: dict[tuple[str, ...], bool] = {}
             for r in todo:
+                tests = tuple(r["tests"])
+                if tests not in green:  # the later tests must pass on the unmutated code
+                    status, secs, last = run_tests(copy, tests, timeout_s)
+                    green[tests] = status == "survived"
+                    print(f"{' '.join(tests)} at {commit} with the tests of {tests_at}: "
+                          f"{'green' if green[tests] else 'NOT green: ' + last} "
+                          f"({secs:.0f} s)", flush=True)
+                if not green[tests]:
+                    continue
                 f = r["file"]
                 src = (copy / f).read_text()
                 text, m = mutate_source(src, r["index"])
                 (copy / f).write_text(text)
                 try:
-                    status, secs, last = run_tests(copy, tuple(r["tests"]), timeout_s)
+                    status, secs, last = run_tests(copy, tests, timeout_s)
                 finally:
                     (copy / f).write_text(src)
                 r["recheck"], r["recheck_tests"], r["recheck_pytest"] = status, tests_at, last
