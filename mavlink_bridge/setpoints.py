@@ -88,23 +88,32 @@ def altitude_msl(alt: float, frame: int, t: VehicleTelemetry) -> float | Denied:
 
 
 def groundspeed_to_airspeed(groundspeed_mps: float, t: VehicleTelemetry) -> float | Denied:
-    """Airspeed that gives ``groundspeed_mps`` along the current track in the known wind.
+    """Airspeed that gives ``groundspeed_mps`` along the current track in the known wind
+    (:func:`airspeed_on_track` of the telemetry's ground velocity, heading and wind)."""
+    return airspeed_on_track(groundspeed_mps, t.vn_mps, t.ve_mps, t.yaw_rad, t.wind_n_mps,
+                             t.wind_e_mps)
 
-    Ground velocity = air velocity + wind, so holding the track unit vector u
-    at ground speed Vg needs the air velocity Vg·u − w, of magnitude
-    |Vg·u − w|.  The conversion is done once, when the request arrives; it is
-    not a ground-speed hold that follows later wind changes.
+
+def airspeed_on_track(groundspeed_mps: float, vn_mps: float, ve_mps: float, yaw_rad: float,
+                      wind_n_mps: float | None, wind_e_mps: float | None) -> float | Denied:
+    """Airspeed (m/s) that gives ``groundspeed_mps`` along the current track in the wind
+    (towards north/east, m/s; None: unknown).
+
+    Ground velocity = air velocity + wind, so holding the track unit vector u (the ground
+    velocity's direction; the heading ``yaw_rad`` below 1 m/s) at ground speed Vg needs the
+    air velocity Vg·u − w, of magnitude |Vg·u − w|.  The conversion is done once, when it is
+    asked for; it is not a ground-speed hold that follows later wind changes.
     """
     if not math.isfinite(groundspeed_mps) or groundspeed_mps <= 0.0:
         return Denied(f"ground speed {groundspeed_mps} m/s must be a finite number > 0")
-    if t.wind_n_mps is None or t.wind_e_mps is None:
+    if wind_n_mps is None or wind_e_mps is None:
         return Denied("wind unknown: ground speed cannot be converted to airspeed")
-    if t.groundspeed_mps >= _MIN_TRACK_SPEED_MPS:
-        track = math.atan2(t.ve_mps, t.vn_mps)
+    if math.hypot(vn_mps, ve_mps) >= _MIN_TRACK_SPEED_MPS:
+        track = math.atan2(ve_mps, vn_mps)
     else:
-        track = t.yaw_rad
-    air_n = groundspeed_mps * math.cos(track) - t.wind_n_mps
-    air_e = groundspeed_mps * math.sin(track) - t.wind_e_mps
+        track = yaw_rad
+    air_n = groundspeed_mps * math.cos(track) - wind_n_mps
+    air_e = groundspeed_mps * math.sin(track) - wind_e_mps
     return math.hypot(air_n, air_e)
 
 

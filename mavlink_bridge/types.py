@@ -168,7 +168,8 @@ class MissionItem:
     converts the position to its own frame and validates the rest.  ``kind``
     is one of :data:`MISSION_KINDS`.  lat/lon None: where the vehicle is when
     the item starts (loiters given at 0, 0); alt None: keep the altitude
-    target.  ``radius_m`` > 0 clockwise, < 0 counter-clockwise, 0 the
+    target.  A change_speed holds ``speed_mps`` (an airspeed) or ``ground_speed_mps``.
+    ``radius_m`` > 0 clockwise, < 0 counter-clockwise, 0 the
     vehicle's default; ``acceptance_m`` 0 the default; ``pass_by_m`` 0 through
     the point.  ``jump_to`` is an index into the list handed to
     ``load_mission``; ``repeat`` −1 forever.
@@ -184,6 +185,9 @@ class MissionItem:
     turns: float = 0.0
     time_s: float = 0.0
     speed_mps: float | None = None
+    #: change_speed given as a ground speed (MAV_CMD_DO_CHANGE_SPEED speed type 1, as MAVSDK
+    #: sends): the vehicle turns it into an airspeed when the item is reached.
+    ground_speed_mps: float | None = None
     jump_to: int = -1
     repeat: int = 0
 

@@ -216,13 +216,32 @@ BAD = [
                  id="waypoint-without-position"),
     pytest.param([_wp(), _wp(cmd=M.MAV_CMD_DO_JUMP, p1=7, p2=1)], M.MAV_MISSION_INVALID_PARAM1,
                  "jump to 7 is a missing item", id="jump-to-missing"),
-    pytest.param([_wp(cmd=M.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=20)], M.MAV_MISSION_INVALID_PARAM1,
-                 "speed type 1", id="ground-speed-item"),
+    pytest.param([_wp(cmd=M.MAV_CMD_DO_CHANGE_SPEED, p1=2, p2=3)], M.MAV_MISSION_INVALID_PARAM1,
+                 "speed type 2", id="climb-speed-item"),
+    pytest.param([_wp(cmd=M.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=-3)], M.MAV_MISSION_INVALID_PARAM2,
+                 "ground speed (param2) -3.0 must be a number > 0", id="negative-ground-speed"),
     pytest.param([_wp(z=5000.0)], M.MAV_MISSION_INVALID_PARAM7, "item 0: altitude 5488.0 m",
                  id="alt-outside-envelope"),
     pytest.param([_wp(cmd=M.MAV_CMD_NAV_LOITER_TURNS, p1=0)], M.MAV_MISSION_INVALID_PARAM1,
                  "param1 0 must be > 0", id="zero-turns"),
 ]
+
+
+
+def test_a_ground_speed_item_goes_to_the_vehicle_as_one_and_downloads_back(rig: Rig) -> None:
+    """MAVSDK's mission items carry their speed as DO_CHANGE_SPEED speed type 1 (ground
+    speed), throttle −1: the upload is accepted, the vehicle gets a change_speed with the
+    ground speed (its airspeed is the vehicle's to find, when the item is reached), and the
+    download gives back what was sent."""
+    items = [(M.MAV_FRAME_MISSION, M.MAV_CMD_DO_CHANGE_SPEED, 1, 22.0, -1, 0, 0, 0, 0),
+             (REL, M.MAV_CMD_NAV_WAYPOINT, 0, 40.0, 0, 0, LAT0 + D_LAT, LON0, 120.0)]
+    assert rig.upload(items).type == M.MAV_MISSION_ACCEPTED
+    speed = rig.vehicle.mission[0]
+    assert speed.kind == "change_speed"
+    assert speed.ground_speed_mps == 22.0 and speed.speed_mps is None
+    got = rig.download()
+    assert (got[0].command, got[0].param1, got[0].param2) == (M.MAV_CMD_DO_CHANGE_SPEED, 1.0,
+                                                              22.0)
 
 
 @pytest.mark.parametrize(("items", "code", "text"), BAD)

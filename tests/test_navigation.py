@@ -575,3 +575,31 @@ def test_cli_nav_file_errors_are_one_line_usage_errors(tmp_path: Path,
     assert rc == 2
     assert err.count("\n") == 0 and "MAV_CMD 84 is not supported" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_ground_speed_item_needs_a_vehicle_that_knows_its_wind() -> None:
+    """Without the vehicle's conversion (``airspeed_for_ground`` None) a ground-speed item is
+    refused at upload, the mission before it kept; with one that cannot tell (no wind: None)
+    the item leaves the airspeed target as it was and says why; a NavItem holds one speed."""
+    wp = NavItem("waypoint", 2000.0, 0.0)
+    nav = Navigator(0.0)
+    nav.load_mission([wp])
+    with pytest.raises(ValueError, match=r"item 0 \(change_speed\): a ground speed needs a "
+                                         r"vehicle that knows its wind"):
+        nav.load_mission([NavItem("change_speed", ground_speed_mps=20.0), wp])
+    assert nav.mission == (wp,)
+    nav.airspeed_for_ground = lambda g: None
+    nav.load_mission([NavItem("change_speed", speed_mps=27.0),
+                      NavItem("change_speed", ground_speed_mps=20.0), wp])
+    nav.start_mission()
+    assert nav.speed_target_mps == 27.0
+    texts = [e.text for e in nav.pop_events() if e.kind == "text"]
+    assert any(t.startswith("item 1: ground speed 20.0 m/s cannot be turned into an airspeed")
+               for t in texts), texts
+    for bad in ({}, {"speed_mps": 25.0, "ground_speed_mps": 20.0}):
+        with pytest.raises(ValueError, match="one of the two"):
+            NavItem("change_speed", **bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="ground_speed_mps must be > 0"):
+        NavItem("change_speed", ground_speed_mps=0.0)
+    with pytest.raises(ValueError, match="has no speed"):
+        NavItem("waypoint", 100.0, 0.0, ground_speed_mps=20.0)

@@ -6,15 +6,21 @@ time); the ground station is a pymavlink connection on another port.
 
 from __future__ import annotations
 
+import copy
 import math
 import socket
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
 from pymavlink import mavutil
 
-from autopilot.app.serve import Server
+from autopilot.app.serve import SERVE_DEFAULT, FlightVehicle, Server
+from autopilot.core.frames import EARTH_R_M
+from autopilot.flight.loop import Flight
+from autopilot.mission.mission import parse_mission
+from mavlink_bridge import MissionItem
 
 mavlink = mavutil.mavlink
 
@@ -178,3 +184,44 @@ def test_bad_fs_timeout_is_a_one_line_usage_error(value: str) -> None:
     assert out.returncode == 2, out
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "--fs-timeout must be 0 (off) or in [1, 3600]" in lines[0], lines
+
+
+def _windy_vehicle(wind_ned_mps: list[float]) -> tuple[Flight, FlightVehicle]:
+    """serve's default flight (north at 25 m/s airspeed) in a constant wind, as a vehicle."""
+    doc = copy.deepcopy(SERVE_DEFAULT)
+    doc["wind"] = [{"kind": "constant", "ned_mps": wind_ned_mps}]
+    fl = Flight(parse_mission(doc, Path("<windy serve>")), "ccntsm-hsmo")
+    return fl, FlightVehicle(fl)
+
+
+@pytest.mark.parametrize(("ground_mps", "air_mps", "limited"), [(22.0, 27.0, False),
+                                                                 (36.0, 35.0, True)])
+def test_a_ground_speed_mission_item_flies_the_airspeed_that_gives_it(
+        ground_mps: float, air_mps: float, limited: bool) -> None:
+    """A change_speed item with a ground speed (MAVSDK's speed type 1), reached flying north
+    into a 5 m/s north wind: the airspeed target is |Vg·u − w| = Vg + 5 (the ground track u
+    north), within the envelope's airspeed limit (ENV_SPD_MAX), and the event says both."""
+    fl, veh = _windy_vehicle([-5.0, 0.0, 0.0])
+    for _ in range(1000):
+        fl.step()
+    assert fl.measurement.vn_mps == pytest.approx(20.0, abs=0.5)  # 25 m/s air − 5 m/s wind
+    lat0, lon0, h0 = fl.plant.home
+    far_north = lat0 + 3000.0 / EARTH_R_M
+    items = [MissionItem("change_speed", ground_speed_mps=ground_mps),
+             MissionItem("waypoint", far_north, lon0, h0 + 100.0)]
+    assert veh.load_mission(items).accepted
+    assert veh.start_mission(0).accepted
+    nav = fl.navigator
+    assert nav is not None
+    want = min(ground_mps + 5.0, veh.envelope.airspeed_max_mps)
+    assert want == air_mps
+    assert nav.speed_target_mps == pytest.approx(air_mps, abs=0.3)
+    texts = [text for _, ev in nav.history if ev.kind == "text" for text in [ev.text]]
+    said = [t for t in texts if t.startswith(f"item 0: ground speed {ground_mps:.1f} m/s = "
+                                             f"airspeed {ground_mps + 5.0:.1f} m/s")]
+    assert len(said) == 1, texts
+    assert ("limited to" in said[0]) == limited
+    for _ in range(100):
+        fl.step()
+    target = fl.reference.target
+    assert target is not None and target[1] == pytest.approx(air_mps, abs=0.3)

@@ -38,6 +38,9 @@ SPEED = 3.0  # serve's pace (simulated seconds per wall-clock second)
 EARTH_R_M = 6_371_000.0
 #: (north m, east m, altitude above home m) of the mission's waypoints
 WAYPOINTS = [(900.0, 0.0, 100.0), (900.0, 400.0, 110.0), (500.0, 400.0, 110.0)]
+#: MissionItem.speed_m_s of the first waypoint (MAVSDK uploads it as DO_CHANGE_SPEED, speed
+#: type 1: a ground speed; serve's default air is calm, so the airspeed to fly is the same)
+SPEED_MPS = 27.0
 
 
 def _offset(lat: float, lon: float, n: float, e: float) -> tuple[float, float]:
@@ -86,11 +89,12 @@ def _fly(tmp: Path) -> tuple[Session, dict[str, Any]]:
         time.sleep(2.0)  # a few HEARTBEATs
         r["mode_before"] = tel.flight_mode()
         items = []
-        for n, e, alt in WAYPOINTS:
+        for i, (n, e, alt) in enumerate(WAYPOINTS):
             lat, lon = _offset(home.latitude_deg, home.longitude_deg, n, e)
             items.append(MissionItem(latitude_deg=lat, longitude_deg=lon,
                                      relative_altitude_m=alt, is_fly_through=True,
-                                     acceptance_radius_m=40.0))
+                                     acceptance_radius_m=40.0,
+                                     speed_m_s=SPEED_MPS if i == 0 else math.nan))
         r["targets"] = [(it.latitude_deg, it.longitude_deg) for it in items]
         mission.set_return_to_launch_after_mission(False)
         mission.upload_mission(MissionPlan(items))
@@ -151,9 +155,17 @@ def test_mavsdk_flies_the_mission_to_the_end_then_rtl(flown: tuple[Session, dict
     seqs = sorted({m.seq for m in items})
     acks = [m.type for _, m in s.from_bridge("MISSION_ACK")]
     assert acks and acks[-1] == M.MAV_MISSION_ACCEPTED, acks
+    # the speed went up as MAVSDK sends it, a ground speed, and the wing flies it
+    speeds = [(m.param1, m.param2) for m in items if m.command == M.MAV_CMD_DO_CHANGE_SPEED]
+    assert speeds and set(speeds) == {(1.0, SPEED_MPS)}, speeds
+    assert any(f": ground speed {SPEED_MPS:.1f} m/s = airspeed {SPEED_MPS:.1f} m/s" in text
+               for _, text in s.texts), s.texts[-10:]
+    held = [v for _, _, v in s.held_setpoints()]
+    assert held and max(held) == pytest.approx(SPEED_MPS, abs=0.3), held[-5:]
     reached = [m.seq for _, m in s.from_bridge("MISSION_ITEM_REACHED")]
     nav_seqs = [m.seq for m in items if m.command == M.MAV_CMD_NAV_WAYPOINT]
-    assert sorted(set(reached)) == sorted(set(nav_seqs)) and reached == sorted(reached), (
+    # every waypoint, in order (and the speed item, reached when done: docs/mavlink.md)
+    assert set(nav_seqs) <= set(reached) <= set(seqs) and reached == sorted(reached), (
         reached, seqs)
     # the wing went to every waypoint
     track = [(m.lat * 1e-7, m.lon * 1e-7) for _, m in s.from_bridge("GLOBAL_POSITION_INT")]

@@ -42,6 +42,7 @@ from mavlink_bridge import (
     VehicleTelemetry,
     load_signing_key,
 )
+from mavlink_bridge.setpoints import airspeed_on_track
 
 DEFAULT_ENDPOINT = "udpout:127.0.0.1:14550"
 #: The bridge may tick every this many simulated seconds: twice the fastest stream
@@ -92,6 +93,17 @@ class FlightVehicle:
         self.mission_complete = False
         if not self.following:
             flight.reference.set_target(*self.setpoint)
+        nav: Navigator | None = getattr(flight, "navigator", None)
+        if nav is not None:
+            nav.airspeed_for_ground = self._airspeed_for_ground
+
+    def _airspeed_for_ground(self, ground_speed_mps: float) -> float | None:
+        """A ground-speed mission item's airspeed, on the current track in the wind the
+        vehicle knows: the same conversion as a DO_CHANGE_SPEED command's (None: unknown)."""
+        m, tr = self.flight.measurement, self.flight.plant.truth()
+        got = airspeed_on_track(ground_speed_mps, m.vn_mps, m.ve_mps, m.psi_rad, tr.wind_n_mps,
+                                tr.wind_e_mps)
+        return got if isinstance(got, float) else None
 
     def request_setpoint(self, request: SetpointRequest) -> Result:
         if self.scripted:
@@ -200,7 +212,8 @@ class FlightVehicle:
             n, e = self._ne(it.lat_rad, it.lon_rad)
         return NavItem(cast(NavKind, it.kind), n, e, it.alt_msl_m, acceptance_m=it.acceptance_m,
                        pass_by_m=it.pass_by_m, radius_m=it.radius_m, turns=it.turns,
-                       time_s=it.time_s, speed_mps=it.speed_mps, jump_to=it.jump_to,
+                       time_s=it.time_s, speed_mps=it.speed_mps,
+                       ground_speed_mps=it.ground_speed_mps, jump_to=it.jump_to,
                        repeat=it.repeat)
 
     def load_mission(self, items: Sequence[MissionItem]) -> Result:

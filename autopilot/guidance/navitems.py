@@ -51,7 +51,9 @@ class NavItem:
     radius_m: loiter radius (0: the WP_LOITER_RAD parameter), > 0 clockwise, < 0
     counter-clockwise (MAVLink's convention);
     turns: loiter_turns' number of full circles; time_s: loiter_time's time on the circle;
-    speed_mps: change_speed's airspeed target; jump_to, repeat: jump to item ``jump_to``
+    speed_mps: change_speed's airspeed target, or ground_speed_mps: its ground speed (turned
+    into an airspeed target when the item is reached, :attr:`Navigator.airspeed_for_ground`);
+    jump_to, repeat: jump to item ``jump_to``
     ``repeat`` more times (-1: forever).
     """
 
@@ -65,6 +67,7 @@ class NavItem:
     turns: float = 0.0
     time_s: float = 0.0
     speed_mps: float | None = None
+    ground_speed_mps: float | None = None
     jump_to: int = -1
     repeat: int = 0
 
@@ -73,7 +76,7 @@ class NavItem:
             raise ValueError(f"unknown navigation item kind {self.kind!r}; known: "
                              f"{', '.join(NAV_KINDS)}")
         for name in ("north_m", "east_m", "alt_msl_m", "acceptance_m", "pass_by_m", "radius_m",
-                     "turns", "time_s", "speed_mps"):
+                     "turns", "time_s", "speed_mps", "ground_speed_mps"):
             _finite(name, getattr(self, name))
         if (self.north_m is None) != (self.east_m is None):
             raise ValueError("north_m and east_m go together: give both or neither")
@@ -101,10 +104,15 @@ class NavItem:
         if self.kind == "loiter_time" and not 0.0 < self.time_s <= MAX_TIME_S:
             raise ValueError(f"a loiter_time item needs time_s in (0, {MAX_TIME_S:g}] s, got "
                              f"{self.time_s!r}")
-        if self.kind == "change_speed" and self.speed_mps is None:
-            raise ValueError("a change_speed item needs its airspeed (speed_mps)")
-        if self.speed_mps is not None and self.kind != "change_speed":
+        if self.kind == "change_speed" and (self.speed_mps is None) == (
+                self.ground_speed_mps is None):
+            raise ValueError("a change_speed item needs its airspeed (speed_mps) or its ground "
+                             "speed (ground_speed_mps), one of the two")
+        if (self.speed_mps is not None or self.ground_speed_mps is not None) \
+                and self.kind != "change_speed":
             raise ValueError(f"a {self.kind} item has no speed (use a change_speed item)")
+        if self.ground_speed_mps is not None and self.ground_speed_mps <= 0.0:
+            raise ValueError(f"ground_speed_mps must be > 0, got {self.ground_speed_mps!r}")
         if self.kind == "jump":
             for name in ("jump_to", "repeat"):
                 v = getattr(self, name)
