@@ -409,6 +409,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "use, and why (JSON); clean: remove the modules of other sources or "
                         "versions")
     k.set_defaults(func=cmd_kernel)
+    from autopilot.app.trim import add_parser as add_trim
+
+    add_trim(sub)
     return ap
 
 

@@ -164,11 +164,20 @@ def trim(
         return np.array([xd[V], xd[GAMMA] * v_mps, xd[Q]])
 
     sol = least_squares(residual, x0=np.array([0.05, -0.1, 0.5]), xtol=1e-14, ftol=1e-14)
+    at = f"V = {v_mps:g} m/s, gamma = {math.degrees(gamma_rad):g} deg"
     if not sol.success or float(np.max(np.abs(sol.fun))) > 1e-9:
-        raise ValueError(f"no trim found at V={v_mps} m/s, gamma={gamma_rad} rad")
+        raise ValueError(f"no trim found at {at}: the equations have no solution there "
+                         f"(residual {float(np.max(np.abs(sol.fun))):.2g})")
     alpha, de, thr = (float(s) for s in sol.x)
     if not 0.0 <= thr <= 1.0:
-        raise ValueError(f"trim at V={v_mps} m/s needs throttle {thr:.3f}, outside [0, 1]")
+        raise ValueError(f"no trim at {at}: it needs throttle {thr:.3f}, outside the throttle's "
+                         "[0, 1]")
+    if abs(de) > p.elevator_limit_rad:
+        raise ValueError(f"no trim at {at}: it needs elevator {math.degrees(de):.1f} deg, beyond "
+                         f"the elevator limit of ±{math.degrees(p.elevator_limit_rad):g} deg")
+    if not -math.radians(10.0) <= alpha <= math.radians(20.0):
+        raise ValueError(f"no trim at {at}: it needs alpha {math.degrees(alpha):.1f} deg, "
+                         "outside the model's [-10, 20] deg (the mission's alpha_deg range)")
     return Trim(v_mps, gamma_rad, alpha, de, thr)
 
 
