@@ -209,11 +209,12 @@ def _fly(args: argparse.Namespace) -> int:
         except OSError as exc:  # nothing flown yet: nothing lost
             return _usage(f"--out {out}: cannot create {Path(out) / c}: "
                           f"{exc.strerror or exc}")
-        data = Path(out) / c / f"timeseries.{args.format}"
+        data = Path(out) / c / f"timeseries.{'ulg' if args.format == 'ulog' else args.format}"
         items.append(FlightJob(mission, c, args.config, log_rate, args.seed,
                                csv_path=data if args.format == "csv" else None,
                                parquet_path=data if args.format == "parquet" else None,
-                               plot_points=plot_points, write_behind=behind))
+                               plot_points=plot_points, write_behind=behind,
+                               ulog_path=data if args.format == "ulog" else None))
     line = ProgressLine(mission.name if len(flown) > 1 else f"{mission.name} / {flown[0]}",
                         [mission.duration_s] * len(flown))
 
@@ -242,7 +243,7 @@ def _fly(args: argparse.Namespace) -> int:
                         progress=functools.partial(line.update, i),
                         csv_path=job.csv_path, parquet_path=job.parquet_path,
                         plot_points=job.plot_points, keep_rows=False,
-                        write_behind=job.write_behind)
+                        write_behind=job.write_behind, ulog_path=job.ulog_path)
                 line.update(i, 1.0)
                 report(i, r)
                 results.append(r)
@@ -337,8 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
                            "at most the control rate)")
     rate.add_argument("--every-tick", action="store_true",
                       help="log a row every control tick (1 kHz: ~10× the file)")
-    f.add_argument("--format", choices=("csv", "parquet"), default="csv",
-                   help="timeseries file: csv (default) or parquet (needs pyarrow)")
+    f.add_argument("--format", choices=("csv", "parquet", "ulog"), default="csv",
+                   help="timeseries file: csv (default), parquet (needs pyarrow) or ulog (PX4's "
+                        "log format, with the parameters and events: timeseries.ulg)")
     f.add_argument("--jobs", type=int, metavar="N",
                    help="worker processes for several controllers (default: one a core; "
                         "1: one after another in this process)")

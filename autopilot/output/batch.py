@@ -178,6 +178,7 @@ class FlightJob:
     parquet_path: Path | None = None
     plot_points: int | None = None
     write_behind: bool = False
+    ulog_path: Path | None = None
 
 
 def fly_job(job: FlightJob, progress: Progress | None = None) -> Any:
@@ -188,7 +189,7 @@ def fly_job(job: FlightJob, progress: Progress | None = None) -> Any:
     return fly(job.mission, job.controller, config=job.config, log_rate_hz=job.log_rate_hz,
                seed=job.seed, progress=progress, csv_path=job.csv_path,
                parquet_path=job.parquet_path, plot_points=job.plot_points, keep_rows=False,
-               write_behind=job.write_behind)
+               write_behind=job.write_behind, ulog_path=job.ulog_path)
 
 
 __all__ = ["FlightJob", "Progress", "default_jobs", "fly_job", "run_batch", "usable_cores"]

@@ -441,7 +441,7 @@ def write_run(out_dir: Path, mission: Mission, results: Sequence[FlightResult],
         d = out_dir / r.controller
         d.mkdir(parents=True, exist_ok=True)
         csv_path = d / "timeseries.csv"
-        if r.parquet_path is None and (r.csv_path is None
+        if r.parquet_path is None and r.ulog_path is None and (r.csv_path is None
                                        or Path(r.csv_path).resolve() != csv_path.resolve()):
             write_csv(csv_path, r)
         s = summarise(mission, r)

@@ -13,6 +13,7 @@ from typing import IO, Any
 
 import numpy as np
 
+import autopilot
 from autopilot.core.signals import Schema, clean_row
 from autopilot.core.sink import Sink
 from autopilot.flight.loop import ExitStatus, Flight, Outcome, TickHook, run
@@ -21,6 +22,7 @@ from autopilot.flight.navmetrics import NavScore
 from autopilot.guidance.navigator import Navigator
 from autopilot.mission.mission import Mission
 from autopilot.output.rowlog import CsvBlockWriter, ParquetBlockWriter, PlotRows
+from autopilot.output.ulog import ULogWriter
 from autopilot.world.sensors.base import SensorModel
 
 
@@ -46,6 +48,7 @@ class FlightResult:
     #: ``fly(plot_points=…)`` asked for them.
     plot_rows: np.ndarray | None = None
     parquet_path: Path | None = None
+    ulog_path: Path | None = None
     #: The flight's navigator (its mission, reached_log) and leg score, when it navigated.
     navigator: Navigator | None = None
     nav_score: NavScore | None = None
@@ -131,6 +134,7 @@ def fly(
     plot_points: int | None = None,
     bank_model: bool = False,
     write_behind: bool = False,
+    ulog_path: Path | None = None,
 ) -> FlightResult:
     """Fly ``mission`` with ``controller`` to its end (or divergence) and return the result.
 
@@ -147,6 +151,8 @@ def fly(
         :class:`~autopilot.flight.metrics.OnlineMetrics`, fed at every tick.
     sensors: a sensor model in place of the mission's.
     parquet_path: also (or instead) write them to this Parquet file (needs pyarrow).
+    ulog_path: also (or instead) write them, the parameters and the events to this ULog file
+        (:class:`~autopilot.output.ulog.ULogWriter`).
     plot_points: keep about this many of the logged rows (evenly strided) in
         ``FlightResult.plot_rows`` for the figures, whatever the flight's length.
     bank_model: the paper's schemes model the bank in f and G (``Flight.bank_model``).
@@ -173,19 +179,28 @@ def fly(
         n_rows = n_ticks // every + 2  # the first row, and a last one off the stride
         plot = PlotRows(max(1, -(-n_rows // max(1, plot_points))))
         writers.append(plot)
-    files: list[CsvBlockWriter | ParquetBlockWriter] = []
+    files: list[CsvBlockWriter | ParquetBlockWriter | ULogWriter] = []
+    ulog = None
     t_wall0 = time.perf_counter()
     try:
         if csv_path is not None:
             files.append(CsvBlockWriter(Path(csv_path), fl.schema, background=write_behind))
         if parquet_path is not None:
             files.append(ParquetBlockWriter(Path(parquet_path), fl.schema))
+        if ulog_path is not None:
+            ulog = ULogWriter(Path(ulog_path), fl.schema,
+                              {"mission": mission.name, "controller": controller,
+                               "config": str(meta["config"]), "drag": mission.drag},
+                              fl.spec.param_values(fl.config), autopilot.__version__)
+            files.append(ulog)
         writers.extend(files)
         for w in writers:
             w.write(first)
         for s in sinks:
             s.log_tick(fl.schema.as_dict(first))
         outcome = run(fl, n_ticks, every, writers, sinks, on_tick, speed, progress)
+        if ulog is not None:
+            ulog.log_events(fl.events)
     finally:
         try:
             for f in files:
@@ -211,6 +226,7 @@ def fly(
         csv_path=csv_path,
         plot_rows=plot.array(len(fl.schema)) if plot is not None else None,
         parquet_path=parquet_path,
+        ulog_path=ulog_path,
         navigator=fl.navigator if mission.nav else None,
         nav_score=fl.nav_score if mission.nav else None,
     )
