@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -135,3 +136,57 @@ def test_the_command_prints_the_trim_and_writes_its_linearisation(
     assert doc["trim"]["alpha_rad"] == pytest.approx(t.alpha_rad)
     assert [m["name"] for m in doc["modes"]] == ["short period", "phugoid", "throttle lag",
                                                  "height"]
+
+
+TRIMMED = """
+[mission]
+name = "trimmed-start"
+duration_s = 5.0
+drag = "book"
+[initial]
+h_m = 120.0
+v_mps = 22.0
+gamma_deg = 0.0
+"""
+
+
+def test_a_mission_without_alpha_and_throttle_starts_trimmed_and_jsbsim_holds_it(
+        tmp_path: Path) -> None:
+    """[initial] without alpha_deg and throttle_pos: they come from the trim of the paper's
+    model at its airspeed, flight-path angle and height.  JSBSim's 6-DoF model (the plant,
+    an implementation of its own) flown open-loop at the trim's commands from that start
+    keeps its airspeed and flight path for 2 s: the two models agree on the trim."""
+    from autopilot.core.messages import Command
+    from autopilot.mission.mission import parse_mission
+
+    m = parse_mission(tomllib.loads(TRIMMED), tmp_path / "t.toml")
+    t = trim(P, 22.0, rho=density_kgm3(120.0, P.rho_kgm3))
+    assert m.initial["alpha_deg"] == pytest.approx(math.degrees(t.alpha_rad))
+    assert m.initial["throttle_pos"] == pytest.approx(t.throttle)
+    plant = FlywingPlant(P)
+    x = plant.reset(m.world().initial, cmd=Command(t.elevator_rad, t.throttle))
+    v0, g0 = x.v_mps, x.gamma_rad
+    for _ in range(2000):
+        x = plant.step(Command(t.elevator_rad, t.throttle))
+    assert abs(x.v_mps - v0) < 0.05 and abs(math.degrees(x.gamma_rad - g0)) < 0.1
+    assert abs(x.q_radps) < 0.01
+
+
+def test_an_explicit_alpha_or_throttle_wins_and_no_trim_is_refused(tmp_path: Path) -> None:
+    from autopilot.mission.mission import MissionError, parse_mission
+
+    doc = tomllib.loads(TRIMMED)
+    doc["initial"]["throttle_pos"] = 0.5
+    m = parse_mission(doc, tmp_path / "t.toml")
+    assert m.initial["throttle_pos"] == 0.5  # given: kept; alpha_deg: the trim's
+    assert m.initial["alpha_deg"] == pytest.approx(math.degrees(
+        trim(P, 22.0, rho=density_kgm3(120.0, P.rho_kgm3)).alpha_rad))
+    doc = tomllib.loads(TRIMMED)
+    doc["initial"]["v_mps"] = 12.0  # too slow: the trim needs more elevator than there is
+    with pytest.raises(MissionError, match=r"initial.*no trim at V = 12 m/s, gamma = 0 deg: "
+                                           r"it needs elevator -31.0 deg, beyond the elevator "
+                                           r"limit of ±25 deg; give alpha_deg and "
+                                           r"throttle_pos to start untrimmed"):
+        parse_mission(doc, tmp_path / "t.toml")
+    doc["initial"]["alpha_deg"], doc["initial"]["throttle_pos"] = 2.0, 0.9
+    assert parse_mission(doc, tmp_path / "t.toml").initial["alpha_deg"] == 2.0  # untrimmed

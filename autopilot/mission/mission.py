@@ -281,6 +281,34 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
     return Sensors(preset, over, tuple(sorted(faults, key=lambda f: f.at_s)))
 
 
+def _trimmed(p: Path, initial: dict[str, float], drag: str, prop_area: str,
+             aircraft: Mapping[str, float]) -> dict[str, float]:
+    """[initial] with the α and δT it leaves out filled from the trim of the mission's
+    aircraft for steady flight at its airspeed, flight-path angle and height (the plant's
+    density there); what it gives is kept.  MissionError when there is no trim."""
+    from dataclasses import replace
+
+    from autopilot.model.atmosphere import density_kgm3
+    from autopilot.model.dynamics import trim
+    from autopilot.model.params import params_for
+    from autopilot.world.plant import InitialState
+
+    base = InitialState()
+    h = initial.get("h_m", base.h_m)
+    v = initial.get("v_mps", base.v_mps)
+    gamma = math.radians(initial["gamma_deg"]) if "gamma_deg" in initial else base.gamma_rad
+    params = replace(params_for(drag, prop_area), **aircraft)  # type: ignore[arg-type]
+    try:
+        t = trim(params, v, gamma, rho=density_kgm3(h, params.rho_kgm3))
+    except ValueError as exc:
+        raise _err(p, "initial", f"{exc}; give alpha_deg and throttle_pos to start untrimmed"
+                   ) from None
+    out = dict(initial)
+    out.setdefault("alpha_deg", math.degrees(t.alpha_rad))
+    out.setdefault("throttle_pos", t.throttle)
+    return out
+
+
 def _aircraft_table(p: Path, raw: Mapping[str, Any], drag: str, prop_area: str
                     ) -> dict[str, float]:
     """The [aircraft] table: plant parameters in their ranges, and a consistent aircraft."""
@@ -459,6 +487,8 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
                                "use the preset's fields (e.g. noise_scale) instead")
 
     aircraft = _aircraft_table(p, raw, drag, prop_area)
+    if "alpha_deg" not in initial or "throttle_pos" not in initial:
+        initial = _trimmed(p, initial, drag, prop_area, aircraft)
 
     gains = raw.get("controller", {})
     if not isinstance(gains, dict):
