@@ -88,3 +88,24 @@ def test_fly_format_ulog_writes_timeseries_ulg(tmp_path: Path) -> None:
     log = pyulog.ULog(str(path))
     assert len(_topic(log, "flywing_row")["timestamp"]) > 100
     assert not (tmp_path / "ccntsm-hsmo" / "timeseries.csv").exists()
+
+
+def test_serve_writes_its_flight_as_ulog(tmp_path: Path) -> None:
+    """``flywing serve --log``: the served flight's rows at 50 Hz from t = 0 to its end,
+    the parameters and the information, read back by pyulog."""
+    path = tmp_path / "serve.ulg"
+    assert main(["serve", "--mavlink", "udpout:127.0.0.1:9", "--speed", "20", "--duration",
+                 "3", "--tlog", str(tmp_path / "s.tlog"), "--log", str(path)]) == 0
+    log = pyulog.ULog(str(path))
+    t = _topic(log, "flywing_row")["timestamp"]
+    assert t[0] == 0 and t[-1] == 3_000_000 and len(t) == 151  # 0, 20 ms, … 3 s
+    assert log.msg_info_dict["controller"] == "ccntsm-hsmo"  # type: ignore[attr-defined]
+    assert log.initial_parameters  # type: ignore[attr-defined]
+
+
+def test_serve_refuses_a_log_it_cannot_write(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "f").write_text("")
+    assert main(["serve", "--duration", "1", "--tlog", str(tmp_path / "s.tlog"),
+                 "--log", str(tmp_path / "f" / "x.ulg")]) == 2
+    assert "--log" in capsys.readouterr().err

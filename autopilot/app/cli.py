@@ -392,6 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="pace to X times the wall clock (default 1)")
     s.add_argument("--tlog", type=Path, help="MAVLink log file (default: runs/serve-*.tlog)")
+    s.add_argument("--log", type=Path, metavar="FILE",
+                   help="also write the flight as a PX4 ULog file (.ulg: rows at 50 Hz, the "
+                        "parameters, the events), flushed every 0.5 s of wall clock")
     s.add_argument("--signing-key", metavar="FILE", type=Path,
                    help="MAVLink 2 signing key file (or the FLYWING_MAVLINK_KEY variable)")
     s.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")

@@ -21,14 +21,17 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import cast
 
+import autopilot
 from autopilot.core.messages import Command, Measurement
 from autopilot.core.parameters import ENVELOPE_PARAMS, NAV_PARAMS, Param
 from autopilot.core.paths import file_problem
+from autopilot.core.signals import clean_row
 from autopilot.flight.loop import EventLog, ExitStatus, Flight, run
 from autopilot.guidance.navigator import Navigator, with_params
 from autopilot.guidance.navitems import NavItem, NavKind, latlon_to_ne
 from autopilot.mission.mission import MissionError, load_mission, parse_mission
 from autopilot.output.sinks.factory import announce, check_linger, linger, viewer_sinks
+from autopilot.output.ulog import ULogWriter
 from autopilot.world.envelope import FlightEnvelope
 from mavlink_bridge import (
     DEFAULT_GCS_TIMEOUT_S,
@@ -514,6 +517,9 @@ def serve(args: argparse.Namespace) -> int:
     tlog = args.tlog or Path("runs") / f"serve-{time.strftime('%Y%m%d-%H%M%S')}.tlog"
     problem = file_problem("--tlog", Path(tlog)) or (
         file_problem("--rrd", args.rrd) if args.rrd else None)
+    ulog_path = getattr(args, "log", None)
+    if problem is None and ulog_path is not None:
+        problem = file_problem("--log", Path(ulog_path))
     if problem:
         print(f"flywing: {problem}", file=sys.stderr)
         return 2
@@ -565,8 +571,16 @@ def serve(args: argparse.Namespace) -> int:
                else None)
     every = max(1, round(1.0 / (fl.dt_s * SERVE_SINK_RATE_HZ)))
     ended_by_itself = False  # --duration or a divergence, not Ctrl-C
+    writers: list[ULogWriter] = []
     try:
-        outcome = run(fl, n_ticks, every, sinks=sinks, on_tick=srv, speed=speed,
+        if ulog_path is not None:
+            writers.append(ULogWriter(
+                Path(ulog_path), fl.schema,
+                {"mission": fl.mission.name, "controller": fl.controller,
+                 "config": fl.spec.config_label(fl.config)},
+                fl.spec.param_values(fl.config), autopilot.__version__))
+            writers[0].write(clean_row(fl.row()))
+        outcome = run(fl, n_ticks, every, writers, sinks=sinks, on_tick=srv, speed=speed,
                       stop=lambda: stop["now"], min_sleep_s=0.002)
         if outcome.status is ExitStatus.DIVERGED:
             print(f"flywing serve: flight ended: {outcome.reason}", file=sys.stderr)
@@ -574,6 +588,11 @@ def serve(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
+        for w in writers:
+            try:
+                w.log_events(fl.events)
+            finally:
+                w.close()
         srv.close()
         try:
             if ended_by_itself:  # --rerun-web: the whole flight, to scrub
