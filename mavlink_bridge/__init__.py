@@ -13,6 +13,7 @@ from mavlink_bridge.bridge import (
     BridgeConfig,
     MavlinkBridge,
 )
+from mavlink_bridge.logs import LogFiles
 from mavlink_bridge.transport import SIGNING_KEY_ENV, EndpointSpec, load_signing_key
 from mavlink_bridge.types import (
     MISSION_KINDS,
@@ -37,6 +38,7 @@ __all__ = [
     "BridgeConfig",
     "BridgeCounters",
     "EndpointSpec",
+    "LogFiles",
     "MavlinkBridge",
     "MissionItem",
     "ParamInfo",

@@ -36,6 +36,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from mavlink_bridge import setpoints as sp
 from mavlink_bridge import telemetry as tm
+from mavlink_bridge.logs import LogFiles, LogServer
 from mavlink_bridge.mission import MissionServer
 from mavlink_bridge.transport import (
     Address,
@@ -284,7 +285,8 @@ class MavlinkBridge:
     ``signing_key`` (32 bytes, see :func:`~mavlink_bridge.transport.load_signing_key`)
     turns MAVLink 2 signing on; ``clock`` (wall-clock seconds) only times
     network matters: peer expiry, mission-upload retries and, with ``link_clock`` "wall",
-    the ground station's silence.
+    the ground station's silence; ``logs`` the vehicle's flight logs for MAVLink log download
+    (:mod:`mavlink_bridge.logs`; None: none to offer).
     """
 
     def __init__(
@@ -296,6 +298,7 @@ class MavlinkBridge:
         tlog_path: str | Path | None = None,
         signing_key: bytes | None = None,
         clock: Callable[[], float] = time.monotonic,
+        logs: LogFiles | None = None,
     ) -> None:
         self._vehicle = vehicle
         self._cfg = cfg = config if config is not None else BridgeConfig()
@@ -348,6 +351,7 @@ class MavlinkBridge:
             vehicle=lambda: self._vehicle,
             telemetry=lambda: self._t,
         )
+        self._logs = LogServer(logs, self._send, self.statustext)
         self._gcs_timeout_s = cfg.gcs_timeout_s
         #: The time of the last GCS HEARTBEAT, on the link clock (simulated or wall).
         self._gcs_heard_s: float | None = None
@@ -388,6 +392,10 @@ class MavlinkBridge:
             M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_mission_set_current,
             M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
             M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_LIST: self._logs.on_request_list,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_DATA: self._logs.on_request_data,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_END: self._logs.on_request_end,
+            M.MAVLINK_MSG_ID_LOG_ERASE: self._logs.on_erase,
         }
 
     # ------------------------------------------------------------------ public API
@@ -436,6 +444,7 @@ class MavlinkBridge:
         self._receive()
         self._serve_param_streams()
         self._mission.tick()
+        self._logs.tick()
         self._watch_gcs_link(telemetry)
         self._send_mission_progress(telemetry)
         self._send_streams()
@@ -463,7 +472,8 @@ class MavlinkBridge:
         for ground-station traffic yet.
         """
         return (bool(self._statustexts) or bool(self._param_streams) or self._mission.busy
-                or time_s >= self._schedule.next_due_s() or self._gcs_due(time_s))
+                or self._logs.busy or time_s >= self._schedule.next_due_s()
+                or self._gcs_due(time_s))
 
     def statustext(self, text: str, severity: Severity | int = Severity.INFO) -> None:
         """Queue an event for the ground stations (sent at the end of the tick).

@@ -191,3 +191,50 @@ def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) ->
                                  (lo - lon) * 111_195.0 * math.cos(math.radians(lat)))
                       for la, lo in track)
         assert closest < 100.0, f"waypoint {n:.0f} N {e:.0f} E: closest {closest:.0f} m"
+
+
+def test_mavproxy_lists_and_downloads_the_served_log(tmp_path: Path) -> None:
+    """``serve --log``: MAVProxy's ``log list`` shows the flight's ULog (and an earlier one
+    in the folder), ``log download`` fetches it; the file it wrote is the log's bytes."""
+    port = free_udp_port()
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    earlier = logs / "earlier.ulg"
+    earlier.write_bytes(bytes(range(256)) * 40)  # 10 240 bytes
+    os.utime(earlier, (1_700_000_000, 1_700_000_000))
+    env = dict(os.environ, HOME=str(tmp_path), MAVLINK20="1",
+               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proxy = subprocess.Popen(
+        [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}",
+         "--target-system=1", "--target-component=1"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=tmp_path, env=env,
+    )
+    console = Console(proxy)
+    server = None
+    try:
+        console.expect(r"Waiting for heartbeat", timeout_s=30.0)
+        server = subprocess.Popen(
+            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
+             f"udpout:127.0.0.1:{port}", "--speed", "2", "--duration", "300",
+             "--tlog", str(tmp_path / "serve.tlog"), "--log", str(logs / "flight.ulg")],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
+        )
+        console.expect(r"Detected vehicle 1:1", timeout_s=30.0)
+        console.expect(r"Received \d+ parameters", timeout_s=60.0)
+        console.send("log list")
+        console.expect(r"Log 1\s+numLogs 2 lastLog 2 size 10240")
+        console.expect(r"Log 2\s+numLogs 2 lastLog 2 size \d+")
+        console.send("log download 1 got-earlier.bin")
+        console.expect(r"Finished downloading got-earlier.bin \(10240 bytes", timeout_s=60.0)
+        console.send("log download 2 got-flight.bin")
+        console.expect(r"Finished downloading got-flight.bin \((\d+) bytes", timeout_s=60.0)
+    finally:
+        out = _stop(proxy, server)
+    assert server is not None and server.returncode == 0, out
+    assert (tmp_path / "got-earlier.bin").read_bytes() == earlier.read_bytes()
+    got = (tmp_path / "got-flight.bin").read_bytes()
+    flight = (logs / "flight.ulg").read_bytes()
+    # the flight's log grew while it was fetched: MAVProxy has a prefix of it, from the start
+    assert len(got) > 1000 and got == flight[:len(got)]
+    assert got.startswith(b"ULog")

@@ -36,6 +36,7 @@ from autopilot.world.envelope import FlightEnvelope
 from mavlink_bridge import (
     DEFAULT_GCS_TIMEOUT_S,
     BridgeConfig,
+    LogFiles,
     MavlinkBridge,
     MissionItem,
     ParamInfo,
@@ -446,8 +447,8 @@ class Server:
     def __init__(self, mission_path: Path | None, endpoints: Sequence[str], controller: str,
                  config: str | None = None, tlog_path: str | Path | None = None,
                  signing_key: bytes | None = None, follow_mission: bool = False,
-                 gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S, link_clock: str = "wall"
-                 ) -> None:
+                 gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S, link_clock: str = "wall",
+                 logs: LogFiles | None = None) -> None:
         mission = (load_mission(mission_path) if mission_path is not None
                    else parse_mission(SERVE_DEFAULT, Path("<serve default>")))
         # ValueError names a bad timeout or clock
@@ -455,7 +456,7 @@ class Server:
         self.flight = Flight(mission, controller, config)
         self.vehicle = FlightVehicle(self.flight, follow_mission=follow_mission)
         self.bridge = MavlinkBridge(self.vehicle, list(endpoints), config=cfg,
-                                    tlog_path=tlog_path, signing_key=signing_key)
+                                    tlog_path=tlog_path, signing_key=signing_key, logs=logs)
         self._events = EventForwarder()
         self._every = max(1, round(BRIDGE_PERIOD_S / self.flight.dt_s))
 
@@ -529,11 +530,15 @@ def serve(args: argparse.Namespace) -> int:
         print(f"flywing: --tlog {tlog}: cannot create its folder: {exc.strerror or exc}",
               file=sys.stderr)
         return 2
+    # MAVLink log download offers the .ulg files of the log folder, this flight's among them
+    log_dir = Path(ulog_path).parent if ulog_path is not None else Path(tlog).parent
+    logs = LogFiles(list=lambda: log_files(log_dir),
+                    current=lambda: Path(ulog_path) if ulog_path is not None else None)
     try:
         srv = Server(args.mission, args.mavlink or [DEFAULT_ENDPOINT], args.controller,
                      args.config, tlog, key,
                      follow_mission=bool(getattr(args, "follow_mission", False)),
-                     gcs_timeout_s=fs_timeout)
+                     gcs_timeout_s=fs_timeout, logs=logs)
     except (MissionError, ValueError, OSError) as exc:
         print(f"flywing: {exc}", file=sys.stderr)
         return 2
@@ -605,6 +610,15 @@ def serve(args: argparse.Namespace) -> int:
     print(f"flywing serve: stopped at t = {fl.t_s:.1f} s; {c.packets_received} packets "
           f"in, {c.bad_datagrams} bad datagrams dropped, {c.acks_sent} acks", file=sys.stderr)
     return 1 if fl.diverged is not None else 0
+
+
+def log_files(folder: Path) -> list[Path]:
+    """The flight logs (.ulg) of ``folder``, oldest first (MAVLink log ids 1 … N)."""
+    try:
+        found = [p for p in folder.glob("*.ulg") if p.is_file()]
+    except OSError:
+        return []
+    return sorted(found, key=lambda p: (p.stat().st_mtime, p.name))
 
 
 def _doc(p: Param) -> str:
