@@ -188,5 +188,9 @@ def test_an_explicit_alpha_or_throttle_wins_and_no_trim_is_refused(tmp_path: Pat
                                            r"limit of ±25 deg; give alpha_deg and "
                                            r"throttle_pos to start untrimmed"):
         parse_mission(doc, tmp_path / "t.toml")
+    doc["initial"]["v_mps"] = 15.0  # trimmable, but beyond the start's alpha range
+    with pytest.raises(MissionError, match=r"the trim at V = 15 m/s needs alpha 2\d\.\d deg, "
+                                           r"outside alpha_deg's \[-10, 20\]"):
+        parse_mission(doc, tmp_path / "t.toml")
     doc["initial"]["alpha_deg"], doc["initial"]["throttle_pos"] = 2.0, 0.9
     assert parse_mission(doc, tmp_path / "t.toml").initial["alpha_deg"] == 2.0  # untrimmed

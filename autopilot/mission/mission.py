@@ -281,6 +281,10 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
     return Sensors(preset, over, tuple(sorted(faults, key=lambda f: f.at_s)))
 
 
+#: [initial] alpha_deg's range (deg): given, or the trim's.
+ALPHA_INITIAL_DEG = (-10.0, 20.0)
+
+
 def _trimmed(p: Path, initial: dict[str, float], drag: str, prop_area: str,
              aircraft: Mapping[str, float]) -> dict[str, float]:
     """[initial] with the α and δT it leaves out filled from the trim of the mission's
@@ -303,6 +307,11 @@ def _trimmed(p: Path, initial: dict[str, float], drag: str, prop_area: str,
     except ValueError as exc:
         raise _err(p, "initial", f"{exc}; give alpha_deg and throttle_pos to start untrimmed"
                    ) from None
+    lo, hi = ALPHA_INITIAL_DEG
+    if "alpha_deg" not in initial and not lo <= math.degrees(t.alpha_rad) <= hi:
+        raise _err(p, "initial", f"the trim at V = {v:g} m/s needs alpha "
+                   f"{math.degrees(t.alpha_rad):.1f} deg, outside alpha_deg's [{lo:g}, {hi:g}]; "
+                   "give alpha_deg and throttle_pos to start untrimmed")
     out = dict(initial)
     out.setdefault("alpha_deg", math.degrees(t.alpha_rad))
     out.setdefault("throttle_pos", t.throttle)
@@ -383,7 +392,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
         raise _err(p, "initial", "must be a table")
     _check_keys(p, "initial", ini, allowed_ini)
     bounds = {"h_m": (1.0, 5000.0), "v_mps": (10.0, 60.0), "gamma_deg": (-30.0, 30.0),
-              "alpha_deg": (-10.0, 20.0), "q_radps": (-2.0, 2.0), "throttle_pos": (0.0, 1.0),
+              "alpha_deg": ALPHA_INITIAL_DEG, "q_radps": (-2.0, 2.0), "throttle_pos": (0.0, 1.0),
               "throttle_rate_ps": (-10.0, 10.0), "heading_deg": (-360.0, 360.0)}
     initial = {k: _num(p, f"initial.{k}", v, *bounds[k]) for k, v in ini.items()}
 

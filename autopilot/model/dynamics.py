@@ -175,9 +175,6 @@ def trim(
     if abs(de) > p.elevator_limit_rad:
         raise ValueError(f"no trim at {at}: it needs elevator {math.degrees(de):.1f} deg, beyond "
                          f"the elevator limit of ±{math.degrees(p.elevator_limit_rad):g} deg")
-    if not -math.radians(10.0) <= alpha <= math.radians(20.0):
-        raise ValueError(f"no trim at {at}: it needs alpha {math.degrees(alpha):.1f} deg, "
-                         "outside the model's [-10, 20] deg (the mission's alpha_deg range)")
     return Trim(v_mps, gamma_rad, alpha, de, thr)
 
 
