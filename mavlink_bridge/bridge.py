@@ -351,7 +351,7 @@ class MavlinkBridge:
             vehicle=lambda: self._vehicle,
             telemetry=lambda: self._t,
         )
-        self._logs = LogServer(logs, self._send, self.statustext)
+        self._logs = LogServer(logs, self._send, self.statustext, clock)
         self._gcs_timeout_s = cfg.gcs_timeout_s
         #: The time of the last GCS HEARTBEAT, on the link clock (simulated or wall).
         self._gcs_heard_s: float | None = None

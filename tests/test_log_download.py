@@ -36,6 +36,7 @@ class LogClient:
         self.size: int | None = None
         self.fetching: int | None = None
         self.requests = 0
+        self.counts: list[int] = []  # every LOG_DATA's count, as received
         self._heard_s = 0.0
 
     def list(self) -> None:
@@ -81,6 +82,7 @@ class LogClient:
                 self.entries[msg.id] = msg
         elif kind == "LOG_DATA" and msg.id == self.fetching:
             self._heard_s = now_s
+            self.counts.append(msg.count)
             if msg.count:
                 self.chunks[msg.ofs] = bytes(msg.data[:msg.count])
 
@@ -132,7 +134,7 @@ def _logs(folder: Path, sizes: list[int]) -> list[Path]:
     return out
 
 
-CLEAN = LinkProfile()
+CLEAN = LinkProfile(jitter_s=0.0)  # in order, nothing lost
 
 
 def test_list_gives_every_log_oldest_first_with_its_size(tmp_path: Path) -> None:
@@ -172,6 +174,13 @@ def test_a_clean_download_is_the_file_in_one_request(tmp_path: Path, size: int) 
         c.fetch(1, size, rig.now_s)
         rig.run_until(lambda: c.fetching is None, "the download")
         assert c.data == path.read_bytes() and c.requests == 1
+        # the end is told once: by a short last chunk, or by a count-0 LOG_DATA when the log
+        # ends on a chunk's edge (MAVProxy ends on either; a marker after a hole would cut
+        # its download short)
+        if size % 90:
+            assert c.counts[-1] == size % 90 and 0 not in c.counts
+        else:
+            assert c.counts[-1] == 0 and c.counts.count(0) == 1
     finally:
         rig.close()
 
@@ -241,5 +250,67 @@ def test_a_log_that_grows_is_fetched_as_it_was_when_asked_in_whole_chunks(tmp_pa
         assert c.data == first and c.requests == 1
         sizes = [len(c.chunks[o]) for o in sorted(c.chunks)]
         assert set(sizes[:-1]) == {90} and sizes[-1] == 10_000 - 90 * 111
+    finally:
+        rig.close()
+
+
+class ChunkCountingClient(LogClient):
+    """MAVProxy's bookkeeping (its log module, as it reads): the chunks it holds by ofs // 90;
+    done on a count-0 LOG_DATA, or on a short one when it holds every chunk below it; after
+    an idle spell it asks again for the ranges it misses (up to 20), or, missing none, for
+    everything after its highest chunk "to the end"."""
+
+    def on_message(self, msg: Any, now_s: float) -> None:
+        if msg.get_type() != "LOG_DATA" or msg.id != self.fetching:
+            super().on_message(msg, now_s)
+            return
+        self._heard_s = now_s
+        self.counts.append(msg.count)
+        if msg.count:
+            self.chunks[msg.ofs] = bytes(msg.data[:msg.count])
+        held = {o // 90 for o in self.chunks}
+        if msg.count == 0 or (msg.count < 90 and len(held) == 1 + msg.ofs // 90):
+            self.fetching = None
+            self.size = max((o + len(d) for o, d in self.chunks.items()), default=0)
+
+    def poll(self, now_s: float) -> None:
+        if self.fetching is None or now_s - self._heard_s < self.timeout_s:
+            return
+        held = {o // 90 for o in self.chunks}
+        highest = max(held, default=-1)
+        missing = sorted(set(range(highest)) - held)
+        if not missing:
+            self._ask((highest + 1) * 90, TO_END, now_s)
+            return
+        for start in missing[:20]:
+            self._ask(start * 90, 90, now_s)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_growing_log_through_loss_reaches_a_chunk_counting_station_whole(
+        tmp_path: Path, seed: int) -> None:
+    """The current flight's log grows while a MAVProxy-like station fetches it through 10 %
+    loss: it ends with the log as it was when the download began, with no hole (a marker
+    after a lost chunk, or the bytes after the first end sent from the next chunk boundary,
+    each left one in MAVProxy's file)."""
+    (path,) = _logs(tmp_path, [30_031])  # not on a chunk's edge
+    first = path.read_bytes()
+    rig = LogRig(tmp_path, current=path)
+    try:
+        c = ChunkCountingClient(lambda msg: None)
+        base = rig.log_station(lossy(0.10), lossy(0.10), seed=seed)
+        c._send = base._send
+        rig.stations[-1].client = c  # type: ignore[assignment]
+        c.fetch(1, 30_031, rig.now_s)
+        grown = 0
+        while c.fetching is not None:
+            assert rig.now_s < 300.0, "the download did not end"
+            rig.step()
+            if c.chunks and grown < 20:  # the download began: the flight goes on writing
+                with path.open("ab") as fh:
+                    fh.write(bytes([0xAB]) * 333)
+                grown += 1
+        got = b"".join(c.chunks[o] for o in sorted(c.chunks))
+        assert got == first, (len(got), len(first))
     finally:
         rig.close()
