@@ -42,9 +42,10 @@ def _stop(proxy: subprocess.Popen[str], server: subprocess.Popen[str] | None) ->
     return str(out)
 
 
-def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
-    port = free_udp_port()
-    tlog = tmp_path / "serve.tlog"
+def _mavproxy(tmp_path: Path, port: int
+              ) -> tuple[dict[str, str], subprocess.Popen[str], Console]:
+    """MAVProxy listening on ``port`` (its home and files in ``tmp_path``): the environment
+    for ``flywing serve`` too, the process and its console."""
     env = dict(os.environ, HOME=str(tmp_path), MAVLINK20="1",
                PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proxy = subprocess.Popen(
@@ -53,7 +54,13 @@ def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         cwd=tmp_path, env=env,
     )
-    console = Console(proxy)
+    return env, proxy, Console(proxy)
+
+
+def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
+    port = free_udp_port()
+    tlog = tmp_path / "serve.tlog"
+    env, proxy, console = _mavproxy(tmp_path, port)
     server = None
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)
@@ -119,15 +126,7 @@ def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) ->
     home_lat_rad, home_lon_rad = ic.lat_rad, ic.lon_rad
     port = free_udp_port()
     tlog = tmp_path / "serve.tlog"
-    env = dict(os.environ, HOME=str(tmp_path), MAVLINK20="1",
-               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proxy = subprocess.Popen(
-        [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}",
-         "--target-system=1", "--target-component=1"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path, env=env,
-    )
-    console = Console(proxy)
+    env, proxy, console = _mavproxy(tmp_path, port)
     server = None
     out = ""
     try:
@@ -202,15 +201,7 @@ def test_mavproxy_lists_and_downloads_the_served_log(tmp_path: Path) -> None:
     earlier = logs / "earlier.ulg"
     earlier.write_bytes(bytes(range(256)) * 40)  # 10 240 bytes
     os.utime(earlier, (1_700_000_000, 1_700_000_000))
-    env = dict(os.environ, HOME=str(tmp_path), MAVLINK20="1",
-               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proxy = subprocess.Popen(
-        [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}",
-         "--target-system=1", "--target-component=1"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path, env=env,
-    )
-    console = Console(proxy)
+    env, proxy, console = _mavproxy(tmp_path, port)
     server = None
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)

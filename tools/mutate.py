@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import functools
 import json
 import os
 import random
@@ -37,7 +38,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -196,6 +197,19 @@ def run_tests(copy: Path, tests: tuple[str, ...], timeout_s: float, workers: int
     return ("survived" if r.returncode == 0 else "killed"), time.perf_counter() - t0, last
 
 
+def _with_mutant(copy: Path, r: dict[str, Any], run: Callable[[], tuple[str, float, str]]
+                 ) -> tuple[Mutant, tuple[str, float, str]]:
+    """``run()`` with the recorded mutant ``r`` applied to ``copy`` (restored after)."""
+    f = r["file"]
+    src = (copy / f).read_text()
+    text, m = mutate_source(src, r["index"])
+    (copy / f).write_text(text)
+    try:
+        return m, run()
+    finally:
+        (copy / f).write_text(src)
+
+
 def _second_pass(copy: Path, results: Path, timeout_s: float, files: set[str]) -> None:
     """Each survivor of ``results`` in ``files`` again, against :data:`SECOND_PASS`; its
     record gains ``second`` ('killed' | 'survived' | 'timeout') and ``second_pytest``."""
@@ -203,16 +217,11 @@ def _second_pass(copy: Path, results: Path, timeout_s: float, files: set[str]) -
     for r in rows:
         if r["status"] != "survived" or "second" in r or r["file"] not in files:
             continue
-        f = r["file"]
-        src = (copy / f).read_text()
-        text, m = mutate_source(src, r["index"])
-        (copy / f).write_text(text)
-        try:
-            status, secs, last = run_tests(copy, SECOND_PASS, timeout_s, workers=2)
-        finally:
-            (copy / f).write_text(src)
+        m, (status, secs, last) = _with_mutant(copy, r, lambda: run_tests(
+            copy, SECOND_PASS, timeout_s, workers=2))
         r["second"], r["second_pytest"] = status, last
-        print(f"  second pass: {status:8s} {f}:{m.line} {m.what}  ({secs:.0f} s)", flush=True)
+        print(f"  second pass: {status:8s} {r['file']}:{m.line} {m.what}  ({secs:.0f} s)",
+              flush=True)
         results.write_text("".join(json.dumps(x) + "\n" for x in rows))
 
 
@@ -249,16 +258,10 @@ def _recheck(results: Path, timeout_s: float, files: set[str]) -> None:
                           f"({secs:.0f} s)", flush=True)
                 if not green[tests]:
                     continue
-                f = r["file"]
-                src = (copy / f).read_text()
-                text, m = mutate_source(src, r["index"])
-                (copy / f).write_text(text)
-                try:
-                    status, secs, last = run_tests(copy, tests, timeout_s)
-                finally:
-                    (copy / f).write_text(src)
+                m, (status, secs, last) = _with_mutant(
+                    copy, r, functools.partial(run_tests, copy, tests, timeout_s))
                 r["recheck"], r["recheck_tests"], r["recheck_pytest"] = status, tests_at, last
-                print(f"  recheck: {status:8s} {f}:{m.line} {m.what}  ({secs:.0f} s)",
+                print(f"  recheck: {status:8s} {r['file']}:{m.line} {m.what}  ({secs:.0f} s)",
                       flush=True)
                 results.write_text("".join(json.dumps(x) + "\n" for x in rows))
         finally:
