@@ -99,8 +99,8 @@ def test_serve_writes_its_flight_as_ulog(tmp_path: Path) -> None:
     log = pyulog.ULog(str(path))
     t = _topic(log, "flywing_row")["timestamp"]
     assert t[0] == 0 and t[-1] == 3_000_000 and len(t) == 151  # 0, 20 ms, … 3 s
-    assert log.msg_info_dict["controller"] == "ccntsm-hsmo"  # type: ignore[attr-defined]
-    assert log.initial_parameters  # type: ignore[attr-defined]
+    assert log.msg_info_dict["controller"] == "ccntsm-hsmo"
+    assert log.initial_parameters
 
 
 def test_serve_refuses_a_log_it_cannot_write(tmp_path: Path,
