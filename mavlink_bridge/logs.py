@@ -93,10 +93,6 @@ class LogServer:
         """Entries or data waiting to go out."""
         return bool(self._entries) or bool(self._transfers)
 
-    @property
-    def _transfer(self) -> _Transfer | None:
-        return self._transfers[0] if self._transfers else None
-
     def _logs(self) -> list[Path]:
         if self._files is None:
             return []
