@@ -185,6 +185,18 @@ def ap_speed_scaler(aspeed_mps: float, scaling_speed_mps: float, airspeed_min_mp
 
 
 @_compile
+def _slew_event(c: Vec, idx: int, events: int, stored: int, other: int, now_ms: float) -> None:
+    """A slew-limit crossing in one direction: its time into that direction's ring of
+    SLEW_N_EVENTS (offsets ``idx``, ``events``), marked stored, the other direction cleared."""
+    if c[idx] >= SLEW_N_EVENTS:
+        c[idx] = 0.0
+    c[events + int(c[idx])] = now_ms
+    c[idx] += 1.0
+    c[stored] = 1.0
+    c[other] = 0.0
+
+
+@_compile
 def ap_slew_modifier(c: Vec, sample: float, dt_s: float, now_ms: float, smax: float,
                      tau_s: float) -> float:
     """``SlewLimiter::modifier``: the factor (0, 1] on P and D that keeps the filtered slew
@@ -198,19 +210,9 @@ def ap_slew_modifier(c: Vec, sample: float, dt_s: float, now_ms: float, smax: fl
     c[C_SLEW_LAST] = sample
     decay = min(dt_s, tau_s) / tau_s
     if c[C_POS_STORED] == 0.0 and slew > smax:
-        if c[C_POS_IDX] >= SLEW_N_EVENTS:
-            c[C_POS_IDX] = 0.0
-        c[C_POS_EV + int(c[C_POS_IDX])] = now_ms
-        c[C_POS_IDX] += 1.0
-        c[C_POS_STORED] = 1.0
-        c[C_NEG_STORED] = 0.0
+        _slew_event(c, C_POS_IDX, C_POS_EV, C_POS_STORED, C_NEG_STORED, now_ms)
     if c[C_NEG_STORED] == 0.0 and slew < -smax:
-        if c[C_NEG_IDX] >= SLEW_N_EVENTS:
-            c[C_NEG_IDX] = 0.0
-        c[C_NEG_EV + int(c[C_NEG_IDX])] = now_ms
-        c[C_NEG_IDX] += 1.0
-        c[C_NEG_STORED] = 1.0
-        c[C_POS_STORED] = 0.0
+        _slew_event(c, C_NEG_IDX, C_NEG_EV, C_NEG_STORED, C_POS_STORED, now_ms)
     oldest = now_ms
     for i in range(SLEW_N_EVENTS):
         oldest = min(oldest, c[C_POS_EV + i], c[C_NEG_EV + i])
