@@ -123,22 +123,17 @@ def test_a_flight_in_bursts_is_the_flight_tick_by_tick(controller: str) -> None:
 
 @pytest.mark.slow
 def test_a_tecs_flight_in_bursts_is_the_flight_tick_by_tick() -> None:
-    """TECS: its pitch loop flown in bursts, its energy loops in Python every 20th tick, give
-    the rows, events, metrics, counters, and the law's own state of the tick-by-tick
-    flight, through the throttle fault (TECS saturates the throttle after it)."""
+    """TECS (AP_TECS and the pitch controller at 50 Hz, their commands held between) flown in
+    bursts gives the rows, events, metrics, counters and the law's own vectors of the
+    tick-by-tick flight, through the throttle fault (TECS saturates the throttle after
+    it)."""
     m = replace(load_mission(PAPER), duration_s=20.0)
     a, b = _both(m, "tecs")
     la, lb = a["flight"].autopilot.controller.law, b["flight"].autopilot.controller.law
-    for x, y in ((la.pitch, lb.pitch), (la.core, lb.core)):  # (plain classes: a __dict__)
-        state_a, state_b = sorted(vars(x).items()), sorted(vars(y).items())
-        assert len(state_a) >= 4 and [k for k, _ in state_a] == [k for k, _ in state_b]
-        assert _same([v for _, v in state_a], [v for _, v in state_b]), type(x).__name__
-    assert la.k == lb.k == 20000 and la.last == lb.last
-    assert _same(repr(a["flight"].diag), repr(b["flight"].diag))
-    assert a["counters"][0] > 0  # the throttle was at a limit: the flags went through bursts
-    every = la.every
+    assert np.array_equal(la.st, lb.st, equal_nan=True) and np.array_equal(la.prm, lb.prm)
+    assert la.last == lb.last and a["flight"].diag == b["flight"].diag
     assert b["python_ticks"] == 20000
-    assert a["python_ticks"] <= 20000 // every + 3, a["python_ticks"]  # the energy loops' ticks
+    assert a["python_ticks"] <= 3, a["python_ticks"]  # the law flies in bursts, every tick
 
 
 @pytest.mark.slow
@@ -204,7 +199,7 @@ def test_tecs_in_a_crosswind_banks_and_flies_its_turn_compensation_as_python_doe
     a, _ = _both(m, "tecs", log_every=7)
     phi = [r[a["flight"].schema.index("phi_rad")] for r in a["rows"]]
     assert sum(1 for x in phi if x != 0.0) > len(phi) // 2  # it banked: φ ≠ 0 was flown
-    assert a["python_ticks"] <= len(a["rows"]) // 2, a["python_ticks"]
+    assert a["python_ticks"] <= 4, a["python_ticks"]
 
 
 class _Hook:
@@ -237,11 +232,9 @@ def test_a_hook_is_called_at_every_tick_it_names_and_one_that_names_none_gets_ev
 
 def test_what_a_burst_does_not_fly_is_named() -> None:
     tecs = Flight(replace(load_mission(PAPER), duration_s=1.0), "tecs")
-    assert "energy loops" in tecs.burst_reason()  # their first tick starts TECS, in Python
-    tecs.step()
-    assert tecs.burst_reason() == ""
-    tecs.step_burst(100)  # (stops before the energy loops' next tick: 19 ticks)
-    assert tecs.sim.k == 20 and "energy loops" in tecs.burst_reason()
+    assert tecs.burst_reason() == ""  # TECS flies in bursts from its first tick
+    tecs.step_burst(100)
+    assert tecs.sim.k == 100 and tecs.burst_reason() == ""
     noisy = Flight(replace(load_mission(REPO / "missions" / "noise.toml"), duration_s=1.0),
                    "ccntsm-hsmo")
     assert "noise" in noisy.burst_reason()  # additive noise: drawn tick by tick in Python
@@ -329,8 +322,7 @@ def test_a_shaped_schedule_in_bursts_is_the_flight_tick_by_tick(controller: str)
     m = replace(load_mission(REPO / "missions" / "calm_steps.toml"), duration_s=28.0)
     a, b = _both(m, controller)
     assert b["python_ticks"] == 28000
-    limit = 3 if controller != "tecs" else 28000 // a["flight"].autopilot.controller.law.every + 3
-    assert a["python_ticks"] <= limit, a["python_ticks"]
+    assert a["python_ticks"] <= 3, a["python_ticks"]
     fa, fb = a["flight"], b["flight"]
     assert fa.ref == fb.ref and fa.ref.v_mps > 25.5 and fa.ref.h_m > 149.0  # both steps on
     assert _same(fa.truth_derivs, fb.truth_derivs)

@@ -282,7 +282,7 @@ def test_clean_removes_only_other_keys(tmp_path: Path, monkeypatch: pytest.Monke
 def test_native_bursts_write_the_csv_of_the_jits_tick_by_tick_flight(
         native_cache: Path, tmp_path: Path) -> None:
     # the paper mission through the throttle fault, both laws and both observers, and TECS
-    # (its pitch loop in bursts, its energy loops in Python every 20th tick)
+    # (all of it in bursts)
     args = ["missions/paper.toml", "16.0"]
     ctls = "ccntsm-hsmo,cndi-eso,tecs"
     outs = {}
@@ -295,9 +295,9 @@ def test_native_bursts_write_the_csv_of_the_jits_tick_by_tick_flight(
     assert nat["compiled"] == "native" and nat["available"], nat
     assert jit["compiled"] == "jit" and not jit["available"] and jit["bursts"] == 0, jit
     assert jit["python_ticks"] == 3 * 16000
-    # TECS's 800 ticks of its energy loops, and per scheme the first tick and the fault's, in
-    # Python
-    assert 800 < nat["python_ticks"] <= 800 + 2 * 3, nat
+    # per scheme at most the first tick (its observers start in Python) and the fault's; TECS
+    # none but those
+    assert nat["python_ticks"] <= 2 * 2 + 2, nat
     assert nat["bursts"] >= 2, nat  # (rows are made in bursts: up to 4096 ticks each)
     for ctl in ctls.split(","):
         a = (tmp_path / "native" / f"{ctl}.csv").read_bytes()

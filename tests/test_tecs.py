@@ -1,26 +1,30 @@
-"""TECS against its own design (Lambregts; ArduPilot's AP_TECS): the signs of the two energy
-loops, the complementary filters on signals whose derivatives are known, anti-windup at the
-throttle and pitch limits, the climb/sink limits, underspeed protection, the pitch loop's
-sign — on the pure law, and closed-loop on the reference ODE (``tests/odesim.py``'s RK4 of
-the paper's model, integrated separately from JSBSim)."""
+"""The registered ``tecs`` controller (ArduPilot's AP_TECS and AP_PitchController, ported in
+autopilot/tick/ap_tecs.py and ap_pitch.py, checked against upstream's equations in
+tests/test_ap_tecs.py) as a vehicle flies it: closed loop on the reference ODE
+(``tests/odesim.py``'s RK4 of the paper's model, integrated separately from JSBSim), its
+parameters as ArduPilot names them, its set-up values against the trim solver, its one
+deviation (the height demand follows a trajectory) against upstream's lag, and the ground
+station's and the CLI's view of it."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
+import numpy as np
 import pytest
 from odesim import OdeScenario, rk4_step
 
 from autopilot import controllers
 from autopilot.controllers.tecs import registry as tecs_ctl
-from autopilot.controllers.tecs.law import G_MPS2, PitchGains, PitchRateLoop, TecsCore, TecsGains
 from autopilot.core.messages import LongitudinalReference, Measurement
-from autopilot.mission.mission import load_mission
 from autopilot.model.dynamics import trim
 from autopilot.model.params import params_for
+from autopilot.tick import tecs as tick
 
-DT_TECS = 0.02  # the energy loops' period (50 Hz)
+REPO = Path(__file__).resolve().parents[1]
+DT_S = 0.002
 
 
 def ref(h_m: float, v_mps: float, h_dot: float = 0.0, v_dot: float = 0.0
@@ -28,179 +32,33 @@ def ref(h_m: float, v_mps: float, h_dot: float = 0.0, v_dot: float = 0.0
     return LongitudinalReference(h_m, h_dot, 0.0, 0.0, 0.0, v_mps, v_dot, 0.0, 0.0)
 
 
-def core(gains: TecsGains | None = None, h_m: float = 100.0, v_mps: float = 25.0,
-         throttle: float = 0.45) -> TecsCore:
-    c = TecsCore(gains or TecsGains(), DT_TECS)
-    c.start(h_m, v_mps, 0.0, throttle)
-    return c
-
-
-def first_step(r: LongitudinalReference, gains: TecsGains | None = None) -> tuple[float, float]:
-    """(pitch demand, throttle demand) after one step from level flight at 100 m, 25 m/s."""
-    return core(gains).update(100.0, 0.0, 25.0, 0.0, r)
-
-
-# -- signs of the energy loops ------------------------------------------------------------
-def test_a_climb_demand_raises_throttle_and_pitch() -> None:
-    th0, thr0 = first_step(ref(100.0, 25.0))
-    th_up, thr_up = first_step(ref(110.0, 25.0, h_dot=2.0))
-    th_dn, thr_dn = first_step(ref(90.0, 25.0, h_dot=-2.0))
-    assert thr_up > thr0 > thr_dn
-    assert th_up > th0 > th_dn
-    # on the demand, nothing is commanded beyond the trim throttle
-    assert thr0 == pytest.approx(TecsGains().trim_throttle, abs=1e-12)
-    assert th0 == pytest.approx(0.0, abs=1e-12)
-
-
-def test_a_speed_demand_at_constant_height_trades_pitch() -> None:
-    """More speed at the same height: more total energy (throttle up) and a lower energy
-    balance (nose down: height is traded for speed); less speed: the reverse."""
-    th0, thr0 = first_step(ref(100.0, 25.0))
-    th_fast, thr_fast = first_step(ref(100.0, 28.0))
-    th_slow, thr_slow = first_step(ref(100.0, 22.0))
-    assert thr_fast > thr0 > thr_slow
-    assert th_fast < th0 < th_slow
-    # speed weighting 0 (height only): the pitch loop ignores the speed demand
-    g0 = TecsGains(spd_weight=0.0)
-    assert first_step(ref(100.0, 28.0), g0)[0] == pytest.approx(first_step(ref(100.0, 25.0),
-                                                                            g0)[0], abs=1e-12)
-
-
-def test_energy_errors_are_the_specific_energies() -> None:
-    c = core()
-    c.update(100.0, 0.0, 25.0, 0.0, ref(103.0, 26.0))
-    spe_err = 5.0 * DT_TECS * G_MPS2  # the height demand moves at TECS_CLMB_MAX at most
-    # the speed demand is rate-limited to ½·Ė_max/V per step
-    dv = min(1.0, 0.5 * 5.0 * G_MPS2 / 25.0 * DT_TECS)
-    ske_err = 0.5 * ((25.0 + dv) ** 2 - 25.0**2)
-    assert c.ste_err == pytest.approx(spe_err + ske_err, rel=1e-9)
-    assert c.seb_err == pytest.approx(spe_err - ske_err, rel=1e-9)  # SPDWEIGHT 1: w_P = w_K = 1
-
-
-# -- complementary filters (known solutions) ------------------------------------------------
-def test_speed_filter_tracks_a_ramp_and_estimates_its_slope() -> None:
-    """A second-order filter with an integrator is of type 2: it follows a ramp without a
-    steady error, and its integrator is the slope."""
-    c = core(v_mps=20.0)
-    for k in range(1, 1500):  # 30 s
-        v = 20.0 + 0.5 * k * DT_TECS
-        c.update(100.0, 0.0, v, 0.0, ref(100.0, 25.0))
-    assert c.tas_rate == pytest.approx(0.5, abs=1e-3)
-    # the forward-integrated filter leads by one step: its state is the next step's speed
-    assert c.tas_f == pytest.approx(v + 0.5 * DT_TECS, abs=1e-3)
-
-
-def test_height_filter_follows_a_consistent_climb() -> None:
-    c = core(h_m=100.0)
-    c.h_f = 95.0  # a 5 m initial error, pulled out at TECS_HGT_OMEGA
-    for k in range(1, 501):  # 10 s at 2 m/s
-        c.update(100.0 + 2.0 * k * DT_TECS, 2.0, 25.0, 0.0, ref(200.0, 25.0))
-    # forward-Euler decay at ω = 3 rad/s of the 5.04 m error of the first step; the state
-    # leads by one step (it is the next step's height)
-    expected_err = 5.04 * (1.0 - 3.0 * DT_TECS) ** 500 - 2.0 * DT_TECS
-    assert 100.0 + 2.0 * 500 * DT_TECS - c.h_f == pytest.approx(expected_err, abs=1e-9)
-
-
-# -- anti-windup ------------------------------------------------------------------------------
-def test_throttle_integrator_does_not_wind_up_at_the_throttle_limit() -> None:
-    """A climb demand the aircraft does not follow (frozen state) drives δt to its maximum:
-    the integrator stays within ArduPilot's bound, and the throttle comes off the limit as
-    soon as the demand reverses.  A plain integrator would have wound up past 10."""
-    g = TecsGains()
-    c = core(g)
-    n = 1500  # 30 s
-    for _ in range(n):
-        _, thr = c.update(100.0, 0.0, 25.0, 0.0, ref(300.0, 25.0))
-    assert thr == g.thr_max
-    assert c.integ_thr <= 0.5 * (g.thr_max - g.thr_min) + 1e-12
-    k_thr = 1.0 / (g.time_const_s * (g.clmb_max_mps + g.sink_min_mps) * G_MPS2)
-    plain = g.integ_gain * k_thr * c.ste_err * n * DT_TECS
-    assert plain > 10 * 0.5  # what no anti-windup would have stored: 15× the bound
-    # the error reverses (the wing finds itself above its demand): off the limit within 0.2 s
-    below = None
-    for k in range(50):
-        _, thr = c.update(400.0, 0.0, 25.0, 0.0, ref(60.0, 25.0))
-        if thr < g.thr_max:
-            below = k
-            break
-    assert below is not None and below * DT_TECS <= 0.2
-
-
-def test_pitch_integrator_does_not_wind_up_at_the_pitch_limit() -> None:
-    """While the demand is past the pitch limit the energy-balance integrator never grows
-    (it only unwinds), so the demand returns as soon as the error reverses."""
-    g = TecsGains()
-    c = core(g)
-    last, past, steps_past = c.integ_seb, False, 0
-    for _ in range(1500):
-        pitch, _ = c.update(100.0, 0.0, 25.0, 0.0, ref(300.0, 25.0))
-        if past:  # the demand was past the limit when this step integrated
-            assert c.integ_seb <= last + 1e-12
-            steps_past += 1
-        last, past = c.integ_seb, c.pitch_dem_unc > g.pitch_max_rad
-    assert pitch == pytest.approx(g.pitch_max_rad)
-    assert steps_past > 1000  # the test did drive it past the limit
-    for _ in range(100):  # reversed: back inside the limits within 2 s (slew-limited)
-        pitch, _ = c.update(400.0, 0.0, 25.0, 0.0, ref(60.0, 25.0))
-    assert pitch < 0.0
-
-
-# -- climb/sink limits ------------------------------------------------------------------------
-@pytest.mark.parametrize("target", [400.0, -200.0])
-def test_height_demand_moves_within_the_climb_and_sink_limits(target: float) -> None:
-    g = TecsGains(clmb_max_mps=4.0, sink_max_mps=3.0)
-    c = core(g)
-    last = c.h_dem
-    for _ in range(500):
-        c.update(100.0, 0.0, 25.0, 0.0, ref(100.0 + target, 25.0, h_dot=50.0 * math.copysign(
-            1.0, target)))
-        rate = (c.h_dem - last) / DT_TECS
-        assert -g.sink_max_mps - 1e-9 <= rate <= g.clmb_max_mps + 1e-9
-        assert -g.sink_max_mps <= c.h_rate_dem <= g.clmb_max_mps
-        last = c.h_dem
-    assert c.h_rate_dem == (g.clmb_max_mps if target > 0 else -g.sink_max_mps)
-
-
-# -- the pitch loop -----------------------------------------------------------------------------
-def test_pitch_loop_signs_and_elevator_limit() -> None:
-    """Nose-up demand: trailing edge up (δe < 0 in flywing's sign); a pitch rate up damps it;
-    the output never leaves the travel."""
-    lim = math.radians(25.0)
-    up = PitchRateLoop(PitchGains(), lim, 0.001).update(0.1, 0.0, 0.0, 25.0, 0.0)
-    down = PitchRateLoop(PitchGains(), lim, 0.001).update(-0.1, 0.0, 0.0, 25.0, 0.0)
-    damped = PitchRateLoop(PitchGains(), lim, 0.001).update(0.1, 0.0, 0.5, 25.0, 0.0)
-    assert up < 0.0 < down
-    assert up < damped
-    big = PitchRateLoop(PitchGains(rate_p=5.0, rate_ff=3.0), lim, 0.001)
-    for _ in range(2000):
-        de = big.update(1.0, 0.0, 0.0, 25.0, 0.0)
-        assert -lim <= de <= lim
-    assert big.saturated and de == -lim
-    # anti-windup of the rate integrator: no growth while the elevator is at its limit
-    assert abs(big.integ) < 1e-3
-
-
-# -- closed loop on the reference ODE ----------------------------------------------------------
-def _fly_ode(config: tecs_ctl.TecsConfig, x0: list[float], reference: LongitudinalReference,
-             duration_s: float, throttle_eff: float = 1.0, dt_s: float = 0.002
+def _fly_ode(config: tecs_ctl.TecsConfig, x0: list[float],
+             reference: LongitudinalReference | None, duration_s: float,
+             throttle_eff: float = 1.0, ramp: tuple[float, float] | None = None
              ) -> dict[str, list[float]]:
+    """TECS flying the paper's model (book drag, no wind) from ``x0``; ``ramp`` = (h0, rate):
+    the reference climbs from h0 at that rate (m/s) from t = 0, its rate given."""
     p = params_for("book")
-    ctl = tecs_ctl.TecsController(p, config, dt_s)
-    sc = OdeScenario(duration_s=duration_s, dt_s=dt_s, wind_amp_mps=0.0)
+    ctl = tecs_ctl.TecsController(p, config, DT_S)
+    sc = OdeScenario(duration_s=duration_s, dt_s=DT_S, wind_amp_mps=0.0)
     x = list(x0)
-    out: dict[str, list[float]] = {k: [] for k in ("t", "h", "v", "climb", "thr", "us", "hrd")}
-    for k in range(round(duration_s / dt_s)):
-        t = k * dt_s
+    out: dict[str, list[float]] = {k: [] for k in ("t", "h", "v", "climb", "thr", "us", "hrd",
+                                                   "hdem", "href", "de")}
+    for k in range(round(duration_s / DT_S)):
+        t = k * DT_S
+        r = reference if ramp is None else ref(ramp[0] + ramp[1] * t, 25.0, ramp[1])
+        assert r is not None
         m = Measurement(t, x[0], x[1], x[2], x[3], x[4], x[5], x[6], theta_rad=x[2] + x[3],
                         rho_kgm3=sc.rho_kgm3, vd_mps=-x[1] * math.sin(x[2]))
-        cmd, d = ctl.update(m, reference)
+        cmd, d = ctl.update(m, r)
         for key, val in (("t", t), ("h", x[0]), ("v", x[1]), ("climb", -m.vd_mps),
-                         ("thr", cmd.throttle), ("us", float(d.underspeed)),
-                         ("hrd", d.h_rate_dem_mps)):
+                         ("thr", cmd.throttle), ("us", d["underspeed"]),
+                         ("hrd", d["h_rate_dem_mps"]), ("hdem", d["h_dem_m"]),
+                         ("href", r.h_m), ("de", cmd.elevator_rad)):
             out[key].append(val)
         u = (max(-p.elevator_limit_rad, min(p.elevator_limit_rad, cmd.elevator_rad)),
              cmd.throttle)
-        x = rk4_step(x, u, t, dt_s, p, sc, 1.0, throttle_eff)
+        x = rk4_step(x, u, t, DT_S, p, sc, 1.0, throttle_eff)
         assert all(math.isfinite(v) for v in x) and 8.0 < x[1] < 60.0
     return out
 
@@ -210,151 +68,216 @@ def _level(v_mps: float, h_m: float = 100.0) -> list[float]:
     return [h_m, v_mps, 0.0, tr.alpha_rad, 0.0, tr.throttle, 0.0]
 
 
+# -- closed loop on the reference ODE ----------------------------------------------------------
 @pytest.mark.parametrize("config", ["default", "paper-exact"])
-def test_climbs_and_descends_within_the_rate_limits(config: str) -> None:
-    """An unshaped 60 m step up, then down: the climb-rate demand stays within TECS_CLMB_MAX /
-    TECS_SINK_MAX and the wing arrives.  With the flywing's tuned set the achieved climb and
-    sink rates stay within 15 % of the limits once the first 4 s are past (the demand's rate
-    jumps from 0 to the limit at the step, and the first second overshoots it: up to 5.0 and
-    −5.3 m/s, measured); ArduPlane's defaults overshoot them throughout the climb (the
-    feed-forward assumes that full throttle climbs at TECS_CLMB_MAX, and the flywing's
-    engine gives it several times that: docs/tecs.md), which is measured, not asserted."""
+def test_a_step_is_climbed_and_descended_within_the_rate_limits(config: str) -> None:
+    """An unshaped 40 m step up, then down: the height demand moves at TECS_CLMB_MAX /
+    TECS_SINK_MAX at most, and the wing arrives within 1 m and stays there."""
     cfg = tecs_ctl.with_params(tecs_ctl.config_named(config),
                                {"TECS_CLMB_MAX": 3.0, "TECS_SINK_MAX": 2.0})
-    up = _fly_ode(cfg, _level(25.0), ref(160.0, 25.0), 40.0)
+    up = _fly_ode(cfg, _level(25.0), ref(140.0, 25.0), 40.0)
     assert max(up["hrd"]) == pytest.approx(3.0) and min(up["hrd"]) >= -2.0
-    assert up["h"][-1] == pytest.approx(160.0, abs=3.0)
-    down = _fly_ode(cfg, _level(25.0, 160.0), ref(100.0, 25.0), 45.0)
+    dh = np.diff(up["hdem"])
+    assert dh.max() <= 3.0 * 0.02 * (1 + 1e-9) and dh.min() >= -2.0 * 0.02 * (1 + 1e-9)
+    tail = round(30.0 / DT_S)
+    assert max(abs(h - 140.0) for h in up["h"][tail:]) < 1.0
+    down = _fly_ode(cfg, _level(25.0, 140.0), ref(100.0, 25.0), 45.0)
     assert min(down["hrd"]) == pytest.approx(-2.0) and max(down["hrd"]) <= 3.0
-    assert down["h"][-1] == pytest.approx(100.0, abs=3.0)
-    if config == "default":
-        k0 = round(4.0 / 0.002)
-        assert max(up["climb"][k0:]) <= 3.0 * 1.15
-        assert min(down["climb"][k0:]) >= -2.0 * 1.15
-        assert up["climb"][round(10.0 / 0.002)] == pytest.approx(3.0, rel=0.02)  # at the limit
-        assert down["climb"][round(24.0 / 0.002)] == pytest.approx(-2.0, rel=0.02)
+    assert max(abs(h - 100.0) for h in down["h"][round(35.0 / DT_S):]) < 1.0
+
+
+def test_the_height_demand_follows_a_trajectory_where_upstream_lags_it() -> None:
+    """On a 2 m/s ramp, the demand is the reference itself and its rate the ramp's (flywing's
+    deviation); with it off, upstream's HDEM_TCONST first-order lag trails a ramp by
+    HDEM_TCONST·Ḣ (3 s · 2 m/s = 6 m) once settled, with the ramp's rate as its rate."""
+    cfg = tecs_ctl.config_named("paper-exact")
+    on = _fly_ode(cfg, _level(25.0), None, 30.0, ramp=(100.0, 2.0))
+    k = round(20.0 / DT_S)
+    assert on["hdem"][k] == pytest.approx(on["href"][k], abs=0.05)  # within 1 tick of 50 Hz
+    assert on["hrd"][k] == pytest.approx(2.0)
+    off = _fly_ode(replace(cfg, follow_trajectory=False), _level(25.0), None, 30.0,
+                   ramp=(100.0, 2.0))
+    tc = cfg.tecs.HDEM_TCONST
+    assert off["href"][k] - off["hdem"][k] == pytest.approx(tc * 2.0, rel=0.03)
+    assert off["hrd"][k] == pytest.approx(2.0, rel=0.03)
+
+
+def test_pitch_damping_damps_the_height_response() -> None:
+    """TECS_PTCH_DAMP is a damping term (the energy-balance rate error into the pitch demand):
+    raising it from 0.1 to 1 lowers the overshoot of a 10 m step.  A wrong sign on the term
+    makes it undamp instead."""
+    overshoot = []
+    for damp in (0.1, 1.0):
+        cfg = tecs_ctl.with_params(tecs_ctl.config_named("paper-exact"),
+                                   {"TECS_PTCH_DAMP": damp})
+        r = _fly_ode(cfg, _level(25.0), ref(110.0, 25.0), 25.0)
+        overshoot.append(max(r["h"]) - 110.0)
+    assert overshoot[1] < overshoot[0]
 
 
 def test_underspeed_gives_up_height_for_speed() -> None:
-    """Below 0.9·AIRSPEED_MIN with a weak engine (30 % of its thrust command, so that full
-    throttle cannot hold level flight and speed): underspeed protection sets full throttle
-    and flies the nose down — the wing loses height and regains airspeed above the
-    threshold, where a height-first law would stall."""
-    cfg = tecs_ctl.config_named("default")
-    x0 = _level(15.0)
+    """Below 0.9·ARSPD_FBW_MIN (here 24 m/s: below 21.6 m/s) with a weak engine (30 % of its
+    thrust command, so that full throttle cannot hold level flight and speed): underspeed
+    protection engages at full throttle, holds full throttle while set, and the pitch loop
+    flies speed only — the wing gives up height and regains airspeed above the threshold,
+    where a height-first law would stall."""
+    cfg = tecs_ctl.with_params(tecs_ctl.config_named("default"), {"ARSPD_FBW_MIN": 24.0})
+    x0 = _level(17.0)
     x0[5] = 1.0  # engine already at full throttle (its position), rising into the fault
     r = _fly_ode(cfg, x0, ref(100.0, 25.0), 20.0, throttle_eff=0.3)
     us = r["us"]
+    assert 1.0 in us
     first = us.index(1.0)
-    assert first * 0.002 < 1.0  # detected within a second
     assert all(thr == 1.0 for thr, flag in zip(r["thr"], us, strict=True) if flag)
-    assert min(r["h"]) < 100.0 - 5.0  # gave up height
-    assert max(r["v"][first:]) > 0.9 * cfg.tecs.tas_min_mps  # and got speed back
+    assert min(r["h"]) < 100.0 - 20.0  # gave up height
+    assert r["v"][-1] > 0.9 * 24.0 > max(r["v"][:first])  # and got speed back
+
+
+def test_commands_are_held_between_the_50_hz_updates() -> None:
+    """ArduPlane runs TECS and its pitch controller at 50 Hz: at flywing's 1 kHz tick the
+    elevator and throttle change only every 20th tick."""
+    cfg = tecs_ctl.config_named("default")
+    ctl = tecs_ctl.TecsController(params_for("book"), cfg, 0.001)
+    x = _level(25.0)
+    cmds = []
+    for k in range(200):
+        m = Measurement(k * 0.001, x[0] + 0.01 * k, x[1], x[2], x[3], x[4], x[5], x[6],
+                        theta_rad=x[3] + 0.0005 * k)
+        cmds.append(ctl.update(m, ref(105.0, 25.0))[0])
+    changes = [k for k in range(1, 200) if cmds[k] != cmds[k - 1]]
+    assert changes and all(k % 20 == 0 for k in changes)
 
 
 # -- the registered controller ----------------------------------------------------------------
-def test_registered_with_arduplane_names_and_defaults() -> None:
+def test_registered_with_arduplanes_names_ranges_and_defaults() -> None:
+    """The paper-exact configuration is ArduPilot's defaults but for the set-up values
+    (SETUP_*), and each parameter's range is ArduPilot's documented one."""
     spec = controllers.get("tecs")
-    assert "tecs" in controllers.names()
     ap = spec.param_values(spec.make_config("paper-exact"))
     for name, value in (("TECS_TIME_CONST", 5.0), ("TECS_THR_DAMP", 0.5),
                         ("TECS_INTEG_GAIN", 0.3), ("TECS_SPDWEIGHT", 1.0),
-                        ("TECS_CLMB_MAX", 5.0), ("TECS_SINK_MIN", 2.0),
-                        ("TECS_SINK_MAX", 5.0), ("TECS_VERT_ACC", 7.0),
-                        ("TECS_HGT_OMEGA", 3.0), ("TECS_SPD_OMEGA", 2.0),
-                        ("TECS_RLL2THR", 10.0), ("PTCH_RATE_P", 0.04), ("PTCH_RATE_I", 0.15),
-                        ("PTCH2SRV_TCONST", 0.5), ("TRIM_THROTTLE", 45.0),
-                        ("PTCH_LIM_MAX_DEG", 20.0), ("PTCH_LIM_MIN_DEG", -25.0)):
+                        ("TECS_PTCH_DAMP", 0.3), ("TECS_SINK_MAX", 5.0),
+                        ("TECS_VERT_ACC", 7.0), ("TECS_SPD_OMEGA", 2.0),
+                        ("TECS_HDEM_TCONST", 3.0), ("TECS_PITCH_MAX", 15.0),
+                        ("PTCH_RATE_P", 0.04), ("PTCH_RATE_I", 0.15), ("PTCH_RATE_FF", 0.345),
+                        ("PTCH_RATE_IMAX", 0.666), ("PTCH_RATE_FLTT", 3.0),
+                        ("PTCH_RATE_FLTD", 12.0), ("PTCH_RATE_SMAX", 150.0),
+                        ("PTCH2SRV_TCONST", 0.5), ("LIM_PITCH_MAX", 2000.0),
+                        ("LIM_PITCH_MIN", -2500.0), ("SCALING_SPEED", 15.0),
+                        ("THR_SLEWRATE", 100.0),
+                        # the set-up values of this airframe
+                        ("TECS_CLMB_MAX", 20.0), ("TECS_SINK_MIN", 10.0),
+                        ("ARSPD_FBW_MIN", 18.0), ("ARSPD_FBW_MAX", 35.0),
+                        ("TRIM_ARSPD_CM", 2500.0), ("THR_MIN", 0.0), ("THR_MAX", 100.0),
+                        ("TRIM_THROTTLE", tecs_ctl.TRIM_FROM_SOLVER)):
         assert ap[name] == pytest.approx(value), name
         assert spec.parameters.get(name).paper == pytest.approx(value), name
+    assert spec.parameters.get("TECS_TIME_CONST").range_text == "[3, 10]"
+    assert spec.parameters.get("PTCH2SRV_TCONST").range_text == "[0.4, 1]"
     for p in spec.parameters:  # the table's default column is the default configuration
         assert spec.param_values(spec.make_config("default"))[p.name] == pytest.approx(
             p.default, rel=1e-6), p.name
 
 
-def test_parameters_in_arduplane_units_and_refused_out_of_range() -> None:
+@pytest.mark.parametrize("drag", ["book", "printed"])
+def test_cruise_throttle_and_elevator_trim_come_from_the_trim_solver(drag: str) -> None:
+    """TRIM_THROTTLE (unset) and the elevator's servo trim are level flight at TRIM_ARSPD_CM
+    on the mission's model; an explicit TRIM_THROTTLE wins."""
+    p = params_for(drag)  # type: ignore[arg-type]
+    tr = trim(p, 25.0)
+    ctl = tecs_ctl.TecsController(p, tecs_ctl.config_named("default"), 0.001)
+    assert ctl.trim_throttle_pct == pytest.approx(100.0 * tr.throttle, abs=0.05)
+    assert ctl.elevator_trim_rad == pytest.approx(tr.elevator_rad, abs=1e-9)
+    set_ = tecs_ctl.TecsController(p, tecs_ctl.with_params(tecs_ctl.config_named("default"),
+                                                           {"TRIM_THROTTLE": 40.0}), 0.001)
+    assert set_.trim_throttle_pct == 40.0
+
+
+def test_the_set_up_throttle_range_leaves_room_for_the_paper_throttle_fault() -> None:
+    """THR_MAX is what level flight at 25 m/s needs after the paper's 20 % throttle fault,
+    with margin; the climb and sink rates of that range exceed ArduPilot's largest
+    TECS_CLMB_MAX and TECS_SINK_MIN, which are therefore set at those bounds
+    (docs/tecs.md "Set-up")."""
+    p = params_for("printed")
+    level = trim(p, 25.0)
+    assert level.throttle / 0.8 < 0.01 * tecs_ctl.SETUP_PLANE["THR_MAX"] - 0.25
+    # energy rate at level-flight drag, in climb-rate terms, at THR_MAX and at THR_MIN
+    from autopilot.model.dynamics import thrust_n
+
+    drag_n = thrust_n(p, 25.0, level.throttle, p.rho_kgm3) * math.cos(level.alpha_rad)
+    w = p.mass_kg * p.g_mps2
+    climb = 25.0 * (thrust_n(p, 25.0, 1.0, p.rho_kgm3) - drag_n) / w
+    sink = 25.0 * (drag_n - thrust_n(p, 25.0, 0.0, p.rho_kgm3)) / w
+    assert climb > tecs_ctl.TECS_PARAMS.get("TECS_CLMB_MAX").hi == tecs_ctl.SETUP_TECS["CLMB_MAX"]
+    assert sink > tecs_ctl.TECS_PARAMS.get("TECS_SINK_MIN").hi == tecs_ctl.SETUP_TECS["SINK_MIN"]
+
+
+def test_parameters_are_refused_out_of_range_with_their_range() -> None:
     spec = controllers.get("tecs")
     cfg = spec.make_config("default", {"TRIM_THROTTLE": 40.0, "TECS_PITCH_MAX": 12.0})
-    assert cfg.tecs.trim_throttle == pytest.approx(0.40)
-    assert cfg.tecs.pitch_max_rad == pytest.approx(math.radians(12.0))
-    back = spec.with_params(cfg, {"TECS_PITCH_MAX": 0.0})  # 0: PTCH_LIM_MAX_DEG applies
-    assert back.tecs.pitch_max_rad == pytest.approx(math.radians(back.ptch_lim_max_deg))
+    assert cfg.trim_throttle_pct == 40.0 and cfg.tecs.PITCH_MAX == 12.0
     with pytest.raises(ValueError, match=r"TECS_TIME_CONST must be in \[3, 10\] s, got 1"):
         spec.make_config("default", {"TECS_TIME_CONST": 1.0})
     with pytest.raises(ValueError, match="TECS_SPDWEIGHT must be in"):
         spec.make_config("default", {"TECS_SPDWEIGHT": 3.0})
-    with pytest.raises(ValueError, match="tas_min < tas_max"):
-        spec.make_config("default", {"AIRSPEED_MIN": 40.0})
+    with pytest.raises(ValueError, match=r"ARSPD_FBW_MAX = 35\.0 is below ARSPD_FBW_MIN"):
+        spec.make_config("default", {"ARSPD_FBW_MIN": 40.0})
+    # upstream's own default passes where its documented range excludes it
+    assert spec.make_config("default", {"PTCH_RATE_D": 0.0}).pitch.RATE_D == 0.0
 
 
 @pytest.mark.parametrize(("field", "value"), [("h_m", math.nan), ("q_radps", math.inf),
                                               ("v_mps", 0.0), ("v_mps", -1.0)])
 def test_a_bad_measurement_holds_the_last_command(field: str, value: float) -> None:
     """A non-finite value, or an airspeed that is not > 0 (the energies divide by it), holds
-    the last command."""
+    the last command and leaves the law's state as it was."""
     ctl = tecs_ctl.TecsController(params_for("book"), tecs_ctl.config_named("default"), 0.001)
     x = _level(25.0)
     m = Measurement(0.0, x[0], x[1], x[2], x[3], x[4], x[5], x[6], theta_rad=x[3])
     good, d = ctl.update(m, ref(100.0, 25.0))
     assert not d.bad_measurement
+    before = ctl.law.st.copy()
     bad, d = ctl.update(replace(m, t_s=0.001, **{field: value}), ref(100.0, 25.0))
     assert d.bad_measurement and bad == good
+    assert np.array_equal(before, ctl.law.st, equal_nan=True)
 
 
 def test_ground_station_parameters_reach_the_flying_law() -> None:
-    """PARAM_VALUE lists ArduPlane's names; a PARAM_SET in range is flown from the next tick,
-    one out of range is refused with its range and the old value kept."""
-    from pathlib import Path
-
+    """PARAM_VALUE lists ArduPilot's names; a PARAM_SET in range is flown from the next tick
+    (the law's own vector, which a burst flies, changes in place), one out of range is refused
+    with its range and the old value kept."""
     from autopilot.app.serve import FlightVehicle
     from autopilot.flight.loop import Flight
     from autopilot.mission.mission import load_mission
 
-    mission = load_mission(Path(__file__).resolve().parents[1] / "missions" / "calm_steps.toml")
+    mission = load_mission(REPO / "missions" / "calm_steps.toml")
     fl = Flight(replace(mission, duration_s=0.1), "tecs")
     veh = FlightVehicle(fl)
     names = [p.name for p in veh.params()]
     assert "TECS_TIME_CONST" in names and "PTCH_RATE_P" in names and "ENV_SPD_MIN" in names
+    law = fl.autopilot.controller.law  # type: ignore[attr-defined]
+    vec = law.prm
     assert veh.set_param("TECS_TIME_CONST", 7.0).accepted
-    assert fl.autopilot.controller.law.core.gains.time_const_s == 7.0  # type: ignore[attr-defined]
+    from autopilot.tick.ap_tecs import P_TC
+
+    assert law.prm is vec and vec[P_TC] == 7.0
     res = veh.set_param("TECS_TIME_CONST", 50.0)
     assert not res.accepted and "TECS_TIME_CONST must be in [3, 10] s, got 50" in res.reason
-    assert fl.config.tecs.time_const_s == 7.0
+    assert fl.config.tecs.TIME_CONST == 7.0 and vec[P_TC] == 7.0
     for _ in range(20):
         fl.step()
     assert fl.diverged is None
 
 
-def test_flies_through_the_cli_with_its_own_columns(tmp_path: object) -> None:
-    from pathlib import Path
-
+def test_flies_through_the_cli_with_its_own_columns(tmp_path: Path) -> None:
     from autopilot.app.cli import main
 
-    out = Path(str(tmp_path)) / "run"
-    mission = Path(__file__).resolve().parents[1] / "missions" / "tecs_tuning.toml"
+    out = tmp_path / "run"
+    mission = REPO / "missions" / "tecs_tuning.toml"
     assert main(["fly", str(mission), "--controller", "tecs", "--out", str(out),
                  "--no-plots", "--log-rate", "10"]) == 0
     lines = (out / "tecs" / "timeseries.csv").read_text(encoding="utf-8").splitlines()
     header = lines[0].split(",")
     assert "tecs_pitch_dem_rad" in header and "tecs_underspeed" in header
     assert "s_h" not in header and "d_h_hat" not in header
-
-
-def test_the_tuned_set_beats_arduplanes_defaults_on_the_tuning_mission() -> None:
-    """tools/tune_tecs.py's cost J (tracking and control activity) of the default (tuned)
-    configuration is lower than that of ArduPlane's defaults with the flywing's cruise
-    throttle, the optimiser's start, on the mission it was tuned on."""
-    import sys
-    from pathlib import Path
-
-    repo = Path(__file__).resolve().parents[1]
-    sys.path.insert(0, str(repo / "tools"))
-    import tune_tecs
-
-    mission = load_mission(repo / "missions" / "tecs_tuning.toml")
-    spec = controllers.get("tecs")
-    tuned = spec.param_values(spec.make_config("default"))
-    j_tuned, _ = tune_tecs.cost(mission, {n: tuned[n] for n, _, _ in tune_tecs.TUNED}
-                                | {"TRIM_THROTTLE": tuned["TRIM_THROTTLE"]})
-    j_start, _ = tune_tecs.cost(mission, {"TRIM_THROTTLE": tune_tecs.TRIM_THROTTLE_PCT})
-    assert j_tuned < 0.8 * j_start
+    assert len(tick.DIAGNOSTICS) == sum(h.startswith("tecs_") for h in header)

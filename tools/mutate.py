@@ -50,7 +50,7 @@ TARGETS: dict[str, tuple[str, ...]] = {
     "autopilot/tick/kernel.py": ("tests/test_laws.py", "tests/test_hsmo.py", "tests/test_eso.py",
                                  "tests/test_lateral.py", "tests/test_kernel.py",
                                  "tests/test_scheme.py", "tests/test_reference.py"),
-    "autopilot/tick/tecs.py": ("tests/test_tecs_pitch.py", "tests/test_tecs.py"),
+    "autopilot/tick/tecs.py": ("tests/test_tecs.py", "tests/test_ap_tecs.py"),
     "autopilot/tick/plant_terms.py": ("tests/test_plant_terms.py", "tests/test_sim_loop.py"),
     "autopilot/tick/wind.py": ("tests/test_plant_terms.py", "tests/test_sim_loop.py"),
     "autopilot/tick/metrics.py": ("tests/test_plant_terms.py", "tests/test_metrics.py"),

@@ -1,22 +1,26 @@
 """Tune TECS for the flywing on its tuning mission (missions/tecs_tuning.toml), reproducibly.
 
-    python tools/tune_tecs.py [--maxfev N] [--mission PATH]
+    python tools/tune_tecs.py [--starts N] [--maxfev N] [--jobs N] [--mission PATH]
 
-Starts from ArduPlane's defaults (``paper-exact`` of ``tecs``) with TRIM_THROTTLE set to the
-flywing's measured cruise throttle, and minimises, with scipy's bounded Powell method over
-the parameters in :data:`TUNED` (each mapped to [0, 1] within its bounds),
+A multi-start search within ArduPilot's documented ranges: from ArduPilot's defaults (the
+``paper-exact`` configuration of ``tecs``, set up for the flywing) and from ``N − 1`` more
+starts drawn uniformly in the ranges (seeded, so the same command draws the same starts),
+scipy's bounded Powell method minimises, over the parameters in :data:`TUNED` (each mapped
+to [0, 1] within its range),
 
-    J = RMS(e_h)/1 m + RMS(e_v)/0.5 m/s + 0.05·RMS(δė)/(1 rad/s) + 0.05·RMS(δṫ)/(1 /s)
+    J = RMS(e_h)/1 m + RMS(e_v)/0.5 m/s + 0.1·TV(δe)/T/(1 rad/s) + 0.1·TV(δt)/T/(1 /s)
         (+ 100 if the flight diverges)
 
-over the whole flight, the command rates taken over 20 ms (TECS's update period) so that a
-held command is not counted as a jump.  Every flight is deterministic (JSBSim, no noise):
-the same command prints the same result.  The evaluation missions are never flown here.
-Prints each evaluation and, at the end, the best flight's values (to paste into
-``autopilot/controllers/tecs/registry.py``, TUNED_TECS / TUNED_PITCH) and the cost of the start and
-of the best.  ``--maxfev`` bounds the optimiser's flights (one more is flown at the start);
-the sequence of flights does not depend on it, so a shorter run's result is the best of the
-first flights of a longer one.
+over the whole flight: the tracking the evaluation reports, and control activity as it
+reports it (the total variation of each command, here per second of flight).  Each start
+runs until Powell's own tolerances stop it (xtol 0.01 of the range, ftol 1e-4) or
+``--maxfev`` flights.  The set-up values (throttle range, TECS_CLMB_MAX, TECS_SINK_MIN,
+airspeeds, trims) are measured, not tuned (docs/tecs.md "Set-up").
+
+Every flight is deterministic (JSBSim, and the mission's seeded turbulence and sensor
+noise): the same command prints the same result.  The evaluation missions are never flown
+here.  Prints each start's result and at the end the best values (to paste into
+``autopilot/controllers/tecs/registry.py``, TUNED) with the parameters that ended at a bound.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -34,109 +39,107 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from autopilot.controllers.tecs import registry as tecs  # noqa: E402
-from autopilot.flight.loop import Flight  # noqa: E402
 from autopilot.mission.mission import Mission, load_mission  # noqa: E402
 from autopilot.output.runner import fly  # noqa: E402
 
 MISSION = REPO / "missions" / "tecs_tuning.toml"
-#: The flywing's cruise throttle (book drag, level at 25 m/s: autopilot.model.dynamics.trim),
-#: as an ArduPlane user measures and sets TRIM_THROTTLE before tuning.
-TRIM_THROTTLE_PCT = 33.4
-#: (parameter, lower bound, upper bound): the values tuned (ArduPlane units).
-TUNED: tuple[tuple[str, float, float], ...] = (
-    ("TECS_TIME_CONST", 3.0, 10.0),
-    ("TECS_THR_DAMP", 0.1, 1.0),
-    ("TECS_INTEG_GAIN", 0.0, 0.5),
-    ("TECS_PTCH_DAMP", 0.0, 1.0),
-    ("TECS_SINK_MIN", 0.5, 20.0),
-    ("PTCH_RATE_P", 0.0, 2.0),
-    ("PTCH_RATE_I", 0.0, 2.0),
-    ("PTCH_RATE_FF", 0.0, 2.0),
-    ("PTCH2SRV_TCONST", 0.2, 1.5),
+#: The parameters tuned: the gains of the energy loops and the pitch controller, each within
+#: ArduPilot's documented range (autopilot.tick.ap_tecs.TECS_RANGES, ap_pitch.PITCH_RANGES).
+TUNED: tuple[str, ...] = (
+    "TECS_TIME_CONST", "TECS_THR_DAMP", "TECS_INTEG_GAIN", "TECS_PTCH_DAMP", "TECS_SPDWEIGHT",
+    "TECS_VERT_ACC", "PTCH_RATE_P", "PTCH_RATE_I", "PTCH_RATE_D", "PTCH_RATE_FF",
+    "PTCH2SRV_TCONST",
 )
-RATE_WINDOW_S = 0.02
+W_ACTIVITY = 0.1
 
 
-class _Activity:
-    """RMS of the elevator and throttle command rates over RATE_WINDOW_S, fed every tick."""
-
-    def __init__(self, dt_s: float) -> None:
-        self.lag = max(1, round(RATE_WINDOW_S / dt_s))
-        self.window_s = self.lag * dt_s
-        self.de: list[float] = []
-        self.dt: list[float] = []
-
-    def __call__(self, fl: Flight) -> None:
-        self.de.append(fl.command.elevator_rad)
-        self.dt.append(fl.command.throttle)
-
-    def rms(self) -> tuple[float, float]:
-        de, dt = np.array(self.de), np.array(self.dt)
-        if de.size <= self.lag:
-            return 0.0, 0.0
-        rde = (de[self.lag:] - de[:-self.lag]) / self.window_s
-        rdt = (dt[self.lag:] - dt[:-self.lag]) / self.window_s
-        return float(np.sqrt(np.mean(rde**2))), float(np.sqrt(np.mean(rdt**2)))
+def bounds(name: str) -> tuple[float, float]:
+    """ArduPilot's documented range of ``name``."""
+    p = tecs.TECS_PARAMS.get(name)
+    return p.lo, p.hi
 
 
 def cost(mission: Mission, values: dict[str, float]) -> tuple[float, dict[str, float]]:
-    """J of one flight of ``mission``: ArduPlane's defaults with ``values`` applied."""
+    """J of one flight of ``mission``: the paper-exact configuration with ``values``."""
     cfg = tecs.with_params(tecs.config_named("paper-exact"), values)
-    act = _Activity(mission.dt_s)
-    r = fly(mission, "tecs", config=cfg, log_rate_hz=1.0, keep_rows=False, on_tick=act)
-    assert r.metrics is not None
-    w = r.metrics.window(mission.score_from_s)
-    rde, rdt = act.rms()
-    j = w.e_h_rms_m / 1.0 + w.e_v_rms_mps / 0.5 + 0.05 * rde + 0.05 * rdt
+    r = fly(mission, "tecs", config=cfg, log_rate_hz=1.0, keep_rows=False)
+    met = r.metrics
+    assert met is not None
+    w = met.window(mission.score_from_s)
+    t = max(r.sim_time_s, 1e-9)
+    ae, at = met.tv_elevator_rad / t, met.tv_throttle / t
+    j = w.e_h_rms_m / 1.0 + w.e_v_rms_mps / 0.5 + W_ACTIVITY * (ae + at)
     if r.diverged or not math.isfinite(j):
         j = 100.0 + (0.0 if not math.isfinite(j) else j)
-    return j, {"e_h_rms_m": w.e_h_rms_m, "e_v_rms_mps": w.e_v_rms_mps, "de_rate_rms": rde,
-               "dt_rate_rms": rdt, "diverged": float(r.diverged)}
+    return j, {"e_h_rms_m": w.e_h_rms_m, "e_v_rms_mps": w.e_v_rms_mps, "de_tv_ps": ae,
+               "dt_tv_ps": at, "diverged": float(bool(r.diverged)),
+               "saturated_s": r.saturated_s}
+
+
+def _values(x: np.ndarray) -> dict[str, float]:
+    out = {}
+    for name, xi in zip(TUNED, np.clip(x, 0.0, 1.0), strict=True):
+        lo, hi = bounds(name)
+        out[name] = round(float(lo + xi * (hi - lo)), 4)
+    return out
+
+
+def run_start(args: tuple[int, list[float], str, int]) -> dict[str, Any]:
+    """One Powell search from ``x0`` (in [0, 1]ⁿ): its best flight."""
+    index, x0, mission_path, maxfev = args
+    mission = load_mission(Path(mission_path))
+    best: dict[str, Any] = {"j": math.inf}
+    n = 0
+
+    def objective(x: np.ndarray) -> float:
+        nonlocal n
+        n += 1
+        vals = _values(x)
+        j, parts = cost(mission, vals)
+        if j < best["j"]:
+            best.update(j=j, values=vals, parts=parts)
+        print(f"[start {index}] {n:4d} J={j:8.4f} e_h={parts['e_h_rms_m']:.3f} "
+              f"e_v={parts['e_v_rms_mps']:.3f}", flush=True)
+        return j
+
+    j0 = objective(np.array(x0))
+    res = minimize(objective, np.array(x0), method="Powell", bounds=[(0.0, 1.0)] * len(TUNED),
+                   options={"maxfev": maxfev, "xtol": 0.01, "ftol": 1e-4})
+    best.update(start=index, j_start=j0, flights=n, converged=bool(res.success),
+                message=str(res.message))
+    return best
 
 
 def main() -> int:
-    """Run the optimisation and print the tuned set."""
+    """Run the search and print the tuned set."""
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--maxfev", type=int, default=120, help="flights at most (default 120)")
+    ap.add_argument("--starts", type=int, default=4, help="starts (default 4: ArduPilot's "
+                    "defaults and 3 random)")
+    ap.add_argument("--maxfev", type=int, default=400, help="flights per start at most")
+    ap.add_argument("--jobs", type=int, default=2, help="starts searched at once")
     ap.add_argument("--mission", type=Path, default=MISSION)
     args = ap.parse_args()
-    mission = load_mission(args.mission)
-    start = tecs.param_values(tecs.config_named("paper-exact"))
-    start["TRIM_THROTTLE"] = TRIM_THROTTLE_PCT
-    lo = np.array([b[1] for b in TUNED])
-    hi = np.array([b[2] for b in TUNED])
-    x0 = np.array([(start[n] - a) / (b - a) for (n, a, b) in TUNED])
-    n_eval = 0
-    best: list[Any] = [math.inf, {}, {}]  # J, values, parts of the best flight so far
-
-    def values_of(x: np.ndarray) -> dict[str, float]:
-        v = lo + np.clip(x, 0.0, 1.0) * (hi - lo)
-        return {"TRIM_THROTTLE": TRIM_THROTTLE_PCT,
-                **{n: round(float(val), 4) for (n, _, _), val in zip(TUNED, v, strict=True)}}
-
-    def objective(x: np.ndarray) -> float:
-        nonlocal n_eval
-        n_eval += 1
-        vals = values_of(x)
-        j, parts = cost(mission, vals)
-        if j < best[0]:
-            best[:] = [j, vals, parts]
-        print(f"{n_eval:4d} J={j:9.4f} e_h={parts['e_h_rms_m']:.3f} m "
-              f"e_v={parts['e_v_rms_mps']:.3f} m/s δė={parts['de_rate_rms']:.3f} "
-              f"δṫ={parts['dt_rate_rms']:.3f} "
-              + " ".join(f"{n}={vals[n]:g}" for n, _, _ in TUNED), flush=True)
-        return j
-
-    j0 = objective(x0)
-    minimize(objective, x0, method="Powell", bounds=[(0.0, 1.0)] * len(TUNED),
-             options={"maxfev": args.maxfev, "xtol": 0.02, "ftol": 1e-3})
-    j1, vals, parts = best
-    print(f"\nstart (ArduPlane defaults, TRIM_THROTTLE {TRIM_THROTTLE_PCT} %): J = {j0:.4f}")
-    print(f"best of {n_eval} flights: J = {j1:.4f}  ({parts})")
-    print("tuned values:")
-    for n, v in vals.items():
-        print(f"  {n} = {v:g}")
+    start_vals = tecs.param_values(tecs.config_named("paper-exact"))
+    x_default = [(start_vals[n] - bounds(n)[0]) / (bounds(n)[1] - bounds(n)[0]) for n in TUNED]
+    x_default = [min(1.0, max(0.0, x)) for x in x_default]  # (upstream defaults off-range)
+    rng = np.random.default_rng(27)
+    starts = [x_default] + [list(rng.uniform(0.0, 1.0, len(TUNED)))
+                            for _ in range(args.starts - 1)]
+    tasks = [(i, x, str(args.mission), args.maxfev) for i, x in enumerate(starts)]
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        results = list(pool.map(run_start, tasks))
+    for r in results:
+        print(f"start {r['start']}: J {r['j_start']:.4f} -> {r['j']:.4f} in {r['flights']} "
+              f"flights ({r['message']}); {r['parts']}")
+    best = min(results, key=lambda r: r["j"])
+    print(f"\nbest: start {best['start']}, J = {best['j']:.4f}  ({best['parts']})")
+    print("tuned values (TUNED):")
+    for name, v in best["values"].items():
+        lo, hi = bounds(name)
+        at = " (at its lower bound)" if v <= lo + 1e-3 * (hi - lo) else (
+            " (at its upper bound)" if v >= hi - 1e-3 * (hi - lo) else "")
+        print(f"  {name} = {v:g}{at}")
     return 0
 
 

@@ -41,6 +41,7 @@ from autopilot.mission.mission import Mission
 from autopilot.model.params import params_for
 from autopilot.tick import kernel
 from autopilot.tick import step as burst
+from autopilot.tick import tecs as tecs_tick
 from autopilot.tick.estimator import SENSOR_COLUMNS, sensor_row
 from autopilot.tick.kernel import lateral_law
 from autopilot.tick.metrics import C_GUARD, C_LONGEST, C_SAT, count_tick
@@ -406,7 +407,7 @@ class Flight:
         assert isinstance(b, _Burst)
         sim = self.sim
         sim.apply_scenario()
-        n = max(1, min(n, b.ticks_before_scenario_change(sim), b.law_ticks()))
+        n = max(1, min(n, b.ticks_before_scenario_change(sim)))
         k0 = sim.k
         b.load(self)
         done = b.fly(n, k0, self.autopilot._lateral_vec, log_every)
@@ -429,12 +430,10 @@ class Flight:
         return True
 
     def bursts_make_rows(self) -> bool:
-        """Whether this flight's bursts make its logged rows (a paper scheme's do; TECS's
-        diagnostics are not in a burst's arrays: its rows are made in Python, a burst ending
-        at each)."""
+        """Whether this flight's bursts make its logged rows (every flight that flies bursts:
+        the paper's schemes and TECS)."""
         self.burst_reason()  # (makes the burst's arrays, or says why there are none)
-        b = self._burst
-        return isinstance(b, _Burst) and b.makes_rows
+        return isinstance(self._burst, _Burst)
 
     def burst_rows(self) -> Any:
         """The rows the last :meth:`step_burst` made (an array, rows × columns)."""
@@ -677,17 +676,16 @@ class _Burst:
     def __init__(self, fl: Flight, handles: cxx.CxxHandles) -> None:
         self.h = handles
         ctl = self.controller = fl.autopilot.controller  # for_flight checked its type
-        #: A paper scheme's compiled law, or TECS's (its pitch loop flown in bursts, between
-        #: two ticks of its energy loops).
+        #: A paper scheme's compiled law, or TECS's: either flown on its own vectors, in place.
         self.scheme = ctl if type(ctl) is Scheme else None
         self.tecs = ctl.law if isinstance(ctl, TecsController) else None
         if self.scheme is not None:
             self.law, self.st, self.prm, self.out = (
                 burst.LAW_SCHEME, self.scheme._st, self.scheme._prm, self.scheme._out)
         else:
-            self.law, self.st, self.prm, self.out = (
-                burst.LAW_TECS_PITCH, np.zeros(burst.PS_SIZE), np.zeros(burst.PL_SIZE),
-                np.zeros(kernel.OUT_SIZE))
+            tecs = self.tecs
+            assert tecs is not None
+            self.law, self.st, self.prm, self.out = burst.LAW_TECS, tecs.st, tecs.prm, tecs.out
         self.dt = fl.dt_s
         self.wind = fl.sim.scenario.vec  # the scenario's own terms, flown in place
         # the plant's own arrays: a burst measures into them in place
@@ -717,10 +715,10 @@ class _Burst:
         n_cols = len(fl.schema)
         self.rows = np.zeros((0, n_cols))
         self.pend = np.zeros(n_cols)
-        #: Rows are made in a burst of a scheme only (its diagnostics are in its outputs).
-        self.makes_rows = self.scheme is not None
-        self.diag_idx = np.array([kernel.SCHEME_OUT[s.name] for s in fl.spec.signals]
-                                 if self.makes_rows else [], dtype=np.int64)
+        #: A row's diagnostics: a scheme's are in its outputs, TECS's in its state.
+        self.diag_idx = (np.array([kernel.SCHEME_OUT[s.name] for s in fl.spec.signals],
+                                  dtype=np.int64)
+                         if self.scheme is not None else tecs_tick.DIAG_INDEX)
         self.rc = np.zeros(burst.RC_SIZE)
         #: The flight's reference, sampled in a burst on its own state, with the shaper's
         #: discretisation for the flight's dt.
@@ -731,19 +729,10 @@ class _Burst:
         """'' when the law can fly the next tick in a burst, else why not."""
         if fl.autopilot.controller is not self.controller:
             return "the controller changed"
-        sch, law = self.scheme, self.tecs
-        if sch is not None:
-            if not sch._initialised or sch.bank_model:
-                return "the controller is starting its observers or models the bank"
-        elif law is not None and (not law.core.started or law.k % law.every == 0):
-            return "TECS's energy loops run this tick (in Python)"
+        sch = self.scheme
+        if sch is not None and (not sch._initialised or sch.bank_model):
+            return "the controller is starting its observers or models the bank"
         return ""
-
-    def law_ticks(self) -> int:
-        """How many ticks from now the law can fly in one burst (TECS: until the next tick of
-        its energy loops)."""
-        law = self.tecs
-        return 1 << 62 if law is None else law.every - law.k % law.every
 
     def ticks_before_scenario_change(self, sim: Simulation) -> int:
         """How many ticks from now (this one included) come before the next scheduled fault,
@@ -778,15 +767,6 @@ class _Burst:
         rc[burst.RC_MODE] = NAV_MODES.index(fl.navigator.mode)
         rc[burst.RC_HAS_SENS] = 1.0 if len(self.ss) else 0.0
         fl.navigator.sync()  # (the navigator's vector, flown in place)
-        law = self.tecs
-        if law is not None:
-            p, g, core = law.pitch, law.pitch.gains, law.core
-            self.st[:] = (p.integ, math.nan if p.err_last is None else p.err_last, p.q_dem,
-                          1.0 if p.saturated else 0.0, law.k)
-            self.prm[:] = (g.tconst_s, g.roll_ff, g.scaling_speed_mps, g.rate_p, g.rate_i,
-                           g.rate_d, g.rate_ff, g.rate_imax, p.limit, p.trim, p.dt_s,
-                           core.pitch_dem, core.throttle_dem,
-                           1.0 if law.throttle_at_limit() else 0.0)
 
     def fly(self, n: int, k0: int, lateral_vec: Any, log_every: int) -> int:
         """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains' vector, rows at
@@ -804,7 +784,7 @@ class _Burst:
             n, h.fns, h.fdm, h.measured, h.commands, h.wind, k0, self.dt, self.wind, self.raw,
             self.m, self.m_prev, self.vfilt, self.st, self.save, self.prm, self.out,
             lateral_vec, self.lat, self.td, self.counters, self.env, self.rec,
-            log_every if self.makes_rows else 0, self.rows, self.pend, self.diag_idx, self.rc,
+            log_every, self.rows, self.pend, self.diag_idx, self.rc,
             self.law, ref.state, ref.sched_h, ref.sched_v, phi_h, g_h, phi_v, g_v,
             self.nav.vec, self.score.vec, self.ss, block, draws, self.faults, self.fr, self.est,
             self.mest))
@@ -822,13 +802,7 @@ class _Burst:
         else:
             law = self.tecs
             assert law is not None
-            p, x = law.pitch, self.st.tolist()
-            p.integ, p.q_dem, p.saturated = x[burst.PS_INTEG], x[burst.PS_Q_DEM], bool(
-                x[burst.PS_SATURATED])
-            e = x[burst.PS_ERR_LAST]
-            p.err_last = None if math.isnan(e) else e
-            law.k = int(x[burst.PS_K])
-            lon = law.last = Command(float(self.out[burst.O_DE]), law.core.throttle_dem)
+            lon = law.last = Command(float(self.out[burst.O_DE]), float(self.out[burst.O_DT]))
             fl.diag = law.diagnostics()
         a, r = float(self.lat[2]), float(self.lat[3])
         fl.autopilot._last_lateral = (a, r)

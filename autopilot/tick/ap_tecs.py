@@ -170,6 +170,7 @@ P = Layout("ap_tecs params", (
     ("glider_only", 1), ("pitch_max_rad", 1), ("pitch_min_rad", 1), ("thr_max", 1),
     ("thr_min", 1), ("thr_cruise", 1), ("thr_slewrate", 1), ("airspeed_min", 1),
     ("airspeed_max", 1), ("airspeed_cruise", 1), ("stall_prevention", 1), ("gliding", 1),
+    ("follow_trajectory", 1),
 ))
 P_CLMB, P_SINK_MIN, P_TC, P_THR_DAMP, P_IGAIN = (P["clmb_max"], P["sink_min"],
                                                  P["time_const"], P["thr_damp"],
@@ -186,6 +187,7 @@ P_PMAX, P_PMIN, P_THR_MAX, P_THR_MIN, P_THR_CRUISE, P_SLEW = (
 P_AMIN, P_AMAX, P_ACRUISE, P_STALL, P_GLIDING = (P["airspeed_min"], P["airspeed_max"],
                                                  P["airspeed_cruise"], P["stall_prevention"],
                                                  P["gliding"])
+P_FOLLOW = P["follow_trajectory"]
 
 
 def resolved_pitch_limits_deg(tecs: TecsParams, plane: PlaneParams) -> tuple[float, float]:
@@ -198,8 +200,15 @@ def resolved_pitch_limits_deg(tecs: TecsParams, plane: PlaneParams) -> tuple[flo
     return max(pmax, pmin), pmin
 
 
-def pack_params(tecs: TecsParams | None = None, plane: PlaneParams | None = None) -> Vec:
-    """The :data:`P` vector of ``tecs`` and ``plane`` (defaults: upstream's), in SI."""
+def pack_params(tecs: TecsParams | None = None, plane: PlaneParams | None = None,
+                follow_trajectory: bool = False) -> Vec:
+    """The :data:`P` vector of ``tecs`` and ``plane`` (defaults: upstream's), in SI.
+
+    ``follow_trajectory`` is flywing's one deviation in the height demand (docs/tecs.md):
+    when the caller gives the demand's own rate (``hgt_dem_in_rate``, a trajectory's), the
+    height demand is the rate-limited input itself and its rate that rate, within the same
+    limits, instead of upstream's HDEM_TCONST lag of the input (which trails a ramp by
+    HDEM_TCONST·Ḣ)."""
     t = tecs or TecsParams()
     a = plane or PlaneParams()
     pmax_deg, pmin_deg = resolved_pitch_limits_deg(t, a)
@@ -216,7 +225,8 @@ def pack_params(tecs: TecsParams | None = None, plane: PlaneParams | None = None
         thr_max=thr_max, thr_min=thr_min, thr_cruise=a.TRIM_THROTTLE * 0.01,
         thr_slewrate=a.THR_SLEWRATE, airspeed_min=a.ARSPD_FBW_MIN,
         airspeed_max=a.ARSPD_FBW_MAX, airspeed_cruise=a.TRIM_ARSPD_CM * 0.01,
-        stall_prevention=a.STALL_PREVENTION, gliding=float(a.THR_MAX == 0.0))
+        stall_prevention=a.STALL_PREVENTION, gliding=float(a.THR_MAX == 0.0),
+        follow_trajectory=1.0 if follow_trajectory else 0.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -231,6 +241,7 @@ S = Layout("ap_tecs state", (
     ("tas_max", 1), ("tas_min", 1), ("tas_dem", 1), ("eas_dem", 1), ("tas_dem_adj", 1),
     ("tas_rate_dem", 1), ("tas_rate_dem_lpf", 1), ("load_factor", 1),
     ("hgt_dem_in_raw", 1), ("hgt_dem_in", 1), ("hgt_dem_in_prev", 1), ("hgt_dem_rate_ltd", 1),
+    ("hgt_dem_in_rate", 1),
     ("hgt_dem_lpf", 1), ("hgt_dem", 1), ("hgt_dem_prev", 1), ("hgt_rate_dem", 1),
     ("max_climb_scaler", 1), ("max_sink_scaler", 1), ("climb_rate_limit", 1),
     ("sink_rate_limit", 1), ("stedot_max", 1), ("stedot_min", 1),
@@ -258,6 +269,7 @@ S_HIN_RAW, S_HIN, S_HIN_PREV, S_HRL, S_HLPF = (S["hgt_dem_in_raw"], S["hgt_dem_i
                                                S["hgt_dem_in_prev"], S["hgt_dem_rate_ltd"],
                                                S["hgt_dem_lpf"])
 S_HDEM, S_HDEM_PREV, S_HRATE = S["hgt_dem"], S["hgt_dem_prev"], S["hgt_rate_dem"]
+S_HIN_RATE = S["hgt_dem_in_rate"]
 S_CLIMB_SC, S_SINK_SC, S_CLIMB_LIM, S_SINK_LIM = (S["max_climb_scaler"], S["max_sink_scaler"],
                                                   S["climb_rate_limit"], S["sink_rate_limit"])
 S_STEDOT_MAX, S_STEDOT_MIN = S["stedot_max"], S["stedot_min"]
@@ -288,6 +300,7 @@ def new_state() -> Vec:
     s[S_NEED_RESET] = 1.0
     s[S_CLIMB_SC] = 1.0
     s[S_SINK_SC] = 1.0
+    s[S_HIN_RATE] = math.nan
     return s
 
 
@@ -446,18 +459,29 @@ def _ap_update_height_demand(p: Vec, s: Vec) -> None:
     dt = s[S_DT]
     s[S_CLIMB_LIM] = p[P_CLMB] * s[S_CLIMB_SC]
     s[S_SINK_LIM] = p[P_SINK_MAX] * s[S_SINK_SC]
-    hgt_dem = 0.5 * (s[S_HIN] + s[S_HIN_PREV])
+    rate_in = s[S_HIN_RATE]
+    follow = p[P_FOLLOW] != 0.0 and math.isfinite(rate_in)
+    # (following a trajectory, the input itself: the 2-point average would lag it by ½ DT)
+    hgt_dem = s[S_HIN] if follow else 0.5 * (s[S_HIN] + s[S_HIN_PREV])
+    if follow and s[S_HIN] != s[S_HIN_RAW]:
+        rate_in = 0.0  # the demand is frozen (the vehicle cannot follow it)
     s[S_HIN_PREV] = s[S_HIN]
     if hgt_dem - s[S_HRL] > s[S_CLIMB_LIM] * dt:
         s[S_HRL] = s[S_HRL] + s[S_CLIMB_LIM] * dt
+        rate_in = s[S_CLIMB_LIM]
     elif hgt_dem - s[S_HRL] < -s[S_SINK_LIM] * dt:
         s[S_HRL] = s[S_HRL] - s[S_SINK_LIM] * dt
+        rate_in = -s[S_SINK_LIM]
     else:
         s[S_HRL] = hgt_dem
     tconst = p[P_HDEM_TC]
-    coef = min(dt / (dt + max(tconst, dt)), 1.0)
-    s[S_HRATE] = (s[S_HRL] - s[S_HLPF]) / tconst
-    s[S_HLPF] = s[S_HRL] * coef + (1.0 - coef) * s[S_HLPF]
+    if follow:  # flywing's deviation (pack_params): no HDEM_TCONST lag
+        s[S_HRATE] = ap_constrain(rate_in, -s[S_SINK_LIM], s[S_CLIMB_LIM])
+        s[S_HLPF] = s[S_HRL]
+    else:
+        coef = min(dt / (dt + max(tconst, dt)), 1.0)
+        s[S_HRATE] = (s[S_HRL] - s[S_HLPF]) / tconst
+        s[S_HLPF] = s[S_HRL] * coef + (1.0 - coef) * s[S_HLPF]
     s[S_HDEM] = s[S_HLPF]  # + _post_TO_hgt_offset, always 0 outside takeoff
     climb_cond = s[S_PITCH_UNC] > p[P_PMAX] or s[S_SEB_CLIP] == CLIP_MAX
     sink_cond = s[S_PITCH_UNC] < p[P_PMIN] or s[S_SEB_CLIP] == CLIP_MIN

@@ -60,6 +60,7 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
      + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")
      + (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A) + (_A,) * 2
      + (_A, "f8[:, :]", _A, "f8[:, :]", _A, _A, _A)),
+    ("tecs", "tecs_law_tick", (_A,) * 3 + _F8 * 11),
     ("plant_terms", "measure_raw", (_A, _A, _A)),
     ("plant_terms", "envelope_code", (_A, _A)),
     ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),

@@ -69,7 +69,7 @@ from autopilot.tick.plant_terms import (
 from autopilot.tick.reference import R_OUT, R_PREV, reference_tick
 from autopilot.tick.row import ROW_HEAD, position_ne, row_head
 from autopilot.tick.sensors import SENS_OK, sensors_tick
-from autopilot.tick.tecs import pitch_rate_step, tecs_inputs_ok
+from autopilot.tick.tecs import tecs_law_tick
 from autopilot.tick.wind import W_AZ_COS, W_AZ_SIN, W_LAST, W_N_TERMS, wind_sum, wind_vector
 
 Vec = NDArray[np.float64]
@@ -105,21 +105,13 @@ C_ROWS = 5
 RC_HOME, RC_R, RC_COS, RC_EFF, RC_HAS_NAV, RC_MODE, RC_HAS_SENS = 0, 2, 3, 4, 6, 7, 8
 RC_SIZE = 9
 
-#: The law a burst flies: a paper scheme (kernel.scheme_tick) or TECS's pitch loop between two
-#: ticks of its energy loops (autopilot.controllers.tecs.law).
-LAW_SCHEME, LAW_TECS_PITCH = 0, 1
-#: TECS's pitch state: PitchRateLoop's integ, err_last (NaN: none), q_dem, saturated (1/0), and
-#: TecsLaw's tick count k.
-PS_INTEG, PS_ERR_LAST, PS_Q_DEM, PS_SATURATED, PS_K = range(5)
-PS_SIZE = 5
-#: Its constants: PitchGains' (tconst, roll_ff, scaling speed, P, I, D, FF, IMAX), the elevator
-#: limit and trim, dt, and the energy loops' held outputs: θ_dem, δt_dem, δt at a limit (1/0).
-(PL_TCONST, PL_ROLL_FF, PL_SCALING, PL_P, PL_I, PL_D, PL_FF, PL_IMAX, PL_LIMIT, PL_TRIM, PL_DT,
- PL_PITCH_DEM, PL_THROTTLE_DEM, PL_THROTTLE_SAT) = range(14)
-PL_SIZE = 14
+#: The law a burst flies: a paper scheme (kernel.scheme_tick, on the scheme's vectors) or
+#: TECS (:func:`autopilot.tick.tecs.tecs_law_tick`, on the law's vectors: its rows read their
+#: diagnostics from its state at ``diag_idx``).
+LAW_SCHEME, LAW_TECS = 0, 1
 
 _O = kernel.SCHEME_OUT.offset
-O_DE, _O_DT = _O["elevator_rad"], _O["throttle"]
+O_DE, O_DT = _O["elevator_rad"], _O["throttle"]
 _O_SAT_E, _O_SAT_T, _O_GUARD = (_O["elevator_saturated"], _O["throttle_saturated"],
                                 _O["guard_active"])
 _O_BAD, _O_UH, _O_UV = _O["bad_measurement"], _O["u_h_known"], _O["u_v_known"]
@@ -138,8 +130,6 @@ else:  # native (the module holds the compiled burst) or interpreted (no bursts)
 
     cxx_run = cxx_get = cxx_set = _interpreted
 
-
-_pitch_step, _tecs_ok = pitch_rate_step, tecs_inputs_ok
 
 
 def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
@@ -160,17 +150,17 @@ def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
 
 
 def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float,
-         r: float, out: Vec, diag_idx: Any, td: Vec, ref: Vec, rc: Vec, nav: Vec, fr: Vec,
-         est: Vec) -> None:
+         r: float, out: Vec, diag: Vec, diag_idx: Any, td: Vec, ref: Vec, rc: Vec, nav: Vec,
+         fr: Vec, est: Vec) -> None:
     """The row of the state ``m`` at t1 into ``row``, as Flight.row makes a paper scheme's:
     the reference at t1 (``ref``'s values now), the command of the tick before, its
-    diagnostics, the true derivatives of that tick (against its reference: ``ref``'s
-    previous values)."""
+    diagnostics (``diag``: the scheme's outputs or TECS's state, at ``diag_idx``), the true
+    derivatives of that tick (against its reference: ``ref``'s previous values)."""
     row_head(row, m, raw, t1, ref[R_OUT], ref[R_OUT + 5], de, dthr, a, r, rc[RC_EFF],
              rc[RC_EFF + 1], rc[RC_HOME], rc[RC_HOME + 1], rc[RC_COS])
     j = ROW_HEAD
     for i in range(diag_idx.shape[0]):
-        row[j] = out[diag_idx[i]]
+        row[j] = diag[diag_idx[i]]
         j += 1
     # the true derivatives (TruthDerivatives.values' function)
     p = R_PREV
@@ -190,30 +180,6 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float
             row[j], row[j + 1], row[j + 2] = nav[N_XT], nav[N_PHI], nav[N_SEQ]
             row[j + 4] = 1.0 if nav[N_PATH] == PATH_LINE else 0.0
         row[j + 3] = rc[RC_MODE]
-
-
-def _pitch_law(m: Vec, st: Vec, prm: Vec, out: Vec, h_ref: float, hd_ref: float,
-               v_ref: float, vd_ref: float) -> bool:
-    """(TecsLaw.update between two ticks of its energy loops) One tick of TECS's pitch loop
-    on the held θ_dem and δt_dem, by the functions TecsLaw itself calls (tecs_inputs_ok,
-    pitch_rate_step of :mod:`autopilot.controllers.tecs.law`); its command and flags into ``out``
-    at the scheme's offsets, so that the rest of the tick is the scheme's.  False (nothing
-    changed): the measurement is one TecsLaw holds on."""
-    v, theta, q, phi = m[_MV], m[_MTHETA], m[_MQ], m[_MPHI]
-    if not _tecs_ok(m[_MH], -m[_MVD], v, theta, q, phi, h_ref, hd_ref, v_ref, vd_ref):
-        return False
-    de, st[PS_INTEG], st[PS_ERR_LAST], st[PS_Q_DEM], saturated = _pitch_step(
-        prm[PL_PITCH_DEM], theta, q, v, phi, st[PS_INTEG], st[PS_ERR_LAST], prm[PL_TCONST],
-        prm[PL_ROLL_FF], prm[PL_SCALING], prm[PL_P], prm[PL_I], prm[PL_D], prm[PL_FF],
-        prm[PL_IMAX], prm[PL_LIMIT], prm[PL_TRIM], prm[PL_DT])
-    st[PS_SATURATED] = 1.0 if saturated else 0.0
-    st[PS_K] += 1.0
-    out[O_DE] = de
-    out[_O_DT] = prm[PL_THROTTLE_DEM]
-    out[_O_SAT_E] = st[PS_SATURATED]
-    out[_O_SAT_T] = prm[PL_THROTTLE_SAT]
-    out[_O_GUARD] = out[_O_BAD] = out[_O_UH] = out[_O_UV] = 0.0  # (TecsDiagnostics' values)
-    return True
 
 
 def _restore(st: Vec, out: Vec, nav: Vec, score: Vec, ss: Vec, est: Vec, save: Vec,
@@ -262,8 +228,9 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     them) — every state but the last one reached, whose row the caller writes (a stop
     for Python gives that one too: Python flies on from it); ``pend``
     holds a row until the next tick is sure to be flown.  ``law``: LAW_SCHEME (``st``,
-    ``prm``, ``out``: the compiled scheme's) or LAW_TECS_PITCH (``st``: PS_*, ``prm``:
-    PL_*, ``out``: the scheme's layout, as :func:`_pitch_law` fills it; no rows).  ``ref``
+    ``prm``, ``out``: the compiled scheme's) or LAW_TECS (``st``, ``prm``: the TECS law's
+    vectors, ``out``: the scheme's layout, as :func:`~autopilot.tick.tecs.tecs_law_tick`
+    fills it).  ``ref``
     is the flight's reference state (:data:`autopilot.tick.reference.REF`, holding the
     reference at k0) with its schedules and its shaper's discretisation for dt: each tick's
     reference is sampled in it after the plant step, as Flight.step samples it.  ``nav`` is
@@ -330,12 +297,14 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
                 v3_ref, st, prm, out, -mm[_MVD], mm[_MHDD], mm[_MVDOT])
             flown = status == kernel.TICK_OK and out[_O_BAD] == 0.0
         else:
-            flown = _pitch_law(mm, st, prm, out, h_ref, hd_ref, v_ref, vd_ref)
+            flown = tecs_law_tick(prm, st, out, mm[_MT], mm[_MH], -mm[_MVD], mm[_MV],
+                                  mm[_MVDOT], mm[_MTHETA], mm[_MPHI], mm[_MQ], h_ref, hd_ref,
+                                  v_ref)
         if not flown:
             _restore(st, out, nav, score, ss, est, save, navigating)
             _to_python(counters, rows, pend, pending)
             return i
-        de, dthr = out[O_DE], out[_O_DT]
+        de, dthr = out[O_DE], out[O_DT]
         a, r = lat[2], lat[3]
         if navigating:  # (Autopilot._bank: navigation's bank command)
             phi_cmd = nav[N_PHI]
@@ -381,7 +350,8 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             counters[C_REASON] = STOP_DIVERGED
             return i + 1
         if log_every > 0 and (k + 1) % log_every == 0 and i < n - 1:
-            _row(pend, m, raw, t1, de, dthr, a, r, out, diag_idx, td, ref, rc, nav, fr, est)
+            _row(pend, m, raw, t1, de, dthr, a, r, out, out if law == LAW_SCHEME else st,
+                 diag_idx, td, ref, rc, nav, fr, est)
             pending = True
     return n
 
@@ -394,9 +364,6 @@ elif COMPILED == "jit":
 
     _row = njit(_row)
     _write_wind = njit(_write_wind)
-    _pitch_step = njit(pitch_rate_step)
-    _tecs_ok = njit(tecs_inputs_ok)
-    _pitch_law = njit(_pitch_law)
     _restore = njit(_restore)
     _to_python = njit(_to_python)
     fly_burst = njit(nogil=True)(fly_burst)

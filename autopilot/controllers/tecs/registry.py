@@ -1,238 +1,234 @@
 """``tecs``: ArduPlane's Total Energy Control System and pitch controller as a registered
 controller, the baseline a reader of flywing's results compares the paper's law with.
 
-The law is in :mod:`autopilot.controllers.tecs.law`; this module gives it ArduPlane's parameter
-names, units and defaults, its two named configurations and its logged signals.
+The law is the port of ``AP_TECS.cpp`` at ArduPilot commit 0009b9d8 and of
+``AP_PitchController`` on ``AC_PID`` (docs/tecs_port.md), flown by
+:mod:`autopilot.controllers.tecs.law`.  Its parameters keep ArduPilot's names, units,
+documented ranges and defaults: ``TECS_*`` (AP_TECS), ``PTCH2SRV_*`` and ``PTCH_RATE_*``
+(AP_PitchController) and ArduPlane's own (``ARSPD_FBW_*``, ``THR_*``, ``LIM_PITCH_*`` …, the
+names of the ArduPlane version of that commit).
 
 Configurations (TECS has no paper-exact form, the paper does not fly it):
 
-* ``paper-exact`` — **ArduPlane's defaults**, nothing tuned: every ``TECS_*`` and
-  ``PTCH_*`` value as ArduPlane ships it (ardupilot.org/plane/docs/parameters.html).  The
-  airframe set-up values that no ArduPlane user leaves at their defaults are set for the
-  flywing as a user would: AIRSPEED_MIN / AIRSPEED_MAX to its 18 … 35 m/s envelope (the
-  defaults, 9 … 22 m/s, would forbid its 25 m/s cruise) and the elevator servo trimmed to
-  level flight at 25 m/s (ArduPlane's SERVO2_TRIM).
-* ``default`` — **tuned for the flywing** by ``tools/tune_tecs.py`` on
-  ``missions/tecs_tuning.toml`` (calm altitude and speed steps, no faults, not an evaluation
-  mission); the procedure and its result are in docs/tecs.md.
+* ``paper-exact`` — **ArduPilot's defaults**, as an ArduPlane user sets them up for this
+  airframe: every gain as ArduPilot ships it, and the set-up values no user leaves at their
+  defaults measured on the flywing (:data:`SETUP`, docs/tecs.md "Set-up"): the airspeed
+  envelope and cruise speed, the throttle range and the climb and sink rates it gives, and
+  the cruise throttle and elevator trim from the trim solver.
+* ``default`` — **tuned for the flywing** (:data:`TUNED`, docs/tecs.md "Tuning").
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
-from operator import attrgetter
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from autopilot.controllers.base import ControllerSpec, register
-from autopilot.controllers.tecs.law import (
-    DIAG_FIELDS,
-    PitchGains,
-    TecsDiagnostics,
-    TecsGains,
-    TecsLaw,
-)
+from autopilot.controllers.tecs.law import DIAG_FIELDS, TecsDiagnostics, TecsLaw, law_vector
 from autopilot.core.messages import Command, LongitudinalReference, Measurement
 from autopilot.core.parameters import Param, ParamTable
 from autopilot.core.signals import Signal, signal
 from autopilot.model.dynamics import trim
 from autopilot.model.params import AircraftParams
+from autopilot.tick.ap_pitch import PITCH_RANGES, PitchParams
+from autopilot.tick.ap_tecs import PLANE_RANGES, TECS_RANGES, PlaneParams, TecsParams
 
 NAME = "tecs"
-#: The airspeed at which the elevator servo is trimmed for level flight (m/s).
-SERVO_TRIM_SPEED_MPS = 25.0
+#: TRIM_THROTTLE's value meaning "the trim solver's cruise throttle at TRIM_ARSPD_CM" (an
+#: ArduPlane user measures it in level flight; flywing solves for it on the mission's model).
+TRIM_FROM_SOLVER = -1.0
 
 
 @dataclass(frozen=True)
 class TecsConfig:
-    """One TECS configuration: the energy loops' and the pitch loop's gains, and a label.
-
-    pitch_max_deg / pitch_min_deg: TECS_PITCH_MAX / TECS_PITCH_MIN (deg, 0 = use
-    ptch_lim_max_deg / ptch_lim_min_deg, PTCH_LIM_MAX_DEG / PTCH_LIM_MIN_DEG) — kept apart
-    from ``tecs`` so that a ground station's PARAM_SET of either is read as ArduPlane reads it.
-    """
+    """One TECS configuration: AP_TECS's, ArduPlane's and the pitch controller's parameters
+    (ArduPilot's units), and a label.  ``trim_throttle_pct`` is TRIM_THROTTLE (%), or
+    :data:`TRIM_FROM_SOLVER`; ``plane.TRIM_THROTTLE`` is ignored for it.
+    ``follow_trajectory``: the height demand is the reference's trajectory, not
+    HDEM_TCONST-lagged (flywing's deviation, docs/tecs.md)."""
 
     label: str
-    tecs: TecsGains
-    pitch: PitchGains
-    pitch_max_deg: float = 0.0
-    pitch_min_deg: float = 0.0
-    ptch_lim_max_deg: float = 20.0
-    ptch_lim_min_deg: float = -25.0
-
-    def __post_init__(self) -> None:
-        hi = self.pitch_max_deg or self.ptch_lim_max_deg
-        lo = self.pitch_min_deg or self.ptch_lim_min_deg
-        if not (math.isclose(math.radians(hi), self.tecs.pitch_max_rad)
-                and math.isclose(math.radians(lo), self.tecs.pitch_min_rad)):
-            raise ValueError("TecsConfig: tecs.pitch_max/min_rad must follow the pitch limits "
-                             "(build it with tecs_config)")
+    tecs: TecsParams
+    plane: PlaneParams
+    pitch: PitchParams
+    trim_throttle_pct: float = TRIM_FROM_SOLVER
+    follow_trajectory: bool = True
 
 
-def tecs_config(label: str, tecs: TecsGains, pitch: PitchGains, pitch_max_deg: float = 0.0,
-                pitch_min_deg: float = 0.0, ptch_lim_max_deg: float = 20.0,
-                ptch_lim_min_deg: float = -25.0) -> TecsConfig:
-    """A configuration whose TECS pitch limits are the ones ArduPlane would use."""
-    hi = pitch_max_deg or ptch_lim_max_deg
-    lo = pitch_min_deg or ptch_lim_min_deg
-    return TecsConfig(label, replace(tecs, pitch_max_rad=math.radians(hi),
-                                     pitch_min_rad=math.radians(lo)),
-                      pitch, pitch_max_deg, pitch_min_deg, ptch_lim_max_deg, ptch_lim_min_deg)
-
-
-#: ArduPlane's defaults (the flywing's airspeed limits; see the module docstring).
-ARDUPLANE_TECS = TecsGains(time_const_s=5.0, thr_damp=0.5, integ_gain=0.3, spd_weight=1.0,
-                           ptch_damp=0.3, clmb_max_mps=5.0, sink_min_mps=2.0,
-                           sink_max_mps=5.0, vert_acc_mps2=7.0, hgt_omega_radps=3.0,
-                           spd_omega_radps=2.0, rll2thr=10.0, tas_min_mps=18.0,
-                           tas_max_mps=35.0, trim_throttle=0.45)
-ARDUPLANE_PITCH = PitchGains(rate_p=0.04, rate_i=0.15, rate_d=0.0, rate_ff=0.345,
-                             rate_imax=0.666, tconst_s=0.5, roll_ff=1.0, scaling_speed_mps=15.0)
-
-#: flywing's tuned set: ``python tools/tune_tecs.py --maxfev 150`` on
-#: missions/tecs_tuning.toml (its log: docs/tecs_tuning.log; docs/tecs.md), ArduPlane's
-#: defaults elsewhere.
-TUNED_TECS = replace(ARDUPLANE_TECS, trim_throttle=0.334, time_const_s=3.0921,
-                     thr_damp=0.1118, integ_gain=0.4934, ptch_damp=0.9868,
-                     sink_min_mps=19.7435)
-TUNED_PITCH = replace(ARDUPLANE_PITCH, rate_p=0.4413, rate_i=0.9086, rate_ff=1.9737,
-                      tconst_s=0.2171)
+#: The set-up values of this airframe (docs/tecs.md "Set-up" measures each): the flywing's
+#: 18–35 m/s envelope and 25 m/s cruise; the whole throttle, because after the paper's 20 %
+#: throttle fault level flight at 25 m/s needs 68 % of it (the trim solver); and the climb
+#: and sink rates that throttle range gives, capped at the ends of ArduPilot's ranges
+#: (measured: 108 m/s of climb at full throttle and 46 m/s of sink at idle, in energy-rate
+#: terms, at 25 m/s).
+SETUP_TECS = {"CLMB_MAX": 20.0, "SINK_MIN": 10.0}
+SETUP_PLANE = {"ARSPD_FBW_MIN": 18.0, "ARSPD_FBW_MAX": 35.0, "TRIM_ARSPD_CM": 2500.0,
+               "THR_MIN": 0.0, "THR_MAX": 100.0}
+ARDUPILOT = TecsConfig("paper-exact", TecsParams(**SETUP_TECS), PlaneParams(**SETUP_PLANE),
+                       PitchParams())
+#: flywing's tuned values (ArduPilot units) over :data:`ARDUPILOT`: none yet for this port
+#: (docs/tecs.md "Tuning" says what is to be tuned, and how).
+TUNED: dict[str, float] = {}
 
 
 def config_named(name: str) -> TecsConfig:
-    """'default' (tuned for the flywing) or 'paper-exact' (ArduPlane's defaults);
+    """'default' (tuned for the flywing), 'paper-exact' (ArduPilot's defaults, set up);
     'full-order' — a configuration of the paper's observers, which TECS has not — is its
     default, labelled as asked."""
     if name in ("default", "full-order"):
-        return tecs_config(name, TUNED_TECS, TUNED_PITCH)
+        return replace(_apply(ARDUPILOT, TUNED), label=name)
     if name == "paper-exact":
-        return tecs_config("paper-exact", ARDUPLANE_TECS, ARDUPLANE_PITCH)
+        return ARDUPILOT
     raise ValueError(f"configuration must be 'default', 'paper-exact' or 'full-order', got "
                      f"{name!r}")
 
 
-_D, _A = config_named("default"), config_named("paper-exact")
+# --- parameters: (name, record, field, unit, description) ----------------------------------
+_TECS_DOC: dict[str, tuple[str, str]] = {
+    "CLMB_MAX": ("m/s", "climb rate at THR_MAX and cruise speed; the climb-rate demand limit"),
+    "SINK_MIN": ("m/s", "sink rate at THR_MIN and cruise speed"),
+    "TIME_CONST": ("s", "time constant of the energy loops"),
+    "THR_DAMP": ("1", "throttle damping (total-energy rate gain)"),
+    "INTEG_GAIN": ("1", "integrator gain of both energy loops"),
+    "VERT_ACC": ("m/s^2", "vertical acceleration limit of the pitch demand"),
+    "SPD_OMEGA": ("rad/s", "speed complementary-filter cross-over"),
+    "RLL2THR": ("1", "bank-angle compensation of the energy-rate demand"),
+    "SPDWEIGHT": ("1", "speed weighting of the pitch loop: 0 height only, 2 speed only"),
+    "PTCH_DAMP": ("1", "pitch damping (energy-balance rate gain)"),
+    "SINK_MAX": ("m/s", "largest sink rate demanded"),
+    "PITCH_MAX": ("deg", "largest pitch demand (0: LIM_PITCH_MAX)"),
+    "PITCH_MIN": ("deg", "lowest pitch demand (0: LIM_PITCH_MIN)"),
+    "OPTIONS": ("1", "bit 0: glider only"),
+    "PTCH_FF_V0": ("m/s", "gliding pitch feed-forward: the airspeed of no pitch offset"),
+    "PTCH_FF_K": ("rad/(m/s)", "gliding pitch feed-forward gain"),
+    "HDEM_TCONST": ("s", "time constant of the height-demand lag"),
+}
+_PITCH_DOC: dict[str, tuple[str, str, str]] = {
+    "TCONST": ("PTCH2SRV_TCONST", "s", "pitch attitude error to rate demand time constant"),
+    "RMAX_UP": ("PTCH2SRV_RMAX_UP", "deg/s", "largest nose-up rate demand (0: none)"),
+    "RMAX_DN": ("PTCH2SRV_RMAX_DN", "deg/s", "largest nose-down rate demand (0: none)"),
+    "RLL": ("PTCH2SRV_RLL", "1", "pitch-rate compensation in a banked turn"),
+    "RATE_P": ("PTCH_RATE_P", "1", "pitch-rate P gain"),
+    "RATE_I": ("PTCH_RATE_I", "1", "pitch-rate I gain"),
+    "RATE_IMAX": ("PTCH_RATE_IMAX", "1", "pitch-rate integrator limit"),
+    "RATE_D": ("PTCH_RATE_D", "1", "pitch-rate D gain"),
+    "RATE_FF": ("PTCH_RATE_FF", "1", "pitch-rate feed-forward"),
+    "RATE_FLTT": ("PTCH_RATE_FLTT", "Hz", "target filter cut-off"),
+    "RATE_FLTE": ("PTCH_RATE_FLTE", "Hz", "error filter cut-off (0: none)"),
+    "RATE_FLTD": ("PTCH_RATE_FLTD", "Hz", "derivative filter cut-off"),
+    "RATE_SMAX": ("PTCH_RATE_SMAX", "1", "slew-rate limit of P + D (0: none)"),
+}
+_PLANE_DOC: dict[str, tuple[str, str]] = {
+    "ARSPD_FBW_MIN": ("m/s", "lowest airspeed demand; underspeed below 0.9 of it"),
+    "ARSPD_FBW_MAX": ("m/s", "highest airspeed demand"),
+    "TRIM_ARSPD_CM": ("cm/s", "cruise airspeed"),
+    "THR_MIN": ("%", "lowest throttle"),
+    "THR_MAX": ("%", "highest throttle"),
+    "TRIM_THROTTLE": ("%", f"cruise throttle, TECS's feed-forward ({TRIM_FROM_SOLVER:g}: the "
+                      "trim solver's at TRIM_ARSPD_CM)"),
+    "THR_SLEWRATE": ("%/s", "throttle slew-rate limit (0: none)"),
+    "LIM_PITCH_MAX": ("cdeg", "largest pitch attitude"),
+    "LIM_PITCH_MIN": ("cdeg", "lowest pitch attitude"),
+    "LIM_ROLL_CD": ("cdeg", "bank limit (the pitch demand fades beyond it)"),
+    "STALL_PREVENTION": ("1", "raise the lowest airspeed with the load factor (1/0)"),
+    "SCALING_SPEED": ("m/s", "airspeed at which the pitch gains are unscaled"),
+}
+#: name → (record, field)
+_WHERE: dict[str, tuple[str, str]] = {
+    **{f"TECS_{f}": ("tecs", f) for f in _TECS_DOC},
+    **{name: ("pitch", f) for f, (name, _, _) in _PITCH_DOC.items()},
+    **{f: ("plane", f) for f in _PLANE_DOC},
+}
 _DOC = "ardupilot.org/plane/docs/parameters.html"
-
-#: (parameter, config attribute path, to-internal scale): the values a ground station sees
-#: are ArduPlane's (deg, %); the records hold SI (rad, fractions).
-_FIELDS: tuple[tuple[str, str, float], ...] = (
-    ("TECS_TIME_CONST", "tecs.time_const_s", 1.0),
-    ("TECS_THR_DAMP", "tecs.thr_damp", 1.0),
-    ("TECS_INTEG_GAIN", "tecs.integ_gain", 1.0),
-    ("TECS_SPDWEIGHT", "tecs.spd_weight", 1.0),
-    ("TECS_PTCH_DAMP", "tecs.ptch_damp", 1.0),
-    ("TECS_CLMB_MAX", "tecs.clmb_max_mps", 1.0),
-    ("TECS_SINK_MIN", "tecs.sink_min_mps", 1.0),
-    ("TECS_SINK_MAX", "tecs.sink_max_mps", 1.0),
-    ("TECS_VERT_ACC", "tecs.vert_acc_mps2", 1.0),
-    ("TECS_HGT_OMEGA", "tecs.hgt_omega_radps", 1.0),
-    ("TECS_SPD_OMEGA", "tecs.spd_omega_radps", 1.0),
-    ("TECS_RLL2THR", "tecs.rll2thr", 1.0),
-    ("TECS_PITCH_MAX", "pitch_max_deg", 1.0),
-    ("TECS_PITCH_MIN", "pitch_min_deg", 1.0),
-    ("PTCH_LIM_MAX_DEG", "ptch_lim_max_deg", 1.0),
-    ("PTCH_LIM_MIN_DEG", "ptch_lim_min_deg", 1.0),
-    ("AIRSPEED_MIN", "tecs.tas_min_mps", 1.0),
-    ("AIRSPEED_MAX", "tecs.tas_max_mps", 1.0),
-    ("TRIM_THROTTLE", "tecs.trim_throttle", 0.01),
-    ("PTCH_RATE_P", "pitch.rate_p", 1.0),
-    ("PTCH_RATE_I", "pitch.rate_i", 1.0),
-    ("PTCH_RATE_D", "pitch.rate_d", 1.0),
-    ("PTCH_RATE_FF", "pitch.rate_ff", 1.0),
-    ("PTCH_RATE_IMAX", "pitch.rate_imax", 1.0),
-    ("PTCH2SRV_TCONST", "pitch.tconst_s", 1.0),
-    ("PTCH2SRV_RLL", "pitch.roll_ff", 1.0),
-    ("SCALING_SPEED", "pitch.scaling_speed_mps", 1.0),
-)
-_SCALE = {name: scale for name, _, scale in _FIELDS}
-_GET = {name: attrgetter(path) for name, path, _ in _FIELDS}
 
 
 def param_values(cfg: TecsConfig) -> dict[str, float]:
-    """Every parameter's current value, in ArduPlane's units."""
-    return {name: float(_GET[name](cfg)) / _SCALE[name] for name, _, _ in _FIELDS}
+    """Every parameter's current value, in ArduPilot's units."""
+    out: dict[str, float] = {}
+    for name, (rec, f) in _WHERE.items():
+        out[name] = (cfg.trim_throttle_pct if name == "TRIM_THROTTLE"
+                     else float(getattr(getattr(cfg, rec), f)))
+    return out
 
 
-def _p(name: str, unit: str, lo: float, hi: float, description: str, lo_open: bool = False,
-       none_value: float | None = None, group: str = "tecs",
-       arduplane_default: float | None = None) -> Param:
-    """A parameter whose paper-exact column is ArduPlane's default, or — where
-    ``arduplane_default`` is given — the flywing's set-up value in both configurations."""
-    d, a = param_values(_D)[name], param_values(_A)[name]
-    note = (f"ArduPlane default {a:g}" if arduplane_default is None else
-            f"ArduPlane default {arduplane_default:g}, set for the flywing in both")
-    return Param(name, unit, lo, hi, round(d, 6), f"{description} ({note}; {_DOC})",
-                 paper=round(a, 6), lo_open=lo_open, none_value=none_value, group=group)
+def _param(name: str, unit: str, lo: float, hi: float, upstream: float, description: str,
+           group: str) -> Param:
+    d, a = param_values(config_named("default"))[name], param_values(ARDUPILOT)[name]
+    setup = "set for the flywing, " if a != upstream else ""
+    none = None
+    if not lo <= upstream <= hi:  # some of ArduPilot's documented ranges exclude the default
+        none = upstream
+    if name == "TRIM_THROTTLE":
+        none = TRIM_FROM_SOLVER
+    return Param(name, unit, lo, hi, round(d, 6),
+                 f"{description} ({setup}ArduPilot default {upstream:g}; {_DOC})",
+                 paper=round(a, 6), none_value=none, group=group)
 
 
-TECS_PARAMS = ParamTable((
-    _p("TECS_TIME_CONST", "s", 3.0, 10.0, "time constant of the energy loops"),
-    _p("TECS_THR_DAMP", "s", 0.1, 1.0, "throttle damping (total-energy rate gain)"),
-    _p("TECS_INTEG_GAIN", "1/s", 0.0, 0.5, "integrator gain of both energy loops"),
-    _p("TECS_SPDWEIGHT", "1", 0.0, 2.0, "speed weighting of the pitch loop: 0 height only, "
-       "2 speed only"),
-    _p("TECS_PTCH_DAMP", "s", 0.0, 1.0, "pitch damping (energy-balance rate gain)"),
-    _p("TECS_CLMB_MAX", "m/s", 0.1, 20.0, "climb rate at full throttle (demand limit)"),
-    _p("TECS_SINK_MIN", "m/s", 0.1, 20.0, "sink rate at idle throttle"),
-    _p("TECS_SINK_MAX", "m/s", 0.1, 20.0, "largest sink rate demanded"),
-    _p("TECS_VERT_ACC", "m/s^2", 1.0, 10.0, "vertical acceleration limit of the pitch demand"),
-    _p("TECS_HGT_OMEGA", "rad/s", 1.0, 5.0, "height complementary-filter crossover"),
-    _p("TECS_SPD_OMEGA", "rad/s", 0.5, 2.0, "speed complementary-filter crossover"),
-    _p("TECS_RLL2THR", "W/kg", 0.0, 30.0, "bank-angle throttle compensation"),
-    _p("TECS_PITCH_MAX", "deg", 1.0, 45.0, "largest pitch demand (0: PTCH_LIM_MAX_DEG)",
-       none_value=0.0),
-    _p("TECS_PITCH_MIN", "deg", -45.0, -1.0, "lowest pitch demand (0: PTCH_LIM_MIN_DEG)",
-       none_value=0.0),
-    _p("PTCH_LIM_MAX_DEG", "deg", 1.0, 90.0, "largest pitch attitude"),
-    _p("PTCH_LIM_MIN_DEG", "deg", -90.0, -1.0, "lowest pitch attitude"),
-    _p("AIRSPEED_MIN", "m/s", 8.0, 60.0, "lowest airspeed demand; underspeed below 0.9 of it",
-       arduplane_default=9.0),
-    _p("AIRSPEED_MAX", "m/s", 8.0, 60.0, "highest airspeed demand", arduplane_default=22.0),
-    _p("TRIM_THROTTLE", "%", 0.0, 100.0, "cruise throttle (feed-forward)"),
-    _p("PTCH_RATE_P", "1", 0.0, 5.0, "pitch-rate loop P gain", group="pitch"),
-    _p("PTCH_RATE_I", "1/s", 0.0, 5.0, "pitch-rate loop I gain", group="pitch"),
-    _p("PTCH_RATE_D", "s", 0.0, 1.0, "pitch-rate loop D gain", group="pitch"),
-    _p("PTCH_RATE_FF", "1", 0.0, 3.0, "pitch-rate loop feed-forward", group="pitch"),
-    _p("PTCH_RATE_IMAX", "1", 0.0, 1.0, "pitch-rate integrator limit", group="pitch"),
-    _p("PTCH2SRV_TCONST", "s", 0.1, 2.0, "pitch attitude time constant", group="pitch"),
-    _p("PTCH2SRV_RLL", "1", 0.0, 3.0, "pitch-rate turn compensation", group="pitch"),
-    _p("SCALING_SPEED", "m/s", 1.0, 50.0, "airspeed at which the pitch gains are unscaled",
-       lo_open=True, group="pitch"),
-))
+def _table() -> ParamTable:
+    out = []
+    tdef, pdef, adef = TecsParams(), PitchParams(), PlaneParams()
+    for f, (unit, desc) in _TECS_DOC.items():
+        lo, hi = TECS_RANGES[f]
+        out.append(_param(f"TECS_{f}", unit, lo, hi, getattr(tdef, f), desc, "tecs"))
+    for f, (name, unit, desc) in _PITCH_DOC.items():
+        lo, hi = PITCH_RANGES[f]
+        out.append(_param(name, unit, lo, hi, getattr(pdef, f), desc, "pitch"))
+    for f, (unit, desc) in _PLANE_DOC.items():
+        lo, hi = PLANE_RANGES[f]
+        out.append(_param(f, unit, lo, hi, getattr(adef, f), desc, "plane"))
+    return ParamTable(out)
 
 
 def with_params(cfg: TecsConfig, overrides: Mapping[str, float]) -> TecsConfig:
-    """A new configuration with ArduPlane-unit overrides; ValueError names the parameter and
-    the rule broken (``cfg`` unchanged)."""
-    o = TECS_PARAMS.check(overrides)
-    tecs = {path.split(".", 1)[1]: o[name] * scale for name, path, scale in _FIELDS
-            if name in o and path.startswith("tecs.")}
-    pitch = {path.split(".", 1)[1]: o[name] * scale for name, path, scale in _FIELDS
-             if name in o and path.startswith("pitch.")}
-    top = {path: o[name] for name, path, _ in _FIELDS if name in o and "." not in path}
+    """A new configuration with overrides in ArduPilot's units; ValueError names the
+    parameter and the rule broken (``cfg`` unchanged)."""
+    return _apply(cfg, TECS_PARAMS.check(overrides))
+
+
+def _apply(cfg: TecsConfig, o: Mapping[str, float]) -> TecsConfig:
+    """``cfg`` with checked values ``o`` (the records check their own ranges again)."""
+    parts: dict[str, dict[str, float]] = {"tecs": {}, "pitch": {}, "plane": {}}
+    trim_pct = cfg.trim_throttle_pct
+    for name, value in o.items():
+        rec, f = _WHERE[name]
+        if name == "TRIM_THROTTLE":
+            trim_pct = value
+        else:
+            parts[rec][f] = value
     keys = ", ".join(o) or "-"
     try:
-        return tecs_config(cfg.label, replace(cfg.tecs, **tecs), replace(cfg.pitch, **pitch),
-                           top.get("pitch_max_deg", cfg.pitch_max_deg),
-                           top.get("pitch_min_deg", cfg.pitch_min_deg),
-                           top.get("ptch_lim_max_deg", cfg.ptch_lim_max_deg),
-                           top.get("ptch_lim_min_deg", cfg.ptch_lim_min_deg))
+        return TecsConfig(cfg.label, replace(cfg.tecs, **parts["tecs"]),
+                          replace(cfg.plane, **parts["plane"]),
+                          replace(cfg.pitch, **parts["pitch"]), trim_pct,
+                          cfg.follow_trajectory)
     except ValueError as exc:
         raise ValueError(f"parameter {keys} refused: {exc}") from exc
 
 
 class TecsController:
-    """The registered controller: :class:`~autopilot.controllers.tecs.law.TecsLaw` with the elevator
-    servo trimmed for level flight at :data:`SERVO_TRIM_SPEED_MPS`."""
+    """The registered controller: :class:`~autopilot.controllers.tecs.law.TecsLaw` with the
+    elevator servo trimmed (SERVO2_TRIM) and, unless TRIM_THROTTLE is set, the cruise throttle
+    taken from the trim solver, both for level flight at TRIM_ARSPD_CM on ``aircraft``."""
 
     def __init__(self, aircraft: AircraftParams, config: TecsConfig, dt_s: float) -> None:
         self.name = NAME
+        self.aircraft = aircraft
+        self.dt_s = dt_s
         self.config = config
-        self.elevator_trim_rad = trim(aircraft, SERVO_TRIM_SPEED_MPS).elevator_rad
-        self.law = TecsLaw(config.tecs, config.pitch, aircraft.elevator_limit_rad, dt_s,
-                           elevator_trim_rad=self.elevator_trim_rad)
+        self.law = TecsLaw(self._vector(config))
+
+    def _vector(self, config: TecsConfig) -> Any:
+        cruise = trim(self.aircraft, config.plane.TRIM_ARSPD_CM * 0.01)
+        pct = (round(100.0 * cruise.throttle, 1) if config.trim_throttle_pct == TRIM_FROM_SOLVER
+               else config.trim_throttle_pct)
+        #: The cruise throttle flown (%), and the elevator's servo trim (rad).
+        self.trim_throttle_pct = pct
+        self.elevator_trim_rad = cruise.elevator_rad
+        plane = replace(config.plane, TRIM_THROTTLE=pct)
+        return law_vector(config.tecs, plane, config.pitch, self.dt_s, cruise.elevator_rad,
+                          self.aircraft.elevator_limit_rad, config.follow_trajectory)
 
     def update(self, m: Measurement, ref: LongitudinalReference
                ) -> tuple[Command, TecsDiagnostics]:
@@ -240,44 +236,43 @@ class TecsController:
         return self.law.update(m, ref)
 
     def reconfigure(self, config: TecsConfig) -> None:
-        """New gains from the next tick on (states kept)."""
-        self.law.reconfigure(config.tecs, config.pitch)
+        """New parameters from the next tick on (states kept)."""
+        self.law.reconfigure(self._vector(config))
         self.config = config
 
 
 _SIG: dict[str, tuple[str, str, str, str | None, str | None]] = {
     # field: (signal name, unit, description, plot group, MAVLink name)
-    "h_dem_m": ("tecs_h_dem_m", "m", "TECS height demand (climb/sink-rate limited)",
+    "h_dem_m": ("tecs_h_dem_m", "m", "TECS height demand (rate-limited, lagged)",
                 "tecs_demand", "tecs_h_dem"),
     "h_rate_dem_mps": ("tecs_h_rate_dem_mps", "m/s", "TECS climb-rate demand", "tecs_demand",
                        None),
-    "tas_dem_mps": ("tecs_v_dem_mps", "m/s", "TECS airspeed demand", "tecs_demand", None),
-    "h_est_m": ("tecs_h_est_m", "m", "TECS height (complementary filter)", "tecs_filter",
-                None),
+    "tas_dem_mps": ("tecs_v_dem_mps", "m/s", "TECS airspeed demand (rate-limited)",
+                    "tecs_demand", None),
     "tas_est_mps": ("tecs_v_est_mps", "m/s", "TECS airspeed (complementary filter)",
                     "tecs_filter", None),
-    "tas_rate_est_mps2": ("tecs_v_dot_est_mps2", "m/s^2", "TECS airspeed-rate estimate",
-                          "tecs_filter", None),
+    "vel_dot_mps2": ("tecs_v_dot_mps2", "m/s^2", "TECS airspeed rate (accelerometer, 5-point "
+                     "average)", "tecs_filter", None),
     "ste_err": ("tecs_ste_err_jpkg", "J/kg", "TECS total-energy error", "tecs_energy",
                 "ste_err"),
-    "ste_dot_err": ("tecs_ste_dot_err_wpkg", "W/kg", "TECS total-energy rate error (filtered)",
-                    "tecs_energy", None),
-    "seb_err": ("tecs_seb_err_jpkg", "J/kg", "TECS energy-balance error", "tecs_energy",
-                "seb_err"),
-    "seb_dot_err": ("tecs_seb_dot_err_wpkg", "W/kg", "TECS energy-balance rate error",
-                    "tecs_energy", None),
-    "integ_thr": ("tecs_integ_thr", "1", "TECS throttle integrator", "tecs_integrators",
-                  None),
+    "ff_throttle": ("tecs_ff_throttle", "1", "TECS throttle feed-forward", "tecs_energy", None),
+    "integ_thr": ("tecs_integ_thr", "1", "TECS throttle integrator", "tecs_integrators", None),
     "integ_seb": ("tecs_integ_seb_jpkg", "J/kg", "TECS pitch (energy-balance) integrator",
                   "tecs_integrators", None),
+    "integ_ke": ("tecs_integ_ke_jpkg", "J/kg", "TECS speed-trim (kinetic-energy) integrator",
+                 "tecs_integrators", None),
     "pitch_dem_rad": ("tecs_pitch_dem_rad", "rad", "TECS pitch-attitude demand", "tecs_pitch",
                       "ptch_dem"),
-    "q_dem_radps": ("tecs_q_dem_radps", "rad/s", "pitch-rate demand of the attitude loop",
+    "q_dem_radps": ("tecs_q_dem_radps", "rad/s", "pitch-rate demand of the pitch controller",
                     "tecs_pitch", None),
-    "pitch_integ": ("tecs_pitch_integ", "1", "pitch-rate loop integrator (servo output, rad)",
+    "pitch_integ": ("tecs_pitch_integ", "1", "pitch controller's AC_PID integrator",
                     "tecs_pitch", None),
+    "servo": ("tecs_pitch_servo", "1", "pitch controller's output, fraction of full travel "
+              "(+ nose up)", "tecs_pitch", None),
     "underspeed": ("tecs_underspeed", "1", "TECS underspeed protection active (0/1)",
                    "tecs_demand", "underspeed"),
+    "bad_descent": ("tecs_bad_descent", "1", "TECS bad descent detected (0/1)", "tecs_demand",
+                    None),
 }
 if set(_SIG) != set(DIAG_FIELDS):
     raise RuntimeError(f"TECS signals {sorted(_SIG)} do not match its diagnostics "
@@ -286,27 +281,30 @@ TECS_SIGNALS: tuple[Signal, ...] = tuple(
     signal(name, unit, desc, group, name.removeprefix("tecs_"), mavlink=mav)
     for name, unit, desc, group, mav in (_SIG[f] for f in DIAG_FIELDS))
 _ZEROS = (0.0,) * len(DIAG_FIELDS)
-_get_diag = attrgetter(*DIAG_FIELDS)
 
 
 def diag_values(d: TecsDiagnostics | None) -> tuple[float, ...]:
     """The logged values of :data:`TECS_SIGNALS` (zeros before the first tick)."""
-    if d is None:
-        return _ZEROS
-    return tuple(float(v) for v in _get_diag(d))
+    return _ZEROS if d is None else d.values
 
 
 def _build(aircraft: AircraftParams, config: TecsConfig, dt_s: float) -> TecsController:
     return TecsController(aircraft, config, dt_s)
 
 
+TECS_PARAMS = _table()
+if {f.name for f in fields(PlaneParams)} != set(_PLANE_DOC) or \
+        {f.name for f in fields(TecsParams)} != set(_TECS_DOC) or \
+        {f.name for f in fields(PitchParams)} - {"RATE_SRTAU"} != set(_PITCH_DOC):
+    raise RuntimeError("tecs registry: a ported parameter has no entry here")
+
 SPEC = register(ControllerSpec(
     name=NAME,
-    description="ArduPlane's TECS (total-energy control) with its pitch-rate loop: the baseline",
+    description="ArduPlane's TECS and pitch controller (AP_TECS 0009b9d8 port): the baseline",
     parameters=TECS_PARAMS, signals=TECS_SIGNALS, named_config=config_named,
     with_params=with_params, build=_build, param_values=param_values, diag_values=diag_values,
     config_type=TecsConfig, config_label=lambda c: c.label))
 
-__all__: list[Any] = ["ARDUPLANE_PITCH", "ARDUPLANE_TECS", "NAME", "SPEC", "TECS_PARAMS",
-                      "TUNED_PITCH", "TUNED_TECS", "TecsConfig", "TecsController",
-                      "config_named", "param_values", "tecs_config", "with_params"]
+__all__: list[Any] = ["ARDUPILOT", "NAME", "SETUP_PLANE", "SETUP_TECS", "SPEC", "TECS_PARAMS",
+                      "TRIM_FROM_SOLVER", "TUNED", "TecsConfig", "TecsController",
+                      "config_named", "param_values", "with_params"]
