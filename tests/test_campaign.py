@@ -20,13 +20,14 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from autopilot.app.cli import main
 from autopilot.output.campaign import tomlw
-from autopilot.output.campaign.report import wilson, write_report, write_worst_missions
+from autopilot.output.campaign.report import median_ci, wilson, write_report, write_worst_missions
 from autopilot.output.campaign.run import read_rows, run_campaign
 from autopilot.output.campaign.spec import Campaign, CampaignError, load_campaign
 
@@ -202,6 +203,21 @@ def test_wilson_interval() -> None:
         assert hi == pytest.approx(root(k, n, k / n, 1 - 1e-12), abs=1e-9)
     assert wilson(0, 10)[1] == pytest.approx(0.2775, abs=1e-4)  # the textbook 0/10
     assert wilson(200, 200)[0] == pytest.approx(0.98116, abs=1e-4)
+
+
+def test_median_interval_is_the_order_statistics_and_covers_95_percent() -> None:
+    """The textbook ranks (n = 100: the 40th and 61st values), and a coverage check by
+    simulation on a skewed distribution whose median is known (exponential: ln 2)."""
+    x = np.arange(1.0, 101.0)
+    assert median_ci(x[::-1]) == (40.0, 61.0)
+    assert median_ci([3.0, 1.0, 2.0]) == (1.0, 3.0)  # too few for a rank: the whole range
+    assert median_ci([]) is None
+    rng = np.random.default_rng(5)
+    hits = 0
+    for _ in range(2000):
+        lo, hi = median_ci(rng.exponential(1.0, 60))  # type: ignore[misc]
+        hits += lo <= math.log(2.0) <= hi
+    assert 0.95 <= hits / 2000 <= 0.985  # exact binomial intervals are conservative
 
 
 # -- running ---------------------------------------------------------------------------------

@@ -36,10 +36,10 @@ from autopilot.mission.mission import Mission, load_mission  # noqa: E402
 from autopilot.output.report import summarise  # noqa: E402
 from autopilot.output.runner import FlightResult, fly  # noqa: E402
 
-SKIP = ("tecs_tuning.toml", "paper_exact.toml")
+SKIP = ("tecs_tuning.toml", "tecs_tuning_printed.toml", "paper_exact.toml")
 RATE_WINDOW_S = 0.02
 #: TECS flown with ArduPlane's defaults, beside the tuned set.
-ARDUPLANE = ("tecs", "paper-exact", "tecs (ArduPlane defaults)")
+ARDUPLANE = ("tecs", "paper-exact", "tecs (ArduPilot defaults)")
 
 
 @dataclass

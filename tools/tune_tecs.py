@@ -1,6 +1,9 @@
-"""Tune TECS for the flywing on its tuning mission (missions/tecs_tuning.toml), reproducibly.
+"""Tune TECS for the flywing on its tuning set (missions/tecs_tuning.toml, book drag with
+realistic sensors, turbulence, wind and a throttle loss; missions/tecs_tuning_printed.toml,
+the printed-drag airframe of the paper's missions with a sine wind, turbulence and an
+elevator loss), reproducibly.
 
-    python tools/tune_tecs.py [--starts N] [--maxfev N] [--jobs N] [--mission PATH]
+    python tools/tune_tecs.py [--starts N] [--maxfev N] [--jobs N] [--mission PATH ...]
 
 A multi-start search within ArduPilot's documented ranges: from ArduPilot's defaults (the
 ``paper-exact`` configuration of ``tecs``, set up for the flywing) and from ``N − 1`` more
@@ -11,8 +14,9 @@ to [0, 1] within its range),
     J = RMS(e_h)/1 m + RMS(e_v)/0.5 m/s + 0.1·TV(δe)/T/(1 rad/s) + 0.1·TV(δt)/T/(1 /s)
         (+ 100 if the flight diverges)
 
-over the whole flight: the tracking the evaluation reports, and control activity as it
-reports it (the total variation of each command, here per second of flight).  Each start
+summed over the tuning set's flights, each over the whole flight: the tracking the
+evaluation reports, and control activity as it reports it (the total variation of each
+command, here per second of flight).  Each start
 runs until Powell's own tolerances stop it (xtol 0.01 of the range, ftol 1e-4) or
 ``--maxfev`` flights.  The set-up values (throttle range, TECS_CLMB_MAX, TECS_SINK_MIN,
 airspeeds, trims) are measured, not tuned (docs/tecs.md "Set-up").
@@ -42,7 +46,7 @@ from autopilot.controllers.tecs import registry as tecs  # noqa: E402
 from autopilot.mission.mission import Mission, load_mission  # noqa: E402
 from autopilot.output.runner import fly  # noqa: E402
 
-MISSION = REPO / "missions" / "tecs_tuning.toml"
+MISSIONS = (REPO / "missions" / "tecs_tuning.toml", REPO / "missions" / "tecs_tuning_printed.toml")
 #: The parameters tuned: the gains of the energy loops and the pitch controller, each within
 #: ArduPilot's documented range (autopilot.tick.ap_tecs.TECS_RANGES, ap_pitch.PITCH_RANGES).
 TUNED: tuple[str, ...] = (
@@ -59,10 +63,13 @@ def bounds(name: str) -> tuple[float, float]:
     return p.lo, p.hi
 
 
-def cost(mission: Mission, values: dict[str, float]) -> tuple[float, dict[str, float]]:
-    """J of one flight of ``mission``: the paper-exact configuration with ``values``."""
-    cfg = tecs.with_params(tecs.config_named("paper-exact"), values)
-    r = fly(mission, "tecs", config=cfg, log_rate_hz=1.0, keep_rows=False)
+def cost(mission: Mission, values: dict[str, float], controller: str = "tecs"
+         ) -> tuple[float, dict[str, float]]:
+    """J of one flight of ``mission``: TECS's paper-exact configuration with ``values``, or
+    (``controller`` another) that controller's default configuration."""
+    cfg = (tecs.with_params(tecs.config_named("paper-exact"), values) if controller == "tecs"
+           else None)
+    r = fly(mission, controller, config=cfg, log_rate_hz=1.0, keep_rows=False)
     met = r.metrics
     assert met is not None
     w = met.window(mission.score_from_s)
@@ -84,10 +91,21 @@ def _values(x: np.ndarray) -> dict[str, float]:
     return out
 
 
-def run_start(args: tuple[int, list[float], str, int]) -> dict[str, Any]:
+def set_cost(missions: list[Mission], values: dict[str, float], controller: str = "tecs"
+             ) -> tuple[float, dict[str, float]]:
+    """J summed over ``missions``, and each mission's parts (keys prefixed by its name)."""
+    total, parts = 0.0, {}
+    for m in missions:
+        j, p = cost(m, values, controller)
+        total += j
+        parts |= {f"{m.name}.{k}": v for k, v in p.items()} | {f"{m.name}.J": j}
+    return total, parts
+
+
+def run_start(args: tuple[int, list[float], list[str], int]) -> dict[str, Any]:
     """One Powell search from ``x0`` (in [0, 1]ⁿ): its best flight."""
-    index, x0, mission_path, maxfev = args
-    mission = load_mission(Path(mission_path))
+    index, x0, mission_paths, maxfev = args
+    missions = [load_mission(Path(p)) for p in mission_paths]
     best: dict[str, Any] = {"j": math.inf}
     n = 0
 
@@ -95,11 +113,12 @@ def run_start(args: tuple[int, list[float], str, int]) -> dict[str, Any]:
         nonlocal n
         n += 1
         vals = _values(x)
-        j, parts = cost(mission, vals)
+        j, parts = set_cost(missions, vals)
         if j < best["j"]:
             best.update(j=j, values=vals, parts=parts)
-        print(f"[start {index}] {n:4d} J={j:8.4f} e_h={parts['e_h_rms_m']:.3f} "
-              f"e_v={parts['e_v_rms_mps']:.3f}", flush=True)
+        print(f"[start {index}] {n:4d} J={j:8.4f} " + " ".join(
+            f"{k}={v:.3f}" for k, v in parts.items() if k.endswith(("e_h_rms_m", "e_v_rms_mps"))),
+            flush=True)
         return j
 
     j0 = objective(np.array(x0))
@@ -118,15 +137,27 @@ def main() -> int:
                     "defaults and 3 random)")
     ap.add_argument("--maxfev", type=int, default=400, help="flights per start at most")
     ap.add_argument("--jobs", type=int, default=2, help="starts searched at once")
-    ap.add_argument("--mission", type=Path, default=MISSION)
+    ap.add_argument("--mission", type=Path, nargs="+", default=list(MISSIONS))
+    ap.add_argument("--from-tuned", action="store_true", help="the first start is the "
+                    "registry's tuned set (a refinement pass), not ArduPilot's defaults")
+    ap.add_argument("--score", metavar="CONTROLLER", help="only print J of CONTROLLER's "
+                    "default configuration (tecs: the tuned set) on the tuning set")
     args = ap.parse_args()
-    start_vals = tecs.param_values(tecs.config_named("paper-exact"))
+    if args.score:
+        missions = [load_mission(p) for p in args.mission]
+        vals = ({k: v for k, v in tecs.param_values(tecs.config_named("default")).items()
+                 if k in TUNED} if args.score == "tecs" else {})
+        j, parts = set_cost(missions, vals, args.score)
+        print(f"{args.score}: J = {j:.4f}  {parts}")
+        return 0
+    start_vals = tecs.param_values(tecs.config_named("default" if args.from_tuned
+                                                     else "paper-exact"))
     x_default = [(start_vals[n] - bounds(n)[0]) / (bounds(n)[1] - bounds(n)[0]) for n in TUNED]
     x_default = [min(1.0, max(0.0, x)) for x in x_default]  # (upstream defaults off-range)
     rng = np.random.default_rng(27)
     starts = [x_default] + [list(rng.uniform(0.0, 1.0, len(TUNED)))
                             for _ in range(args.starts - 1)]
-    tasks = [(i, x, str(args.mission), args.maxfev) for i, x in enumerate(starts)]
+    tasks = [(i, x, [str(p) for p in args.mission], args.maxfev) for i, x in enumerate(starts)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         results = list(pool.map(run_start, tasks))
     for r in results:
@@ -137,8 +168,8 @@ def main() -> int:
     print("tuned values (TUNED):")
     for name, v in best["values"].items():
         lo, hi = bounds(name)
-        at = " (at its lower bound)" if v <= lo + 1e-3 * (hi - lo) else (
-            " (at its upper bound)" if v >= hi - 1e-3 * (hi - lo) else "")
+        at = " (within 1 % of its lower bound)" if v <= lo + 0.01 * (hi - lo) else (
+            " (within 1 % of its upper bound)" if v >= hi - 0.01 * (hi - lo) else "")
         print(f"  {name} = {v:g}{at}")
     return 0
 

@@ -67,9 +67,15 @@ SETUP_PLANE = {"ARSPD_FBW_MIN": 18.0, "ARSPD_FBW_MAX": 35.0, "TRIM_ARSPD_CM": 25
                "THR_MIN": 0.0, "THR_MAX": 100.0}
 ARDUPILOT = TecsConfig("paper-exact", TecsParams(**SETUP_TECS), PlaneParams(**SETUP_PLANE),
                        PitchParams())
-#: flywing's tuned values (ArduPilot units) over :data:`ARDUPILOT`: none yet for this port
-#: (docs/tecs.md "Tuning" says what is to be tuned, and how).
-TUNED: dict[str, float] = {}
+#: flywing's tuned values (ArduPilot units) over :data:`ARDUPILOT`: ``python
+#: tools/tune_tecs.py`` on its tuning set (docs/tecs.md "Tuning"; log in
+#: docs/tecs_tuning.log).
+TUNED: dict[str, float] = {
+    "TECS_TIME_CONST": 3.0042, "TECS_THR_DAMP": 0.7312, "TECS_INTEG_GAIN": 0.4976,
+    "TECS_PTCH_DAMP": 0.3065, "TECS_SPDWEIGHT": 0.2918, "TECS_VERT_ACC": 9.6546,
+    "PTCH_RATE_P": 0.3477, "PTCH_RATE_I": 0.014, "PTCH_RATE_D": 0.0299, "PTCH_RATE_FF": 1.0808,
+    "PTCH2SRV_TCONST": 0.4079,
+}
 
 
 def config_named(name: str) -> TecsConfig:

@@ -37,6 +37,23 @@ PERCENTILES = (5, 50, 95, 99)
 Z95 = 1.959963984540054
 
 
+def median_ci(values: Sequence[float], conf: float = 0.95) -> tuple[float, float] | None:
+    """A distribution-free ``conf`` interval of the median of ``values`` (None when empty):
+    the order statistics x_(j) and x_(n−j+1) with j the largest rank for which
+    P(Binomial(n, ½) < j) ≤ (1 − conf)/2 (for n = 100: x_(40) and x_(61)).  Below 6 values
+    no such rank exists and the interval is their whole range (of lower coverage)."""
+    from scipy.stats import binom
+
+    x = np.sort(np.asarray(values, dtype=float))
+    n = x.size
+    if n == 0:
+        return None
+    j = int(binom.ppf((1.0 - conf) / 2.0, n, 0.5))
+    if j < 1:
+        return float(x[0]), float(x[-1])
+    return float(x[j - 1]), float(x[n - j])
+
+
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     """Wilson score interval (low, high) of a proportion k/n (n > 0)."""
     if n <= 0:
@@ -105,8 +122,10 @@ def summarise(camp: Campaign, rows: Sequence[Mapping[str, Any]]) -> dict[str, An
         for m in METRICS:
             vals = np.array([float(r[m]) for r in ok])
             vals = vals[~np.isnan(vals)]  # a completed run with no tick to score: no figure
+            ci = median_ci(vals)
             pct[m] = ({f"p{q}": float(np.percentile(vals, q)) for q in PERCENTILES}
-                      | {"max": float(vals.max())} if vals.size else None)
+                      | {"max": float(vals.max()), "median_ci95": list(ci)}
+                      if vals.size and ci is not None else None)
         per[c] = {"runs": n, "completed": len(ok), "diverged": len(div),
                   "success_rate": len(ok) / n if n else None, "success_ci95": [lo, hi],
                   "divergence_reasons": reasons, "percentiles": pct}
@@ -195,7 +214,21 @@ def write_report(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
                      f"{g('e_v_rms_mps', 'p50')} / {g('e_v_rms_mps', 'p95')} | "
                      f"{g('e_v_max_mps', 'p95')} | {why} |")
     lines += ["", "Percentiles over the completed runs; the interval is the success rate's.", "",
-              "## Where it fails", "",
+              "Medians over the completed runs with their 95 % confidence intervals "
+              "(distribution-free, from order statistics); the control activity is each "
+              "command's total variation over the flight:", "",
+              "| controller | e_h RMS (m) | e_h max (m) | e_v RMS (m/s) | e_v max (m/s) | "
+              "TV δe (rad) | TV δt |", "|---|---|---|---|---|---|---|"]
+    for c, s in summary["controllers"].items():
+        p = s["percentiles"]
+        cells = []
+        for m in ("e_h_rms_m", "e_h_max_m", "e_v_rms_mps", "e_v_max_mps", "elevator_tv_rad",
+                  "throttle_tv"):
+            q = p[m]
+            cells.append("–" if not q else f"{_fmt(q['p50'])} [{_fmt(q['median_ci95'][0])}, "
+                         f"{_fmt(q['median_ci95'][1])}]")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    lines += ["", "## Where it fails", "",
               "Influence of each dispersed parameter (largest |Spearman ρ| over the "
               f"controllers with how bad a run was: diverged worst, then {camp.rank_by}):", ""]
     for k, v in sorted(summary["influence"].items(), key=lambda kv: -kv[1]):
@@ -305,4 +338,4 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
     return paths
 
 
-__all__ = ["summarise", "wilson", "worst_runs", "write_figures", "write_report"]
+__all__ = ["median_ci", "summarise", "wilson", "worst_runs", "write_figures", "write_report"]
