@@ -215,7 +215,9 @@ def test_median_interval_is_the_order_statistics_and_covers_95_percent() -> None
     rng = np.random.default_rng(5)
     hits = 0
     for _ in range(2000):
-        lo, hi = median_ci(rng.exponential(1.0, 60))  # type: ignore[misc]
+        ci = median_ci(rng.exponential(1.0, 60))
+        assert ci is not None
+        lo, hi = ci
         hits += lo <= math.log(2.0) <= hi
     assert 0.95 <= hits / 2000 <= 0.985  # exact binomial intervals are conservative
 

@@ -281,3 +281,25 @@ def test_flies_through_the_cli_with_its_own_columns(tmp_path: Path) -> None:
     assert "tecs_pitch_dem_rad" in header and "tecs_underspeed" in header
     assert "s_h" not in header and "d_h_hat" not in header
     assert len(tick.DIAGNOSTICS) == sum(h.startswith("tecs_") for h in header)
+
+
+@pytest.mark.slow
+def test_the_tuned_set_beats_arduplanes_defaults_on_its_tuning_set() -> None:
+    """tools/tune_tecs.py's cost J (tracking and control activity, summed over the tuning
+    set) of the default (tuned) configuration is well below that of ArduPilot's defaults,
+    the search's first start (measured 4.07 against 13.16)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tools"))
+    import tune_tecs
+
+    from autopilot.mission.mission import load_mission
+
+    missions = [load_mission(p) for p in tune_tecs.MISSIONS]
+    tuned = {k: v for k, v in tecs_ctl.param_values(tecs_ctl.config_named("default")).items()
+             if k in tune_tecs.TUNED}
+    assert tuned == tecs_ctl.TUNED  # the registry's tuned set is the search's parameters
+    j_tuned, parts = tune_tecs.set_cost(missions, tuned)
+    j_start, _ = tune_tecs.set_cost(missions, {})
+    assert j_tuned < 0.5 * j_start
+    assert not any(v for k, v in parts.items() if k.endswith(".diverged"))

@@ -1,5 +1,5 @@
 """The paper's law against TECS: every evaluation mission flown by every registered
-controller, and by TECS with ArduPlane's untuned defaults too (README, "The paper's law
+controller, and by TECS with ArduPilot's untuned defaults too (README, "The paper's law
 against TECS").
 
     python tools/tecs_results.py [--out docs/results/tecs] [--missions a.toml b.toml ...]
@@ -38,7 +38,7 @@ from autopilot.output.runner import FlightResult, fly  # noqa: E402
 
 SKIP = ("tecs_tuning.toml", "tecs_tuning_printed.toml", "paper_exact.toml")
 RATE_WINDOW_S = 0.02
-#: TECS flown with ArduPlane's defaults, beside the tuned set.
+#: TECS flown with ArduPilot's defaults, beside the tuned set.
 ARDUPLANE = ("tecs", "paper-exact", "tecs (ArduPilot defaults)")
 
 
@@ -68,7 +68,7 @@ def activity(r: FlightResult) -> tuple[float, float]:
 
 
 def fly_all(mission: Mission) -> list[Row]:
-    """Every registered controller, then TECS with ArduPlane's defaults."""
+    """Every registered controller, then TECS with ArduPilot's defaults."""
     runs: list[tuple[str, str | None, str]] = [(c, None, c) for c in controllers.names()]
     runs.append(ARDUPLANE)
     rows = []
@@ -131,7 +131,7 @@ def figure(path: Path, mission: Mission, rows: list[Row]) -> None:
         tecs_like = row.label.startswith("tecs")
         for ax, (col, _) in zip(axes, panels, strict=True):
             ax.plot(t, r.column(col)[::stride], lw=1.3 if tecs_like else 0.8,
-                    ls="--" if "ArduPlane" in row.label else "-", color=f"C{i % 10}",
+                    ls="--" if "ArduPilot" in row.label else "-", color=f"C{i % 10}",
                     label=row.label)
     for ax, (_, label) in zip(axes, panels, strict=True):
         for te, _text in mission.events():
@@ -149,7 +149,7 @@ def figure(path: Path, mission: Mission, rows: list[Row]) -> None:
 
 #: The README's summary: the paper's law, the best of its comparison schemes is in the full
 #: table; here the paper's law against TECS tuned and untuned.
-README_ROWS = ("ccntsm-hsmo", "tecs", "tecs (ArduPlane defaults)")
+README_ROWS = ("ccntsm-hsmo", "tecs", "tecs (ArduPilot defaults)")
 
 
 def readme_table(summary: dict[str, Any]) -> str:

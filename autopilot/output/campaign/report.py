@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from autopilot.output.campaign.files import (
     FIGURES,
@@ -37,7 +38,7 @@ PERCENTILES = (5, 50, 95, 99)
 Z95 = 1.959963984540054
 
 
-def median_ci(values: Sequence[float], conf: float = 0.95) -> tuple[float, float] | None:
+def median_ci(values: ArrayLike, conf: float = 0.95) -> tuple[float, float] | None:
     """A distribution-free ``conf`` interval of the median of ``values`` (None when empty):
     the order statistics x_(j) and x_(n−j+1) with j the largest rank for which
     P(Binomial(n, ½) < j) ≤ (1 − conf)/2 (for n = 100: x_(40) and x_(61)).  Below 6 values
