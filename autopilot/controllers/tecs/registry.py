@@ -110,20 +110,21 @@ _TECS_DOC: dict[str, tuple[str, str]] = {
     "PTCH_FF_K": ("rad/(m/s)", "gliding pitch feed-forward gain"),
     "HDEM_TCONST": ("s", "time constant of the height-demand lag"),
 }
-_PITCH_DOC: dict[str, tuple[str, str, str]] = {
-    "TCONST": ("PTCH2SRV_TCONST", "s", "pitch attitude error to rate demand time constant"),
-    "RMAX_UP": ("PTCH2SRV_RMAX_UP", "deg/s", "largest nose-up rate demand (0: none)"),
-    "RMAX_DN": ("PTCH2SRV_RMAX_DN", "deg/s", "largest nose-down rate demand (0: none)"),
-    "RLL": ("PTCH2SRV_RLL", "1", "pitch-rate compensation in a banked turn"),
-    "RATE_P": ("PTCH_RATE_P", "1", "pitch-rate P gain"),
-    "RATE_I": ("PTCH_RATE_I", "1", "pitch-rate I gain"),
-    "RATE_IMAX": ("PTCH_RATE_IMAX", "1", "pitch-rate integrator limit"),
-    "RATE_D": ("PTCH_RATE_D", "1", "pitch-rate D gain"),
-    "RATE_FF": ("PTCH_RATE_FF", "1", "pitch-rate feed-forward"),
-    "RATE_FLTT": ("PTCH_RATE_FLTT", "Hz", "target filter cut-off"),
-    "RATE_FLTE": ("PTCH_RATE_FLTE", "Hz", "error filter cut-off (0: none)"),
-    "RATE_FLTD": ("PTCH_RATE_FLTD", "Hz", "derivative filter cut-off"),
-    "RATE_SMAX": ("PTCH_RATE_SMAX", "1", "slew-rate limit of P + D (0: none)"),
+#: AP_PitchController's parameters: PTCH2SRV_<field>, and PTCH_<field> for the RATE_ ones.
+_PITCH_DOC: dict[str, tuple[str, str]] = {
+    "TCONST": ("s", "pitch attitude error to rate demand time constant"),
+    "RMAX_UP": ("deg/s", "largest nose-up rate demand (0: none)"),
+    "RMAX_DN": ("deg/s", "largest nose-down rate demand (0: none)"),
+    "RLL": ("1", "pitch-rate compensation in a banked turn"),
+    "RATE_P": ("1", "pitch-rate P gain"),
+    "RATE_I": ("1", "pitch-rate I gain"),
+    "RATE_IMAX": ("1", "pitch-rate integrator limit"),
+    "RATE_D": ("1", "pitch-rate D gain"),
+    "RATE_FF": ("1", "pitch-rate feed-forward"),
+    "RATE_FLTT": ("Hz", "target filter cut-off"),
+    "RATE_FLTE": ("Hz", "error filter cut-off (0: none)"),
+    "RATE_FLTD": ("Hz", "derivative filter cut-off"),
+    "RATE_SMAX": ("1", "slew-rate limit of P + D (0: none)"),
 }
 _PLANE_DOC: dict[str, tuple[str, str]] = {
     "ARSPD_FBW_MIN": ("m/s", "lowest airspeed demand; underspeed below 0.9 of it"),
@@ -140,10 +141,15 @@ _PLANE_DOC: dict[str, tuple[str, str]] = {
     "STALL_PREVENTION": ("1", "raise the lowest airspeed with the load factor (1/0)"),
     "SCALING_SPEED": ("m/s", "airspeed at which the pitch gains are unscaled"),
 }
+def _pitch_name(field: str) -> str:
+    """The ground station's name of a PitchParams field."""
+    return ("PTCH_" if field.startswith("RATE_") else "PTCH2SRV_") + field
+
+
 #: name → (record, field)
 _WHERE: dict[str, tuple[str, str]] = {
     **{f"TECS_{f}": ("tecs", f) for f in _TECS_DOC},
-    **{name: ("pitch", f) for f, (name, _, _) in _PITCH_DOC.items()},
+    **{_pitch_name(f): ("pitch", f) for f in _PITCH_DOC},
     **{f: ("plane", f) for f in _PLANE_DOC},
 }
 _DOC = "ardupilot.org/plane/docs/parameters.html"
@@ -178,9 +184,9 @@ def _table() -> ParamTable:
     for f, (unit, desc) in _TECS_DOC.items():
         lo, hi = TECS_RANGES[f]
         out.append(_param(f"TECS_{f}", unit, lo, hi, getattr(tdef, f), desc, "tecs"))
-    for f, (name, unit, desc) in _PITCH_DOC.items():
+    for f, (unit, desc) in _PITCH_DOC.items():
         lo, hi = PITCH_RANGES[f]
-        out.append(_param(name, unit, lo, hi, getattr(pdef, f), desc, "pitch"))
+        out.append(_param(_pitch_name(f), unit, lo, hi, getattr(pdef, f), desc, "pitch"))
     for f, (unit, desc) in _PLANE_DOC.items():
         lo, hi = PLANE_RANGES[f]
         out.append(_param(f, unit, lo, hi, getattr(adef, f), desc, "plane"))
