@@ -273,7 +273,7 @@ def test_flies_through_the_cli_with_its_own_columns(tmp_path: Path) -> None:
     from autopilot.app.cli import main
 
     out = tmp_path / "run"
-    mission = REPO / "missions" / "tecs_tuning.toml"
+    mission = REPO / "missions" / "tuning" / "tecs_tuning.toml"
     assert main(["fly", str(mission), "--controller", "tecs", "--out", str(out),
                  "--no-plots", "--log-rate", "10"]) == 0
     lines = (out / "tecs" / "timeseries.csv").read_text(encoding="utf-8").splitlines()

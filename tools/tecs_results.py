@@ -36,7 +36,7 @@ from autopilot.mission.mission import Mission, load_mission  # noqa: E402
 from autopilot.output.report import summarise  # noqa: E402
 from autopilot.output.runner import FlightResult, fly  # noqa: E402
 
-SKIP = ("tecs_tuning.toml", "tecs_tuning_printed.toml", "paper_exact.toml")
+SKIP = ("paper_exact.toml",)
 RATE_WINDOW_S = 0.02
 #: TECS flown with ArduPilot's defaults, beside the tuned set.
 ARDUPLANE = ("tecs", "paper-exact", "tecs (ArduPilot defaults)")

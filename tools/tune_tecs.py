@@ -1,7 +1,7 @@
-"""Tune TECS for the flywing on its tuning set (missions/tecs_tuning.toml, book drag with
-realistic sensors, turbulence, wind and a throttle loss; missions/tecs_tuning_printed.toml,
-the printed-drag airframe of the paper's missions with a sine wind, turbulence and an
-elevator loss), reproducibly.
+"""Tune TECS for the flywing on its tuning set, reproducibly: missions/tuning/tecs_tuning.toml
+(book drag with realistic sensors, turbulence, wind and a throttle loss) and
+missions/tuning/tecs_tuning_printed.toml (the printed-drag airframe of the paper's missions
+with a sine wind, turbulence and an elevator loss).
 
     python tools/tune_tecs.py [--starts N] [--maxfev N] [--jobs N] [--mission PATH ...]
 
@@ -46,7 +46,8 @@ from autopilot.controllers.tecs import registry as tecs  # noqa: E402
 from autopilot.mission.mission import Mission, load_mission  # noqa: E402
 from autopilot.output.runner import fly  # noqa: E402
 
-MISSIONS = (REPO / "missions" / "tecs_tuning.toml", REPO / "missions" / "tecs_tuning_printed.toml")
+MISSIONS = (REPO / "missions" / "tuning" / "tecs_tuning.toml",
+            REPO / "missions" / "tuning" / "tecs_tuning_printed.toml")
 #: The parameters tuned: the gains of the energy loops and the pitch controller, each within
 #: ArduPilot's documented range (autopilot.tick.ap_tecs.TECS_RANGES, ap_pitch.PITCH_RANGES).
 TUNED: tuple[str, ...] = (
