@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tomllib
@@ -38,9 +39,11 @@ METRICS = (("e_h_rms_m", "e_h RMS (m)"), ("e_h_max_m", "e_h max (m)"),
 
 
 def campaign_file(mission: str, out: Path) -> Path:
-    """The template with ``mission`` as its mission, written into ``out``."""
+    """The template with ``mission`` as its mission (a path relative to ``out``, so that the
+    folder names no machine's paths), written into ``out``."""
     doc: dict[str, Any] = tomllib.loads(TEMPLATE.read_text(encoding="utf-8"))
-    doc["campaign"]["mission"] = str((REPO / "missions" / f"{mission}.toml").resolve())
+    doc["campaign"]["mission"] = os.path.relpath(REPO / "missions" / f"{mission}.toml",
+                                                 out.resolve())
     doc["campaign"]["name"] = f"compare_{mission.replace('/', '_')}"
     path = out / "campaign.toml"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -85,11 +88,13 @@ def main() -> int:
     ap.add_argument("--table-only", action="store_true", help="only rewrite table.md")
     args = ap.parse_args()
     if not args.table_only:
+        out = Path(os.path.relpath(args.out.resolve(), REPO))  # (paths in the reports)
         for mission in args.missions:
-            d = args.out / mission.replace("/", "_")
+            d = out / mission.replace("/", "_")
+            campaign_file(mission, REPO / d)
             cmd = [sys.executable, "-m", "autopilot.app.cli", "campaign",
-                   str(campaign_file(mission, d)), "--runs", str(args.runs), "--out", str(d)]
-            if (d / "runs.parquet").is_file():
+                   str(d / "campaign.toml"), "--runs", str(args.runs), "--out", str(d)]
+            if (REPO / d / "runs.parquet").is_file():
                 cmd.append("--resume")
             if args.scheduler:
                 cmd += ["--scheduler", args.scheduler]
