@@ -148,6 +148,17 @@ def test_commands_are_held_between_the_50_hz_updates() -> None:
     assert changes and all(k % 20 == 0 for k in changes)
 
 
+def test_the_jit_cache_of_the_law_follows_the_port() -> None:
+    """tick/tecs.py names the hash of the port's two files, so that numba's cache of
+    tecs_law_tick (keyed on tecs.py alone) is invalidated by an edit of the port."""
+    import hashlib
+
+    src = b"".join((REPO / "autopilot" / "tick" / f).read_bytes()
+                   for f in ("ap_tecs.py", "ap_pitch.py"))
+    got = hashlib.sha256(src).hexdigest()
+    assert got == tick.PORT_SHA256, f"set PORT_SHA256 in autopilot/tick/tecs.py to {got}"
+
+
 # -- the registered controller ----------------------------------------------------------------
 def test_registered_with_arduplanes_names_ranges_and_defaults() -> None:
     """The paper-exact configuration is ArduPilot's defaults but for the set-up values

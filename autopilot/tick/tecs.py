@@ -80,6 +80,12 @@ Vec = NDArray[np.float64]
 
 _compile, COMPILED = _native.compiler()
 
+#: SHA-256 of ap_tecs.py followed by ap_pitch.py.  numba's on-disk cache keys
+#: :func:`tecs_law_tick` on this file alone, and a cached tecs_law_tick carries the port's
+#: functions compiled into it, so an edit of the port alone would leave the JIT flying the old
+#: port; this line changes with them (tests/test_tecs.py checks it), which invalidates it.
+PORT_SHA256 = "26070c30712405f2a64b76d0c5de3b9fffafe3a40e04da325bc103abc8205ab2"
+
 #: How often ArduPlane runs TECS and (at its default loop rate) the pitch controller, Hz.
 TECS_RATE_HZ = 50.0
 #: ArduPlane's servo output for full surface travel either side of trim (centidegrees).
