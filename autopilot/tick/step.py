@@ -131,7 +131,6 @@ else:  # native (the module holds the compiled burst) or interpreted (no bursts)
     cxx_run = cxx_get = cxx_set = _interpreted
 
 
-
 def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
     """The scenario's wind at t (tick.wind's functions, the ones Scenario.apply calls) written
     to JSBSim when it differs from the last written (JSBSim's wind setters are not

@@ -98,13 +98,13 @@ LAW = Layout("tecs law constants", (("every", 1), ("tick_s", 1), ("elevator_trim
                                     ("elevator_limit_rad", 1)))
 #: The law's own state after AP_TECS's (:data:`~autopilot.tick.ap_tecs.S`) and the pitch
 #: controller's (:data:`~autopilot.tick.ap_pitch.C`): the tick count, the held commands
-#: (rad, 0…1), their saturation flags (1/0), the time of the last update (s, NaN: none),
-#: the pitch-rate demand (rad/s) and the servo output (fraction of full travel, + nose up).
+#: (rad, 0…1), their saturation flags (1/0), the pitch-rate demand (rad/s) and the servo
+#: output (fraction of full travel, + nose up).  (The first update needs no flag of its own:
+#: the port's first-call flags reset it, whatever dt it is given.)
 HELD = Layout("tecs law state", (("k", 1), ("elevator_rad", 1), ("throttle", 1),
                                  ("elevator_saturated", 1), ("throttle_saturated", 1),
-                                 ("t_last_s", 1), ("q_dem_radps", 1), ("servo", 1)))
+                                 ("q_dem_radps", 1), ("servo", 1)))
 
-PRM_SIZE = P.size + Q.size + LAW.size
 ST_SIZE = S.size + C.size + HELD.size
 #: Where each part starts in the law's parameter and state vectors.
 PRM_Q, PRM_LAW = P.size, P.size + Q.size
@@ -112,9 +112,9 @@ ST_C, ST_HELD = S.size, S.size + C.size
 _EVERY, _TICK, _TRIM, _LIMIT = (PRM_LAW + LAW[f] for f in ("every", "tick_s",
                                                             "elevator_trim_rad",
                                                             "elevator_limit_rad"))
-_K, _DE, _THR, _SAT_E, _SAT_T, _T_LAST, _QDEM, _SERVO = (
+_K, _DE, _THR, _SAT_E, _SAT_T, _QDEM, _SERVO = (
     ST_HELD + HELD[f] for f in ("k", "elevator_rad", "throttle", "elevator_saturated",
-                                "throttle_saturated", "t_last_s", "q_dem_radps", "servo"))
+                                "throttle_saturated", "q_dem_radps", "servo"))
 
 #: The logged diagnostics: (field, where in the state vector).  A row's values are read from
 #: the state at these offsets, by Python and by a burst alike.
@@ -140,7 +140,6 @@ def new_law_state() -> Vec:
     st = np.zeros(ST_SIZE)
     st[:ST_C] = new_state()
     st[ST_C:ST_HELD] = new_pitch_state()
-    st[_T_LAST] = math.nan
     return st
 
 
@@ -188,7 +187,7 @@ def tecs_law_tick(prm: Vec, st: Vec, out: Vec, t_s: float, h_m: float, climb_mps
     every = int(prm[_EVERY])
     k = int(st[_K])
     if k % every == 0:
-        dt = every * prm[_TICK] if math.isfinite(st[_T_LAST]) else 0.0
+        dt = every * prm[_TICK]
         vdot = v_dot_mps2 if math.isfinite(v_dot_mps2) else 0.0
         ax = vdot + math.sin(theta_rad) * GRAVITY_MSS
         ap_tecs_update_50hz(p, s, dt, h_m, climb_mps, ax, theta_rad, v_mps, 1.0)
@@ -200,7 +199,7 @@ def tecs_law_tick(prm: Vec, st: Vec, out: Vec, t_s: float, h_m: float, climb_mps
         scaler = ap_speed_scaler(v_mps, q[Q_SCALING], q[Q_AMIN], q[Q_AMAX])
         err_cd = math.degrees(s[S_PITCH] - theta_rad) * 100.0
         servo_cd = ap_pitch_servo_out(q, c, err_cd, scaler, False, phi_rad, theta_rad,
-                                      q_radps, v_mps, 1.0, every * prm[_TICK], t_s * 1000.0)
+                                      q_radps, v_mps, 1.0, dt, t_s * 1000.0)
         limit = prm[_LIMIT]
         de = prm[_TRIM] - servo_cd / SERVO_FULL_CD * limit
         sat_e = abs(servo_cd) >= SERVO_FULL_CD or abs(de) >= limit
@@ -209,7 +208,6 @@ def tecs_law_tick(prm: Vec, st: Vec, out: Vec, t_s: float, h_m: float, climb_mps
         st[_THR] = s[S_THR]
         st[_SAT_E] = 1.0 if sat_e else 0.0
         st[_SAT_T] = 0.0 if s[S_THR_CLIP] == CLIP_NONE else 1.0
-        st[_T_LAST] = t_s
         st[_QDEM] = math.radians(c[C_DESIRED])
         st[_SERVO] = servo_cd / SERVO_FULL_CD
     st[_K] = k + 1.0

@@ -24,7 +24,6 @@ from autopilot.tick.kernel import OUT_SIZE, SCHEME_OUT
 from autopilot.tick.tecs import (
     DIAG_INDEX,
     DIAGNOSTICS,
-    ST_HELD,
     TECS_RATE_HZ,
     new_law_state,
     pack_law,
@@ -102,11 +101,6 @@ class TecsLaw:
             return self.last, self.diagnostics(bad_measurement=True)
         self.last = Command(float(self.out[_O_DE]), float(self.out[_O_DT]))
         return self.last, self.diagnostics()
-
-    @property
-    def started(self) -> bool:
-        """Whether the law has flown a tick."""
-        return bool(self.st[ST_HELD] > 0.0)
 
     def diagnostics(self, bad_measurement: bool = False) -> TecsDiagnostics:
         """The diagnostics of the tick just flown (its saturation flags included)."""

@@ -165,8 +165,10 @@ def param_values(cfg: TecsConfig) -> dict[str, float]:
 
 
 def _param(name: str, unit: str, lo: float, hi: float, upstream: float, description: str,
-           group: str) -> Param:
-    d, a = param_values(config_named("default"))[name], param_values(ARDUPILOT)[name]
+           group: str, default: Mapping[str, float], paper: Mapping[str, float]) -> Param:
+    """The parameter ``name``: its value in the default and paper-exact configurations
+    (``default``, ``paper``: all parameters' values), upstream's default in its text."""
+    d, a = default[name], paper[name]
     setup = "set for the flywing, " if a != upstream else ""
     none = None
     if not lo <= upstream <= hi:  # some of ArduPilot's documented ranges exclude the default
@@ -181,15 +183,17 @@ def _param(name: str, unit: str, lo: float, hi: float, upstream: float, descript
 def _table() -> ParamTable:
     out = []
     tdef, pdef, adef = TecsParams(), PitchParams(), PlaneParams()
+    vals = (param_values(config_named("default")), param_values(ARDUPILOT))
     for f, (unit, desc) in _TECS_DOC.items():
         lo, hi = TECS_RANGES[f]
-        out.append(_param(f"TECS_{f}", unit, lo, hi, getattr(tdef, f), desc, "tecs"))
+        out.append(_param(f"TECS_{f}", unit, lo, hi, getattr(tdef, f), desc, "tecs", *vals))
     for f, (unit, desc) in _PITCH_DOC.items():
         lo, hi = PITCH_RANGES[f]
-        out.append(_param(_pitch_name(f), unit, lo, hi, getattr(pdef, f), desc, "pitch"))
+        out.append(_param(_pitch_name(f), unit, lo, hi, getattr(pdef, f), desc, "pitch",
+                          *vals))
     for f, (unit, desc) in _PLANE_DOC.items():
         lo, hi = PLANE_RANGES[f]
-        out.append(_param(f, unit, lo, hi, getattr(adef, f), desc, "plane"))
+        out.append(_param(f, unit, lo, hi, getattr(adef, f), desc, "plane", *vals))
     return ParamTable(out)
 
 
