@@ -253,6 +253,23 @@ def write_report(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
     return summary
 
 
+def _label_log_axis(ax: Any, formatter: Any) -> None:
+    """Numbers on a log x axis a reader can read: every tick within a decade or less (where
+    matplotlib would label none, or only 10ⁿ), else the decades and their 2s and 5s (more
+    would overlap)."""
+    lo, hi = ax.get_xlim()
+    narrow = lo > 0.0 and hi / lo < 10.0
+
+    def minor(x: float, _pos: int) -> str:
+        if x <= 0.0:
+            return ""
+        mant = round(x / 10.0 ** math.floor(math.log10(x)), 6)
+        return f"{x:g}" if narrow or mant in (2.0, 5.0) else ""
+
+    ax.xaxis.set_major_formatter(formatter(lambda x, _pos: f"{x:g}"))
+    ax.xaxis.set_minor_formatter(formatter(minor))
+
+
 def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
                   infl: Mapping[str, float]) -> list[Path]:
     """fig_cdf.png, fig_outcome_vs_params.png, fig_top2.png (when two numeric parameters
@@ -261,7 +278,7 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import FuncFormatter
 
     meta = {"Software": None}
     by = _by_controller(camp, rows)
@@ -283,7 +300,7 @@ def write_figures(camp: Campaign, out: Path, rows: Sequence[Mapping[str, Any]],
             if x.size:
                 ax.step(x, np.arange(1, x.size + 1) / len(runs), where="post", label=c)
         ax.set_xscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())  # (labelled minor ticks overlap)
+        _label_log_axis(ax, FuncFormatter)
         ax.set_xlabel(m)
         ax.set_ylabel("fraction of runs")
         ax.grid(alpha=0.3)
