@@ -76,17 +76,30 @@ def table(out: Path, missions: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _count(text: str) -> int:
+    """An argparse type: an integer ≥ 1."""
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be ≥ 1, got {n}")
+    return n
+
+
 def main() -> int:
     """Fly the campaigns and write the table."""
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=100)
-    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--runs", type=_count, default=100)
+    ap.add_argument("--workers", type=_count, default=None)
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "results" / "compare")
-    ap.add_argument("--missions", nargs="*", default=list(MISSIONS))
+    ap.add_argument("--missions", nargs="*", default=list(MISSIONS), choices=MISSIONS,
+                    metavar="MISSION", help=f"of {', '.join(MISSIONS)} (default: all)")
     ap.add_argument("--table-only", action="store_true", help="only rewrite table.md")
     args = ap.parse_args()
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        ap.error(f"--out {args.out}: cannot be created: {exc.strerror or exc}")
     if not args.table_only:
         out = Path(os.path.relpath(args.out.resolve(), REPO))  # (paths in the reports)
         for mission in args.missions:
@@ -101,7 +114,11 @@ def main() -> int:
             elif args.workers:
                 cmd += ["--workers", str(args.workers)]
             print("+", " ".join(cmd), flush=True)
-            subprocess.run(cmd, check=True, cwd=REPO)
+            rc = subprocess.run(cmd, check=False, cwd=REPO).returncode
+            if rc != 0:  # (the campaign said why on stderr)
+                print(f"compare_tecs: the campaign of {mission} failed (exit {rc})",
+                      file=sys.stderr)
+                return rc
     text = table(args.out, args.missions)
     (args.out / "table.md").write_text(text, encoding="utf-8")
     print(text)

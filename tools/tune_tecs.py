@@ -42,8 +42,9 @@ from scipy.optimize import minimize
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from autopilot import controllers  # noqa: E402
 from autopilot.controllers.tecs import registry as tecs  # noqa: E402
-from autopilot.mission.mission import Mission, load_mission  # noqa: E402
+from autopilot.mission.mission import Mission, MissionError, load_mission  # noqa: E402
 from autopilot.output.runner import fly  # noqa: E402
 
 MISSIONS = (REPO / "missions" / "tuning" / "tecs_tuning.toml",
@@ -76,10 +77,13 @@ def cost(mission: Mission, values: dict[str, float], controller: str = "tecs"
     w = met.window(mission.score_from_s)
     t = max(r.sim_time_s, 1e-9)
     ae, at = met.tv_elevator_rad / t, met.tv_throttle / t
-    j = w.e_h_rms_m / 1.0 + w.e_v_rms_mps / 0.5 + W_ACTIVITY * (ae + at)
+    # (no sample in the window — a flight that diverged at once — has no figure: NaN)
+    e_h = math.nan if w.e_h_rms_m is None else w.e_h_rms_m
+    e_v = math.nan if w.e_v_rms_mps is None else w.e_v_rms_mps
+    j = e_h / 1.0 + e_v / 0.5 + W_ACTIVITY * (ae + at)
     if r.diverged or not math.isfinite(j):
         j = 100.0 + (0.0 if not math.isfinite(j) else j)
-    return j, {"e_h_rms_m": w.e_h_rms_m, "e_v_rms_mps": w.e_v_rms_mps, "de_tv_ps": ae,
+    return j, {"e_h_rms_m": e_h, "e_v_rms_mps": e_v, "de_tv_ps": ae,
                "dt_tv_ps": at, "diverged": float(bool(r.diverged)),
                "saturated_s": r.saturated_s}
 
@@ -95,7 +99,7 @@ def _values(x: np.ndarray) -> dict[str, float]:
 def set_cost(missions: list[Mission], values: dict[str, float], controller: str = "tecs"
              ) -> tuple[float, dict[str, float]]:
     """J summed over ``missions``, and each mission's parts (keys prefixed by its name)."""
-    total, parts = 0.0, {}
+    total, parts = 0.0, dict[str, float]()
     for m in missions:
         j, p = cost(m, values, controller)
         total += j
@@ -130,22 +134,36 @@ def run_start(args: tuple[int, list[float], list[str], int]) -> dict[str, Any]:
     return best
 
 
+def _count(text: str) -> int:
+    """An argparse type: an integer ≥ 1."""
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be ≥ 1, got {n}")
+    return n
+
+
 def main() -> int:
     """Run the search and print the tuned set."""
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--starts", type=int, default=4, help="starts (default 4: ArduPilot's "
+    ap.add_argument("--starts", type=_count, default=4, help="starts (default 4: ArduPilot's "
                     "defaults and 3 random)")
-    ap.add_argument("--maxfev", type=int, default=400, help="flights per start at most")
-    ap.add_argument("--jobs", type=int, default=2, help="starts searched at once")
+    ap.add_argument("--maxfev", type=_count, default=400, help="flights per start at most")
+    ap.add_argument("--jobs", type=_count, default=2, help="starts searched at once")
     ap.add_argument("--mission", type=Path, nargs="+", default=list(MISSIONS))
     ap.add_argument("--from-tuned", action="store_true", help="the first start is the "
                     "registry's tuned set (a refinement pass), not ArduPilot's defaults")
     ap.add_argument("--score", metavar="CONTROLLER", help="only print J of CONTROLLER's "
                     "default configuration (tecs: the tuned set) on the tuning set")
     args = ap.parse_args()
+    if args.score and args.score not in controllers.names():
+        ap.error(f"--score: unknown controller {args.score!r} (registered: "
+                 f"{', '.join(controllers.names())})")
+    try:
+        missions = [load_mission(p) for p in args.mission]  # (refused here, before a search)
+    except MissionError as exc:
+        ap.error(str(exc))
     if args.score:
-        missions = [load_mission(p) for p in args.mission]
         vals = ({k: v for k, v in tecs.param_values(tecs.config_named("default")).items()
                  if k in TUNED} if args.score == "tecs" else {})
         j, parts = set_cost(missions, vals, args.score)
