@@ -21,6 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import psutil
 import pytest
 from test_campaign import BIN, WAIT_S, _assert_same_rows, _rows, _tiny
@@ -70,6 +71,21 @@ def _files(out: Path) -> set[str]:
     return {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
 
 
+def _how_pictures_differ(a: Path, b: Path) -> str:
+    """What differs between two PNGs whose bytes differ: their sizes, or how many pixels and
+    where (so that a rare difference says whether it is the encoding, a line or the text)."""
+    from PIL import Image
+
+    ia, ib = (np.asarray(Image.open(p).convert("RGBA")) for p in (a, b))
+    if ia.shape != ib.shape:
+        return f"{a.name} is {ia.shape[1]}×{ia.shape[0]} px, {b} is {ib.shape[1]}×{ib.shape[0]}"
+    rows, cols = np.nonzero((ia != ib).any(axis=2))
+    if rows.size == 0:
+        return "same pixels, other bytes (the PNG encoding or its metadata)"
+    return (f"{rows.size} of {ia.shape[0] * ia.shape[1]} pixels, in x {cols.min()}–{cols.max()}"
+            f", y {rows.min()}–{rows.max()} (both kept: {a}, {b})")
+
+
 def _assert_same_results(out: Path, ref: Path) -> None:
     """``out``'s results and report equal ``ref``'s: runs.parquet on every column, sorted by
     run; summary.json and report.md byte for byte but for the folder's own name (in the
@@ -86,7 +102,8 @@ def _assert_same_results(out: Path, ref: Path) -> None:
         b = (ref / f).read_text(encoding="utf-8").replace(str(ref), "OUT")
         assert a == b, f"{f} differs"
     for f in FIGURES:
-        assert (out / f).read_bytes() == (ref / f).read_bytes(), f"{f} differs"
+        assert (out / f).read_bytes() == (ref / f).read_bytes(), \
+            f"{f} differs: {_how_pictures_differ(out / f, ref / f)}"
     ta, tb = (json.loads((d / "timing.json").read_text()) for d in (out, ref))
     assert {k: v for k, v in ta.items() if k not in WALL_CLOCK_KEYS} == \
         {k: v for k, v in tb.items() if k not in WALL_CLOCK_KEYS}
