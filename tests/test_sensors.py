@@ -510,7 +510,11 @@ def test_the_filters_states_are_what_their_estimates_read() -> None:
 def test_the_rows_flags_say_when_there_was_no_gps_fix_and_when_the_pitot_was_failed() -> None:
     """sensor_faults.toml, flown: the row's gps_valid is 0 through the dropout (15-25 s) and 1
     outside it; pitot_failed is 0 until the estimator declares the blocked pitot (from 40 s)
-    failed, and 1 from that event on."""
+    failed, and 1 from that event on.  It declares it once the reading has been still for
+    pitot_frozen_s (1 s) *and* the GPS ground speed has moved by more than 1 m/s since the
+    freeze: in calm air that waits on the flight.  Over the mission's seeds 0–9 the
+    declaration came 1.0–2.2 s after the blockage but for seed 0's 5.2 s (1.0–2.0 s on the
+    single-stream noise before the per-sensor streams, seed 0 then 1.0 s)."""
     from autopilot.flight.loop import Flight, run
     from autopilot.mission.mission import load_mission
     from autopilot.output.runner import ListWriter
@@ -523,7 +527,7 @@ def test_the_rows_flags_say_when_there_was_no_gps_fix_and_when_the_pitot_was_fai
     t, gps, pitot = (np.array([r[names.index(c)] for r in rows])
                      for c in ("t_s", "gps_valid", "pitot_failed"))
     declared = [te for te, text, _ in fl.events if "declared failed" in text]
-    assert len(declared) == 1 and 40.0 < declared[0] < 43.0, list(fl.events)
+    assert len(declared) == 1 and 41.0 <= declared[0] < 46.0, list(fl.events)
     assert np.all(gps[(t > 15.01) & (t < 24.99)] == 0.0)
     assert np.all(gps[(t < 14.99) | (t > 25.5)] == 1.0)
     assert np.all(pitot[t < declared[0] - 0.011] == 0.0)

@@ -155,8 +155,9 @@ def sweep(scales: list[float], n: int, jobs: int, png: Path | None,
             for k in scales:
                 rs = [r for r in res if (r["config"], r["controller"], r["scale"]) == (cfg, c, k)]
                 div = sum(r["diverged"] is not None for r in rs)
-                eh = statistics.median(float(r["e_h_rms_m"]) for r in rs)  # type: ignore[arg-type]
-                ev = statistics.median(float(r["e_v_rms_mps"]) for r in rs)  # type: ignore[arg-type]
+                # (a flight that diverged before 5 s has no RMS: None)
+                eh, ev = (statistics.median([float(r[m]) for r in rs if r[m] is not None]  # type: ignore[arg-type]
+                                            or [math.nan]) for m in ("e_h_rms_m", "e_v_rms_mps"))
                 table[(cfg, c, k)] = (eh, ev, div)
     print(f"paper_sensors.toml, median over seeds 0-{n - 1} of e_h RMS (m) / e_v RMS (m/s), "
           "t >= 5 s; 'div k/n': k of the n flights diverged (their RMS is up to divergence)\n")

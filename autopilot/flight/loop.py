@@ -47,7 +47,7 @@ from autopilot.tick.kernel import lateral_law
 from autopilot.tick.metrics import C_GUARD, C_LONGEST, C_SAT, count_tick
 from autopilot.tick.plant_terms import M_SIZE
 from autopilot.tick.row import ROW_HEAD, row_head
-from autopilot.tick.sensors import FAULT_COLS, FRAME, TICK_DRAWS
+from autopilot.tick.sensors import FAULT_COLS, FRAME
 from autopilot.tick.wind import W_AZ_COS
 from autopilot.world import cxx
 from autopilot.world.envelope import Envelope, FlightEnvelope
@@ -704,7 +704,6 @@ class _Burst:
             self.ss, self.est = np.zeros(0), np.zeros(0)
             self.fr, self.mest = np.zeros(FRAME.size), np.zeros(M_SIZE)
             self.faults = np.zeros((0, FAULT_COLS))
-        self.no_block, self.no_draws = np.zeros((0, TICK_DRAWS)), np.zeros(0)
         self.save = np.zeros(len(self.st) + kernel.OUT_SIZE + len(self.nav.vec)
                              + len(self.score.vec) + len(self.ss) + len(self.est))
         self.lat = np.zeros(burst.LAT_SIZE)
@@ -777,16 +776,13 @@ class _Burst:
             self.rows = np.zeros((n // log_every + 1, self.rows.shape[1]))
         h, ref = self.h, self.reference
         phi_h, g_h, phi_v, g_v = self.ref_disc
-        suite = self.suite  # (its noise arrays are new ones after each refill)
-        block, draws = ((suite.block, suite.draws) if suite is not None and len(self.ss)
-                        else (self.no_block, self.no_draws))
         return int(burst.fly_burst(
             n, h.fns, h.fdm, h.measured, h.commands, h.wind, k0, self.dt, self.wind, self.raw,
             self.m, self.m_prev, self.vfilt, self.st, self.save, self.prm, self.out,
             lateral_vec, self.lat, self.td, self.counters, self.env, self.rec,
             log_every, self.rows, self.pend, self.diag_idx, self.rc,
             self.law, ref.state, ref.sched_h, ref.sched_v, phi_h, g_h, phi_v, g_v,
-            self.nav.vec, self.score.vec, self.ss, block, draws, self.faults, self.fr, self.est,
+            self.nav.vec, self.score.vec, self.ss, self.faults, self.fr, self.est,
             self.mest))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:

@@ -59,14 +59,13 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("step", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
      + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")
      + (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A) + (_A,) * 2
-     + (_A, "f8[:, :]", _A, "f8[:, :]", _A, _A, _A)),
+     + (_A, "f8[:, :]", _A, _A, _A)),
     ("tecs", "tecs_law_tick", (_A,) * 3 + _F8 * 11),
     ("plant_terms", "measure_raw", (_A, _A, _A)),
     ("plant_terms", "envelope_code", (_A, _A)),
     ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),
     ("plant_terms", "truth_values", (_A,) + _F8 * 7 + (_A,)),
-    ("sensors", "sensors_tick", (_A, "f8[:, :]", _A, "f8[:, :]", _A) + _F8 * 3 + (_A,)),
-    ("sensors", "sample_draws", ("i8",) * 5),
+    ("sensors", "sensors_tick", (_A, "f8[:, :]", _A) + _F8 * 3 + (_A,)),
     ("estimator", "estimator_tick", (_A,) * 3),
     ("estimator", "height_model", _F8 * 3 + ("f8[:, :]",) * 2),
     ("estimator", "airspeed_model", _F8 * 3 + ("f8[:, :]",) * 2),
@@ -137,6 +136,16 @@ def missing_exports(mod: ModuleType) -> list[str]:
     return [name for _, name, _ in EXPORTS if not hasattr(mod, name)]
 
 
+def jit_cache_dir() -> Path:
+    """Where numba's JIT caches the tick functions: a folder of this source key, in the
+    package's ``__pycache__`` (else, when the package is read-only, in :func:`cache_dir`).
+    numba keys each function's cache on its own file's stamp, yet a cached function carries
+    its callees from other files compiled in: a folder per key makes an edit of any tick
+    source a new cache for every function."""
+    name = f"numba-{build_key()[:20]}"
+    return _PKG / "__pycache__" / name if os.access(_PKG, os.W_OK) else cache_dir() / name
+
+
 def compiler(**jit_options: Any) -> tuple[Callable[[Any], Any], str]:
     """How this process compiles the functions of the tick modules: ``(compile, mode)``.
 
@@ -155,6 +164,8 @@ def compiler(**jit_options: Any) -> tuple[Callable[[Any], Any], str]:
     except ImportError:  # pragma: no cover - exercised only without numba installed
         return (lambda fn: fn), "interpreted"
     mode = "interpreted" if config.DISABLE_JIT else "jit"  # type: ignore[attr-defined]
+    if mode == "jit" and not os.environ.get("NUMBA_CACHE_DIR"):
+        config.CACHE_DIR = str(jit_cache_dir())  # type: ignore[attr-defined]
     return (lambda fn: njit(cache=True, **jit_options)(fn)), mode
 
 

@@ -5,13 +5,11 @@ and specific force of one tick into the readings of the IMU, barometer, pitot, G
 (:mod:`autopilot.tick.step`) calls it on the suite's own vectors.  What each sensor models
 and why: :mod:`autopilot.world.sensors.suite`.
 
-The noise is drawn in Python, ahead, from the flight's seeded generator, in the order the
-suite has always drawn it: at the first tick of every :data:`BLOCK` ticks, a block of the
-per-tick draws (gyro, gyro-bias walk, accelerometer, its bias walk, AHRS white noise, AHRS
-Gauss–Markov drive, baro-bias walk: :data:`TICK_DRAWS` columns), then, in tick order, the
-draws of that block's sample ticks: the baro's one, the pitot's one, the GPS's three
-(position drive) and three (velocity).  :func:`sample_draws` counts the latter; a tick that
-finds its block used up returns :data:`NEED_NOISE` and changes nothing.
+The noise is drawn where it is used, from the suite's own streams (:data:`STREAMS`, one per
+noise source, keyed by the flight's seed: :mod:`autopilot.tick.rng`): draw ``3k + i`` of a
+three-axis stream is axis ``i`` at tick ``k``, draw ``k`` of a one-value stream is tick
+``k``'s.  A sensor's noise is therefore the same whatever the other sensors are and however
+often they sample, and a tick flown in a burst draws what the same tick flown alone does.
 
 A GPS fix is delivered ``gps_latency_s`` after its time of validity: a ring of pending fixes
 after the fixed fields of :data:`SENS` ((due tick, t, lat, lon, alt, vn, ve, vd) each).
@@ -48,6 +46,7 @@ from autopilot.tick.plant_terms import (
     M_VE,
     M_VN,
 )
+from autopilot.tick.rng import normal
 
 Vec = NDArray[np.float64]
 
@@ -55,17 +54,28 @@ _compile, COMPILED = _native.compiler()
 
 #: The baro's reference pressure (Pa): the altitude it reads is relative to it.
 P0_PA = 101325.0
-#: Ticks of per-tick noise drawn at once, and the columns of a tick's draws.
-BLOCK = 4096
-TICK_DRAWS = 19
-#: Draws of a sample tick: baro, pitot, GPS (position drive 3 + velocity 3).
-GPS_DRAWS = 6
+#: The suite's noise streams, in the order of their keys in :data:`SENS`: the per-tick ones
+#: (gyro white, gyro-bias walk, accelerometer white, accelerometer-bias walk, AHRS white,
+#: AHRS Gauss–Markov drive: three axes each; baro-bias walk), the sample ones (baro, pitot,
+#: GPS position drive and velocity, three axes each) and the initial AHRS and GPS errors
+#: (three draws each, counters 0–2).
+STREAMS = ("gyro", "gyro_bias", "accel", "accel_bias", "ahrs", "ahrs_gm", "baro_bias",
+           "baro", "pitot", "gps_pos", "gps_vel", "ahrs_init", "gps_init")
+#: The stream number of STREAMS[0] (the others follow): the suite's range of
+#: :func:`autopilot.tick.rng.stream_key`'s stream numbers.
+STREAM0 = 0x5E4500
+(K_GYRO, K_GYRO_B, K_ACC, K_ACC_B, K_AHRS, K_AHRS_GM, K_BARO_B, K_BARO, K_PITOT, K_GPS_POS,
+ K_GPS_VEL, K_AHRS_INIT, K_GPS_INIT) = range(len(STREAMS))
+#: The per-tick streams' σ (their first seven, scaled: the white noises' σ, the walks' σ·√dt,
+#: the Gauss–Markov drive's σ·√(1 − a²); each times the flight's noise scale).
+N_TICK_SIG = 7
 
 #: The suite's constants and state.  Constants: dt (s), the samples' periods in ticks (baro,
 #: pitot, GPS), the GPS latency in ticks, the AHRS and GPS Gauss-Markov factors, the GPS
 #: drive σ (north, east, down m), the baro σ and quantum (Pa), the pitot lag (s), bias and σ
-#: (Pa) — each σ times the flight's noise scale — the GPS velocity σ (m/s) and that scale.
-#: State: the tick count k, the cursors into the per-tick block and the samples' draws, the gyro and
+#: (Pa) — each σ times the flight's noise scale — the GPS velocity σ (m/s) and that scale,
+#: the per-tick streams' σ (:data:`N_TICK_SIG`) and every stream's key (:data:`STREAMS`).
+#: State: the tick count k, the gyro and
 #: accelerometer biases, the AHRS error (rad), the baro bias (Pa), the last baro altitude (m),
 #: the lagged dynamic pressure (Pa; NaN: none yet), the frozen pitot pressure (Pa; NaN: not
 #: frozen), the last pitot airspeed (m/s), the frozen gyro rates (NaN: not frozen), the GPS
@@ -75,7 +85,8 @@ SENS = Layout("sensors", (
     ("dt_s", 1), ("baro_n", 1), ("pitot_n", 1), ("gps_n", 1), ("gps_lag", 1), ("ahrs_a", 1),
     ("gps_a", 1), ("gps_drive", 3), ("baro_sigma_pa", 1), ("baro_quantum_pa", 1),
     ("pitot_lag_s", 1), ("pitot_bias_pa", 1), ("pitot_sigma_pa", 1), ("gps_vel_sigma", 1),
-    ("noise_scale", 1), ("k", 1), ("row", 1), ("draw", 1), ("gyro_b", 3), ("acc_b", 3),
+    ("noise_scale", 1), ("tick_sigma", N_TICK_SIG), ("keys", len(STREAMS)), ("k", 1),
+    ("gyro_b", 3), ("acc_b", 3),
     ("ahrs_e", 3),
     ("baro_b_pa", 1), ("baro_h", 1), ("pitot_lag_q", 1), ("pitot_frozen", 1), ("pitot_v", 1),
     ("gyro_frozen", 3), ("gps_e", 3), ("has_gps", 1), ("gps", 7), ("q_head", 1),
@@ -88,8 +99,8 @@ S_AHRS_A, S_GPS_A, S_GPS_DRIVE = _S["ahrs_a"], _S["gps_a"], _S["gps_drive"]
 S_BARO_SIG, S_BARO_Q, S_PITOT_LAG, S_PITOT_BIAS, S_PITOT_SIG, S_GPS_VSIG, S_SCALE = (
     _S["baro_sigma_pa"], _S["baro_quantum_pa"], _S["pitot_lag_s"], _S["pitot_bias_pa"],
     _S["pitot_sigma_pa"], _S["gps_vel_sigma"], _S["noise_scale"])
-S_K, S_ROW, S_DRAW, S_GYRO_B, S_ACC_B, S_AHRS_E = (_S["k"], _S["row"], _S["draw"],
-                                                   _S["gyro_b"], _S["acc_b"], _S["ahrs_e"])
+S_TSIG, S_KEYS = _S["tick_sigma"], _S["keys"]
+S_K, S_GYRO_B, S_ACC_B, S_AHRS_E = _S["k"], _S["gyro_b"], _S["acc_b"], _S["ahrs_e"]
 S_BARO_B, S_BARO_H, S_PITOT_LQ, S_PITOT_FROZEN, S_PITOT_V = (
     _S["baro_b_pa"], _S["baro_h"], _S["pitot_lag_q"], _S["pitot_frozen"], _S["pitot_v"])
 S_GYRO_FROZEN, S_GPS_E, S_HAS_GPS, S_GPS, S_Q_HEAD, S_Q_COUNT = (
@@ -122,10 +133,6 @@ F_THR, F_THRD, F_RHO = _F["throttle_pos"], _F["throttle_rate_ps"], _F["rho_kgm3"
 FAULT_COLS = 5
 FAULT_GPS_DROPOUT, FAULT_BARO_STEP, FAULT_PITOT_BLOCKED, FAULT_GYRO_STUCK = 0.0, 1.0, 2.0, 3.0
 
-#: What :func:`sensors_tick` did.
-SENS_OK, NEED_NOISE = 0, 1
-
-
 @_compile
 def _active(faults: NDArray[np.float64], kind: float, t: float) -> int:
     """The row of the first fault of ``kind`` active at t (-1: none)."""
@@ -136,44 +143,34 @@ def _active(faults: NDArray[np.float64], kind: float, t: float) -> int:
 
 
 @_compile
-def sample_draws(k0: int, n: int, baro_n: int, pitot_n: int, gps_n: int) -> int:
-    """How many sample draws the ticks k0 … k0 + n − 1 take (baro 1, pitot 1, GPS 6 at each
-    of their sample ticks)."""
-    total = 0
-    for k in range(k0, k0 + n):
-        if k % baro_n == 0:
-            total += 1
-        if k % pitot_n == 0:
-            total += 1
-        if k % gps_n == 0:
-            total += GPS_DRAWS
-    return total
+def _z(ss: Vec, stream: int, counter: int) -> float:
+    """Draw ``counter`` of the suite's stream ``stream`` (a K_* index): a standard normal."""
+    return normal(ss[S_KEYS + stream], counter)
 
 
 @_compile
-def sensors_tick(ss: Vec, block: NDArray[np.float64], draws: Vec,
-                 faults: NDArray[np.float64], m: Vec, fx: float, fy: float, fz: float,
-                 fr: Vec) -> int:
+def _tick_noise(ss: Vec, stream: int, counter: int) -> float:
+    """σ · draw ``counter`` of the per-tick stream ``stream`` (0 with no draw when σ is 0)."""
+    sig = ss[S_TSIG + stream]
+    return sig * _z(ss, stream, counter) if sig != 0.0 else 0.0
+
+
+@_compile
+def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: float,
+                 fz: float, fr: Vec) -> None:
     """The readings (into ``fr``, :data:`FRAME`) at the true state ``m`` (M_FIELDS) with the
-    true specific force (fx, fy, fz) (body axes, m/s²); advances ``ss`` (:data:`SENS`).
-    ``block`` holds the per-tick draws of the current block (rows × TICK_DRAWS, scaled),
-    ``draws`` the block's sample draws (unit normal).  NEED_NOISE: the block is used up
-    (nothing changed; draw the next and call again)."""
-    row = int(ss[S_ROW])
-    if row >= block.shape[0]:
-        return NEED_NOISE
+    true specific force (fx, fy, fz) (body axes, m/s²); advances ``ss`` (:data:`SENS`)."""
     k, t = int(ss[S_K]), m[M_T]
-    n = block[row]
-    ss[S_ROW] = row + 1.0
     a = ss[S_AHRS_A]
     for i in range(3):
-        ss[S_GYRO_B + i] += n[3 + i]
-        ss[S_ACC_B + i] += n[9 + i]
-        ss[S_AHRS_E + i] = a * ss[S_AHRS_E + i] + n[15 + i]
+        c = 3 * k + i
+        ss[S_GYRO_B + i] += _tick_noise(ss, K_GYRO_B, c)
+        ss[S_ACC_B + i] += _tick_noise(ss, K_ACC_B, c)
+        ss[S_AHRS_E + i] = a * ss[S_AHRS_E + i] + _tick_noise(ss, K_AHRS_GM, c)
     gb, ab, ae = S_GYRO_B, S_ACC_B, S_AHRS_E
-    gp = m[M_P] + ss[gb] + n[0]
-    gq = m[M_Q] + ss[gb + 1] + n[1]
-    gr = m[M_R] + ss[gb + 2] + n[2]
+    gp = m[M_P] + ss[gb] + _tick_noise(ss, K_GYRO, 3 * k)
+    gq = m[M_Q] + ss[gb + 1] + _tick_noise(ss, K_GYRO, 3 * k + 1)
+    gr = m[M_R] + ss[gb + 2] + _tick_noise(ss, K_GYRO, 3 * k + 2)
     j = _active(faults, FAULT_GYRO_STUCK, t)
     if j >= 0:
         axis = int(faults[j, 4])
@@ -186,16 +183,14 @@ def sensors_tick(ss: Vec, block: NDArray[np.float64], draws: Vec,
         else:
             gr = ss[S_GYRO_FROZEN + 2]
     rho, grav = m[M_RHO], G_MPS2
-    d = int(ss[S_DRAW])
     # barometer: static pressure (linear in h), drifting, quantised
     baro_fresh = k % int(ss[S_BARO_N]) == 0
-    ss[S_BARO_B] += n[18]
+    ss[S_BARO_B] += _tick_noise(ss, K_BARO_B, k)
     if baro_fresh:
         j = _active(faults, FAULT_BARO_STEP, t)
         step_pa = -faults[j, 3] * rho * grav if j >= 0 else 0.0
         p = (P0_PA - rho * grav * m[M_H] + ss[S_BARO_B] + step_pa
-             + ss[S_BARO_SIG] * draws[d])
-        d += 1
+             + ss[S_BARO_SIG] * _z(ss, K_BARO, k))
         q = ss[S_BARO_Q]
         if q > 0.0:
             p = round(p / q) * q
@@ -213,15 +208,13 @@ def sensors_tick(ss: Vec, block: NDArray[np.float64], draws: Vec,
     ss[S_PITOT_LQ] = lag
     pitot_fresh = k % int(ss[S_PITOT_N]) == 0
     if pitot_fresh:
-        noise = draws[d]  # drawn whether or not the pitot is blocked: the stream is the clock's
-        d += 1
         if _active(faults, FAULT_PITOT_BLOCKED, t) >= 0:
             if math.isnan(ss[S_PITOT_FROZEN]):
                 ss[S_PITOT_FROZEN] = lag
             dp = ss[S_PITOT_FROZEN]
         else:
             ss[S_PITOT_FROZEN] = math.nan
-            dp = lag + ss[S_PITOT_BIAS] + ss[S_PITOT_SIG] * noise
+            dp = lag + ss[S_PITOT_BIAS] + ss[S_PITOT_SIG] * _z(ss, K_PITOT, k)
         ss[S_PITOT_V] = math.sqrt(2.0 * max(dp, 0.0) / rho)
     # GPS: sampled at its rate, delivered after its latency, Gauss-Markov position error
     q0 = S_RING
@@ -230,11 +223,11 @@ def sensors_tick(ss: Vec, block: NDArray[np.float64], draws: Vec,
     if k % int(ss[S_GPS_N]) == 0:
         ga = ss[S_GPS_A]
         for i in range(3):
-            ss[S_GPS_E + i] = ga * ss[S_GPS_E + i] + ss[S_GPS_DRIVE + i] * draws[d + i]
-        vs, sc = ss[S_GPS_VSIG], ss[S_SCALE]
-        vel_n, vel_e, vel_d = (draws[d + 3] * vs * sc, draws[d + 4] * vs * sc,
-                               draws[d + 5] * vs * sc)
-        d += GPS_DRAWS
+            ss[S_GPS_E + i] = (ga * ss[S_GPS_E + i]
+                               + ss[S_GPS_DRIVE + i] * _z(ss, K_GPS_POS, 3 * k + i))
+        vs = ss[S_GPS_VSIG] * ss[S_SCALE]
+        vel_n, vel_e, vel_d = (_z(ss, K_GPS_VEL, 3 * k) * vs, _z(ss, K_GPS_VEL, 3 * k + 1) * vs,
+                               _z(ss, K_GPS_VEL, 3 * k + 2) * vs)
         en, ee, ed = ss[S_GPS_E], ss[S_GPS_E + 1], ss[S_GPS_E + 2]
         lat = m[M_LAT] + en / EARTH_R_M
         lon = m[M_LON] + ee / (EARTH_R_M * math.cos(m[M_LAT]))
@@ -245,7 +238,6 @@ def sensors_tick(ss: Vec, block: NDArray[np.float64], draws: Vec,
             ss[e + 1], ss[e + 2], ss[e + 3], ss[e + 4] = t, lat, lon, m[M_H] - ed
             ss[e + 5], ss[e + 6], ss[e + 7] = m[M_VN] + vel_n, m[M_VE] + vel_e, m[M_VD] + vel_d
             ss[S_Q_COUNT] = cnt + 1.0
-    ss[S_DRAW] = d
     gps_fresh = False
     while ss[S_Q_COUNT] > 0.0:
         e = q0 + int(ss[S_Q_HEAD]) * Q_ENTRY
@@ -264,16 +256,16 @@ def sensors_tick(ss: Vec, block: NDArray[np.float64], draws: Vec,
     ss[S_K] = k + 1.0
     has = ss[S_HAS_GPS] != 0.0
     fr[F_T], fr[F_GP], fr[F_GQ], fr[F_GR] = t, gp, gq, gr
-    fr[F_AX], fr[F_AY], fr[F_AZ] = fx + ss[ab] + n[6], fy + ss[ab + 1] + n[7], \
-        fz + ss[ab + 2] + n[8]
+    fr[F_AX] = fx + ss[ab] + _tick_noise(ss, K_ACC, 3 * k)
+    fr[F_AY] = fy + ss[ab + 1] + _tick_noise(ss, K_ACC, 3 * k + 1)
+    fr[F_AZ] = fz + ss[ab + 2] + _tick_noise(ss, K_ACC, 3 * k + 2)
     fr[F_BARO], fr[F_BARO_FRESH] = ss[S_BARO_H], 1.0 if baro_fresh else 0.0
     fr[F_PITOT], fr[F_PITOT_FRESH] = ss[S_PITOT_V], 1.0 if pitot_fresh else 0.0
     fr[F_GPS_VALID] = 1.0 if has and not dropout else 0.0
     fr[F_GPS_FRESH] = 1.0 if gps_fresh and not dropout else 0.0
     for i in range(7):
         fr[F_GPS_T + i] = ss[S_GPS + i] if has else math.nan
-    fr[F_PHI] = m[M_PHI] + ss[ae] + n[12]
-    fr[F_THETA] = m[M_THETA] + ss[ae + 1] + n[13]
-    fr[F_PSI] = m[M_PSI] + ss[ae + 2] + n[14]
+    fr[F_PHI] = m[M_PHI] + ss[ae] + _tick_noise(ss, K_AHRS, 3 * k)
+    fr[F_THETA] = m[M_THETA] + ss[ae + 1] + _tick_noise(ss, K_AHRS, 3 * k + 1)
+    fr[F_PSI] = m[M_PSI] + ss[ae + 2] + _tick_noise(ss, K_AHRS, 3 * k + 2)
     fr[F_THR], fr[F_THRD], fr[F_RHO] = m[M_THR], m[M_THRD], rho
-    return SENS_OK

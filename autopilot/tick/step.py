@@ -68,7 +68,7 @@ from autopilot.tick.plant_terms import (
 )
 from autopilot.tick.reference import R_OUT, R_PREV, reference_tick
 from autopilot.tick.row import ROW_HEAD, position_ne, row_head
-from autopilot.tick.sensors import SENS_OK, sensors_tick
+from autopilot.tick.sensors import sensors_tick
 from autopilot.tick.tecs import tecs_law_tick
 from autopilot.tick.wind import W_AZ_COS, W_AZ_SIN, W_LAST, W_N_TERMS, wind_sum, wind_vector
 
@@ -216,7 +216,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
               counters: Vec, env: Vec, rec: Any, log_every: int, rows: Any, pend: Vec,
               diag_idx: Any, rc: Vec, law: int, ref: Vec, sched_h: Vec, sched_v: Vec,
               phi_h: Any, gamma_h: Vec, phi_v: Any, gamma_v: Vec, nav: Vec,
-              score: Vec, ss: Vec, block: Any, draws: Vec, faults: Any, fr: Vec, est: Vec,
+              score: Vec, ss: Vec, faults: Any, fr: Vec, est: Vec,
               mest: Vec) -> int:
     """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
     already applied); returns how many were flown, and why it stopped in
@@ -237,11 +237,10 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     score's: with a path, each tick flies its L1 law and tests the item (one done, or a bad
     input: the tick is left to Python), and the bank it commands replaces the heading hold.
     With a realistic sensor suite (``ss`` not empty: :data:`autopilot.tick.sensors.SENS`,
-    its noise ``block`` and sample ``draws``, its ``faults``; the readings into ``fr``), the
+    its ``faults``; the readings into ``fr``), the
     estimator ``est`` (:data:`autopilot.tick.estimator.EST`) turns each tick's readings into
-    the estimate ``mest`` that navigation and the laws fly on; a block of noise used up, or
-    an estimator event, leaves the tick to Python.  ``save`` holds st, out, nav, score, ss
-    and est (scratch)."""
+    the estimate ``mest`` that navigation and the laws fly on; an estimator event leaves
+    the tick to Python.  ``save`` holds st, out, nav, score, ss and est (scratch)."""
     counters[C_REASON] = DONE
     counters[C_ROWS] = 0.0
     pending = False
@@ -267,9 +266,8 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             save[nsc:nss] = ss
             save[nss:nss + est.shape[0]] = est
             f = FT_TO_M
-            got = sensors_tick(ss, block, draws, faults, m, raw[_RFX] * f, raw[_RFX + 1] * f,
-                               raw[_RFX + 2] * f, fr)
-            if got != SENS_OK or estimator_tick(est, fr, mest) != 0:
+            sensors_tick(ss, faults, m, raw[_RFX] * f, raw[_RFX + 1] * f, raw[_RFX + 2] * f, fr)
+            if estimator_tick(est, fr, mest) != 0:
                 ss[:] = save[nsc:nss]
                 est[:] = save[nss:nss + est.shape[0]]
                 _to_python(counters, rows, pend, pending)

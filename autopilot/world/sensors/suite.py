@@ -2,7 +2,9 @@
 each with its rate, noise, bias, lag and latency
 (:class:`~autopilot.world.sensors.presets.SensorSpec`).
 
-Pure numpy, seeded: the same seed gives the same readings bit for bit.  Each sensor
+Seeded: the same seed gives the same readings bit for bit.  Each noise source draws from its
+own counter-based stream (:mod:`autopilot.tick.rng`), so one sensor's noise does not change
+when another sensor, its rate or the flight's other randomness changes.  Each sensor
 samples the true state at its own rate and holds its reading between samples; a
 ``*_fresh`` flag marks the tick a new sample arrives, so an estimator knows when to
 correct.  Timed sensor faults (a mission's ``[[sensor_fault]]``) act here: a GPS
@@ -29,15 +31,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.core.messages import Measurement
+from autopilot.tick.rng import normal, stream_key
 from autopilot.tick.sensors import (
-    BLOCK,
     F_BARO_FRESH,
     F_GPS_FRESH,
     F_GPS_VALID,
     F_PITOT_FRESH,
     FAULT_COLS,
     FRAME,
-    NEED_NOISE,
+    K_AHRS_INIT,
+    K_GPS_INIT,
     P0_PA,
     Q_ENTRY,
     S_AHRS_A,
@@ -46,7 +49,6 @@ from autopilot.tick.sensors import (
     S_BARO_N,
     S_BARO_Q,
     S_BARO_SIG,
-    S_DRAW,
     S_DT,
     S_GPS_A,
     S_GPS_DRIVE,
@@ -55,7 +57,7 @@ from autopilot.tick.sensors import (
     S_GPS_N,
     S_GPS_VSIG,
     S_GYRO_FROZEN,
-    S_K,
+    S_KEYS,
     S_PITOT_BIAS,
     S_PITOT_FROZEN,
     S_PITOT_LAG,
@@ -63,11 +65,11 @@ from autopilot.tick.sensors import (
     S_PITOT_N,
     S_PITOT_SIG,
     S_PITOT_V,
-    S_ROW,
     S_SCALE,
+    S_TSIG,
     SENS,
-    TICK_DRAWS,
-    sample_draws,
+    STREAM0,
+    STREAMS,
     sensors_tick,
 )
 from autopilot.world.sensors.presets import SensorSpec
@@ -153,8 +155,9 @@ class SensorSuite:
     ``read(state, specific_force)`` is called once per control tick with the true state
     and the true specific force (body axes, m/s²) at that tick, t increasing by dt_s.  The
     arithmetic is :func:`autopilot.tick.sensors.sensors_tick` on this object's vectors
-    (:attr:`vec`, the noise drawn ahead: :attr:`block`, :attr:`draws`), which a burst
-    advances in place.
+    (:attr:`vec`: its constants, its noise streams' keys and its state), which a burst
+    advances in place.  ``seed`` keys the noise streams (:data:`autopilot.tick.sensors.
+    STREAMS`): a seed gives the same readings bit for bit, in a burst or tick by tick.
     """
 
     def __init__(self, spec: SensorSpec, dt_s: float, seed: int,
@@ -162,7 +165,6 @@ class SensorSuite:
         self.spec = spec.validate()
         self.dt_s = dt_s
         self.faults = faults
-        self._rng = np.random.default_rng([seed, 0x5E45])
         s = spec.noise_scale
         baro_n = period_ticks(spec.baro_rate_hz, dt_s)
         pitot_n = period_ticks(spec.pitot_rate_hz, dt_s)
@@ -170,14 +172,14 @@ class SensorSuite:
         lag_ticks = round(spec.gps_latency_s / dt_s)
         a = math.exp(-dt_s / spec.ahrs_gm_tau_s)
         sq = math.sqrt(dt_s)
-        # per-tick draws, scaled: gyro white 3, gyro-bias walk 3, accel white 3, accel-bias
-        # walk 3, AHRS white 3, AHRS Gauss-Markov drive 3, baro-bias walk 1
-        self._sig = np.array(
-            [spec.gyro_sigma_radps] * 3 + [spec.gyro_bias_rw_radps2 * sq] * 3
-            + [spec.accel_sigma_mps2] * 3 + [spec.accel_bias_rw_mps3 * sq] * 3
-            + [spec.ahrs_sigma_rad] * 3
-            + [spec.ahrs_gm_sigma_rad * math.sqrt(1.0 - a * a)] * 3
-            + [spec.baro_bias_rw_pa_sqrt_s * sq], dtype=float) * s
+        # the per-tick streams' σ (autopilot.tick.sensors.N_TICK_SIG, in STREAMS' order): gyro
+        # white, gyro-bias walk, accel white, accel-bias walk, AHRS white, AHRS Gauss-Markov
+        # drive, baro-bias walk
+        tick_sig = np.array(
+            [spec.gyro_sigma_radps, spec.gyro_bias_rw_radps2 * sq, spec.accel_sigma_mps2,
+             spec.accel_bias_rw_mps3 * sq, spec.ahrs_sigma_rad,
+             spec.ahrs_gm_sigma_rad * math.sqrt(1.0 - a * a),
+             spec.baro_bias_rw_pa_sqrt_s * sq], dtype=float) * s
         tg = 1.0 / spec.gps_rate_hz
         ag = math.exp(-tg / spec.gps_gm_tau_s)
         a1 = math.exp(-1.0 / spec.gps_gm_tau_s)
@@ -197,16 +199,18 @@ class SensorSuite:
         v[S_PITOT_LAG], v[S_PITOT_BIAS] = spec.pitot_lag_s, spec.pitot_bias_pa
         v[S_PITOT_SIG], v[S_GPS_VSIG], v[S_SCALE] = (spec.pitot_sigma_pa * s,
                                                      spec.gps_vel_sigma_mps, s)
+        v[S_TSIG:S_TSIG + len(tick_sig)] = tick_sig
+        v[S_KEYS:S_KEYS + len(STREAMS)] = [stream_key(seed, STREAM0 + i)
+                                           for i in range(len(STREAMS))]
+        ahrs0 = np.array([normal(v[S_KEYS + K_AHRS_INIT], i) for i in range(3)])
+        gps0 = np.array([normal(v[S_KEYS + K_GPS_INIT], i) for i in range(3)])
         # the AHRS error and the GPS error start from their stationary distributions
-        v[S_AHRS_E:S_AHRS_E + 3] = self._rng.standard_normal(3) * spec.ahrs_gm_sigma_rad * s
+        v[S_AHRS_E:S_AHRS_E + 3] = ahrs0 * spec.ahrs_gm_sigma_rad * s
         stat = np.array([spec.gps_sigma_ne_m, spec.gps_sigma_ne_m, spec.gps_sigma_d_m]) \
             / math.sqrt(1.0 - a1 * a1) * s
-        v[S_GPS_E:S_GPS_E + 3] = self._rng.standard_normal(3) * stat
+        v[S_GPS_E:S_GPS_E + 3] = gps0 * stat
         v[S_BARO_H] = v[S_PITOT_LQ] = v[S_PITOT_FROZEN] = v[S_PITOT_V] = math.nan
         v[S_GYRO_FROZEN:S_GYRO_FROZEN + 3] = math.nan
-        #: The per-tick draws of the current block and its sample ticks' draws.
-        self.block = np.zeros((0, TICK_DRAWS))
-        self.draws = np.zeros(0)
         #: The timed faults as a table (autopilot.tick.sensors.FAULT_COLS).
         self.fault_table = np.array(
             [[float(FAULT_KINDS.index(f.kind)), f.at_s, f.duration_s, f.value,
@@ -214,23 +218,10 @@ class SensorSuite:
         #: The last readings (autopilot.tick.sensors.FRAME).
         self.frame_vec = np.zeros(FRAME.size)
 
-    def refill(self) -> None:
-        """Draw the next block of per-tick noise and its sample ticks' draws (in the order
-        the suite has always drawn them: the block, then each sample's in tick order)."""
-        v = self.vec
-        k0 = int(v[S_K])
-        self.block = self._rng.standard_normal((BLOCK, TICK_DRAWS)) * self._sig
-        n = sample_draws(k0, BLOCK, int(v[S_BARO_N]), int(v[S_PITOT_N]), int(v[S_GPS_N]))
-        self.draws = self._rng.standard_normal(n)
-        v[S_ROW] = v[S_DRAW] = 0.0
-
     def tick(self, m_vec: NDArray[np.float64], fx: float, fy: float, fz: float) -> None:
         """The readings at the true state ``m_vec`` (M_FIELDS) and specific force into
         :attr:`frame_vec`."""
-        args = (self.fault_table, m_vec, fx, fy, fz, self.frame_vec)
-        if sensors_tick(self.vec, self.block, self.draws, *args) == NEED_NOISE:
-            self.refill()
-            sensors_tick(self.vec, self.block, self.draws, *args)
+        sensors_tick(self.vec, self.fault_table, m_vec, fx, fy, fz, self.frame_vec)
 
     def frame(self) -> SensorFrame:
         """The last readings as a :class:`SensorFrame`."""
