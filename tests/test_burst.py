@@ -237,7 +237,12 @@ def test_what_a_burst_does_not_fly_is_named() -> None:
     assert tecs.sim.k == 100 and tecs.burst_reason() == ""
     noisy = Flight(replace(load_mission(REPO / "missions" / "noise.toml"), duration_s=1.0),
                    "ccntsm-hsmo")
-    assert "noise" in noisy.burst_reason()  # additive noise: drawn tick by tick in Python
+    noisy.step()
+    assert noisy.burst_reason() == ""  # a [noise] table is a tick part: it flies in bursts
+    own = Flight(replace(load_mission(PAPER), duration_s=1.0), "ccntsm-hsmo")
+    own.sim.sensors, own._ideal_sensors = _Biased(), False  # a sensor model of one's own
+    own.step()
+    assert "sensor model of its own" in own.burst_reason()  # flown tick by tick, in Python
     shaped = Flight(replace(load_mission(REPO / "missions" / "calm_steps.toml"), duration_s=1.0),
                     "ccntsm-hsmo")
     shaped.step()
@@ -413,16 +418,38 @@ def test_mode_changes_between_bursts_are_flown_as_python_flies_them() -> None:
 
 @pytest.mark.slow
 def test_realistic_sensors_and_the_estimator_in_bursts_are_flown_as_python_flies_them() -> None:
-    """paper_sensors through the throttle fault: the sensor suite (its noise drawn ahead, a
-    new block every 4096 ticks: a Python tick) and the estimator between it and the law,
-    the servos, the rows' sensor columns: bursts and ticks are the same flight."""
+    """paper_sensors through the throttle fault: the sensor suite (its noise drawn in the
+    tick) and the estimator between it and the law, the servos, the rows' sensor columns:
+    bursts and ticks are the same flight, and Python flies only the first tick and the
+    fault's."""
     m = replace(load_mission(REPO / "missions" / "paper_sensors.toml"), duration_s=17.0)
     a, b = _both(m, "ccntsm-hsmo")
-    assert a["python_ticks"] <= 3 + 17000 // 4096 + 1, a["python_ticks"]
+    assert a["python_ticks"] <= 3, a["python_ticks"]
     fa, fb = a["flight"], b["flight"]
     assert np.array_equal(fa.sim.suite.vec, fb.sim.suite.vec, equal_nan=True)
     assert np.array_equal(fa.estimator.vec, fb.estimator.vec, equal_nan=True)
     assert fa.frame == fb.frame and fa.frame is not None
+
+
+class _Biased:
+    """A sensor model of a user's own: the truth, 1 m high."""
+
+    def measure(self, truth: Any) -> Any:
+        return replace(truth, h_m=truth.h_m + 1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["uniform", "gaussian"])
+def test_additive_noise_in_bursts_is_flown_as_python_flies_it(kind: str) -> None:
+    """noise.toml's [noise] table (and the same amplitudes Gaussian) through its climb at
+    20 s: the laws fly on the noisy measurement in both, the same noise bit for bit, and
+    Python flies only the first tick."""
+    m = load_mission(REPO / "missions" / "noise.toml")
+    m = replace(m, duration_s=22.0, noise=replace(m.noise, kind=kind))
+    a, b = _both(m, "ccntsm-hsmo")
+    assert a["python_ticks"] <= 2, a["python_ticks"]
+    na, nb = a["flight"].sim.sensors, b["flight"].sim.sensors
+    assert np.array_equal(na.vec, nb.vec) and na.vec[1] == 22000  # a draw a tick
 
 
 @pytest.mark.slow
@@ -433,7 +460,7 @@ def test_the_survey_on_sensors_with_navigation_in_bursts_is_the_flight_tick_by_t
     a, b = _both(m, "ccntsm-hsmo")
     na, nb = a["flight"].navigator, b["flight"].navigator
     assert len(na.reached_log) >= 1 and na.reached_log == nb.reached_log
-    assert a["python_ticks"] <= 3 + 66000 // 4096 + 2 * len(na.reached_log) + 2
+    assert a["python_ticks"] <= 3 + 2 * len(na.reached_log) + 2
 
 
 @pytest.mark.slow

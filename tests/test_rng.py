@@ -128,3 +128,46 @@ def test_a_sensors_noise_does_not_depend_on_the_other_sensors() -> None:
     for n in ("pitot_v_mps", "gps_vn_mps"):
         j = FRAME.offset[n]
         assert not np.array_equal(a[:, j], b[:, j], equal_nan=True), n
+
+
+def _noisy(amplitude: dict[str, float], kind: str = "uniform", seed: int = 7,
+           n: int = 20_000) -> np.ndarray:
+    """n measurements of one still truth through a [noise] table: (n, fields) array."""
+    from dataclasses import astuple
+
+    from autopilot.world.sensors.noise import AdditiveNoise
+
+    noise = AdditiveNoise(kind, amplitude, seed)
+    truth = Measurement(t_s=0.0, h_m=100.0, v_mps=25.0, gamma_rad=0.0, alpha_rad=0.05,
+                        q_radps=0.0, throttle_pos=0.3, throttle_rate_ps=0.0)
+    return np.array([astuple(noise.measure(truth)) for _ in range(n)]) - np.array(astuple(truth))
+
+
+def test_a_noise_table_adds_its_distribution_to_its_signals_only() -> None:
+    """Uniform noise within ±a with the variance a²/3, Gaussian noise of σ a, on the named
+    signals and no other; the measurement vector's order is the message's."""
+    from dataclasses import fields
+
+    from autopilot.tick.plant_terms import M_FIELDS
+
+    assert tuple(f.name for f in fields(Measurement)) == M_FIELDS
+    names = list(M_FIELDS)
+    u = _noisy({"h_m": 0.1, "v_mps": 0.2})
+    h, v = u[:, names.index("h_m")], u[:, names.index("v_mps")]
+    assert np.abs(h).max() < 0.1 and np.abs(v).max() < 0.2
+    assert np.var(h) == pytest.approx(0.1**2 / 3, rel=0.05)
+    assert np.var(v) == pytest.approx(0.2**2 / 3, rel=0.05)
+    others = [j for j, n in enumerate(names) if n not in ("h_m", "v_mps")]
+    assert not np.nan_to_num(u[:, others]).any()  # (NaN: the truth's unmeasured V̇, Ḧ)
+    g = _noisy({"q_radps": 0.01}, kind="gaussian")[:, names.index("q_radps")]
+    assert np.std(g) == pytest.approx(0.01, rel=0.03)
+    assert stats.kstest(g / 0.01, "norm").pvalue > 1e-3
+
+
+def test_a_signals_noise_does_not_depend_on_the_rest_of_the_table() -> None:
+    """h_m's noise is the same with v_mps added to the table, and another seed changes it."""
+    j = 1  # h_m
+    alone = _noisy({"h_m": 0.1}, n=2000)[:, j]
+    both = _noisy({"v_mps": 0.3, "h_m": 0.1}, n=2000)[:, j]
+    other = _noisy({"h_m": 0.1}, seed=8, n=2000)[:, j]
+    assert np.array_equal(alone, both) and not np.array_equal(alone, other)

@@ -54,6 +54,7 @@ from autopilot.world.envelope import Envelope, FlightEnvelope
 from autopilot.world.estimation import NavigationFilter
 from autopilot.world.plant import FlywingPlant, InitialState
 from autopilot.world.sensors.base import IdealSensors, SensorModel
+from autopilot.world.sensors.noise import AdditiveNoise
 from autopilot.world.sensors.suite import SensorFrame
 from autopilot.world.sim import Simulation
 
@@ -661,8 +662,9 @@ class _Burst:
         """The arrays of ``fl``, or why it cannot fly bursts at all."""
         if not burst.AVAILABLE:
             return "bursts need the compiled kernel (native or numba's JIT)"
-        if not fl._ideal_sensors and fl.estimator is None:
-            return "additive measurement noise ([noise]) sits between the plant and the autopilot"
+        if (not fl._ideal_sensors and fl.estimator is None
+                and type(fl.sim.sensors) is not AdditiveNoise):
+            return "a sensor model of its own (Python) sits between the plant and the autopilot"
         if type(fl.autopilot.controller) not in (Scheme, TecsController):
             return f"{fl.controller} is neither one of the paper's schemes nor TECS"
         if any(w.kind not in ("constant", "sine", "step", "turbulence")
@@ -704,6 +706,9 @@ class _Burst:
             self.ss, self.est = np.zeros(0), np.zeros(0)
             self.fr, self.mest = np.zeros(FRAME.size), np.zeros(M_SIZE)
             self.faults = np.zeros((0, FAULT_COLS))
+        sensors = fl.sim.sensors
+        #: A [noise] table's vector, advanced in place (none: an empty one).
+        self.nz = sensors.vec if type(sensors) is AdditiveNoise else np.zeros(0)
         self.save = np.zeros(len(self.st) + kernel.OUT_SIZE + len(self.nav.vec)
                              + len(self.score.vec) + len(self.ss) + len(self.est))
         self.lat = np.zeros(burst.LAT_SIZE)
@@ -783,7 +788,7 @@ class _Burst:
             log_every, self.rows, self.pend, self.diag_idx, self.rc,
             self.law, ref.state, ref.sched_h, ref.sched_v, phi_h, g_h, phi_v, g_v,
             self.nav.vec, self.score.vec, self.ss, self.faults, self.fr, self.est,
-            self.mest))
+            self.mest, self.nz))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as
@@ -809,7 +814,8 @@ class _Burst:
         fl.metrics.add_block(self.rec[:done])
         fl._framed = fl._framed or bool(len(self.ss))
         # what navigation flew on at the last tick: the truth, or the estimate
-        prev = Measurement(*(self.mest if len(self.ss) else self.m_prev).tolist())
+        prev = Measurement(*(self.mest if len(self.ss) or len(self.nz)
+                             else self.m_prev).tolist())
         n_m, e_m = sim.position_ne(prev)
         if math.isfinite(n_m + e_m + prev.h_m):  # (Navigator.update keeps its last good ones)
             fl.navigator.advanced((k_end - 1) * dt, n_m, e_m, prev.h_m)

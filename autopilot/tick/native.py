@@ -59,12 +59,13 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("step", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
      + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")
      + (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A) + (_A,) * 2
-     + (_A, "f8[:, :]", _A, _A, _A)),
+     + (_A, "f8[:, :]", _A, _A, _A, _A)),
     ("tecs", "tecs_law_tick", (_A,) * 3 + _F8 * 11),
     ("plant_terms", "measure_raw", (_A, _A, _A)),
     ("plant_terms", "envelope_code", (_A, _A)),
     ("plant_terms", "truth_update", (_A, "f8", "f8", "f8", "f8")),
     ("plant_terms", "truth_values", (_A,) + _F8 * 7 + (_A,)),
+    ("additive", "additive_tick", (_A,) * 3),
     ("sensors", "sensors_tick", (_A, "f8[:, :]", _A) + _F8 * 3 + (_A,)),
     ("estimator", "estimator_tick", (_A,) * 3),
     ("estimator", "height_model", _F8 * 3 + ("f8[:, :]",) * 2),

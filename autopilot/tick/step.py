@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from autopilot.core.units import FT_TO_M, M_TO_FT
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
+from autopilot.tick.additive import A_COUNT, additive_tick
 from autopilot.tick.estimator import SENSOR_COLUMNS, estimator_tick, sensor_row
 from autopilot.tick.metrics import COUNTERS_SIZE, count_tick
 from autopilot.tick.nav import (
@@ -217,7 +218,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
               diag_idx: Any, rc: Vec, law: int, ref: Vec, sched_h: Vec, sched_v: Vec,
               phi_h: Any, gamma_h: Vec, phi_v: Any, gamma_v: Vec, nav: Vec,
               score: Vec, ss: Vec, faults: Any, fr: Vec, est: Vec,
-              mest: Vec) -> int:
+              mest: Vec, nz: Vec) -> int:
     """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
     already applied); returns how many were flown, and why it stopped in
     ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
@@ -240,7 +241,9 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     its ``faults``; the readings into ``fr``), the
     estimator ``est`` (:data:`autopilot.tick.estimator.EST`) turns each tick's readings into
     the estimate ``mest`` that navigation and the laws fly on; an estimator event leaves
-    the tick to Python.  ``save`` holds st, out, nav, score, ss and est (scratch)."""
+    the tick to Python.  With a ``[noise]`` table instead (``nz`` not empty:
+    :data:`autopilot.tick.additive.NOISE` and its entries) the laws fly on the truth plus
+    its noise, in ``mest`` too.  ``save`` holds st, out, nav, score, ss and est (scratch)."""
     counters[C_REASON] = DONE
     counters[C_ROWS] = 0.0
     pending = False
@@ -250,6 +253,8 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     nsc = nn + score.shape[0]
     nss = nsc + ss.shape[0]
     sensing = ss.shape[0] > 0
+    noisy = nz.shape[0] > 0
+    nz_count = 0.0
     for i in range(n):
         k = k0 + i
         t = k * dt
@@ -273,6 +278,10 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
                 _to_python(counters, rows, pend, pending)
                 return i
             mm = mest
+        elif noisy:  # (Flight.step: Simulation.sense, the truth plus the [noise] table's)
+            nz_count = nz[A_COUNT]
+            additive_tick(nz, m, mest)
+            mm = mest
         navigating = nav[N_PATH] != PATH_NONE
         if navigating:  # (Flight.step: navigation before the autopilot)
             save[no:nn] = nav
@@ -284,6 +293,8 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
                 if sensing:
                     ss[:] = save[nsc:nss]
                     est[:] = save[nss:nss + est.shape[0]]
+                if noisy:
+                    nz[A_COUNT] = nz_count
                 _to_python(counters, rows, pend, pending)
                 return i
             score_add(score, t, nav[N_SEQ], nav[N_PATH] == PATH_LINE, nav[N_XT])
@@ -299,6 +310,8 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
                                   v_ref)
         if not flown:
             _restore(st, out, nav, score, ss, est, save, navigating)
+            if noisy:
+                nz[A_COUNT] = nz_count
             _to_python(counters, rows, pend, pending)
             return i
         de, dthr = out[O_DE], out[O_DT]
@@ -319,6 +332,8 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
                                                       mm[_MTHETA], lvec)
         if not math.isfinite(de + dthr + a + r):
             _restore(st, out, nav, score, ss, est, save, navigating)
+            if noisy:
+                nz[A_COUNT] = nz_count
             _to_python(counters, rows, pend, pending)
             return i
         lat[2], lat[3] = a, r

@@ -119,8 +119,7 @@ class Simulation:
         self.params = params
         self.dt_s = world.dt_s
         self.seed = world.seed if seed is None else seed
-        self.rng = np.random.default_rng(self.seed)
-        self.sensors: SensorModel = sensors or sensor_model_for(world.noise, self.rng)
+        self.sensors: SensorModel = sensors or sensor_model_for(world.noise, self.seed)
         #: The realistic sensor suite (None: ``sensors`` gives the measurement directly).
         self.suite: SensorSuite | None = None
         self.sensor_spec: SensorSpec | None = None

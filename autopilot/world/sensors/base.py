@@ -6,8 +6,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
-import numpy as np
-
 from autopilot.core.messages import Measurement
 from autopilot.world.sensors.suite import SensorFault
 
@@ -46,11 +44,11 @@ class IdealSensors:
         return truth
 
 
-def sensor_model_for(noise: Noise, rng: np.random.Generator) -> SensorModel:
+def sensor_model_for(noise: Noise, seed: int) -> SensorModel:
     """The sensor model of a mission's ``[noise]`` table: additive noise where it sets any, else
-    ideal sensors.  ``rng`` is the flight's seeded generator (the model's only randomness)."""
+    ideal sensors.  ``seed`` is the flight's (it keys the noise streams)."""
     from autopilot.world.sensors.noise import AdditiveNoise
 
     if any(a > 0.0 for a in noise.amplitude.values()):
-        return AdditiveNoise(noise.kind, noise.amplitude, rng)
+        return AdditiveNoise(noise.kind, noise.amplitude, seed)
     return IdealSensors()

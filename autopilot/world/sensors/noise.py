@@ -4,25 +4,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import fields, replace
+from dataclasses import astuple, fields
 
 import numpy as np
 
 from autopilot.core.messages import Measurement
+from autopilot.tick.additive import A_GAUSS, ENTRY, NOISE, STREAM0, additive_tick
+from autopilot.tick.rng import stream_key
 
-_FIELDS = frozenset(f.name for f in fields(Measurement)) - {"t_s"}
+_NAMES = tuple(f.name for f in fields(Measurement))
+_FIELDS = frozenset(_NAMES) - {"t_s"}
 
 
 class AdditiveNoise:
     """Each named signal plus noise drawn every tick: uniform in [−a, a], or Gaussian
     with standard deviation a (a in the signal's own unit).
 
-    Draws, per tick, one value per signal with a > 0, in the table's order, from the
-    flight's seeded generator: a seed gives the same noise bit for bit.
+    The arithmetic is :func:`autopilot.tick.additive.additive_tick` on :attr:`vec`, which a
+    burst advances in place.  Each noisy signal draws from its own stream keyed by ``seed``
+    (the flight's): a seed gives the same noise bit for bit, and one signal's noise is the
+    same whatever else the table holds.
     """
 
-    def __init__(self, kind: str, amplitude: Mapping[str, float],
-                 rng: np.random.Generator) -> None:
+    def __init__(self, kind: str, amplitude: Mapping[str, float], seed: int) -> None:
         if kind not in ("uniform", "gaussian"):
             raise ValueError(f"noise kind must be 'uniform' or 'gaussian', got {kind!r}")
         unknown = sorted(set(amplitude) - _FIELDS)
@@ -32,15 +36,16 @@ class AdditiveNoise:
             if not (math.isfinite(a) and a >= 0.0):
                 raise ValueError(f"noise amplitude of {k} must be finite and ≥ 0, got {a!r}")
         self.kind = kind
-        self._amp = {k: a for k, a in amplitude.items() if a > 0.0}
-        self._gauss = kind == "gaussian"
-        self._rng = rng
+        noisy = [(_NAMES.index(k), a) for k, a in amplitude.items() if a > 0.0]
+        #: :data:`autopilot.tick.additive.NOISE` and an entry per noisy signal.
+        self.vec = np.zeros(NOISE.size + ENTRY * len(noisy))
+        self.vec[A_GAUSS] = 1.0 if kind == "gaussian" else 0.0
+        for j, (i, a) in enumerate(noisy):
+            e = NOISE.size + ENTRY * j
+            self.vec[e:e + ENTRY] = (i, a, stream_key(seed, STREAM0 + i))
+        self._out = np.zeros(len(_NAMES))
 
     def measure(self, truth: Measurement) -> Measurement:
         """``truth`` with this tick's noise added to each noisy signal."""
-        rng = self._rng
-        changes = {}
-        for k, a in self._amp.items():
-            n = rng.normal(0.0, a) if self._gauss else rng.uniform(-a, a)
-            changes[k] = getattr(truth, k) + float(n)
-        return replace(truth, **changes) if changes else truth
+        additive_tick(self.vec, np.array(astuple(truth), dtype=float), self._out)
+        return Measurement(*self._out.tolist())
