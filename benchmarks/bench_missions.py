@@ -1,8 +1,8 @@
 """The flights users fly, each against the bare JSBSim step measured in the same run (issue 26's
 table): the paper mission with the paper's law and with TECS, calm_steps (a shaped
 schedule), square_wind (navigation), paper_sensors (realistic sensors, servos, the
-estimator) and the ten-minute survey (long/survey.toml: all of those), one controller
-each, in this process, one after another.
+estimator), noise (a [noise] table) and the ten-minute survey (long/survey.toml: all of
+those but the table), one controller each, in this process, one after another.
 
     python benchmarks/bench_missions.py [--repeats 2] [--duration S]
 
@@ -36,6 +36,7 @@ FLIGHTS = (
     ("calm_steps.toml", "ccntsm-hsmo"),
     ("square_wind.toml", "ccntsm-hsmo"),
     ("paper_sensors.toml", "ccntsm-hsmo"),
+    ("noise.toml", "ccntsm-hsmo"),
     ("long/survey.toml", "ccntsm-hsmo"),
 )
 
