@@ -50,8 +50,11 @@ from mavlink_bridge.transport import (
     signing_timestamp_now,
 )
 from mavlink_bridge.types import (
+    FAILURE_TYPES,
+    FAILURE_UNITS,
     PARAM_NAME_MAX,
     BridgeCounters,
+    FailureRequest,
     ParamInfo,
     Result,
     SetpointRequest,
@@ -265,6 +268,11 @@ _Reply = tuple[int, str, list[Any]]  # (MAV_RESULT, STATUSTEXT or "", messages a
 def _command_name(command: int) -> str:
     entry = M.enums["MAV_CMD"].get(command)
     return entry.name.removeprefix("MAV_CMD_") if entry is not None else f"command {command}"
+
+
+def _whole(x: float) -> bool:
+    """``x`` is a finite whole number (a param carrying an enum or an index)."""
+    return math.isfinite(x) and x == int(x)
 
 
 def _float32_decimal(value: float) -> float:
@@ -911,6 +919,8 @@ class MavlinkBridge:
             return self._set_mode(cmd.p1, cmd.p2, cmd.p3, cmd.name)
         if c == M.MAV_CMD_COMPONENT_ARM_DISARM:
             return self._arm(cmd)
+        if c == M.MAV_CMD_INJECT_FAILURE:
+            return self._inject_failure(cmd, source)
         if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self._set_message_interval(cmd)
         if c == M.MAV_CMD_GET_MESSAGE_INTERVAL:
@@ -1090,6 +1100,29 @@ class MavlinkBridge:
         if auto == guided:
             return None
         return "AUTO" if auto else "GUIDED"
+
+    def _inject_failure(self, cmd: _Command, source: str) -> _Reply:
+        """MAV_CMD_INJECT_FAILURE: param1 FAILURE_UNIT, param2 FAILURE_TYPE, param3 the
+        instance (0: all), param4 the failure's value where it has one (a baro's step, m)."""
+        unit = FAILURE_UNITS.get(int(cmd.p1)) if _whole(cmd.p1) else None
+        kind = FAILURE_TYPES.get(int(cmd.p2)) if _whole(cmd.p2) else None
+        if unit is None or kind is None:
+            bad = ("param1 (FAILURE_UNIT)", cmd.p1) if unit is None else \
+                ("param2 (FAILURE_TYPE)", cmd.p2)
+            return M.MAV_RESULT_DENIED, f"{cmd.name} refused: {bad[0]} {bad[1]:g} unknown", []
+        if not _whole(cmd.p3) or cmd.p3 < 0.0:
+            return (M.MAV_RESULT_DENIED,
+                    f"{cmd.name} refused: param3 (instance) must be 0 (all) or a unit's number, "
+                    f"got {cmd.p3:g}", [])
+        value = cmd.p4 if math.isfinite(cmd.p4) else 0.0
+        inject = getattr(self._vehicle, "inject_failure", None)
+        if inject is None:
+            return M.MAV_RESULT_UNSUPPORTED, f"{cmd.name}: this vehicle injects no failures", []
+        answer = inject(FailureRequest(unit, kind, int(cmd.p3), value, source))
+        if not answer.accepted:
+            code = M.MAV_RESULT_UNSUPPORTED if answer.unsupported else M.MAV_RESULT_DENIED
+            return code, f"{cmd.name} {unit} {kind} refused: {answer.reason}", []
+        return M.MAV_RESULT_ACCEPTED, answer.reason or f"failure injected: {unit} {kind}", []
 
     def _arm(self, cmd: _Command) -> _Reply:
         if cmd.p1 not in (0.0, 1.0):

@@ -144,6 +144,28 @@ class SetpointRequest:
                 raise ValueError(f"{name} must be finite, got {value!r}")
 
 
+#: MAVLink's FAILURE_UNIT values by the names a vehicle is asked in (FailureRequest.unit).
+FAILURE_UNITS = {0: "gyro", 1: "accel", 2: "mag", 3: "baro", 4: "gps", 5: "optical_flow",
+                 6: "vio", 7: "distance_sensor", 8: "airspeed", 100: "battery", 101: "motor",
+                 102: "servo", 103: "avoidance", 104: "rc_signal", 105: "mavlink_signal"}
+#: MAVLink's FAILURE_TYPE values by name (FailureRequest.type).
+FAILURE_TYPES = {0: "ok", 1: "off", 2: "stuck", 3: "garbage", 4: "wrong", 5: "slow",
+                 6: "delayed", 7: "intermittent"}
+
+
+@dataclass(frozen=True, slots=True)
+class FailureRequest:
+    """A ground station's MAV_CMD_INJECT_FAILURE: ``unit`` of :data:`FAILURE_UNITS`'s names,
+    ``type`` of :data:`FAILURE_TYPES`' ('ok' ends the unit's failures), ``instance`` (0:
+    all), ``value`` (param4, where the failure has one; 0: the vehicle's default)."""
+
+    unit: str
+    type: str
+    instance: int = 0
+    value: float = 0.0
+    source: str = ""  # what asked, for logs: "INJECT_FAILURE from 255/190"
+
+
 @dataclass(frozen=True, slots=True)
 class Result:
     """The vehicle's answer to a request; ``reason`` says why when refused.
@@ -158,6 +180,9 @@ class Result:
     reason: str = ""
     item: int = -1
     field: str = ""
+    #: Refused because the vehicle does not do what was asked at all (MAV_RESULT_UNSUPPORTED),
+    #: rather than not now or not with these values (MAV_RESULT_DENIED).
+    unsupported: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -229,6 +254,11 @@ class Vehicle(Protocol):
 
     def set_mode(self, mode: str) -> Result:
         """Switch to one of :data:`MODES` (AUTO resumes the mission at its current item)."""
+        ...
+
+    def inject_failure(self, request: FailureRequest) -> Result:
+        """Fail a unit from now on (or end its failures: type 'ok'); optional — a vehicle
+        without it answers every MAV_CMD_INJECT_FAILURE MAV_RESULT_UNSUPPORTED."""
         ...
 
     def load_mission(self, items: Sequence[MissionItem]) -> Result:

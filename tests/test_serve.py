@@ -34,10 +34,10 @@ def _free_port() -> int:
 class Rig:
     """A server plus a ground-station connection, stepped together."""
 
-    def __init__(self) -> None:
+    def __init__(self, mission: Path | None = None) -> None:
         port = _free_port()
         # the rig's ground station beats on simulated time: so does the failsafe's clock
-        self.srv = Server(None, [f"udpin:127.0.0.1:{port}"], "ccntsm-hsmo",
+        self.srv = Server(mission, [f"udpin:127.0.0.1:{port}"], "ccntsm-hsmo",
                           link_clock="simulated")
         self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
                                               source_component=190)

@@ -33,9 +33,11 @@ from autopilot.mission.mission import MissionError, load_mission, parse_mission
 from autopilot.output.sinks.factory import announce, check_linger, linger, viewer_sinks
 from autopilot.output.ulog import ULogWriter
 from autopilot.world.envelope import FlightEnvelope
+from autopilot.world.failures import Failure, NotModelledError, mission_faults
 from mavlink_bridge import (
     DEFAULT_GCS_TIMEOUT_S,
     BridgeConfig,
+    FailureRequest,
     LogFiles,
     MavlinkBridge,
     MissionItem,
@@ -170,6 +172,16 @@ class FlightVehicle:
             return Result(False, str(exc))
         self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
         return Result(True)
+
+    def inject_failure(self, request: FailureRequest) -> Result:
+        try:
+            text = self.flight.inject_failure(
+                Failure(request.unit, request.type, request.instance, request.value))
+        except ValueError as exc:  # (NotModelledError: not at all; else not now, or bad values)
+            self.flight.event(f"failure refused ({request.source}): {exc}", "warn",
+                              notify=False)
+            return Result(False, str(exc), unsupported=isinstance(exc, NotModelledError))
+        return Result(True, text)
 
     def set_armed(self, armed: bool) -> Result:
         if not armed:
@@ -599,6 +611,15 @@ def serve(args: argparse.Namespace) -> int:
             finally:
                 w.close()
         srv.close()
+        if fl.injected:
+            faults_path = Path(tlog).with_suffix(".faults.toml")
+            try:
+                faults_path.write_text(injected_faults_toml(fl.injected), encoding="utf-8")
+                print(f"flywing serve: the failures injected, as mission tables: {faults_path}",
+                      file=sys.stderr)
+            except OSError as exc:
+                print(f"flywing serve: {faults_path}: cannot write the injected failures: "
+                      f"{exc.strerror or exc}", file=sys.stderr)
         try:
             if ended_by_itself:  # --rerun-web: the whole flight, to scrub
                 linger(sinks, args.rerun_web_linger)
@@ -610,6 +631,17 @@ def serve(args: argparse.Namespace) -> int:
     print(f"flywing serve: stopped at t = {fl.t_s:.1f} s; {c.packets_received} packets "
           f"in, {c.bad_datagrams} bad datagrams dropped, {c.acks_sent} acks", file=sys.stderr)
     return 1 if fl.diverged is not None else 0
+
+
+def injected_faults_toml(injected: list[tuple[float, Failure]]) -> str:
+    """The failures injected into a flight as a mission's [[fault]] and [[sensor_fault]]
+    tables (TOML): added to the mission file, they fly the same faults at the same times."""
+    from autopilot.output.campaign import tomlw
+
+    tables = {k: v for k, v in mission_faults(injected).items() if v}
+    return tomlw.dumps(tables, "The failures injected into a `flywing serve` flight (MAV_CMD_"
+                       "INJECT_FAILURE), as mission\ntables: add them to its mission file to "
+                       "fly the same faults at the same times.")
 
 
 def log_files(folder: Path) -> list[Path]:

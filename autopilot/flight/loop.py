@@ -52,10 +52,12 @@ from autopilot.tick.wind import W_AZ_COS
 from autopilot.world import cxx
 from autopilot.world.envelope import Envelope, FlightEnvelope
 from autopilot.world.estimation import NavigationFilter
+from autopilot.world.failures import Failure, NotModelledError, ends, faults_for
 from autopilot.world.plant import FlywingPlant, InitialState
+from autopilot.world.scenario import Fault
 from autopilot.world.sensors.base import IdealSensors, SensorModel
 from autopilot.world.sensors.noise import AdditiveNoise
-from autopilot.world.sensors.suite import SensorFrame
+from autopilot.world.sensors.suite import SensorFault, SensorFrame
 from autopilot.world.sim import Simulation
 
 
@@ -158,6 +160,8 @@ class Flight:
         ignored = sorted(set(mission.gains) - set(own))
         self.dt_s = mission.dt_s
         self.log = EventLog()
+        #: The failures injected into this flight so far: (t_s, failure).
+        self.injected: list[tuple[float, Failure]] = []
         #: What the plant flies: the nominal parameters changed by the mission's [aircraft]
         #: table (the controller keeps the nominal ones: model error).
         self.plant_params = (replace(self.params, **mission.aircraft) if mission.aircraft
@@ -309,6 +313,32 @@ class Flight:
         """Record a mission/ground-station event at the current simulated time (see
         :meth:`EventLog.add` for ``notify``)."""
         self.log.add(self.sim.t_s, text, level, notify)
+
+    def inject_failure(self, failure: Failure) -> str:
+        """Fail (or, type 'ok', restore) a unit from now on, as the mission fault(s) it is
+        (:mod:`autopilot.world.failures`): logged as an event and kept in :attr:`injected`
+        (:func:`~autopilot.world.failures.mission_faults` makes them a mission's tables, to
+        fly this flight again).  Returns the words for it; raises ValueError (nothing
+        changed) when it is not modelled, or the flight has no sensor to fail."""
+        if failure.type == "ok":
+            kind, surface = ends(failure.unit)
+            if kind is None and surface is None:
+                raise NotModelledError(f"{failure.unit} has no modelled failure to end")
+            n = self.sim.end_sensor_faults(kind) if kind is not None else 0
+            if surface is not None:
+                self.sim.inject(Fault(surface, 0.0, 1.0))
+            text = (f"failure ended: {failure.unit}"
+                    + (f" ({n} sensor fault{'s' * (n != 1)} ended)" if kind is not None else ""))
+        else:
+            faults = faults_for(failure)
+            for f in faults:
+                self.sim.inject(f)  # (a sensor fault without a suite raises before any is added)
+            labels = [f.label() if isinstance(f, SensorFault)
+                      else f"{f.surface} effectiveness {f.effectiveness:g}" for f in faults]
+            text = f"failure injected: {failure.label()} ({', '.join(labels)})"
+        self.injected.append((self.sim.t_s, failure))
+        self.event(text, "warn", notify=False)  # (the bridge's ACK and STATUSTEXT say it)
+        return text
 
     def reconfigure(self, config: Any) -> None:
         """Fly with a new configuration record of the controller from the next tick on."""
@@ -770,6 +800,8 @@ class _Burst:
         rc[burst.RC_HAS_NAV] = 1.0 if fl.nav_columns else 0.0
         rc[burst.RC_MODE] = NAV_MODES.index(fl.navigator.mode)
         rc[burst.RC_HAS_SENS] = 1.0 if len(self.ss) else 0.0
+        if self.suite is not None and len(self.ss):  # (a fault injected live: a new table)
+            self.faults = self.suite.fault_table
         fl.navigator.sync()  # (the navigator's vector, flown in place)
 
     def fly(self, n: int, k0: int, lateral_vec: Any, log_every: int) -> int:

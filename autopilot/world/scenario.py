@@ -93,6 +93,12 @@ class Scenario:
         self._faults_now = (1.0, 1.0)
         self._next_fault_s = min((f.at_s for f in faults), default=math.inf)
 
+    def add_fault(self, fault: Fault) -> None:
+        """Add ``fault`` (live: applied and announced at the first tick at or after its
+        ``at_s``)."""
+        self.faults = (*self.faults, fault)
+        self._next_fault_s = min(self._next_fault_s, fault.at_s)
+
     def headwind(self, t: float) -> float:
         """The along-path headwind at t (m/s), all wind terms summed."""
         return float(wind_sum(self.vec, t)[0])
@@ -127,13 +133,17 @@ class Scenario:
         if t < self._next_fault_s:
             return
         eff = {"elevator": 1.0, "throttle": 1.0}
-        for i, f in enumerate(self.faults):
+        # in time order (a live fault is appended): the latest started fault of a surface wins
+        for i, f in sorted(enumerate(self.faults), key=lambda e: (e[1].at_s, e[0])):
             if t >= f.at_s:
                 eff[f.surface] = f.effectiveness
                 if i not in self._announced:
                     self._announced.add(i)
-                    event(f"{f.surface} fault: {100 * (1 - f.effectiveness):.0f} % "
-                          "effectiveness lost", "warn")
+                    if f.effectiveness == 1.0:
+                        event(f"{f.surface} restored: full effectiveness", "info")
+                    else:
+                        event(f"{f.surface} fault: {100 * (1 - f.effectiveness):.0f} % "
+                              "effectiveness lost", "warn")
         self._next_fault_s = min((f.at_s for f in self.faults if f.at_s > t), default=math.inf)
         faults = (eff["elevator"], eff["throttle"])
         if faults != self._faults_now:

@@ -23,7 +23,7 @@ from autopilot.world.plant import FlywingPlant, InitialState
 from autopilot.world.scenario import EventFn, Fault, Scenario, WindTerm
 from autopilot.world.sensors.base import Noise, SensorModel, Sensors, sensor_model_for
 from autopilot.world.sensors.presets import SensorSpec, spec_for
-from autopilot.world.sensors.suite import SensorFrame, SensorSuite
+from autopilot.world.sensors.suite import SensorFault, SensorFrame, SensorSuite
 
 
 def initial_state(ini: Mapping[str, float]) -> InitialState:
@@ -159,6 +159,27 @@ class Simulation:
         self.scenario.apply(t, self.plant, self._event)
         while self._sensor_faults and self._sensor_faults[0].at_s <= t:
             self._event(f"sensor fault: {self._sensor_faults.pop(0).label()}", "warn")
+
+    def inject(self, fault: Fault | SensorFault) -> None:
+        """A fault from now on, as a mission's [[fault]] or [[sensor_fault]] at this tick would
+        be (applied and announced from the next tick; ``fault.at_s`` is replaced by now).
+        Raises ValueError for a sensor fault on a flight without a realistic sensor suite."""
+        t = self.k * self.dt_s
+        if isinstance(fault, Fault):
+            self.scenario.add_fault(replace(fault, at_s=t))
+            return
+        if self.suite is None:
+            raise ValueError("this flight's sensors are ideal (no [sensors] preset): there is no "
+                             f"sensor to fail ({fault.kind})")
+        fault = replace(fault, at_s=t)
+        self.suite.add_fault(fault)
+        self._sensor_faults.append(fault)
+        self._sensor_faults.sort(key=lambda f: f.at_s)
+
+    def end_sensor_faults(self, kind: str) -> int:
+        """End the active sensor faults of ``kind`` now; how many there were (0 without a
+        realistic suite)."""
+        return 0 if self.suite is None else self.suite.end_faults(kind, self.k * self.dt_s)
 
     @property
     def next_sensor_fault_s(self) -> float:

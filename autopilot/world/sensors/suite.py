@@ -218,6 +218,22 @@ class SensorSuite:
         #: The last readings (autopilot.tick.sensors.FRAME).
         self.frame_vec = np.zeros(FRAME.size)
 
+    def add_fault(self, fault: SensorFault) -> None:
+        """Add ``fault`` to the suite's table (live: from its ``at_s`` on)."""
+        self.faults = (*self.faults, fault)
+        row = [float(FAULT_KINDS.index(fault.kind)), fault.at_s, fault.duration_s, fault.value,
+               float("pqr".index(fault.axis))]
+        self.fault_table = np.vstack([self.fault_table, np.array([row])])
+
+    def end_faults(self, kind: str, t_s: float) -> int:
+        """End every fault of ``kind`` active at ``t_s`` there; how many were."""
+        tab, k, n = self.fault_table, float(FAULT_KINDS.index(kind)), 0
+        for row in tab:
+            if row[0] == k and row[1] <= t_s < row[1] + row[2]:
+                row[2] = t_s - row[1]
+                n += 1
+        return n
+
     def tick(self, m_vec: NDArray[np.float64], fx: float, fy: float, fz: float) -> None:
         """The readings at the true state ``m_vec`` (M_FIELDS) and specific force into
         :attr:`frame_vec`."""

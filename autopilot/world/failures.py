@@ -1,0 +1,124 @@
+"""Failures injected into a running flight (MAVLink's ``MAV_CMD_INJECT_FAILURE``: MAVSDK's
+failure plugin, PX4's ``failure`` command), as the faults a mission file schedules: one fault
+model, two ways in.  Each supported (unit, type) is one mission fault from now on; type
+``ok`` ends that unit's faults.  What is not modelled is refused, naming what is.
+
+| unit | type | the fault from now on (mission form) |
+|---|---|---|
+| gps | off | ``[[sensor_fault]] kind = "gps_dropout"`` |
+| airspeed | stuck | ``[[sensor_fault]] kind = "pitot_blocked"`` |
+| baro | wrong | ``[[sensor_fault]] kind = "baro_step"``, ``value_m`` the value (0: 5 m) |
+| gyro | stuck | ``[[sensor_fault]] kind = "gyro_stuck"``, axis p, q, r (instance 1–3; 0: all) |
+| motor | off | ``[[fault]] surface = "throttle"``, ``effectiveness = 0`` |
+| servo | off | ``[[fault]] surface = "elevator"``, ``effectiveness = 0`` |
+| any of them | ok | the unit's faults end (a surface's effectiveness back to 1) |
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.world.scenario import Fault
+from autopilot.world.sensors.suite import SensorFault
+
+#: The units and types of MAVLink's FAILURE_UNIT / FAILURE_TYPE, by their names here.
+UNITS = ("gyro", "accel", "mag", "baro", "gps", "optical_flow", "vio", "distance_sensor",
+         "airspeed", "battery", "motor", "servo", "avoidance", "rc_signal", "mavlink_signal")
+TYPES = ("ok", "off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
+#: The (unit, type) pairs that are modelled (besides each unit's 'ok').
+SUPPORTED = (("gps", "off"), ("airspeed", "stuck"), ("baro", "wrong"), ("gyro", "stuck"),
+             ("motor", "off"), ("servo", "off"))
+#: The baro's step when the command gives none (m).
+BARO_STEP_M = 5.0
+_SENSOR_KIND = {"gps": "gps_dropout", "airspeed": "pitot_blocked", "baro": "baro_step",
+                "gyro": "gyro_stuck"}
+_SURFACE = {"motor": "throttle", "servo": "elevator"}
+
+
+class NotModelledError(ValueError):
+    """A failure this simulation has no model of (the vehicle does not do it at all)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Failure:
+    """One injected failure: ``unit`` of :data:`UNITS`, ``type`` of :data:`TYPES`,
+    ``instance`` (0: all; a gyro's 1, 2, 3: p, q, r), ``value`` (a baro's step, m; 0: the
+    default)."""
+
+    unit: str
+    type: str
+    instance: int = 0
+    value: float = 0.0
+
+    def label(self) -> str:
+        """The failure in words."""
+        inst = f" #{self.instance}" if self.instance else ""
+        return f"{self.unit}{inst} {self.type}"
+
+
+def faults_for(failure: Failure) -> tuple[Fault | SensorFault, ...]:
+    """The mission faults that ``failure`` is (their ``at_s`` 0: the injection sets it);
+    raises ValueError saying what is modelled when it is not, or when its values are bad.
+    Not for type 'ok' (:func:`ends`)."""
+    u, k = failure.unit, failure.type
+    if u not in UNITS or k not in TYPES:
+        raise NotModelledError(f"unknown failure {u!r}/{k!r}: units {', '.join(UNITS)}; "
+                         f"types {', '.join(TYPES)}")
+    if (u, k) not in SUPPORTED:
+        what = ", ".join(f"{a} {b}" for a, b in SUPPORTED)
+        raise NotModelledError(f"{u} {k} is not modelled here; what is: {what} (and 'ok' for each)")
+    if u in _SURFACE:
+        return (Fault(_SURFACE[u], 0.0, 0.0),)
+    if u == "baro":
+        v = failure.value or BARO_STEP_M
+        if not math.isfinite(v) or abs(v) > 1000.0:
+            raise ValueError(f"baro step {v!r} m: must be finite, within ±1000 m")
+        return (SensorFault("baro_step", 0.0, value=v),)
+    if u == "gyro":
+        if failure.instance not in (0, 1, 2, 3):
+            raise ValueError(f"gyro instance {failure.instance}: 1, 2, 3 are p, q, r; 0 all")
+        axes = "pqr" if failure.instance == 0 else "pqr"[failure.instance - 1]
+        return tuple(SensorFault("gyro_stuck", 0.0, axis=a) for a in axes)
+    return (SensorFault(_SENSOR_KIND[u], 0.0),)
+
+
+def ends(unit: str) -> tuple[str | None, str | None]:
+    """What 'ok' on ``unit`` ends: (the sensor fault kind, the surface); None where none."""
+    if unit not in UNITS:
+        raise NotModelledError(f"unknown failure unit {unit!r}: {', '.join(UNITS)}")
+    return _SENSOR_KIND.get(unit), _SURFACE.get(unit)
+
+
+def mission_faults(injected: list[tuple[float, Failure]]) -> dict[str, list[dict[str, object]]]:
+    """The mission tables (``fault``, ``sensor_fault``: lists of their keys) that fly the
+    ``injected`` failures (t_s, failure) again at their times: a sensor fault lasts until
+    its unit's next 'ok'; a surface's 'ok' is an effectiveness of 1."""
+    out: dict[str, list[dict[str, object]]] = {"fault": [], "sensor_fault": []}
+    for i, (t, f) in enumerate(injected):
+        surface = ends(f.unit)[1]
+        if f.type == "ok":
+            if surface is not None:
+                out["fault"].append({"surface": surface, "at_s": t, "effectiveness": 1.0})
+            continue
+        for fault in faults_for(f):
+            if isinstance(fault, Fault):
+                out["fault"].append({"surface": fault.surface, "at_s": t,
+                                     "effectiveness": fault.effectiveness})
+                continue
+            row: dict[str, object] = {"kind": fault.kind, "at_s": t}
+            end = next((te for te, g in injected[i + 1:] if g.unit == f.unit and g.type == "ok"),
+                       None)
+            if end is not None:
+                row["duration_s"] = end - t
+            if fault.kind == "baro_step":
+                row["value_m"] = fault.value
+            if fault.kind == "gyro_stuck":
+                row["axis"] = fault.axis
+            out["sensor_fault"].append(row)
+    return out
+
+
+__all__ = ["BARO_STEP_M", "SUPPORTED", "TYPES", "UNITS", "Failure", "NotModelledError", "ends",
+           "faults_for",
+           "mission_faults"]

@@ -1,0 +1,204 @@
+"""Failures injected into a running flight (issue #29, item 1: one fault model, two ways in):
+each is the mission fault it names, a flight with failures injected live is the flight whose
+mission file schedules the same faults (row for row), what is not modelled is refused naming
+what is, and a ground station's MAV_CMD_INJECT_FAILURE is acknowledged, told and flown."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink import mavutil
+
+from autopilot.flight.loop import Flight
+from autopilot.mission.mission import load_mission, parse_mission
+from autopilot.world.failures import (
+    SUPPORTED,
+    Failure,
+    NotModelledError,
+    faults_for,
+    mission_faults,
+)
+from autopilot.world.scenario import Fault
+from autopilot.world.sensors.suite import SensorFault
+
+REPO = Path(__file__).resolve().parents[1]
+SENSORS = REPO / "missions" / "paper_sensors.toml"
+mavlink = mavutil.mavlink
+
+
+def test_each_failure_is_the_mission_fault_it_names() -> None:
+    assert faults_for(Failure("gps", "off")) == (SensorFault("gps_dropout", 0.0),)
+    assert faults_for(Failure("airspeed", "stuck")) == (SensorFault("pitot_blocked", 0.0),)
+    assert faults_for(Failure("baro", "wrong")) == (SensorFault("baro_step", 0.0, value=5.0),)
+    assert faults_for(Failure("baro", "wrong", value=-2.5)) == \
+        (SensorFault("baro_step", 0.0, value=-2.5),)
+    assert faults_for(Failure("gyro", "stuck", 2)) == (SensorFault("gyro_stuck", 0.0, axis="q"),)
+    assert [f.axis for f in faults_for(Failure("gyro", "stuck"))] == ["p", "q", "r"]
+    assert faults_for(Failure("motor", "off")) == (Fault("throttle", 0.0, 0.0),)
+    assert faults_for(Failure("servo", "off")) == (Fault("elevator", 0.0, 0.0),)
+    assert len(SUPPORTED) == 6
+
+
+@pytest.mark.parametrize(("failure", "why"), [
+    (Failure("mag", "stuck"), "mag stuck is not modelled here; what is: gps off"),
+    (Failure("gps", "slow"), "gps slow is not modelled here"),
+    (Failure("warp_drive", "off"), "unknown failure 'warp_drive'"),
+])
+def test_what_is_not_modelled_is_refused_naming_what_is(failure: Failure, why: str) -> None:
+    with pytest.raises(NotModelledError, match=why):
+        faults_for(failure)
+
+
+@pytest.mark.parametrize(("failure", "why"), [
+    (Failure("gyro", "stuck", 4), "gyro instance 4: 1, 2, 3 are p, q, r; 0 all"),
+    (Failure("baro", "wrong", value=math.inf), "baro step inf m: must be finite"),
+    (Failure("baro", "wrong", value=2000.0), "within ±1000 m"),
+])
+def test_bad_values_are_refused_saying_which(failure: Failure, why: str) -> None:
+    with pytest.raises(ValueError, match=why) as err:
+        faults_for(failure)
+    assert not isinstance(err.value, NotModelledError)
+
+
+def _fly(fl: Flight, until_s: float, at: dict[int, list[Failure]] | None = None) -> list[Any]:
+    """Fly ``fl`` tick by tick to ``until_s``, injecting ``at[k]`` before tick k; the rows."""
+    rows = [fl.row()]
+    n = round(until_s / fl.dt_s)
+    while fl.sim.k < n:
+        for f in (at or {}).get(fl.sim.k, []):
+            fl.inject_failure(f)
+        assert fl.step()
+        rows.append(fl.row())
+    return rows
+
+
+def _same_rows(a: list[Any], b: list[Any]) -> None:
+    assert len(a) == len(b)
+    for i, (x, y) in enumerate(zip(a, b, strict=True)):
+        same = all(p == q or (isinstance(p, float) and math.isnan(p) and math.isnan(q))
+                   for p, q in zip(x, y, strict=True))
+        assert same, f"row {i} differs"
+
+
+def test_a_flight_with_failures_injected_live_is_the_flight_its_mission_file_schedules() -> None:
+    """paper_sensors, 6 s: GPS off at 1.5 s, the motor off at 2 s (this thrust law at δT = 0
+    is a windmilling brake: the wing is at its stall speed within a second), the motor back
+    at 2.4 s, the GPS back at 3 s and a gyro q stuck at 4 s, injected live; then the same
+    mission with the faults ``mission_faults`` makes of them: every row equal, and the events
+    say each."""
+    ms = load_mission(SENSORS)
+    k = round(1.0 / ms.dt_s)
+    plan = {round(1.5 * k): [Failure("gps", "off")], 2 * k: [Failure("motor", "off")],
+            round(2.4 * k): [Failure("motor", "ok")], 3 * k: [Failure("gps", "ok")],
+            4 * k: [Failure("gyro", "stuck", 2)]}
+    live = Flight(ms, "ccntsm-hsmo")
+    rows_live = _fly(live, 6.0, plan)
+    texts = [text for _, text, _ in live.events]
+    assert "failure injected: gps off (GPS dropout)" in texts
+    assert "failure injected: motor off (throttle effectiveness 0)" in texts
+    assert "failure ended: gps (1 sensor fault ended)" in texts
+    assert "throttle restored: full effectiveness" in texts
+    assert "sensor fault: gyro q stuck" in texts
+    assert [t for t, _ in live.injected] == pytest.approx([1.5, 2.0, 2.4, 3.0, 4.0])
+    tables = mission_faults(live.injected)
+    assert tables == {
+        "fault": [{"surface": "throttle", "at_s": 2.0, "effectiveness": 0.0},
+                  {"surface": "throttle", "at_s": 2.4, "effectiveness": 1.0}],
+        "sensor_fault": [{"kind": "gps_dropout", "at_s": 1.5, "duration_s": 1.5},
+                         {"kind": "gyro_stuck", "at_s": 4.0, "axis": "q"}]}
+    doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
+    doc["fault"] = doc.get("fault", []) + tables["fault"]
+    doc["sensor_fault"] = doc.get("sensor_fault", []) + tables["sensor_fault"]
+    filed = Flight(parse_mission(doc, SENSORS), "ccntsm-hsmo")
+    _same_rows(rows_live, _fly(filed, 6.0))
+    # the GPS was out from 1.5 to 3 s, in both
+    gps = live.schema.names.index("gps_valid")
+    t = [r[0] for r in rows_live]
+    out = [r[gps] for r, ti in zip(rows_live, t, strict=True) if 1.6 < ti < 2.9]
+    assert out and not any(out)
+
+
+def test_a_sensor_failure_on_ideal_sensors_is_refused_and_changes_nothing() -> None:
+    fl = Flight(load_mission(REPO / "missions" / "paper.toml"), "ccntsm-hsmo")
+    for _ in range(10):
+        fl.step()
+    with pytest.raises(ValueError, match="sensors are ideal"):
+        fl.inject_failure(Failure("gps", "off"))
+    assert fl.injected == [] and fl.sim.next_sensor_fault_s == math.inf
+    with pytest.raises(NotModelledError, match="mag has no modelled failure to end"):
+        fl.inject_failure(Failure("mag", "ok"))
+    fl.inject_failure(Failure("servo", "off"))  # a surface fails on any sensors
+    fl.step()
+    assert fl.plant.effectiveness() == (0.0, 1.0)
+
+
+def _statustexts(msgs: list[Any]) -> list[str]:
+    """The STATUSTEXTs received, each whole (MAVLink 2 splits a long one into 50-character
+    chunks of one id)."""
+    whole: dict[int, list[Any]] = {}
+    out: list[str] = []
+    for m in msgs:
+        if m.get_type() != "STATUSTEXT":
+            continue
+        if m.id == 0:
+            out.append(m.text)
+        else:
+            whole.setdefault(m.id, []).append(m)
+    out += ["".join(c.text for c in sorted(cs, key=lambda c: c.chunk_seq))
+            for cs in whole.values()]
+    return out
+
+
+def test_inject_failure_over_mavlink_is_acked_told_and_flown() -> None:
+    """MAVSDK's failure plugin's command against `flywing serve` on paper_sensors: GPS off is
+    accepted, said in STATUSTEXT and flown (no fix); a magnetometer (not modelled) is
+    MAV_RESULT_UNSUPPORTED naming what is; an unknown unit number is MAV_RESULT_DENIED."""
+    from test_serve import Rig, _acks
+
+    rig = Rig(SENSORS)
+    try:
+        rig.run(200)
+        cmd = mavlink.MAV_CMD_INJECT_FAILURE
+        rig.gcs.mav.command_long_send(1, 1, cmd, 0, mavlink.FAILURE_UNIT_SENSOR_GPS,
+                                      mavlink.FAILURE_TYPE_OFF, 0, 0, 0, 0, 0)
+        rig.run(300, lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd)
+        rig.gcs.mav.command_long_send(1, 1, cmd, 0, mavlink.FAILURE_UNIT_SENSOR_MAG,
+                                      mavlink.FAILURE_TYPE_STUCK, 0, 0, 0, 0, 0)
+        rig.gcs.mav.command_long_send(1, 1, cmd, 0, 55, mavlink.FAILURE_TYPE_OFF,
+                                      0, 0, 0, 0, 0)
+        rig.run(600)
+        acks = [a.result for a in _acks(rig, cmd)]
+        assert acks == [mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED,
+                        mavlink.MAV_RESULT_DENIED], acks
+        texts = _statustexts(rig.msgs)
+        assert any("failure injected: gps off" in t for t in texts), texts
+        assert any("mag stuck refused: mag stuck is not modelled here" in t for t in texts)
+        assert any("param1 (FAILURE_UNIT) 55 unknown" in t for t in texts)
+        fl = rig.srv.flight
+        assert fl.frame is not None and not fl.frame.gps_valid
+        assert any("sensor fault: GPS dropout" in text for _, text, _ in fl.events)
+    finally:
+        rig.close()
+
+
+def test_serve_writes_the_injected_failures_as_mission_tables_that_a_mission_accepts() -> None:
+    """What `flywing serve` writes beside its tlog when failures were injected: TOML whose
+    tables are mission_faults', which a mission file takes as they are."""
+    from autopilot.app.serve import injected_faults_toml
+
+    injected = [(12.5, Failure("airspeed", "stuck")), (20.0, Failure("baro", "wrong", 0, 3.0)),
+                (30.0, Failure("airspeed", "ok")), (31.0, Failure("servo", "off"))]
+    text = injected_faults_toml(injected)
+    assert text.startswith("# The failures injected into a `flywing serve` flight")
+    tables = tomllib.loads(text)
+    assert tables == mission_faults(injected)
+    doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
+    doc.update(tables)
+    ms = parse_mission(doc, SENSORS)
+    assert [(f.kind, f.at_s, f.duration_s, f.value) for f in ms.sensors.faults] == [
+        ("pitot_blocked", 12.5, 17.5, 0.0), ("baro_step", 20.0, math.inf, 3.0)]
+    assert ms.faults[-1] == Fault("elevator", 31.0, 0.0)
