@@ -103,12 +103,13 @@ def test_a_flight_with_failures_injected_live_is_the_flight_its_mission_file_sch
     assert "failure ended: gps (1 sensor fault ended)" in texts
     assert "throttle restored: full effectiveness" in texts
     assert "sensor fault: gyro q stuck" in texts
-    assert [t for t, _ in live.injected] == pytest.approx([1.5, 2.0, 2.4, 3.0, 4.0])
+    assert [f.at_s for f in live.injected] == pytest.approx([1.5, 2.0, 2.4, 4.0])
     tables = mission_faults(live.injected)
     assert tables == {
         "fault": [{"surface": "throttle", "at_s": 2.0, "effectiveness": 0.0},
                   {"surface": "throttle", "at_s": 2.4, "effectiveness": 1.0}],
-        "sensor_fault": [{"kind": "gps_dropout", "at_s": 1.5, "duration_s": 1.5},
+        "sensor_fault": [{"kind": "gps_dropout", "at_s": 1.5,
+                          "duration_s": pytest.approx(1.5)},
                          {"kind": "gyro_stuck", "at_s": 4.0, "axis": "q"}]}
     doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
     doc["fault"] = doc.get("fault", []) + tables["fault"]
@@ -190,10 +191,11 @@ def test_serve_writes_the_injected_failures_as_mission_tables_that_a_mission_acc
     tables are mission_faults', which a mission file takes as they are."""
     from autopilot.app.serve import injected_faults_toml
 
-    injected = [(12.5, Failure("airspeed", "stuck")), (20.0, Failure("baro", "wrong", 0, 3.0)),
-                (30.0, Failure("airspeed", "ok")), (31.0, Failure("servo", "off"))]
+    injected = [SensorFault("pitot_blocked", 12.5, 17.5),
+                SensorFault("baro_step", 20.0, value=3.0),
+                Fault("elevator", 31.0, 0.0)]
     text = injected_faults_toml(injected)
-    assert text.startswith("# The failures injected into a `flywing serve` flight")
+    assert text.startswith("# The faults injected into a `flywing serve` flight")
     tables = tomllib.loads(text)
     assert tables == mission_faults(injected)
     doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
@@ -202,3 +204,56 @@ def test_serve_writes_the_injected_failures_as_mission_tables_that_a_mission_acc
     assert [(f.kind, f.at_s, f.duration_s, f.value) for f in ms.sensors.faults] == [
         ("pitot_blocked", 12.5, 17.5, 0.0), ("baro_step", 20.0, math.inf, 3.0)]
     assert ms.faults[-1] == Fault("elevator", 31.0, 0.0)
+
+
+def _param_values(rig: Any, name: str) -> list[float]:
+    return [m.param_value for m in rig.msgs if m.get_type() == "PARAM_VALUE"
+            and m.param_id == name]
+
+
+def test_sim_parameters_set_faults_live_and_refuse_bad_values() -> None:
+    """ArduPilot-SITL-named parameters over PARAM_SET (MAVProxy's `param set`): the engine's
+    and the elevator's effectiveness, the GPS disabled and back, the pitot failed; each is
+    the mission fault it names, from that moment; a value that is no flag, out of range or
+    impossible (a GPS on ideal sensors) is refused, and the value stays."""
+    from test_serve import Rig
+
+    rig = Rig(SENSORS)
+    try:
+        rig.run(200)
+        send = rig.gcs.mav.param_set_send
+        send(1, 1, b"SIM_ENGINE_MUL", 0.5, mavlink.MAV_PARAM_TYPE_REAL32)
+        send(1, 1, b"SIM_GPS_DISABLE", 1.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        send(1, 1, b"SIM_ARSPD_FAIL", 0.5, mavlink.MAV_PARAM_TYPE_REAL32)  # not a flag
+        send(1, 1, b"SIM_ELEV_EFF", 1.5, mavlink.MAV_PARAM_TYPE_REAL32)  # out of range
+        rig.run(300)
+        fl = rig.srv.flight
+        assert fl.plant.effectiveness() == (1.0, 0.5)
+        assert fl.frame is not None and not fl.frame.gps_valid
+        assert [type(f).__name__ for f in fl.injected] == ["Fault", "SensorFault"]
+        assert _param_values(rig, "SIM_ENGINE_MUL")[-1] == pytest.approx(0.5)
+        assert _param_values(rig, "SIM_GPS_DISABLE")[-1] == 1.0
+        assert _param_values(rig, "SIM_ARSPD_FAIL")[-1] == 0.0
+        assert _param_values(rig, "SIM_ELEV_EFF")[-1] == 1.0
+        texts = _statustexts(rig.msgs)
+        assert any("SIM_ARSPD_FAIL must be 0 or 1, got 0.5" in t for t in texts), texts
+        assert any("SIM_ELEV_EFF" in t and "1.5" in t for t in texts), texts
+        send(1, 1, b"SIM_GPS_DISABLE", 0.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        send(1, 1, b"SIM_ENGINE_MUL", 1.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        rig.run(1500)
+        assert fl.frame.gps_valid and fl.plant.effectiveness() == (1.0, 1.0)
+        gps = fl.injected[1]
+        assert isinstance(gps, SensorFault) and gps.duration_s == pytest.approx(0.3, abs=0.05)
+    finally:
+        rig.close()
+    ideal = Rig()
+    try:
+        ideal.run(200)
+        ideal.gcs.mav.param_set_send(1, 1, b"SIM_GPS_DISABLE", 1.0,
+                                     mavlink.MAV_PARAM_TYPE_REAL32)
+        ideal.run(300)
+        assert _param_values(ideal, "SIM_GPS_DISABLE")[-1] == 0.0
+        assert any("sensors are ideal" in t for t in _statustexts(ideal.msgs))
+        assert ideal.srv.flight.injected == []
+    finally:
+        ideal.close()

@@ -10,7 +10,7 @@ from typing import TypeVar
 
 from autopilot import controllers
 from autopilot.controllers.base import ControllerSpec
-from autopilot.core.parameters import ENVELOPE_PARAMS, NAV_PARAMS, ParamTable
+from autopilot.core.parameters import ENVELOPE_PARAMS, NAV_PARAMS, SIM_PARAMS, ParamTable
 from autopilot.core.signals import (
     FLAG_SIGNALS,
     NAV_SIGNALS,
@@ -45,7 +45,9 @@ def _tables() -> list[tuple[str, ParamTable]]:
     """(title, table) for each distinct parameter table, then the envelope."""
     return [*_by_declaration(lambda spec: spec.parameters),
             ("Vehicle: the setpoint envelope a ground station may ask for", ENVELOPE_PARAMS),
-            ("Navigation: L1 guidance, waypoints, loiter, RTL (docs/navigation.md)", NAV_PARAMS)]
+            ("Navigation: L1 guidance, waypoints, loiter, RTL (docs/navigation.md)", NAV_PARAMS),
+            ("Simulation (`flywing serve`): faults set live, from that moment "
+             "(docs/mavlink.md)", SIM_PARAMS)]
 
 
 def parameters_markdown() -> str:

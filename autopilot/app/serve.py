@@ -23,7 +23,7 @@ from typing import cast
 
 import autopilot
 from autopilot.core.messages import Command, Measurement
-from autopilot.core.parameters import ENVELOPE_PARAMS, NAV_PARAMS, Param
+from autopilot.core.parameters import ENVELOPE_PARAMS, NAV_PARAMS, SIM_PARAMS, Param
 from autopilot.core.paths import file_problem
 from autopilot.core.signals import clean_row
 from autopilot.flight.loop import EventLog, ExitStatus, Flight, run
@@ -34,6 +34,8 @@ from autopilot.output.sinks.factory import announce, check_linger, linger, viewe
 from autopilot.output.ulog import ULogWriter
 from autopilot.world.envelope import FlightEnvelope
 from autopilot.world.failures import Failure, NotModelledError, mission_faults
+from autopilot.world.scenario import Fault
+from autopilot.world.sensors.suite import SensorFault
 from mavlink_bridge import (
     DEFAULT_GCS_TIMEOUT_S,
     BridgeConfig,
@@ -64,6 +66,12 @@ BRIDGE_PERIOD_S = 0.01
 #: and a first request waits at most 0.1 s of simulated time.
 STREAMER_POLL_S = 0.1
 SIGNING_ENV = "FLYWING_MAVLINK_KEY"
+
+
+#: SIM_* flags: the unit they fail, and how (autopilot.world.failures).
+_SIM_FLAGS = {"SIM_GPS_DISABLE": ("gps", "off"), "SIM_ARSPD_FAIL": ("airspeed", "stuck")}
+#: SIM_* effectiveness values: the surface of the [[fault]] they set.
+_SIM_SURFACES = {"SIM_ENGINE_MUL": "throttle", "SIM_ELEV_EFF": "elevator"}
 
 
 def _field(reason: str) -> str:
@@ -102,6 +110,8 @@ class FlightVehicle:
         nav: Navigator | None = getattr(flight, "navigator", None)
         if nav is not None:
             nav.airspeed_for_ground = self._airspeed_for_ground
+        #: The SIM_* parameters' values as last set (by a parameter or an injected failure).
+        self.sim_values = {p.name: p.default for p in SIM_PARAMS}
 
     def _airspeed_for_ground(self, ground_speed_mps: float) -> float | None:
         """A ground-speed mission item's airspeed, on the current track in the wind the
@@ -143,10 +153,32 @@ class FlightVehicle:
         if not self.scripted and self.navigator is not None:
             nav_values = self.navigator.params.values()
             out += [ParamInfo(p.name, nav_values[p.name], False, _doc(p)) for p in NAV_PARAMS]
+        out += [ParamInfo(p.name, self.sim_values[p.name], False, _doc(p)) for p in SIM_PARAMS]
         return out
+
+    def _set_sim(self, name: str, value: float) -> Result:
+        """A SIM_* parameter: the fault it is, from now on."""
+        problem = SIM_PARAMS.get(name).problem(value)
+        if problem is None and name in _SIM_FLAGS and value not in (0.0, 1.0):
+            problem = f"must be 0 or 1, got {value:g}"
+        if problem is not None:
+            return Result(False, f"{name} {problem}")
+        try:
+            if name in _SIM_FLAGS:
+                unit, fail = _SIM_FLAGS[name]
+                self.flight.inject_failure(Failure(unit, fail if value == 1.0 else "ok"))
+            else:
+                self.flight.inject(Fault(_SIM_SURFACES[name], 0.0, float(value)))
+        except ValueError as exc:
+            return Result(False, f"{name}: {exc}")
+        self.sim_values[name] = float(value)
+        self.flight.event(f"parameter {name} = {value:g}", notify=False)  # (the bridge says it)
+        return Result(True)
 
     def set_param(self, name: str, value: float) -> Result:
         spec = self.flight.spec
+        if name in SIM_PARAMS:
+            return self._set_sim(name, value)
         if name in ENVELOPE_PARAMS:
             try:
                 env = self.envelope.with_value(name, float(value))
@@ -181,6 +213,12 @@ class FlightVehicle:
             self.flight.event(f"failure refused ({request.source}): {exc}", "warn",
                               notify=False)
             return Result(False, str(exc), unsupported=isinstance(exc, NotModelledError))
+        for name, (unit, fail) in _SIM_FLAGS.items():
+            if request.unit == unit and request.type in (fail, "ok"):
+                self.sim_values[name] = 1.0 if request.type == fail else 0.0
+        for name, unit in (("SIM_ENGINE_MUL", "motor"), ("SIM_ELEV_EFF", "servo")):
+            if request.unit == unit:
+                self.sim_values[name] = 1.0 if request.type == "ok" else 0.0
         return Result(True, text)
 
     def set_armed(self, armed: bool) -> Result:
@@ -633,15 +671,16 @@ def serve(args: argparse.Namespace) -> int:
     return 1 if fl.diverged is not None else 0
 
 
-def injected_faults_toml(injected: list[tuple[float, Failure]]) -> str:
-    """The failures injected into a flight as a mission's [[fault]] and [[sensor_fault]]
-    tables (TOML): added to the mission file, they fly the same faults at the same times."""
+def injected_faults_toml(injected: Sequence[Fault | SensorFault]) -> str:
+    """The faults injected into a flight (:attr:`Flight.injected`) as a mission's [[fault]]
+    and [[sensor_fault]] tables (TOML): added to the mission file, they fly the same faults
+    at the same times."""
     from autopilot.output.campaign import tomlw
 
     tables = {k: v for k, v in mission_faults(injected).items() if v}
-    return tomlw.dumps(tables, "The failures injected into a `flywing serve` flight (MAV_CMD_"
-                       "INJECT_FAILURE), as mission\ntables: add them to its mission file to "
-                       "fly the same faults at the same times.")
+    return tomlw.dumps(tables, "The faults injected into a `flywing serve` flight (MAV_CMD_"
+                       "INJECT_FAILURE, SIM_* parameters),\nas mission tables: add them to "
+                       "its mission file to fly the same faults at the same times.")
 
 
 def log_files(folder: Path) -> list[Path]:

@@ -176,3 +176,23 @@ NAV_PARAMS = ParamTable((
     Param("NAV_ALT_TOL", "m", 0.5, 100.0, 5.0,
           "loiter_to_alt is done within this distance of its altitude", group="navigation"),
 ))
+
+
+#: The simulation's own, set live in ``flywing serve`` (ArduPilot SITL's names where it has
+#: one): each change is a fault from that moment, as a mission file's [[fault]] or
+#: [[sensor_fault]] would schedule it (autopilot/world/failures.py).
+SIM_PARAMS = ParamTable((
+    Param("SIM_GPS_DISABLE", "1", 0.0, 1.0, 0.0,
+          "1: the GPS gives no fix from now on (a GPS dropout); 0: it is back (needs the "
+          "realistic sensors)", group="simulation"),
+    Param("SIM_ARSPD_FAIL", "1", 0.0, 1.0, 0.0,
+          "1: the pitot reading freezes from now on (blocked; ArduPilot's value is the speed "
+          "its failed sensor reads, here a flag); 0: it reads again", group="simulation"),
+    Param("SIM_ENGINE_MUL", "1", 0.0, 1.0, 1.0,
+          "the motor's effectiveness from now on (ArduPilot SITL's engine-failure thrust "
+          "scaler; here the throttle's effectiveness, as a [[fault]] surface 'throttle')",
+          group="simulation"),
+    Param("SIM_ELEV_EFF", "1", 0.0, 1.0, 1.0,
+          "the elevator's effectiveness from now on (flywing's; a [[fault]] surface "
+          "'elevator')", group="simulation"),
+))

@@ -160,8 +160,9 @@ class Flight:
         ignored = sorted(set(mission.gains) - set(own))
         self.dt_s = mission.dt_s
         self.log = EventLog()
-        #: The failures injected into this flight so far: (t_s, failure).
-        self.injected: list[tuple[float, Failure]] = []
+        #: The faults injected into this flight so far, as a mission file would schedule
+        #: them (their times, and a sensor fault's duration once it has ended).
+        self.injected: list[Fault | SensorFault] = []
         #: What the plant flies: the nominal parameters changed by the mission's [aircraft]
         #: table (the controller keeps the nominal ones: model error).
         self.plant_params = (replace(self.params, **mission.aircraft) if mission.aircraft
@@ -314,29 +315,49 @@ class Flight:
         :meth:`EventLog.add` for ``notify``)."""
         self.log.add(self.sim.t_s, text, level, notify)
 
+    def inject(self, fault: Fault | SensorFault) -> Fault | SensorFault:
+        """A mission fault from now on (its ``at_s`` replaced by now), kept in
+        :attr:`injected` as a mission file would schedule it; the fault as injected.  Raises
+        ValueError for a sensor fault on ideal sensors (nothing changed)."""
+        fault = replace(fault, at_s=self.sim.t_s)
+        self.sim.inject(fault)
+        self.injected.append(fault)
+        return fault
+
+    def end_sensor_faults(self, kind: str) -> int:
+        """End the active sensor faults of ``kind`` now (those injected get their duration);
+        how many there were."""
+        t = self.sim.t_s
+        n = self.sim.end_sensor_faults(kind)
+        for i, f in enumerate(self.injected):
+            if isinstance(f, SensorFault) and f.kind == kind and f.at_s <= t < f.at_s + \
+                    f.duration_s:
+                self.injected[i] = replace(f, duration_s=t - f.at_s)
+        return n
+
     def inject_failure(self, failure: Failure) -> str:
         """Fail (or, type 'ok', restore) a unit from now on, as the mission fault(s) it is
-        (:mod:`autopilot.world.failures`): logged as an event and kept in :attr:`injected`
-        (:func:`~autopilot.world.failures.mission_faults` makes them a mission's tables, to
-        fly this flight again).  Returns the words for it; raises ValueError (nothing
-        changed) when it is not modelled, or the flight has no sensor to fail."""
+        (:mod:`autopilot.world.failures`), through :meth:`inject`; logged as an event.
+        Returns the words for it; raises ValueError (nothing changed) when it is not
+        modelled (NotModelledError), or the flight has no sensor to fail."""
         if failure.type == "ok":
             kind, surface = ends(failure.unit)
             if kind is None and surface is None:
                 raise NotModelledError(f"{failure.unit} has no modelled failure to end")
-            n = self.sim.end_sensor_faults(kind) if kind is not None else 0
+            n = self.end_sensor_faults(kind) if kind is not None else 0
             if surface is not None:
-                self.sim.inject(Fault(surface, 0.0, 1.0))
+                self.inject(Fault(surface, 0.0, 1.0))
             text = (f"failure ended: {failure.unit}"
                     + (f" ({n} sensor fault{'s' * (n != 1)} ended)" if kind is not None else ""))
         else:
             faults = faults_for(failure)
+            if any(isinstance(f, SensorFault) for f in faults) and self.sim.suite is None:
+                self.sim.inject(faults[0])  # (raises, saying why: nothing is changed)
             for f in faults:
-                self.sim.inject(f)  # (a sensor fault without a suite raises before any is added)
+                self.inject(f)
             labels = [f.label() if isinstance(f, SensorFault)
                       else f"{f.surface} effectiveness {f.effectiveness:g}" for f in faults]
             text = f"failure injected: {failure.label()} ({', '.join(labels)})"
-        self.injected.append((self.sim.t_s, failure))
         self.event(text, "warn", notify=False)  # (the bridge's ACK and STATUSTEXT say it)
         return text
 

@@ -17,6 +17,7 @@ model, two ways in.  Each supported (unit, type) is one mission fault from now o
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from autopilot.world.scenario import Fault
@@ -90,32 +91,23 @@ def ends(unit: str) -> tuple[str | None, str | None]:
     return _SENSOR_KIND.get(unit), _SURFACE.get(unit)
 
 
-def mission_faults(injected: list[tuple[float, Failure]]) -> dict[str, list[dict[str, object]]]:
-    """The mission tables (``fault``, ``sensor_fault``: lists of their keys) that fly the
-    ``injected`` failures (t_s, failure) again at their times: a sensor fault lasts until
-    its unit's next 'ok'; a surface's 'ok' is an effectiveness of 1."""
+def mission_faults(faults: Sequence[Fault | SensorFault]) -> dict[str, list[dict[str, object]]]:
+    """The mission tables (``fault``, ``sensor_fault``: lists of their keys) that schedule
+    ``faults`` (a flight's :attr:`~autopilot.flight.loop.Flight.injected`)."""
     out: dict[str, list[dict[str, object]]] = {"fault": [], "sensor_fault": []}
-    for i, (t, f) in enumerate(injected):
-        surface = ends(f.unit)[1]
-        if f.type == "ok":
-            if surface is not None:
-                out["fault"].append({"surface": surface, "at_s": t, "effectiveness": 1.0})
+    for f in faults:
+        if isinstance(f, Fault):
+            out["fault"].append({"surface": f.surface, "at_s": f.at_s,
+                                 "effectiveness": f.effectiveness})
             continue
-        for fault in faults_for(f):
-            if isinstance(fault, Fault):
-                out["fault"].append({"surface": fault.surface, "at_s": t,
-                                     "effectiveness": fault.effectiveness})
-                continue
-            row: dict[str, object] = {"kind": fault.kind, "at_s": t}
-            end = next((te for te, g in injected[i + 1:] if g.unit == f.unit and g.type == "ok"),
-                       None)
-            if end is not None:
-                row["duration_s"] = end - t
-            if fault.kind == "baro_step":
-                row["value_m"] = fault.value
-            if fault.kind == "gyro_stuck":
-                row["axis"] = fault.axis
-            out["sensor_fault"].append(row)
+        row: dict[str, object] = {"kind": f.kind, "at_s": f.at_s}
+        if math.isfinite(f.duration_s):
+            row["duration_s"] = f.duration_s
+        if f.kind == "baro_step":
+            row["value_m"] = f.value
+        if f.kind == "gyro_stuck":
+            row["axis"] = f.axis
+        out["sensor_fault"].append(row)
     return out
 
 
