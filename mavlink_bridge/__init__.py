@@ -25,6 +25,7 @@ from mavlink_bridge.types import (
     Result,
     SetpointRequest,
     Severity,
+    SimTruth,
     Vehicle,
     VehicleTelemetry,
 )
@@ -47,6 +48,7 @@ __all__ = [
     "Result",
     "SetpointRequest",
     "Severity",
+    "SimTruth",
     "Vehicle",
     "VehicleTelemetry",
     "load_signing_key",

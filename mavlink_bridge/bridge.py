@@ -644,6 +644,8 @@ class MavlinkBridge:
             return tm.named_value_floats(t, self._ctx)[: self._cfg.max_named_values]
         if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
             return [self._mission_current(t)]
+        if msg_id == M.MAVLINK_MSG_ID_SIM_STATE:
+            return [] if t.truth is None else [tm.sim_state(t.truth)]
         return [tm.ENCODERS[msg_id](t, self._ctx, self._counters)]
 
     def _flush_statustexts(self) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from mavlink_bridge.types import BridgeCounters, VehicleTelemetry
+from mavlink_bridge.types import BridgeCounters, SimTruth, VehicleTelemetry
 
 M = mavlink
 
@@ -35,6 +35,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 5.0,
     M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 5.0,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,  # built by the bridge (it knows the seq numbering)
+    M.MAVLINK_MSG_ID_SIM_STATE: 10.0,  # when the vehicle gives its truth (VehicleTelemetry.truth)
 }
 
 # REQUEST_DATA_STREAM groups (MAV_DATA_STREAM), following ArduPilot's grouping.
@@ -47,7 +48,7 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     ),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,),
-    M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
+    M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_SIM_STATE),
     M.MAV_DATA_STREAM_EXTRA2: (M.MAVLINK_MSG_ID_VFR_HUD, M.MAVLINK_MSG_ID_ALTITUDE),
     M.MAV_DATA_STREAM_EXTRA3: (
         M.MAVLINK_MSG_ID_SYSTEM_TIME,
@@ -218,6 +219,23 @@ def global_position_int(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCou
         scaled(t.vd_mps, 100.0, *i16, 0),
         _whole_degrees(t.yaw_rad, 100, _UINT16_MAX),
     )
+
+
+def sim_state(truth: SimTruth) -> Any:
+    """SIM_STATE of the simulator's truth: the attitude also as a quaternion (w, x, y, z;
+    ZYX Euler angles), latitude and longitude in degrees (and in 1e-7 degrees), standard
+    deviations 0 (it is the truth)."""
+    cr, sr = math.cos(truth.roll_rad / 2), math.sin(truth.roll_rad / 2)
+    cp, sp = math.cos(truth.pitch_rad / 2), math.sin(truth.pitch_rad / 2)
+    cy, sy = math.cos(truth.yaw_rad / 2), math.sin(truth.yaw_rad / 2)
+    lat_deg, lon_deg = math.degrees(truth.lat_rad), math.degrees(truth.lon_rad)
+    i32 = (-(2**31), 2**31 - 1)
+    return M.MAVLink_sim_state_message(
+        cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy, truth.roll_rad, truth.pitch_rad, _wrap_pi(truth.yaw_rad),
+        truth.acc_x_mps2, truth.acc_y_mps2, truth.acc_z_mps2, truth.p_radps, truth.q_radps,
+        truth.r_radps, lat_deg, lon_deg, truth.alt_msl_m, 0.0, 0.0, truth.vn_mps, truth.ve_mps,
+        truth.vd_mps, scaled(lat_deg, 1e7, *i32, 0), scaled(lon_deg, 1e7, *i32, 0))
 
 
 def vfr_hud(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> Any:

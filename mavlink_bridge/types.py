@@ -45,6 +45,29 @@ class Severity(IntEnum):
     DEBUG = 7
 
 
+@dataclass(frozen=True, slots=True)
+class SimTruth:
+    """The simulator's true state, streamed as SIM_STATE (as ArduPilot SITL streams its own)
+    so that a ground-side test can score the vehicle's estimate against it; SI, radians, MSL.
+    """
+
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    p_radps: float
+    q_radps: float
+    r_radps: float
+    acc_x_mps2: float  # specific force, body axes
+    acc_y_mps2: float
+    acc_z_mps2: float
+    lat_rad: float
+    lon_rad: float
+    alt_msl_m: float
+    vn_mps: float
+    ve_mps: float
+    vd_mps: float
+
+
 @dataclass(slots=True)
 class VehicleTelemetry:
     """What the vehicle reports at one tick; SI units, radians, MSL altitudes.
@@ -99,6 +122,9 @@ class VehicleTelemetry:
     mission_reached: tuple[int, ...] = ()
     #: The mission was flown to its end (and not restarted since).
     mission_complete: bool = False
+    #: The simulator's truth (SIM_STATE); None: not sent.  The fields above are what the
+    #: vehicle estimates.
+    truth: SimTruth | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_s) and self.time_s >= 0.0):

@@ -257,3 +257,35 @@ def test_sim_parameters_set_faults_live_and_refuse_bad_values() -> None:
         assert ideal.srv.flight.injected == []
     finally:
         ideal.close()
+
+
+def test_sim_state_streams_the_truth_beside_the_estimate() -> None:
+    """On realistic sensors serve reports what the vehicle estimates (GLOBAL_POSITION_INT,
+    ATTITUDE) and streams the simulator's truth as SIM_STATE (issue #29, item 3): its
+    quaternion is its Euler angles, and a ground-side test can score the estimate by it."""
+    from test_serve import Rig
+
+    rig = Rig(SENSORS)
+    try:
+        rig.run(3000)
+        fl = rig.srv.flight
+        sims = [m for m in rig.msgs if m.get_type() == "SIM_STATE"]
+        gpis = [m for m in rig.msgs if m.get_type() == "GLOBAL_POSITION_INT"]
+        assert len(sims) >= 20 and gpis
+        s, g = sims[-1], gpis[-1]
+        w, x, y, z = s.q1, s.q2, s.q3, s.q4
+        assert w * w + x * x + y * y + z * z == pytest.approx(1.0, abs=1e-6)
+        assert math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)) == \
+            pytest.approx(s.roll, abs=1e-5)
+        assert math.asin(2 * (w * y - z * x)) == pytest.approx(s.pitch, abs=1e-5)
+        assert math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) == \
+            pytest.approx(s.yaw, abs=1e-5)
+        truth, est = fl.measurement, fl.estimate
+        assert s.alt == pytest.approx(truth.h_m, abs=0.3)  # (a few ticks apart)
+        # (sent up to one SIM_STATE period, 0.1 s, before: 2.5 m at 25 m/s north, 1e-7° ≈ 1 cm)
+        assert s.lat_int == pytest.approx(math.degrees(truth.lat_rad) * 1e7, abs=300)
+        assert g.alt / 1000.0 == pytest.approx(est.h_m, abs=0.3)
+        assert est.h_m != truth.h_m and abs(est.h_m - truth.h_m) < 3.0
+        assert s.zacc == pytest.approx(-9.8, abs=1.0)  # level flight: the specific force
+    finally:
+        rig.close()

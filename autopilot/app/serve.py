@@ -47,6 +47,7 @@ from mavlink_bridge import (
     Result,
     SetpointRequest,
     Severity,
+    SimTruth,
     VehicleTelemetry,
     load_signing_key,
 )
@@ -346,8 +347,11 @@ class FlightVehicle:
 
 
 def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
-    """The bridge's view of the flight at its current tick."""
-    m: Measurement = fl.measurement
+    """The bridge's view of the flight at its current tick: what the vehicle estimates, and
+    the simulator's truth for SIM_STATE."""
+    m: Measurement = fl.estimate
+    t: Measurement = fl.measurement
+    fx, fy, fz = fl.plant.specific_force()
     c: Command = fl.command
     tr = fl.plant.truth()
     lat0, lon0, h_home = fl.plant.home
@@ -375,6 +379,8 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
         roll_setpoint_rad=phi_sp, heading_setpoint_rad=fl.heading_ref_rad, named_values=named,
         armed=vehicle.armed, mode=mode, healthy=healthy, mission_current=current,
         mission_reached=reached, mission_complete=vehicle.mission_complete,
+        truth=SimTruth(t.phi_rad, t.theta_rad, t.psi_rad, t.p_radps, t.q_radps, t.r_radps,
+                       fx, fy, fz, t.lat_rad, t.lon_rad, t.h_m, t.vn_mps, t.ve_mps, t.vd_mps),
     )
 
 

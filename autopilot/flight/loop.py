@@ -254,6 +254,14 @@ class Flight:
         return self.sim.state
 
     @property
+    def estimate(self) -> Measurement:
+        """What the vehicle believes: the estimator's estimate of the last tick with realistic
+        sensors, else the true state (as :attr:`measurement`)."""
+        if self.estimator is not None and self._framed:
+            return Measurement(*self.estimator.out_vec.tolist())
+        return self.sim.state
+
+    @property
     def plant(self) -> FlywingPlant:
         """The JSBSim plant (tests and the MAVLink adapter read its home and truth)."""
         return self.sim.plant
