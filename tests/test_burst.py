@@ -381,6 +381,24 @@ def test_a_navigated_flight_in_bursts_is_the_flight_tick_by_tick() -> None:
 
 
 @pytest.mark.slow
+def test_a_minimum_ground_speed_in_bursts_is_flown_as_python_flies_it() -> None:
+    """square_wind with a minimum ground speed of 26 m/s first (a [[nav]] change_speed):
+    its airspeed is brought up to date once a second in Python, in the turbulent crosswind
+    and on each leg's head- and tailwind; bursts fly between, and the flight is the flight
+    tick by tick."""
+    doc = tomllib.loads((REPO / "missions" / "square_wind.toml").read_text(encoding="utf-8"))
+    doc["nav"].insert(0, {"kind": "change_speed", "ground_speed_mps": 26.0})
+    doc["mission"]["duration_s"] = 40.0
+    m = parse_mission(doc, REPO / "missions" / "square_wind.toml")
+    a, b = _both(m, "ccntsm-hsmo")
+    assert a["flight"].navigator.min_ground_speed_mps == 26.0
+    target = a["flight"].reference.target
+    assert target is not None and target[1] > 26.0  # raised above the mission's 25 m/s
+    assert 40 <= a["python_ticks"] <= 40 + 3 + 2 * len(a["flight"].navigator.reached_log) + 2
+    assert a["python_ticks"] < b["python_ticks"] // 500
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["ccntsm-hsmo", "tecs"])
 def test_loiters_in_bursts_are_flown_as_python_flies_them(controller: str) -> None:
     """loiter.toml: a circle's capture and the angle swept about it, a loiter for a time and

@@ -431,7 +431,8 @@ def test_plan_file(tmp_path: Path) -> None:
     assert [i.kind for i in items] == ["waypoint", "change_speed", "loiter_turns", "jump", "rtl"]
     assert (items[0].north_m, items[0].east_m) == pytest.approx((500.0, 0.0), abs=1e-6)
     assert items[0].alt_msl_m == 100.0 and items[0].acceptance_m == 25.0
-    assert items[1].speed_mps == 27.0
+    # speed type 1 (QGC's and MAVSDK's): a minimum ground speed, as ArduPlane takes it
+    assert items[1].ground_speed_mps == 27.0 and items[1].speed_mps is None
     assert items[2].radius_m == -120.0 and items[2].turns == 2.0
     assert items[3].jump_to == 0 and items[3].repeat == 1  # doJumpId 1 → index 0
 
@@ -577,25 +578,19 @@ def test_cli_nav_file_errors_are_one_line_usage_errors(tmp_path: Path,
     assert not (tmp_path / "out").exists()
 
 
-def test_a_ground_speed_item_needs_a_vehicle_that_knows_its_wind() -> None:
-    """Without the vehicle's conversion (``airspeed_for_ground`` None) a ground-speed item is
-    refused at upload, the mission before it kept; with one that cannot tell (no wind: None)
-    the item leaves the airspeed target as it was and says why; a NavItem holds one speed."""
+def test_a_ground_speed_item_sets_a_minimum_ground_speed_and_keeps_the_airspeed() -> None:
+    """As ArduPlane takes a mission's DO_CHANGE_SPEED of speed type 1: the ground speed is a
+    minimum from then on (the flight raises the airspeed to hold it), and the airspeed
+    target an earlier item set is kept; a NavItem holds one speed."""
     wp = NavItem("waypoint", 2000.0, 0.0)
     nav = Navigator(0.0)
-    nav.load_mission([wp])
-    with pytest.raises(ValueError, match=r"item 0 \(change_speed\): a ground speed needs a "
-                                         r"vehicle that knows its wind"):
-        nav.load_mission([NavItem("change_speed", ground_speed_mps=20.0), wp])
-    assert nav.mission == (wp,)
-    nav.airspeed_for_ground = lambda g: None
     nav.load_mission([NavItem("change_speed", speed_mps=27.0),
                       NavItem("change_speed", ground_speed_mps=20.0), wp])
+    assert nav.min_ground_speed_mps is None
     nav.start_mission()
-    assert nav.speed_target_mps == 27.0
+    assert nav.speed_target_mps == 27.0 and nav.min_ground_speed_mps == 20.0
     texts = [e.text for e in nav.pop_events() if e.kind == "text"]
-    assert any(t.startswith("item 1: ground speed 20.0 m/s cannot be turned into an airspeed")
-               for t in texts), texts
+    assert any(t.startswith("item 1: minimum ground speed 20.0 m/s") for t in texts), texts
     for bad in ({}, {"speed_mps": 25.0, "ground_speed_mps": 20.0}):
         with pytest.raises(ValueError, match="one of the two"):
             NavItem("change_speed", **bad)  # type: ignore[arg-type]

@@ -194,13 +194,14 @@ def _windy_vehicle(wind_ned_mps: list[float]) -> tuple[Flight, FlightVehicle]:
     return fl, FlightVehicle(fl)
 
 
-@pytest.mark.parametrize(("ground_mps", "air_mps", "limited"), [(22.0, 27.0, False),
-                                                                 (36.0, 35.0, True)])
-def test_a_ground_speed_mission_item_flies_the_airspeed_that_gives_it(
-        ground_mps: float, air_mps: float, limited: bool) -> None:
-    """A change_speed item with a ground speed (MAVSDK's speed type 1), reached flying north
-    into a 5 m/s north wind: the airspeed target is |Vg·u − w| = Vg + 5 (the ground track u
-    north), within the envelope's airspeed limit (ENV_SPD_MAX), and the event says both."""
+@pytest.mark.parametrize(("ground_mps", "air_mps"), [(22.0, 27.0), (15.0, 25.0), (36.0, 35.0)])
+def test_a_ground_speed_mission_item_is_a_minimum_ground_speed(ground_mps: float,
+                                                               air_mps: float) -> None:
+    """A change_speed item with a ground speed (MAVSDK's and QGC's speed type 1), reached
+    flying north at 25 m/s into a 5 m/s north wind: ArduPlane's meaning, a minimum ground
+    speed — the airspeed target rises to hold 22 m/s over the ground (27 m/s), stays at 25
+    when 20 m/s over the ground is already above 15, and stops at the envelope's limit
+    (ENV_SPD_MAX 35) for 36; the wing then flies that airspeed."""
     fl, veh = _windy_vehicle([-5.0, 0.0, 0.0])
     for _ in range(1000):
         fl.step()
@@ -212,16 +213,18 @@ def test_a_ground_speed_mission_item_flies_the_airspeed_that_gives_it(
     assert veh.load_mission(items).accepted
     assert veh.start_mission(0).accepted
     nav = fl.navigator
-    assert nav is not None
-    want = min(ground_mps + 5.0, veh.envelope.airspeed_max_mps)
-    assert want == air_mps
-    assert nav.speed_target_mps == pytest.approx(air_mps, abs=0.3)
-    texts = [text for _, ev in nav.history if ev.kind == "text" for text in [ev.text]]
-    said = [t for t in texts if t.startswith(f"item 0: ground speed {ground_mps:.1f} m/s = "
-                                             f"airspeed {ground_mps + 5.0:.1f} m/s")]
-    assert len(said) == 1, texts
-    assert ("limited to" in said[0]) == limited
+    assert nav is not None and nav.min_ground_speed_mps == ground_mps
+    assert air_mps == min(max(25.0, ground_mps + 5.0), veh.envelope.airspeed_max_mps)
     for _ in range(100):
         fl.step()
     target = fl.reference.target
-    assert target is not None and target[1] == pytest.approx(air_mps, abs=0.3)
+    assert target is not None and target[1] == pytest.approx(air_mps, abs=0.05)
+    texts = [text for _, ev in nav.history if ev.kind == "text" for text in [ev.text]]
+    assert any(t.startswith(f"item 0: minimum ground speed {ground_mps:.1f} m/s")
+               for t in texts), texts
+    for _ in range(20000):
+        fl.step()
+    assert fl.measurement.v_mps == pytest.approx(air_mps, abs=0.5)
+    if 25.0 < air_mps < 35.0:
+        gs = math.hypot(fl.measurement.vn_mps, fl.measurement.ve_mps)
+        assert gs == pytest.approx(ground_mps, abs=0.5)

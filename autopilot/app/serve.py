@@ -51,7 +51,6 @@ from mavlink_bridge import (
     VehicleTelemetry,
     load_signing_key,
 )
-from mavlink_bridge.setpoints import airspeed_on_track
 
 DEFAULT_ENDPOINT = "udpout:127.0.0.1:14550"
 #: The bridge may tick every this many simulated seconds: twice the fastest stream
@@ -108,19 +107,8 @@ class FlightVehicle:
         self.mission_complete = False
         if not self.following:
             flight.reference.set_target(*self.setpoint)
-        nav: Navigator | None = getattr(flight, "navigator", None)
-        if nav is not None:
-            nav.airspeed_for_ground = self._airspeed_for_ground
         #: The SIM_* parameters' values as last set (by a parameter or an injected failure).
         self.sim_values = {p.name: p.default for p in SIM_PARAMS}
-
-    def _airspeed_for_ground(self, ground_speed_mps: float) -> float | None:
-        """A ground-speed mission item's airspeed, on the current track in the wind the
-        vehicle knows: the same conversion as a DO_CHANGE_SPEED command's (None: unknown)."""
-        m, tr = self.flight.measurement, self.flight.plant.truth()
-        got = airspeed_on_track(ground_speed_mps, m.vn_mps, m.ve_mps, m.psi_rad, tr.wind_n_mps,
-                                tr.wind_e_mps)
-        return got if isinstance(got, float) else None
 
     def request_setpoint(self, request: SetpointRequest) -> Result:
         if self.scripted:

@@ -60,6 +60,9 @@ from autopilot.world.sensors.noise import AdditiveNoise
 from autopilot.world.sensors.suite import SensorFault, SensorFrame
 from autopilot.world.sim import Simulation
 
+#: How often the minimum ground speed's airspeed is brought up to date (s, simulated).
+MIN_GS_PERIOD_S = 1.0
+
 
 class ExitStatus(enum.Enum):
     """How a flight ended."""
@@ -190,6 +193,11 @@ class Flight:
                                    NavParams.from_values(mission.nav_params))
         self.nav_out: NavOutput = self.navigator.last
         self._nav_pushed: tuple[float | None, float | None] = (None, None)
+        #: The minimum ground speed's airspeed (m/s; None: not computed yet), its next update
+        #: (s), and the airspeed target it raises when navigation set none (m/s).
+        self._gs_floor: float | None = None
+        self._next_gs_s = 0.0
+        self._gs_base: float | None = None
         self._nav_logged = 0
         self.nav_columns = bool(mission.nav) if nav_columns is None else nav_columns
         #: The cross-track score of the legs ([expect] xtrack_*), while navigating.
@@ -408,7 +416,10 @@ class Flight:
         nav = self.navigator
         n_m, e_m = sim.position_ne(m)
         out = self.nav_out = nav.update(sim.k * self.dt_s, n_m, e_m, m.h_m, m.vn_mps, m.ve_mps)
-        if (nav.alt_target_msl_m, nav.speed_target_mps) != self._nav_pushed:
+        if nav.min_ground_speed_mps is not None and sim.t_s >= self._next_gs_s:
+            self._gs_floor = nav.min_ground_speed_mps + self.known_headwind_mps()
+            self._next_gs_s = sim.t_s + MIN_GS_PERIOD_S
+        if self._nav_targets() != self._nav_pushed:
             self._push_nav_targets()
         if len(nav.history) > self._nav_logged:
             self._log_nav()
@@ -449,9 +460,10 @@ class Flight:
         if why:
             return why
         nav = self.navigator
-        if ((nav.alt_target_msl_m, nav.speed_target_mps) != self._nav_pushed
-                or len(nav.history) > self._nav_logged):
+        if self._nav_targets() != self._nav_pushed or len(nav.history) > self._nav_logged:
             return "navigation has news for the flight (its targets, its events)"
+        if nav.min_ground_speed_mps is not None and self.sim.t_s >= self._next_gs_s:
+            return "the minimum ground speed's airspeed is due (once a second)"
         if type(self.autopilot.guidance) is not HeadingHold:
             return "another lateral guidance"
         return ""
@@ -468,6 +480,8 @@ class Flight:
         sim = self.sim
         sim.apply_scenario()
         n = max(1, min(n, b.ticks_before_scenario_change(sim)))
+        if self.navigator.min_ground_speed_mps is not None:  # (its tick is Python's)
+            n = max(1, min(n, b.ticks_before(sim, self._next_gs_s)))
         k0 = sim.k
         b.load(self)
         done = b.fly(n, k0, self.autopilot._lateral_vec, log_every)
@@ -501,10 +515,30 @@ class Flight:
         assert isinstance(b, _Burst)
         return b.rows[:int(b.counters[burst.C_ROWS])]
 
+    def known_headwind_mps(self) -> float:
+        """The headwind along the track the vehicle knows (m/s, airspeed − ground speed): the
+        estimator's on realistic sensors, else the truth's."""
+        if self.estimator is not None and self._framed:
+            return self.estimator.wind_along_mps
+        return self.plant.truth().wind_along_mps
+
+    def _nav_targets(self) -> tuple[float | None, float | None]:
+        """Navigation's altitude and airspeed targets, the airspeed raised to hold the
+        minimum ground speed (its airspeed of the last once-a-second update: the known
+        headwind plus that speed, within the envelope's airspeed limit)."""
+        nav = self.navigator
+        v = nav.speed_target_mps
+        if nav.min_ground_speed_mps is not None and self._gs_floor is not None:
+            base = v if v is not None else self._gs_base
+            if base is None:
+                base = self._gs_base = self.ref.v_mps
+            v = min(max(base, self._gs_floor), nav.envelope.airspeed_max_mps)
+        return nav.alt_target_msl_m, v
+
     def _push_nav_targets(self) -> None:
         """Navigation's new altitude/airspeed targets into the reference shaper."""
-        nav, (h0, v0) = self.navigator, self._nav_pushed
-        h, v = nav.alt_target_msl_m, nav.speed_target_mps
+        (h0, v0) = self._nav_pushed
+        h, v = self._nav_targets()
         self.reference.set_target(h if h != h0 else None, v if v != v0 else None)
         self._nav_pushed = (h, v)
 
@@ -797,13 +831,9 @@ class _Burst:
             return "the controller is starting its observers or models the bank"
         return ""
 
-    def ticks_before_scenario_change(self, sim: Simulation) -> int:
-        """How many ticks from now (this one included) come before the next scheduled fault,
-        sensor fault or wind step (their ticks are flown in Python, which announces them)."""
-        scen = sim.scenario
-        t_next = min(scen._next_fault_s, sim.next_sensor_fault_s)
-        if sim.world.wind:
-            t_next = min(t_next, scen._next_wind_s)
+    def ticks_before(self, sim: Simulation, t_next: float) -> int:
+        """How many ticks from now (this one included) come before the first tick at or
+        after ``t_next`` (s); at least 1 << 62 when it is not finite."""
         if not math.isfinite(t_next):
             return 1 << 62
         dt, k = self.dt, sim.k
@@ -813,6 +843,15 @@ class _Burst:
         while j * dt < t_next:
             j += 1
         return j - k
+
+    def ticks_before_scenario_change(self, sim: Simulation) -> int:
+        """How many ticks from now (this one included) come before the next scheduled fault,
+        sensor fault or wind step (their ticks are flown in Python, which announces them)."""
+        scen = sim.scenario
+        t_next = min(scen._next_fault_s, sim.next_sensor_fault_s)
+        if sim.world.wind:
+            t_next = min(t_next, scen._next_wind_s)
+        return self.ticks_before(sim, t_next)
 
     def load(self, fl: Flight) -> None:
         """The flight's state into the arrays (the measurement only when Python changed it)."""

@@ -27,7 +27,7 @@ Semantics (ArduPlane's where it has them, docs/navigation.md):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -162,10 +162,10 @@ class Navigator:
         #: Altitude (m MSL) and airspeed (m/s) targets set by navigation (None: never set).
         self.alt_target_msl_m: float | None = None
         self.speed_target_mps: float | None = None
-        #: A change_speed item's ground speed (m/s) → the airspeed (m/s) that flies it now,
-        #: or None when that cannot be known (no wind): set by the vehicle that knows its
-        #: wind.  None: ground-speed items are refused at upload.
-        self.airspeed_for_ground: Callable[[float], float | None] | None = None
+        #: The minimum ground speed (m/s) a change_speed item with a ground speed set
+        #: (ArduPlane's MIN_GNDSPD; None: none): the flight raises the airspeed target,
+        #: within the envelope, to hold it against a headwind (Flight.airspeed_target).
+        self.min_ground_speed_mps: float | None = None
         #: (seq, t_s, distance to the point when reached (m), how) of every waypoint reached.
         self.reached_log: list[tuple[int, float, float, str]] = []
         self._events: list[NavEvent] = []
@@ -209,8 +209,6 @@ class Navigator:
     def check_item(self, i: int, it: NavItem, n: int) -> str | None:
         """None if item ``i`` of a mission of ``n`` items can be flown, else the reason."""
         reason = self.envelope.check(it.alt_msl_m, it.speed_mps, self.home_alt_msl_m)
-        if reason is None and it.ground_speed_mps is not None and self.airspeed_for_ground is None:
-            reason = "a ground speed needs a vehicle that knows its wind (flywing serve)"
         if reason is None and it.kind == "jump":
             if not 0 <= it.jump_to < n:
                 reason = f"jump target {it.jump_to} is not an item of this mission (0…{n - 1})"
@@ -543,23 +541,16 @@ class Navigator:
             self._guided = None
 
     def _change_speed(self, seq: int, it: NavItem) -> None:
-        """A change_speed item: its airspeed, or the airspeed that flies its ground speed now
-        (within the envelope's airspeed limits; kept as it was when that is unknown)."""
+        """A change_speed item: its airspeed target, or (a ground speed) the minimum ground
+        speed from now on, as ArduPlane takes a mission's ground speed: the airspeed target
+        is kept, and raised when the ground speed would fall below it."""
         g = it.ground_speed_mps
         if g is None:
             self.speed_target_mps = it.speed_mps
             return
-        v = self.airspeed_for_ground(g) if self.airspeed_for_ground is not None else None
-        if v is None or not math.isfinite(v):
-            self._text(f"item {seq}: ground speed {g:.1f} m/s cannot be turned into an airspeed "
-                       "(wind unknown): airspeed target kept")
-            return
-        lo, hi = self.envelope.airspeed_min_mps, self.envelope.airspeed_max_mps
-        flown = min(max(v, lo), hi)
-        limit = "" if flown == v else f", limited to {flown:.1f} m/s by the envelope"
-        self._text(f"item {seq}: ground speed {g:.1f} m/s = airspeed {v:.1f} m/s in the known "
-                   f"wind{limit}")
-        self.speed_target_mps = flown
+        self.min_ground_speed_mps = g
+        self._text(f"item {seq}: minimum ground speed {g:.1f} m/s (the airspeed rises within "
+                   "the envelope to hold it against a headwind)")
 
     def _text(self, text: str) -> None:
         self._emit(NavEvent("text", text=text))

@@ -16,7 +16,7 @@ NAV_LOITER_TIME             19   p1 time (s), p3 radius
 NAV_RETURN_TO_LAUNCH        20   —
 NAV_LOITER_TO_ALT           31   p2 radius
 DO_JUMP                     177  p1 target, p2 repeat count (-1 forever)
-DO_CHANGE_SPEED             178  p1 speed type (0 or 1: airspeed; 2+ refused), p2 speed (m/s)
+DO_CHANGE_SPEED             178  p1 0 airspeed, 1 min ground speed (2+ refused), p2
 ==========================  ===  ====================================================
 
 anything else is refused with its number.  Frames: 0 (GLOBAL: altitude MSL), 3
@@ -84,8 +84,11 @@ def item_from_mavlink(where: str, command: int, frame: int, params: Sequence[Any
                          repeat=int(_num(f"{where} p2", p2)))
         if not math.isnan(p1) and p1 not in (0.0, 1.0):
             raise NavFileError(f"{where}: DO_CHANGE_SPEED speed type {p1:g} is not supported "
-                               "(0 or 1: airspeed)")
-        return _make(where, kind="change_speed", speed_mps=_num(f"{where} p2 (speed)", p2))
+                               "(0 airspeed, 1 ground speed)")
+        speed = _num(f"{where} p2 (speed)", p2)
+        if p1 == 1.0:  # a minimum ground speed, as ArduPlane takes it
+            return _make(where, kind="change_speed", ground_speed_mps=speed)
+        return _make(where, kind="change_speed", speed_mps=speed)
     if kind == "rtl":
         return _make(where, kind="rtl")
     ref = FRAMES.get(frame)
@@ -235,6 +238,8 @@ NAV_TABLE_KEYS = {
     "pass_by_m": "waypoint pass-by offset (m)",
     "radius_m": "loiter radius (m, > 0 clockwise)", "turns": "loiter_turns: turns",
     "time_s": "loiter_time: time (s)", "speed_mps": "change_speed: airspeed (m/s)",
+    "ground_speed_mps": "change_speed: minimum ground speed from now on (m/s, instead of "
+                        "speed_mps)",
     "jump_to": "jump: target item index", "repeat": "jump: repeat count (-1 forever)",
 }
 

@@ -64,6 +64,7 @@ from autopilot.tick.estimator import (
     E_SB2,
     E_SPREAD_H,
     E_SPREAD_V,
+    E_WIND,
     E_XH,
     E_XV,
     EV_BARO_RESET,
@@ -164,6 +165,11 @@ class NavigationFilter:
     def alpha(self) -> float:
         """Estimated angle of attack α̂ (rad)."""
         return float(self.vec[E_ALPHA])
+
+    @property
+    def wind_along_mps(self) -> float:
+        """The headwind along the track it estimates (m/s, airspeed − ground speed)."""
+        return float(self.vec[E_WIND])
 
     @property
     def pitot_failed(self) -> bool:
