@@ -27,6 +27,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_ATTITUDE: 10.0,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
     M.MAVLINK_MSG_ID_VFR_HUD: 5.0,
     M.MAVLINK_MSG_ID_ALTITUDE: 5.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.2,
@@ -48,6 +49,7 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     ),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,),
+    M.MAV_DATA_STREAM_RAW_SENSORS: (M.MAVLINK_MSG_ID_GPS_RAW_INT,),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_SIM_STATE),
     M.MAV_DATA_STREAM_EXTRA2: (M.MAVLINK_MSG_ID_VFR_HUD, M.MAVLINK_MSG_ID_ALTITUDE),
     M.MAV_DATA_STREAM_EXTRA3: (
@@ -165,11 +167,36 @@ def heartbeat(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> 
     )
 
 
+#: SYS_STATUS's bit of each of VehicleTelemetry.failed_sensors' names.
+_SENSOR_BIT = {"gps": M.MAV_SYS_STATUS_SENSOR_GPS,
+               "airspeed": M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE,
+               "baro": M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+               "gyro": M.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": M.MAV_SYS_STATUS_SENSOR_3D_ACCEL}
+
+
+def gps_raw_int(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> Any:
+    """GPS_RAW_INT: a 3D fix at the vehicle's position and ground velocity, or none (fix type
+    NO_FIX, no satellites) when the GPS has failed; accuracies unknown."""
+    fix = "gps" not in t.failed_sensors
+    i32 = (-(2**31), 2**31 - 1)
+    cog = math.degrees(math.atan2(t.ve_mps, t.vn_mps)) % 360.0
+    return M.MAVLink_gps_raw_int_message(
+        _usec(t), M.GPS_FIX_TYPE_3D_FIX if fix else M.GPS_FIX_TYPE_NO_FIX,
+        scaled(math.degrees(t.lat_rad), 1e7, *i32, 0) if fix else 0,
+        scaled(math.degrees(t.lon_rad), 1e7, *i32, 0) if fix else 0,
+        scaled(t.alt_msl_m, 1000.0, *i32, 0) if fix else 0, _UINT16_MAX, _UINT16_MAX,
+        scaled(t.groundspeed_mps, 100.0, 0, _UINT16_MAX - 1, _UINT16_MAX) if fix
+        else _UINT16_MAX, scaled(cog, 100.0, 0, 35999, _UINT16_MAX) if fix else _UINT16_MAX,
+        10 if fix else 0)
+
+
 def sys_status(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> Any:
     enabled = (
         SENSORS_PRESENT if t.armed else SENSORS_PRESENT & ~M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     )
     health = SENSORS_PRESENT if t.healthy else SENSORS_PRESENT & ~CONTROL_SENSORS
+    for name in t.failed_sensors:
+        health &= ~_SENSOR_BIT[name]
     # No geofence, hence none breached: like ArduPilot, report its health bit as good
     # (MAVProxy announces "fence breach" otherwise).
     health |= M.MAV_SYS_STATUS_GEOFENCE
@@ -335,6 +362,7 @@ ENCODERS: dict[int, Encoder] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
     M.MAVLINK_MSG_ID_ATTITUDE: attitude,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: gps_raw_int,
     M.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,
     M.MAVLINK_MSG_ID_ALTITUDE: altitude,
     M.MAVLINK_MSG_ID_HOME_POSITION: home_position,

@@ -45,6 +45,10 @@ class Severity(IntEnum):
     DEBUG = 7
 
 
+#: The sensors a vehicle may report failed (VehicleTelemetry.failed_sensors).
+SENSOR_NAMES = ("gps", "airspeed", "baro", "gyro", "accel")
+
+
 @dataclass(frozen=True, slots=True)
 class SimTruth:
     """The simulator's true state, streamed as SIM_STATE (as ArduPilot SITL streams its own)
@@ -125,12 +129,19 @@ class VehicleTelemetry:
     #: The simulator's truth (SIM_STATE); None: not sent.  The fields above are what the
     #: vehicle estimates.
     truth: SimTruth | None = None
+    #: Sensors the vehicle knows to have failed, of :data:`SENSOR_NAMES` ("gps": no fix;
+    #: "airspeed": the pitot declared failed): unhealthy in SYS_STATUS, and GPS_RAW_INT
+    #: without a fix for the GPS.
+    failed_sensors: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_s) and self.time_s >= 0.0):
             raise ValueError(f"time_s must be a finite number >= 0, got {self.time_s!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        bad = sorted(set(self.failed_sensors) - set(SENSOR_NAMES))
+        if bad:
+            raise ValueError(f"failed_sensors {bad}: known {SENSOR_NAMES}")
         for name in self.named_values:
             if not (0 < len(name) <= NAMED_VALUE_NAME_MAX and name.isascii()):
                 raise ValueError(
@@ -282,10 +293,6 @@ class Vehicle(Protocol):
         """Switch to one of :data:`MODES` (AUTO resumes the mission at its current item)."""
         ...
 
-    def inject_failure(self, request: FailureRequest) -> Result:
-        """Fail a unit from now on (or end its failures: type 'ok'); optional — a vehicle
-        without it answers every MAV_CMD_INJECT_FAILURE MAV_RESULT_UNSUPPORTED."""
-        ...
 
     def load_mission(self, items: Sequence[MissionItem]) -> Result:
         """Replace the mission (not started: the mode is kept); when refused the old one stays."""
@@ -322,6 +329,15 @@ class Vehicle(Protocol):
 
     def return_to_launch(self) -> Result:
         """RTL: fly home and loiter over it."""
+        ...
+
+
+class FailureVehicle(Protocol):
+    """What a vehicle that takes MAV_CMD_INJECT_FAILURE adds to :class:`Vehicle` (optional:
+    the bridge answers UNSUPPORTED to a vehicle without it)."""
+
+    def inject_failure(self, request: FailureRequest) -> Result:
+        """Fail a unit from now on (or end its failures: type 'ok')."""
         ...
 
 

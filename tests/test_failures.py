@@ -37,7 +37,8 @@ def test_each_failure_is_the_mission_fault_it_names() -> None:
     assert faults_for(Failure("baro", "wrong", value=-2.5)) == \
         (SensorFault("baro_step", 0.0, value=-2.5),)
     assert faults_for(Failure("gyro", "stuck", 2)) == (SensorFault("gyro_stuck", 0.0, axis="q"),)
-    assert [f.axis for f in faults_for(Failure("gyro", "stuck"))] == ["p", "q", "r"]
+    assert [getattr(f, "axis", None) for f in faults_for(Failure("gyro", "stuck"))] == \
+        ["p", "q", "r"]
     assert faults_for(Failure("motor", "off")) == (Fault("throttle", 0.0, 0.0),)
     assert faults_for(Failure("servo", "off")) == (Fault("elevator", 0.0, 0.0),)
     assert len(SUPPORTED) == 6
@@ -191,9 +192,9 @@ def test_serve_writes_the_injected_failures_as_mission_tables_that_a_mission_acc
     tables are mission_faults', which a mission file takes as they are."""
     from autopilot.app.serve import injected_faults_toml
 
-    injected = [SensorFault("pitot_blocked", 12.5, 17.5),
-                SensorFault("baro_step", 20.0, value=3.0),
-                Fault("elevator", 31.0, 0.0)]
+    injected: list[Fault | SensorFault] = [SensorFault("pitot_blocked", 12.5, 17.5),
+                                           SensorFault("baro_step", 20.0, value=3.0),
+                                           Fault("elevator", 31.0, 0.0)]
     text = injected_faults_toml(injected)
     assert text.startswith("# The faults injected into a `flywing serve` flight")
     tables = tomllib.loads(text)
@@ -287,5 +288,48 @@ def test_sim_state_streams_the_truth_beside_the_estimate() -> None:
         assert g.alt / 1000.0 == pytest.approx(est.h_m, abs=0.3)
         assert est.h_m != truth.h_m and abs(est.h_m - truth.h_m) < 3.0
         assert s.zacc == pytest.approx(-9.8, abs=1.0)  # level flight: the specific force
+    finally:
+        rig.close()
+
+
+def test_a_failed_sensor_is_unhealthy_in_sys_status_and_the_gps_loses_its_fix() -> None:
+    """The pitot stuck, then the GPS off, injected over MAVLink on paper_sensors: SYS_STATUS
+    clears the differential pressure's health bit once the estimator declares the pitot
+    failed (here after the throttle fault at 15 s moves the ground speed) and the GPS's at
+    once; GPS_RAW_INT has no fix; both come back with type OK."""
+    from test_serve import Rig
+
+    gps_bit = mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    pitot_bit = mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
+    cmd = mavlink.MAV_CMD_INJECT_FAILURE
+
+    def health(rig: Any) -> int:
+        return int(rig.last["SYS_STATUS"].onboard_control_sensors_health)
+
+    rig = Rig(SENSORS)
+    try:
+        rig.run(1500)
+        assert health(rig) & gps_bit and health(rig) & pitot_bit
+        assert rig.last["GPS_RAW_INT"].fix_type == mavlink.GPS_FIX_TYPE_3D_FIX
+        rig.gcs.mav.command_long_send(1, 1, cmd, 0, mavlink.FAILURE_UNIT_SENSOR_AIRSPEED,
+                                      mavlink.FAILURE_TYPE_STUCK, 0, 0, 0, 0, 0)
+        fl = rig.srv.flight
+        declared = rig.run(25000, lambda m: m.get_type() == "SYS_STATUS"
+                           and not m.onboard_control_sensors_health & pitot_bit)
+        assert declared is not None, [e for e in fl.events if "pitot" in e[1]]
+        assert fl.estimator is not None and fl.estimator.pitot_failed
+        rig.gcs.mav.command_long_send(1, 1, cmd, 0, mavlink.FAILURE_UNIT_SENSOR_GPS,
+                                      mavlink.FAILURE_TYPE_OFF, 0, 0, 0, 0, 0)
+        rig.run(1500)
+        assert fl.frame is not None and not fl.frame.gps_valid
+        assert not health(rig) & gps_bit
+        raw = rig.last["GPS_RAW_INT"]
+        assert raw.fix_type == mavlink.GPS_FIX_TYPE_NO_FIX and raw.satellites_visible == 0
+        for unit in (mavlink.FAILURE_UNIT_SENSOR_GPS, mavlink.FAILURE_UNIT_SENSOR_AIRSPEED):
+            rig.gcs.mav.command_long_send(1, 1, cmd, 0, unit, mavlink.FAILURE_TYPE_OK,
+                                          0, 0, 0, 0, 0)
+        rig.run(3000)
+        assert health(rig) & gps_bit and health(rig) & pitot_bit
+        assert rig.last["GPS_RAW_INT"].fix_type == mavlink.GPS_FIX_TYPE_3D_FIX
     finally:
         rig.close()

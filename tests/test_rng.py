@@ -6,6 +6,7 @@ others."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -30,7 +31,7 @@ def _mix32_numpy(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def _py(fn: object) -> object:
+def _py(fn: Any) -> Any:
     return getattr(fn, "py_func", fn)  # numba's dispatcher keeps the Python function
 
 

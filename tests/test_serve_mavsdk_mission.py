@@ -155,10 +155,11 @@ def test_mavsdk_flies_the_mission_to_the_end_then_rtl(flown: tuple[Session, dict
     seqs = sorted({m.seq for m in items})
     acks = [m.type for _, m in s.from_bridge("MISSION_ACK")]
     assert acks and acks[-1] == M.MAV_MISSION_ACCEPTED, acks
-    # the speed went up as MAVSDK sends it, a ground speed, and the wing flies it
+    # the speed went up as MAVSDK sends it, a ground speed, taken as ArduPlane takes it (a
+    # minimum ground speed: in calm air the airspeed rises to it), and the wing flies it
     speeds = [(m.param1, m.param2) for m in items if m.command == M.MAV_CMD_DO_CHANGE_SPEED]
     assert speeds and set(speeds) == {(1.0, SPEED_MPS)}, speeds
-    assert any(f": ground speed {SPEED_MPS:.1f} m/s = airspeed {SPEED_MPS:.1f} m/s" in text
+    assert any(f": minimum ground speed {SPEED_MPS:.1f} m/s" in text
                for _, text in s.texts), s.texts[-10:]
     held = [v for _, _, v in s.held_setpoints()]
     assert held and max(held) == pytest.approx(SPEED_MPS, abs=0.3), held[-5:]

@@ -369,7 +369,20 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
         mission_reached=reached, mission_complete=vehicle.mission_complete,
         truth=SimTruth(t.phi_rad, t.theta_rad, t.psi_rad, t.p_radps, t.q_radps, t.r_radps,
                        fx, fy, fz, t.lat_rad, t.lon_rad, t.h_m, t.vn_mps, t.ve_mps, t.vd_mps),
+        failed_sensors=failed_sensors(fl),
     )
+
+
+def failed_sensors(fl: Flight) -> tuple[str, ...]:
+    """The sensors the vehicle knows to have failed: the GPS without a fix, the pitot its
+    estimator declared failed (none on ideal sensors)."""
+    frame, est = fl.frame, fl.estimator
+    out = []
+    if frame is not None and not frame.gps_valid:
+        out.append("gps")
+    if est is not None and est.pitot_failed:
+        out.append("airspeed")
+    return tuple(out)
 
 
 _LEVEL = {"info": Severity.INFO, "warn": Severity.WARNING, "error": Severity.ERROR}
