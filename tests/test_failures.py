@@ -6,6 +6,7 @@ what is, and a ground station's MAV_CMD_INJECT_FAILURE is acknowledged, told and
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -333,3 +334,45 @@ def test_a_failed_sensor_is_unhealthy_in_sys_status_and_the_gps_loses_its_fix() 
         assert rig.last["GPS_RAW_INT"].fix_type == mavlink.GPS_FIX_TYPE_3D_FIX
     finally:
         rig.close()
+
+
+def test_gps_off_for_a_minute_on_a_survey_leg_is_dead_reckoned() -> None:
+    """The survey (5 m/s crosswind, turbulence, realistic sensors) with the GPS off for 60 s
+    from 75 s, on its third leg (south along east = 200 m): the estimator dead-reckons on
+    the air velocity and the wind it estimated — its position error stays ≤ 100 m, the wing
+    within 300 m of its track (the issue's marks); the GPS is back within 5 s of its return,
+    and the position then moves by less than the uncertainty the estimator gave it."""
+    from autopilot.core.frames import EARTH_R_M
+
+    path = REPO / "missions" / "long" / "survey.toml"
+    doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    doc["mission"]["duration_s"] = 145.0
+    doc["sensor_fault"] = [{"kind": "gps_dropout", "at_s": 75.0, "duration_s": 60.0}]
+    fl = Flight(parse_mission(doc, path), "ccntsm-hsmo")
+    lat0, lon0, _ = fl.plant.home
+    err, off_track, reckoned = 0.0, 0.0, 0
+    n = round(145.0 / fl.dt_s)
+    while fl.sim.k < n:
+        if fl.burst_reason():
+            assert fl.step()
+        else:
+            assert fl.step_burst(min(50, n - fl.sim.k))
+        if 75.2 < fl.sim.t_s < 135.0:
+            assert fl.estimator is not None and fl.estimator.dead_reckoning
+            reckoned += 1
+            tr, es = fl.measurement, fl.estimate
+            err = max(err, math.hypot((es.lat_rad - tr.lat_rad) * EARTH_R_M,
+                                      (es.lon_rad - tr.lon_rad) * EARTH_R_M
+                                      * math.cos(tr.lat_rad)))
+            north = (tr.lat_rad - lat0) * EARTH_R_M
+            if 100.0 < north < 1400.0:  # (on the leg, not in its turns)
+                east = (tr.lon_rad - lon0) * EARTH_R_M * math.cos(lat0)
+                off_track = max(off_track, abs(east - 200.0))
+    assert reckoned > 100
+    assert err <= 100.0 and off_track <= 300.0, (err, off_track)
+    back = [(t, text) for t, text, _ in fl.events if text.startswith("GPS back after")]
+    assert len(back) == 1 and 135.0 <= back[0][0] <= 140.0, back
+    moved, sigma = (float(x) for x in re.findall(r"moved (\d+) m \(its uncertainty (\d+) m",
+                                                 back[0][1])[0])
+    assert moved <= sigma, back
+    assert fl.estimator is not None and not fl.estimator.dead_reckoning

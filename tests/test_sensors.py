@@ -171,7 +171,10 @@ def test_sensor_faults() -> None:
               SensorFault("pitot_blocked", 1.5), SensorFault("gyro_stuck", 1.7, axis="q"))
     fr = fly(QUIET, 2500, truth=lambda t: level(t, v=25.0 + t, q=t), faults=faults)
     assert all(not f.gps_valid and not f.gps_fresh for f in fr[500:1000])
-    assert fr[1100].gps_valid and fr[1400].gps_valid
+    # after the outage no fix is held over: the first is the one sampled at 1.0 s, delivered
+    # a latency (0.15 s) later
+    assert not any(f.gps_valid for f in fr[1000:1150]) and math.isnan(fr[1100].gps_lat_rad)
+    assert fr[1150].gps_valid and fr[1150].gps_fresh and fr[1400].gps_valid
     assert fr[1300].baro_h_m == pytest.approx(103.0)
     assert {f.pitot_v_mps for f in fr[1500:2500]} == {fr[1500].pitot_v_mps}
     assert {f.gyro_q_radps for f in fr[1700:2500]} == {fr[1700].gyro_q_radps}

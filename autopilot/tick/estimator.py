@@ -20,7 +20,12 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.core.frames import G_MPS2, air_path_specific_force, down_specific_force
+from autopilot.core.frames import (
+    EARTH_R_M,
+    G_MPS2,
+    air_path_specific_force,
+    down_specific_force,
+)
 from autopilot.tick import native as _native
 from autopilot.tick.kernel import Layout
 from autopilot.tick.plant_terms import (
@@ -97,7 +102,9 @@ NO_GATE = 1e9
 #: still, the ground speed when it froze (m/s), pitot failed (1/0), the along-track wind
 #: (m/s), the climb-rate history's head and count (the ring follows), and what the last tick
 #: announced: the baro innovation (m) and refusal (ticks) of a reset, the pitot reading and
-#: the ground-speed change of a failure.
+#: the ground-speed change of a failure; then the horizontal wind it estimates (north, east,
+#: m/s), the position it flies on (lat, lon rad: the GPS's, else dead-reckoned), dead
+#: reckoning on (1/0) and its position uncertainty (m), and whether it has had a fix (1/0).
 EST = Layout("estimator", (
     ("dt_s", 1), ("gate", 1), ("reset_ticks", 1), ("frozen_ticks", 1), ("baro_ticks", 1),
     ("pitot_ticks", 1), ("r_baro", 1), ("r_gps_v", 1), ("sa2", 1), ("sb2", 1), ("qa", 1),
@@ -107,6 +114,8 @@ EST = Layout("estimator", (
     ("alpha", 1), ("refused", 1), ("pitot_last", 1), ("pitot_same", 1), ("gs_at_freeze", 1),
     ("pitot_failed", 1), ("wind_along", 1), ("hist_head", 1), ("hist_count", 1),
     ("ev_r_m", 1), ("ev_refused", 1), ("ev_pitot_v", 1), ("ev_gs_delta", 1),
+    ("wind_ne", 2), ("pos", 2), ("dr_on", 1), ("dr_sigma_m", 1), ("has_fix", 1),
+    ("ev_jump_m", 1), ("ev_dr_s", 1),
 ))
 _E = EST.offset
 E_DT, E_GATE, E_RESET, E_FROZEN, E_BARO_T, E_PITOT_T = (_E["dt_s"], _E["gate"],
@@ -126,11 +135,19 @@ E_PITOT_LAST, E_PITOT_SAME, E_GS_FREEZE, E_PITOT_FAILED, E_WIND = (
 E_HIST_HEAD, E_HIST_COUNT = _E["hist_head"], _E["hist_count"]
 E_EV_R, E_EV_REFUSED, E_EV_PITOT, E_EV_GS = (_E["ev_r_m"], _E["ev_refused"], _E["ev_pitot_v"],
                                              _E["ev_gs_delta"])
+E_WIND_NE, E_POS, E_DR_ON, E_DR_SIGMA, E_HAS_FIX = (_E["wind_ne"], _E["pos"], _E["dr_on"],
+                                                   _E["dr_sigma_m"], _E["has_fix"])
+E_EV_JUMP, E_EV_DR_S = _E["ev_jump_m"], _E["ev_dr_s"]
 #: Where the climb-rate history starts (its length: the GPS latency in ticks + 1).
 E_HIST = EST.size
+#: The horizontal wind estimate's time constant (s): GPS velocity − air velocity, low-passed.
+WIND_TAU_S = 20.0
+#: How fast dead reckoning's position uncertainty grows (m/s): the wind estimate's error, the
+#: airspeed's and the heading's, taken together (a bound, not a covariance).
+DR_SIGMA_RATE_MPS = 1.0
 
 #: What a tick announced (flags, added).
-EV_BARO_RESET, EV_PITOT_FAILED, EV_PITOT_BACK = 1, 2, 4
+EV_BARO_RESET, EV_PITOT_FAILED, EV_PITOT_BACK, EV_GPS_BACK = 1, 2, 4, 8
 
 
 @_compile
@@ -259,6 +276,45 @@ def _check_pitot(e: Vec, fr: Vec) -> int:
 
 
 @_compile
+def _horizontal(e: Vec, fr: Vec, gps_ok: bool, dt: float) -> tuple[float, float, int]:
+    """The horizontal position and ground velocity (north, east m/s) the vehicle flies on:
+    the GPS's while it has a fix — the wind estimated from it, GPS velocity minus the air
+    velocity (V̂ cos γ̂ along the AHRS heading; β̂ = 0), low-passed over WIND_TAU_S — and
+    while it has none, dead reckoning from the last fix on the air velocity plus that wind,
+    its uncertainty growing at DR_SIGMA_RATE_MPS.  The flags: EV_GPS_BACK when a fix ends
+    dead reckoning (how far the position moved, and how long it was reckoned, in the
+    announcement's fields)."""
+    v = e[E_XV] * math.cos(e[E_GAMMA])
+    psi = fr[F_PSI]
+    air_n, air_e = v * math.cos(psi), v * math.sin(psi)
+    if gps_ok:
+        vn, ve = fr[F_GPS_VN], fr[F_GPS_VE]
+        if e[E_HAS_FIX] != 0.0:
+            a = min(1.0, dt / WIND_TAU_S)
+            e[E_WIND_NE] += a * ((vn - air_n) - e[E_WIND_NE])
+            e[E_WIND_NE + 1] += a * ((ve - air_e) - e[E_WIND_NE + 1])
+        else:
+            e[E_WIND_NE], e[E_WIND_NE + 1] = vn - air_n, ve - air_e
+        ev = 0
+        if e[E_DR_ON] != 0.0:
+            dn = (fr[F_GPS_LAT] - e[E_POS]) * EARTH_R_M
+            de = (fr[F_GPS_LON] - e[E_POS + 1]) * EARTH_R_M * math.cos(e[E_POS])
+            e[E_EV_JUMP], e[E_EV_DR_S] = math.sqrt(dn * dn + de * de), e[E_DR_SIGMA] / \
+                DR_SIGMA_RATE_MPS
+            ev = EV_GPS_BACK
+        e[E_POS], e[E_POS + 1] = fr[F_GPS_LAT], fr[F_GPS_LON]
+        e[E_HAS_FIX], e[E_DR_ON], e[E_DR_SIGMA] = 1.0, 0.0, 0.0
+        return vn, ve, ev
+    vn, ve = air_n + e[E_WIND_NE], air_e + e[E_WIND_NE + 1]
+    if e[E_HAS_FIX] != 0.0:
+        e[E_POS] += vn * dt / EARTH_R_M
+        e[E_POS + 1] += ve * dt / (EARTH_R_M * math.cos(e[E_POS]))
+        e[E_DR_ON] = 1.0
+        e[E_DR_SIGMA] += DR_SIGMA_RATE_MPS * dt
+    return vn, ve, 0
+
+
+@_compile
 def estimator_tick(e: Vec, fr: Vec, out: Vec) -> int:
     """Advance the filters to the frame ``fr`` (:data:`autopilot.tick.sensors.FRAME`) and
     write the estimate there into ``out`` (M_FIELDS); returns the flags it announces."""
@@ -334,16 +390,19 @@ def estimator_tick(e: Vec, fr: Vec, out: Vec) -> int:
     e[E_GAMMA] = math.asin(max(-1.0, min(1.0, e[xh + 1] / v)))
     if abs(phi) < 1.2:
         e[E_ALPHA] = th - e[E_GAMMA]
+    vn, ve, ev = _horizontal(e, fr, gps_ok, dt)
+    events += ev
     nan = math.nan
     out[M_T], out[M_H], out[M_V], out[M_GAM], out[M_ALPHA] = (fr[F_T], e[xh], e[xv],
                                                               e[E_GAMMA], e[E_ALPHA])
     out[M_Q], out[M_THR], out[M_THRD] = fr[F_GQ], fr[F_THR], fr[F_THRD]
     out[M_THETA], out[M_PHI], out[M_PSI] = th, phi, fr[F_PSI]
     out[M_P], out[M_R], out[M_BETA], out[M_RHO] = fr[F_GP], fr[F_GR], 0.0, fr[F_RHO]
-    out[M_LAT] = fr[F_GPS_LAT] if gps_ok else nan
-    out[M_LON] = fr[F_GPS_LON] if gps_ok else nan
-    out[M_VN] = fr[F_GPS_VN] if gps_ok else nan
-    out[M_VE] = fr[F_GPS_VE] if gps_ok else nan
+    fixed = e[E_HAS_FIX] != 0.0
+    out[M_LAT] = e[E_POS] if fixed else nan
+    out[M_LON] = e[E_POS + 1] if fixed else nan
+    out[M_VN] = vn if fixed else nan
+    out[M_VE] = ve if fixed else nan
     out[M_VD], out[M_HDD] = -e[xh + 1], acc
     out[M_VDOT] = f_w - G_MPS2 * math.sin(e[E_GAMMA]) - e[xv + 1]
     return events

@@ -220,6 +220,9 @@ def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: fl
     q0 = S_RING
     cap = (ss.shape[0] - q0) // Q_ENTRY
     dropout = _active(faults, FAULT_GPS_DROPOUT, t) >= 0
+    if dropout:  # the receiver has lost its fix: nothing pending, nothing held
+        ss[S_HAS_GPS] = 0.0
+        ss[S_Q_COUNT] = 0.0
     if k % int(ss[S_GPS_N]) == 0:
         ga = ss[S_GPS_A]
         for i in range(3):

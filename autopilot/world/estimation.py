@@ -36,10 +36,15 @@ import numpy as np
 from autopilot.core.frames import G_MPS2
 from autopilot.core.messages import Measurement
 from autopilot.tick.estimator import (
+    DR_SIGMA_RATE_MPS,
     E_ALPHA,
     E_BARO_T,
+    E_DR_ON,
+    E_DR_SIGMA,
     E_DT,
+    E_EV_DR_S,
     E_EV_GS,
+    E_EV_JUMP,
     E_EV_PITOT,
     E_EV_R,
     E_EV_REFUSED,
@@ -68,6 +73,7 @@ from autopilot.tick.estimator import (
     E_XH,
     E_XV,
     EV_BARO_RESET,
+    EV_GPS_BACK,
     EV_PITOT_BACK,
     EV_PITOT_FAILED,
     airspeed_model,
@@ -167,6 +173,16 @@ class NavigationFilter:
         return float(self.vec[E_ALPHA])
 
     @property
+    def dead_reckoning(self) -> bool:
+        """The position is dead-reckoned (no GPS fix since the last one)."""
+        return bool(self.vec[E_DR_ON] != 0.0)
+
+    @property
+    def position_sigma_m(self) -> float:
+        """The position's uncertainty (m): 0 on the GPS, growing while dead-reckoned."""
+        return float(self.vec[E_DR_SIGMA])
+
+    @property
     def wind_along_mps(self) -> float:
         """The headwind along the track it estimates (m/s, airspeed − ground speed)."""
         return float(self.vec[E_WIND])
@@ -229,6 +245,10 @@ class NavigationFilter:
                         f"{e[E_EV_R]:+.1f} m): height reset to the baro", "warn")
         if events & EV_PITOT_BACK:
             self._event("pitot reading moving again: airspeed from the pitot", "info")
+        if events & EV_GPS_BACK:
+            self._event(f"GPS back after {e[E_EV_DR_S]:.1f} s of dead reckoning: the position "
+                        f"moved {e[E_EV_JUMP]:.0f} m (its uncertainty "
+                        f"{e[E_EV_DR_S] * DR_SIGMA_RATE_MPS:.0f} m)", "info")
         if events & EV_PITOT_FAILED:
             self._event(f"pitot reading stuck at {e[E_EV_PITOT]:.1f} m/s for "
                         f"{e[E_PITOT_SAME] * self.dt_s:.1f} s while the ground speed moved "
