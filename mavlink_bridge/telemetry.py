@@ -109,6 +109,10 @@ MODE_FLAGS: dict[str, int] = {
 _UINT16_MAX = 65535
 
 
+#: MAVLink's int32 range.
+_I32 = (-(2**31), 2**31 - 1)
+
+
 def scaled(value: float, scale: float, lo: int, hi: int, unknown: int) -> int:
     """round(value·scale) clamped to [lo, hi]; ``unknown`` for NaN or ±inf."""
     if not math.isfinite(value):
@@ -178,13 +182,12 @@ def gps_raw_int(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -
     """GPS_RAW_INT: a 3D fix at the vehicle's position and ground velocity, or none (fix type
     NO_FIX, no satellites) when the GPS has failed; accuracies unknown."""
     fix = "gps" not in t.failed_sensors
-    i32 = (-(2**31), 2**31 - 1)
     cog = math.degrees(math.atan2(t.ve_mps, t.vn_mps)) % 360.0
     return M.MAVLink_gps_raw_int_message(
         _usec(t), M.GPS_FIX_TYPE_3D_FIX if fix else M.GPS_FIX_TYPE_NO_FIX,
-        scaled(math.degrees(t.lat_rad), 1e7, *i32, 0) if fix else 0,
-        scaled(math.degrees(t.lon_rad), 1e7, *i32, 0) if fix else 0,
-        scaled(t.alt_msl_m, 1000.0, *i32, 0) if fix else 0, _UINT16_MAX, _UINT16_MAX,
+        scaled(math.degrees(t.lat_rad), 1e7, *_I32, 0) if fix else 0,
+        scaled(math.degrees(t.lon_rad), 1e7, *_I32, 0) if fix else 0,
+        scaled(t.alt_msl_m, 1000.0, *_I32, 0) if fix else 0, _UINT16_MAX, _UINT16_MAX,
         scaled(t.groundspeed_mps, 100.0, 0, _UINT16_MAX - 1, _UINT16_MAX) if fix
         else _UINT16_MAX, scaled(cog, 100.0, 0, 35999, _UINT16_MAX) if fix else _UINT16_MAX,
         10 if fix else 0)
@@ -233,14 +236,13 @@ def attitude(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> A
 
 
 def global_position_int(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> Any:
-    i32 = (-(2**31), 2**31 - 1)
     i16 = (-32767, 32767)
     return M.MAVLink_global_position_int_message(
         _boot_ms(t),
-        scaled(math.degrees(t.lat_rad), 1e7, *i32, 0),
-        scaled(math.degrees(t.lon_rad), 1e7, *i32, 0),
-        scaled(t.alt_msl_m, 1000.0, *i32, 0),
-        scaled(t.alt_msl_m - t.home_alt_msl_m, 1000.0, *i32, 0),
+        scaled(math.degrees(t.lat_rad), 1e7, *_I32, 0),
+        scaled(math.degrees(t.lon_rad), 1e7, *_I32, 0),
+        scaled(t.alt_msl_m, 1000.0, *_I32, 0),
+        scaled(t.alt_msl_m - t.home_alt_msl_m, 1000.0, *_I32, 0),
         scaled(t.vn_mps, 100.0, *i16, 0),
         scaled(t.ve_mps, 100.0, *i16, 0),
         scaled(t.vd_mps, 100.0, *i16, 0),
@@ -256,13 +258,12 @@ def sim_state(truth: SimTruth) -> Any:
     cp, sp = math.cos(truth.pitch_rad / 2), math.sin(truth.pitch_rad / 2)
     cy, sy = math.cos(truth.yaw_rad / 2), math.sin(truth.yaw_rad / 2)
     lat_deg, lon_deg = math.degrees(truth.lat_rad), math.degrees(truth.lon_rad)
-    i32 = (-(2**31), 2**31 - 1)
     return M.MAVLink_sim_state_message(
         cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
         cr * cp * sy - sr * sp * cy, truth.roll_rad, truth.pitch_rad, _wrap_pi(truth.yaw_rad),
         truth.acc_x_mps2, truth.acc_y_mps2, truth.acc_z_mps2, truth.p_radps, truth.q_radps,
         truth.r_radps, lat_deg, lon_deg, truth.alt_msl_m, 0.0, 0.0, truth.vn_mps, truth.ve_mps,
-        truth.vd_mps, scaled(lat_deg, 1e7, *i32, 0), scaled(lon_deg, 1e7, *i32, 0))
+        truth.vd_mps, scaled(lat_deg, 1e7, *_I32, 0), scaled(lon_deg, 1e7, *_I32, 0))
 
 
 def vfr_hud(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> Any:
@@ -284,11 +285,10 @@ def altitude(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> A
 
 
 def home_position(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> Any:
-    i32 = (-(2**31), 2**31 - 1)
     return M.MAVLink_home_position_message(
-        scaled(math.degrees(t.home_lat_rad), 1e7, *i32, 0),
-        scaled(math.degrees(t.home_lon_rad), 1e7, *i32, 0),
-        scaled(t.home_alt_msl_m, 1000.0, *i32, 0),
+        scaled(math.degrees(t.home_lat_rad), 1e7, *_I32, 0),
+        scaled(math.degrees(t.home_lon_rad), 1e7, *_I32, 0),
+        scaled(t.home_alt_msl_m, 1000.0, *_I32, 0),
         0.0,
         0.0,
         0.0,  # home is the local origin

@@ -33,7 +33,7 @@ from autopilot.mission.mission import MissionError, load_mission, parse_mission
 from autopilot.output.sinks.factory import announce, check_linger, linger, viewer_sinks
 from autopilot.output.ulog import ULogWriter
 from autopilot.world.envelope import FlightEnvelope
-from autopilot.world.failures import Failure, NotModelledError, mission_faults
+from autopilot.world.failures import Failure, NotModelledError, ends, mission_faults
 from autopilot.world.scenario import Fault
 from autopilot.world.sensors.suite import SensorFault
 from mavlink_bridge import (
@@ -107,8 +107,6 @@ class FlightVehicle:
         self.mission_complete = False
         if not self.following:
             flight.reference.set_target(*self.setpoint)
-        #: The SIM_* parameters' values as last set (by a parameter or an injected failure).
-        self.sim_values = {p.name: p.default for p in SIM_PARAMS}
 
     def request_setpoint(self, request: SetpointRequest) -> Result:
         if self.scripted:
@@ -142,8 +140,17 @@ class FlightVehicle:
         if not self.scripted and self.navigator is not None:
             nav_values = self.navigator.params.values()
             out += [ParamInfo(p.name, nav_values[p.name], False, _doc(p)) for p in NAV_PARAMS]
-        out += [ParamInfo(p.name, self.sim_values[p.name], False, _doc(p)) for p in SIM_PARAMS]
+        out += [ParamInfo(p.name, self._sim_value(p.name), False, _doc(p)) for p in SIM_PARAMS]
         return out
+
+    def _sim_value(self, name: str) -> float:
+        """A SIM_* parameter's value: what the flight's faults are now (set by the parameter,
+        by MAV_CMD_INJECT_FAILURE or by the mission)."""
+        sim = self.flight.sim
+        if name in _SIM_FLAGS:
+            kind = ends(_SIM_FLAGS[name][0])[0]
+            return 1.0 if kind is not None and sim.sensor_fault_active(kind) else 0.0
+        return sim.scenario.effectiveness_at(_SIM_SURFACES[name], sim.t_s)
 
     def _set_sim(self, name: str, value: float) -> Result:
         """A SIM_* parameter: the fault it is, from now on."""
@@ -160,7 +167,6 @@ class FlightVehicle:
                 self.flight.inject(Fault(_SIM_SURFACES[name], 0.0, float(value)))
         except ValueError as exc:
             return Result(False, f"{name}: {exc}")
-        self.sim_values[name] = float(value)
         self.flight.event(f"parameter {name} = {value:g}", notify=False)  # (the bridge says it)
         return Result(True)
 
@@ -202,12 +208,6 @@ class FlightVehicle:
             self.flight.event(f"failure refused ({request.source}): {exc}", "warn",
                               notify=False)
             return Result(False, str(exc), unsupported=isinstance(exc, NotModelledError))
-        for name, (unit, fail) in _SIM_FLAGS.items():
-            if request.unit == unit and request.type in (fail, "ok"):
-                self.sim_values[name] = 1.0 if request.type == fail else 0.0
-        for name, unit in (("SIM_ENGINE_MUL", "motor"), ("SIM_ELEV_EFF", "servo")):
-            if request.unit == unit:
-                self.sim_values[name] = 1.0 if request.type == "ok" else 0.0
         return Result(True, text)
 
     def set_armed(self, armed: bool) -> Result:

@@ -163,9 +163,6 @@ class Flight:
         ignored = sorted(set(mission.gains) - set(own))
         self.dt_s = mission.dt_s
         self.log = EventLog()
-        #: The faults injected into this flight so far, as a mission file would schedule
-        #: them (their times, and a sensor fault's duration once it has ended).
-        self.injected: list[Fault | SensorFault] = []
         #: What the plant flies: the nominal parameters changed by the mission's [aircraft]
         #: table (the controller keeps the nominal ones: model error).
         self.plant_params = (replace(self.params, **mission.aircraft) if mission.aircraft
@@ -331,25 +328,16 @@ class Flight:
         :meth:`EventLog.add` for ``notify``)."""
         self.log.add(self.sim.t_s, text, level, notify)
 
-    def inject(self, fault: Fault | SensorFault) -> Fault | SensorFault:
-        """A mission fault from now on (its ``at_s`` replaced by now), kept in
-        :attr:`injected` as a mission file would schedule it; the fault as injected.  Raises
-        ValueError for a sensor fault on ideal sensors (nothing changed)."""
-        fault = replace(fault, at_s=self.sim.t_s)
-        self.sim.inject(fault)
-        self.injected.append(fault)
-        return fault
+    @property
+    def injected(self) -> list[Fault | SensorFault]:
+        """The faults injected into this flight so far, in time order, as a mission file would
+        schedule them (:attr:`Simulation.injected`)."""
+        return self.sim.injected
 
-    def end_sensor_faults(self, kind: str) -> int:
-        """End the active sensor faults of ``kind`` now (those injected get their duration);
-        how many there were."""
-        t = self.sim.t_s
-        n = self.sim.end_sensor_faults(kind)
-        for i, f in enumerate(self.injected):
-            if isinstance(f, SensorFault) and f.kind == kind and f.at_s <= t < f.at_s + \
-                    f.duration_s:
-                self.injected[i] = replace(f, duration_s=t - f.at_s)
-        return n
+    def inject(self, fault: Fault | SensorFault) -> None:
+        """A mission fault from now on (its ``at_s`` replaced by now: :meth:`Simulation.inject`;
+        ValueError for a sensor fault on ideal sensors, nothing changed)."""
+        self.sim.inject(fault)
 
     def inject_failure(self, failure: Failure) -> str:
         """Fail (or, type 'ok', restore) a unit from now on, as the mission fault(s) it is
@@ -360,15 +348,15 @@ class Flight:
             kind, surface = ends(failure.unit)
             if kind is None and surface is None:
                 raise NotModelledError(f"{failure.unit} has no modelled failure to end")
-            n = self.end_sensor_faults(kind) if kind is not None else 0
+            n = self.sim.end_sensor_faults(kind) if kind is not None else 0
             if surface is not None:
                 self.inject(Fault(surface, 0.0, 1.0))
             text = (f"failure ended: {failure.unit}"
                     + (f" ({n} sensor fault{'s' * (n != 1)} ended)" if kind is not None else ""))
         else:
             faults = faults_for(failure)
-            if any(isinstance(f, SensorFault) for f in faults) and self.sim.suite is None:
-                self.sim.inject(faults[0])  # (raises, saying why: nothing is changed)
+            for f in faults:  # (all checked before any is injected: nothing is changed)
+                self.sim.check_injectable(f)
             for f in faults:
                 self.inject(f)
             labels = [f.label() if isinstance(f, SensorFault)
@@ -417,6 +405,8 @@ class Flight:
         n_m, e_m = sim.position_ne(m)
         out = self.nav_out = nav.update(sim.k * self.dt_s, n_m, e_m, m.h_m, m.vn_mps, m.ve_mps)
         if nav.min_ground_speed_mps is not None and sim.t_s >= self._next_gs_s:
+            if self._gs_floor is None:  # (the airspeed target it raises when nav set none)
+                self._gs_base = self.ref.v_mps
             self._gs_floor = nav.min_ground_speed_mps + self.known_headwind_mps()
             self._next_gs_s = sim.t_s + MIN_GS_PERIOD_S
         if self._nav_targets() != self._nav_pushed:
@@ -530,8 +520,7 @@ class Flight:
         v = nav.speed_target_mps
         if nav.min_ground_speed_mps is not None and self._gs_floor is not None:
             base = v if v is not None else self._gs_base
-            if base is None:
-                base = self._gs_base = self.ref.v_mps
+            assert base is not None  # (set with the first floor)
             v = min(max(base, self._gs_floor), nav.envelope.airspeed_max_mps)
         return nav.alt_target_msl_m, v
 

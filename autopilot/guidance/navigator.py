@@ -164,7 +164,7 @@ class Navigator:
         self.speed_target_mps: float | None = None
         #: The minimum ground speed (m/s) a change_speed item with a ground speed set
         #: (ArduPlane's MIN_GNDSPD; None: none): the flight raises the airspeed target,
-        #: within the envelope, to hold it against a headwind (Flight.airspeed_target).
+        #: within the envelope, to hold it against a headwind (Flight._nav_targets).
         self.min_ground_speed_mps: float | None = None
         #: (seq, t_s, distance to the point when reached (m), how) of every waypoint reached.
         self.reached_log: list[tuple[int, float, float, str]] = []

@@ -99,6 +99,15 @@ class Scenario:
         self.faults = (*self.faults, fault)
         self._next_fault_s = min(self._next_fault_s, fault.at_s)
 
+    def effectiveness_at(self, surface: str, t: float) -> float:
+        """The effectiveness ``surface`` has at t: that of its latest started fault (a live
+        one is appended; at equal times the later one), else 1."""
+        eff = 1.0
+        for f in sorted(self.faults, key=lambda f: f.at_s):  # (stable: equal times in order)
+            if f.surface == surface and f.at_s <= t:
+                eff = f.effectiveness
+        return eff
+
     def headwind(self, t: float) -> float:
         """The along-path headwind at t (m/s), all wind terms summed."""
         return float(wind_sum(self.vec, t)[0])
@@ -132,20 +141,16 @@ class Scenario:
                 self.vec[W_LAST:W_LAST + 4] = (h, n, e, d)
         if t < self._next_fault_s:
             return
-        eff = {"elevator": 1.0, "throttle": 1.0}
-        # in time order (a live fault is appended): the latest started fault of a surface wins
-        for i, f in sorted(enumerate(self.faults), key=lambda e: (e[1].at_s, e[0])):
-            if t >= f.at_s:
-                eff[f.surface] = f.effectiveness
-                if i not in self._announced:
-                    self._announced.add(i)
-                    if f.effectiveness == 1.0:
-                        event(f"{f.surface} restored: full effectiveness", "info")
-                    else:
-                        event(f"{f.surface} fault: {100 * (1 - f.effectiveness):.0f} % "
-                              "effectiveness lost", "warn")
+        for i, f in enumerate(self.faults):
+            if t >= f.at_s and i not in self._announced:
+                self._announced.add(i)
+                if f.effectiveness == 1.0:
+                    event(f"{f.surface} restored: full effectiveness", "info")
+                else:
+                    event(f"{f.surface} fault: {100 * (1 - f.effectiveness):.0f} % "
+                          "effectiveness lost", "warn")
         self._next_fault_s = min((f.at_s for f in self.faults if f.at_s > t), default=math.inf)
-        faults = (eff["elevator"], eff["throttle"])
+        faults = (self.effectiveness_at("elevator", t), self.effectiveness_at("throttle", t))
         if faults != self._faults_now:
             plant.set_faults(elevator_eff=faults[0], throttle_eff=faults[1])
             self._faults_now = faults

@@ -128,6 +128,8 @@ class Simulation:
             self.suite = SensorSuite(self.sensor_spec, self.dt_s, self.seed,
                                      world.sensors.faults)
         self._sensor_faults = list(world.sensors.faults)
+        #: How many actuator and sensor faults the mission itself schedules (the rest: live).
+        self._mission_faults = (len(world.faults), len(world.sensors.faults))
         self.envelope = envelope or Envelope()
         self.ic = world.initial
         #: The envelope's limits over this flight's terrain, as its compiled test reads them.
@@ -164,17 +166,38 @@ class Simulation:
         """A fault from now on, as a mission's [[fault]] or [[sensor_fault]] at this tick would
         be (applied and announced from the next tick; ``fault.at_s`` is replaced by now).
         Raises ValueError for a sensor fault on a flight without a realistic sensor suite."""
+        self.check_injectable(fault)
         t = self.k * self.dt_s
         if isinstance(fault, Fault):
             self.scenario.add_fault(replace(fault, at_s=t))
             return
-        if self.suite is None:
-            raise ValueError("this flight's sensors are ideal (no [sensors] preset): there is no "
-                             f"sensor to fail ({fault.kind})")
+        assert self.suite is not None  # (check_injectable)
         fault = replace(fault, at_s=t)
         self.suite.add_fault(fault)
         self._sensor_faults.append(fault)
         self._sensor_faults.sort(key=lambda f: f.at_s)
+
+    def check_injectable(self, fault: Fault | SensorFault) -> None:
+        """ValueError when ``fault`` cannot be injected into this flight (a sensor fault on
+        ideal sensors)."""
+        if isinstance(fault, SensorFault) and self.suite is None:
+            raise ValueError("this flight's sensors are ideal (no [sensors] preset): there is no "
+                             f"sensor to fail ({fault.kind})")
+
+    @property
+    def injected(self) -> list[Fault | SensorFault]:
+        """The faults injected so far, in time order, as a mission file would schedule them
+        (a sensor fault with its duration once it has ended): those the scenario and the
+        suite hold beyond the mission's own."""
+        n_faults, n_sensor = self._mission_faults
+        live: list[Fault | SensorFault] = [*self.scenario.faults[n_faults:]]
+        if self.suite is not None:
+            live += self.suite.faults[n_sensor:]
+        return sorted(live, key=lambda f: f.at_s)
+
+    def sensor_fault_active(self, kind: str) -> bool:
+        """A sensor fault of ``kind`` acts now (never on ideal sensors)."""
+        return self.suite is not None and self.suite.active(kind, self.k * self.dt_s)
 
     def end_sensor_faults(self, kind: str) -> int:
         """End the active sensor faults of ``kind`` now; how many there were (0 without a

@@ -25,7 +25,7 @@ an accelerometer at the pilot point measures (checked against total force / mass
 from __future__ import annotations
 
 import math
-from dataclasses import astuple, dataclass
+from dataclasses import astuple, dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -129,6 +129,10 @@ class SensorFault:
     value: float = 0.0
     axis: str = "q"
 
+    def active_at(self, t_s: float) -> bool:
+        """The fault acts at ``t_s``."""
+        return self.at_s <= t_s < self.at_s + self.duration_s
+
     def label(self) -> str:
         """The fault in words, for events and reports."""
         lasting = f" for {self.duration_s:g} s" if math.isfinite(self.duration_s) else ""
@@ -212,27 +216,31 @@ class SensorSuite:
         v[S_BARO_H] = v[S_PITOT_LQ] = v[S_PITOT_FROZEN] = v[S_PITOT_V] = math.nan
         v[S_GYRO_FROZEN:S_GYRO_FROZEN + 3] = math.nan
         #: The timed faults as a table (autopilot.tick.sensors.FAULT_COLS).
-        self.fault_table = np.array(
-            [[float(FAULT_KINDS.index(f.kind)), f.at_s, f.duration_s, f.value,
-              float("pqr".index(f.axis))] for f in faults], dtype=float).reshape(-1, FAULT_COLS)
+        self.fault_table = np.array([_fault_row(f) for f in faults],
+                                    dtype=float).reshape(-1, FAULT_COLS)
         #: The last readings (autopilot.tick.sensors.FRAME).
         self.frame_vec = np.zeros(FRAME.size)
 
     def add_fault(self, fault: SensorFault) -> None:
         """Add ``fault`` to the suite's table (live: from its ``at_s`` on)."""
         self.faults = (*self.faults, fault)
-        row = [float(FAULT_KINDS.index(fault.kind)), fault.at_s, fault.duration_s, fault.value,
-               float("pqr".index(fault.axis))]
-        self.fault_table = np.vstack([self.fault_table, np.array([row])])
+        self.fault_table = np.vstack([self.fault_table, np.array([_fault_row(fault)])])
 
     def end_faults(self, kind: str, t_s: float) -> int:
-        """End every fault of ``kind`` active at ``t_s`` there; how many were."""
-        tab, k, n = self.fault_table, float(FAULT_KINDS.index(kind)), 0
-        for row in tab:
-            if row[0] == k and row[1] <= t_s < row[1] + row[2]:
-                row[2] = t_s - row[1]
+        """End every fault of ``kind`` active at ``t_s`` there (in :attr:`faults` and in the
+        table, row for row); how many were."""
+        faults, n = list(self.faults), 0
+        for i, f in enumerate(faults):
+            if f.kind == kind and f.active_at(t_s):
+                faults[i] = replace(f, duration_s=t_s - f.at_s)
+                self.fault_table[i, 2] = faults[i].duration_s
                 n += 1
+        self.faults = tuple(faults)
         return n
+
+    def active(self, kind: str, t_s: float) -> bool:
+        """A fault of ``kind`` acts at ``t_s``."""
+        return any(f.kind == kind and f.active_at(t_s) for f in self.faults)
 
     def tick(self, m_vec: NDArray[np.float64], fx: float, fy: float, fz: float) -> None:
         """The readings at the true state ``m_vec`` (M_FIELDS) and specific force into
@@ -247,6 +255,12 @@ class SensorSuite:
         """The readings at ``m.t_s`` from the true state and specific force there."""
         self.tick(np.array(astuple(m), dtype=float), *f_body)
         return self.frame()
+
+
+def _fault_row(f: SensorFault) -> list[float]:
+    """``f`` as a row of the fault table (autopilot.tick.sensors.FAULT_COLS)."""
+    return [float(FAULT_KINDS.index(f.kind)), f.at_s, f.duration_s, f.value,
+            float("pqr".index(f.axis))]
 
 
 def frame_of(fr: NDArray[np.float64]) -> SensorFrame:
