@@ -65,10 +65,11 @@ def faults_for(failure: Failure) -> tuple[Fault | SensorFault, ...]:
     u, k = failure.unit, failure.type
     if u not in UNITS or k not in TYPES:
         raise NotModelledError(f"unknown failure {u!r}/{k!r}: units {', '.join(UNITS)}; "
-                         f"types {', '.join(TYPES)}")
+                               f"types {', '.join(TYPES)}")
     if (u, k) not in SUPPORTED:
         what = ", ".join(f"{a} {b}" for a, b in SUPPORTED)
-        raise NotModelledError(f"{u} {k} is not modelled here; what is: {what} (and 'ok' for each)")
+        raise NotModelledError(f"{u} {k} is not modelled here; what is: {what} (and 'ok' for "
+                               "each)")
     if u in _SURFACE:
         return (Fault(_SURFACE[u], 0.0, 0.0),)
     if u == "baro":
@@ -112,5 +113,4 @@ def mission_faults(faults: Sequence[Fault | SensorFault]) -> dict[str, list[dict
 
 
 __all__ = ["BARO_STEP_M", "SUPPORTED", "TYPES", "UNITS", "Failure", "NotModelledError", "ends",
-           "faults_for",
-           "mission_faults"]
+           "faults_for", "mission_faults"]

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import astuple, fields
+from dataclasses import astuple
 
 import numpy as np
 
 from autopilot.core.messages import Measurement
-from autopilot.tick.additive import A_GAUSS, ENTRY, NOISE, STREAM0, additive_tick
+from autopilot.tick.additive import A_GAUSS, A_HEAD, ENTRY, STREAM0, additive_tick
+from autopilot.tick.plant_terms import M_FIELDS
 from autopilot.tick.rng import stream_key
 
-_NAMES = tuple(f.name for f in fields(Measurement))
-_FIELDS = frozenset(_NAMES) - {"t_s"}
+_FIELDS = frozenset(M_FIELDS) - {"t_s"}
 
 
 class AdditiveNoise:
@@ -36,14 +36,14 @@ class AdditiveNoise:
             if not (math.isfinite(a) and a >= 0.0):
                 raise ValueError(f"noise amplitude of {k} must be finite and ≥ 0, got {a!r}")
         self.kind = kind
-        noisy = [(_NAMES.index(k), a) for k, a in amplitude.items() if a > 0.0]
+        noisy = [(M_FIELDS.index(k), a) for k, a in amplitude.items() if a > 0.0]
         #: :data:`autopilot.tick.additive.NOISE` and an entry per noisy signal.
-        self.vec = np.zeros(NOISE.size + ENTRY * len(noisy))
+        self.vec = np.zeros(A_HEAD + ENTRY * len(noisy))
         self.vec[A_GAUSS] = 1.0 if kind == "gaussian" else 0.0
         for j, (i, a) in enumerate(noisy):
-            e = NOISE.size + ENTRY * j
+            e = A_HEAD + ENTRY * j
             self.vec[e:e + ENTRY] = (i, a, stream_key(seed, STREAM0 + i))
-        self._out = np.zeros(len(_NAMES))
+        self._out = np.zeros(len(M_FIELDS))
 
     def measure(self, truth: Measurement) -> Measurement:
         """``truth`` with this tick's noise added to each noisy signal."""
