@@ -183,25 +183,31 @@ def sweep(scales: list[float], n: int, jobs: int, png: Path | None,
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(1, len(configs), figsize=(4.2 * len(configs), 3.6),
-                                 sharey=True)
+                                 sharex=True, sharey=True)
         for ax, cfg in zip(axes, configs, strict=True):
-            for c in SCHEMES:
+            for j, c in enumerate(SCHEMES):
                 xs = [k for k in scales]
-                # a flight that diverged before 5 s has nothing to score: not drawn
+                # a flight that diverged before 5 s has nothing to score: a triangle near the
+                # panel's top edge, in the scheme's colour (one row a scheme), says it flew
                 ys = [table[(cfg, c, k)][0] if table[(cfg, c, k)][0] > 0.0 else math.nan
                       for k in scales]
                 marks = [table[(cfg, c, k)][2] > 0 for k in scales]
-                ax.plot(xs, ys, marker="o", label=c)
+                line, = ax.plot(xs, ys, marker="o", label=c)
                 for x, y, m in zip(xs, ys, marks, strict=True):
                     if m and math.isfinite(y):
                         ax.plot([x], [y], marker="x", color="k", markersize=9)
+                    elif not math.isfinite(y):
+                        ax.plot([x], [0.95 - 0.07 * j], marker="^", color=line.get_color(),
+                                markersize=8, transform=ax.get_xaxis_transform(),
+                                clip_on=False)
             ax.set_title(cfg)
             ax.set_xlabel("sensor noise scale (× beard-mclain)")
             ax.set_yscale("log")
             ax.grid(True, which="both", alpha=0.3)
         axes[0].set_ylabel("median e_h RMS (m), t ≥ 5 s")
         axes[0].legend(fontsize=8)
-        fig.suptitle("paper scenario on realistic sensors + servos (x: a flight diverged)")
+        fig.suptitle("paper scenario on realistic sensors + servos (x: a flight diverged; "
+                     "▲ at the top: diverged before 5 s, no RMS)")
         fig.tight_layout()
         png.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(png, dpi=110)
