@@ -10,7 +10,13 @@ from typing import TypeVar
 
 from autopilot import controllers
 from autopilot.controllers.base import ControllerSpec
-from autopilot.core.parameters import ENVELOPE_PARAMS, NAV_PARAMS, SIM_PARAMS, ParamTable
+from autopilot.core.parameters import (
+    ENVELOPE_PARAMS,
+    FAILSAFE_PARAMS,
+    NAV_PARAMS,
+    SIM_PARAMS,
+    ParamTable,
+)
 from autopilot.core.signals import (
     FLAG_SIGNALS,
     NAV_SIGNALS,
@@ -46,6 +52,7 @@ def _tables() -> list[tuple[str, ParamTable]]:
     return [*_by_declaration(lambda spec: spec.parameters),
             ("Vehicle: the setpoint envelope a ground station may ask for", ENVELOPE_PARAMS),
             ("Navigation: L1 guidance, waypoints, loiter, RTL (docs/navigation.md)", NAV_PARAMS),
+            ("Failsafes: the geofence and GPS loss (docs/failsafes.md)", FAILSAFE_PARAMS),
             ("Simulation (`flywing serve`): faults set live, from that moment "
              "(docs/mavlink.md)", SIM_PARAMS)]
 

@@ -175,6 +175,11 @@ NAV_PARAMS = ParamTable((
           none_value=-1.0, group="navigation"),
     Param("NAV_ALT_TOL", "m", 0.5, 100.0, 5.0,
           "loiter_to_alt is done within this distance of its altitude", group="navigation"),
+    Param("RALLY_LIMIT_KM", "km", 0.0, 1000.0, 5.0,
+          "RTL goes to the nearest rally point only when it is closer than this; else home "
+          "(0: any distance)", group="navigation"),
+    Param("RALLY_INCL_HOME", "1", 0.0, 1.0, 0.0,
+          "1: home counts as a rally point when RTL looks for the nearest", group="navigation"),
 ))
 
 
@@ -195,4 +200,35 @@ SIM_PARAMS = ParamTable((
     Param("SIM_ELEV_EFF", "1", 0.0, 1.0, 1.0,
           "the elevator's effectiveness from now on (flywing's; a [[fault]] surface "
           "'elevator')", group="simulation"),
+))
+
+
+#: The geofence and the GPS-loss failsafe (ArduPlane's names where it has one; docs/failsafes.md).
+FAILSAFE_PARAMS = ParamTable((
+    Param("FENCE_ENABLE", "1", 0.0, 1.0, 0.0,
+          "1: the geofence is checked every tick (also MAV_CMD_DO_FENCE_ENABLE)",
+          group="failsafe"),
+    Param("FENCE_TYPE", "1", 0.0, 15.0, 4.0,
+          "the fence's checks, bits: 1 highest altitude, 2 circle about home, 4 the "
+          "uploaded polygons and circles, 8 lowest altitude (ArduPlane's default: 4)",
+          group="failsafe"),
+    Param("FENCE_ACTION", "1", 0.0, 7.0, 1.0,
+          "on a breach: 0 report only, 1 RTL (to the nearest rally point, else home), 6 "
+          "GUIDED to the fence's return point, 7 the same (the throttle is the autopilot's "
+          "here)", group="failsafe"),
+    Param("FENCE_ALT_MAX", "m", 10.0, 4000.0, 100.0,
+          "the fence's highest altitude above home", group="failsafe"),
+    Param("FENCE_ALT_MIN", "m", -100.0, 4000.0, -10.0,
+          "the fence's lowest altitude above home", group="failsafe"),
+    Param("FENCE_RADIUS", "m", 30.0, 100000.0, 300.0,
+          "the radius of the fence's circle about home", group="failsafe"),
+    Param("FENCE_RET_ALT", "m", 0.0, 4000.0, 0.0,
+          "the altitude above home a GUIDED fence return flies at (0: halfway between "
+          "FENCE_ALT_MIN and FENCE_ALT_MAX)", group="failsafe"),
+    Param("FENCE_RET_RALLY", "1", 0.0, 1.0, 0.0,
+          "1: a GUIDED fence return goes to the nearest rally point instead of the return "
+          "point", group="failsafe"),
+    Param("FS_GPS_TIMEOUT", "s", 5.0, 3600.0, 90.0,
+          "seconds without a GPS fix (dead reckoning) before RTL; 0: never (flywing's: "
+          "ArduPlane dead-reckons without a time limit)", none_value=0.0, group="failsafe"),
 ))

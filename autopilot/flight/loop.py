@@ -33,6 +33,13 @@ from autopilot.core.sink import Sink
 from autopilot.flight.autopilot import Autopilot
 from autopilot.flight.metrics import OnlineMetrics
 from autopilot.flight.navmetrics import CAPTURE_S, NavScore
+from autopilot.guidance.fence import (
+    ACTION_GUIDED,
+    ACTION_GUIDED_THR,
+    ACTION_RTL,
+    Fence,
+    breach_text,
+)
 from autopilot.guidance.heading import HeadingHold
 from autopilot.guidance.navigator import NAV_MODES, Navigator, NavOutput, NavParams
 from autopilot.guidance.reference import ReferenceSource
@@ -43,6 +50,7 @@ from autopilot.tick import kernel
 from autopilot.tick import step as burst
 from autopilot.tick import tecs as tecs_tick
 from autopilot.tick.estimator import SENSOR_COLUMNS, sensor_row
+from autopilot.tick.fence import F_BREACHED, F_TYPES, FENCE_CHANGED, fence_breaches, fence_tick
 from autopilot.tick.kernel import lateral_law
 from autopilot.tick.metrics import C_GUARD, C_LONGEST, C_SAT, count_tick
 from autopilot.tick.plant_terms import M_SIZE
@@ -188,7 +196,20 @@ class Flight:
         #: The mission executor (home: the start point); idle (heading hold) without items.
         self.navigator = Navigator(self.sim.plant.home[2], FlightEnvelope(),
                                    NavParams.from_values(mission.nav_params))
+        self.navigator.set_rally(mission.rally)
         self.nav_out: NavOutput = self.navigator.last
+        #: The geofence and the GPS-loss failsafe (FAILSAFE_PARAMS), the vector the tick
+        #: tests (autopilot.tick.fence), the breaches so far and the last one's time (s) and
+        #: bits (FENCE_STATUS).
+        self.fence: Fence = mission.fence
+        self.fence_vec = self.fence.vector(self.sim.plant.home[2])
+        self.fence_breach_count = 0
+        self.fence_breach_t_s = math.nan
+        self.fence_breach_bits = 0
+        #: When dead reckoning began (s; None: the estimator has a fix), and whether the
+        #: GPS-loss failsafe's RTL was taken in this loss.
+        self._reckoning_since_s: float | None = None
+        self.gps_failsafe = False
         self._nav_pushed: tuple[float | None, float | None] = (None, None)
         #: The minimum ground speed's airspeed (m/s; None: not computed yet), its next update
         #: (s), and the airspeed target it raises when navigation set none (m/s).
@@ -403,6 +424,11 @@ class Flight:
             m = sim.sense()
         nav = self.navigator
         n_m, e_m = sim.position_ne(m)
+        if self.estimator is not None:
+            self._gps_failsafe_tick(sim.t_s)
+        fv = self.fence_vec
+        if fv[F_TYPES] != 0.0 and fence_tick(fv, n_m, e_m, m.h_m) == FENCE_CHANGED:
+            self._fence_changed(int(fence_breaches(fv, n_m, e_m, m.h_m)), sim.t_s)
         out = self.nav_out = nav.update(sim.k * self.dt_s, n_m, e_m, m.h_m, m.vn_mps, m.ve_mps)
         if nav.min_ground_speed_mps is not None and sim.t_s >= self._next_gs_s:
             if self._gs_floor is None:  # (the airspeed target it raises when nav set none)
@@ -454,6 +480,8 @@ class Flight:
             return "navigation has news for the flight (its targets, its events)"
         if nav.min_ground_speed_mps is not None and self.sim.t_s >= self._next_gs_s:
             return "the minimum ground speed's airspeed is due (once a second)"
+        if self._gps_rtl_due_s() <= self.sim.t_s:
+            return "the GPS-loss failsafe is due (FS_GPS_TIMEOUT)"
         if type(self.autopilot.guidance) is not HeadingHold:
             return "another lateral guidance"
         return ""
@@ -472,9 +500,10 @@ class Flight:
         n = max(1, min(n, b.ticks_before_scenario_change(sim)))
         if self.navigator.min_ground_speed_mps is not None:  # (its tick is Python's)
             n = max(1, min(n, b.ticks_before(sim, self._next_gs_s)))
+        n = max(1, min(n, b.ticks_before(sim, self._gps_rtl_due_s())))
         k0 = sim.k
         b.load(self)
-        done = b.fly(n, k0, self.autopilot._lateral_vec, log_every)
+        done = b.fly(n, k0, self.autopilot._lateral_vec, self.fence_vec, log_every)
         reason = int(b.counters[burst.C_REASON])
         if done:
             b.store(self, k0, done)
@@ -504,6 +533,74 @@ class Flight:
         b = self._burst
         assert isinstance(b, _Burst)
         return b.rows[:int(b.counters[burst.C_ROWS])]
+
+    # -- the geofence and the GPS-loss failsafe -----------------------------------------------
+    def set_fence(self, fence: Fence) -> None:
+        """Fly with ``fence`` from the next tick (its zones, return point, FENCE_* and
+        FS_GPS_TIMEOUT values); a breach it finds at once is acted on then."""
+        self.fence = fence
+        self.fence_vec = fence.vector(self.plant.home[2])
+
+    def _fence_changed(self, bits: int, t_s: float) -> None:
+        """The fence's breaches changed to ``bits``: a new breach is announced and acted on
+        (FENCE_ACTION), the end of all breaches announced."""
+        fv = self.fence_vec
+        new = bits & ~int(fv[F_BREACHED])
+        fv[F_BREACHED] = float(bits)
+        if not new:
+            if bits == 0:
+                self.event("fence: inside again (the mode flown is kept)")
+            return
+        self.fence_breach_count += 1
+        self.fence_breach_t_s, self.fence_breach_bits = t_s, bits
+        nav, action = self.navigator, self.fence.action
+        text = f"fence breached ({breach_text(new)})"
+        if action in (ACTION_GUIDED, ACTION_GUIDED_THR):
+            rp = self.fence.return_point_ne_m
+            if self.fence.values["FENCE_RET_RALLY"] == 1.0 and nav.rally:
+                rp = nav.rtl_point()[:2]
+            n, e = rp if rp is not None else (0.0, 0.0)
+            try:
+                nav.goto(n, e, self.fence.return_alt_msl_m(self.plant.home[2]))
+                text += f": GUIDED to the return point {n:.0f} m N, {e:.0f} m E"
+            except ValueError as exc:
+                nav.return_to_launch()
+                text += f": RTL (the return point cannot be flown: {exc})"
+        elif action == ACTION_RTL:
+            if nav.mode != "RTL":
+                nav.return_to_launch()
+            text += ": RTL"
+        else:
+            text += ": reported only (FENCE_ACTION 0)"
+        self.event(text, "warn")
+
+    def _gps_rtl_due_s(self) -> float:
+        """When the GPS-loss failsafe's RTL is due (s; inf: not in this loss)."""
+        t0, timeout = self._reckoning_since_s, self.fence.gps_timeout_s
+        if t0 is None or timeout is None or self.gps_failsafe:
+            return math.inf
+        return t0 + timeout
+
+    def _gps_failsafe_tick(self, t_s: float) -> None:
+        """Follow the estimator's dead reckoning: its start and end, and RTL once it has
+        lasted FS_GPS_TIMEOUT (the estimator announces the loss and the return itself)."""
+        assert self.estimator is not None
+        if self.estimator.dead_reckoning:
+            if self._reckoning_since_s is None:
+                self._reckoning_since_s = t_s
+            if t_s >= self._gps_rtl_due_s():
+                self.gps_failsafe = True
+                timeout = self.fence.gps_timeout_s
+                self.navigator.return_to_launch()
+                self.event(f"GPS failsafe: no fix for {timeout:g} s (FS_GPS_TIMEOUT): RTL on "
+                           f"dead reckoning (uncertainty {self.estimator.position_sigma_m:.0f} "
+                           "m)", "warn")
+        elif self._reckoning_since_s is not None:
+            self._reckoning_since_s = None
+            if self.gps_failsafe:
+                self.gps_failsafe = False
+                self.event("GPS failsafe over: the fix is back; RTL is kept (AUTO resumes "
+                           "the mission)")
 
     def known_headwind_mps(self) -> float:
         """The headwind along the track the vehicle knows (m/s, airspeed − ground speed): the
@@ -861,9 +958,9 @@ class _Burst:
             self.faults = self.suite.fault_table
         fl.navigator.sync()  # (the navigator's vector, flown in place)
 
-    def fly(self, n: int, k0: int, lateral_vec: Any, log_every: int) -> int:
-        """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains' vector, rows at
-        multiples of ``log_every`` (0: none); how many were flown."""
+    def fly(self, n: int, k0: int, lateral_vec: Any, fence_vec: Any, log_every: int) -> int:
+        """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains' and the fence's
+        vectors, rows at multiples of ``log_every`` (0: none); how many were flown."""
         if self.rec.shape[0] < n:
             self.rec = np.zeros((n, burst.REC_COLS))
         if log_every > 0 and self.rows.shape[0] < n // log_every + 1:
@@ -877,7 +974,7 @@ class _Burst:
             log_every, self.rows, self.pend, self.diag_idx, self.rc,
             self.law, ref.state, ref.sched_h, ref.sched_v, phi_h, g_h, phi_v, g_v,
             self.nav.vec, self.score.vec, self.ss, self.faults, self.fr, self.est,
-            self.mest, self.nz))
+            self.mest, self.nz, fence_vec))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as

@@ -75,6 +75,8 @@ from autopilot.tick.nav import (
 from autopilot.world.envelope import FlightEnvelope
 
 NAV_MODES = ("GUIDED", "AUTO", "LOITER", "RTL")
+#: A rally point: north, east (m of home), altitude (m MSL; None: RTL_ALTITUDE above home).
+RallyPoint = tuple[float, float, float | None]
 #: Most items a mission may hold (ground stations are refused beyond it).
 NAV_MAX_ITEMS = 500
 #: Instantaneous items (change_speed, jump) processed in one tick at most; beyond: a jump
@@ -105,17 +107,21 @@ class NavParams:
     loiter_radius_m: float = NAV_PARAMS.get("WP_LOITER_RAD").default
     rtl_alt_agl_m: float | None = NAV_PARAMS.get("RTL_ALTITUDE").default
     alt_tolerance_m: float = NAV_PARAMS.get("NAV_ALT_TOL").default
+    rally_limit_m: float = 1000.0 * NAV_PARAMS.get("RALLY_LIMIT_KM").default
+    rally_include_home: bool = NAV_PARAMS.get("RALLY_INCL_HOME").default == 1.0
 
     @classmethod
     def from_values(cls, values: Mapping[str, float]) -> NavParams:
         """From NAV_PARAMS values by name (missing: the default); ValueError names a bad one."""
         v = {p.name: p.default for p in NAV_PARAMS}
         v.update(NAV_PARAMS.check(values))
+        if v["RALLY_INCL_HOME"] not in (0.0, 1.0):
+            raise ValueError(f"RALLY_INCL_HOME must be 0 or 1, got {v['RALLY_INCL_HOME']:g}")
         rtl = v["RTL_ALTITUDE"]
         return cls(L1Params(v["NAVL1_PERIOD"], v["NAVL1_DAMPING"],
                             math.radians(v["ROLL_LIMIT_DEG"])),
                    v["WP_RADIUS"], v["WP_LOITER_RAD"], None if rtl == -1.0 else rtl,
-                   v["NAV_ALT_TOL"])
+                   v["NAV_ALT_TOL"], 1000.0 * v["RALLY_LIMIT_KM"], v["RALLY_INCL_HOME"] == 1.0)
 
     def values(self) -> dict[str, float]:
         """These parameters by NAV_PARAMS name."""
@@ -123,7 +129,8 @@ class NavParams:
                 "ROLL_LIMIT_DEG": math.degrees(self.l1.roll_limit_rad),
                 "WP_RADIUS": self.wp_radius_m, "WP_LOITER_RAD": self.loiter_radius_m,
                 "RTL_ALTITUDE": -1.0 if self.rtl_alt_agl_m is None else self.rtl_alt_agl_m,
-                "NAV_ALT_TOL": self.alt_tolerance_m}
+                "NAV_ALT_TOL": self.alt_tolerance_m, "RALLY_LIMIT_KM": self.rally_limit_m / 1000.0,
+                "RALLY_INCL_HOME": 1.0 if self.rally_include_home else 0.0}
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,6 +186,9 @@ class Navigator:
         self._last_point: tuple[float, float] | None = None  # last waypoint reached
         self._jumps: dict[int, int] = {}
         self._guided: tuple[float, float, float] | None = None  # GUIDED's point, radius
+        #: Rally points (north m, east m of home, altitude m MSL or None: RTL_ALTITUDE): RTL
+        #: goes to the nearest (:meth:`rtl_point`).
+        self.rally: tuple[RallyPoint, ...] = ()
         #: The path, the active item's test and a loiter's capture and sweep, as
         #: :func:`autopilot.tick.nav.nav_tick` reads and advances them (a burst, in place):
         #: written from the Python state by :meth:`sync` whenever that changed.
@@ -341,13 +351,47 @@ class Navigator:
         self.paused = False
         self._loiter_path(self._pos, radius_m or self.params.loiter_radius_m)
 
+    def set_rally(self, points: Sequence[RallyPoint]) -> None:
+        """The rally points RTL may go to (ValueError, nothing changed: a bad point)."""
+        checked = []
+        for i, (n, e, alt) in enumerate(points):
+            if not (math.isfinite(n) and math.isfinite(e) and max(abs(n), abs(e)) <= 1e6):
+                raise ValueError(f"rally point {i}: north/east must be finite, within 1000 km "
+                                 f"of home, got {n!r}, {e!r}")
+            reason = self.envelope.check(alt, None, self.home_alt_msl_m)
+            if reason is not None:
+                raise ValueError(f"rally point {i}: {reason}")
+            checked.append((float(n), float(e), None if alt is None else float(alt)))
+        if len(checked) > NAV_MAX_ITEMS:
+            raise ValueError(f"{len(checked)} rally points: at most {NAV_MAX_ITEMS}")
+        self.rally = tuple(checked)
+
+    def rtl_point(self) -> RallyPoint:
+        """Where RTL goes from here: the nearest rally point within RALLY_LIMIT_KM (home too
+        with RALLY_INCL_HOME), else home; its altitude (m MSL; None: RTL_ALTITUDE's)."""
+        p = self.params
+        n0, e0 = self._pos
+        best: RallyPoint = (0.0, 0.0, None)
+        best_d = math.inf if self.rally and not p.rally_include_home else math.hypot(n0, e0)
+        for n, e, alt in self.rally:
+            d = math.hypot(n - n0, e - e0)
+            if d < best_d and (p.rally_limit_m == 0.0 or d <= p.rally_limit_m):
+                best, best_d = (n, e, alt), d
+        return best
+
     def return_to_launch(self) -> None:
-        """RTL: fly home and loiter over it at RTL_ALTITUDE above home."""
+        """RTL: fly to the nearest rally point (else home) and loiter over it, at the rally
+        point's altitude, else RTL_ALTITUDE above home."""
+        n, e, alt = self.rtl_point()
         self._set_mode("RTL")
         self.paused = False
-        if self.params.rtl_alt_agl_m is not None:
+        if alt is not None:
+            self.alt_target_msl_m = alt
+        elif self.params.rtl_alt_agl_m is not None:
             self.alt_target_msl_m = self.home_alt_msl_m + self.params.rtl_alt_agl_m
-        self._loiter_path((0.0, 0.0), self.params.loiter_radius_m)
+        if (n, e) != (0.0, 0.0):
+            self._text(f"RTL to the rally point {n:.0f} m N, {e:.0f} m E")
+        self._loiter_path((n, e), self.params.loiter_radius_m)
 
     # -- one tick ---------------------------------------------------------------------------
     def update(self, t_s: float, north_m: float, east_m: float, h_m: float, vn_mps: float,

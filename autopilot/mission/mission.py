@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from autopilot.guidance.fence import Fence
+from autopilot.guidance.navigator import RallyPoint
 from autopilot.guidance.reference import ReferenceSpec, Schedule
 from autopilot.world.envelope import Envelope
 from autopilot.world.scenario import Fault, WindTerm
@@ -111,6 +113,10 @@ class Mission:
     nav_params: Mapping[str, float] = field(default_factory=dict)
     #: The plant's parameters changed from the nominal (the [aircraft] table; SI).
     aircraft: Mapping[str, float] = field(default_factory=dict)
+    #: The geofence ([[fence]] zones) and the FAILSAFE_PARAMS values ([failsafe]).
+    fence: Fence = field(default_factory=Fence)
+    #: Rally points ([[rally]]): north, east (m of home), altitude (m MSL; None: RTL_ALTITUDE).
+    rally: tuple[RallyPoint, ...] = ()
 
     def world(self) -> WorldSpec:
         """The world's part of the mission: what :class:`~autopilot.world.sim.Simulation`
@@ -341,7 +347,8 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     """Validate a parsed mission table (see :func:`load_mission`)."""
     _check_keys(p, "top level", raw, {
         "mission", "initial", "reference", "wind", "fault", "noise", "controller", "expect",
-        "sensors", "sensor_fault", "nav", "navigation", "aircraft",
+        "sensors", "sensor_fault", "nav", "navigation", "aircraft", "failsafe", "fence",
+        "rally",
     })
     m = raw.get("mission")
     if not isinstance(m, dict):
@@ -540,8 +547,9 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
                 raise _err(p, where, f"{needs_nav} need navigation items ([[nav]] or "
                                      "[navigation].file)")
 
+    fence, rally = _fence_and_rally(p, raw)
     return Mission(
-        nav=nav, nav_params=nav_params,
+        nav=nav, nav_params=nav_params, fence=fence, rally=rally,
         path=p, name=name, description=str(m.get("description", "")), duration_s=duration,
         warnings=tuple(warnings),
         dt_s=dt, drag=drag, prop_area=prop_area, config=config, controllers=tuple(ctrls), seed=seed,
@@ -592,6 +600,82 @@ def _navigation(p: Path, raw: Mapping[str, Any]) -> tuple[tuple[NavItem, ...], d
     except ValueError as exc:
         raise _err(p, "nav", str(exc)) from None
     return tuple(items), {k: float(v) for k, v in params.items()}
+
+
+#: [[fence]] keys by zone kind (besides ``kind``).
+FENCE_KINDS = {
+    "inclusion_polygon": ("points_m",), "exclusion_polygon": ("points_m",),
+    "inclusion_circle": ("north_m", "east_m", "radius_m"),
+    "exclusion_circle": ("north_m", "east_m", "radius_m"),
+    "return_point": ("north_m", "east_m"),
+}
+
+
+def _fence_and_rally(p: Path, raw: Mapping[str, Any]) -> tuple[Fence, tuple[RallyPoint, ...]]:
+    """The [failsafe] table (FAILSAFE_PARAMS), the [[fence]] zones and return point, and the
+    [[rally]] points (north_m, east_m of home; alt_m MSL, optional)."""
+    from autopilot.core.parameters import FAILSAFE_PARAMS
+    from autopilot.guidance.fence import FenceZone
+    from autopilot.world.envelope import FlightEnvelope
+    from autopilot.world.plant import InitialState
+
+    fs = raw.get("failsafe", {})
+    if not isinstance(fs, dict):
+        raise _err(p, "failsafe", "must be a table")
+    _check_keys(p, "failsafe", fs, set(FAILSAFE_PARAMS.names))
+    zones: list[FenceZone] = []
+    ret: tuple[float, float] | None = None
+    for key, t in _table_array(p, raw, "fence"):
+        kind = t.get("kind")
+        if kind not in FENCE_KINDS:
+            raise _err(p, f"{key}.kind", f"must be one of {sorted(FENCE_KINDS)}, got {kind!r}")
+        _check_keys(p, key, t, {"kind", *FENCE_KINDS[kind]})
+        missing = [k for k in FENCE_KINDS[kind] if k not in t]
+        if missing:
+            raise _err(p, key, f"a {kind} needs {missing}")
+        try:
+            if kind == "return_point":
+                if ret is not None:
+                    raise ValueError("a fence has one return point; this is a second")
+                ret = (_num(p, f"{key}.north_m", t["north_m"]),
+                       _num(p, f"{key}.east_m", t["east_m"]))
+            elif kind.endswith("polygon"):
+                pts = t["points_m"]
+                if not isinstance(pts, list) or not all(
+                        isinstance(q, list) and len(q) == 2 for q in pts):
+                    raise ValueError("points_m must be a list of [north_m, east_m] pairs")
+                zones.append(FenceZone("polygon", kind.startswith("inclusion"), tuple(
+                    (_num(p, f"{key}.points_m", a), _num(p, f"{key}.points_m", b))
+                    for a, b in pts)))
+            else:
+                zones.append(FenceZone(
+                    "circle", kind.startswith("inclusion"),
+                    centre_ne_m=(_num(p, f"{key}.north_m", t["north_m"]),
+                                 _num(p, f"{key}.east_m", t["east_m"])),
+                    radius_m=_num(p, f"{key}.radius_m", t["radius_m"])))
+        except ValueError as exc:
+            if isinstance(exc, MissionError):
+                raise
+            raise _err(p, key, str(exc)) from None
+    try:
+        fence = Fence(tuple(zones), ret, dict(fs))
+    except ValueError as exc:
+        raise _err(p, "failsafe" if not str(exc).startswith(("an ", "the fence", "5"))
+                   else "fence", str(exc)) from None
+    rally: list[RallyPoint] = []
+    home_alt = InitialState().terrain_m
+    env = FlightEnvelope()
+    for key, t in _table_array(p, raw, "rally"):
+        _check_keys(p, key, t, {"north_m", "east_m", "alt_m"})
+        if "north_m" not in t or "east_m" not in t:
+            raise _err(p, key, "a rally point needs north_m and east_m")
+        alt = _num(p, f"{key}.alt_m", t["alt_m"]) if "alt_m" in t else None
+        reason = env.check(alt, None, home_alt)
+        if reason is not None:
+            raise _err(p, f"{key}.alt_m", reason)
+        rally.append((_num(p, f"{key}.north_m", t["north_m"], -1e6, 1e6),
+                      _num(p, f"{key}.east_m", t["east_m"], -1e6, 1e6), alt))
+    return fence, tuple(rally)
 
 
 def with_nav_file(mission: Mission, path: Path) -> Mission:

@@ -147,7 +147,7 @@ WIND_TAU_S = 20.0
 DR_SIGMA_RATE_MPS = 1.0
 
 #: What a tick announced (flags, added).
-EV_BARO_RESET, EV_PITOT_FAILED, EV_PITOT_BACK, EV_GPS_BACK = 1, 2, 4, 8
+EV_BARO_RESET, EV_PITOT_FAILED, EV_PITOT_BACK, EV_GPS_BACK, EV_GPS_LOST = 1, 2, 4, 8, 16
 
 
 @_compile
@@ -283,7 +283,7 @@ def _horizontal(e: Vec, fr: Vec, gps_ok: bool, dt: float) -> tuple[float, float,
     while it has none, dead reckoning from the last fix on the air velocity plus that wind,
     its uncertainty growing at DR_SIGMA_RATE_MPS.  The flags: EV_GPS_BACK when a fix ends
     dead reckoning (how far the position moved, and how long it was reckoned, in the
-    announcement's fields)."""
+    announcement's fields); EV_GPS_LOST when dead reckoning begins."""
     v = e[E_XV] * math.cos(e[E_GAMMA])
     psi = fr[F_PSI]
     air_n, air_e = v * math.cos(psi), v * math.sin(psi)
@@ -306,12 +306,15 @@ def _horizontal(e: Vec, fr: Vec, gps_ok: bool, dt: float) -> tuple[float, float,
         e[E_HAS_FIX], e[E_DR_ON], e[E_DR_SIGMA] = 1.0, 0.0, 0.0
         return vn, ve, ev
     vn, ve = air_n + e[E_WIND_NE], air_e + e[E_WIND_NE + 1]
+    ev = 0
     if e[E_HAS_FIX] != 0.0:
         e[E_POS] += vn * dt / EARTH_R_M
         e[E_POS + 1] += ve * dt / (EARTH_R_M * math.cos(e[E_POS]))
+        if e[E_DR_ON] == 0.0:
+            ev = EV_GPS_LOST
         e[E_DR_ON] = 1.0
         e[E_DR_SIGMA] += DR_SIGMA_RATE_MPS * dt
-    return vn, ve, 0
+    return vn, ve, ev
 
 
 @_compile

@@ -24,6 +24,7 @@ from autopilot.tick import kernel
 from autopilot.tick import native as _native
 from autopilot.tick.additive import A_COUNT, additive_tick
 from autopilot.tick.estimator import SENSOR_COLUMNS, estimator_tick, sensor_row
+from autopilot.tick.fence import F_TYPES, FENCE_SAME, fence_tick
 from autopilot.tick.metrics import COUNTERS_SIZE, count_tick
 from autopilot.tick.nav import (
     N_PATH,
@@ -218,7 +219,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
               diag_idx: Any, rc: Vec, law: int, ref: Vec, sched_h: Vec, sched_v: Vec,
               phi_h: Any, gamma_h: Vec, phi_v: Any, gamma_v: Vec, nav: Vec,
               score: Vec, ss: Vec, faults: Any, fr: Vec, est: Vec,
-              mest: Vec, nz: Vec) -> int:
+              mest: Vec, nz: Vec, fence: Vec) -> int:
     """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
     already applied); returns how many were flown, and why it stopped in
     ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
@@ -243,7 +244,9 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     the estimate ``mest`` that navigation and the laws fly on; an estimator event leaves
     the tick to Python.  With a ``[noise]`` table instead (``nz`` not empty:
     :data:`autopilot.tick.additive.NOISE` and its entries) the laws fly on the truth plus
-    its noise, in ``mest`` too.  ``save`` holds st, out, nav, score, ss and est (scratch)."""
+    its noise, in ``mest`` too.  ``fence`` is the geofence (:data:`autopilot.tick.fence.FENCE`
+    and its zones): a change of its breaches leaves the tick to Python, which acts on it.
+    ``save`` holds st, out, nav, score, ss and est (scratch)."""
     counters[C_REASON] = DONE
     counters[C_ROWS] = 0.0
     pending = False
@@ -282,6 +285,17 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             nz_count = nz[A_COUNT]
             additive_tick(nz, m, mest)
             mm = mest
+        if fence[F_TYPES] != 0.0:  # (Flight.step: the fence before navigation)
+            n_m, e_m = position_ne(mm[_MLAT], mm[_MLON], rc[RC_HOME], rc[RC_HOME + 1],
+                                   rc[RC_COS])
+            if fence_tick(fence, n_m, e_m, mm[_MH]) != FENCE_SAME:
+                if sensing:
+                    ss[:] = save[nsc:nss]
+                    est[:] = save[nss:nss + est.shape[0]]
+                if noisy:
+                    nz[A_COUNT] = nz_count
+                _to_python(counters, rows, pend, pending)
+                return i
         navigating = nav[N_PATH] != PATH_NONE
         if navigating:  # (Flight.step: navigation before the autopilot)
             save[no:nn] = nav

@@ -70,10 +70,12 @@ from autopilot.tick.estimator import (
     E_SPREAD_H,
     E_SPREAD_V,
     E_WIND,
+    E_WIND_NE,
     E_XH,
     E_XV,
     EV_BARO_RESET,
     EV_GPS_BACK,
+    EV_GPS_LOST,
     EV_PITOT_BACK,
     EV_PITOT_FAILED,
     airspeed_model,
@@ -249,6 +251,10 @@ class NavigationFilter:
             self._event(f"GPS back after {e[E_EV_DR_S]:.1f} s of dead reckoning: the position "
                         f"moved {e[E_EV_JUMP]:.0f} m (its uncertainty "
                         f"{e[E_EV_DR_S] * DR_SIGMA_RATE_MPS:.0f} m)", "info")
+        if events & EV_GPS_LOST:
+            self._event(f"no GPS fix: dead reckoning on the airspeed, the heading and the "
+                        f"wind estimate ({e[E_WIND_NE]:+.1f} m/s N, {e[E_WIND_NE + 1]:+.1f} m/s "
+                        f"E), its uncertainty growing {DR_SIGMA_RATE_MPS:g} m/s", "warn")
         if events & EV_PITOT_FAILED:
             self._event(f"pitot reading stuck at {e[E_EV_PITOT]:.1f} m/s for "
                         f"{e[E_PITOT_SAME] * self.dt_s:.1f} s while the ground speed moved "
