@@ -37,7 +37,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from mavlink_bridge import setpoints as sp
 from mavlink_bridge import telemetry as tm
 from mavlink_bridge.logs import LogFiles, LogServer
-from mavlink_bridge.mission import MissionServer
+from mavlink_bridge.mission import FENCE_LIST, MISSION_LIST, RALLY_LIST, MissionServer
 from mavlink_bridge.transport import (
     Address,
     DatagramDecoder,
@@ -95,6 +95,9 @@ FS_TIMEOUT_PARAM = "FS_LONG_TIMEOUT"
 #: What the link-loss silence may be counted on (BridgeConfig.link_clock).
 LINK_CLOCKS = ("simulated", "wall")
 FS_TIMEOUT_MAX_S = 3600.0
+#: Most items a fence or rally upload may hold (ArduPilot's FENCE_TOTAL/RALLY_TOTAL are of
+#: this order).
+FENCE_RALLY_CAPACITY = 200
 #: ArduPlane's FS_LONG_TIMEOUT default (s).
 DEFAULT_GCS_TIMEOUT_S = 5.0
 # MISSION_STATE (MISSION_CURRENT.mission_state)
@@ -349,16 +352,19 @@ class MavlinkBridge:
         self._recent_texts: OrderedDict[str, float] = OrderedDict()
         self._statustext_id = 0
         self._param_streams: OrderedDict[_Origin, int] = OrderedDict()
-        self._mission = MissionServer(
+        #: The mission, fence and rally lists, by MAV_MISSION_TYPE.
+        self._lists = {kind.mission_type: MissionServer(
             self._send,
             self.statustext,
-            capacity=cfg.mission_capacity,
+            capacity=cfg.mission_capacity if kind is MISSION_LIST else FENCE_RALLY_CAPACITY,
             timeout_s=cfg.mission_timeout_s,
             retries=cfg.mission_retries,
             clock=clock,
             vehicle=lambda: self._vehicle,
             telemetry=lambda: self._t,
-        )
+            kind=kind,
+        ) for kind in (MISSION_LIST, FENCE_LIST, RALLY_LIST)}
+        self._mission = self._lists[MISSION_LIST.mission_type]
         self._logs = LogServer(logs, self._send, self.statustext, clock)
         self._gcs_timeout_s = cfg.gcs_timeout_s
         #: The time of the last GCS HEARTBEAT, on the link clock (simulated or wall).
@@ -386,17 +392,19 @@ class MavlinkBridge:
             M.MAVLINK_MSG_ID_MISSION_ITEM_INT: lambda o, m: self._on_mission_item(
                 o, m, as_int=True
             ),
-            M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._mission.on_request_list,
-            M.MAVLINK_MSG_ID_MISSION_REQUEST: lambda o, m: self._mission.on_request(
-                o, m, as_int=False
-            ),
-            M.MAVLINK_MSG_ID_MISSION_REQUEST_INT: lambda o, m: self._mission.on_request(
-                o, m, as_int=True
-            ),
-            M.MAVLINK_MSG_ID_MISSION_COUNT: self._mission.on_count,
-            M.MAVLINK_MSG_ID_MISSION_ACK: self._mission.on_ack,
-            M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: self._mission.on_clear_all,
-            M.MAVLINK_MSG_ID_MISSION_WRITE_PARTIAL_LIST: self._mission.on_partial_list,
+            M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: lambda o, m: self._list_for(
+                o, m, lambda s: s.on_request_list(o, m)),
+            M.MAVLINK_MSG_ID_MISSION_REQUEST: lambda o, m: self._list_for(
+                o, m, lambda s: s.on_request(o, m, as_int=False)),
+            M.MAVLINK_MSG_ID_MISSION_REQUEST_INT: lambda o, m: self._list_for(
+                o, m, lambda s: s.on_request(o, m, as_int=True)),
+            M.MAVLINK_MSG_ID_MISSION_COUNT: lambda o, m: self._list_for(
+                o, m, lambda s: s.on_count(o, m)),
+            M.MAVLINK_MSG_ID_MISSION_ACK: lambda o, m: self._list_for(
+                o, m, lambda s: s.on_ack(o, m), quiet=True),
+            M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: self._on_mission_clear_all,
+            M.MAVLINK_MSG_ID_MISSION_WRITE_PARTIAL_LIST: lambda o, m: self._list_for(
+                o, m, lambda s: s.on_partial_list(o, m)),
             M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_mission_set_current,
             M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
             M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
@@ -425,7 +433,7 @@ class MavlinkBridge:
             "statustexts": len(self._statustexts),
             "param_streams": len(self._param_streams),
             "recent_texts": len(self._recent_texts),
-            "mission_items": len(self._mission.items),
+            "mission_items": sum(len(s.items) for s in self._lists.values()),
         }
 
     @property
@@ -451,7 +459,8 @@ class MavlinkBridge:
         heard = self._counters.datagrams_received
         self._receive()
         self._serve_param_streams()
-        self._mission.tick()
+        for lst in self._lists.values():
+            lst.tick()
         self._logs.tick()
         self._watch_gcs_link(telemetry)
         self._send_mission_progress(telemetry)
@@ -479,7 +488,8 @@ class MavlinkBridge:
         building its telemetry) when this is False and it does not need to look
         for ground-station traffic yet.
         """
-        return (bool(self._statustexts) or bool(self._param_streams) or self._mission.busy
+        return (bool(self._statustexts) or bool(self._param_streams)
+                or any(s.busy for s in self._lists.values())
                 or self._logs.busy or time_s >= self._schedule.next_due_s()
                 or self._gcs_due(time_s))
 
@@ -646,6 +656,8 @@ class MavlinkBridge:
             return [self._mission_current(t)]
         if msg_id == M.MAVLINK_MSG_ID_SIM_STATE:
             return [] if t.truth is None else [tm.sim_state(t.truth)]
+        if msg_id == M.MAVLINK_MSG_ID_FENCE_STATUS:
+            return [] if t.fence is None or not t.fence.enabled else [tm.fence_status(t)]
         return [tm.ENCODERS[msg_id](t, self._ctx, self._counters)]
 
     def _flush_statustexts(self) -> None:
@@ -923,6 +935,8 @@ class MavlinkBridge:
             return self._arm(cmd)
         if c == M.MAV_CMD_INJECT_FAILURE:
             return self._inject_failure(cmd, source)
+        if c == M.MAV_CMD_DO_FENCE_ENABLE:
+            return self._fence_enable(cmd)
         if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self._set_message_interval(cmd)
         if c == M.MAV_CMD_GET_MESSAGE_INTERVAL:
@@ -946,7 +960,7 @@ class MavlinkBridge:
         if c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             if cmd.p1 != 1.0:
                 return M.MAV_RESULT_ACCEPTED, "", []  # param1 = 0: "do not send"
-            return M.MAV_RESULT_ACCEPTED, "", [tm.autopilot_version(self._ctx)]
+            return M.MAV_RESULT_ACCEPTED, "", [tm.autopilot_version(self._ctx, self._has_fence)]
         if c == M.MAV_CMD_GET_HOME_POSITION:
             return M.MAV_RESULT_ACCEPTED, "", [tm.home_position(t, self._ctx, self._counters)]
         return M.MAV_RESULT_UNSUPPORTED, "", []
@@ -1013,7 +1027,7 @@ class MavlinkBridge:
     def _one_shot(self, msg_id: int, t: VehicleTelemetry) -> list[Any] | None:
         """Messages answering REQUEST_MESSAGE, or None if we cannot produce ``msg_id``."""
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            return [tm.autopilot_version(self._ctx)]
+            return [tm.autopilot_version(self._ctx, self._has_fence)]
         if msg_id in tm.ENCODERS or msg_id in (M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
                                                M.MAVLINK_MSG_ID_MISSION_CURRENT):
             return self._stream_messages(msg_id, t)
@@ -1126,6 +1140,26 @@ class MavlinkBridge:
             return code, f"{cmd.name} {unit} {kind} refused: {answer.reason}", []
         return M.MAV_RESULT_ACCEPTED, answer.reason or f"failure injected: {unit} {kind}", []
 
+    @property
+    def _has_fence(self) -> bool:
+        """The vehicle has a geofence and rally points (mavlink_bridge.FenceVehicle)."""
+        return getattr(self._vehicle, "load_fence", None) is not None
+
+    def _fence_enable(self, cmd: _Command) -> _Reply:
+        """MAV_CMD_DO_FENCE_ENABLE: param1 1 on, 0 off (2, ArduPilot's "floor only", is
+        refused: the floor is FENCE_TYPE's bit 8)."""
+        if cmd.p1 not in (0.0, 1.0):
+            return (M.MAV_RESULT_DENIED,
+                    f"{cmd.name} refused: param1 must be 1 (enable) or 0 (disable), got "
+                    f"{cmd.p1:g}", [])
+        enable = getattr(self._vehicle, "enable_fence", None)
+        if enable is None:
+            return M.MAV_RESULT_UNSUPPORTED, f"{cmd.name}: this vehicle has no geofence", []
+        answer: Result = enable(cmd.p1 == 1.0)
+        if not answer.accepted:
+            return M.MAV_RESULT_DENIED, f"{cmd.name} refused: {answer.reason}", []
+        return M.MAV_RESULT_ACCEPTED, f"fence {'enabled' if cmd.p1 == 1.0 else 'disabled'}", []
+
     def _arm(self, cmd: _Command) -> _Reply:
         if cmd.p1 not in (0.0, 1.0):
             return (
@@ -1172,9 +1206,38 @@ class MavlinkBridge:
         outcome = sp.position_target_local(m.coordinate_frame, m.type_mask, m.x, m.y, m.z, t)
         self._position_target(o, outcome, "SET_POSITION_TARGET_LOCAL_NED")
 
+    def _list_for(self, o: _Origin, m: Any, call: Callable[[MissionServer], None],
+                  quiet: bool = False) -> None:
+        """Hand a mission-protocol message to the list of its mission_type; an unknown type
+        gets MISSION_ACK UNSUPPORTED (``quiet``: nothing, for a MISSION_ACK)."""
+        lst = self._lists.get(getattr(m, "mission_type", M.MAV_MISSION_TYPE_MISSION))
+        if lst is not None:
+            call(lst)
+        elif not quiet:
+            self._send(o, M.MAVLink_mission_ack_message(
+                o.sysid, o.compid, M.MAV_MISSION_UNSUPPORTED, m.mission_type))
+
+    def _on_mission_clear_all(self, o: _Origin, m: Any) -> None:
+        """MISSION_CLEAR_ALL of one list, or of all three (MAV_MISSION_TYPE_ALL: one ACK)."""
+        if getattr(m, "mission_type", 0) != M.MAV_MISSION_TYPE_ALL:
+            self._list_for(o, m, lambda s: s.on_clear_all(o, m))
+            return
+        for lst in self._lists.values():
+            lst.on_clear_all(o, m, ack=lst is self._mission)
+
     def _on_mission_item(self, o: _Origin, m: Any, as_int: bool) -> None:
-        if m.current not in (2, 3):
-            self._mission.on_item(o, m, as_int)
+        if m.current not in (2, 3) or getattr(m, "mission_type", 0) != 0:
+            # an item of another list's type in the middle of this origin's upload goes to
+            # that upload, which refuses it (the type does not match)
+            # (or to the upload it ended, whose final ACK it may not have heard)
+            own = self._lists.get(m.mission_type)
+            if own is None or not own.expects_item(o, m.seq):
+                other = next((s for s in self._lists.values() if s.expects_item(o, m.seq)),
+                             None)
+                if other is not None:
+                    other.on_item(o, m, as_int)
+                    return
+            self._list_for(o, m, lambda s: s.on_item(o, m, as_int))
             return
         # ArduPilot's guided-mode items: 2 = go to (fly there and loiter), 3 = change altitude
         # (MAVProxy changealt).

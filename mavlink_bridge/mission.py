@@ -15,10 +15,16 @@ Sequence numbers: seq 0 is the first item (the MAVLink convention), except
 that a seq-0 NAV_WAYPOINT in frame GLOBAL (0) is taken as ArduPilot's *home
 slot*, which ArduPilot ground tools (QGroundControl for an ArduPilot vehicle,
 MAVProxy's ``wp`` files) always put there: it is stored and downloaded again
-but not flown, and the vehicle's item i is then MAVLink seq i + 1.  Fence and
-rally lists are always empty; uploading them is refused as unsupported.
-Guided-mode MISSION_ITEMs (current = 2 or 3) are not handled here but by the
-bridge.
+but not flown, and the vehicle's item i is then MAVLink seq i + 1.
+
+The fence and rally lists (``mission_type`` FENCE, RALLY) go by the same protocol, each its
+own :class:`MissionServer` with its own :class:`ListKind`: fence items are
+MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION/EXCLUSION (param1: the polygon's vertex count,
+its vertices in a row), NAV_FENCE_CIRCLE_INCLUSION/EXCLUSION (param1: the radius, m) and
+NAV_FENCE_RETURN_POINT; rally items are MAV_CMD_NAV_RALLY_POINT.  A vehicle without them
+(no :class:`~mavlink_bridge.types.FenceVehicle` methods) has both lists empty and refuses
+uploads as UNSUPPORTED.  Guided-mode MISSION_ITEMs (current = 2 or 3) are not handled here
+but by the bridge.
 
 Over a lossy link (docs/mavlink.md, "Lossy links"): the awaited item is
 re-requested every ``timeout_s`` until it comes, and the upload is given up
@@ -44,7 +50,15 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from mavlink_bridge.types import MissionItem, Result, Severity, Vehicle, VehicleTelemetry
+from mavlink_bridge.types import (
+    FenceZoneData,
+    MissionItem,
+    RallyPointData,
+    Result,
+    Severity,
+    Vehicle,
+    VehicleTelemetry,
+)
 
 M = mavlink
 _MISSION = M.MAV_MISSION_TYPE_MISSION
@@ -230,12 +244,184 @@ def convert(it: Item, t: VehicleTelemetry) -> MissionItem | Refusal:
     return MissionItem("jump", jump_to=int(target), repeat=int(repeat))
 
 
+#: Fence item commands (MAV_CMD_NAV_FENCE_*).
+_VERTEX_IN, _VERTEX_OUT = (M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                           M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+_CIRCLE_IN, _CIRCLE_OUT = M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+_RETURN_POINT = M.MAV_CMD_NAV_FENCE_RETURN_POINT
+FENCE_COMMANDS = (_VERTEX_IN, _VERTEX_OUT, _CIRCLE_IN, _CIRCLE_OUT, _RETURN_POINT)
+
+
+@dataclass(frozen=True, slots=True)
+class FenceItem:
+    """One fence item converted: its command, the polygon's vertex count or the circle's
+    radius (m), and its point (rad)."""
+
+    command: int
+    amount: float
+    lat_rad: float
+    lon_rad: float
+
+
+def _latlon(it: Item) -> tuple[float, float] | Refusal:
+    if not (math.isfinite(it.x) and abs(it.x) <= 90.0):
+        return Refusal(M.MAV_MISSION_INVALID_PARAM5_X, f"latitude {it.x} is not in [-90, 90] deg")
+    if not (math.isfinite(it.y) and abs(it.y) <= 180.0):
+        return Refusal(M.MAV_MISSION_INVALID_PARAM6_Y,
+                       f"longitude {it.y} is not in [-180, 180] deg")
+    if it.x == 0.0 and it.y == 0.0:
+        return Refusal(M.MAV_MISSION_INVALID_PARAM5_X, "position 0, 0: a fence or rally point "
+                       "needs its latitude/longitude")
+    return math.radians(it.x), math.radians(it.y)
+
+
+def convert_fence(it: Item, t: VehicleTelemetry) -> FenceItem | Refusal:
+    """A fence item (MAV_CMD_NAV_FENCE_*), or why it is refused."""
+    if it.command not in FENCE_COMMANDS:
+        return Refusal(M.MAV_MISSION_UNSUPPORTED,
+                       "not a fence item (NAV_FENCE_POLYGON_VERTEX_INCLUSION/EXCLUSION, "
+                       "NAV_FENCE_CIRCLE_INCLUSION/EXCLUSION, NAV_FENCE_RETURN_POINT)")
+    if not _is_global(it.frame):
+        return Refusal(M.MAV_MISSION_UNSUPPORTED_FRAME,
+                       f"frame {it.frame}: a fence item needs a global frame (0, 3, 5 or 6)")
+    ll = _latlon(it)
+    if isinstance(ll, Refusal):
+        return ll
+    amount = it.params[0]
+    if it.command in (_VERTEX_IN, _VERTEX_OUT):
+        if not (math.isfinite(amount) and amount == round(amount) and 3 <= amount <= 100):
+            return Refusal(M.MAV_MISSION_INVALID_PARAM1,
+                           f"vertex count (param1) {amount} must be a whole number in [3, 100]")
+    elif it.command in (_CIRCLE_IN, _CIRCLE_OUT) and not (
+            math.isfinite(amount) and 1.0 <= amount <= 1e6):
+        return Refusal(M.MAV_MISSION_INVALID_PARAM1,
+                       f"circle radius (param1) {amount} must be in [1, 1e+06] m")
+    return FenceItem(it.command, amount, *ll)
+
+
+def convert_rally(it: Item, t: VehicleTelemetry) -> RallyPointData | Refusal:
+    """A rally point (MAV_CMD_NAV_RALLY_POINT), or why it is refused."""
+    if it.command != M.MAV_CMD_NAV_RALLY_POINT:
+        return Refusal(M.MAV_MISSION_UNSUPPORTED, "not a rally point (NAV_RALLY_POINT)")
+    pos = _position(it, t, optional=False)
+    if isinstance(pos, Refusal):
+        return pos
+    lat, lon, alt = pos
+    assert lat is not None and lon is not None
+    return RallyPointData(lat, lon, alt)
+
+
+def fence_zones(items: list[Any]) -> tuple[list[FenceZoneData], tuple[float, float] | None] \
+        | Refusal:
+    """The zones and return point of a fence upload's items (FenceItem), or why not (the
+    whole text): a polygon's vertices come in a row, each giving the same count, as many as
+    it says."""
+    zones: list[FenceZoneData] = []
+    ret: tuple[float, float] | None = None
+    i = 0
+    while i < len(items):
+        f: FenceItem = items[i]
+        if f.command == _RETURN_POINT:
+            if ret is not None:
+                return Refusal(M.MAV_MISSION_INVALID,
+                               f"fence refused: item {i} is a second return point (a fence "
+                               "has one)")
+            ret = (f.lat_rad, f.lon_rad)
+            i += 1
+        elif f.command in (_CIRCLE_IN, _CIRCLE_OUT):
+            zones.append(FenceZoneData("circle", f.command == _CIRCLE_IN,
+                                       ((f.lat_rad, f.lon_rad),), f.amount))
+            i += 1
+        else:
+            n = int(f.amount)
+            run = items[i:i + n]
+            if len(run) < n or any(g.command != f.command or g.amount != f.amount for g in run):
+                return Refusal(M.MAV_MISSION_INVALID_PARAM1,
+                               f"fence refused: the polygon from item {i} announces {n} "
+                               f"vertices, not followed by {n} items of the same command and "
+                               "count in a row")
+            zones.append(FenceZoneData("polygon", f.command == _VERTEX_IN,
+                                       tuple((g.lat_rad, g.lon_rad) for g in run)))
+            i += n
+    return zones, ret
+
+
+def _assemble_mission(items: list[Any], offset: int) -> list[Any] | Refusal:
+    flown: list[MissionItem] = []
+    for seq, item in enumerate(items):
+        if item is None:
+            continue
+        if item.kind == "jump":
+            target = item.jump_to - offset
+            if not (0 <= target < len(items) - offset) or target == seq - offset:
+                what = "the home slot" if offset and item.jump_to == 0 else (
+                    "itself" if target == seq - offset else "a missing item")
+                return Refusal(M.MAV_MISSION_INVALID_PARAM1,
+                               f"item {seq} (DO_JUMP) refused: jump to {item.jump_to} is "
+                               f"{what} (items 0..{len(items) - 1})")
+            item = MissionItem("jump", jump_to=target, repeat=item.repeat)
+        flown.append(item)
+    if not flown:
+        return Refusal(M.MAV_MISSION_INVALID,
+                       "mission refused: nothing to fly besides the home slot")
+    return flown
+
+
+def _unsupported(what: str) -> Callable[[Vehicle], Result]:
+    return lambda v: Result(False, f"this vehicle has no {what}", unsupported=True)
+
+
+def _load_fence(v: Vehicle, assembled: Any) -> Result:
+    load = getattr(v, "load_fence", None)
+    if load is None:
+        return _unsupported("geofence")(v)
+    zones, ret = assembled
+    answer: Result = load(zones, ret)
+    return answer
+
+
+def _load_rally(v: Vehicle, points: Any) -> Result:
+    load = getattr(v, "load_rally", None)
+    if load is None:
+        return _unsupported("rally points")(v)
+    answer: Result = load(points)
+    return answer
+
+
+@dataclass(frozen=True, slots=True)
+class ListKind:
+    """What differs between the mission, fence and rally lists: the MAV_MISSION_TYPE, a name
+    for messages, how an item is converted, whether seq 0 may be ArduPilot's home slot, how
+    the converted items become what the vehicle loads (or (seq, why not)), and the vehicle's
+    load (an empty list: a clear)."""
+
+    mission_type: int
+    name: str
+    convert: Callable[[Item, VehicleTelemetry], Any]
+    home_slot: bool
+    assemble: Callable[[list[Any], int], Any]
+    load: Callable[[Vehicle, Any], Result]
+    clear: Callable[[Vehicle], Result]
+    #: The vehicle method this list needs (None: every vehicle has the list).
+    needs: str | None = None
+
+
+MISSION_LIST = ListKind(_MISSION, "mission", convert, True, _assemble_mission,
+                        lambda v, items: v.load_mission(items), lambda v: v.clear_mission())
+FENCE_LIST = ListKind(M.MAV_MISSION_TYPE_FENCE, "fence", convert_fence, False,
+                      lambda items, _o: fence_zones(items), _load_fence,
+                      lambda v: _load_fence(v, ([], None)), "load_fence")
+RALLY_LIST = ListKind(M.MAV_MISSION_TYPE_RALLY, "rally", convert_rally, False,
+                      lambda items, _o: list(items), _load_rally, lambda v: _load_rally(v, []),
+                      "load_rally")
+
+
 @dataclass(slots=True)
 class _Upload:
     origin: Any
     count: int
     items: list[Item]
-    converted: list[MissionItem | None]  # None: the home slot
+    converted: list[Any]  # the list kind's items; None: the home slot
     last_request_s: float
     retries: int = 0
     legacy: bool = False  # the sender answers with MISSION_ITEM: ask with MISSION_REQUEST
@@ -280,7 +466,10 @@ class MissionServer:
         clock: Callable[[], float],
         vehicle: Callable[[], Vehicle],
         telemetry: Callable[[], VehicleTelemetry | None],
+        kind: ListKind = MISSION_LIST,
     ) -> None:
+        self.kind = kind
+        self._type = kind.mission_type
         self._send = send
         self._notify = notify
         self._capacity = capacity
@@ -317,16 +506,15 @@ class MissionServer:
     # -- download ---------------------------------------------------------------
 
     def on_request_list(self, origin: Origin, msg: Any) -> None:
-        mission_type = getattr(msg, "mission_type", _MISSION)
-        count = len(self.items) if mission_type == _MISSION else 0
         self._send(
             origin,
-            M.MAVLink_mission_count_message(origin.sysid, origin.compid, count, mission_type),
+            M.MAVLink_mission_count_message(origin.sysid, origin.compid, len(self.items),
+                                            self._type),
         )
 
     def on_request(self, origin: Origin, msg: Any, as_int: bool) -> None:
-        mission_type = getattr(msg, "mission_type", _MISSION)
-        items = self.items if mission_type == _MISSION else []
+        mission_type = self._type
+        items = self.items
         if not 0 <= msg.seq < len(items):
             self._ack(origin, M.MAV_MISSION_INVALID_SEQUENCE, mission_type)
             return
@@ -350,13 +538,14 @@ class MissionServer:
         OPERATION_CANCELLED during its upload, the upload cancelled (previous mission kept)."""
         up = self._upload
         if (up is None or origin != up.origin
-                or getattr(msg, "mission_type", _MISSION) != _MISSION
+                or getattr(msg, "mission_type", _MISSION) != self._type
                 or msg.type != M.MAV_MISSION_OPERATION_CANCELLED):
             return
         self._upload = None
         self._ended.pop(origin, None)  # the ground station ended it: nothing to say again
-        self._notify(f"mission upload cancelled by the ground station after {len(up.items)} "
-                     f"of {up.count} items; previous mission kept", Severity.WARNING)
+        name = self.kind.name
+        self._notify(f"{name} upload cancelled by the ground station after {len(up.items)} "
+                     f"of {up.count} items; previous {name} kept", Severity.WARNING)
 
     # -- upload and clear -------------------------------------------------------
 
@@ -365,21 +554,14 @@ class MissionServer:
         up = self._upload
         if up is None or origin == up.origin:
             return False
-        self._ack(origin, M.MAV_MISSION_DENIED, _MISSION)
+        self._ack(origin, M.MAV_MISSION_DENIED, self._type)
         self._notify(f"{what} from {origin.sysid}/{origin.compid} refused: an upload from "
                      f"{up.origin.sysid}/{up.origin.compid} is in progress", Severity.WARNING)
         return True
 
     def on_count(self, origin: Origin, msg: Any) -> None:
-        mission_type = getattr(msg, "mission_type", _MISSION)
-        if mission_type != _MISSION:  # fence/rally: never touches a mission upload
-            if msg.count == 0:
-                self._ack(origin, M.MAV_MISSION_ACCEPTED, mission_type)
-            else:
-                self._ack(origin, M.MAV_MISSION_UNSUPPORTED, mission_type)
-                self._notify("fence/rally upload refused: not supported", Severity.WARNING)
-            return
-        if self._busy_with_another(origin, f"mission upload of {msg.count} items"):
+        mission_type, name = self._type, self.kind.name
+        if self._busy_with_another(origin, f"{name} upload of {msg.count} items"):
             return
         # A MISSION_COUNT from the uploader itself (its retry after our request was lost, a
         # duplicate, or a new upload) starts again from seq 0: what is stored then comes from
@@ -389,12 +571,19 @@ class MissionServer:
         if msg.count == 0:
             self._clear(origin)
             return
+        if self.kind.needs is not None and getattr(self._vehicle(), self.kind.needs,
+                                                   None) is None:
+            self.refused += 1
+            self._ack(origin, M.MAV_MISSION_UNSUPPORTED, mission_type)
+            self._notify(f"{name} upload refused: this vehicle has no {name} list",
+                         Severity.WARNING)
+            return
         if msg.count > self._capacity:
             self.refused += 1
             self._ack(origin, M.MAV_MISSION_NO_SPACE, mission_type)
             self._notify(
-                f"mission of {msg.count} items refused: at most {self._capacity}; "
-                "previous mission kept", Severity.WARNING
+                f"{name} of {msg.count} items refused: at most {self._capacity}; "
+                f"previous {name} kept", Severity.WARNING
             )
             return
         self._upload = _Upload(origin, msg.count, [], [], self._clock())
@@ -406,12 +595,13 @@ class MissionServer:
             ended = self._ended.get(origin)
             if ended is not None and 0 <= msg.seq < ended.count and ended.seq in (None, msg.seq):
                 # the ground station repeats an item: our final MISSION_ACK was lost
-                self._ack(origin, ended.code, _MISSION)
+                self._ack(origin, ended.code, self._type)
             return  # not an upload we are running: ignore
         mission_type = getattr(msg, "mission_type", _MISSION)
-        if mission_type != _MISSION:
+        if mission_type != self._type:
             self._refuse(f"item {msg.seq} refused: its mission_type {mission_type} is not "
-                         f"that of the upload (0, mission)", M.MAV_MISSION_INVALID, msg.seq)
+                         f"that of the upload ({self._type}, {self.kind.name})",
+                         M.MAV_MISSION_INVALID, msg.seq)
             return
         up.legacy = not as_int
         expected = len(up.items)
@@ -428,12 +618,12 @@ class MissionServer:
         it = Item(msg.frame, msg.command, msg.current, msg.autocontinue,
                   (msg.param1, msg.param2, msg.param3, msg.param4), x, y, msg.z)
         t = self._telemetry()
-        if is_home_slot(msg.seq, it):
-            converted: MissionItem | Refusal | None = None
+        if self.kind.home_slot and is_home_slot(msg.seq, it):
+            converted: Any = None
         elif t is None:
             converted = Refusal(M.MAV_MISSION_ERROR, "no telemetry yet (home unknown)")
         else:
-            converted = convert(it, t)
+            converted = self.kind.convert(it, t)
         if isinstance(converted, Refusal):
             self._refuse(f"item {msg.seq} ({command_name(it.command)}) refused: "
                          f"{converted.reason}", converted.code, msg.seq)
@@ -448,37 +638,27 @@ class MissionServer:
 
     def _finish(self, up: _Upload) -> None:
         last = up.count - 1
+        name = self.kind.name
         offset = 1 if up.converted and up.converted[0] is None else 0
-        flown: list[MissionItem] = []
-        for seq, item in enumerate(up.converted):
-            if item is None:
-                continue
-            if item.kind == "jump":
-                target = item.jump_to - offset
-                if not (0 <= target < len(up.converted) - offset) or target == seq - offset:
-                    what = "the home slot" if offset and item.jump_to == 0 else (
-                        "itself" if target == seq - offset else "a missing item")
-                    self._refuse(f"item {seq} (DO_JUMP) refused: jump to {item.jump_to} is "
-                                 f"{what} (items 0..{len(up.converted) - 1})",
-                                 M.MAV_MISSION_INVALID_PARAM1, last)
-                    return
-                item = MissionItem("jump", jump_to=target, repeat=item.repeat)
-            flown.append(item)
-        if not flown:
-            self._refuse("mission refused: nothing to fly besides the home slot",
-                         M.MAV_MISSION_INVALID, last)
+        assembled = self.kind.assemble(up.converted, offset)
+        if isinstance(assembled, Refusal):
+            self._refuse(assembled.reason, assembled.code, last)
             return
-        answer: Result = self._vehicle().load_mission(flown)
+        answer: Result = self.kind.load(self._vehicle(), assembled)
         if not answer.accepted:
+            if answer.unsupported:
+                self._refuse(f"{name} refused: {answer.reason}", M.MAV_MISSION_UNSUPPORTED,
+                             last)
+                return
             where = f"item {answer.item + offset}: " if answer.item >= 0 else ""
             code = FIELD_CODES.get(answer.field, M.MAV_MISSION_INVALID)
-            self._refuse(f"mission refused: {where}{answer.reason}", code, last)
+            self._refuse(f"{name} refused: {where}{answer.reason}", code, last)
             return
         self.items, self.offset = up.items, offset
         self._end(up, M.MAV_MISSION_ACCEPTED, last)
         self.accepted += 1
         home = " (item 0 is the home slot, not flown)" if offset else ""
-        self._notify(f"mission of {len(up.items)} items accepted{home}", Severity.INFO)
+        self._notify(f"{name} of {len(up.items)} items accepted{home}", Severity.INFO)
 
     def _end(self, up: _Upload, code: int, seq: int | None) -> None:
         """End the upload with MISSION_ACK ``code``, remembered to be said again if lost."""
@@ -487,42 +667,52 @@ class MissionServer:
         self._ended.move_to_end(up.origin)
         while len(self._ended) > _ENDED_KEPT:
             self._ended.popitem(last=False)
-        self._ack(up.origin, code, _MISSION)
+        self._ack(up.origin, code, self._type)
 
     def _refuse(self, text: str, code: int, seq: int) -> None:
         up = self._upload
         assert up is not None
         self.refused += 1
         self._end(up, code, seq)
-        self._notify(f"{text}; previous mission kept", Severity.WARNING)
+        self._notify(f"{text}; previous {self.kind.name} kept", Severity.WARNING)
 
-    def _clear(self, origin: Origin) -> None:
-        answer = self._vehicle().clear_mission()
-        if answer.accepted:
+    def _clear(self, origin: Origin, ack: bool = True) -> None:
+        answer = self.kind.clear(self._vehicle())
+        name = self.kind.name
+        if answer.accepted or (answer.unsupported and not self.items):
             self.items, self.offset = [], 0
-            self._ack(origin, M.MAV_MISSION_ACCEPTED, _MISSION)
-            self._notify("mission cleared", Severity.INFO)
+            if ack:
+                self._ack(origin, M.MAV_MISSION_ACCEPTED, self._type)
+            if answer.accepted:
+                self._notify(f"{name} cleared", Severity.INFO)
         else:
-            self._ack(origin, M.MAV_MISSION_DENIED, _MISSION)
-            self._notify(f"mission clear refused: {answer.reason}", Severity.WARNING)
+            if ack:
+                self._ack(origin, M.MAV_MISSION_DENIED, self._type)
+            self._notify(f"{name} clear refused: {answer.reason}", Severity.WARNING)
 
-    def on_clear_all(self, origin: Origin, msg: Any) -> None:
-        mission_type = getattr(msg, "mission_type", _MISSION)
-        if mission_type not in (_MISSION, M.MAV_MISSION_TYPE_ALL):
-            self._ack(origin, M.MAV_MISSION_ACCEPTED, mission_type)  # fence/rally: always empty
-            return
+    def on_clear_all(self, origin: Origin, msg: Any, ack: bool = True) -> None:
+        """MISSION_CLEAR_ALL of this list (``ack`` False: one of the lists cleared by a
+        MAV_MISSION_TYPE_ALL, the bridge acknowledges once)."""
         if self._busy_with_another(origin, "MISSION_CLEAR_ALL"):
             return
         up = self._upload
         if up is not None:  # the uploader clears: its upload ends with it
             self._upload = None
-            self._notify(f"mission upload cancelled by MISSION_CLEAR_ALL after "
+            self._notify(f"{self.kind.name} upload cancelled by MISSION_CLEAR_ALL after "
                          f"{len(up.items)} of {up.count} items", Severity.WARNING)
         self._ended.pop(origin, None)
-        self._clear(origin)
+        self._clear(origin, ack)
 
     def on_partial_list(self, origin: Origin, msg: Any) -> None:
-        self._ack(origin, M.MAV_MISSION_UNSUPPORTED, getattr(msg, "mission_type", _MISSION))
+        self._ack(origin, M.MAV_MISSION_UNSUPPORTED, self._type)
+
+    def expects_item(self, origin: Origin, seq: int) -> bool:
+        """An item ``seq`` from ``origin`` is this list's: its upload is in progress, or it
+        ended the upload that item belongs to (whose final MISSION_ACK may have been lost)."""
+        if self._upload is not None and self._upload.origin == origin:
+            return True
+        ended = self._ended.get(origin)
+        return ended is not None and 0 <= seq < ended.count and ended.seq in (None, seq)
 
     @property
     def busy(self) -> bool:
@@ -536,8 +726,9 @@ class MissionServer:
             return
         if up.retries >= self._retries:
             self._end(up, M.MAV_MISSION_OPERATION_CANCELLED, None)
-            self._notify(f"mission upload timed out waiting for item {len(up.items)} of "
-                         f"{up.count}; previous mission kept", Severity.WARNING)
+            name = self.kind.name
+            self._notify(f"{name} upload timed out waiting for item {len(up.items)} of "
+                         f"{up.count}; previous {name} kept", Severity.WARNING)
             return
         up.retries += 1
         self._request_next()
@@ -552,7 +743,7 @@ class MissionServer:
         o = up.origin
         request = (M.MAVLink_mission_request_message if up.legacy
                    else M.MAVLink_mission_request_int_message)
-        self._send(o, request(o.sysid, o.compid, len(up.items), _MISSION))
+        self._send(o, request(o.sysid, o.compid, len(up.items), self._type))
 
     def _ack(self, origin: Origin, result: int, mission_type: int) -> None:
         self._send(

@@ -37,6 +37,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 5.0,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,  # built by the bridge (it knows the seq numbering)
     M.MAVLINK_MSG_ID_SIM_STATE: 10.0,  # when the vehicle gives its truth (VehicleTelemetry.truth)
+    M.MAVLINK_MSG_ID_FENCE_STATUS: 1.0,  # while the vehicle's fence is enabled
 }
 
 # REQUEST_DATA_STREAM groups (MAV_DATA_STREAM), following ArduPilot's grouping.
@@ -46,6 +47,7 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
         M.MAVLINK_MSG_ID_MISSION_CURRENT,
+        M.MAVLINK_MSG_ID_FENCE_STATUS,
     ),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,),
@@ -193,22 +195,40 @@ def gps_raw_int(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -
         10 if fix else 0)
 
 
+def fence_status(t: VehicleTelemetry) -> Any:
+    """FENCE_STATUS of the vehicle's fence (breached now, breaches so far, the last one's
+    type and time since boot in ms, what was done)."""
+    f = t.fence
+    assert f is not None
+    return M.MAVLink_fence_status_message(
+        1 if f.breached else 0, min(f.breach_count, _UINT16_MAX), f.breach_type,
+        scaled(f.breach_time_s, 1000.0, 0, 2**32 - 1, 0), f.mitigation)
+
+
 def sys_status(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> Any:
+    present = SENSORS_PRESENT
     enabled = (
         SENSORS_PRESENT if t.armed else SENSORS_PRESENT & ~M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     )
     health = SENSORS_PRESENT if t.healthy else SENSORS_PRESENT & ~CONTROL_SENSORS
     for name in t.failed_sensors:
         health &= ~_SENSOR_BIT[name]
-    # No geofence, hence none breached: like ArduPilot, report its health bit as good
-    # (MAVProxy announces "fence breach" otherwise).
-    health |= M.MAV_SYS_STATUS_GEOFENCE
+    # The geofence: present and enabled as the vehicle's is; healthy unless breached now
+    # (with no fence, good, as ArduPilot reports it: MAVProxy announces "fence breach"
+    # otherwise).
+    fence = t.fence
+    if fence is not None:
+        present |= M.MAV_SYS_STATUS_GEOFENCE
+        if fence.enabled:
+            enabled |= M.MAV_SYS_STATUS_GEOFENCE
+    if fence is None or not (fence.enabled and fence.breached):
+        health |= M.MAV_SYS_STATUS_GEOFENCE
     errors = c.bad_datagrams + c.datagrams_over_budget
     drop = 0
     if c.datagrams_received:
         drop = min(10000, round(10000 * errors / c.datagrams_received))
     return M.MAVLink_sys_status_message(
-        SENSORS_PRESENT,
+        present,
         enabled,
         health,
         0,
@@ -345,12 +365,20 @@ def named_value_floats(t: VehicleTelemetry, ctx: TelemetryContext) -> list[Any]:
     ]
 
 
-def autopilot_version(ctx: TelemetryContext) -> Any:
+#: What a vehicle with a geofence and rally points (mavlink_bridge.FenceVehicle) adds.
+FENCE_CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                      | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+
+
+def autopilot_version(ctx: TelemetryContext, fence: bool = False) -> Any:
+    """AUTOPILOT_VERSION: the capabilities (the fence and rally lists' with ``fence``), the
+    software version, the uid."""
     major, minor, patch = ctx.software_version
     version = (major << 24) | (minor << 16) | (patch << 8) | M.FIRMWARE_VERSION_TYPE_DEV
     zeros = [0] * 8
     return M.MAVLink_autopilot_version_message(
-        CAPABILITIES, version, 0, 0, 0, zeros, zeros, zeros, 0, 0, ctx.uid
+        CAPABILITIES | (FENCE_CAPABILITIES if fence else 0), version, 0, 0, 0, zeros, zeros,
+        zeros, 0, 0, ctx.uid
     )
 
 

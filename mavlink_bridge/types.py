@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Protocol
+from typing import Literal, Protocol
 
 #: Flight modes the bridge can report and request.  GUIDED: flying to (and
 #: loitering at) the point a ground station sent, holding its altitude/airspeed
@@ -133,6 +133,8 @@ class VehicleTelemetry:
     #: "airspeed": the pitot declared failed): unhealthy in SYS_STATUS, and GPS_RAW_INT
     #: without a fix for the GPS.
     failed_sensors: tuple[str, ...] = ()
+    #: The geofence (FENCE_STATUS, SYS_STATUS's geofence bits); None: the vehicle has none.
+    fence: FenceStatus | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_s) and self.time_s >= 0.0):
@@ -329,6 +331,59 @@ class Vehicle(Protocol):
 
     def return_to_launch(self) -> Result:
         """RTL: fly home and loiter over it."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class FenceZoneData:
+    """One geofence zone as a ground station uploaded it: a polygon's vertices
+    (``vertices_rad``: (lat, lon) pairs) or a circle (its centre as the one vertex,
+    ``radius_m``), kept inside (``inclusion``) or outside."""
+
+    kind: Literal["polygon", "circle"]
+    inclusion: bool
+    vertices_rad: tuple[tuple[float, float], ...]
+    radius_m: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class RallyPointData:
+    """One rally point as uploaded: latitude, longitude (rad), altitude (m MSL)."""
+
+    lat_rad: float
+    lon_rad: float
+    alt_msl_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class FenceStatus:
+    """The geofence as FENCE_STATUS and SYS_STATUS report it: whether it is enabled, breached
+    now, how many breaches so far, the last one's MAVLink FENCE_BREACH type and its time
+    (s of simulated time; 0: none yet), and what the vehicle did (FENCE_MITIGATE)."""
+
+    enabled: bool
+    breached: bool
+    breach_count: int = 0
+    breach_type: int = 0
+    breach_time_s: float = 0.0
+    mitigation: int = 0
+
+
+class FenceVehicle(Protocol):
+    """What a vehicle with a geofence and rally points adds to :class:`Vehicle` (optional: the
+    bridge refuses fence and rally uploads as UNSUPPORTED to a vehicle without it)."""
+
+    def load_fence(self, zones: Sequence[FenceZoneData],
+                   return_point_rad: tuple[float, float] | None) -> Result:
+        """Replace the fence's zones and return point; when refused the old ones stay."""
+        ...
+
+    def load_rally(self, points: Sequence[RallyPointData]) -> Result:
+        """Replace the rally points; when refused the old ones stay."""
+        ...
+
+    def enable_fence(self, on: bool) -> Result:
+        """Check the fence from now on, or stop (MAV_CMD_DO_FENCE_ENABLE; FENCE_ENABLE)."""
         ...
 
 

@@ -23,15 +23,23 @@ from typing import cast
 
 import autopilot
 from autopilot.core.messages import Command, Measurement
-from autopilot.core.parameters import ENVELOPE_PARAMS, NAV_PARAMS, SIM_PARAMS, Param
+from autopilot.core.parameters import (
+    ENVELOPE_PARAMS,
+    FAILSAFE_PARAMS,
+    NAV_PARAMS,
+    SIM_PARAMS,
+    Param,
+)
 from autopilot.core.paths import file_problem
 from autopilot.core.signals import clean_row
 from autopilot.flight.loop import EventLog, ExitStatus, Flight, run
+from autopilot.guidance.fence import ACTION_REPORT, FenceZone
 from autopilot.guidance.navigator import Navigator, with_params
 from autopilot.guidance.navitems import NavItem, NavKind, latlon_to_ne
 from autopilot.mission.mission import MissionError, load_mission, parse_mission
 from autopilot.output.sinks.factory import announce, check_linger, linger, viewer_sinks
 from autopilot.output.ulog import ULogWriter
+from autopilot.tick.fence import F_BREACHED, TYPE_ALT_MAX, TYPE_ALT_MIN
 from autopilot.world.envelope import FlightEnvelope
 from autopilot.world.failures import Failure, NotModelledError, ends, mission_faults
 from autopilot.world.scenario import Fault
@@ -40,10 +48,13 @@ from mavlink_bridge import (
     DEFAULT_GCS_TIMEOUT_S,
     BridgeConfig,
     FailureRequest,
+    FenceStatus,
+    FenceZoneData,
     LogFiles,
     MavlinkBridge,
     MissionItem,
     ParamInfo,
+    RallyPointData,
     Result,
     SetpointRequest,
     Severity,
@@ -68,6 +79,8 @@ STREAMER_POLL_S = 0.1
 SIGNING_ENV = "FLYWING_MAVLINK_KEY"
 
 
+#: MAVLink's FENCE_BREACH values (FENCE_STATUS.breach_type).
+_FENCE_BREACH_MINALT, _FENCE_BREACH_MAXALT, _FENCE_BREACH_BOUNDARY = 1, 2, 3
 #: SIM_* flags: the unit they fail, and how (autopilot.world.failures).
 _SIM_FLAGS = {"SIM_GPS_DISABLE": ("gps", "off"), "SIM_ARSPD_FAIL": ("airspeed", "stuck")}
 #: SIM_* effectiveness values: the surface of the [[fault]] they set.
@@ -140,6 +153,8 @@ class FlightVehicle:
         if not self.scripted and self.navigator is not None:
             nav_values = self.navigator.params.values()
             out += [ParamInfo(p.name, nav_values[p.name], False, _doc(p)) for p in NAV_PARAMS]
+        fs = self.flight.fence.values
+        out += [ParamInfo(p.name, fs[p.name], False, _doc(p)) for p in FAILSAFE_PARAMS]
         out += [ParamInfo(p.name, self._sim_value(p.name), False, _doc(p)) for p in SIM_PARAMS]
         return out
 
@@ -174,6 +189,16 @@ class FlightVehicle:
         spec = self.flight.spec
         if name in SIM_PARAMS:
             return self._set_sim(name, value)
+        if name in FAILSAFE_PARAMS:
+            if self.scripted:
+                return Result(False, "a scripted mission is flying: its failsafes are the "
+                                     "mission file's")
+            try:
+                self.flight.set_fence(self.flight.fence.with_values({name: float(value)}))
+            except ValueError as exc:
+                return Result(False, str(exc))
+            self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
+            return Result(True)
         if name in ENVELOPE_PARAMS:
             try:
                 env = self.envelope.with_value(name, float(value))
@@ -209,6 +234,61 @@ class FlightVehicle:
                               notify=False)
             return Result(False, str(exc), unsupported=isinstance(exc, NotModelledError))
         return Result(True, text)
+
+    # -- the geofence and rally points (mavlink_bridge.FenceVehicle) -------------------------
+
+    def load_fence(self, zones: Sequence[FenceZoneData],
+                   return_point_rad: tuple[float, float] | None) -> Result:
+        if self.scripted:
+            return Result(False, "a scripted mission is flying: its fence is the mission file's")
+        made: list[FenceZone] = []
+        for i, z in enumerate(zones):
+            try:
+                if z.kind == "circle":
+                    made.append(FenceZone("circle", z.inclusion,
+                                          centre_ne_m=self._ne(*z.vertices_rad[0]),
+                                          radius_m=z.radius_m))
+                else:
+                    made.append(FenceZone("polygon", z.inclusion,
+                                          tuple(self._ne(*v) for v in z.vertices_rad)))
+            except ValueError as exc:
+                return Result(False, f"zone {i}: {exc}")
+        ret = self._ne(*return_point_rad) if return_point_rad is not None else None
+        try:
+            self.flight.set_fence(self.flight.fence.with_zones(made, ret))
+        except ValueError as exc:
+            return Result(False, str(exc))
+        self.flight.event(f"fence of {len(made)} zones loaded (ground station)", notify=False)
+        return Result(True)
+
+    def load_rally(self, points: Sequence[RallyPointData]) -> Result:
+        if self.scripted:
+            return Result(False, "a scripted mission is flying: its rally points are the "
+                                 "mission file's")
+        nav = self.navigator
+        if nav is None:
+            return Result(False, "this flight has no navigator")
+        try:
+            nav.set_rally([(*self._ne(p.lat_rad, p.lon_rad), p.alt_msl_m) for p in points])
+        except ValueError as exc:
+            return Result(False, str(exc))
+        self.flight.event(f"{len(points)} rally points loaded (ground station)", notify=False)
+        return Result(True)
+
+    def enable_fence(self, on: bool) -> Result:
+        return self.set_param("FENCE_ENABLE", 1.0 if on else 0.0)
+
+    def fence_status(self) -> FenceStatus:
+        """The fence as FENCE_STATUS reports it."""
+        fl = self.flight
+        bits = fl.fence_breach_bits
+        kind = (_FENCE_BREACH_MINALT if bits & TYPE_ALT_MIN else _FENCE_BREACH_MAXALT
+                if bits & TYPE_ALT_MAX else _FENCE_BREACH_BOUNDARY if bits else 0)
+        return FenceStatus(
+            enabled=fl.fence.enabled, breached=fl.fence_vec[F_BREACHED] != 0.0,
+            breach_count=fl.fence_breach_count, breach_type=kind,
+            breach_time_s=0.0 if fl.fence_breach_count == 0 else fl.fence_breach_t_s,
+            mitigation=1 if fl.fence.action == ACTION_REPORT else 0)
 
     def set_armed(self, armed: bool) -> Result:
         if not armed:
@@ -369,7 +449,7 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
         mission_reached=reached, mission_complete=vehicle.mission_complete,
         truth=SimTruth(t.phi_rad, t.theta_rad, t.psi_rad, t.p_radps, t.q_radps, t.r_radps,
                        fx, fy, fz, t.lat_rad, t.lon_rad, t.h_m, t.vn_mps, t.ve_mps, t.vd_mps),
-        failed_sensors=failed_sensors(fl),
+        failed_sensors=failed_sensors(fl), fence=vehicle.fence_status(),
     )
 
 
