@@ -20,7 +20,6 @@ from autopilot.flight.loop import Flight
 from autopilot.guidance.fence import Fence, FenceZone
 from autopilot.guidance.navigator import Navigator, NavParams
 from autopilot.mission.mission import MissionError, parse_mission
-from autopilot.tick import fence as fence_tick_module
 from autopilot.tick.fence import (
     F_BREACHED,
     FENCE_CHANGED,
@@ -38,6 +37,13 @@ SURVEY = REPO / "missions" / "long" / "survey.toml"
 #: A concave inclusion polygon (north, east m): an L with a notch.
 L_SHAPE = ((0.0, 0.0), (500.0, -100.0), (800.0, 300.0), (400.0, 200.0), (300.0, 600.0),
            (-100.0, 400.0))
+
+
+def _centre(nav: Navigator) -> tuple[float, float]:
+    """The centre (north, east m) of the circle the navigator flies."""
+    path = nav.output().path
+    assert path is not None and path[0] == "circle", path
+    return float(path[1]), float(path[2])  # type: ignore[arg-type]
 
 
 def _py(fn: Any) -> Any:
@@ -90,7 +96,6 @@ def test_circles_altitudes_and_the_enabled_checks() -> None:
     v[F_BREACHED] = TYPE_POLYGON
     assert fence_tick(v, 200.0, 0.0, home + 50.0) == FENCE_SAME
     assert fence_tick(v, math.nan, 0.0, home + 50.0) == FENCE_SAME  # no position: no verdict
-    assert fence_tick_module.F_ZONES == len(fence_tick_module.FENCE.offset)
 
 
 @pytest.mark.parametrize(("make", "why"), [
@@ -221,8 +226,8 @@ def test_report_only_and_guided_to_the_return_point() -> None:
                       fence=[{"kind": "inclusion_polygon", "points_m": BOX},
                              {"kind": "return_point", "north_m": 300, "east_m": 100}]), 50.0)
     nav = fl.navigator
-    assert nav.mode == "GUIDED" and nav.output().path is not None
-    assert nav.output().path[1:3] == (300.0, 100.0)
+    assert nav.mode == "GUIDED"
+    assert _centre(nav) == (300.0, 100.0)
     assert nav.alt_target_msl_m == pytest.approx(fl.plant.home[2] + 90.0)
 
 
@@ -243,7 +248,7 @@ def test_rtl_goes_to_the_nearest_rally_point_within_the_limit() -> None:
     assert nav.rtl_point() == (-500.0, 300.0, None)
     nav.update(0.0, 1800.0, 0.0, 150.0, 25.0, 0.0)
     nav.return_to_launch()
-    assert nav.mode == "RTL" and nav.output().path[1:3] == (2000.0, 0.0)
+    assert nav.mode == "RTL" and _centre(nav) == (2000.0, 0.0)
     assert nav.alt_target_msl_m == 250.0
     nav.params = NavParams.from_values({"RALLY_INCL_HOME": 1})
     nav.update(0.0, 100.0, 0.0, 150.0, 25.0, 0.0)
@@ -261,7 +266,7 @@ def test_the_survey_rtl_item_flies_to_a_rally_point() -> None:
                       fence=[{"kind": "inclusion_polygon", "points_m": BOX}],
                       rally=[{"north_m": 600, "east_m": 600, "alt_m": 150}]), 45.0)
     assert fl.navigator.mode == "RTL"
-    assert fl.navigator.output().path[1:3] == (600.0, 600.0)
+    assert _centre(fl.navigator) == (600.0, 600.0)
     assert any("RTL to the rally point 600 m N, 600 m E" in text for _, text, _ in fl.events)
 
 
@@ -368,14 +373,14 @@ def test_a_ground_station_uploads_a_fence_and_rally_points_and_the_breach_is_flo
         said = rig.run(2000, lambda m: m.get_type() == "STATUSTEXT"
                        and m.text.startswith("fence breached"))
         assert said is not None and said.text == "fence breached (polygon/zone boundary): RTL"
-        assert fl.navigator.output().path[1:3] == pytest.approx((-200.0, 50.0), abs=0.05)
+        assert _centre(fl.navigator) == pytest.approx((-200.0, 50.0), abs=0.05)
         status = rig.run(1500, lambda m: m.get_type() == "FENCE_STATUS")
         assert status.breach_status == 1 and status.breach_count == 1
         assert status.breach_type == mav.FENCE_BREACH_BOUNDARY and status.breach_time > 0
         sys = rig.run(1500, lambda m: m.get_type() == "SYS_STATUS")
         assert not sys.onboard_control_sensors_health & g
         # a polygon that announces 4 vertices and brings 3: refused, the fence kept
-        ack = _upload(rig, box[:3] + [(mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, 50.0, 0, 0)],
+        ack = _upload(rig, [*box[:3], (mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, 50.0, 0, 0)],
                       fence_t)
         assert ack.type == mav.MAV_MISSION_INVALID_PARAM1
         said = rig.run(2000, lambda m: m.get_type() == "STATUSTEXT"

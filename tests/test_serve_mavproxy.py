@@ -229,3 +229,63 @@ def test_mavproxy_lists_and_downloads_the_served_log(tmp_path: Path) -> None:
     # the flight's log grew while it was fetched: MAVProxy has a prefix of it, from the start
     assert len(got) > 1000 and got == flight[:len(got)]
     assert got.startswith(b"ULog")
+
+
+def test_mavproxy_fence_load_enable_and_the_breach_is_rtl(tmp_path: Path) -> None:
+    """MAVProxy's ``fence load`` of a fence file in its own format (the return point, then the
+    polygon, closed), ``param set FENCE_ENABLE 1`` (MAVProxy then says "fence enabled" from
+    SYS_STATUS), and a ``guided`` go-to outside the fence: MAVProxy reports the breach, the
+    vehicle turns to RTL and says why."""
+    from autopilot.world.plant import InitialState
+
+    ic = InitialState()
+    lat0, lon0 = math.degrees(ic.lat_rad), math.degrees(ic.lon_rad)
+
+    def at(n: float, e: float) -> tuple[float, float]:
+        return (lat0 + math.degrees(n / 6_371_000.0),
+                lon0 + math.degrees(e / (6_371_000.0 * math.cos(math.radians(lat0)))))
+
+    box = [at(n, e) for n, e in ((-1000, -1000), (1000, -1000), (1000, 1000), (-1000, 1000))]
+    fence = tmp_path / "fence.txt"
+    fence.write_text("\n".join(f"{la:.7f} {lo:.7f}" for la, lo in [at(0, 200), *box, box[0]])
+                     + "\n")
+    port = free_udp_port()
+    tlog = tmp_path / "serve.tlog"
+    env, proxy, console = _mavproxy(tmp_path, port)
+    server = None
+    try:
+        console.expect(r"Waiting for heartbeat", timeout_s=30.0)
+        server = subprocess.Popen(
+            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
+             f"udpout:127.0.0.1:{port}", "--speed", str(SPEED), "--duration", "400",
+             "--fs-timeout", str(5 * SPEED), "--tlog", str(tlog)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
+        )
+        console.expect(r"Detected vehicle 1:1", timeout_s=30.0)
+        console.send("mode loiter")  # (inside the fence-to-be while MAVProxy gets ready)
+        console.expect(r"Received \d+ parameters", timeout_s=60.0)
+        console.send(f"fence load {fence}")
+        console.expect(r"Loaded 5 fence items", timeout_s=20.0)
+        console.expect(r"fence of 5 items accepted", timeout_s=20.0)
+        console.send("param set FENCE_ENABLE 1")
+        console.expect(r"fence enabled", timeout_s=20.0)
+        la, lo = at(2500, 0)
+        console.send(f"guided {la:.7f} {lo:.7f} 100")
+        console.expect(r"fence breach", timeout_s=120.0)
+        console.expect(r"Mode RTL", timeout_s=20.0)
+    finally:
+        out = _stop(proxy, server)
+    assert server.returncode == 0, out
+    log = mavutil.mavlink_connection(str(tlog), dialect="common")
+    acks, texts, statuses = [], [], []
+    while (m := log.recv_match()) is not None:
+        kind = m.get_type()
+        if kind == "MISSION_ACK" and m.get_srcSystem() == 1:
+            acks.append((m.mission_type, m.type))
+        elif kind == "STATUSTEXT" and m.get_srcSystem() == 1:
+            texts.append(m.text)
+        elif kind == "FENCE_STATUS":
+            statuses.append((m.breach_status, m.breach_count, m.breach_type))
+    assert (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_ACCEPTED) in acks, acks
+    assert "fence breached (polygon/zone boundary): RTL" in texts, texts
+    assert statuses[0] == (0, 0, 0) and (1, 1, M.FENCE_BREACH_BOUNDARY) in statuses, statuses
