@@ -58,6 +58,7 @@ from mavlink_bridge.types import (
     Severity,
     Vehicle,
     VehicleTelemetry,
+    change_speed_fields,
 )
 
 M = mavlink
@@ -218,21 +219,10 @@ def convert(it: Item, t: VehicleTelemetry) -> MissionItem | Refusal:
     if c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
         return MissionItem("rtl")
     if c == M.MAV_CMD_DO_CHANGE_SPEED:
-        kind, speed, throttle = it.params[0], it.params[1], it.params[2]
-        if kind not in (0.0, 1.0):
-            return Refusal(M.MAV_MISSION_INVALID_PARAM1,
-                           f"speed type {kind:g} refused: a mission item sets the airspeed "
-                           "(speed type 0) or the ground speed (1)")
-        what = "airspeed" if kind == 0.0 else "ground speed"
-        if not (math.isfinite(speed) and speed > 0.0):
-            return Refusal(M.MAV_MISSION_INVALID_PARAM2,
-                           f"{what} (param2) {speed} must be a number > 0")
-        if math.isfinite(throttle) and throttle > 0.0:
-            return Refusal(M.MAV_MISSION_INVALID_PARAM3,
-                           "throttle (param3) refused: the controller owns the throttle")
-        if kind == 1.0:
-            return MissionItem("change_speed", ground_speed_mps=speed)
-        return MissionItem("change_speed", speed_mps=speed)
+        fields = change_speed_fields(*it.params[:3])
+        if isinstance(fields, tuple):
+            return Refusal(FIELD_CODES[fields[0]], fields[1])
+        return MissionItem("change_speed", **fields)
     # DO_JUMP: param1 the target seq, param2 the repeat count (-1 forever)
     target, repeat = it.params[0], it.params[1]
     if not (math.isfinite(target) and target >= 0 and target == round(target)):

@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 #: Flight modes the bridge can report and request.  GUIDED: flying to (and
 #: loitering at) the point a ground station sent, holding its altitude/airspeed
@@ -254,12 +254,62 @@ class MissionItem:
     ground_speed_mps: float | None = None
     jump_to: int = -1
     repeat: int = 0
+    #: change_speed back to the vehicle's default: "airspeed" (its cruise) or "ground_speed"
+    #: (no minimum ground speed); "": none (MAV_CMD_DO_CHANGE_SPEED's speed −2).
+    reset: str = ""
+    #: What a change_speed asks that the vehicle does not fly (a climb or descent speed, a
+    #: throttle), in words: announced when the item is reached, the rest flown.
+    unflown: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in MISSION_KINDS:
             raise ValueError(f"mission item kind must be one of {MISSION_KINDS}, got {self.kind!r}")
         if (self.lat_rad is None) != (self.lon_rad is None):
             raise ValueError("lat_rad and lon_rad go together: give both or neither")
+
+
+#: DO_CHANGE_SPEED's speed types (param1).
+SPEED_TYPES = {0.0: "airspeed", 1.0: "ground speed", 2.0: "climb speed", 3.0: "descent speed"}
+
+
+def change_speed_fields(kind: float, speed: float,
+                        throttle: float) -> dict[str, Any] | tuple[str, str]:
+    """MissionItem fields of a DO_CHANGE_SPEED, or (the parameter, why) it is refused.
+
+    param1 the speed type (0 airspeed, 1 ground speed, 2 climb, 3 descent), param2 the speed
+    (m/s; −1 no change, −2 the default), param3 the throttle (%; −1, −2 or 0 no change).
+    Every item a ground tool builds is accepted, as ArduPlane takes them: an airspeed or a
+    minimum ground speed is flown, the default restored; what is not flown here — a climb or
+    descent speed, a throttle — is named in ``unflown`` and announced when the item is
+    reached.  Refused: a speed type, speed or throttle that MAVLink does not define."""
+    if kind not in SPEED_TYPES:
+        return "param1", f"speed type (param1) {kind:g} is not 0, 1, 2 or 3"
+    if not (math.isnan(speed) or speed > 0.0 or speed in (-1.0, -2.0)):
+        return "param2", (f"{SPEED_TYPES[kind]} (param2) {speed:g} must be > 0, -1 (no "
+                          "change) or -2 (the default)")
+    if not (math.isnan(throttle) or -2.0 <= throttle <= 100.0):
+        return "param3", f"throttle (param3) {throttle:g} must be in [0, 100] %, -1 or -2"
+    what = SPEED_TYPES[kind]
+    flown = kind in (0.0, 1.0)
+    out: dict[str, Any] = {}
+    unflown: list[str] = []
+    if speed > 0.0:
+        if flown:
+            out["speed_mps" if kind == 0.0 else "ground_speed_mps"] = speed
+        else:
+            unflown.append(f"{what} {speed:g} m/s")
+    elif speed == -2.0:
+        if flown:
+            out["reset"] = "airspeed" if kind == 0.0 else "ground_speed"
+        else:
+            unflown.append(f"{what} reset")
+    if throttle > 0.0:
+        unflown.append(f"throttle {throttle:g} %")
+    if not out and not unflown:
+        unflown.append(f"no change ({what} {speed:g})")
+    if unflown:
+        out["unflown"] = ", ".join(unflown)
+    return out
 
 
 @dataclass(frozen=True, slots=True)

@@ -216,10 +216,14 @@ BAD = [
                  id="waypoint-without-position"),
     pytest.param([_wp(), _wp(cmd=M.MAV_CMD_DO_JUMP, p1=7, p2=1)], M.MAV_MISSION_INVALID_PARAM1,
                  "jump to 7 is a missing item", id="jump-to-missing"),
-    pytest.param([_wp(cmd=M.MAV_CMD_DO_CHANGE_SPEED, p1=2, p2=3)], M.MAV_MISSION_INVALID_PARAM1,
-                 "speed type 2", id="climb-speed-item"),
+    pytest.param([_wp(cmd=M.MAV_CMD_DO_CHANGE_SPEED, p1=7, p2=3)], M.MAV_MISSION_INVALID_PARAM1,
+                 "speed type (param1) 7 is not 0, 1, 2 or 3", id="unknown-speed-type"),
     pytest.param([_wp(cmd=M.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=-3)], M.MAV_MISSION_INVALID_PARAM2,
-                 "ground speed (param2) -3.0 must be a number > 0", id="negative-ground-speed"),
+                 "ground speed (param2) -3 must be > 0, -1 (no change) or -2 (the default)",
+                 id="negative-ground-speed"),
+    pytest.param([_wp(cmd=M.MAV_CMD_DO_CHANGE_SPEED, p1=0, p2=25, p3=250)],
+                 M.MAV_MISSION_INVALID_PARAM3, "throttle (param3) 250 must be in [0, 100] %",
+                 id="throttle-beyond-100"),
     pytest.param([_wp(z=5000.0)], M.MAV_MISSION_INVALID_PARAM7, "item 0: altitude 5488.0 m",
                  id="alt-outside-envelope"),
     pytest.param([_wp(cmd=M.MAV_CMD_NAV_LOITER_TURNS, p1=0)], M.MAV_MISSION_INVALID_PARAM1,
@@ -242,6 +246,29 @@ def test_a_ground_speed_item_goes_to_the_vehicle_as_one_and_downloads_back(rig: 
     got = rig.download()
     assert (got[0].command, got[0].param1, got[0].param2) == (M.MAV_CMD_DO_CHANGE_SPEED, 1.0,
                                                               22.0)
+
+
+def test_every_speed_type_a_ground_tool_sends_is_accepted_and_what_is_not_flown_named(
+        rig: Rig) -> None:
+    """DO_CHANGE_SPEED as QGroundControl, MAVProxy and MAVSDK build it — a climb or descent
+    speed (types 2, 3), a throttle, a speed of -1 (no change) or -2 (the default) — is
+    accepted with the rest of the mission: the vehicle gets the part it flies, and the part
+    it does not is named (announced when the item is reached)."""
+    cs = M.MAV_CMD_DO_CHANGE_SPEED
+    items = [(M.MAV_FRAME_MISSION, cs, 2, 3.0, -1, 0, 0, 0, 0),
+             (M.MAV_FRAME_MISSION, cs, 0, 26.0, 60, 0, 0, 0, 0),
+             (M.MAV_FRAME_MISSION, cs, 0, -2.0, -1, 0, 0, 0, 0),
+             (M.MAV_FRAME_MISSION, cs, 1, -2.0, -1, 0, 0, 0, 0),
+             (M.MAV_FRAME_MISSION, cs, 3, -1.0, -1, 0, 0, 0, 0),
+             (REL, M.MAV_CMD_NAV_WAYPOINT, 0, 40.0, 0, 0, LAT0 + D_LAT, LON0, 120.0)]
+    assert rig.upload(items).type == M.MAV_MISSION_ACCEPTED
+    got = [(it.speed_mps, it.ground_speed_mps, it.reset, it.unflown)
+           for it in rig.vehicle.mission[:5]]
+    assert got == [(None, None, "", "climb speed 3 m/s"),
+                   (26.0, None, "", "throttle 60 %"),
+                   (None, None, "airspeed", ""),
+                   (None, None, "ground_speed", ""),
+                   (None, None, "", "no change (descent speed -1)")]
 
 
 @pytest.mark.parametrize(("items", "code", "text"), BAD)

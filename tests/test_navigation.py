@@ -591,10 +591,39 @@ def test_a_ground_speed_item_sets_a_minimum_ground_speed_and_keeps_the_airspeed(
     assert nav.speed_target_mps == 27.0 and nav.min_ground_speed_mps == 20.0
     texts = [e.text for e in nav.pop_events() if e.kind == "text"]
     assert any(t.startswith("item 1: minimum ground speed 20.0 m/s") for t in texts), texts
-    for bad in ({}, {"speed_mps": 25.0, "ground_speed_mps": 20.0}):
-        with pytest.raises(ValueError, match="one of the two"):
+    with pytest.raises(ValueError, match="needs its airspeed"):
+        NavItem("change_speed")
+    for bad in ({"speed_mps": 25.0, "ground_speed_mps": 20.0},
+                {"speed_mps": 25.0, "reset": "airspeed"}):
+        with pytest.raises(ValueError, match="one of the three"):
             NavItem("change_speed", **bad)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="ground_speed_mps must be > 0"):
         NavItem("change_speed", ground_speed_mps=0.0)
     with pytest.raises(ValueError, match="has no speed"):
         NavItem("waypoint", 100.0, 0.0, ground_speed_mps=20.0)
+
+
+def test_a_speed_reset_and_what_a_speed_item_does_not_fly() -> None:
+    """A change_speed with a part this vehicle does not fly (a climb speed, a throttle) flies
+    the rest and says what it did not; a reset returns the airspeed to the cruise (the
+    flight's airspeed at its start) and ends a minimum ground speed."""
+    wp = NavItem("waypoint", 2000.0, 0.0)
+    nav = Navigator(0.0)
+    nav.cruise_airspeed_mps = 24.0
+    nav.load_mission([NavItem("change_speed", speed_mps=28.0, unflown="throttle 60 %"),
+                      NavItem("change_speed", ground_speed_mps=20.0),
+                      NavItem("change_speed", unflown="climb speed 3 m/s"),
+                      NavItem("change_speed", reset="ground_speed"),
+                      NavItem("change_speed", reset="airspeed"), wp])
+    nav.start_mission()
+    assert nav.speed_target_mps == 24.0 and nav.min_ground_speed_mps is None
+    texts = [e.text for e in nav.pop_events() if e.kind == "text"]
+    assert texts == [
+        "item 0: throttle 60 % not flown (the autopilot sets its climb and throttle)",
+        "item 1: minimum ground speed 20.0 m/s (the airspeed rises within the envelope to "
+        "hold it against a headwind)",
+        "item 2: climb speed 3 m/s not flown (the autopilot sets its climb and throttle)",
+        "item 3: no minimum ground speed from now on",
+        "item 4: airspeed back to the cruise, 24.0 m/s"], texts
+    with pytest.raises(ValueError, match="no speed reset"):
+        NavItem("waypoint", 100.0, 0.0, unflown="x")

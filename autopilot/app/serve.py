@@ -19,7 +19,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import cast
+from typing import Literal, cast
 
 import autopilot
 from autopilot.core.messages import Command, Measurement
@@ -337,7 +337,9 @@ class FlightVehicle:
                        pass_by_m=it.pass_by_m, radius_m=it.radius_m, turns=it.turns,
                        time_s=it.time_s, speed_mps=it.speed_mps,
                        ground_speed_mps=it.ground_speed_mps, jump_to=it.jump_to,
-                       repeat=it.repeat)
+                       repeat=it.repeat,
+                       reset=cast(Literal["", "airspeed", "ground_speed"], it.reset),
+                       unflown=it.unflown)
 
     def load_mission(self, items: Sequence[MissionItem]) -> Result:
         if self.scripted:

@@ -230,6 +230,7 @@ class Flight:
         m0 = self.sim.state
         self.reference = ReferenceSource(mission.reference_spec(), m0.h_m, m0.v_mps)
         self.ref = self.reference.sample(0.0, 0.0)
+        self.navigator.cruise_airspeed_mps = self.ref.v_mps
         after_s = float(mission.expect_for(controller).get("after_s", mission.score_from_s))
         self.metrics = OnlineMetrics(
             [mission.score_from_s, after_s, *(te for te, _ in mission.events())],
@@ -615,10 +616,11 @@ class Flight:
         headwind plus that speed, within the envelope's airspeed limit)."""
         nav = self.navigator
         v = nav.speed_target_mps
-        if nav.min_ground_speed_mps is not None and self._gs_floor is not None:
+        if self._gs_floor is not None:
             base = v if v is not None else self._gs_base
             assert base is not None  # (set with the first floor)
-            v = min(max(base, self._gs_floor), nav.envelope.airspeed_max_mps)
+            v = (min(max(base, self._gs_floor), nav.envelope.airspeed_max_mps)
+                 if nav.min_ground_speed_mps is not None else base)  # (None: a reset)
         return nav.alt_target_msl_m, v
 
     def _push_nav_targets(self) -> None:

@@ -173,6 +173,9 @@ class Navigator:
         #: (ArduPlane's MIN_GNDSPD; None: none): the flight raises the airspeed target,
         #: within the envelope, to hold it against a headwind (Flight._nav_targets).
         self.min_ground_speed_mps: float | None = None
+        #: The airspeed a change_speed's reset returns to (m/s; the flight's cruise: its
+        #: airspeed at the start; None: unknown, the reset keeps the target).
+        self.cruise_airspeed_mps: float | None = None
         #: (seq, t_s, distance to the point when reached (m), how) of every waypoint reached.
         self.reached_log: list[tuple[int, float, float, str]] = []
         self._events: list[NavEvent] = []
@@ -588,13 +591,24 @@ class Navigator:
         """A change_speed item: its airspeed target, or (a ground speed) the minimum ground
         speed from now on, as ArduPlane takes a mission's ground speed: the airspeed target
         is kept, and raised when the ground speed would fall below it."""
+        if it.unflown:
+            self._text(f"item {seq}: {it.unflown} not flown (the autopilot sets its climb and "
+                       "throttle)")
         g = it.ground_speed_mps
-        if g is None:
+        if it.reset == "airspeed":
+            if self.cruise_airspeed_mps is not None:
+                self.speed_target_mps = self.cruise_airspeed_mps
+                self._text(f"item {seq}: airspeed back to the cruise, "
+                           f"{self.cruise_airspeed_mps:.1f} m/s")
+        elif it.reset == "ground_speed":
+            self.min_ground_speed_mps = None
+            self._text(f"item {seq}: no minimum ground speed from now on")
+        elif g is not None:
+            self.min_ground_speed_mps = g
+            self._text(f"item {seq}: minimum ground speed {g:.1f} m/s (the airspeed rises "
+                       "within the envelope to hold it against a headwind)")
+        elif it.speed_mps is not None:
             self.speed_target_mps = it.speed_mps
-            return
-        self.min_ground_speed_mps = g
-        self._text(f"item {seq}: minimum ground speed {g:.1f} m/s (the airspeed rises within "
-                   "the envelope to hold it against a headwind)")
 
     def _text(self, text: str) -> None:
         self._emit(NavEvent("text", text=text))

@@ -51,8 +51,12 @@ class NavItem:
     radius_m: loiter radius (0: the WP_LOITER_RAD parameter), > 0 clockwise, < 0
     counter-clockwise (MAVLink's convention);
     turns: loiter_turns' number of full circles; time_s: loiter_time's time on the circle;
-    speed_mps: change_speed's airspeed target, or ground_speed_mps: its ground speed (turned
-    into an airspeed target when the item is reached, :attr:`Navigator.airspeed_for_ground`);
+    speed_mps: change_speed's airspeed target, or ground_speed_mps: its minimum ground speed
+    from now on (the airspeed raised against a headwind, ArduPlane's meaning), or neither;
+    reset: change_speed back to the default ("airspeed": the flight's cruise airspeed;
+    "ground_speed": no minimum ground speed; "": no reset); unflown: what a change_speed
+    item asks that this vehicle does not fly (a climb or descent speed, a throttle), in
+    words, announced when it is reached (the rest of the item is flown);
     jump_to, repeat: jump to item ``jump_to``
     ``repeat`` more times (-1: forever).
     """
@@ -70,6 +74,8 @@ class NavItem:
     ground_speed_mps: float | None = None
     jump_to: int = -1
     repeat: int = 0
+    reset: Literal["", "airspeed", "ground_speed"] = ""
+    unflown: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in NAV_KINDS:
@@ -104,10 +110,20 @@ class NavItem:
         if self.kind == "loiter_time" and not 0.0 < self.time_s <= MAX_TIME_S:
             raise ValueError(f"a loiter_time item needs time_s in (0, {MAX_TIME_S:g}] s, got "
                              f"{self.time_s!r}")
-        if self.kind == "change_speed" and (self.speed_mps is None) == (
-                self.ground_speed_mps is None):
-            raise ValueError("a change_speed item needs its airspeed (speed_mps) or its ground "
-                             "speed (ground_speed_mps), one of the two")
+        if self.kind == "change_speed":
+            sets = (self.speed_mps is not None) + (self.ground_speed_mps is not None) + (
+                self.reset != "")
+            if sets > 1:
+                raise ValueError("a change_speed item sets its airspeed (speed_mps), its ground "
+                                 "speed (ground_speed_mps) or a reset, one of the three")
+            if sets == 0 and not self.unflown:
+                raise ValueError("a change_speed item needs its airspeed (speed_mps), its "
+                                 "ground speed (ground_speed_mps) or a reset")
+        if self.reset not in ("", "airspeed", "ground_speed"):
+            raise ValueError(f"reset must be '', 'airspeed' or 'ground_speed', got "
+                             f"{self.reset!r}")
+        if (self.reset or self.unflown) and self.kind != "change_speed":
+            raise ValueError(f"a {self.kind} item has no speed reset or unflown part")
         if (self.speed_mps is not None or self.ground_speed_mps is not None) \
                 and self.kind != "change_speed":
             raise ValueError(f"a {self.kind} item has no speed (use a change_speed item)")

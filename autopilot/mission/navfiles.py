@@ -37,6 +37,7 @@ from typing import Any
 
 from autopilot.guidance.navigator import NAV_MAX_ITEMS
 from autopilot.guidance.navitems import NAV_KINDS, NavItem, latlon_to_ne
+from mavlink_bridge.types import change_speed_fields
 
 #: MAV_CMD numbers of the items the navigator flies.
 MAV_CMDS: dict[int, str] = {16: "waypoint", 17: "loiter_unlim", 18: "loiter_turns",
@@ -82,13 +83,12 @@ def item_from_mavlink(where: str, command: int, frame: int, params: Sequence[Any
         if kind == "jump":
             return _make(where, kind="jump", jump_to=int(_num(f"{where} p1", p1)),
                          repeat=int(_num(f"{where} p2", p2)))
-        if not math.isnan(p1) and p1 not in (0.0, 1.0):
-            raise NavFileError(f"{where}: DO_CHANGE_SPEED speed type {p1:g} is not supported "
-                               "(0 airspeed, 1 ground speed)")
-        speed = _num(f"{where} p2 (speed)", p2)
-        if p1 == 1.0:  # a minimum ground speed, as ArduPlane takes it
-            return _make(where, kind="change_speed", ground_speed_mps=speed)
-        return _make(where, kind="change_speed", speed_mps=speed)
+        # (as the MAVLink bridge takes it from a ground station: every speed type accepted,
+        # what is not flown named; a missing speed type is an airspeed)
+        fields = change_speed_fields(0.0 if math.isnan(p1) else p1, p2, p3)
+        if isinstance(fields, tuple):
+            raise NavFileError(f"{where}: DO_CHANGE_SPEED {fields[1]}")
+        return _make(where, kind="change_speed", **fields)
     if kind == "rtl":
         return _make(where, kind="rtl")
     ref = FRAMES.get(frame)
