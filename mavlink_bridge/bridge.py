@@ -656,6 +656,8 @@ class MavlinkBridge:
             return [self._mission_current(t)]
         if msg_id == M.MAVLINK_MSG_ID_SIM_STATE:
             return [] if t.truth is None else [tm.sim_state(t.truth)]
+        if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
+            return [] if t.position_accuracy_m is None else [tm.estimator_status(t)]
         if msg_id == M.MAVLINK_MSG_ID_FENCE_STATUS:
             return [] if t.fence is None or not t.fence.enabled else [tm.fence_status(t)]
         return [tm.ENCODERS[msg_id](t, self._ctx, self._counters)]

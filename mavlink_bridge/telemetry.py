@@ -38,6 +38,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,  # built by the bridge (it knows the seq numbering)
     M.MAVLINK_MSG_ID_SIM_STATE: 10.0,  # when the vehicle gives its truth (VehicleTelemetry.truth)
     M.MAVLINK_MSG_ID_FENCE_STATUS: 1.0,  # while the vehicle's fence is enabled
+    M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,  # when the vehicle knows its position's accuracy
 }
 
 # REQUEST_DATA_STREAM groups (MAV_DATA_STREAM), following ArduPilot's grouping.
@@ -58,6 +59,7 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         M.MAVLINK_MSG_ID_SYSTEM_TIME,
         M.MAVLINK_MSG_ID_HOME_POSITION,
         M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
+        M.MAVLINK_MSG_ID_ESTIMATOR_STATUS,
     ),
 }
 DATA_STREAM_GROUPS[M.MAV_DATA_STREAM_ALL] = tuple(
@@ -180,10 +182,30 @@ _SENSOR_BIT = {"gps": M.MAV_SYS_STATUS_SENSOR_GPS,
                "gyro": M.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": M.MAV_SYS_STATUS_SENSOR_3D_ACCEL}
 
 
+#: ESTIMATOR_STATUS flags of an estimate with everything (attitude, velocities, positions).
+_ESTIMATOR_ALL = (M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_VELOCITY_VERT
+                  | M.ESTIMATOR_POS_HORIZ_REL | M.ESTIMATOR_POS_HORIZ_ABS
+                  | M.ESTIMATOR_POS_VERT_ABS | M.ESTIMATOR_PRED_POS_HORIZ_REL
+                  | M.ESTIMATOR_PRED_POS_HORIZ_ABS)
+
+
+def estimator_status(t: VehicleTelemetry) -> Any:
+    """ESTIMATOR_STATUS: the horizontal position's accuracy (1 σ, m), and the flags of what
+    is estimated — while dead-reckoning, no absolute horizontal position (POS_HORIZ_ABS
+    cleared: the predicted one is kept).  The innovation ratios are not computed (0)."""
+    flags = _ESTIMATOR_ALL & ~M.ESTIMATOR_POS_HORIZ_ABS if t.dead_reckoning else _ESTIMATOR_ALL
+    acc = t.position_accuracy_m
+    return M.MAVLink_estimator_status_message(
+        _usec(t), flags, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0 if acc is None else acc, 0.0)
+
+
 def gps_raw_int(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> Any:
-    """GPS_RAW_INT: a 3D fix at the vehicle's position and ground velocity, or none (fix type
-    NO_FIX, no satellites) when the GPS has failed; accuracies unknown."""
+    """GPS_RAW_INT: a 3D fix at the vehicle's position and ground velocity, with the
+    receiver's horizontal accuracy (h_acc, when known), or none (fix type NO_FIX, no
+    satellites) when the GPS has failed."""
     fix = "gps" not in t.failed_sensors
+    h_acc = (scaled(t.gps_accuracy_m, 1000.0, 0, 2**32 - 1, 0)
+             if fix and t.gps_accuracy_m is not None else 0)
     cog = math.degrees(math.atan2(t.ve_mps, t.vn_mps)) % 360.0
     return M.MAVLink_gps_raw_int_message(
         _usec(t), M.GPS_FIX_TYPE_3D_FIX if fix else M.GPS_FIX_TYPE_NO_FIX,
@@ -192,7 +214,7 @@ def gps_raw_int(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -
         scaled(t.alt_msl_m, 1000.0, *_I32, 0) if fix else 0, _UINT16_MAX, _UINT16_MAX,
         scaled(t.groundspeed_mps, 100.0, 0, _UINT16_MAX - 1, _UINT16_MAX) if fix
         else _UINT16_MAX, scaled(cog, 100.0, 0, 35999, _UINT16_MAX) if fix else _UINT16_MAX,
-        10 if fix else 0)
+        10 if fix else 0, 0, h_acc)
 
 
 def fence_status(t: VehicleTelemetry) -> Any:

@@ -135,6 +135,12 @@ class VehicleTelemetry:
     failed_sensors: tuple[str, ...] = ()
     #: The geofence (FENCE_STATUS, SYS_STATUS's geofence bits); None: the vehicle has none.
     fence: FenceStatus | None = None
+    #: The estimate's horizontal position uncertainty, 1 σ per axis (m; ESTIMATOR_STATUS),
+    #: and the GPS receiver's (GPS_RAW_INT h_acc); None: unknown (ideal sensors: exact).
+    position_accuracy_m: float | None = None
+    gps_accuracy_m: float | None = None
+    #: The position is dead-reckoned (no GPS fix): ESTIMATOR_STATUS without POS_HORIZ_ABS.
+    dead_reckoning: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_s) and self.time_s >= 0.0):

@@ -336,6 +336,53 @@ def test_a_failed_sensor_is_unhealthy_in_sys_status_and_the_gps_loses_its_fix() 
         rig.close()
 
 
+def test_the_position_uncertainty_grows_on_the_link_while_dead_reckoning() -> None:
+    """ESTIMATOR_STATUS streams the estimate's horizontal accuracy: the GPS's stationary error
+    (its Gauss–Markov drift's σ, per axis) with a fix, the GPS's and the reckoning's (1 m/s)
+    together once SIM_GPS_DISABLE is 1 — POS_HORIZ_ABS cleared meanwhile — and the GPS's
+    again when it is back; GPS_RAW_INT's h_acc is the receiver's while it has a fix."""
+    from test_serve import Rig
+
+    from autopilot.world.sensors.presets import SensorSpec
+
+    spec = SensorSpec()
+    gps_sigma = spec.gps_sigma_ne_m / math.sqrt(1.0 - math.exp(-2.0 / spec.gps_gm_tau_s))
+    absolute = mavlink.ESTIMATOR_POS_HORIZ_ABS
+
+    def status(rig: Any) -> Any:
+        m = rig.run(2000, lambda m: m.get_type() == "ESTIMATOR_STATUS")
+        assert m is not None, "no ESTIMATOR_STATUS within 2 s"
+        return m
+
+    rig = Rig(SENSORS)
+    try:
+        rig.run(1500)
+        first = status(rig)
+        assert first.pos_horiz_accuracy == pytest.approx(gps_sigma, rel=1e-6)
+        assert first.flags & absolute
+        assert rig.last["GPS_RAW_INT"].h_acc == round(gps_sigma * 1000.0)
+        rig.gcs.mav.param_set_send(1, 1, b"SIM_GPS_DISABLE", 1.0,
+                                   mavlink.MAV_PARAM_TYPE_REAL32)
+        rig.run(10_000)
+        fl = rig.srv.flight
+        assert fl.estimator is not None and fl.estimator.dead_reckoning
+        reckoned_s = fl.estimator.position_sigma_m  # (1 m/s: the seconds reckoned)
+        later = status(rig)
+        assert not later.flags & absolute
+        assert 9.0 < reckoned_s < 10.5
+        assert later.pos_horiz_accuracy > math.hypot(gps_sigma, reckoned_s)
+        assert later.pos_horiz_accuracy < math.hypot(gps_sigma, reckoned_s + 2.1)
+        assert rig.last["GPS_RAW_INT"].h_acc == 0  # (no fix: nothing the receiver knows)
+        rig.gcs.mav.param_set_send(1, 1, b"SIM_GPS_DISABLE", 0.0,
+                                   mavlink.MAV_PARAM_TYPE_REAL32)
+        rig.run(2000)
+        back = status(rig)
+        assert back.flags & absolute
+        assert back.pos_horiz_accuracy == pytest.approx(gps_sigma, rel=1e-6)
+    finally:
+        rig.close()
+
+
 def test_gps_off_for_a_minute_on_a_survey_leg_is_dead_reckoned() -> None:
     """The survey (5 m/s crosswind, turbulence, realistic sensors) with the GPS off for 60 s
     from 75 s, on its third leg (south along east = 200 m): the estimator dead-reckons on

@@ -437,6 +437,7 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
         named = {s.mavlink: (v if math.isfinite(v) else 0.0)
                  for s, v in zip(fl.spec.signals, values, strict=True) if s.mavlink}
     healthy = d is None or not (d.guard_active or d.bad_measurement)
+    est = fl.estimator
     return VehicleTelemetry(
         time_s=fl.t_s, lat_rad=m.lat_rad, lon_rad=m.lon_rad, alt_msl_m=m.h_m,
         home_lat_rad=lat0, home_lon_rad=lon0, home_alt_msl_m=h_home,
@@ -452,6 +453,9 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
         truth=SimTruth(t.phi_rad, t.theta_rad, t.psi_rad, t.p_radps, t.q_radps, t.r_radps,
                        fx, fy, fz, t.lat_rad, t.lon_rad, t.h_m, t.vn_mps, t.ve_mps, t.vd_mps),
         failed_sensors=failed_sensors(fl), fence=vehicle.fence_status(),
+        position_accuracy_m=None if est is None else est.horizontal_accuracy_m,
+        gps_accuracy_m=None if est is None else est.gps_sigma_m,
+        dead_reckoning=est is not None and est.dead_reckoning,
     )
 
 

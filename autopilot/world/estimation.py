@@ -137,6 +137,10 @@ class NavigationFilter:
         e[E_PITOT_LAST] = e[E_GS_FREEZE] = math.nan
         #: The last estimate (M_FIELDS): what the laws fly on.
         self.out_vec = np.zeros(M_SIZE)
+        #: The GPS position's stationary error, per axis (m): its Gauss–Markov drift's σ,
+        #: the driving noise per 1-s sample over √(1 − e^(−2/τ)).
+        self.gps_sigma_m = nominal.gps_sigma_ne_m / math.sqrt(
+            -math.expm1(-2.0 / nominal.gps_gm_tau_s))
 
     # -- what the flight, its rows and the tests read ------------------------------------
     @property
@@ -183,6 +187,12 @@ class NavigationFilter:
     def position_sigma_m(self) -> float:
         """The position's uncertainty (m): 0 on the GPS, growing while dead-reckoned."""
         return float(self.vec[E_DR_SIGMA])
+
+    @property
+    def horizontal_accuracy_m(self) -> float:
+        """The position's 1-σ uncertainty per horizontal axis (m): the GPS's and, while
+        dead-reckoned, the reckoning's."""
+        return math.hypot(self.gps_sigma_m, self.position_sigma_m)
 
     @property
     def wind_along_mps(self) -> float:
