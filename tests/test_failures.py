@@ -261,6 +261,71 @@ def test_sim_parameters_set_faults_live_and_refuse_bad_values() -> None:
         ideal.close()
 
 
+def test_sim_wind_parameters_set_the_wind_live_and_the_mission_tables_fly_it_again() -> None:
+    """SIM_WIND_DIR 270 then SIM_WIND_SPD 6 over PARAM_SET: a steady wind from the west
+    (6 m/s toward the east, the truth's) from that tick, read back as set; SIM_WIND_TURB 2:
+    Milspec turbulence from then; bad values refused and nothing changed.  The terms serve
+    writes as [[wind]] tables, added to the mission file, fly row for row the flight that
+    has them injected live at their ticks."""
+    from test_serve import Rig
+
+    from autopilot.app.serve import injected_faults_toml
+
+    rig = Rig(SENSORS)
+    try:
+        rig.run(500)
+        send = rig.gcs.mav.param_set_send
+        send(1, 1, b"SIM_WIND_DIR", 270.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        send(1, 1, b"SIM_WIND_SPD", 6.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        send(1, 1, b"SIM_WIND_SPD", 40.0, mavlink.MAV_PARAM_TYPE_REAL32)  # out of range
+        send(1, 1, b"SIM_WIND_TURB", 2.5, mavlink.MAV_PARAM_TYPE_REAL32)  # no severity
+        rig.run(1000)
+        fl = rig.srv.flight
+        # (the mission's own wind is its along-path headwind: north-south on this heading)
+        assert fl.sim.scenario.steady_wind_ne(fl.t_s) == pytest.approx((0.0, 6.0), abs=1e-12)
+        assert fl.plant.truth().wind_e_mps == pytest.approx(6.0, abs=1e-6)
+        assert _param_values(rig, "SIM_WIND_DIR")[-1] == pytest.approx(270.0)
+        assert _param_values(rig, "SIM_WIND_SPD")[-1] == pytest.approx(6.0)
+        assert _param_values(rig, "SIM_WIND_TURB")[-1] == 0.0
+        texts = _statustexts(rig.msgs)
+        assert any("SIM_WIND_SPD must be in [0, 15] m/s, got 40" in t for t in texts), texts
+        assert any("SIM_WIND_TURB must be a whole severity" in t for t in texts), texts
+        send(1, 1, b"SIM_WIND_TURB", 2.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        rig.run(1000)
+        assert fl.sim.scenario.turbulence_at(fl.t_s) == (2, 6.0)
+        assert any(text == "turbulence from now: Milspec severity 2 (wind at 6 m 6 m/s)"
+                   for _, text, _ in fl.events)
+        wind = fl.sim.injected_wind
+        until_s = fl.t_s
+        toml_text = injected_faults_toml(fl.injected, wind)
+    finally:
+        rig.close()
+    assert [w.kind for w in wind] == ["step", "step", "turbulence"]
+    assert wind[0].ned_mps == (0.0, 0.0, 0.0)  # (the direction, with no wind yet)
+    assert wind[1].ned_mps == pytest.approx((0.0, 6.0, 0.0), abs=1e-12)
+    tables = tomllib.loads(toml_text)
+    assert [t["kind"] for t in tables["wind"]] == ["step", "step", "turbulence"]
+    doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
+    doc["wind"] = doc.get("wind", []) + tables["wind"]
+    # the mission's terms, then the served flight's: one flight, flown live and from the file
+    live_doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
+    k = {round(w.at_s / load_mission(SENSORS).dt_s): w for w in wind}
+
+    def fly(fl: Flight, live_terms: dict[int, Any]) -> list[Any]:
+        rows = [fl.row()]
+        n = round(until_s / fl.dt_s)
+        while fl.sim.k < n:
+            if fl.sim.k in live_terms:
+                fl.inject_wind(live_terms[fl.sim.k])
+            assert fl.step()
+            rows.append(fl.row())
+        return rows
+
+    live = fly(Flight(parse_mission(live_doc, SENSORS), "ccntsm-hsmo"), k)
+    filed = fly(Flight(parse_mission(doc, SENSORS), "ccntsm-hsmo"), {})
+    _same_rows(live, filed)
+
+
 def test_sim_state_streams_the_truth_beside_the_estimate() -> None:
     """On realistic sensors serve reports what the vehicle estimates (GLOBAL_POSITION_INT,
     ATTITUDE) and streams the simulator's truth as SIM_STATE (issue #29, item 3): its

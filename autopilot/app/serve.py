@@ -41,8 +41,8 @@ from autopilot.output.sinks.factory import announce, check_linger, linger, viewe
 from autopilot.output.ulog import ULogWriter
 from autopilot.tick.fence import F_BREACHED, TYPE_ALT_MAX, TYPE_ALT_MIN
 from autopilot.world.envelope import FlightEnvelope
-from autopilot.world.failures import Failure, NotModelledError, ends, mission_faults
-from autopilot.world.scenario import Fault
+from autopilot.world.failures import Failure, NotModelledError, ends, mission_faults, mission_wind
+from autopilot.world.scenario import Fault, WindTerm
 from autopilot.world.sensors.suite import SensorFault
 from mavlink_bridge import (
     DEFAULT_GCS_TIMEOUT_S,
@@ -85,6 +85,8 @@ _FENCE_BREACH_MINALT, _FENCE_BREACH_MAXALT, _FENCE_BREACH_BOUNDARY = 1, 2, 3
 _SIM_FLAGS = {"SIM_GPS_DISABLE": ("gps", "off"), "SIM_ARSPD_FAIL": ("airspeed", "stuck")}
 #: SIM_* effectiveness values: the surface of the [[fault]] they set.
 _SIM_SURFACES = {"SIM_ENGINE_MUL": "throttle", "SIM_ELEV_EFF": "elevator"}
+#: SIM_* wind values: the steady wind (a [[wind]] step to it) and the turbulence.
+_SIM_WIND = ("SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_TURB")
 
 
 def _field(reason: str) -> str:
@@ -118,6 +120,8 @@ class FlightVehicle:
         self.following = scripted or follow_mission
         #: The navigator flew the mission to its end (reported as MISSION_STATE_COMPLETE).
         self.mission_complete = False
+        #: SIM_WIND_DIR as last set (deg): the direction while there is no steady wind.
+        self._wind_from_deg = 0.0
         if not self.following:
             flight.reference.set_target(*self.setpoint)
 
@@ -159,9 +163,18 @@ class FlightVehicle:
         return out
 
     def _sim_value(self, name: str) -> float:
-        """A SIM_* parameter's value: what the flight's faults are now (set by the parameter,
-        by MAV_CMD_INJECT_FAILURE or by the mission)."""
+        """A SIM_* parameter's value: what the flight's faults and wind are now (set by the
+        parameter, by MAV_CMD_INJECT_FAILURE or by the mission)."""
         sim = self.flight.sim
+        if name in _SIM_WIND:
+            n, e = sim.scenario.steady_wind_ne(sim.t_s)
+            if name == "SIM_WIND_SPD":
+                return math.hypot(n, e)
+            if name == "SIM_WIND_DIR":  # (where it blows from: 0 north, 90 east)
+                if math.hypot(n, e) < 1e-9:  # (no wind: the direction last set)
+                    return self._wind_from_deg
+                return math.degrees(math.atan2(-e, -n)) % 360.0
+            return float(sim.scenario.turbulence_at(sim.t_s)[0])
         if name in _SIM_FLAGS:
             kind = ends(_SIM_FLAGS[name][0])[0]
             return 1.0 if kind is not None and sim.sensor_fault_active(kind) else 0.0
@@ -172,10 +185,14 @@ class FlightVehicle:
         problem = SIM_PARAMS.get(name).problem(value)
         if problem is None and name in _SIM_FLAGS and value not in (0.0, 1.0):
             problem = f"must be 0 or 1, got {value:g}"
+        if problem is None and name == "SIM_WIND_TURB" and value != int(value):
+            problem = f"must be a whole severity 0 … 7, got {value:g}"
         if problem is not None:
             return Result(False, f"{name} {problem}")
         try:
-            if name in _SIM_FLAGS:
+            if name in _SIM_WIND:
+                self._set_wind(name, float(value))
+            elif name in _SIM_FLAGS:
                 unit, fail = _SIM_FLAGS[name]
                 self.flight.inject_failure(Failure(unit, fail if value == 1.0 else "ok"))
             else:
@@ -184,6 +201,25 @@ class FlightVehicle:
             return Result(False, f"{name}: {exc}")
         self.flight.event(f"parameter {name} = {value:g}", notify=False)  # (the bridge says it)
         return Result(True)
+
+    def _set_wind(self, name: str, value: float) -> None:
+        """SIM_WIND_SPD / SIM_WIND_DIR: a wind step to the steady wind they then give;
+        SIM_WIND_TURB: turbulence of that severity from now on."""
+        sim = self.flight.sim
+        n0, e0 = sim.scenario.steady_wind_ne(sim.t_s)
+        speed = self._sim_value("SIM_WIND_SPD")
+        if name == "SIM_WIND_TURB":
+            self.flight.inject_wind(WindTerm("turbulence", severity=int(value),
+                                             wind_at_6m_mps=speed))
+            return
+        from_deg = self._sim_value("SIM_WIND_DIR")
+        if name == "SIM_WIND_SPD":
+            speed = value
+        else:
+            from_deg = self._wind_from_deg = value
+        to = math.radians(from_deg) + math.pi  # (blows toward the opposite direction)
+        n, e = speed * math.cos(to), speed * math.sin(to)
+        self.flight.inject_wind(WindTerm("step", ned_mps=(n - n0, e - e0, 0.0)))
 
     def set_param(self, name: str, value: float) -> Result:
         spec = self.flight.spec
@@ -742,10 +778,11 @@ def serve(args: argparse.Namespace) -> int:
             finally:
                 w.close()
         srv.close()
-        if fl.injected:
+        if fl.injected or fl.sim.injected_wind:
             faults_path = Path(tlog).with_suffix(".faults.toml")
             try:
-                faults_path.write_text(injected_faults_toml(fl.injected), encoding="utf-8")
+                faults_path.write_text(injected_faults_toml(fl.injected, fl.sim.injected_wind),
+                                       encoding="utf-8")
                 print(f"flywing serve: the failures injected, as mission tables: {faults_path}",
                       file=sys.stderr)
             except OSError as exc:
@@ -764,13 +801,17 @@ def serve(args: argparse.Namespace) -> int:
     return 1 if fl.diverged is not None else 0
 
 
-def injected_faults_toml(injected: Sequence[Fault | SensorFault]) -> str:
-    """The faults injected into a flight (:attr:`Flight.injected`) as a mission's [[fault]]
-    and [[sensor_fault]] tables (TOML): added to the mission file, they fly the same faults
-    at the same times."""
+def injected_faults_toml(injected: Sequence[Fault | SensorFault],
+                         wind: Sequence[WindTerm] = ()) -> str:
+    """The faults and wind injected into a flight (:attr:`Flight.injected`,
+    :attr:`Simulation.injected_wind`) as a mission's [[fault]], [[sensor_fault]] and [[wind]]
+    tables (TOML): added to the mission file, they fly the same faults and wind at the same
+    times."""
     from autopilot.output.campaign import tomlw
 
     tables = {k: v for k, v in mission_faults(injected).items() if v}
+    if wind:
+        tables["wind"] = mission_wind(wind)
     return tomlw.dumps(tables, "The faults injected into a `flywing serve` flight (MAV_CMD_"
                        "INJECT_FAILURE, SIM_* parameters),\nas mission tables: add them to "
                        "its mission file to fly the same faults at the same times.")

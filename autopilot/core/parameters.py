@@ -200,6 +200,16 @@ SIM_PARAMS = ParamTable((
     Param("SIM_ELEV_EFF", "1", 0.0, 1.0, 1.0,
           "the elevator's effectiveness from now on (flywing's; a [[fault]] surface "
           "'elevator')", group="simulation"),
+    Param("SIM_WIND_SPD", "m/s", 0.0, 15.0, 0.0,
+          "the steady wind's speed from now on (a [[wind]] step to it; the along-path "
+          "headwind, sines and turbulence are not counted)", group="simulation"),
+    Param("SIM_WIND_DIR", "deg", 0.0, 360.0, 0.0,
+          "the direction the steady wind blows from, from now on (0 north, 90 east)",
+          group="simulation"),
+    Param("SIM_WIND_TURB", "1", 0.0, 7.0, 0.0,
+          "turbulence from now on: JSBSim's Milspec severity 0 (none) … 7, with SIM_WIND_SPD "
+          "as its wind at 6 m (a [[wind]] turbulence; ArduPilot's is an amplitude in m/s)",
+          group="simulation"),
 ))
 
 

@@ -62,7 +62,7 @@ from autopilot.world.envelope import Envelope, FlightEnvelope
 from autopilot.world.estimation import NavigationFilter
 from autopilot.world.failures import Failure, NotModelledError, ends, faults_for
 from autopilot.world.plant import FlywingPlant, InitialState
-from autopilot.world.scenario import Fault
+from autopilot.world.scenario import Fault, WindTerm
 from autopilot.world.sensors.base import IdealSensors, SensorModel
 from autopilot.world.sensors.noise import AdditiveNoise
 from autopilot.world.sensors.suite import SensorFault, SensorFrame
@@ -360,6 +360,10 @@ class Flight:
         """A mission fault from now on (its ``at_s`` replaced by now: :meth:`Simulation.inject`;
         ValueError for a sensor fault on ideal sensors, nothing changed)."""
         self.sim.inject(fault)
+
+    def inject_wind(self, term: WindTerm) -> None:
+        """A wind step or turbulence from now on (:meth:`Simulation.inject_wind`)."""
+        self.sim.inject_wind(term)
 
     def inject_failure(self, failure: Failure) -> str:
         """Fail (or, type 'ok', restore) a unit from now on, as the mission fault(s) it is
@@ -937,13 +941,14 @@ class _Burst:
         sensor fault or wind step (their ticks are flown in Python, which announces them)."""
         scen = sim.scenario
         t_next = min(scen._next_fault_s, sim.next_sensor_fault_s)
-        if sim.world.wind:
+        if scen.wind:
             t_next = min(t_next, scen._next_wind_s)
         return self.ticks_before(sim, t_next)
 
     def load(self, fl: Flight) -> None:
         """The flight's state into the arrays (the measurement only when Python changed it)."""
         ap = fl.autopilot
+        self.wind = fl.sim.scenario.vec  # (a wind term added live makes a new vector)
         self.wind[W_AZ_COS:W_AZ_COS + 2] = fl.plant.azimuth_cs  # the headwind's azimuth
         hdg = fl.heading_ref_rad
         self.lat[:] = (0.0 if hdg is None else 1.0, 0.0 if hdg is None else hdg,

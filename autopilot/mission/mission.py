@@ -432,7 +432,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
             "constant": {"kind", "headwind_mps", "ned_mps"},
             "sine": {"kind", "amplitude_mps", "omega_radps", "phase_rad", "start_s"},
             "step": {"kind", "at_s", "headwind_mps", "ned_mps"},
-            "turbulence": {"kind", "severity", "wind_at_6m_mps"},
+            "turbulence": {"kind", "severity", "wind_at_6m_mps", "at_s"},
         }
         if not isinstance(kind, str) or kind not in allowed:
             raise _err(p, f"{key}.kind", f"must be one of {sorted(allowed)}, got {kind!r}")
@@ -441,8 +441,9 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
         if not isinstance(ned, list) or len(ned) != 3:
             raise _err(p, f"{key}.ned_mps", "must be [north, east, down] in m/s")
         sev = w.get("severity", 0)
-        if kind == "turbulence" and (isinstance(sev, bool) or sev not in range(1, 8)):
-            raise _err(p, f"{key}.severity", f"must be an integer 1..7, got {sev!r}")
+        low = 0 if w.get("at_s", 0.0) else 1  # (a later term may end the turbulence: 0)
+        if kind == "turbulence" and (isinstance(sev, bool) or sev not in range(low, 8)):
+            raise _err(p, f"{key}.severity", f"must be an integer {low}..7, got {sev!r}")
         winds.append(WindTerm(
             kind=kind,
             headwind_mps=_num(p, f"{key}.headwind_mps", w.get("headwind_mps", 0.0), -30.0, 30.0),

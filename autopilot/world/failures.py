@@ -20,7 +20,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from autopilot.world.scenario import Fault
+from autopilot.world.scenario import Fault, WindTerm
 from autopilot.world.sensors.suite import SensorFault
 
 #: The units and types of MAVLink's FAILURE_UNIT / FAILURE_TYPE, by their names here.
@@ -92,6 +92,22 @@ def ends(unit: str) -> tuple[str | None, str | None]:
     return _SENSOR_KIND.get(unit), _SURFACE.get(unit)
 
 
+def mission_wind(terms: Sequence[WindTerm]) -> list[dict[str, object]]:
+    """The mission's [[wind]] tables of wind steps and turbulence terms (a flight's
+    :attr:`~autopilot.world.sim.Simulation.injected_wind`)."""
+    out: list[dict[str, object]] = []
+    for w in terms:
+        if w.kind == "step":
+            out.append({"kind": "step", "at_s": w.at_s, "headwind_mps": w.headwind_mps,
+                        "ned_mps": list(w.ned_mps)})
+        elif w.kind == "turbulence":
+            out.append({"kind": "turbulence", "at_s": w.at_s, "severity": w.severity,
+                        "wind_at_6m_mps": w.wind_at_6m_mps})
+        else:
+            raise ValueError(f"a {w.kind} wind term is not one added live")
+    return out
+
+
 def mission_faults(faults: Sequence[Fault | SensorFault]) -> dict[str, list[dict[str, object]]]:
     """The mission tables (``fault``, ``sensor_fault``: lists of their keys) that schedule
     ``faults`` (a flight's :attr:`~autopilot.flight.loop.Flight.injected`)."""
@@ -113,4 +129,4 @@ def mission_faults(faults: Sequence[Fault | SensorFault]) -> dict[str, list[dict
 
 
 __all__ = ["BARO_STEP_M", "SUPPORTED", "TYPES", "UNITS", "Failure", "NotModelledError", "ends",
-           "faults_for", "mission_faults"]
+           "faults_for", "mission_faults", "mission_wind"]

@@ -32,7 +32,8 @@ class WindTerm:
     Along-path headwind (m/s, > 0 against the nose) and/or an extra NED vector;
     sine: ``amplitude_mps · sin(omega_radps · t + phase_rad)`` from ``start_s``;
     step: ``headwind_mps`` / ``ned_mps`` from ``at_s``; turbulence: JSBSim's
-    Milspec model with ``severity`` 1..7 and ``wind_at_6m_mps``.
+    Milspec model with ``severity`` 0 (none) … 7 and ``wind_at_6m_mps``, from ``at_s`` (0:
+    the whole flight; later: it replaces the turbulence flown until then).
     """
 
     kind: str
@@ -90,8 +91,38 @@ class Scenario:
         self.vec = wind_terms_vector(wind)
         self._wind_varies = any(w.kind == "sine" for w in wind)
         self._next_wind_s = 0.0  # the next wind step to announce (0: look at the first tick)
+        self._live_wind: set[int] = set()  # the terms added live (by index)
         self._faults_now = (1.0, 1.0)
         self._next_fault_s = min((f.at_s for f in faults), default=math.inf)
+
+    def add_wind(self, term: WindTerm) -> None:
+        """Add a wind ``step`` or ``turbulence`` term (live: applied and announced at the first
+        tick at or after its ``at_s``); ValueError for another kind."""
+        if term.kind not in ("step", "turbulence"):
+            raise ValueError(f"a wind term added live is a step or a turbulence, not a "
+                             f"{term.kind!r}")
+        self.wind = (*self.wind, term)
+        self._live_wind.add(len(self.wind) - 1)
+        self.vec = wind_terms_vector(self.wind)
+        self._next_wind_s = min(self._next_wind_s, term.at_s)
+
+    def steady_wind_ne(self, t: float) -> tuple[float, float]:
+        """The steady horizontal wind at t (m/s toward north, east): the constant and step
+        terms' NED parts (not the along-path headwind, sines or turbulence)."""
+        n = e = 0.0
+        for w in self.wind:
+            if w.kind == "constant" or (w.kind == "step" and t >= w.at_s):
+                n, e = n + w.ned_mps[0], e + w.ned_mps[1]
+        return n, e
+
+    def turbulence_at(self, t: float) -> tuple[int, float]:
+        """The turbulence flown at t: (Milspec severity 0 … 7, wind at 6 m, m/s), the latest
+        term's that has started."""
+        now = (0, 0.0)
+        for w in sorted((w for w in self.wind if w.kind == "turbulence"), key=lambda w: w.at_s):
+            if w.at_s <= t:
+                now = (w.severity, w.wind_at_6m_mps)
+        return now
 
     def add_fault(self, fault: Fault) -> None:
         """Add ``fault`` (live: applied and announced at the first tick at or after its
@@ -120,7 +151,7 @@ class Scenario:
     def start(self, plant: FlywingPlant, seed: int) -> None:
         """Set up what lasts the whole flight (JSBSim turbulence), after the plant's reset."""
         for w in self.wind:
-            if w.kind == "turbulence":
+            if w.kind == "turbulence" and w.at_s == 0.0:
                 plant.set_turbulence(w.severity, w.wind_at_6m_mps, seed)
 
     def apply(self, t: float, plant: FlywingPlant, event: EventFn) -> None:
@@ -128,12 +159,20 @@ class Scenario:
         if self.wind and (self._wind_varies or t >= self._next_wind_s):
             if t >= self._next_wind_s:
                 for i, w in enumerate(self.wind):
-                    if w.kind == "step" and t >= w.at_s and ("wind", i) not in self._announced:
+                    later = w.at_s > 0.0 or i in self._live_wind  # (else set by start())
+                    if (w.kind == "step" or (w.kind == "turbulence" and later)) \
+                            and t >= w.at_s and ("wind", i) not in self._announced:
                         self._announced.add(("wind", i))
-                        event(f"wind step: headwind {w.headwind_mps:g} m/s, "
-                              f"NED {w.ned_mps} m/s", "info")
-                self._next_wind_s = min((w.at_s for w in self.wind if w.kind == "step"
-                                         and w.at_s > t), default=math.inf)
+                        if w.kind == "step":
+                            event(f"wind step: headwind {w.headwind_mps:g} m/s, "
+                                  f"NED {w.ned_mps} m/s", "info")
+                        else:
+                            plant.set_turbulence(w.severity, w.wind_at_6m_mps)
+                            event(f"turbulence from now: Milspec severity {w.severity} "
+                                  f"(wind at 6 m {w.wind_at_6m_mps:g} m/s)", "info")
+                self._next_wind_s = min((w.at_s for w in self.wind
+                                         if w.kind in ("step", "turbulence") and w.at_s > t),
+                                        default=math.inf)
             h, n, e, d = wind_sum(self.vec, t)
             last = self.vec[W_LAST:W_LAST + 4].tolist()
             if [h, n, e, d] != last:  # (JSBSim's wind setters are not idempotent in the last

@@ -130,6 +130,7 @@ class Simulation:
         self._sensor_faults = list(world.sensors.faults)
         #: How many actuator and sensor faults the mission itself schedules (the rest: live).
         self._mission_faults = (len(world.faults), len(world.sensors.faults))
+        self._mission_wind = len(world.wind)
         self.envelope = envelope or Envelope()
         self.ic = world.initial
         #: The envelope's limits over this flight's terrain, as its compiled test reads them.
@@ -176,6 +177,16 @@ class Simulation:
         self.suite.add_fault(fault)
         self._sensor_faults.append(fault)
         self._sensor_faults.sort(key=lambda f: f.at_s)
+
+    def inject_wind(self, term: WindTerm) -> None:
+        """A wind step or a turbulence from now on, as a mission's [[wind]] table at this tick
+        would be (``term.at_s`` replaced by now; applied and announced from the next tick)."""
+        self.scenario.add_wind(replace(term, at_s=self.k * self.dt_s))
+
+    @property
+    def injected_wind(self) -> list[WindTerm]:
+        """The wind terms injected so far, in time order, as a mission file would hold them."""
+        return sorted(self.scenario.wind[self._mission_wind:], key=lambda w: w.at_s)
 
     def check_injectable(self, fault: Fault | SensorFault) -> None:
         """ValueError when ``fault`` cannot be injected into this flight (a sensor fault on
