@@ -596,7 +596,7 @@ def test_a_ground_speed_item_sets_a_minimum_ground_speed_and_keeps_the_airspeed(
     for bad in ({"speed_mps": 25.0, "ground_speed_mps": 20.0},
                 {"speed_mps": 25.0, "reset": "airspeed"}):
         with pytest.raises(ValueError, match="one of the three"):
-            NavItem("change_speed", **bad)  # type: ignore[arg-type]
+            NavItem("change_speed", **bad)
     with pytest.raises(ValueError, match="ground_speed_mps must be > 0"):
         NavItem("change_speed", ground_speed_mps=0.0)
     with pytest.raises(ValueError, match="has no speed"):
