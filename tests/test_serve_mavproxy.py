@@ -289,3 +289,65 @@ def test_mavproxy_fence_load_enable_and_the_breach_is_rtl(tmp_path: Path) -> Non
     assert (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_ACCEPTED) in acks, acks
     assert "fence breached (polygon/zone boundary): RTL" in texts, texts
     assert statuses[0] == (0, 0, 0) and (1, 1, M.FENCE_BREACH_BOUNDARY) in statuses, statuses
+
+
+@pytest.mark.parametrize("speed", [8.0, 20.0])
+def test_mavproxy_flies_a_wp_mission_at_speed_without_a_link_loss(tmp_path: Path,
+                                                                   speed: float) -> None:
+    """`serve --speed 8` and `--speed 20` with the link-loss failsafe at its default (5 s of
+    the ground station's silence, counted in wall time: docs/mavlink.md): MAVProxy's
+    `wp load` (acceptance radius 30 m on each item) and `mode auto` fly the mission to its
+    end, every waypoint passed within 40 m, and its 1-Hz heartbeats never trip the
+    failsafe however fast the simulated time runs."""
+    from autopilot.world.plant import InitialState
+
+    ic = InitialState()
+    home_lat, home_lon = math.degrees(ic.lat_rad), math.degrees(ic.lon_rad)
+    port = free_udp_port()
+    tlog = tmp_path / "serve.tlog"
+    env, proxy, console = _mavproxy(tmp_path, port)
+    server = None
+    try:
+        console.expect(r"Waiting for heartbeat", timeout_s=30.0)
+        server = subprocess.Popen(
+            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
+             f"udpout:127.0.0.1:{port}", "--speed", str(speed), "--duration", "1200",
+             "--tlog", str(tlog)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
+        )
+        console.expect(r"Detected vehicle 1:1", timeout_s=30.0)
+        console.send("mode loiter")  # (near home while MAVProxy gets the parameters)
+        console.expect(r"Received \d+ parameters", timeout_s=60.0)
+        wpl = tmp_path / "square.txt"
+        # (param2, the acceptance radius: 30 m on each waypoint)
+        wpl.write_text(_wpl(home_lat, home_lon).replace("\t16\t0\t0\t0\t0\t",
+                                                        "\t16\t0\t30\t0\t0\t"))
+        console.send(f"wp load {wpl}")
+        console.expect(r"Sent all 4 waypoints", timeout_s=20.0)
+        console.send("mode auto")
+        console.expect(r"Mode AUTO", timeout_s=20.0)
+        console.expect(r"Mode LOITER", timeout_s=120.0)  # the mission's end
+    finally:
+        out = _stop(proxy, server)
+    assert server is not None and server.returncode == 0, out
+    log = mavutil.mavlink_connection(str(tlog), dialect="common")
+    uploaded, reached, track, texts = [], [], [], []
+    while (m := log.recv_match()) is not None:
+        kind = m.get_type()
+        if kind == "MISSION_ITEM_INT" and m.get_srcSystem() != 1:
+            uploaded.append(m)
+        elif kind == "MISSION_ITEM_REACHED":
+            reached.append(m.seq)
+        elif kind == "SIM_STATE":
+            track.append((m.lat, m.lon))
+        elif kind == "STATUSTEXT" and m.get_srcSystem() == 1:
+            texts.append(m.text)
+    assert [it.param2 for it in uploaded[1:]] == [30.0, 30.0, 30.0]
+    assert reached == [1, 2, 3], reached
+    assert not any("link lost" in t for t in texts), texts
+    for wp in uploaded[1:]:
+        lat, lon = wp.x * 1e-7, wp.y * 1e-7
+        closest = min(math.hypot((la - lat) * 111_195.0,
+                                 (lo - lon) * 111_195.0 * math.cos(math.radians(lat)))
+                      for la, lo in track)
+        assert closest <= 40.0, f"waypoint {wp.seq}: closest {closest:.0f} m (true track)"
