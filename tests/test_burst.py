@@ -494,3 +494,30 @@ def test_sensor_faults_in_bursts_are_flown_as_python_flies_them() -> None:
     assert sum("sensor fault" in t for t in texts) == 3
     assert any("declared failed" in t for t in texts)
     assert a["python_ticks"] < b["python_ticks"] // 100, a["python_ticks"]
+
+
+@pytest.mark.slow
+def test_a_fence_breach_and_the_gps_failsafe_in_bursts_are_flown_as_python_flies_them(
+) -> None:
+    """The survey's first leg with an inclusion box it leaves at 1000 m north and, later, a
+    GPS dropout with FS_GPS_TIMEOUT 10 s: a burst leaves the tick at which the fence's
+    breaches change to Python (which takes RTL) and ends before the tick at which the GPS
+    failsafe is due; the rows, events and the navigator are those of the flight tick by
+    tick, and only those ticks (and the estimator's and the faults' own) were Python's."""
+    doc = tomllib.loads((REPO / "missions" / "long" / "survey.toml").read_text())
+    doc["mission"]["duration_s"] = 75.0
+    doc["failsafe"] = {"FENCE_ENABLE": 1, "FS_GPS_TIMEOUT": 10}
+    doc["fence"] = [{"kind": "inclusion_polygon",
+                     "points_m": [[-500, -500], [1000, -500], [1000, 700], [-500, 700]]}]
+    doc["sensor_fault"] = [{"kind": "gps_dropout", "at_s": 55.0, "duration_s": 15.0}]
+    m = parse_mission(doc, REPO / "missions" / "long" / "survey.toml")
+    a, b = _both(m, "ccntsm-hsmo")
+    texts = [text for _, text, _ in a["events"]]
+    assert any(t.startswith("fence breached") for t in texts), texts
+    assert any(t.startswith("fence: inside again") for t in texts), texts
+    assert any(t.startswith("GPS failsafe: no fix for 10 s") for t in texts), texts
+    assert a["flight"].fence_breach_count == b["flight"].fence_breach_count == 1
+    na, nb = a["flight"].navigator, b["flight"].navigator
+    assert na.mode == nb.mode == "RTL"
+    assert np.array_equal(na.vec, nb.vec, equal_nan=True)
+    assert a["python_ticks"] <= 20, a["python_ticks"]
