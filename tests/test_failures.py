@@ -42,7 +42,10 @@ def test_each_failure_is_the_mission_fault_it_names() -> None:
         ["p", "q", "r"]
     assert faults_for(Failure("motor", "off")) == (Fault("throttle", 0.0, 0.0),)
     assert faults_for(Failure("servo", "off")) == (Fault("elevator", 0.0, 0.0),)
-    assert len(SUPPORTED) == 6
+    assert faults_for(Failure("gps", "wrong")) == (SensorFault("gps_glitch", 0.0, value=50.0),)
+    assert faults_for(Failure("gps", "wrong", value=-120.0)) == \
+        (SensorFault("gps_glitch", 0.0, value=-120.0),)
+    assert len(SUPPORTED) == 7
 
 
 @pytest.mark.parametrize(("failure", "why"), [
@@ -59,6 +62,7 @@ def test_what_is_not_modelled_is_refused_naming_what_is(failure: Failure, why: s
     (Failure("gyro", "stuck", 4), "gyro instance 4: 1, 2, 3 are p, q, r; 0 all"),
     (Failure("baro", "wrong", value=math.inf), "baro step inf m: must be finite"),
     (Failure("baro", "wrong", value=2000.0), "within ±1000 m"),
+    (Failure("gps", "wrong", value=math.nan), "GPS glitch nan m: must be finite"),
 ])
 def test_bad_values_are_refused_saying_which(failure: Failure, why: str) -> None:
     with pytest.raises(ValueError, match=why) as err:
@@ -324,6 +328,61 @@ def test_sim_wind_parameters_set_the_wind_live_and_the_mission_tables_fly_it_aga
     live = fly(Flight(parse_mission(live_doc, SENSORS), "ccntsm-hsmo"), k)
     filed = fly(Flight(parse_mission(doc, SENSORS), "ccntsm-hsmo"), {})
     _same_rows(live, filed)
+
+
+def test_a_gps_glitch_injected_live_moves_the_estimate_and_ends_and_replays() -> None:
+    """MAV_CMD_INJECT_FAILURE GPS WRONG (p4 80 m) on paper_sensors: every fix 80 m north, so
+    the estimate's position is 80 m north of the truth (within the GPS's error); then
+    SIM_GPS_GLITCH_E 60 makes it 80 m north and 60 m east, both read back; SIM_GPS_GLITCH_N
+    and _E at 0 end it.  The glitches are written as [[sensor_fault]] tables a mission
+    takes."""
+    from test_serve import Rig
+
+    from autopilot.app.serve import injected_faults_toml
+    from autopilot.core.frames import EARTH_R_M
+
+    def offset(fl: Flight) -> tuple[float, float]:
+        es, tr = fl.estimate, fl.measurement
+        return ((es.lat_rad - tr.lat_rad) * EARTH_R_M,
+                (es.lon_rad - tr.lon_rad) * EARTH_R_M * math.cos(tr.lat_rad))
+
+    rig = Rig(SENSORS)
+    try:
+        rig.run(500)
+        fl = rig.srv.flight
+        before = offset(fl)
+        assert math.hypot(*before) < 20.0
+        cmd = mavlink.MAV_CMD_INJECT_FAILURE
+        rig.gcs.mav.command_long_send(1, 1, cmd, 0, mavlink.FAILURE_UNIT_SENSOR_GPS,
+                                      mavlink.FAILURE_TYPE_WRONG, 0, 80.0, 0, 0, 0)
+        rig.run(1000)
+        n, e = offset(fl)
+        assert abs(n - before[0] - 80.0) < 3.0 and abs(e - before[1]) < 3.0, (n, e)
+        rig.gcs.mav.param_set_send(1, 1, b"SIM_GPS_GLITCH_E", 60.0,
+                                   mavlink.MAV_PARAM_TYPE_REAL32)
+        rig.run(1000)
+        n, e = offset(fl)
+        assert abs(n - before[0] - 80.0) < 3.0 and abs(e - before[1] - 60.0) < 3.0, (n, e)
+        assert _param_values(rig, "SIM_GPS_GLITCH_E")[-1] == pytest.approx(60.0)
+        rig.gcs.mav.param_request_read_send(1, 1, b"SIM_GPS_GLITCH_N", -1)
+        rig.run(300)
+        assert _param_values(rig, "SIM_GPS_GLITCH_N")[-1] == pytest.approx(80.0)
+        for name in (b"SIM_GPS_GLITCH_N", b"SIM_GPS_GLITCH_E"):
+            rig.gcs.mav.param_set_send(1, 1, name, 0.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        rig.run(1000)
+        assert math.hypot(*offset(fl)) < 20.0
+        assert fl.sim.active_sensor_fault("gps_glitch") is None
+        injected = list(fl.injected)
+    finally:
+        rig.close()
+    glitches = [(f.value, f.east_m) for f in injected if isinstance(f, SensorFault)]
+    assert glitches == [(80.0, 0.0), (80.0, 60.0), (0.0, 60.0)]
+    tables = tomllib.loads(injected_faults_toml(injected))
+    doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
+    doc["sensor_fault"] = doc.get("sensor_fault", []) + tables["sensor_fault"]
+    ms = parse_mission(doc, SENSORS)
+    assert [(f.value, f.east_m) for f in ms.sensors.faults if f.kind == "gps_glitch"] == \
+        glitches
 
 
 def test_sim_state_streams_the_truth_beside_the_estimate() -> None:

@@ -181,6 +181,29 @@ def test_sensor_faults() -> None:
     assert fr[1699].gyro_q_radps != fr[1600].gyro_q_radps
 
 
+def test_a_gps_glitch_moves_every_fix_by_its_offset_and_nothing_else() -> None:
+    """A gps_glitch (80 m north, −60 m east, 1 s from 0.5 s) on the noisy beard-mclain GPS:
+    the fixes sampled in its window are those of the same suite without it moved by exactly
+    the offset (in metres), every other reading and every fix outside
+    it equal to the bit (the glitch draws nothing from the noise streams)."""
+    spec = SensorSpec()
+    glitch = SensorFault("gps_glitch", 0.5, 1.0, value=80.0, east_m=-60.0)
+    plain, glitched = fly(spec, 2500), fly(spec, 2500, faults=(glitch,))
+    moved = 0
+    for a, b in zip(plain, glitched, strict=True):
+        if b.gps_valid and glitch.active_at(b.gps_time_s):
+            moved += 1
+            assert (b.gps_lat_rad - a.gps_lat_rad) * EARTH_R_M == pytest.approx(80.0, abs=1e-6)
+            # (east metres on the true latitude, as the receiver's error is laid on)
+            east = (b.gps_lon_rad - a.gps_lon_rad) * EARTH_R_M * math.cos(level(0.0).lat_rad)
+            assert east == pytest.approx(-60.0, abs=1e-6)
+            a, b = replace(a, gps_lat_rad=0.0, gps_lon_rad=0.0), replace(
+                b, gps_lat_rad=0.0, gps_lon_rad=0.0)
+        assert a == b or (math.isnan(a.gps_lat_rad) and math.isnan(b.gps_lat_rad))
+    assert moved > 900  # (1 s of a 1 kHz frame: each holds the last fix)
+    assert glitch.label() == "GPS glitch +80 m N, -60 m E for 1 s"
+
+
 def test_preset_validation() -> None:
     assert "beard-mclain" in PRESETS
     with pytest.raises(ValueError, match="preset"):

@@ -41,7 +41,7 @@ from autopilot.output.sinks.factory import announce, check_linger, linger, viewe
 from autopilot.output.ulog import ULogWriter
 from autopilot.tick.fence import F_BREACHED, TYPE_ALT_MAX, TYPE_ALT_MIN
 from autopilot.world.envelope import FlightEnvelope
-from autopilot.world.failures import Failure, NotModelledError, ends, mission_faults, mission_wind
+from autopilot.world.failures import Failure, NotModelledError, mission_faults, mission_wind
 from autopilot.world.scenario import Fault, WindTerm
 from autopilot.world.sensors.suite import SensorFault
 from mavlink_bridge import (
@@ -81,8 +81,11 @@ SIGNING_ENV = "FLYWING_MAVLINK_KEY"
 
 #: MAVLink's FENCE_BREACH values (FENCE_STATUS.breach_type).
 _FENCE_BREACH_MINALT, _FENCE_BREACH_MAXALT, _FENCE_BREACH_BOUNDARY = 1, 2, 3
-#: SIM_* flags: the unit they fail, and how (autopilot.world.failures).
-_SIM_FLAGS = {"SIM_GPS_DISABLE": ("gps", "off"), "SIM_ARSPD_FAIL": ("airspeed", "stuck")}
+#: SIM_* flags: the unit they fail, how (autopilot.world.failures), the sensor fault it is.
+_SIM_FLAGS = {"SIM_GPS_DISABLE": ("gps", "off", "gps_dropout"),
+              "SIM_ARSPD_FAIL": ("airspeed", "stuck", "pitot_blocked")}
+#: SIM_GPS_GLITCH_N / _E: the GPS glitch's offset (m north, east).
+_SIM_GLITCH = ("SIM_GPS_GLITCH_N", "SIM_GPS_GLITCH_E")
 #: SIM_* effectiveness values: the surface of the [[fault]] they set.
 _SIM_SURFACES = {"SIM_ENGINE_MUL": "throttle", "SIM_ELEV_EFF": "elevator"}
 #: SIM_* wind values: the steady wind (a [[wind]] step to it) and the turbulence.
@@ -176,8 +179,12 @@ class FlightVehicle:
                 return math.degrees(math.atan2(-e, -n)) % 360.0
             return float(sim.scenario.turbulence_at(sim.t_s)[0])
         if name in _SIM_FLAGS:
-            kind = ends(_SIM_FLAGS[name][0])[0]
-            return 1.0 if kind is not None and sim.sensor_fault_active(kind) else 0.0
+            return 1.0 if sim.sensor_fault_active(_SIM_FLAGS[name][2]) else 0.0
+        if name in _SIM_GLITCH:
+            glitch = sim.active_sensor_fault("gps_glitch")
+            if glitch is None:
+                return 0.0
+            return glitch.value if name == "SIM_GPS_GLITCH_N" else glitch.east_m
         return sim.scenario.effectiveness_at(_SIM_SURFACES[name], sim.t_s)
 
     def _set_sim(self, name: str, value: float) -> Result:
@@ -193,8 +200,17 @@ class FlightVehicle:
             if name in _SIM_WIND:
                 self._set_wind(name, float(value))
             elif name in _SIM_FLAGS:
-                unit, fail = _SIM_FLAGS[name]
-                self.flight.inject_failure(Failure(unit, fail if value == 1.0 else "ok"))
+                unit, fail, kind = _SIM_FLAGS[name]
+                if value == 1.0:
+                    self.flight.inject_failure(Failure(unit, fail))
+                else:
+                    self.flight.end_sensor_faults(kind)
+            elif name in _SIM_GLITCH:
+                n, e = (self._sim_value(g) for g in _SIM_GLITCH)
+                n, e = (value, e) if name == "SIM_GPS_GLITCH_N" else (n, value)
+                self.flight.end_sensor_faults("gps_glitch")
+                if (n, e) != (0.0, 0.0):
+                    self.flight.inject(SensorFault("gps_glitch", 0.0, value=n, east_m=e))
             else:
                 self.flight.inject(Fault(_SIM_SURFACES[name], 0.0, float(value)))
         except ValueError as exc:

@@ -193,6 +193,12 @@ SIM_PARAMS = ParamTable((
     Param("SIM_ARSPD_FAIL", "1", 0.0, 1.0, 0.0,
           "1: the pitot reading freezes from now on (blocked; ArduPilot's value is the speed "
           "its failed sensor reads, here a flag); 0: it reads again", group="simulation"),
+    Param("SIM_GPS_GLITCH_N", "m", -10000.0, 10000.0, 0.0,
+          "the GPS fixes off by this much north from now on (with SIM_GPS_GLITCH_E; both 0: "
+          "no glitch; ArduPilot's _X/_Y are degrees, these metres)", group="simulation"),
+    Param("SIM_GPS_GLITCH_E", "m", -10000.0, 10000.0, 0.0,
+          "the GPS fixes off by this much east from now on (see SIM_GPS_GLITCH_N)",
+          group="simulation"),
     Param("SIM_ENGINE_MUL", "1", 0.0, 1.0, 1.0,
           "the motor's effectiveness from now on (ArduPilot SITL's engine-failure thrust "
           "scaler; here the throttle's effectiveness, as a [[fault]] surface 'throttle')",

@@ -361,6 +361,13 @@ class Flight:
         ValueError for a sensor fault on ideal sensors, nothing changed)."""
         self.sim.inject(fault)
 
+    def end_sensor_faults(self, kind: str) -> int:
+        """End the active sensor faults of ``kind`` now (an event says so); how many."""
+        n = self.sim.end_sensor_faults(kind)
+        if n:
+            self.event(f"sensor fault ended: {kind} ({n})", notify=False)
+        return n
+
     def inject_wind(self, term: WindTerm) -> None:
         """A wind step or turbulence from now on (:meth:`Simulation.inject_wind`)."""
         self.sim.inject_wind(term)
@@ -371,14 +378,14 @@ class Flight:
         Returns the words for it; raises ValueError (nothing changed) when it is not
         modelled (NotModelledError), or the flight has no sensor to fail."""
         if failure.type == "ok":
-            kind, surface = ends(failure.unit)
-            if kind is None and surface is None:
+            kinds, surface = ends(failure.unit)
+            if not kinds and surface is None:
                 raise NotModelledError(f"{failure.unit} has no modelled failure to end")
-            n = self.sim.end_sensor_faults(kind) if kind is not None else 0
+            n = sum(self.sim.end_sensor_faults(kind) for kind in kinds)
             if surface is not None:
                 self.inject(Fault(surface, 0.0, 1.0))
             text = (f"failure ended: {failure.unit}"
-                    + (f" ({n} sensor fault{'s' * (n != 1)} ended)" if kind is not None else ""))
+                    + (f" ({n} sensor fault{'s' * (n != 1)} ended)" if kinds else ""))
         else:
             faults = faults_for(failure)
             for f in faults:  # (all checked before any is injected: nothing is changed)

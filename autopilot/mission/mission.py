@@ -265,7 +265,8 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
             raise _err(p, "sensors", str(exc)) from exc
     faults = []
     for key, f in _table_array(p, raw, "sensor_fault"):
-        _check_keys(p, key, f, {"kind", "at_s", "duration_s", "value_m", "axis"})
+        _check_keys(p, key, f, {"kind", "at_s", "duration_s", "value_m", "axis", "north_m",
+                                "east_m"})
         kind = f.get("kind")
         if kind not in FAULT_KINDS:
             raise _err(p, f"{key}.kind", f"must be one of {FAULT_KINDS}, got {kind!r}")
@@ -283,7 +284,14 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
         axis = f.get("axis", "q")
         if axis not in ("p", "q", "r"):
             raise _err(p, f"{key}.axis", f"must be 'p', 'q' or 'r', got {axis!r}")
-        faults.append(SensorFault(kind, at_s, dur, value, axis))
+        north = _num(p, f"{key}.north_m", f.get("north_m", 0.0), -10_000.0, 10_000.0)
+        east = _num(p, f"{key}.east_m", f.get("east_m", 0.0), -10_000.0, 10_000.0)
+        if ("north_m" in f or "east_m" in f) != (kind == "gps_glitch"):
+            raise _err(p, key, "north_m/east_m (the offset, m) go with a gps_glitch, and a "
+                               "gps_glitch needs one of them")
+        if kind == "gps_glitch":
+            value = north
+        faults.append(SensorFault(kind, at_s, dur, value, axis, east))
     return Sensors(preset, over, tuple(sorted(faults, key=lambda f: f.at_s)))
 
 

@@ -132,6 +132,9 @@ F_THR, F_THRD, F_RHO = _F["throttle_pos"], _F["throttle_rate_ps"], _F["rho_kgm3"
 #: The fault table's columns and kinds (the order of suite.FAULT_KINDS).
 FAULT_COLS = 5
 FAULT_GPS_DROPOUT, FAULT_BARO_STEP, FAULT_PITOT_BLOCKED, FAULT_GYRO_STUCK = 0.0, 1.0, 2.0, 3.0
+#: A GPS glitch: its row's value column is the fixes' north offset (m), the last column the
+#: east offset (m).
+FAULT_GPS_GLITCH = 4.0
 
 @_compile
 def _active(faults: NDArray[np.float64], kind: float, t: float) -> int:
@@ -232,6 +235,9 @@ def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: fl
         vel_n, vel_e, vel_d = (_z(ss, K_GPS_VEL, 3 * k) * vs, _z(ss, K_GPS_VEL, 3 * k + 1) * vs,
                                _z(ss, K_GPS_VEL, 3 * k + 2) * vs)
         en, ee, ed = ss[S_GPS_E], ss[S_GPS_E + 1], ss[S_GPS_E + 2]
+        g = _active(faults, FAULT_GPS_GLITCH, t)
+        if g >= 0:  # (a glitch: the fix off by a fixed offset, the error model untouched)
+            en, ee = en + faults[g, 3], ee + faults[g, 4]
         lat = m[M_LAT] + en / EARTH_R_M
         lon = m[M_LON] + ee / (EARTH_R_M * math.cos(m[M_LAT]))
         if not dropout:

@@ -6,6 +6,7 @@ model, two ways in.  Each supported (unit, type) is one mission fault from now o
 | unit | type | the fault from now on (mission form) |
 |---|---|---|
 | gps | off | ``[[sensor_fault]] kind = "gps_dropout"`` |
+| gps | wrong | ``[[sensor_fault]] kind = "gps_glitch"``, ``north_m`` the value (0: 50 m) |
 | airspeed | stuck | ``[[sensor_fault]] kind = "pitot_blocked"`` |
 | baro | wrong | ``[[sensor_fault]] kind = "baro_step"``, ``value_m`` the value (0: 5 m) |
 | gyro | stuck | ``[[sensor_fault]] kind = "gyro_stuck"``, axis p, q, r (instance 1–3; 0: all) |
@@ -28,10 +29,15 @@ UNITS = ("gyro", "accel", "mag", "baro", "gps", "optical_flow", "vio", "distance
          "airspeed", "battery", "motor", "servo", "avoidance", "rc_signal", "mavlink_signal")
 TYPES = ("ok", "off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
 #: The (unit, type) pairs that are modelled (besides each unit's 'ok').
-SUPPORTED = (("gps", "off"), ("airspeed", "stuck"), ("baro", "wrong"), ("gyro", "stuck"),
-             ("motor", "off"), ("servo", "off"))
+SUPPORTED = (("gps", "off"), ("gps", "wrong"), ("airspeed", "stuck"), ("baro", "wrong"),
+             ("gyro", "stuck"), ("motor", "off"), ("servo", "off"))
 #: The baro's step when the command gives none (m).
 BARO_STEP_M = 5.0
+#: A GPS glitch's north offset when the command gives none (m).
+GPS_GLITCH_M = 50.0
+#: The sensor fault kinds of each unit ('ok' ends them all).
+_SENSOR_KINDS = {"gps": ("gps_dropout", "gps_glitch"), "airspeed": ("pitot_blocked",),
+                 "baro": ("baro_step",), "gyro": ("gyro_stuck",)}
 _SENSOR_KIND = {"gps": "gps_dropout", "airspeed": "pitot_blocked", "baro": "baro_step",
                 "gyro": "gyro_stuck"}
 _SURFACE = {"motor": "throttle", "servo": "elevator"}
@@ -72,6 +78,11 @@ def faults_for(failure: Failure) -> tuple[Fault | SensorFault, ...]:
                                "each)")
     if u in _SURFACE:
         return (Fault(_SURFACE[u], 0.0, 0.0),)
+    if (u, k) == ("gps", "wrong"):
+        v = failure.value or GPS_GLITCH_M
+        if not math.isfinite(v) or abs(v) > 10_000.0:
+            raise ValueError(f"GPS glitch {v!r} m: must be finite, within ±10 km")
+        return (SensorFault("gps_glitch", 0.0, value=v),)
     if u == "baro":
         v = failure.value or BARO_STEP_M
         if not math.isfinite(v) or abs(v) > 1000.0:
@@ -85,11 +96,11 @@ def faults_for(failure: Failure) -> tuple[Fault | SensorFault, ...]:
     return (SensorFault(_SENSOR_KIND[u], 0.0),)
 
 
-def ends(unit: str) -> tuple[str | None, str | None]:
-    """What 'ok' on ``unit`` ends: (the sensor fault kind, the surface); None where none."""
+def ends(unit: str) -> tuple[tuple[str, ...], str | None]:
+    """What 'ok' on ``unit`` ends: (the sensor fault kinds, the surface or None)."""
     if unit not in UNITS:
         raise NotModelledError(f"unknown failure unit {unit!r}: {', '.join(UNITS)}")
-    return _SENSOR_KIND.get(unit), _SURFACE.get(unit)
+    return _SENSOR_KINDS.get(unit, ()), _SURFACE.get(unit)
 
 
 def mission_wind(terms: Sequence[WindTerm]) -> list[dict[str, object]]:
@@ -124,9 +135,11 @@ def mission_faults(faults: Sequence[Fault | SensorFault]) -> dict[str, list[dict
             row["value_m"] = f.value
         if f.kind == "gyro_stuck":
             row["axis"] = f.axis
+        if f.kind == "gps_glitch":
+            row["north_m"], row["east_m"] = f.value, f.east_m
         out["sensor_fault"].append(row)
     return out
 
 
-__all__ = ["BARO_STEP_M", "SUPPORTED", "TYPES", "UNITS", "Failure", "NotModelledError", "ends",
-           "faults_for", "mission_faults", "mission_wind"]
+__all__ = ["BARO_STEP_M", "GPS_GLITCH_M", "SUPPORTED", "TYPES", "UNITS", "Failure",
+           "NotModelledError", "ends", "faults_for", "mission_faults", "mission_wind"]

@@ -121,13 +121,15 @@ class SensorFrame:
 class SensorFault:
     """A timed sensor fault: kind 'gps_dropout' (for ``duration_s``), 'baro_step' (the
     reading jumps by ``value`` m), 'pitot_blocked' (the reading freezes), 'gyro_stuck'
-    (``axis`` p|q|r freezes)."""
+    (``axis`` p|q|r freezes), 'gps_glitch' (the fixes are off by ``value`` m north and
+    ``east_m`` m east)."""
 
     kind: str
     at_s: float
     duration_s: float = math.inf
     value: float = 0.0
     axis: str = "q"
+    east_m: float = 0.0
 
     def active_at(self, t_s: float) -> bool:
         """The fault acts at ``t_s``."""
@@ -142,10 +144,12 @@ class SensorFault:
             return f"baro bias step {self.value:+g} m{lasting}"
         if self.kind == "pitot_blocked":
             return f"pitot blocked{lasting}"
+        if self.kind == "gps_glitch":
+            return f"GPS glitch {self.value:+g} m N, {self.east_m:+g} m E{lasting}"
         return f"gyro {self.axis} stuck{lasting}"
 
 
-FAULT_KINDS = ("gps_dropout", "baro_step", "pitot_blocked", "gyro_stuck")
+FAULT_KINDS = ("gps_dropout", "baro_step", "pitot_blocked", "gyro_stuck", "gps_glitch")
 
 
 def period_ticks(rate_hz: float, dt_s: float) -> int:
@@ -260,7 +264,7 @@ class SensorSuite:
 def _fault_row(f: SensorFault) -> list[float]:
     """``f`` as a row of the fault table (autopilot.tick.sensors.FAULT_COLS)."""
     return [float(FAULT_KINDS.index(f.kind)), f.at_s, f.duration_s, f.value,
-            float("pqr".index(f.axis))]
+            f.east_m if f.kind == "gps_glitch" else float("pqr".index(f.axis))]
 
 
 def frame_of(fr: NDArray[np.float64]) -> SensorFrame:
