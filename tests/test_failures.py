@@ -11,6 +11,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from pymavlink import mavutil
 
@@ -547,3 +548,42 @@ def test_gps_off_for_a_minute_on_a_survey_leg_is_dead_reckoned() -> None:
                                                  back[0][1])[0])
     assert moved <= sigma, back
     assert fl.estimator is not None and not fl.estimator.dead_reckoning
+
+
+@pytest.mark.parametrize("controller", ["ccntsm-hsmo", "tecs"])
+@pytest.mark.parametrize(("mission", "seconds", "bound"), [
+    # the survey: turbulence and a steady 5 m/s crosswind, level flight and turns
+    ("long/survey.toml", 150.0, 2.0),
+    # paper_sensors: the paper's 3 sin(t) headwind, a gust no sensor but the pitot sees (its
+    # RMS, 2.12 m/s, is the synthetic airspeed's floor), and climbs (a blocked tube's reading
+    # moves with the density: the detector judges its dynamic pressure)
+    ("paper_sensors.toml", 65.0, 2.5),
+])
+def test_a_blocked_pitot_is_detected_and_flown_on_a_synthetic_airspeed(
+        controller: str, mission: str, seconds: float, bound: float) -> None:
+    """The pitot blocked at 20 s: declared failed within 5 s, and never cleared while it is
+    blocked; the synthetic airspeed (GPS velocity less the wind vector estimated before)
+    within ``bound`` m/s RMS of the truth after that, the flight completed, and the true
+    airspeed error to the reference within ``bound`` m/s RMS, for the paper's law and TECS."""
+    path = REPO / "missions" / mission
+    doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    doc["mission"]["duration_s"] = seconds
+    doc["sensor_fault"] = [{"kind": "pitot_blocked", "at_s": 20.0}]
+    fl = Flight(parse_mission(doc, path), controller)
+    n = round(seconds / fl.dt_s)
+    detected, cleared, syn, e_v = None, False, [], []
+    while fl.sim.k < n:
+        assert fl.step() if fl.burst_reason() else fl.step_burst(min(20, n - fl.sim.k))
+        est = fl.estimator
+        assert est is not None
+        if detected is None and est.pitot_failed:
+            detected = fl.t_s
+        elif detected is not None:
+            cleared |= not est.pitot_failed
+            syn.append(fl.estimate.v_mps - fl.measurement.v_mps)
+            e_v.append(fl.measurement.v_mps - fl.ref.v_mps)
+    assert detected is not None and 20.0 < detected <= 25.0, detected
+    assert not cleared
+    rms = float(np.sqrt(np.mean(np.square(syn))))
+    rms_e_v = float(np.sqrt(np.mean(np.square(e_v))))
+    assert rms <= bound and rms_e_v <= bound, (rms, rms_e_v)

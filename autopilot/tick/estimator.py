@@ -85,26 +85,28 @@ _compile, COMPILED = _native.compiler()
 _down = _compile(down_specific_force)
 _air_path = _compile(air_path_specific_force)
 
-#: A pitot sample closer than this to the last one has not moved (its noise is ~0.07 m/s).
-STILL_MPS = 0.005
+#: A pitot sample whose dynamic pressure (½ρV², with the air data's density: a blocked tube's
+#: reading still moves with ρ as the wing climbs) is closer than this to the last one's has
+#: not moved (Pa; its noise is ~2 Pa, 0.005 m/s at 25 m/s is 0.15 Pa).
+STILL_PA = 0.15
 #: Ground-speed change (m/s) that a stuck pitot reading must have missed to be declared failed.
 FROZEN_GS_MPS = 1.0
 #: The airspeed filter's gate: never refuse (the pitot is judged by its own detector).
 NO_GATE = 1e9
 
-#: Constants: dt (s), the innovation gate (σ), the ticks of refusals before a height reset,
-#: of a still pitot before it is failed, between two baro and two pitot samples, the baro's
-#: and the GPS climb rate's noise variances (m², m²/s²), the PSDs of the models (sa2, sb2, qa,
-#: qb), the pitot's σ (Pa), the ticks a correction is spread over (height, airspeed).  State:
-#: started (1/0), the estimates x_h (h, ḣ, b) and x_v (V, b_x), their covariances (row by
-#: row), each filter's ticks since its covariance was propagated, spread rate and ticks left,
-#: γ̂ and α̂ (rad), the baro refusals (ticks), the last pitot reading (m/s), the ticks it stood
-#: still, the ground speed when it froze (m/s), pitot failed (1/0), the along-track wind
-#: (m/s), the climb-rate history's head and count (the ring follows), and what the last tick
-#: announced: the baro innovation (m) and refusal (ticks) of a reset, the pitot reading and
-#: the ground-speed change of a failure; then the horizontal wind it estimates (north, east,
-#: m/s), the position it flies on (lat, lon rad: the GPS's, else dead-reckoned), dead
-#: reckoning on (1/0) and its position uncertainty (m), and whether it has had a fix (1/0).
+#: Constants: dt (s), the innovation gate (σ), the ticks of refusals before a height reset, of a
+#: still pitot before it is failed, between two baro and two pitot samples, the baro's and the GPS
+#: climb rate's noise variances (m², m²/s²), the PSDs of the models (sa2, sb2, qa, qb), the pitot's
+#: σ (Pa), the ticks a correction is spread over (height, airspeed).  State: started (1/0), the
+#: estimates x_h (h, ḣ, b) and x_v (V, b_x), their covariances (row by row), each filter's ticks
+#: since its covariance was propagated, spread rate and ticks left, γ̂ and α̂ (rad), the baro
+#: refusals (ticks), the last pitot reading's dynamic pressure ½ρV² (Pa), the ticks it stood still,
+#: the ground speed when it froze (m/s), pitot failed (1/0), the along-track wind (m/s), the
+#: climb-rate history's head and count (the ring follows), and what the last tick announced: the
+#: baro innovation (m) and refusal (ticks) of a reset, the pitot reading and the ground-speed change
+#: of a failure; then the horizontal wind it estimates (north, east, m/s), the position it flies on
+#: (lat, lon rad: the GPS's, else dead-reckoned), dead reckoning on (1/0) and its position
+#: uncertainty (m), and whether it has had a fix (1/0).
 EST = Layout("estimator", (
     ("dt_s", 1), ("gate", 1), ("reset_ticks", 1), ("frozen_ticks", 1), ("baro_ticks", 1),
     ("pitot_ticks", 1), ("r_baro", 1), ("r_gps_v", 1), ("sa2", 1), ("sb2", 1), ("qa", 1),
@@ -254,14 +256,15 @@ def _kalman_update(e: Vec, x0: int, p0: int, n: int, ticks: int, rate: int, left
 def _check_pitot(e: Vec, fr: Vec) -> int:
     """The frozen-pitot detector at a pitot sample; the flags it announces."""
     pv = fr[F_PITOT]
-    moved = abs(pv - e[E_PITOT_LAST]) > STILL_MPS
+    q = 0.5 * fr[F_RHO] * pv * pv
+    moved = abs(q - e[E_PITOT_LAST]) > STILL_PA
     gps_ok = fr[F_GPS_VALID] != 0.0
     gs = math.sqrt(fr[F_GPS_VN] * fr[F_GPS_VN] + fr[F_GPS_VE] * fr[F_GPS_VE]) if gps_ok \
         else math.nan
     if moved or not math.isfinite(e[E_PITOT_LAST]):
         e[E_PITOT_SAME] = 0.0
         e[E_GS_FREEZE] = gs
-        e[E_PITOT_LAST] = pv
+        e[E_PITOT_LAST] = q
         if e[E_PITOT_FAILED] != 0.0:
             e[E_PITOT_FAILED] = 0.0
             return EV_PITOT_BACK
@@ -289,7 +292,9 @@ def _horizontal(e: Vec, fr: Vec, gps_ok: bool, dt: float) -> tuple[float, float,
     air_n, air_e = v * math.cos(psi), v * math.sin(psi)
     if gps_ok:
         vn, ve = fr[F_GPS_VN], fr[F_GPS_VE]
-        if e[E_HAS_FIX] != 0.0:
+        if e[E_PITOT_FAILED] != 0.0:
+            pass  # (the airspeed is made from this wind: the wind is held while it is)
+        elif e[E_HAS_FIX] != 0.0:
             a = min(1.0, dt / WIND_TAU_S)
             e[E_WIND_NE] += a * ((vn - air_n) - e[E_WIND_NE])
             e[E_WIND_NE + 1] += a * ((ve - air_e) - e[E_WIND_NE + 1])
@@ -385,8 +390,12 @@ def estimator_tick(e: Vec, fr: Vec, out: Vec) -> int:
     if gps_fresh:
         gs = math.sqrt(fr[F_GPS_VN] * fr[F_GPS_VN] + fr[F_GPS_VE] * fr[F_GPS_VE])
         if e[E_PITOT_FAILED] != 0.0:
+            # the synthetic airspeed: the GPS velocity less the wind vector estimated while
+            # the pitot worked (held since), the vertical air velocity the inertial one
+            an, ae = fr[F_GPS_VN] - e[E_WIND_NE], fr[F_GPS_VE] - e[E_WIND_NE + 1]
+            v_syn = math.sqrt(an * an + ae * ae + fr[F_GPS_VD] * fr[F_GPS_VD])
             _kalman_update(e, xv, E_PV, 2, E_V_TICKS, E_V_RATE, E_V_LEFT, e[E_SPREAD_V],
-                           False, 0, gs + e[E_WIND], e[E_R_GPS] + 1.0, NO_GATE)
+                           False, 0, v_syn, e[E_R_GPS] + 1.0, NO_GATE)
         else:
             e[E_WIND] += 0.02 * ((e[xv] - gs) - e[E_WIND])
     v = max(e[xv], 1.0)

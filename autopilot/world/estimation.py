@@ -20,9 +20,13 @@ the gyros', the attitude the AHRS's, δT and δ̇T the ESC's.  β has no sensor:
 
 Failure handling: a baro sample whose innovation exceeds ``gate_sigma`` standard deviations
 is refused (a step or a spike); after ``reset_after_s`` of refusals the height is reset to
-the baro (there is no other height reference).  A frozen pitot (no change in
-``pitot_frozen_s`` while the IMU says the airspeed changed) is declared failed and V̂ then
-follows the IMU alone, corrected by GPS ground speed plus the wind last estimated.
+the baro (there is no other height reference).  A frozen pitot (its dynamic pressure ½ρV²
+unchanged for ``pitot_frozen_s`` while the ground speed changed by more than 1 m/s: a
+blocked tube's airspeed still moves with the density as the wing climbs, its dynamic
+pressure does not) is declared failed, and V̂ then follows the IMU, corrected by a synthetic
+airspeed: the GPS velocity less the wind vector estimated while the pitot worked (held
+since; ArduPlane's airspeed estimate with ``ARSPD_USE`` 0).  A gust is invisible to it: in
+the paper's 3·sin(t) headwind its error is about that gust's RMS, 2.1 m/s.
 """
 
 from __future__ import annotations
