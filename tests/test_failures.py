@@ -46,7 +46,11 @@ def test_each_failure_is_the_mission_fault_it_names() -> None:
     assert faults_for(Failure("gps", "wrong")) == (SensorFault("gps_glitch", 0.0, value=50.0),)
     assert faults_for(Failure("gps", "wrong", value=-120.0)) == \
         (SensorFault("gps_glitch", 0.0, value=-120.0),)
-    assert len(SUPPORTED) == 7
+    assert faults_for(Failure("accel", "stuck", 3)) == (
+        SensorFault("accel_stuck", 0.0, axis="z"),)
+    assert [getattr(f, "axis", None) for f in faults_for(Failure("accel", "stuck"))] == \
+        ["x", "y", "z"]
+    assert len(SUPPORTED) == 8
 
 
 @pytest.mark.parametrize(("failure", "why"), [
@@ -64,6 +68,7 @@ def test_what_is_not_modelled_is_refused_naming_what_is(failure: Failure, why: s
     (Failure("baro", "wrong", value=math.inf), "baro step inf m: must be finite"),
     (Failure("baro", "wrong", value=2000.0), "within ±1000 m"),
     (Failure("gps", "wrong", value=math.nan), "GPS glitch nan m: must be finite"),
+    (Failure("accel", "stuck", 5), "accel instance 5: 1, 2, 3 are x, y, z; 0 all"),
 ])
 def test_bad_values_are_refused_saying_which(failure: Failure, why: str) -> None:
     with pytest.raises(ValueError, match=why) as err:

@@ -181,6 +181,27 @@ def test_sensor_faults() -> None:
     assert fr[1699].gyro_q_radps != fr[1600].gyro_q_radps
 
 
+def test_stuck_axes_hold_their_reading_every_one_and_let_go_when_it_ends() -> None:
+    """The three gyro axes stuck at once (MAV_CMD_INJECT_FAILURE gyro instance 0) each hold
+    the reading they had, not only the first; an accelerometer axis stuck holds its own and
+    leaves the others moving; when a fault ends its axis reads live again, and a later fault
+    holds the value of its own start."""
+    faults = (*(SensorFault("gyro_stuck", 0.5, 0.5, axis=a) for a in "pqr"),
+              SensorFault("gyro_stuck", 1.2, axis="q"),
+              SensorFault("accel_stuck", 0.5, 0.5, axis="z"))
+    spec = SensorSpec()  # (noisy: a live reading never repeats)
+    fr = fly(spec, 1500, faults=faults)
+    for name in ("gyro_p_radps", "gyro_q_radps", "gyro_r_radps", "acc_z_mps2"):
+        held = {getattr(f, name) for f in fr[500:1000]}
+        assert held == {getattr(fr[500], name)}, name
+        assert getattr(fr[499], name) != getattr(fr[500], name)
+        assert len({getattr(f, name) for f in fr[1000:1200]}) == 200, name
+    assert len({f.acc_x_mps2 for f in fr[500:1000]}) == 500
+    assert {f.gyro_q_radps for f in fr[1200:1500]} == {fr[1200].gyro_q_radps}
+    assert fr[1200].gyro_q_radps != fr[500].gyro_q_radps
+    assert SensorFault("accel_stuck", 2.0, axis="y").label() == "accelerometer y stuck"
+
+
 def test_a_gps_glitch_moves_every_fix_by_its_offset_and_nothing_else() -> None:
     """A gps_glitch (80 m north, −60 m east, 1 s from 0.5 s) on the noisy beard-mclain GPS:
     the fixes sampled in its window are those of the same suite without it moved by exactly

@@ -281,9 +281,10 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
         value = _num(p, f"{key}.value_m", f.get("value_m", 0.0), -1000.0, 1000.0)
         if kind == "baro_step" and "value_m" not in f:
             raise _err(p, f"{key}.value_m", "is required for a baro_step (the jump, m)")
-        axis = f.get("axis", "q")
-        if axis not in ("p", "q", "r"):
-            raise _err(p, f"{key}.axis", f"must be 'p', 'q' or 'r', got {axis!r}")
+        axes = "xyz" if kind == "accel_stuck" else "pqr"
+        axis = f.get("axis", axes[0] if kind == "accel_stuck" else "q")
+        if not (isinstance(axis, str) and len(axis) == 1 and axis in axes):
+            raise _err(p, f"{key}.axis", f"must be one of {', '.join(axes)}, got {axis!r}")
         north = _num(p, f"{key}.north_m", f.get("north_m", 0.0), -10_000.0, 10_000.0)
         east = _num(p, f"{key}.east_m", f.get("east_m", 0.0), -10_000.0, 10_000.0)
         if ("north_m" in f or "east_m" in f) != (kind == "gps_glitch"):

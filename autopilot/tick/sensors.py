@@ -90,7 +90,7 @@ SENS = Layout("sensors", (
     ("ahrs_e", 3),
     ("baro_b_pa", 1), ("baro_h", 1), ("pitot_lag_q", 1), ("pitot_frozen", 1), ("pitot_v", 1),
     ("gyro_frozen", 3), ("gps_e", 3), ("has_gps", 1), ("gps", 7), ("q_head", 1),
-    ("q_count", 1),
+    ("q_count", 1), ("acc_frozen", 3),
 ))
 _S = SENS.offset
 S_DT, S_BARO_N, S_PITOT_N, S_GPS_N, S_GPS_LAG = (_S["dt_s"], _S["baro_n"], _S["pitot_n"],
@@ -105,6 +105,7 @@ S_BARO_B, S_BARO_H, S_PITOT_LQ, S_PITOT_FROZEN, S_PITOT_V = (
     _S["baro_b_pa"], _S["baro_h"], _S["pitot_lag_q"], _S["pitot_frozen"], _S["pitot_v"])
 S_GYRO_FROZEN, S_GPS_E, S_HAS_GPS, S_GPS, S_Q_HEAD, S_Q_COUNT = (
     _S["gyro_frozen"], _S["gps_e"], _S["has_gps"], _S["gps"], _S["q_head"], _S["q_count"])
+S_ACC_FROZEN = _S["acc_frozen"]
 #: Where the ring of pending fixes starts; an entry: due tick, then the fix's seven values.
 S_RING = SENS.size
 Q_ENTRY = 8
@@ -133,8 +134,8 @@ F_THR, F_THRD, F_RHO = _F["throttle_pos"], _F["throttle_rate_ps"], _F["rho_kgm3"
 FAULT_COLS = 5
 FAULT_GPS_DROPOUT, FAULT_BARO_STEP, FAULT_PITOT_BLOCKED, FAULT_GYRO_STUCK = 0.0, 1.0, 2.0, 3.0
 #: A GPS glitch: its row's value column is the fixes' north offset (m), the last column the
-#: east offset (m).
-FAULT_GPS_GLITCH = 4.0
+#: east offset (m).  A stuck accelerometer axis: the last column the axis (0 x, 1 y, 2 z).
+FAULT_GPS_GLITCH, FAULT_ACCEL_STUCK = 4.0, 5.0
 
 @_compile
 def _active(faults: NDArray[np.float64], kind: float, t: float) -> int:
@@ -143,6 +144,35 @@ def _active(faults: NDArray[np.float64], kind: float, t: float) -> int:
         if faults[i, 0] == kind and faults[i, 1] <= t < faults[i, 1] + faults[i, 2]:
             return i
     return -1
+
+
+@_compile
+def _hold_stuck(ss: Vec, frozen: int, faults: NDArray[np.float64], kind: float, t: float,
+                x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Three axes' readings with those that a fault of ``kind`` holds stuck at t replaced by
+    the value they had when it began (held in ``ss[frozen:frozen + 3]``; NaN: not stuck)."""
+    stuck_x = stuck_y = stuck_z = False
+    for i in range(faults.shape[0]):
+        if faults[i, 0] == kind and faults[i, 1] <= t < faults[i, 1] + faults[i, 2]:
+            axis = int(faults[i, 4])
+            stuck_x, stuck_y, stuck_z = (stuck_x or axis == 0, stuck_y or axis == 1,
+                                         stuck_z or axis == 2)
+    out_x = _held(ss, frozen, stuck_x, x)
+    out_y = _held(ss, frozen + 1, stuck_y, y)
+    out_z = _held(ss, frozen + 2, stuck_z, z)
+    return out_x, out_y, out_z
+
+
+@_compile
+def _held(ss: Vec, slot: int, stuck: bool, value: float) -> float:
+    """``value``, or while ``stuck`` the one held since it stuck (``ss[slot]``; released when
+    not stuck)."""
+    if not stuck:
+        ss[slot] = math.nan
+        return value
+    if math.isnan(ss[slot]):
+        ss[slot] = value
+    return ss[slot]
 
 
 @_compile
@@ -174,17 +204,7 @@ def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: fl
     gp = m[M_P] + ss[gb] + _tick_noise(ss, K_GYRO, 3 * k)
     gq = m[M_Q] + ss[gb + 1] + _tick_noise(ss, K_GYRO, 3 * k + 1)
     gr = m[M_R] + ss[gb + 2] + _tick_noise(ss, K_GYRO, 3 * k + 2)
-    j = _active(faults, FAULT_GYRO_STUCK, t)
-    if j >= 0:
-        axis = int(faults[j, 4])
-        if math.isnan(ss[S_GYRO_FROZEN + axis]):
-            ss[S_GYRO_FROZEN + axis] = gp if axis == 0 else (gq if axis == 1 else gr)
-        if axis == 0:
-            gp = ss[S_GYRO_FROZEN]
-        elif axis == 1:
-            gq = ss[S_GYRO_FROZEN + 1]
-        else:
-            gr = ss[S_GYRO_FROZEN + 2]
+    gp, gq, gr = _hold_stuck(ss, S_GYRO_FROZEN, faults, FAULT_GYRO_STUCK, t, gp, gq, gr)
     rho, grav = m[M_RHO], G_MPS2
     # barometer: static pressure (linear in h), drifting, quantised
     baro_fresh = k % int(ss[S_BARO_N]) == 0
@@ -265,9 +285,11 @@ def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: fl
     ss[S_K] = k + 1.0
     has = ss[S_HAS_GPS] != 0.0
     fr[F_T], fr[F_GP], fr[F_GQ], fr[F_GR] = t, gp, gq, gr
-    fr[F_AX] = fx + ss[ab] + _tick_noise(ss, K_ACC, 3 * k)
-    fr[F_AY] = fy + ss[ab + 1] + _tick_noise(ss, K_ACC, 3 * k + 1)
-    fr[F_AZ] = fz + ss[ab + 2] + _tick_noise(ss, K_ACC, 3 * k + 2)
+    fr[F_AX], fr[F_AY], fr[F_AZ] = _hold_stuck(
+        ss, S_ACC_FROZEN, faults, FAULT_ACCEL_STUCK, t,
+        fx + ss[ab] + _tick_noise(ss, K_ACC, 3 * k),
+        fy + ss[ab + 1] + _tick_noise(ss, K_ACC, 3 * k + 1),
+        fz + ss[ab + 2] + _tick_noise(ss, K_ACC, 3 * k + 2))
     fr[F_BARO], fr[F_BARO_FRESH] = ss[S_BARO_H], 1.0 if baro_fresh else 0.0
     fr[F_PITOT], fr[F_PITOT_FRESH] = ss[S_PITOT_V], 1.0 if pitot_fresh else 0.0
     fr[F_GPS_VALID] = 1.0 if has and not dropout else 0.0

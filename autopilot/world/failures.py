@@ -10,6 +10,7 @@ model, two ways in.  Each supported (unit, type) is one mission fault from now o
 | airspeed | stuck | ``[[sensor_fault]] kind = "pitot_blocked"`` |
 | baro | wrong | ``[[sensor_fault]] kind = "baro_step"``, ``value_m`` the value (0: 5 m) |
 | gyro | stuck | ``[[sensor_fault]] kind = "gyro_stuck"``, axis p, q, r (instance 1–3; 0: all) |
+| accel | stuck | ``[[sensor_fault]] kind = "accel_stuck"``, axis x, y, z (instance 1–3; 0: all) |
 | motor | off | ``[[fault]] surface = "throttle"``, ``effectiveness = 0`` |
 | servo | off | ``[[fault]] surface = "elevator"``, ``effectiveness = 0`` |
 | any of them | ok | the unit's faults end (a surface's effectiveness back to 1) |
@@ -30,16 +31,17 @@ UNITS = ("gyro", "accel", "mag", "baro", "gps", "optical_flow", "vio", "distance
 TYPES = ("ok", "off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
 #: The (unit, type) pairs that are modelled (besides each unit's 'ok').
 SUPPORTED = (("gps", "off"), ("gps", "wrong"), ("airspeed", "stuck"), ("baro", "wrong"),
-             ("gyro", "stuck"), ("motor", "off"), ("servo", "off"))
+             ("gyro", "stuck"), ("accel", "stuck"), ("motor", "off"), ("servo", "off"))
 #: The baro's step when the command gives none (m).
 BARO_STEP_M = 5.0
 #: A GPS glitch's north offset when the command gives none (m).
 GPS_GLITCH_M = 50.0
 #: The sensor fault kinds of each unit ('ok' ends them all).
 _SENSOR_KINDS = {"gps": ("gps_dropout", "gps_glitch"), "airspeed": ("pitot_blocked",),
-                 "baro": ("baro_step",), "gyro": ("gyro_stuck",)}
+                 "baro": ("baro_step",), "gyro": ("gyro_stuck",),
+                 "accel": ("accel_stuck",)}
 _SENSOR_KIND = {"gps": "gps_dropout", "airspeed": "pitot_blocked", "baro": "baro_step",
-                "gyro": "gyro_stuck"}
+                "gyro": "gyro_stuck", "accel": "accel_stuck"}
 _SURFACE = {"motor": "throttle", "servo": "elevator"}
 
 
@@ -88,11 +90,13 @@ def faults_for(failure: Failure) -> tuple[Fault | SensorFault, ...]:
         if not math.isfinite(v) or abs(v) > 1000.0:
             raise ValueError(f"baro step {v!r} m: must be finite, within ±1000 m")
         return (SensorFault("baro_step", 0.0, value=v),)
-    if u == "gyro":
+    if u in ("gyro", "accel"):
+        names = "pqr" if u == "gyro" else "xyz"
         if failure.instance not in (0, 1, 2, 3):
-            raise ValueError(f"gyro instance {failure.instance}: 1, 2, 3 are p, q, r; 0 all")
-        axes = "pqr" if failure.instance == 0 else "pqr"[failure.instance - 1]
-        return tuple(SensorFault("gyro_stuck", 0.0, axis=a) for a in axes)
+            raise ValueError(f"{u} instance {failure.instance}: 1, 2, 3 are "
+                             f"{', '.join(names)}; 0 all")
+        axes = names if failure.instance == 0 else names[failure.instance - 1]
+        return tuple(SensorFault(f"{u}_stuck", 0.0, axis=a) for a in axes)
     return (SensorFault(_SENSOR_KIND[u], 0.0),)
 
 
@@ -133,7 +137,7 @@ def mission_faults(faults: Sequence[Fault | SensorFault]) -> dict[str, list[dict
             row["duration_s"] = f.duration_s
         if f.kind == "baro_step":
             row["value_m"] = f.value
-        if f.kind == "gyro_stuck":
+        if f.kind in ("gyro_stuck", "accel_stuck"):
             row["axis"] = f.axis
         if f.kind == "gps_glitch":
             row["north_m"], row["east_m"] = f.value, f.east_m

@@ -43,6 +43,7 @@ from autopilot.tick.sensors import (
     K_GPS_INIT,
     P0_PA,
     Q_ENTRY,
+    S_ACC_FROZEN,
     S_AHRS_A,
     S_AHRS_E,
     S_BARO_H,
@@ -121,8 +122,8 @@ class SensorFrame:
 class SensorFault:
     """A timed sensor fault: kind 'gps_dropout' (for ``duration_s``), 'baro_step' (the
     reading jumps by ``value`` m), 'pitot_blocked' (the reading freezes), 'gyro_stuck'
-    (``axis`` p|q|r freezes), 'gps_glitch' (the fixes are off by ``value`` m north and
-    ``east_m`` m east)."""
+    (``axis`` p|q|r freezes), 'accel_stuck' (``axis`` x|y|z freezes), 'gps_glitch' (the
+    fixes are off by ``value`` m north and ``east_m`` m east)."""
 
     kind: str
     at_s: float
@@ -146,10 +147,13 @@ class SensorFault:
             return f"pitot blocked{lasting}"
         if self.kind == "gps_glitch":
             return f"GPS glitch {self.value:+g} m N, {self.east_m:+g} m E{lasting}"
+        if self.kind == "accel_stuck":
+            return f"accelerometer {self.axis} stuck{lasting}"
         return f"gyro {self.axis} stuck{lasting}"
 
 
-FAULT_KINDS = ("gps_dropout", "baro_step", "pitot_blocked", "gyro_stuck", "gps_glitch")
+FAULT_KINDS = ("gps_dropout", "baro_step", "pitot_blocked", "gyro_stuck", "gps_glitch",
+               "accel_stuck")
 
 
 def period_ticks(rate_hz: float, dt_s: float) -> int:
@@ -218,7 +222,7 @@ class SensorSuite:
             / math.sqrt(1.0 - a1 * a1) * s
         v[S_GPS_E:S_GPS_E + 3] = gps0 * stat
         v[S_BARO_H] = v[S_PITOT_LQ] = v[S_PITOT_FROZEN] = v[S_PITOT_V] = math.nan
-        v[S_GYRO_FROZEN:S_GYRO_FROZEN + 3] = math.nan
+        v[S_GYRO_FROZEN:S_GYRO_FROZEN + 3] = v[S_ACC_FROZEN:S_ACC_FROZEN + 3] = math.nan
         #: The timed faults as a table (autopilot.tick.sensors.FAULT_COLS).
         self.fault_table = np.array([_fault_row(f) for f in faults],
                                     dtype=float).reshape(-1, FAULT_COLS)
@@ -264,7 +268,8 @@ class SensorSuite:
 def _fault_row(f: SensorFault) -> list[float]:
     """``f`` as a row of the fault table (autopilot.tick.sensors.FAULT_COLS)."""
     return [float(FAULT_KINDS.index(f.kind)), f.at_s, f.duration_s, f.value,
-            f.east_m if f.kind == "gps_glitch" else float("pqr".index(f.axis))]
+            f.east_m if f.kind == "gps_glitch" else float(
+                ("xyz" if f.kind == "accel_stuck" else "pqr").index(f.axis))]
 
 
 def frame_of(fr: NDArray[np.float64]) -> SensorFrame:
