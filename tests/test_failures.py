@@ -391,6 +391,52 @@ def test_a_gps_glitch_injected_live_moves_the_estimate_and_ends_and_replays() ->
         glitches
 
 
+def test_sim_noise_scale_scales_the_noise_live_and_replays_as_a_mission_table() -> None:
+    """SIM_NOISE_SCALE 3 over PARAM_SET on paper_sensors: the suite flies ×3 noise from that
+    tick and the parameter reads 3; back to 1 ends it; a bad value is refused; on ideal
+    sensors it is refused saying so.  The injection is a [[sensor_fault]] noise_scale table
+    that a mission takes."""
+    from test_serve import Rig
+
+    from autopilot.app.serve import injected_faults_toml
+    from autopilot.tick.sensors import S_LIVE
+
+    rig = Rig(SENSORS)
+    try:
+        rig.run(300)
+        send = rig.gcs.mav.param_set_send
+        send(1, 1, b"SIM_NOISE_SCALE", 3.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        send(1, 1, b"SIM_NOISE_SCALE", 12.0, mavlink.MAV_PARAM_TYPE_REAL32)  # out of range
+        rig.run(300)
+        fl = rig.srv.flight
+        assert fl.sim.suite is not None and fl.sim.suite.vec[S_LIVE] == 3.0
+        assert _param_values(rig, "SIM_NOISE_SCALE")[-1] == pytest.approx(3.0)
+        assert any("SIM_NOISE_SCALE must be in [0, 10]" in t for t in _statustexts(rig.msgs))
+        send(1, 1, b"SIM_NOISE_SCALE", 1.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        rig.run(300)
+        assert fl.sim.suite.vec[S_LIVE] == 1.0
+        injected = list(fl.injected)
+    finally:
+        rig.close()
+    assert [(f.kind, f.value) for f in injected if isinstance(f, SensorFault)] == [
+        ("noise_scale", 3.0)]
+    tables = tomllib.loads(injected_faults_toml(injected))
+    assert tables["sensor_fault"][0]["scale"] == 3.0
+    doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
+    doc["sensor_fault"] = doc.get("sensor_fault", []) + tables["sensor_fault"]
+    assert parse_mission(doc, SENSORS).sensors.faults[-1].kind == "noise_scale"
+    ideal = Rig()
+    try:
+        ideal.run(200)
+        ideal.gcs.mav.param_set_send(1, 1, b"SIM_NOISE_SCALE", 2.0,
+                                     mavlink.MAV_PARAM_TYPE_REAL32)
+        ideal.run(300)
+        assert _param_values(ideal, "SIM_NOISE_SCALE")[-1] == 1.0
+        assert any("sensors are ideal" in t for t in _statustexts(ideal.msgs))
+    finally:
+        ideal.close()
+
+
 def test_sim_state_streams_the_truth_beside_the_estimate() -> None:
     """On realistic sensors serve reports what the vehicle estimates (GLOBAL_POSITION_INT,
     ATTITUDE) and streams the simulator's truth as SIM_STATE (issue #29, item 3): its

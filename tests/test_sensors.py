@@ -202,6 +202,22 @@ def test_stuck_axes_hold_their_reading_every_one_and_let_go_when_it_ends() -> No
     assert SensorFault("accel_stuck", 2.0, axis="y").label() == "accelerometer y stuck"
 
 
+def test_a_live_noise_scale_multiplies_the_noise_from_its_start() -> None:
+    """A noise_scale fault (×2 from 0.5 s, then ×0 from 1.0 s) on a gyro with white noise
+    only: the readings equal the plain suite's before it, are exactly twice its noise during
+    it, the truth itself during ×0, and the plain suite's again after (the draws are the
+    same: counter-based streams)."""
+    spec = replace(SensorSpec(), gyro_bias_rw_radps2=0.0)
+    faults = (SensorFault("noise_scale", 0.5, 0.5, value=2.0),
+              SensorFault("noise_scale", 1.0, 0.5, value=0.0))
+    plain, scaled = fly(spec, 2000), fly(spec, 2000, faults=faults)
+    q = [(a.gyro_q_radps, b.gyro_q_radps) for a, b in zip(plain, scaled, strict=True)]
+    assert all(x == y for x, y in q[:500]) and all(x == y for x, y in q[1500:])
+    assert all(y == 2.0 * x for x, y in q[500:1000]) and any(x != 0.0 for x, _ in q[500:1000])
+    assert all(y == 0.0 for _, y in q[1000:1500])
+    assert faults[0].label() == "sensor noise x2 for 0.5 s"
+
+
 def test_a_gps_glitch_moves_every_fix_by_its_offset_and_nothing_else() -> None:
     """A gps_glitch (80 m north, −60 m east, 1 s from 0.5 s) on the noisy beard-mclain GPS:
     the fixes sampled in its window are those of the same suite without it moved by exactly

@@ -180,6 +180,9 @@ class FlightVehicle:
             return float(sim.scenario.turbulence_at(sim.t_s)[0])
         if name in _SIM_FLAGS:
             return 1.0 if sim.sensor_fault_active(_SIM_FLAGS[name][2]) else 0.0
+        if name == "SIM_NOISE_SCALE":
+            scale = sim.active_sensor_fault("noise_scale")
+            return 1.0 if scale is None else scale.value
         if name in _SIM_GLITCH:
             glitch = sim.active_sensor_fault("gps_glitch")
             if glitch is None:
@@ -205,6 +208,11 @@ class FlightVehicle:
                     self.flight.inject_failure(Failure(unit, fail))
                 else:
                     self.flight.end_sensor_faults(kind)
+            elif name == "SIM_NOISE_SCALE":
+                self.flight.sim.check_injectable(SensorFault("noise_scale", 0.0))
+                self.flight.end_sensor_faults("noise_scale")
+                if value != 1.0:
+                    self.flight.inject(SensorFault("noise_scale", 0.0, value=float(value)))
             elif name in _SIM_GLITCH:
                 n, e = (self._sim_value(g) for g in _SIM_GLITCH)
                 n, e = (value, e) if name == "SIM_GPS_GLITCH_N" else (n, value)

@@ -206,6 +206,10 @@ SIM_PARAMS = ParamTable((
     Param("SIM_ELEV_EFF", "1", 0.0, 1.0, 1.0,
           "the elevator's effectiveness from now on (flywing's; a [[fault]] surface "
           "'elevator')", group="simulation"),
+    Param("SIM_NOISE_SCALE", "1", 0.0, 10.0, 1.0,
+          "every sensor's noise σ and random walk times this from now on (on top of the "
+          "mission's noise_scale; a [[sensor_fault]] noise_scale; flywing's)",
+          group="simulation"),
     Param("SIM_WIND_SPD", "m/s", 0.0, 15.0, 0.0,
           "the steady wind's speed from now on (a [[wind]] step to it; the along-path "
           "headwind, sines and turbulence are not counted)", group="simulation"),

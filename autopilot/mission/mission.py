@@ -266,7 +266,7 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
     faults = []
     for key, f in _table_array(p, raw, "sensor_fault"):
         _check_keys(p, key, f, {"kind", "at_s", "duration_s", "value_m", "axis", "north_m",
-                                "east_m"})
+                                "east_m", "scale"})
         kind = f.get("kind")
         if kind not in FAULT_KINDS:
             raise _err(p, f"{key}.kind", f"must be one of {FAULT_KINDS}, got {kind!r}")
@@ -292,6 +292,11 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
                                "gps_glitch needs one of them")
         if kind == "gps_glitch":
             value = north
+        if ("scale" in f) != (kind == "noise_scale"):
+            raise _err(p, key, "scale (the noise's factor) goes with a noise_scale, and a "
+                               "noise_scale needs it")
+        if kind == "noise_scale":
+            value = _num(p, f"{key}.scale", f["scale"], 0.0, 10.0)
         faults.append(SensorFault(kind, at_s, dur, value, axis, east))
     return Sensors(preset, over, tuple(sorted(faults, key=lambda f: f.at_s)))
 

@@ -90,7 +90,7 @@ SENS = Layout("sensors", (
     ("ahrs_e", 3),
     ("baro_b_pa", 1), ("baro_h", 1), ("pitot_lag_q", 1), ("pitot_frozen", 1), ("pitot_v", 1),
     ("gyro_frozen", 3), ("gps_e", 3), ("has_gps", 1), ("gps", 7), ("q_head", 1),
-    ("q_count", 1), ("acc_frozen", 3),
+    ("q_count", 1), ("acc_frozen", 3), ("live_scale", 1),
 ))
 _S = SENS.offset
 S_DT, S_BARO_N, S_PITOT_N, S_GPS_N, S_GPS_LAG = (_S["dt_s"], _S["baro_n"], _S["pitot_n"],
@@ -105,7 +105,7 @@ S_BARO_B, S_BARO_H, S_PITOT_LQ, S_PITOT_FROZEN, S_PITOT_V = (
     _S["baro_b_pa"], _S["baro_h"], _S["pitot_lag_q"], _S["pitot_frozen"], _S["pitot_v"])
 S_GYRO_FROZEN, S_GPS_E, S_HAS_GPS, S_GPS, S_Q_HEAD, S_Q_COUNT = (
     _S["gyro_frozen"], _S["gps_e"], _S["has_gps"], _S["gps"], _S["q_head"], _S["q_count"])
-S_ACC_FROZEN = _S["acc_frozen"]
+S_ACC_FROZEN, S_LIVE = _S["acc_frozen"], _S["live_scale"]
 #: Where the ring of pending fixes starts; an entry: due tick, then the fix's seven values.
 S_RING = SENS.size
 Q_ENTRY = 8
@@ -136,6 +136,8 @@ FAULT_GPS_DROPOUT, FAULT_BARO_STEP, FAULT_PITOT_BLOCKED, FAULT_GYRO_STUCK = 0.0,
 #: A GPS glitch: its row's value column is the fixes' north offset (m), the last column the
 #: east offset (m).  A stuck accelerometer axis: the last column the axis (0 x, 1 y, 2 z).
 FAULT_GPS_GLITCH, FAULT_ACCEL_STUCK = 4.0, 5.0
+#: Every noise σ and random walk scaled by the row's value column (a live noise scale).
+FAULT_NOISE_SCALE = 6.0
 
 @_compile
 def _active(faults: NDArray[np.float64], kind: float, t: float) -> int:
@@ -184,7 +186,7 @@ def _z(ss: Vec, stream: int, counter: int) -> float:
 @_compile
 def _tick_noise(ss: Vec, stream: int, counter: int) -> float:
     """σ · draw ``counter`` of the per-tick stream ``stream`` (0 with no draw when σ is 0)."""
-    sig = ss[S_TSIG + stream]
+    sig = ss[S_TSIG + stream] * ss[S_LIVE]
     return sig * _z(ss, stream, counter) if sig != 0.0 else 0.0
 
 
@@ -194,6 +196,9 @@ def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: fl
     """The readings (into ``fr``, :data:`FRAME`) at the true state ``m`` (M_FIELDS) with the
     true specific force (fx, fy, fz) (body axes, m/s²); advances ``ss`` (:data:`SENS`)."""
     k, t = int(ss[S_K]), m[M_T]
+    j = _active(faults, FAULT_NOISE_SCALE, t)
+    ss[S_LIVE] = faults[j, 3] if j >= 0 else 1.0  # (× the spec's own noise_scale)
+    live = ss[S_LIVE]
     a = ss[S_AHRS_A]
     for i in range(3):
         c = 3 * k + i
@@ -213,7 +218,7 @@ def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: fl
         j = _active(faults, FAULT_BARO_STEP, t)
         step_pa = -faults[j, 3] * rho * grav if j >= 0 else 0.0
         p = (P0_PA - rho * grav * m[M_H] + ss[S_BARO_B] + step_pa
-             + ss[S_BARO_SIG] * _z(ss, K_BARO, k))
+             + ss[S_BARO_SIG] * live * _z(ss, K_BARO, k))
         q = ss[S_BARO_Q]
         if q > 0.0:
             p = round(p / q) * q
@@ -237,7 +242,7 @@ def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: fl
             dp = ss[S_PITOT_FROZEN]
         else:
             ss[S_PITOT_FROZEN] = math.nan
-            dp = lag + ss[S_PITOT_BIAS] + ss[S_PITOT_SIG] * _z(ss, K_PITOT, k)
+            dp = lag + ss[S_PITOT_BIAS] + ss[S_PITOT_SIG] * live * _z(ss, K_PITOT, k)
         ss[S_PITOT_V] = math.sqrt(2.0 * max(dp, 0.0) / rho)
     # GPS: sampled at its rate, delivered after its latency, Gauss-Markov position error
     q0 = S_RING
@@ -250,8 +255,8 @@ def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: fl
         ga = ss[S_GPS_A]
         for i in range(3):
             ss[S_GPS_E + i] = (ga * ss[S_GPS_E + i]
-                               + ss[S_GPS_DRIVE + i] * _z(ss, K_GPS_POS, 3 * k + i))
-        vs = ss[S_GPS_VSIG] * ss[S_SCALE]
+                               + ss[S_GPS_DRIVE + i] * live * _z(ss, K_GPS_POS, 3 * k + i))
+        vs = ss[S_GPS_VSIG] * ss[S_SCALE] * live
         vel_n, vel_e, vel_d = (_z(ss, K_GPS_VEL, 3 * k) * vs, _z(ss, K_GPS_VEL, 3 * k + 1) * vs,
                                _z(ss, K_GPS_VEL, 3 * k + 2) * vs)
         en, ee, ed = ss[S_GPS_E], ss[S_GPS_E + 1], ss[S_GPS_E + 2]

@@ -141,6 +141,8 @@ def mission_faults(faults: Sequence[Fault | SensorFault]) -> dict[str, list[dict
             row["axis"] = f.axis
         if f.kind == "gps_glitch":
             row["north_m"], row["east_m"] = f.value, f.east_m
+        if f.kind == "noise_scale":
+            row["scale"] = f.value
         out["sensor_fault"].append(row)
     return out
 

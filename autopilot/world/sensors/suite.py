@@ -59,6 +59,7 @@ from autopilot.tick.sensors import (
     S_GPS_VSIG,
     S_GYRO_FROZEN,
     S_KEYS,
+    S_LIVE,
     S_PITOT_BIAS,
     S_PITOT_FROZEN,
     S_PITOT_LAG,
@@ -123,7 +124,8 @@ class SensorFault:
     """A timed sensor fault: kind 'gps_dropout' (for ``duration_s``), 'baro_step' (the
     reading jumps by ``value`` m), 'pitot_blocked' (the reading freezes), 'gyro_stuck'
     (``axis`` p|q|r freezes), 'accel_stuck' (``axis`` x|y|z freezes), 'gps_glitch' (the
-    fixes are off by ``value`` m north and ``east_m`` m east)."""
+    fixes are off by ``value`` m north and ``east_m`` m east), 'noise_scale' (every noise σ
+    and random walk times ``value``, on top of the suite's own noise_scale)."""
 
     kind: str
     at_s: float
@@ -149,11 +151,13 @@ class SensorFault:
             return f"GPS glitch {self.value:+g} m N, {self.east_m:+g} m E{lasting}"
         if self.kind == "accel_stuck":
             return f"accelerometer {self.axis} stuck{lasting}"
+        if self.kind == "noise_scale":
+            return f"sensor noise x{self.value:g}{lasting}"
         return f"gyro {self.axis} stuck{lasting}"
 
 
 FAULT_KINDS = ("gps_dropout", "baro_step", "pitot_blocked", "gyro_stuck", "gps_glitch",
-               "accel_stuck")
+               "accel_stuck", "noise_scale")
 
 
 def period_ticks(rate_hz: float, dt_s: float) -> int:
@@ -223,6 +227,7 @@ class SensorSuite:
         v[S_GPS_E:S_GPS_E + 3] = gps0 * stat
         v[S_BARO_H] = v[S_PITOT_LQ] = v[S_PITOT_FROZEN] = v[S_PITOT_V] = math.nan
         v[S_GYRO_FROZEN:S_GYRO_FROZEN + 3] = v[S_ACC_FROZEN:S_ACC_FROZEN + 3] = math.nan
+        v[S_LIVE] = 1.0
         #: The timed faults as a table (autopilot.tick.sensors.FAULT_COLS).
         self.fault_table = np.array([_fault_row(f) for f in faults],
                                     dtype=float).reshape(-1, FAULT_COLS)
