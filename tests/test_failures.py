@@ -50,7 +50,9 @@ def test_each_failure_is_the_mission_fault_it_names() -> None:
         SensorFault("accel_stuck", 0.0, axis="z"),)
     assert [getattr(f, "axis", None) for f in faults_for(Failure("accel", "stuck"))] == \
         ["x", "y", "z"]
-    assert len(SUPPORTED) == 8
+    assert faults_for(Failure("motor", "wrong", value=0.6)) == (Fault("throttle", 0.0, 0.6),)
+    assert faults_for(Failure("servo", "wrong", value=0.0)) == (Fault("elevator", 0.0, 0.0),)
+    assert len(SUPPORTED) == 10
 
 
 @pytest.mark.parametrize(("failure", "why"), [
@@ -69,6 +71,8 @@ def test_what_is_not_modelled_is_refused_naming_what_is(failure: Failure, why: s
     (Failure("baro", "wrong", value=2000.0), "within ±1000 m"),
     (Failure("gps", "wrong", value=math.nan), "GPS glitch nan m: must be finite"),
     (Failure("accel", "stuck", 5), "accel instance 5: 1, 2, 3 are x, y, z; 0 all"),
+    (Failure("motor", "wrong", value=1.2), r"motor wrong: its effectiveness \(param4\) must be "
+     r"in \[0, 1\), got 1.2"),
 ])
 def test_bad_values_are_refused_saying_which(failure: Failure, why: str) -> None:
     with pytest.raises(ValueError, match=why) as err:

@@ -12,7 +12,9 @@ model, two ways in.  Each supported (unit, type) is one mission fault from now o
 | gyro | stuck | ``[[sensor_fault]] kind = "gyro_stuck"``, axis p, q, r (instance 1–3; 0: all) |
 | accel | stuck | ``[[sensor_fault]] kind = "accel_stuck"``, axis x, y, z (instance 1–3; 0: all) |
 | motor | off | ``[[fault]] surface = "throttle"``, ``effectiveness = 0`` |
+| motor | wrong | ``[[fault]] surface = "throttle"``, ``effectiveness`` the value (in [0, 1)) |
 | servo | off | ``[[fault]] surface = "elevator"``, ``effectiveness = 0`` |
+| servo | wrong | ``[[fault]] surface = "elevator"``, ``effectiveness`` the value (in [0, 1)) |
 | any of them | ok | the unit's faults end (a surface's effectiveness back to 1) |
 """
 
@@ -31,7 +33,8 @@ UNITS = ("gyro", "accel", "mag", "baro", "gps", "optical_flow", "vio", "distance
 TYPES = ("ok", "off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
 #: The (unit, type) pairs that are modelled (besides each unit's 'ok').
 SUPPORTED = (("gps", "off"), ("gps", "wrong"), ("airspeed", "stuck"), ("baro", "wrong"),
-             ("gyro", "stuck"), ("accel", "stuck"), ("motor", "off"), ("servo", "off"))
+             ("gyro", "stuck"), ("accel", "stuck"), ("motor", "off"), ("motor", "wrong"),
+             ("servo", "off"), ("servo", "wrong"))
 #: The baro's step when the command gives none (m).
 BARO_STEP_M = 5.0
 #: A GPS glitch's north offset when the command gives none (m).
@@ -52,8 +55,9 @@ class NotModelledError(ValueError):
 @dataclass(frozen=True, slots=True)
 class Failure:
     """One injected failure: ``unit`` of :data:`UNITS`, ``type`` of :data:`TYPES`,
-    ``instance`` (0: all; a gyro's 1, 2, 3: p, q, r), ``value`` (a baro's step, m; 0: the
-    default)."""
+    ``instance`` (0: all; a gyro's 1, 2, 3: p, q, r; an accelerometer's x, y, z), ``value``
+    (MAVLink's param4: a baro's step or a GPS glitch, m, 0 the default; a motor's or servo's
+    effectiveness when 'wrong')."""
 
     unit: str
     type: str
@@ -79,7 +83,13 @@ def faults_for(failure: Failure) -> tuple[Fault | SensorFault, ...]:
         raise NotModelledError(f"{u} {k} is not modelled here; what is: {what} (and 'ok' for "
                                "each)")
     if u in _SURFACE:
-        return (Fault(_SURFACE[u], 0.0, 0.0),)
+        if k == "off":
+            return (Fault(_SURFACE[u], 0.0, 0.0),)
+        v = failure.value
+        if not (math.isfinite(v) and 0.0 <= v < 1.0):
+            raise ValueError(f"{u} wrong: its effectiveness (param4) must be in [0, 1), got "
+                             f"{v!r}")
+        return (Fault(_SURFACE[u], 0.0, v),)
     if (u, k) == ("gps", "wrong"):
         v = failure.value or GPS_GLITCH_M
         if not math.isfinite(v) or abs(v) > 10_000.0:
