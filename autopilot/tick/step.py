@@ -212,6 +212,17 @@ def _to_python(counters: Vec, rows: Any, pend: Vec, pending: bool) -> None:
         counters[C_ROWS] += 1.0
 
 
+def _unsense(ss: Vec, est: Vec, nz: Vec, save: Vec, nsc: int, nss: int, sensing: bool,
+             noisy: bool, nz_count: float) -> None:
+    """A tick left to Python after its sensing: the sensor suite and the estimator (``save``
+    holds them from ``nsc``, ``nss``) or the [noise] table's draw count as before it."""
+    if sensing:
+        ss[:] = save[nsc:nss]
+        est[:] = save[nss:nss + est.shape[0]]
+    if noisy:
+        nz[A_COUNT] = nz_count
+
+
 def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_nodes: Any,
               k0: int, dt: float, wind: Vec, raw: Vec, m: Vec, m_prev: Vec, vfilt: Vec,
               st: Vec, save: Vec, prm: Vec, out: Vec, lvec: Vec, lat: Vec, td: Vec,
@@ -285,30 +296,23 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             nz_count = nz[A_COUNT]
             additive_tick(nz, m, mest)
             mm = mest
-        if fence[F_TYPES] != 0.0:  # (Flight.step: the fence before navigation)
+        navigating = nav[N_PATH] != PATH_NONE
+        fenced = fence[F_TYPES] != 0.0
+        n_m = e_m = 0.0
+        if fenced or navigating:
             n_m, e_m = position_ne(mm[_MLAT], mm[_MLON], rc[RC_HOME], rc[RC_HOME + 1],
                                    rc[RC_COS])
-            if fence_tick(fence, n_m, e_m, mm[_MH]) != FENCE_SAME:
-                if sensing:
-                    ss[:] = save[nsc:nss]
-                    est[:] = save[nss:nss + est.shape[0]]
-                if noisy:
-                    nz[A_COUNT] = nz_count
-                _to_python(counters, rows, pend, pending)
-                return i
-        navigating = nav[N_PATH] != PATH_NONE
+        # (Flight.step: the fence before navigation): a change of its breaches is Python's
+        if fenced and fence_tick(fence, n_m, e_m, mm[_MH]) != FENCE_SAME:
+            _unsense(ss, est, nz, save, nsc, nss, sensing, noisy, nz_count)
+            _to_python(counters, rows, pend, pending)
+            return i
         if navigating:  # (Flight.step: navigation before the autopilot)
             save[no:nn] = nav
             save[nn:nsc] = score
-            n_m, e_m = position_ne(mm[_MLAT], mm[_MLON], rc[RC_HOME], rc[RC_HOME + 1],
-                                   rc[RC_COS])
             if nav_tick(nav, t, n_m, e_m, mm[_MH], mm[_MVN], mm[_MVE], True) != NAV_OK:
                 nav[:] = save[no:nn]
-                if sensing:
-                    ss[:] = save[nsc:nss]
-                    est[:] = save[nss:nss + est.shape[0]]
-                if noisy:
-                    nz[A_COUNT] = nz_count
+                _unsense(ss, est, nz, save, nsc, nss, sensing, noisy, nz_count)
                 _to_python(counters, rows, pend, pending)
                 return i
             score_add(score, t, nav[N_SEQ], nav[N_PATH] == PATH_LINE, nav[N_XT])
@@ -392,6 +396,7 @@ elif COMPILED == "jit":
     _write_wind = njit(_write_wind)
     _restore = njit(_restore)
     _to_python = njit(_to_python)
+    _unsense = njit(_unsense)
     fly_burst = njit(nogil=True)(fly_burst)
 
 
