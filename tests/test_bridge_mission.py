@@ -437,10 +437,12 @@ def test_link_loss_failsafe_in_simulated_time(rig: Rig) -> None:
 
 
 
-def test_link_loss_failsafe_on_the_wall_clock_at_eight_times_real_time() -> None:
+@pytest.mark.parametrize("speed", [1.0, 8.0, 50.0])
+def test_link_loss_failsafe_on_the_wall_clock_at_any_speed(speed: float) -> None:
     """link_clock "wall" (``flywing serve``): a ground station beating at 1 Hz of wall clock
-    while the flight runs at 8x real time (a heartbeat every 8 simulated s, beyond the 5 s
-    timeout) keeps the link; FS_LONG_TIMEOUT of wall-clock silence starts the RTL."""
+    while the flight runs at 1, 8 or 50x real time (at 8x a heartbeat every 8 simulated s,
+    beyond the 5 s timeout) keeps the link; FS_LONG_TIMEOUT of wall-clock silence starts the
+    RTL, whatever the speed."""
     wall = [0.0]
     rig = Rig(BridgeConfig(link_clock="wall"), clock=lambda: wall[0])
     try:
@@ -449,14 +451,15 @@ def test_link_loss_failsafe_on_the_wall_clock_at_eight_times_real_time() -> None
         last_hb = -math.inf
 
         def fly_until(wall_s: float, beat: bool) -> None:
-            """Tick (8x real time: DT_S / 8 of wall clock a tick) until the wall clock is at
-            wall_s, the ground station beating every wall-clock second if ``beat``."""
+            """Tick (``speed`` x real time: DT_S / speed of wall clock a tick) until the wall
+            clock is at wall_s, the ground station beating every wall-clock second if
+            ``beat``."""
             nonlocal last_hb
             while wall[0] < wall_s:
                 if beat and wall[0] >= last_hb + 1.0:
                     rig.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
                     last_hb = wall[0]
-                wall[0] += DT_S / 8.0
+                wall[0] += DT_S / speed
                 rig.run(1)
 
         fly_until(1.0, True)
@@ -464,7 +467,8 @@ def test_link_loss_failsafe_on_the_wall_clock_at_eight_times_real_time() -> None
         rig.command(M.MAV_CMD_MISSION_START)
         t0 = v.t_s
         fly_until(7.0, True)
-        assert v.t_s - t0 > 40.0  # 48 s of flight, heartbeats 8 s of it apart: link kept
+        # 6 wall-clock s of flight, heartbeats `speed` simulated s apart: the link kept
+        assert v.t_s - t0 > 5.5 * speed
         assert v.mode == "AUTO" and not rig.bridge.gcs_link_lost
         assert rig.bridge.counters.failsafes == 0
         fly_until(last_hb + 4.9, False)
