@@ -441,6 +441,45 @@ def test_sim_noise_scale_scales_the_noise_live_and_replays_as_a_mission_table() 
         ideal.close()
 
 
+def test_sim_arspd_failp_makes_the_pitot_read_a_pressure_and_replays() -> None:
+    """SIM_ARSPD_FAILP 380 over PARAM_SET on paper_sensors: the pitot reads √(2·380/ρ)
+    (≈ 24.5 m/s, near the 25 m/s flown: a pressure far from it, 150 Pa, makes the estimate
+    follow it and the law dive before the frozen detector's 1 s, docs/failsafes.md), the
+    estimator declares it failed once the ground speed moves, the parameter reads 380; 0
+    lets it read again; the injection is a pitot_blocked table with its pressure."""
+    from test_serve import Rig
+
+    from autopilot.app.serve import injected_faults_toml
+
+    rig = Rig(SENSORS)
+    try:
+        rig.run(300)
+        rig.gcs.mav.param_set_send(1, 1, b"SIM_ARSPD_FAILP", 380.0,
+                                   mavlink.MAV_PARAM_TYPE_REAL32)
+        rig.run(200)
+        fl = rig.srv.flight
+        assert fl.frame is not None
+        assert fl.frame.pitot_v_mps == pytest.approx(math.sqrt(760.0 / fl.measurement.rho_kgm3),
+                                                     rel=1e-3)
+        assert _param_values(rig, "SIM_ARSPD_FAILP")[-1] == pytest.approx(380.0)
+        declared = rig.run(30_000, lambda m: m.get_type() == "STATUSTEXT"
+                           and m.text.startswith("pitot reading stuck"))
+        assert declared is not None and fl.estimator is not None and fl.estimator.pitot_failed
+        rig.gcs.mav.param_set_send(1, 1, b"SIM_ARSPD_FAILP", 0.0,
+                                   mavlink.MAV_PARAM_TYPE_REAL32)
+        rig.run(1000)
+        assert abs(fl.frame.pitot_v_mps - fl.measurement.v_mps) < 3.0
+        injected = list(fl.injected)
+    finally:
+        rig.close()
+    tables = tomllib.loads(injected_faults_toml(injected))
+    assert tables["sensor_fault"][0]["pressure_pa"] == 380.0
+    doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
+    doc["sensor_fault"] = doc.get("sensor_fault", []) + tables["sensor_fault"]
+    blocked = parse_mission(doc, SENSORS).sensors.faults[-1]
+    assert (blocked.kind, blocked.value) == ("pitot_blocked", 380.0)
+
+
 def test_sim_state_streams_the_truth_beside_the_estimate() -> None:
     """On realistic sensors serve reports what the vehicle estimates (GLOBAL_POSITION_INT,
     ATTITUDE) and streams the simulator's truth as SIM_STATE (issue #29, item 3): its

@@ -218,6 +218,16 @@ def test_a_live_noise_scale_multiplies_the_noise_from_its_start() -> None:
     assert faults[0].label() == "sensor noise x2 for 0.5 s"
 
 
+def test_a_pitot_blocked_at_a_pressure_reads_that_pressure() -> None:
+    """pitot_blocked with a value (SIM_ARSPD_FAILP's 150 Pa): from its start every sample is
+    V = √(2·150/ρ) with the air data's density, and after it the live reading again."""
+    fault = SensorFault("pitot_blocked", 0.5, 0.5, value=150.0)
+    fr = fly(SensorSpec(), 1500, faults=(fault,))
+    assert {f.pitot_v_mps for f in fr[500:1000]} == {math.sqrt(2.0 * 150.0 / RHO)}
+    assert len({f.pitot_v_mps for f in fr[1000:1500]}) > 20
+    assert fault.label() == "pitot blocked at 150 Pa for 0.5 s"
+
+
 def test_a_gps_glitch_moves_every_fix_by_its_offset_and_nothing_else() -> None:
     """A gps_glitch (80 m north, −60 m east, 1 s from 0.5 s) on the noisy beard-mclain GPS:
     the fixes sampled in its window are those of the same suite without it moved by exactly

@@ -183,6 +183,9 @@ class FlightVehicle:
         if name == "SIM_NOISE_SCALE":
             scale = sim.active_sensor_fault("noise_scale")
             return 1.0 if scale is None else scale.value
+        if name == "SIM_ARSPD_FAILP":
+            blocked = sim.active_sensor_fault("pitot_blocked")
+            return 0.0 if blocked is None else blocked.value
         if name in _SIM_GLITCH:
             glitch = sim.active_sensor_fault("gps_glitch")
             if glitch is None:
@@ -208,6 +211,11 @@ class FlightVehicle:
                     self.flight.inject_failure(Failure(unit, fail))
                 else:
                     self.flight.end_sensor_faults(kind)
+            elif name == "SIM_ARSPD_FAILP":
+                self.flight.sim.check_injectable(SensorFault("pitot_blocked", 0.0))
+                self.flight.end_sensor_faults("pitot_blocked")
+                if value > 0.0:
+                    self.flight.inject(SensorFault("pitot_blocked", 0.0, value=float(value)))
             elif name == "SIM_NOISE_SCALE":
                 self.flight.sim.check_injectable(SensorFault("noise_scale", 0.0))
                 self.flight.end_sensor_faults("noise_scale")

@@ -199,6 +199,9 @@ SIM_PARAMS = ParamTable((
     Param("SIM_GPS_GLITCH_E", "m", -10000.0, 10000.0, 0.0,
           "the GPS fixes off by this much east from now on (see SIM_GPS_GLITCH_N)",
           group="simulation"),
+    Param("SIM_ARSPD_FAILP", "Pa", 0.0, 10000.0, 0.0,
+          "> 0: the pitot reads this differential pressure from now on (a [[sensor_fault]] "
+          "pitot_blocked with pressure_pa); 0: it reads again", group="simulation"),
     Param("SIM_ENGINE_MUL", "1", 0.0, 1.0, 1.0,
           "the motor's effectiveness from now on (ArduPilot SITL's engine-failure thrust "
           "scaler; here the throttle's effectiveness, as a [[fault]] surface 'throttle')",

@@ -266,7 +266,7 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
     faults = []
     for key, f in _table_array(p, raw, "sensor_fault"):
         _check_keys(p, key, f, {"kind", "at_s", "duration_s", "value_m", "axis", "north_m",
-                                "east_m", "scale"})
+                                "east_m", "scale", "pressure_pa"})
         kind = f.get("kind")
         if kind not in FAULT_KINDS:
             raise _err(p, f"{key}.kind", f"must be one of {FAULT_KINDS}, got {kind!r}")
@@ -297,6 +297,10 @@ def _sensors_table(p: Path, raw: Mapping[str, Any], duration: float,
                                "noise_scale needs it")
         if kind == "noise_scale":
             value = _num(p, f"{key}.scale", f["scale"], 0.0, 10.0)
+        if "pressure_pa" in f and kind != "pitot_blocked":
+            raise _err(p, f"{key}.pressure_pa", "goes with a pitot_blocked (what it reads)")
+        if kind == "pitot_blocked":
+            value = _num(p, f"{key}.pressure_pa", f.get("pressure_pa", 0.0), 0.0, 10_000.0)
         faults.append(SensorFault(kind, at_s, dur, value, axis, east))
     return Sensors(preset, over, tuple(sorted(faults, key=lambda f: f.at_s)))
 

@@ -236,9 +236,10 @@ def sensors_tick(ss: Vec, faults: NDArray[np.float64], m: Vec, fx: float, fy: fl
     ss[S_PITOT_LQ] = lag
     pitot_fresh = k % int(ss[S_PITOT_N]) == 0
     if pitot_fresh:
-        if _active(faults, FAULT_PITOT_BLOCKED, t) >= 0:
+        j = _active(faults, FAULT_PITOT_BLOCKED, t)
+        if j >= 0:  # (its value > 0: the pressure it reads, Pa; else it freezes where it is)
             if math.isnan(ss[S_PITOT_FROZEN]):
-                ss[S_PITOT_FROZEN] = lag
+                ss[S_PITOT_FROZEN] = faults[j, 3] if faults[j, 3] > 0.0 else lag
             dp = ss[S_PITOT_FROZEN]
         else:
             ss[S_PITOT_FROZEN] = math.nan

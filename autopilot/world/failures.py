@@ -153,6 +153,8 @@ def mission_faults(faults: Sequence[Fault | SensorFault]) -> dict[str, list[dict
             row["north_m"], row["east_m"] = f.value, f.east_m
         if f.kind == "noise_scale":
             row["scale"] = f.value
+        if f.kind == "pitot_blocked" and f.value > 0.0:
+            row["pressure_pa"] = f.value
         out["sensor_fault"].append(row)
     return out
 

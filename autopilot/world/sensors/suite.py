@@ -122,7 +122,8 @@ class SensorFrame:
 @dataclass(frozen=True, slots=True)
 class SensorFault:
     """A timed sensor fault: kind 'gps_dropout' (for ``duration_s``), 'baro_step' (the
-    reading jumps by ``value`` m), 'pitot_blocked' (the reading freezes), 'gyro_stuck'
+    reading jumps by ``value`` m), 'pitot_blocked' (the reading freezes; with ``value`` > 0
+    it reads that differential pressure, Pa), 'gyro_stuck'
     (``axis`` p|q|r freezes), 'accel_stuck' (``axis`` x|y|z freezes), 'gps_glitch' (the
     fixes are off by ``value`` m north and ``east_m`` m east), 'noise_scale' (every noise σ
     and random walk times ``value``, on top of the suite's own noise_scale)."""
@@ -146,7 +147,8 @@ class SensorFault:
         if self.kind == "baro_step":
             return f"baro bias step {self.value:+g} m{lasting}"
         if self.kind == "pitot_blocked":
-            return f"pitot blocked{lasting}"
+            at = f" at {self.value:g} Pa" if self.value > 0.0 else ""
+            return f"pitot blocked{at}{lasting}"
         if self.kind == "gps_glitch":
             return f"GPS glitch {self.value:+g} m N, {self.east_m:+g} m E{lasting}"
         if self.kind == "accel_stuck":
