@@ -442,11 +442,13 @@ def test_sim_noise_scale_scales_the_noise_live_and_replays_as_a_mission_table() 
 
 
 def test_sim_arspd_failp_makes_the_pitot_read_a_pressure_and_replays() -> None:
-    """SIM_ARSPD_FAILP 380 over PARAM_SET on paper_sensors: the pitot reads √(2·380/ρ)
-    (≈ 24.5 m/s, near the 25 m/s flown: a pressure far from it, 150 Pa, makes the estimate
-    follow it and the law dive before the frozen detector's 1 s, docs/failsafes.md), the
-    estimator declares it failed once the ground speed moves, the parameter reads 380; 0
-    lets it read again; the injection is a pitot_blocked table with its pressure."""
+    """SIM_ARSPD_FAILP 150 over PARAM_SET on paper_sensors: the pitot reads √(2·150/ρ)
+    (≈ 15.4 m/s while 25 m/s are flown).  It disagrees with the synthetic airspeed (GPS
+    velocity less the wind) by more than 8 m/s: not fused, and declared failed 0.3 s later —
+    before that gate the estimate followed it and the law dived out of the envelope in 0.7 s.
+    The flight goes on on the synthetic airspeed; the parameter reads 150; 0 lets the pitot
+    read again and it is taken back; the injection is a pitot_blocked table with its
+    pressure."""
     from test_serve import Rig
 
     from autopilot.app.serve import injected_faults_toml
@@ -454,30 +456,34 @@ def test_sim_arspd_failp_makes_the_pitot_read_a_pressure_and_replays() -> None:
     rig = Rig(SENSORS)
     try:
         rig.run(300)
-        rig.gcs.mav.param_set_send(1, 1, b"SIM_ARSPD_FAILP", 380.0,
+        rig.gcs.mav.param_set_send(1, 1, b"SIM_ARSPD_FAILP", 150.0,
                                    mavlink.MAV_PARAM_TYPE_REAL32)
         rig.run(200)
         fl = rig.srv.flight
         assert fl.frame is not None
-        assert fl.frame.pitot_v_mps == pytest.approx(math.sqrt(760.0 / fl.measurement.rho_kgm3),
+        assert fl.frame.pitot_v_mps == pytest.approx(math.sqrt(300.0 / fl.measurement.rho_kgm3),
                                                      rel=1e-3)
-        assert _param_values(rig, "SIM_ARSPD_FAILP")[-1] == pytest.approx(380.0)
-        declared = rig.run(30_000, lambda m: m.get_type() == "STATUSTEXT"
-                           and m.text.startswith("pitot reading stuck"))
-        assert declared is not None and fl.estimator is not None and fl.estimator.pitot_failed
+        assert _param_values(rig, "SIM_ARSPD_FAILP")[-1] == pytest.approx(150.0)
+        rig.run(300)
+        assert fl.estimator is not None and fl.estimator.pitot_failed
+        said = [text for t, text, _ in fl.events if "disagrees with the GPS velocity" in text]
+        assert len(said) == 1 and said[0].startswith("pitot reading 15.4 m/s"), said
+        rig.run(10_000)
+        assert fl.diverged is None and abs(fl.estimate.v_mps - fl.measurement.v_mps) < 4.0
         rig.gcs.mav.param_set_send(1, 1, b"SIM_ARSPD_FAILP", 0.0,
                                    mavlink.MAV_PARAM_TYPE_REAL32)
         rig.run(1000)
         assert abs(fl.frame.pitot_v_mps - fl.measurement.v_mps) < 3.0
+        assert not fl.estimator.pitot_failed
         injected = list(fl.injected)
     finally:
         rig.close()
     tables = tomllib.loads(injected_faults_toml(injected))
-    assert tables["sensor_fault"][0]["pressure_pa"] == 380.0
+    assert tables["sensor_fault"][0]["pressure_pa"] == 150.0
     doc = tomllib.loads(SENSORS.read_text(encoding="utf-8"))
     doc["sensor_fault"] = doc.get("sensor_fault", []) + tables["sensor_fault"]
     blocked = parse_mission(doc, SENSORS).sensors.faults[-1]
-    assert (blocked.kind, blocked.value) == ("pitot_blocked", 380.0)
+    assert (blocked.kind, blocked.value) == ("pitot_blocked", 150.0)
 
 
 def test_sim_state_streams_the_truth_beside_the_estimate() -> None:

@@ -91,8 +91,14 @@ _air_path = _compile(air_path_specific_force)
 STILL_PA = 0.15
 #: Ground-speed change (m/s) that a stuck pitot reading must have missed to be declared failed.
 FROZEN_GS_MPS = 1.0
-#: The airspeed filter's gate: never refuse (the pitot is judged by its own detector).
+#: The airspeed filter's gate: never refuse (the pitot is judged by its own detectors).
 NO_GATE = 1e9
+#: A pitot sample this far from the synthetic airspeed (m/s; the GPS velocity less the wind
+#: vector) is not fused; this long of such samples (s) and the pitot is declared failed — the
+#: check ArduPlane makes with ARSPD_WIND_MAX.  Far above a gust's share of the difference (the
+#: paper's 3 m/s sine, moderate turbulence), well below a wrecked reading's.
+PITOT_GATE_MPS = 8.0
+PITOT_OFF_S = 0.3
 
 #: Constants: dt (s), the innovation gate (σ), the ticks of refusals before a height reset, of a
 #: still pitot before it is failed, between two baro and two pitot samples, the baro's and the GPS
@@ -106,7 +112,8 @@ NO_GATE = 1e9
 #: baro innovation (m) and refusal (ticks) of a reset, the pitot reading and the ground-speed change
 #: of a failure; then the horizontal wind it estimates (north, east, m/s), the position it flies on
 #: (lat, lon rad: the GPS's, else dead-reckoned), dead reckoning on (1/0) and its position
-#: uncertainty (m), and whether it has had a fix (1/0).
+#: uncertainty (m), whether it has had a fix (1/0), how long the pitot has disagreed with the
+#: synthetic airspeed (ticks), and the synthetic airspeed a disagreement was declared at (m/s).
 EST = Layout("estimator", (
     ("dt_s", 1), ("gate", 1), ("reset_ticks", 1), ("frozen_ticks", 1), ("baro_ticks", 1),
     ("pitot_ticks", 1), ("r_baro", 1), ("r_gps_v", 1), ("sa2", 1), ("sb2", 1), ("qa", 1),
@@ -117,7 +124,7 @@ EST = Layout("estimator", (
     ("pitot_failed", 1), ("wind_along", 1), ("hist_head", 1), ("hist_count", 1),
     ("ev_r_m", 1), ("ev_refused", 1), ("ev_pitot_v", 1), ("ev_gs_delta", 1),
     ("wind_ne", 2), ("pos", 2), ("dr_on", 1), ("dr_sigma_m", 1), ("has_fix", 1),
-    ("ev_jump_m", 1), ("ev_dr_s", 1),
+    ("ev_jump_m", 1), ("ev_dr_s", 1), ("pitot_off", 1), ("ev_pitot_syn", 1),
 ))
 _E = EST.offset
 E_DT, E_GATE, E_RESET, E_FROZEN, E_BARO_T, E_PITOT_T = (_E["dt_s"], _E["gate"],
@@ -140,6 +147,7 @@ E_EV_R, E_EV_REFUSED, E_EV_PITOT, E_EV_GS = (_E["ev_r_m"], _E["ev_refused"], _E[
 E_WIND_NE, E_POS, E_DR_ON, E_DR_SIGMA, E_HAS_FIX = (_E["wind_ne"], _E["pos"], _E["dr_on"],
                                                    _E["dr_sigma_m"], _E["has_fix"])
 E_EV_JUMP, E_EV_DR_S = _E["ev_jump_m"], _E["ev_dr_s"]
+E_PITOT_OFF, E_EV_SYN = _E["pitot_off"], _E["ev_pitot_syn"]
 #: Where the climb-rate history starts (its length: the GPS latency in ticks + 1).
 E_HIST = EST.size
 #: The horizontal wind estimate's time constant (s): GPS velocity − air velocity, low-passed.
@@ -253,8 +261,19 @@ def _kalman_update(e: Vec, x0: int, p0: int, n: int, ticks: int, rate: int, left
 
 
 @_compile
+def synthetic_airspeed(e: Vec, fr: Vec) -> float:
+    """The airspeed the GPS gives (m/s): its velocity less the wind vector the estimator holds,
+    the vertical air velocity the inertial one; NaN without a fix ever or now."""
+    if e[E_HAS_FIX] == 0.0 or fr[F_GPS_VALID] == 0.0:
+        return math.nan
+    an, ae = fr[F_GPS_VN] - e[E_WIND_NE], fr[F_GPS_VE] - e[E_WIND_NE + 1]
+    return math.sqrt(an * an + ae * ae + fr[F_GPS_VD] * fr[F_GPS_VD])
+
+
+@_compile
 def _check_pitot(e: Vec, fr: Vec) -> int:
-    """The frozen-pitot detector at a pitot sample; the flags it announces."""
+    """The frozen-pitot detector at a pitot sample; the flags it announces.  A failed pitot
+    is back when its reading moves again and agrees with the synthetic airspeed."""
     pv = fr[F_PITOT]
     q = 0.5 * fr[F_RHO] * pv * pv
     moved = abs(q - e[E_PITOT_LAST]) > STILL_PA
@@ -265,15 +284,17 @@ def _check_pitot(e: Vec, fr: Vec) -> int:
         e[E_PITOT_SAME] = 0.0
         e[E_GS_FREEZE] = gs
         e[E_PITOT_LAST] = q
-        if e[E_PITOT_FAILED] != 0.0:
+        syn = synthetic_airspeed(e, fr)
+        if e[E_PITOT_FAILED] != 0.0 and not abs(pv - syn) > PITOT_GATE_MPS:
             e[E_PITOT_FAILED] = 0.0
+            e[E_PITOT_OFF] = 0.0
             return EV_PITOT_BACK
         return 0
     e[E_PITOT_SAME] += e[E_PITOT_T]
     if (e[E_PITOT_FAILED] == 0.0 and e[E_PITOT_SAME] >= e[E_FROZEN]
             and abs(gs - e[E_GS_FREEZE]) > FROZEN_GS_MPS):
         e[E_PITOT_FAILED] = 1.0
-        e[E_EV_PITOT], e[E_EV_GS] = pv, gs - e[E_GS_FREEZE]
+        e[E_EV_PITOT], e[E_EV_GS], e[E_EV_SYN] = pv, gs - e[E_GS_FREEZE], math.nan
         return EV_PITOT_FAILED
     return 0
 
@@ -383,17 +404,23 @@ def estimator_tick(e: Vec, fr: Vec, out: Vec) -> int:
     if fr[F_PITOT_FRESH] != 0.0:
         events += _check_pitot(e, fr)
         if e[E_PITOT_FAILED] == 0.0 and math.isfinite(pitot):
-            # the pitot's noise in V grows as the speed falls: σ_V = σ_p / (ρ V)
-            sv = max(e[E_PITOT_SIG], 0.05) / (fr[F_RHO] * v)
-            _kalman_update(e, xv, E_PV, 2, E_V_TICKS, E_V_RATE, E_V_LEFT, e[E_SPREAD_V],
-                           False, 0, pitot, sv * sv, NO_GATE)
+            syn = synthetic_airspeed(e, fr)
+            if abs(pitot - syn) > PITOT_GATE_MPS:  # (not fused; failed if it goes on)
+                e[E_PITOT_OFF] += e[E_PITOT_T]
+                if e[E_PITOT_OFF] * e[E_DT] >= PITOT_OFF_S:
+                    e[E_PITOT_FAILED] = 1.0
+                    e[E_EV_PITOT], e[E_EV_GS], e[E_EV_SYN] = pitot, math.nan, syn
+                    events |= EV_PITOT_FAILED
+            else:
+                e[E_PITOT_OFF] = 0.0
+                # the pitot's noise in V grows as the speed falls: σ_V = σ_p / (ρ V)
+                sv = max(e[E_PITOT_SIG], 0.05) / (fr[F_RHO] * v)
+                _kalman_update(e, xv, E_PV, 2, E_V_TICKS, E_V_RATE, E_V_LEFT,
+                               e[E_SPREAD_V], False, 0, pitot, sv * sv, NO_GATE)
     if gps_fresh:
         gs = math.sqrt(fr[F_GPS_VN] * fr[F_GPS_VN] + fr[F_GPS_VE] * fr[F_GPS_VE])
-        if e[E_PITOT_FAILED] != 0.0:
-            # the synthetic airspeed: the GPS velocity less the wind vector estimated while
-            # the pitot worked (held since), the vertical air velocity the inertial one
-            an, ae = fr[F_GPS_VN] - e[E_WIND_NE], fr[F_GPS_VE] - e[E_WIND_NE + 1]
-            v_syn = math.sqrt(an * an + ae * ae + fr[F_GPS_VD] * fr[F_GPS_VD])
+        v_syn = synthetic_airspeed(e, fr)  # (the wind estimated while the pitot worked)
+        if e[E_PITOT_FAILED] != 0.0 and math.isfinite(v_syn):
             _kalman_update(e, xv, E_PV, 2, E_V_TICKS, E_V_RATE, E_V_LEFT, e[E_SPREAD_V],
                            False, 0, v_syn, e[E_R_GPS] + 1.0, NO_GATE)
         else:

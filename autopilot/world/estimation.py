@@ -26,7 +26,10 @@ blocked tube's airspeed still moves with the density as the wing climbs, its dyn
 pressure does not) is declared failed, and V̂ then follows the IMU, corrected by a synthetic
 airspeed: the GPS velocity less the wind vector estimated while the pitot worked (held
 since; ArduPlane's airspeed estimate with ``ARSPD_USE`` 0).  A gust is invisible to it: in
-the paper's 3·sin(t) headwind its error is about that gust's RMS, 2.1 m/s.
+the paper's 3·sin(t) headwind its error is about that gust's RMS, 2.1 m/s.  A pitot sample
+more than PITOT_GATE_MPS from that synthetic airspeed is not fused, and PITOT_OFF_S of them
+declare the pitot failed too (a reading stuck far from the truth; ArduPlane's
+``ARSPD_WIND_MAX`` check).
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ from autopilot.tick.estimator import (
     E_EV_PITOT,
     E_EV_R,
     E_EV_REFUSED,
+    E_EV_SYN,
     E_FROZEN,
     E_GAMMA,
     E_GATE,
@@ -82,6 +86,8 @@ from autopilot.tick.estimator import (
     EV_GPS_LOST,
     EV_PITOT_BACK,
     EV_PITOT_FAILED,
+    PITOT_GATE_MPS,
+    PITOT_OFF_S,
     airspeed_model,
     estimator_tick,
     height_model,
@@ -269,7 +275,12 @@ class NavigationFilter:
             self._event(f"no GPS fix: dead reckoning on the airspeed, the heading and the "
                         f"wind estimate ({e[E_WIND_NE]:+.1f} m/s N, {e[E_WIND_NE + 1]:+.1f} m/s "
                         f"E), its uncertainty growing {DR_SIGMA_RATE_MPS:g} m/s", "warn")
-        if events & EV_PITOT_FAILED:
+        if events & EV_PITOT_FAILED and math.isnan(e[E_EV_GS]):
+            self._event(f"pitot reading {e[E_EV_PITOT]:.1f} m/s disagrees with the GPS "
+                        f"velocity less the wind ({e[E_EV_SYN]:.1f} m/s) by more than "
+                        f"{PITOT_GATE_MPS:g} m/s for {PITOT_OFF_S:g} s: declared failed, "
+                        "airspeed from IMU + GPS velocity less the wind", "warn")
+        elif events & EV_PITOT_FAILED:
             self._event(f"pitot reading stuck at {e[E_EV_PITOT]:.1f} m/s for "
                         f"{e[E_PITOT_SAME] * self.dt_s:.1f} s while the ground speed moved "
                         f"{e[E_EV_GS]:+.1f} m/s: declared failed, airspeed from "
