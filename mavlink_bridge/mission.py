@@ -357,25 +357,22 @@ def _assemble_mission(items: list[Any], offset: int) -> list[Any] | Refusal:
     return flown
 
 
-def _unsupported(what: str) -> Callable[[Vehicle], Result]:
-    return lambda v: Result(False, f"this vehicle has no {what}", unsupported=True)
+def _call(v: Vehicle, method: str, what: str, *args: Any) -> Result:
+    """The vehicle's optional ``method`` (a FenceVehicle's) called with ``args``, or
+    UNSUPPORTED when it has none."""
+    call = getattr(v, method, None)
+    if call is None:
+        return Result(False, f"this vehicle has no {what}", unsupported=True)
+    answer: Result = call(*args)
+    return answer
 
 
 def _load_fence(v: Vehicle, assembled: Any) -> Result:
-    load = getattr(v, "load_fence", None)
-    if load is None:
-        return _unsupported("geofence")(v)
-    zones, ret = assembled
-    answer: Result = load(zones, ret)
-    return answer
+    return _call(v, "load_fence", "geofence", *assembled)
 
 
 def _load_rally(v: Vehicle, points: Any) -> Result:
-    load = getattr(v, "load_rally", None)
-    if load is None:
-        return _unsupported("rally points")(v)
-    answer: Result = load(points)
-    return answer
+    return _call(v, "load_rally", "rally points", points)
 
 
 @dataclass(frozen=True, slots=True)

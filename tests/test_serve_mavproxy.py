@@ -57,6 +57,17 @@ def _mavproxy(tmp_path: Path, port: int
     return env, proxy, Console(proxy)
 
 
+def _serve(tmp_path: Path, env: dict[str, str], port: int, *args: str
+           ) -> subprocess.Popen[str]:
+    """``flywing serve`` sending to MAVProxy's ``port``, with ``args`` (speed, duration,
+    files) after its endpoint; its output piped."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
+         f"udpout:127.0.0.1:{port}", *args],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
+    )
+
+
 def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
     port = free_udp_port()
     tlog = tmp_path / "serve.tlog"
@@ -64,12 +75,9 @@ def test_mavproxy_flies_the_served_wing(tmp_path: Path) -> None:
     server = None
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)
-        server = subprocess.Popen(
-            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
-             f"udpout:127.0.0.1:{port}", "--speed", "2", "--duration", "300",
-             "--tlog", str(tlog)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
-        )
+        server = _serve(
+            tmp_path, env, port, "--speed", "2", "--duration", "300",
+            "--tlog", str(tlog))
         console.expect(r"Detected vehicle 1:1", timeout_s=30.0)
         console.expect(r"Received \d+ parameters", timeout_s=60.0)
         console.send("param show L_OH")
@@ -131,14 +139,11 @@ def test_mavproxy_wp_load_and_auto_fly_the_mission_to_the_end(tmp_path: Path) ->
     out = ""
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)
-        server = subprocess.Popen(
-            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
-             f"udpout:127.0.0.1:{port}", "--speed", str(SPEED), "--duration", "400",
-             # the failsafe counts wall clock: generous, as a starved machine may hold
-             # MAVProxy's 1-Hz heartbeat back for seconds
-             "--fs-timeout", str(5 * SPEED), "--tlog", str(tlog)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
-        )
+        server = _serve(
+            tmp_path, env, port, "--speed", str(SPEED), "--duration", "400",
+            # the failsafe counts wall clock: generous, as a starved machine may hold
+            # MAVProxy's 1-Hz heartbeat back for seconds
+            "--fs-timeout", str(5 * SPEED), "--tlog", str(tlog))
         console.expect(r"Detected vehicle 1:1", timeout_s=30.0)
         console.expect(r"Received \d+ parameters", timeout_s=60.0)
         # the serve default starts over the plant's default home point
@@ -205,12 +210,9 @@ def test_mavproxy_lists_and_downloads_the_served_log(tmp_path: Path) -> None:
     server = None
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)
-        server = subprocess.Popen(
-            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
-             f"udpout:127.0.0.1:{port}", "--speed", "2", "--duration", "300",
-             "--tlog", str(tmp_path / "serve.tlog"), "--log", str(logs / "flight.ulg")],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
-        )
+        server = _serve(
+            tmp_path, env, port, "--speed", "2", "--duration", "300",
+            "--tlog", str(tmp_path / "serve.tlog"), "--log", str(logs / "flight.ulg"))
         console.expect(r"Detected vehicle 1:1", timeout_s=30.0)
         console.expect(r"Received \d+ parameters", timeout_s=60.0)
         console.send("log list")
@@ -255,12 +257,9 @@ def test_mavproxy_fence_load_enable_and_the_breach_is_rtl(tmp_path: Path) -> Non
     server = None
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)
-        server = subprocess.Popen(
-            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
-             f"udpout:127.0.0.1:{port}", "--speed", str(SPEED), "--duration", "400",
-             "--fs-timeout", str(5 * SPEED), "--tlog", str(tlog)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
-        )
+        server = _serve(
+            tmp_path, env, port, "--speed", str(SPEED), "--duration", "400",
+            "--fs-timeout", str(5 * SPEED), "--tlog", str(tlog))
         console.expect(r"Detected vehicle 1:1", timeout_s=30.0)
         console.send("mode loiter")  # (inside the fence-to-be while MAVProxy gets ready)
         console.expect(r"Received \d+ parameters", timeout_s=60.0)
@@ -309,12 +308,9 @@ def test_mavproxy_flies_a_wp_mission_at_speed_without_a_link_loss(tmp_path: Path
     server = None
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)
-        server = subprocess.Popen(
-            [sys.executable, "-m", "autopilot.app.cli", "serve", "--mavlink",
-             f"udpout:127.0.0.1:{port}", "--speed", str(speed), "--duration", "1200",
-             "--tlog", str(tlog)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env,
-        )
+        server = _serve(
+            tmp_path, env, port, "--speed", str(speed), "--duration", "1200",
+            "--tlog", str(tlog))
         console.expect(r"Detected vehicle 1:1", timeout_s=30.0)
         console.send("mode loiter")  # (near home while MAVProxy gets the parameters)
         console.expect(r"Received \d+ parameters", timeout_s=60.0)

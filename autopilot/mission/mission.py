@@ -634,7 +634,7 @@ def _fence_and_rally(p: Path, raw: Mapping[str, Any]) -> tuple[Fence, tuple[Rall
     """The [failsafe] table (FAILSAFE_PARAMS), the [[fence]] zones and return point, and the
     [[rally]] points (north_m, east_m of home; alt_m MSL, optional)."""
     from autopilot.core.parameters import FAILSAFE_PARAMS
-    from autopilot.guidance.fence import FenceZone
+    from autopilot.guidance.fence import FenceZone, failsafe_values
     from autopilot.world.envelope import FlightEnvelope
     from autopilot.world.plant import InitialState
 
@@ -677,10 +677,13 @@ def _fence_and_rally(p: Path, raw: Mapping[str, Any]) -> tuple[Fence, tuple[Rall
                 raise
             raise _err(p, key, str(exc)) from None
     try:
-        fence = Fence(tuple(zones), ret, dict(fs))
+        values = failsafe_values(fs)
     except ValueError as exc:
-        raise _err(p, "failsafe" if not str(exc).startswith(("an ", "the fence", "5"))
-                   else "fence", str(exc)) from None
+        raise _err(p, "failsafe", str(exc)) from None
+    try:
+        fence = Fence(tuple(zones), ret, values)
+    except ValueError as exc:  # (the number of zones, the return point)
+        raise _err(p, "fence", str(exc)) from None
     rally: list[RallyPoint] = []
     home_alt = InitialState().terrain_m
     env = FlightEnvelope()

@@ -208,15 +208,11 @@ class Simulation:
 
     def sensor_fault_active(self, kind: str) -> bool:
         """A sensor fault of ``kind`` acts now (never on ideal sensors)."""
-        return self.suite is not None and self.suite.active(kind, self.k * self.dt_s)
+        return self.active_sensor_fault(kind) is not None
 
     def active_sensor_fault(self, kind: str) -> SensorFault | None:
         """The latest sensor fault of ``kind`` acting now (None: none, or ideal sensors)."""
-        if self.suite is None:
-            return None
-        t = self.k * self.dt_s
-        acting = [f for f in self.suite.faults if f.kind == kind and f.active_at(t)]
-        return acting[-1] if acting else None
+        return None if self.suite is None else self.suite.acting(kind, self.k * self.dt_s)
 
     def end_sensor_faults(self, kind: str) -> int:
         """End the active sensor faults of ``kind`` now; how many there were (0 without a

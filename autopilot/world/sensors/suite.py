@@ -253,9 +253,14 @@ class SensorSuite:
         self.faults = tuple(faults)
         return n
 
+    def acting(self, kind: str, t_s: float) -> SensorFault | None:
+        """The latest fault of ``kind`` acting at ``t_s`` (None: none)."""
+        acting = [f for f in self.faults if f.kind == kind and f.active_at(t_s)]
+        return acting[-1] if acting else None
+
     def active(self, kind: str, t_s: float) -> bool:
         """A fault of ``kind`` acts at ``t_s``."""
-        return any(f.kind == kind and f.active_at(t_s) for f in self.faults)
+        return self.acting(kind, t_s) is not None
 
     def tick(self, m_vec: NDArray[np.float64], fx: float, fy: float, fz: float) -> None:
         """The readings at the true state ``m_vec`` (M_FIELDS) and specific force into
