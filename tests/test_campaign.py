@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from autopilot.app.cli import main
@@ -118,6 +118,7 @@ def test_toml_writer_round_trips_every_mission() -> None:
     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(
         st.text(st.characters(codec="utf-8"), min_size=1), inner, max_size=3),
     max_leaves=10).flatmap(lambda v: st.just({"t": {"v": v}})))
+@example({"t": {"v": {"0\n": ""}}})  # (a key ending in a newline: once taken as bare)
 @settings(max_examples=500, deadline=None)
 def test_toml_writer_round_trips_any_toml_value(doc: dict[str, object]) -> None:
     """Any value TOML holds comes back equal: characters beyond U+FFFF in keys and strings,

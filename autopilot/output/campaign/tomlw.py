@@ -14,7 +14,8 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
+#: A bare key, the whole of it (``$`` would also match before a final newline).
+_BARE = re.compile(r"[A-Za-z0-9_-]+")
 
 
 def _string(s: str) -> str:
@@ -27,7 +28,7 @@ def _string(s: str) -> str:
 
 
 def _key(k: str) -> str:
-    return k if _BARE.match(k) else _string(k)
+    return k if _BARE.fullmatch(k) else _string(k)
 
 
 def _value(v: Any) -> str:
