@@ -72,6 +72,19 @@ def _speed(args: argparse.Namespace) -> float | None:
     return None
 
 
+def _lat_lon(text: str) -> tuple[float, float]:
+    """Two numbers "A,B" (argparse type: --home LAT,LON and --offset-line BEARING,DIST)."""
+    parts = text.split(",")
+    try:
+        a, b = (float(x) for x in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"two numbers separated by a comma, got {text!r}"
+                                         ) from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise argparse.ArgumentTypeError(f"two finite numbers, got {text!r}")
+    return a, b
+
+
 def _add_viewer_args(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--rerun", action="store_true", help="spawn a Rerun viewer and stream live")
@@ -297,6 +310,13 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     """Fly until stopped, holding ground-station setpoints, serving MAVLink."""
+    if args.count not in (None, 1) or args.fleet is not None:
+        from autopilot.app.fleet import serve_fleet
+
+        return serve_fleet(args)
+    if args.port_step is not None or args.offset_line is not None:
+        return _usage("--port-step and --offset-line are for many vehicles: give --count N "
+                      "or --fleet FILE")
     from autopilot.app.serve import serve
 
     return serve(args)
@@ -385,8 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--mavlink", action="append", metavar="URL",
                    help="MAVLink endpoint (repeatable; default udpout:127.0.0.1:14550)")
     s.add_argument("--controller", choices=_Lazy(_controller_names), metavar="NAME",
-                   default="ccntsm-hsmo",
-                   help="a registered controller: %(choices)s (default %(default)s)")
+                   help="a registered controller: %(choices)s (default ccntsm-hsmo)")
     s.add_argument("--config", choices=_Lazy(_config_names), metavar="NAME",
                    help="%(choices)s (default: the mission's)")
     s.add_argument("--speed", type=float, default=1.0, metavar="X",
@@ -401,6 +420,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--follow-mission", action="store_true",
                    help="fly the mission's own altitude/airspeed profile until a ground station "
                         "sends a setpoint (default: hold the start state)")
+    s.add_argument("--sysid", type=int, metavar="N",
+                   help="MAVLink system id, 1-255 (default 1; ArduPilot's SYSID_THISMAV)")
+    s.add_argument("--seed", type=int, metavar="N",
+                   help="seed of sensor noise and turbulence (default: the mission's)")
+    s.add_argument("--home", type=_lat_lon, metavar="LAT,LON",
+                   help="home, the start point, in degrees (default: the mission's, else "
+                        "47,8)")
+    fleet = s.add_argument_group(
+        "many vehicles", "N vehicles, one process each: system ids SYSID … SYSID+N-1, every "
+        "--mavlink port shifted by PORT_STEP per vehicle, homes on a line, seeds seed+i, "
+        "logs in a folder per vehicle (docs/fleet.md)")
+    fleet.add_argument("--count", type=int, metavar="N",
+                       help="fly N vehicles (default 1, or the fleet file's)")
+    fleet.add_argument("--fleet", type=Path, metavar="FILE",
+                       help="a fleet file: per-vehicle missions, controllers, homes, seeds, "
+                            "endpoints (docs/fleet.md)")
+    fleet.add_argument("--port-step", type=int, metavar="P",
+                       help="port offset between vehicles (default 10, as ArduPilot's "
+                            "instances; 0: all share the ground station's port)")
+    fleet.add_argument("--offset-line", type=_lat_lon, metavar="BEARING,DIST",
+                       help="vehicle i's home is i*DIST m from the first's along BEARING deg "
+                            "(default 90,50: 50 m apart, eastward)")
+    s.add_argument("--rerun-fleet-view", metavar="JSON", help=argparse.SUPPRESS)  # by --count
     s.add_argument("--fs-timeout", type=float, metavar="S",
                    help="link-loss failsafe: RTL after S seconds of wall clock without a "
                         "ground-station heartbeat, at any --speed (default 5, as ArduPlane's "

@@ -13,13 +13,15 @@ navigator's (metres north/east of home) and its exceptions to refusals.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
-from typing import Literal, cast
+from typing import TYPE_CHECKING, Literal, cast
 
 import autopilot
 from autopilot.core.messages import Command, Measurement
@@ -36,7 +38,7 @@ from autopilot.flight.loop import EventLog, ExitStatus, Flight, run
 from autopilot.guidance.fence import ACTION_REPORT, FenceZone
 from autopilot.guidance.navigator import Navigator, with_params
 from autopilot.guidance.navitems import NavItem, NavKind, latlon_to_ne
-from autopilot.mission.mission import MissionError, load_mission, parse_mission
+from autopilot.mission.mission import Mission, MissionError, load_mission, parse_mission
 from autopilot.output.sinks.factory import announce, check_linger, linger, viewer_sinks
 from autopilot.output.ulog import ULogWriter
 from autopilot.tick.fence import F_BREACHED, TYPE_ALT_MAX, TYPE_ALT_MIN
@@ -63,7 +65,11 @@ from mavlink_bridge import (
     load_signing_key,
 )
 
+if TYPE_CHECKING:
+    from autopilot.output.sinks.rerun_sink import FleetView
+
 DEFAULT_ENDPOINT = "udpout:127.0.0.1:14550"
+DEFAULT_CONTROLLER = "ccntsm-hsmo"
 #: The bridge may tick every this many simulated seconds: twice the fastest stream
 #: rate a ground station may ask for (50 Hz), so every message goes out on time, while a
 #: 1 kHz flight does not pay for MAVLink 1000 times a second.  ``serve`` ticks it every
@@ -648,6 +654,29 @@ SERVE_DEFAULT = {
 }
 
 
+def _or(value: int | None, default: int) -> int:
+    return default if value is None else value
+
+
+def placed(mission: Mission, seed: int | None, home_deg: tuple[float, float] | None
+           ) -> Mission:
+    """``mission`` with another seed (sensor noise, turbulence) and home (lat, lon in deg:
+    the start point, which its north/east metres are from); None keeps the mission's.
+    ValueError names a value out of range."""
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"the seed must be an integer >= 0, got {seed!r}")
+        mission = replace(mission, seed=seed)
+    if home_deg is not None:
+        lat, lon = (float(v) for v in home_deg)
+        if not (math.isfinite(lat) and -85.0 <= lat <= 85.0
+                and math.isfinite(lon) and -180.0 <= lon <= 180.0):
+            raise ValueError(f"home must be a latitude in [-85, 85] and a longitude in "
+                             f"[-180, 180] degrees, got {lat:g}, {lon:g}")
+        mission = replace(mission, initial={**mission.initial, "lat_deg": lat, "lon_deg": lon})
+    return mission
+
+
 class Server:
     """A flight held on ground-station setpoints, with its bridge (used by ``serve`` and tests).
 
@@ -659,11 +688,13 @@ class Server:
                  config: str | None = None, tlog_path: str | Path | None = None,
                  signing_key: bytes | None = None, follow_mission: bool = False,
                  gcs_timeout_s: float = DEFAULT_GCS_TIMEOUT_S, link_clock: str = "wall",
-                 logs: LogFiles | None = None) -> None:
+                 logs: LogFiles | None = None, sysid: int = 1, seed: int | None = None,
+                 home_deg: tuple[float, float] | None = None) -> None:
         mission = (load_mission(mission_path) if mission_path is not None
                    else parse_mission(SERVE_DEFAULT, Path("<serve default>")))
-        # ValueError names a bad timeout or clock
-        cfg = BridgeConfig(gcs_timeout_s=gcs_timeout_s, link_clock=link_clock)
+        mission = placed(mission, seed, home_deg)
+        # ValueError names a bad timeout, clock or system id
+        cfg = BridgeConfig(gcs_timeout_s=gcs_timeout_s, link_clock=link_clock, sysid=sysid)
         self.flight = Flight(mission, controller, config)
         self.vehicle = FlightVehicle(self.flight, follow_mission=follow_mission)
         self.bridge = MavlinkBridge(self.vehicle, list(endpoints), config=cfg,
@@ -746,10 +777,13 @@ def serve(args: argparse.Namespace) -> int:
     logs = LogFiles(list=lambda: log_files(log_dir),
                     current=lambda: Path(ulog_path) if ulog_path is not None else None)
     try:
-        srv = Server(args.mission, args.mavlink or [DEFAULT_ENDPOINT], args.controller,
+        srv = Server(args.mission, args.mavlink or [DEFAULT_ENDPOINT],
+                     args.controller or DEFAULT_CONTROLLER,
                      args.config, tlog, key,
                      follow_mission=bool(getattr(args, "follow_mission", False)),
-                     gcs_timeout_s=fs_timeout, logs=logs)
+                     gcs_timeout_s=fs_timeout, logs=logs,
+                     sysid=_or(getattr(args, "sysid", None), 1),
+                     seed=getattr(args, "seed", None), home_deg=getattr(args, "home", None))
     except (MissionError, ValueError, OSError) as exc:
         print(f"flywing: {exc}", file=sys.stderr)
         return 2
@@ -762,7 +796,7 @@ def serve(args: argparse.Namespace) -> int:
               "(ENV_ALT_MIN_M); it holds its start until a setpoint arrives", file=sys.stderr)
     try:
         sinks = viewer_sinks(args.rerun, args.rerun_connect, args.rrd, args.rerun_rate,
-                             web=args.rerun_web)
+                             web=args.rerun_web, fleet=fleet_view(args))
         for s in sinks:
             s.begin(fl.controller, {"mission": "serve"})
     except ValueError as exc:
@@ -831,6 +865,23 @@ def serve(args: argparse.Namespace) -> int:
     print(f"flywing serve: stopped at t = {fl.t_s:.1f} s; {c.packets_received} packets "
           f"in, {c.bad_datagrams} bad datagrams dropped, {c.acks_sent} acks", file=sys.stderr)
     return 1 if fl.diverged is not None else 0
+
+
+def fleet_view(args: argparse.Namespace) -> FleetView | None:
+    """The vehicle's part of a fleet's Rerun recording (``--rerun-fleet-view``, given by
+    ``serve --count``), or None; ValueError if malformed."""
+    text = getattr(args, "rerun_fleet_view", None)
+    if text is None:
+        return None
+    from autopilot.output.sinks.rerun_sink import FleetView
+
+    try:
+        d = json.loads(text)
+        return FleetView(str(d["segment"]), str(d["recording_id"]),
+                         tuple(float(v) for v in d["origin_enu_m"]),  # type: ignore[arg-type]
+                         int(d["index"]))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"--rerun-fleet-view: {exc}") from None
 
 
 def injected_faults_toml(injected: Sequence[Fault | SensorFault],

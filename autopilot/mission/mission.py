@@ -412,13 +412,14 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
 
     ini = raw.get("initial", {})
     allowed_ini = {"h_m", "v_mps", "gamma_deg", "alpha_deg", "q_radps", "throttle_pos",
-                   "throttle_rate_ps", "heading_deg"}
+                   "throttle_rate_ps", "heading_deg", "lat_deg", "lon_deg"}
     if not isinstance(ini, dict):
         raise _err(p, "initial", "must be a table")
     _check_keys(p, "initial", ini, allowed_ini)
     bounds = {"h_m": (1.0, 5000.0), "v_mps": (10.0, 60.0), "gamma_deg": (-30.0, 30.0),
               "alpha_deg": ALPHA_INITIAL_DEG, "q_radps": (-2.0, 2.0), "throttle_pos": (0.0, 1.0),
-              "throttle_rate_ps": (-10.0, 10.0), "heading_deg": (-360.0, 360.0)}
+              "throttle_rate_ps": (-10.0, 10.0), "heading_deg": (-360.0, 360.0),
+              "lat_deg": (-85.0, 85.0), "lon_deg": (-180.0, 180.0)}
     initial = {k: _num(p, f"initial.{k}", v, *bounds[k]) for k, v in ini.items()}
 
     ref = raw.get("reference", {"kind": "paper"})
@@ -557,7 +558,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
             bad = next((k for k in own if k in str(exc)), "")
             raise _err(p, f"controller.{bad}" if bad else "controller", str(exc)) from exc
 
-    nav, nav_params = _navigation(p, raw)
+    nav, nav_params = _navigation(p, raw, initial)
     if not nav:
         for where, tab in (("expect", expect),
                            *((f"expect.{c}", t) for c, t in expect_per.items())):
@@ -583,13 +584,14 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     )
 
 
-def _navigation(p: Path, raw: Mapping[str, Any]) -> tuple[tuple[NavItem, ...], dict[str, float]]:
+def _navigation(p: Path, raw: Mapping[str, Any], initial: Mapping[str, float]
+                ) -> tuple[tuple[NavItem, ...], dict[str, float]]:
     """The [navigation] table (NAV_PARAMS overrides, ``file``) and the [[nav]] items, checked
-    against the navigator's rules and the flight envelope (home: the start point)."""
+    against the navigator's rules and the flight envelope (home: the start point, from the
+    [initial] table ``initial``)."""
     from autopilot.core.parameters import NAV_PARAMS
     from autopilot.guidance.navigator import Navigator, NavParams
     from autopilot.mission.navfiles import NavFileError, items_from_tables, load_nav_file
-    from autopilot.world.plant import InitialState
 
     nv = raw.get("navigation", {})
     if not isinstance(nv, dict):
@@ -600,7 +602,7 @@ def _navigation(p: Path, raw: Mapping[str, Any]) -> tuple[tuple[NavItem, ...], d
         NavParams.from_values(params)
     except ValueError as exc:
         raise _err(p, "navigation", str(exc)) from None
-    ic = InitialState()
+    ic = initial_state(initial)
     home = (ic.lat_rad, ic.lon_rad, ic.terrain_m)
     tables = _table_array(p, raw, "nav")
     try:
@@ -707,9 +709,8 @@ def with_nav_file(mission: Mission, path: Path) -> Mission:
 
     from autopilot.guidance.navigator import Navigator, NavParams
     from autopilot.mission.navfiles import NavFileError, load_nav_file
-    from autopilot.world.plant import InitialState
 
-    ic = InitialState()
+    ic = mission.world().initial
     try:
         items = load_nav_file(Path(path), (ic.lat_rad, ic.lon_rad, ic.terrain_m))
         Navigator(ic.terrain_m, params=NavParams.from_values(mission.nav_params)

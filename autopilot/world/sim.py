@@ -28,7 +28,8 @@ from autopilot.world.sensors.suite import SensorFault, SensorFrame, SensorSuite
 
 def initial_state(ini: Mapping[str, float]) -> InitialState:
     """A mission's [initial] table (h_m, v_mps, gamma_deg, alpha_deg, q_radps, throttle_pos,
-    throttle_rate_ps, heading_deg) as a plant initial state (paper §5.1 where absent)."""
+    throttle_rate_ps, heading_deg, and home's lat_deg, lon_deg) as a plant initial state
+    (paper §5.1 where absent; home 47° N 8° E)."""
     base = InitialState()
     return replace(
         base,
@@ -40,6 +41,8 @@ def initial_state(ini: Mapping[str, float]) -> InitialState:
         throttle_pos=ini.get("throttle_pos", base.throttle_pos),
         throttle_rate_ps=ini.get("throttle_rate_ps", base.throttle_rate_ps),
         heading_rad=math.radians(ini.get("heading_deg", 0.0)),
+        lat_rad=math.radians(ini["lat_deg"]) if "lat_deg" in ini else base.lat_rad,
+        lon_rad=math.radians(ini["lon_deg"]) if "lon_deg" in ini else base.lon_rad,
     )
 
 

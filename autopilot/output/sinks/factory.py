@@ -6,15 +6,20 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from autopilot.core.sink import Sink
+
+if TYPE_CHECKING:
+    from autopilot.output.sinks.rerun_sink import FleetView
 
 
 def viewer_sinks(spawn: bool = False, connect_url: str | None = None,
                  rrd_path: Path | None = None, rate_hz: float = 50.0,
-                 web: str | None = None) -> list[Sink]:
+                 web: str | None = None, fleet: FleetView | None = None) -> list[Sink]:
     """At most one Rerun sink: spawn a viewer, stream to ``connect_url``, save ``rrd_path``,
-    or serve browsers at ``web`` (``[ADDR:]PORT``; "" for 127.0.0.1:9090; None: not asked).
+    or serve browsers at ``web`` (``[ADDR:]PORT``; "" for 127.0.0.1:9090; None: not asked);
+    ``fleet``: the sink is one vehicle of a fleet's shared recording.
 
     Raises ValueError (a one-line message) for a rate that is not > 0 Hz, and for a
     ``web`` address that is malformed, in use or not this machine's; then nothing is left
@@ -27,12 +32,12 @@ def viewer_sinks(spawn: bool = False, connect_url: str | None = None,
     from autopilot.output.sinks.rerun_sink import RerunSink
 
     if spawn:
-        return [RerunSink("spawn", decimate_hz=rate_hz)]
+        return [RerunSink("spawn", decimate_hz=rate_hz, fleet=fleet)]
     if connect_url:
-        return [RerunSink("connect", connect_url, decimate_hz=rate_hz)]
+        return [RerunSink("connect", connect_url, decimate_hz=rate_hz, fleet=fleet)]
     if web is not None:
-        return [RerunSink("serve", web or None, decimate_hz=rate_hz)]
-    return [RerunSink("save", rrd_path, decimate_hz=rate_hz)]
+        return [RerunSink("serve", web or None, decimate_hz=rate_hz, fleet=fleet)]
+    return [RerunSink("save", rrd_path, decimate_hz=rate_hz, fleet=fleet)]
 
 
 def check_linger(seconds: float | None, web: str | None) -> None:

@@ -330,6 +330,25 @@ def _seconds_to_ns(t_s: npt.ArrayLike) -> npt.NDArray[np.timedelta64]:
     return ns.astype("timedelta64[ns]")
 
 
+@dataclass(frozen=True, slots=True)
+class FleetView:
+    """One vehicle of a fleet in a recording that every vehicle's process writes into
+    (``flywing serve --count N``): its subtree, the fleet's recording id, where its home
+    is from the fleet's first home (ENU, m), and its colour's index."""
+
+    segment: str  # the vehicle's subtree, e.g. "vehicle2": every series under it, none shared
+    recording_id: str
+    origin_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    index: int = 0
+
+    def __post_init__(self) -> None:
+        if path_segment(self.segment) != self.segment or self.segment == SHARED_ROOT:
+            raise ValueError(f"a fleet vehicle's segment must be a plain name other than "
+                             f"{SHARED_ROOT!r}, got {self.segment!r}")
+        if not all(math.isfinite(v) for v in self.origin_enu_m):
+            raise ValueError(f"origin_enu_m must be finite, got {self.origin_enu_m!r}")
+
+
 @dataclass(slots=True)
 class _Flight:
     """The state of one controller's flight inside the sink."""
@@ -404,6 +423,7 @@ class RerunSink:
         *,
         decimate_hz: float | None = 50.0,
         chunk_rows: int | None = None,
+        fleet: FleetView | None = None,
     ) -> None:
         if mode not in _DEFAULT_CHUNK_ROWS:
             raise ValueError(f"mode must be 'spawn', 'connect', 'save' or 'serve'; got {mode!r}")
@@ -450,7 +470,11 @@ class RerunSink:
         self._flags: dict[str, float] = {}
         self._shared: dict[str, _SharedSeries] = {}
 
-        rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+        #: One vehicle of a fleet: a fixed subtree, nothing shared, no blueprint of its own
+        #: (the fleet's process sends one for all), the fleet's recording id.
+        self.fleet = fleet
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=(
+            uuid.uuid4() if fleet is None else fleet.recording_id))
         # sim_time is the only timeline, so that recordings are reproducible.
         rec.set_log_tick_enabled(False)
         rec.set_log_time_enabled(False)
@@ -477,7 +501,7 @@ class RerunSink:
                 f"begin({controller!r}) while {self._current.name!r} is still flying: "
                 "call end() first"
             )
-        segment = path_segment(controller)
+        segment = path_segment(controller) if self.fleet is None else self.fleet.segment
         if segment == SHARED_ROOT:
             raise ValueError(
                 f"controller {controller!r} would take /{SHARED_ROOT}, the subtree of the "
@@ -489,7 +513,8 @@ class RerunSink:
                     f"controller {controller!r} would share the subtree /{segment} with "
                     f"{flight.name!r}: give each controller flown a distinct name"
                 )
-        color = _PALETTE[len(self._flights) % len(_PALETTE)]
+        color = _PALETTE[(len(self._flights) if self.fleet is None else self.fleet.index)
+                         % len(_PALETTE)]
         flight = _Flight(controller, segment, color, rows=[], styled=set())
         self._flights[controller] = flight
         self._current = flight
@@ -614,82 +639,13 @@ class RerunSink:
         Streamed to a viewer at each begin(), so the plots grow as controllers
         fly; written once into a saved file, at close(), when all are known.
         """
-        import rerun as rr
-        import rerun.blueprint as rrb
-
-        segments = [f.segment for f in self._flights.values()]
-        world = [f"/{s}/world/**" for s in segments]
-        trail_range = rrb.VisibleTimeRanges(
-            timeline=TIMELINE,
-            start=rrb.TimeRangeBoundary.infinite(),
-            end=rrb.TimeRangeBoundary.cursor_relative(),
-        )
-        view_3d = rrb.Spatial3DView(
-            origin="/",
-            contents=world,
-            name="3-D (ENU: x east, y north, z up, m)",
-            overrides={f"/{s}/world/trail": trail_range for s in segments},
-            # Tracking keeps the eye's direction and distance to the target: these put it
-            # behind, left of and above the first aircraft, close enough to see it.
-            eye_controls=rrb.EyeControls3D(
-                position=tuple(t + o for t, o in zip(_EYE_TARGET_M, _EYE_OFFSET_M, strict=True)),
-                look_target=_EYE_TARGET_M,
-                tracking_entity=f"/{segments[0]}/world/aircraft" if segments else None,
-            ),
-        )
-        events = rrb.TextLogView(
-            origin="/", contents=["/events", *(f"/{s}/events" for s in segments)], name="events"
-        )
-        # The whole flight on the x axis, wherever the time cursor is.
-        whole_flight = rrb.TimeAxis(view_range=rr.TimeRange(
-            start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()))
-        tabs: list[rrb.Container | rrb.View] = []
-        for tab_name, plots in PLOT_TABS:
-            views = [
-                rrb.TimeSeriesView(
-                    origin="/",
-                    contents=self._plot_contents(plot.keys, segments),
-                    name=plot.title,
-                    axis_x=whole_flight,
-                    plot_legend=rrb.PlotLegend(corner=plot.legend),
-                )
-                for plot in plots
-            ]
-            tabs.append(rrb.Grid(*views, grid_columns=2, name=tab_name))
-        tabs.append(
-            rrb.TimeSeriesView(origin="/", contents=[f"/{s}/other/**" for s in segments],
-                               name="other keys", axis_x=whole_flight,
-                               plot_legend=rrb.PlotLegend(corner="RightBottom"))
-        )
-        return rrb.Blueprint(
-            rrb.Horizontal(
-                rrb.Vertical(view_3d, events, row_shares=[3, 1]),
-                rrb.Tabs(*tabs, active_tab=0),
-                column_shares=[2, 3],
-            ),
-            rrb.BlueprintPanel(state="collapsed"),
-            rrb.SelectionPanel(state="collapsed"),
-            rrb.TimePanel(timeline=TIMELINE, state="collapsed", play_state="paused"),
-            auto_layout=False,
-            auto_views=False,
-        )
-
-    @staticmethod
-    def _plot_contents(keys: Sequence[str], segments: Sequence[str]) -> list[str]:
-        """Entity paths a plot shows: per controller, and a shared key once (plus own copies)."""
-        paths: list[str] = []
-        for key in keys:
-            series = _BY_KEY.get(key)
-            if series is not None and series.shared:
-                paths.append(series_path("", key))
-            paths += [series_path(s, key, shared=False) for s in segments]
-        return paths
-
+        return blueprint([f.segment for f in self._flights.values()])
 
     # -- internals ------------------------------------------------------------------------
 
     def _send_blueprint(self) -> None:
-        self._rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
+        if self.fleet is None:
+            self._rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
 
     def _check_open(self) -> None:
         if self._closed:
@@ -700,6 +656,9 @@ class RerunSink:
         base = f"/{flight.segment}/world"
         vertices, triangles = flying_wing_mesh()
         log = self._rec.log
+        if self.fleet is not None:  # the vehicle's home-relative world, placed in the fleet's
+            log(base, rr.Transform3D(translation=self.fleet.origin_enu_m), static=True,
+                strict=True)
         log(f"{base}/aircraft", rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles,
                                           albedo_factor=(*flight.color, 255),
                                           face_rendering="DoubleSided"), static=True, strict=True)
@@ -807,7 +766,8 @@ class RerunSink:
                 values = wrap_angle(values)
             times = t_ns if len(present) == n else t_ns[present]
             series = _BY_KEY.get(key)
-            if series is not None and series.shared and key not in flight.own_shared:
+            if (series is not None and series.shared and key not in flight.own_shared
+                    and self.fleet is None):
                 keep = self._shared_part(flight, key, times.astype(np.int64), values)
                 if keep is None:  # this controller's values differ: it gets its own copy
                     flight.own_shared.add(key)
@@ -914,6 +874,81 @@ class RerunSink:
             psi = np.array([r.get("psi_rad", 0.0) for r in rows], dtype=np.float64)
             return np.stack((-along * np.sin(psi), -along * np.cos(psi), np.zeros_like(psi)), -1)
         return None
+
+
+
+def blueprint(segments: Sequence[str]) -> rerun.blueprint.Blueprint:
+    """The default layout for the flights of ``segments`` (controllers, or a fleet's
+    vehicles): a 3-D view of all, the events, and the paper's plots overlaying them."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    world = [f"/{s}/world/**" for s in segments]
+    trail_range = rrb.VisibleTimeRanges(
+        timeline=TIMELINE,
+        start=rrb.TimeRangeBoundary.infinite(),
+        end=rrb.TimeRangeBoundary.cursor_relative(),
+    )
+    view_3d = rrb.Spatial3DView(
+        origin="/",
+        contents=world,
+        name="3-D (ENU: x east, y north, z up, m)",
+        overrides={f"/{s}/world/trail": trail_range for s in segments},
+        # Tracking keeps the eye's direction and distance to the target: these put it
+        # behind, left of and above the first aircraft, close enough to see it.
+        eye_controls=rrb.EyeControls3D(
+            position=tuple(t + o for t, o in zip(_EYE_TARGET_M, _EYE_OFFSET_M, strict=True)),
+            look_target=_EYE_TARGET_M,
+            tracking_entity=f"/{segments[0]}/world/aircraft" if segments else None,
+        ),
+    )
+    events = rrb.TextLogView(
+        origin="/", contents=["/events", *(f"/{s}/events" for s in segments)], name="events"
+    )
+    # The whole flight on the x axis, wherever the time cursor is.
+    whole_flight = rrb.TimeAxis(view_range=rr.TimeRange(
+        start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()))
+    tabs: list[rrb.Container | rrb.View] = []
+    for tab_name, plots in PLOT_TABS:
+        views = [
+            rrb.TimeSeriesView(
+                origin="/",
+                contents=_plot_contents(plot.keys, segments),
+                name=plot.title,
+                axis_x=whole_flight,
+                plot_legend=rrb.PlotLegend(corner=plot.legend),
+            )
+            for plot in plots
+        ]
+        tabs.append(rrb.Grid(*views, grid_columns=2, name=tab_name))
+    tabs.append(
+        rrb.TimeSeriesView(origin="/", contents=[f"/{s}/other/**" for s in segments],
+                           name="other keys", axis_x=whole_flight,
+                           plot_legend=rrb.PlotLegend(corner="RightBottom"))
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(view_3d, events, row_shares=[3, 1]),
+            rrb.Tabs(*tabs, active_tab=0),
+            column_shares=[2, 3],
+        ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed", play_state="paused"),
+        auto_layout=False,
+        auto_views=False,
+    )
+
+
+def _plot_contents(keys: Sequence[str], segments: Sequence[str]) -> list[str]:
+    """Entity paths a plot shows: per controller, and a shared key once (plus own copies)."""
+    paths: list[str] = []
+    for key in keys:
+        series = _BY_KEY.get(key)
+        if series is not None and series.shared:
+            paths.append(series_path("", key))
+        paths += [series_path(s, key, shared=False) for s in segments]
+    return paths
 
 
 def _serve(rec: rerun.RecordingStream, address: WebAddress) -> WebViewer:
