@@ -303,3 +303,54 @@ def test_the_fleet_is_one_recording_with_each_vehicle_at_its_home(
         assert tx[0] == pytest.approx(east, abs=0.5) and abs(tx[1]) < 0.5
         assert f"/vehicle{1 + i}/state/h_m" in temporal or any(
             p.startswith(f"/vehicle{1 + i}/") and p.endswith("/h_m") for p in temporal)
+
+
+def test_a_viewer_receives_every_vehicle_in_one_recording(tmp_path: Path) -> None:
+    """``--rerun-connect``: the vehicles' processes and the fleet's blueprint all stream to
+    one viewer (here Rerun's own receiver, ``rerun --save``: the mechanism a live viewer,
+    ``--rerun`` and ``--rerun-web`` use too)."""
+    import warnings
+
+    from rerun.chunk import RrdReader
+    from test_rerun_sink import read_rrd
+
+    from autopilot.output.sinks.rerun_sink import _viewer_executable
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        grpc_port = int(s.getsockname()[1])
+    saved = tmp_path / "received.rrd"
+    receiver = subprocess.Popen([_viewer_executable() or "rerun", "--save", str(saved),
+                                 "--port", str(grpc_port)],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 60.0
+        while True:  # the receiver listening
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", grpc_port)) == 0:
+                    break
+            assert time.monotonic() < deadline and receiver.poll() is None, "no receiver"
+            time.sleep(0.1)
+        base = free_port_run(2, 10)
+        done = subprocess.run(
+            [sys.executable, "-m", "autopilot.app.cli", "serve", "--count", "2", "--speed", "4",
+             "--duration", "2", "--mavlink", f"udpout:127.0.0.1:{base}",
+             "--tlog", str(tmp_path / "serve.tlog"),
+             "--rerun-connect", f"rerun+http://127.0.0.1:{grpc_port}/proxy"],
+            capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+    finally:
+        receiver.send_signal(signal.SIGINT)
+        try:
+            receiver.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            receiver.kill()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a streamed file has no footer: read by a scan
+        reader = RrdReader(saved)
+        assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
+        temporal, _ = read_rrd(saved)
+    assert {p.split("/")[1] for p in temporal} == {"vehicle1", "vehicle2"}
+    for v in ("vehicle1", "vehicle2"):  # each flew its 2 s at 50 Hz
+        (h,) = [p for p in temporal if p.startswith(f"/{v}/") and p.endswith("/h_m")]
+        assert temporal[h]["t_ns"][-1] == 2_000_000_000
