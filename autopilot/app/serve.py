@@ -38,7 +38,16 @@ from autopilot.guidance.navigator import Navigator, with_params
 from autopilot.guidance.navitems import NavItem, NavKind, latlon_to_ne
 from autopilot.mission.mission import MissionError, load_mission, parse_mission
 from autopilot.output.sinks.factory import announce, check_linger, linger, viewer_sinks
-from autopilot.output.ulog import ULogWriter
+from autopilot.output.ulog import (
+    FENCE,
+    MISSION,
+    RALLY,
+    ListChange,
+    ParamChange,
+    ULogWriter,
+    flight_lists,
+    flight_ulog,
+)
 from autopilot.tick.fence import F_BREACHED, TYPE_ALT_MAX, TYPE_ALT_MIN
 from autopilot.world.envelope import FlightEnvelope
 from autopilot.world.failures import Failure, NotModelledError, mission_faults, mission_wind
@@ -112,7 +121,8 @@ class FlightVehicle:
     """The :class:`mavlink_bridge.Vehicle` protocol on top of a flight (and its navigator)."""
 
     def __init__(self, flight: Flight, scripted: bool = False,
-                 envelope: FlightEnvelope | None = None, follow_mission: bool = False) -> None:
+                 envelope: FlightEnvelope | None = None, follow_mission: bool = False,
+                 record_changes: bool = False) -> None:
         self.flight = flight
         self.scripted = scripted
         self.envelope = envelope or FlightEnvelope()
@@ -125,6 +135,12 @@ class FlightVehicle:
         self.mission_complete = False
         #: SIM_WIND_DIR as last set (deg): the direction while there is no steady wind.
         self._wind_from_deg = 0.0
+        #: With ``record_changes``: what ground stations changed, oldest first, for the flight
+        #: log — a parameter set (ParamChange), a mission, fence or rally list loaded or
+        #: cleared (ListChange, the list as the vehicle then holds it); whoever logs them
+        #: empties the list (:meth:`Server.record_changes`).
+        self.changes: list[ParamChange | ListChange] = []
+        self._record = record_changes
         if not self.following:
             flight.reference.set_target(*self.setpoint)
 
@@ -149,21 +165,33 @@ class FlightVehicle:
                           notify=False)
         return Result(True)
 
-    def params(self) -> Sequence[ParamInfo]:
+    def served_params(self) -> list[tuple[Param, float]]:
+        """Every parameter served over MAVLink, with its value now (in its declared unit):
+        the controller's, the envelope's, the navigator's (not while a scripted mission
+        flies), the failsafes' and the SIM_* ones."""
         spec = self.flight.spec
         vals = spec.param_values(self.flight.config)
         env = self.envelope
-        out = [ParamInfo(p.name, vals[p.name], False, _doc(p)) for p in spec.parameters] + [
-            ParamInfo(p.name, env.value(p.name), False, _doc(p))
-            for p in ENVELOPE_PARAMS
-        ]
+        out = [(p, vals[p.name]) for p in spec.parameters]
+        out += [(p, env.value(p.name)) for p in ENVELOPE_PARAMS]
         if not self.scripted and self.navigator is not None:
             nav_values = self.navigator.params.values()
-            out += [ParamInfo(p.name, nav_values[p.name], False, _doc(p)) for p in NAV_PARAMS]
+            out += [(p, nav_values[p.name]) for p in NAV_PARAMS]
         fs = self.flight.fence.values
-        out += [ParamInfo(p.name, fs[p.name], False, _doc(p)) for p in FAILSAFE_PARAMS]
-        out += [ParamInfo(p.name, self._sim_value(p.name), False, _doc(p)) for p in SIM_PARAMS]
+        out += [(p, fs[p.name]) for p in FAILSAFE_PARAMS]
+        out += [(p, self._sim_value(p.name)) for p in SIM_PARAMS]
         return out
+
+    def params(self) -> Sequence[ParamInfo]:
+        return [ParamInfo(p.name, v, False, _doc(p)) for p, v in self.served_params()]
+
+    def _list_changed(self, answer: Result, mission_type: int) -> Result:
+        """``answer``; when it accepts (an upload or a clear), the list ``mission_type`` as
+        the vehicle holds it now recorded in :attr:`changes`."""
+        if answer.accepted and self._record:
+            rows = flight_lists(self.flight)[mission_type]
+            self.changes.append(ListChange(self.flight.t_s, mission_type, rows))
+        return answer
 
     def _sim_value(self, name: str) -> float:
         """A SIM_* parameter's value: what the flight's faults and wind are now (set by the
@@ -254,6 +282,13 @@ class FlightVehicle:
         self.flight.inject_wind(WindTerm("step", ned_mps=(n - n0, e - e0, 0.0)))
 
     def set_param(self, name: str, value: float) -> Result:
+        answer = self._set_param(name, value)
+        if answer.accepted and self._record:
+            self.changes.append(ParamChange(self.flight.t_s, name, float(value)))
+        return answer
+
+    def _set_param(self, name: str, value: float) -> Result:
+        """Set parameter ``name`` (any of :meth:`served_params`) to ``value``, or why not."""
         spec = self.flight.spec
         if name in SIM_PARAMS:
             return self._set_sim(name, value)
@@ -307,6 +342,11 @@ class FlightVehicle:
 
     def load_fence(self, zones: Sequence[FenceZoneData],
                    return_point_rad: tuple[float, float] | None) -> Result:
+        return self._list_changed(self._load_fence(zones, return_point_rad), FENCE)
+
+    def _load_fence(self, zones: Sequence[FenceZoneData],
+                    return_point_rad: tuple[float, float] | None) -> Result:
+        """Replace the fence's zones and return point (none: a clear), or why not."""
         if self.scripted:
             return Result(False, "a scripted mission is flying: its fence is the mission file's")
         made: list[FenceZone] = []
@@ -330,6 +370,10 @@ class FlightVehicle:
         return Result(True)
 
     def load_rally(self, points: Sequence[RallyPointData]) -> Result:
+        return self._list_changed(self._load_rally(points), RALLY)
+
+    def _load_rally(self, points: Sequence[RallyPointData]) -> Result:
+        """Replace the rally points (none: a clear), or why not."""
         if self.scripted:
             return Result(False, "a scripted mission is flying: its rally points are the "
                                  "mission file's")
@@ -410,6 +454,10 @@ class FlightVehicle:
                        unflown=it.unflown)
 
     def load_mission(self, items: Sequence[MissionItem]) -> Result:
+        return self._list_changed(self._load_mission(items), MISSION)
+
+    def _load_mission(self, items: Sequence[MissionItem]) -> Result:
+        """Replace the navigator's mission with ``items``, or why not (the item, the field)."""
         if self.scripted:
             return Result(False, "a scripted mission is flying: uploads refused")
         nav = self.navigator
@@ -434,7 +482,8 @@ class FlightVehicle:
         return Result(True)
 
     def clear_mission(self) -> Result:
-        return self._nav("mission cleared", lambda: self._need().clear_mission())
+        return self._list_changed(
+            self._nav("mission cleared", lambda: self._need().clear_mission()), MISSION)
 
     def set_current(self, index: int) -> Result:
         return self._nav(f"current item {index}", lambda: self._need().set_current(index))
@@ -665,11 +714,47 @@ class Server:
         # ValueError names a bad timeout or clock
         cfg = BridgeConfig(gcs_timeout_s=gcs_timeout_s, link_clock=link_clock)
         self.flight = Flight(mission, controller, config)
-        self.vehicle = FlightVehicle(self.flight, follow_mission=follow_mission)
+        self.vehicle = FlightVehicle(self.flight, follow_mission=follow_mission,
+                                     record_changes=True)
         self.bridge = MavlinkBridge(self.vehicle, list(endpoints), config=cfg,
                                     tlog_path=tlog_path, signing_key=signing_key, logs=logs)
         self._events = EventForwarder()
         self._every = max(1, round(BRIDGE_PERIOD_S / self.flight.dt_s))
+        #: The flight's ULog (:meth:`open_log`; None: none), which gets the vehicle's changes.
+        self.log: ULogWriter | None = None
+
+    def open_log(self, path: Path) -> ULogWriter:
+        """Log the flight to ULog ``path`` from now: its information, every parameter served
+        with its unit, the mission, fence and rally lists, the first row; then the changes
+        (:meth:`record_changes`).  The loop writes the rows; :meth:`end_log` ends it."""
+        fl = self.flight
+        self.log = flight_ulog(
+            path, fl, {"mission": fl.mission.name, "controller": fl.controller,
+                       "config": fl.spec.config_label(fl.config)},
+            self.vehicle.served_params(), autopilot.__version__)
+        self.log.write(clean_row(fl.row()))
+        return self.log
+
+    def record_changes(self) -> None:
+        """The vehicle's changes since the last call to the log, at their times (dropped
+        without one)."""
+        changes = self.vehicle.changes
+        if self.log is not None:
+            for c in changes:
+                self.log.log_change(c)
+        changes.clear()
+
+    def end_log(self) -> None:
+        """The changes still waiting and the flight's events into the log, and close it."""
+        log = self.log
+        if log is None:
+            return
+        try:
+            self.record_changes()
+            log.log_events(self.flight.events)
+        finally:
+            self.log = None
+            log.close()
 
     def next_tick(self, fl: Flight) -> int:
         """The next tick at which :meth:`on_tick` acts (every BRIDGE_PERIOD_S)."""
@@ -681,6 +766,8 @@ class Server:
         if fl.sim.k % self._every == 0 or fl.diverged is not None:
             self._events.forward(self.bridge, fl)
             self.bridge.tick(telemetry(fl, self.vehicle))
+        if self.vehicle.changes:  # (before the loop writes this tick's row)
+            self.record_changes()
 
     __call__ = on_tick  # the object is the loop's hook (TickHook), with its next_tick
 
@@ -790,12 +877,7 @@ def serve(args: argparse.Namespace) -> int:
     writers: list[ULogWriter] = []
     try:
         if ulog_path is not None:
-            writers.append(ULogWriter(
-                Path(ulog_path), fl.schema,
-                {"mission": fl.mission.name, "controller": fl.controller,
-                 "config": fl.spec.config_label(fl.config)},
-                fl.spec.param_values(fl.config), autopilot.__version__))
-            writers[0].write(clean_row(fl.row()))
+            writers.append(srv.open_log(Path(ulog_path)))
         outcome = run(fl, n_ticks, every, writers, sinks=sinks, on_tick=srv, speed=speed,
                       stop=lambda: stop["now"], min_sleep_s=0.002)
         if outcome.status is ExitStatus.DIVERGED:
@@ -804,12 +886,10 @@ def serve(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
-        for w in writers:
-            try:
-                w.log_events(fl.events)
-            finally:
-                w.close()
-        srv.close()
+        try:
+            srv.end_log()
+        finally:
+            srv.close()
         if fl.injected or fl.sim.injected_wind:
             faults_path = Path(tlog).with_suffix(".faults.toml")
             try:

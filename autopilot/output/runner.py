@@ -22,7 +22,7 @@ from autopilot.flight.navmetrics import NavScore
 from autopilot.guidance.navigator import Navigator
 from autopilot.mission.mission import Mission
 from autopilot.output.rowlog import CsvBlockWriter, ParquetBlockWriter, PlotRows
-from autopilot.output.ulog import ULogWriter
+from autopilot.output.ulog import ULogWriter, flight_ulog
 from autopilot.world.sensors.base import SensorModel
 
 
@@ -151,8 +151,9 @@ def fly(
         :class:`~autopilot.flight.metrics.OnlineMetrics`, fed at every tick.
     sensors: a sensor model in place of the mission's.
     parquet_path: also (or instead) write them to this Parquet file (needs pyarrow).
-    ulog_path: also (or instead) write them, the parameters and the events to this ULog file
-        (:class:`~autopilot.output.ulog.ULogWriter`).
+    ulog_path: also (or instead) write them, the controller's parameters with their units,
+        the mission's navigation items, fence and rally points and the events to this ULog
+        file (:class:`~autopilot.output.ulog.ULogWriter`).
     plot_points: keep about this many of the logged rows (evenly strided) in
         ``FlightResult.plot_rows`` for the figures, whatever the flight's length.
     bank_model: the paper's schemes model the bank in f and G (``Flight.bank_model``).
@@ -188,10 +189,12 @@ def fly(
         if parquet_path is not None:
             files.append(ParquetBlockWriter(Path(parquet_path), fl.schema))
         if ulog_path is not None:
-            ulog = ULogWriter(Path(ulog_path), fl.schema,
-                              {"mission": mission.name, "controller": controller,
-                               "config": str(meta["config"]), "drag": mission.drag},
-                              fl.spec.param_values(fl.config), autopilot.__version__)
+            values = fl.spec.param_values(fl.config)
+            ulog = flight_ulog(Path(ulog_path), fl,
+                               {"mission": mission.name, "controller": controller,
+                                "config": str(meta["config"]), "drag": mission.drag},
+                               [(p, values[p.name]) for p in fl.spec.parameters],
+                               autopilot.__version__)
             files.append(ulog)
         writers.extend(files)
         for w in writers:
