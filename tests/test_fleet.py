@@ -16,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -223,8 +224,18 @@ def _wait(what: str, cond: object, timeout_s: float) -> None:
         time.sleep(0.1)
 
 
+@dataclass
+class FleetRun:
+    """What a flown fleet left: its folder, exit status, output and the listeners."""
+
+    tmp: Path
+    rc: int
+    out: str
+    listeners: list[Listener]
+
+
 @pytest.fixture(scope="module")
-def fleet_of_four(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+def fleet_of_four(tmp_path_factory: pytest.TempPathFactory) -> FleetRun:
     """Four vehicles (system ids 1-4) sending to four listeners, each logging a ULog, the
     fleet recorded to one .rrd; stopped by one SIGINT to the fleet's process once every
     vehicle has flown 3 s."""
@@ -248,28 +259,28 @@ def fleet_of_four(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]
             proc.communicate()
         for li in listeners:
             li.close()
-    return {"tmp": tmp, "rc": proc.returncode, "out": out, "listeners": listeners}
+    return FleetRun(tmp, proc.returncode, out, listeners)
 
 
-def test_each_port_hears_only_its_own_vehicle(fleet_of_four: dict[str, object]) -> None:
-    listeners = fleet_of_four["listeners"]
-    assert fleet_of_four["rc"] == 0, fleet_of_four["out"]
-    for i, li in enumerate(listeners):  # type: ignore[attr-defined]
+def test_each_port_hears_only_its_own_vehicle(fleet_of_four: FleetRun) -> None:
+    assert fleet_of_four.rc == 0, fleet_of_four.out
+    for i, li in enumerate(fleet_of_four.listeners):
         assert li.count > 50 and li.sysids == {1 + i}, (i, li.sysids)
 
 
-def test_the_homes_lie_fifty_metres_apart_eastward(fleet_of_four: dict[str, object]) -> None:
-    homes = [li.home for li in fleet_of_four["listeners"]]  # type: ignore[attr-defined]
+def test_the_homes_lie_fifty_metres_apart_eastward(fleet_of_four: FleetRun) -> None:
+    homes = [li.home for li in fleet_of_four.listeners]
     assert all(h is not None for h in homes)
     for i, h in enumerate(homes):
+        assert h is not None and homes[0] is not None
         assert haversine_m(homes[0], h) == pytest.approx(50.0 * i, abs=0.5)
         assert h[0] == pytest.approx(homes[0][0], abs=1e-6) and h[1] >= homes[0][1]
 
 
 def test_one_ctrl_c_ends_every_vehicle_with_its_files_closed(
-        fleet_of_four: dict[str, object]) -> None:
+        fleet_of_four: FleetRun) -> None:
     pyulog = pytest.importorskip("pyulog")
-    tmp, out = Path(str(fleet_of_four["tmp"])), str(fleet_of_four["out"])
+    tmp, out = fleet_of_four.tmp, fleet_of_four.out
     assert out.count("stopped at t =") == 4, out
     assert "4 of 4 vehicles ended cleanly" in out
     for sysid in (1, 2, 3, 4):
@@ -287,19 +298,21 @@ def test_one_ctrl_c_ends_every_vehicle_with_its_files_closed(
 
 
 def test_the_fleet_is_one_recording_with_each_vehicle_at_its_home(
-        fleet_of_four: dict[str, object]) -> None:
+        fleet_of_four: FleetRun) -> None:
     from rerun.chunk import RrdReader
     from test_rerun_sink import read_rrd
 
-    path = Path(str(fleet_of_four["tmp"])) / "fleet.rrd"
+    path = fleet_of_four.tmp / "fleet.rrd"
     reader = RrdReader(path)
     assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
     temporal, static = read_rrd(path)
     assert {p.split("/")[1] for p in temporal} == {f"vehicle{i}" for i in (1, 2, 3, 4)}
-    homes = [li.home for li in fleet_of_four["listeners"]]  # type: ignore[attr-defined]
+    homes = [li.home for li in fleet_of_four.listeners]
+    assert homes[0] is not None
     for i in range(4):
+        assert homes[i] is not None
         tx = static[f"/vehicle{1 + i}/world"]["Transform3D:translation"][0]
-        east = haversine_m(homes[0], (homes[0][0], homes[i][1]))
+        east = haversine_m(homes[0], (homes[0][0], homes[i][1]))  # type: ignore[index]
         assert tx[0] == pytest.approx(east, abs=0.5) and abs(tx[1]) < 0.5
         assert f"/vehicle{1 + i}/state/h_m" in temporal or any(
             p.startswith(f"/vehicle{1 + i}/") and p.endswith("/h_m") for p in temporal)

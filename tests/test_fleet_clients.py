@@ -78,7 +78,7 @@ def test_mavproxy_sees_four_vehicles_and_commands_the_one_it_chose(tmp_path: Pat
     try:
         console.expect(r"Waiting for heartbeat", timeout_s=30.0)
         fleet = _fleet(tmp_path, base, 2.0)
-        seen = set()
+        seen: set[tuple[int, int]] = set()
         while len(seen) < N:
             found = console.expect(r"Detected vehicle (\d+):1 on link (\d+)", timeout_s=120.0)
             seen.add((int(found.group(1)), int(found.group(2))))
