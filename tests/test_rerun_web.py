@@ -121,6 +121,35 @@ def test_proc_net_tcp_addresses() -> None:
     assert _proc_address("0000000000000000FFFF00000100007F") == "127.0.0.1"
 
 
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads /proc/net/tcp (Linux)")
+def test_connections_of_given_processes_are_not_counted_as_browsers() -> None:
+    """A fleet's vehicles stream to the gRPC server: their connections are not browsers."""
+    from autopilot.output.sinks.web import viewer_peers
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        child = subprocess.Popen(
+            [sys.executable, "-c", "import socket, sys, time; s = socket.create_connection("
+             f"('127.0.0.1', {port})); print('up', flush=True); sys.stdin.read()"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        try:
+            assert child.stdout is not None and child.stdout.readline() == "up\n"
+            accepted = [server.accept()[0]]
+            assert viewer_peers(port) == {"127.0.0.1"}
+            assert viewer_peers(port, [child.pid]) == set()
+            with socket.create_connection(("127.0.0.1", port)):  # a browser, say
+                accepted.append(server.accept()[0])
+                assert viewer_peers(port, [child.pid]) == {"127.0.0.1"}
+        finally:
+            assert child.stdin is not None
+            child.stdin.close()
+            child.wait(timeout=10)
+            for a in accepted:
+                a.close()
+
+
 # -- serving, without a browser -------------------------------------------------------------
 
 

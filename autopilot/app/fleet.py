@@ -513,6 +513,8 @@ def serve_fleet(args: argparse.Namespace) -> int:
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                     env=env, bufsize=1)
             procs.append((p, proc))
+            if viewer.web is not None:  # the vehicles' streams are not browsers
+                viewer.web.not_browsers = lambda: [q.pid for _, q in procs]
             t = threading.Thread(target=_pump, args=(f"vehicle {p.sysid}", proc.stdout),
                                  daemon=True)
             t.start()

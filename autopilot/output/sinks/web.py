@@ -37,7 +37,7 @@ import tempfile
 import threading
 import time
 import urllib.parse
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Final
@@ -253,15 +253,17 @@ def _signal_group(proc: subprocess.Popen[bytes], name: str) -> None:
             proc.terminate()
 
 
-def viewer_peers(port: int) -> set[str] | None:
+def viewer_peers(port: int, not_of: Iterable[int] = ()) -> set[str] | None:
     """Remote addresses with an established TCP connection to local ``port``; None: unknown.
+    Connections made by the processes ``not_of`` (pids: a fleet's vehicles streaming to
+    the gRPC server) are not counted.
 
     Read from /proc/net/tcp and tcp6 (Linux); elsewhere None (connections are not reported).
     """
     tables = [Path("/proc/net/tcp"), Path("/proc/net/tcp6")]
     if not tables[0].exists():
         return None
-    peers: set[str] = set()
+    rows: list[tuple[str, str, str]] = []  # local, remote, inode of every ESTABLISHED socket
     for table in tables:
         try:
             lines = table.read_text().splitlines()[1:]
@@ -269,13 +271,30 @@ def viewer_peers(port: int) -> set[str] | None:
             continue
         for line in lines:
             fields = line.split()
-            if len(fields) < 4 or fields[3] != "01":  # 01: ESTABLISHED
+            if len(fields) >= 10 and fields[3] == "01":  # 01: ESTABLISHED
+                rows.append((fields[1], fields[2], fields[9]))
+    theirs = _socket_inodes(not_of)
+    own_ends = {local for local, _, inode in rows if inode in theirs}
+    return {_proc_address(remote.rsplit(":", 1)[0]) for local, remote, _ in rows
+            if int(local.rsplit(":", 1)[1], 16) == port and remote not in own_ends}
+
+
+def _socket_inodes(pids: Iterable[int]) -> set[str]:
+    """The inodes of the sockets the processes ``pids`` hold open (Linux /proc)."""
+    out: set[str] = set()
+    for pid in pids:
+        try:
+            fds = list(Path(f"/proc/{pid}/fd").iterdir())
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                target = os.readlink(fd)
+            except OSError:
                 continue
-            local, remote = fields[1], fields[2]
-            if int(local.rsplit(":", 1)[1], 16) != port:
-                continue
-            peers.add(_proc_address(remote.rsplit(":", 1)[0]))
-    return peers
+            if target.startswith("socket:["):
+                out.add(target[8:-1])
+    return out
 
 
 def _proc_address(hex_ip: str) -> str:
@@ -303,6 +322,9 @@ class WebViewer:
         self._log: IO[bytes] | None = None
         self._stop = threading.Event()
         self._watcher: threading.Thread | None = None
+        #: The pids whose connections to the gRPC server are not browsers (a fleet's
+        #: vehicles, which stream their flights to it).
+        self.not_browsers: Callable[[], Iterable[int]] = lambda: ()
         self.peers: set[str] = set()  #: browsers connected to the gRPC server now
         self.peers_seen = 0  #: browsers connected at some time, counted by address
 
@@ -346,7 +368,7 @@ class WebViewer:
         said_http_gone = False
         while not self._stop.wait(WATCH_PERIOD_S):
             try:
-                now = viewer_peers(self.address.grpc_port)
+                now = viewer_peers(self.address.grpc_port, self.not_browsers())
                 if now is None:
                     return
                 for peer in sorted(now - self.peers):
