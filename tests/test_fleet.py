@@ -327,13 +327,13 @@ def test_a_viewer_receives_every_vehicle_in_one_recording(tmp_path: Path) -> Non
     from rerun.chunk import RrdReader
     from test_rerun_sink import read_rrd
 
-    from autopilot.output.sinks.rerun_sink import _viewer_executable
+    from autopilot.output.sinks.rerun_sink import viewer_executable
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         grpc_port = int(s.getsockname()[1])
     saved = tmp_path / "received.rrd"
-    receiver = subprocess.Popen([_viewer_executable() or "rerun", "--save", str(saved),
+    receiver = subprocess.Popen([viewer_executable() or "rerun", "--save", str(saved),
                                  "--port", str(grpc_port)],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

@@ -367,19 +367,19 @@ class _Viewer:
         rec.set_log_tick_enabled(False)
         rec.set_log_time_enabled(False)
         if args.rerun_web is not None:
-            from autopilot.output.sinks.rerun_sink import _serve
+            from autopilot.output.sinks.rerun_sink import serve_recording
             from autopilot.output.sinks.web import WebAddress, reserve
 
             address = reserve(WebAddress.parse(args.rerun_web or None))
-            self.web = _serve(rec, address)
+            self.web = serve_recording(rec, address)
             self.children = {"connect": f"rerun+http://{address.host}:{address.grpc_port}/proxy"}
         elif args.rerun_connect:
             rec.connect_grpc(args.rerun_connect)
             self.children = {"connect": args.rerun_connect}
         else:
-            from autopilot.output.sinks.rerun_sink import _viewer_executable
+            from autopilot.output.sinks.rerun_sink import viewer_executable
 
-            rr.spawn(recording=rec, executable_path=_viewer_executable())
+            rr.spawn(recording=rec, executable_path=viewer_executable())
             self.children = {"connect": SPAWNED_VIEWER_URL}
         self._rec = rec
         self._send(rec)
@@ -423,7 +423,7 @@ class _Viewer:
     def _merge(self, out: Path) -> None:
         import rerun as rr
 
-        from autopilot.output.sinks.rerun_sink import APPLICATION_ID, _viewer_executable
+        from autopilot.output.sinks.rerun_sink import APPLICATION_ID, viewer_executable
 
         parts = [p.folder / "vehicle.rrd" for p in self.plans if (p.folder / "vehicle.rrd")
                  .is_file()]
@@ -433,7 +433,7 @@ class _Viewer:
         self._send(rec)
         rec.flush()
         rec.disconnect()
-        exe = _viewer_executable() or "rerun"
+        exe = viewer_executable() or "rerun"
         try:
             done = subprocess.run([exe, "rrd", "merge", str(layout), *map(str, parts), "-o",
                                    str(out)], capture_output=True, text=True, timeout=600)

@@ -484,9 +484,9 @@ class RerunSink:
         elif mode == "connect":
             rec.connect_grpc(None if url_or_path is None else os.fspath(url_or_path))
         elif web_address is not None:
-            self.web = _serve(rec, web_address)
+            self.web = serve_recording(rec, web_address)
         else:
-            rr.spawn(recording=rec, executable_path=_viewer_executable())
+            rr.spawn(recording=rec, executable_path=viewer_executable())
         self.path = path  #: the .rrd file being written (mode "save"), else None
         self._rec = rec
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True, strict=True)
@@ -951,7 +951,7 @@ def _plot_contents(keys: Sequence[str], segments: Sequence[str]) -> list[str]:
     return paths
 
 
-def _serve(rec: rerun.RecordingStream, address: WebAddress) -> WebViewer:
+def serve_recording(rec: rerun.RecordingStream, address: WebAddress) -> WebViewer:
     """Serve ``rec`` over a gRPC server and the web viewer at ``address``; ValueError if not."""
     import rerun as rr
 
@@ -976,7 +976,7 @@ def _serve(rec: rerun.RecordingStream, address: WebAddress) -> WebViewer:
     return web
 
 
-def _viewer_executable() -> str | None:
+def viewer_executable() -> str | None:
     """The ``rerun`` viewer: on PATH, else beside this interpreter (a venv not activated)."""
     found = shutil.which("rerun")
     if found is not None:
