@@ -18,6 +18,7 @@ from mavlink_bridge.transport import SIGNING_KEY_ENV, EndpointSpec, load_signing
 from mavlink_bridge.types import (
     MISSION_KINDS,
     MODES,
+    BatteryStatus,
     BridgeCounters,
     FailureRequest,
     FenceStatus,
@@ -41,6 +42,7 @@ __all__ = [
     "MISSION_KINDS",
     "MODES",
     "SIGNING_KEY_ENV",
+    "BatteryStatus",
     "BridgeConfig",
     "BridgeCounters",
     "EndpointSpec",

@@ -660,6 +660,8 @@ class MavlinkBridge:
             return [] if t.position_accuracy_m is None else [tm.estimator_status(t)]
         if msg_id == M.MAVLINK_MSG_ID_FENCE_STATUS:
             return [] if t.fence is None or not t.fence.enabled else [tm.fence_status(t)]
+        if msg_id == M.MAVLINK_MSG_ID_BATTERY_STATUS:
+            return [] if t.battery is None else [tm.battery_status(t)]
         return [tm.ENCODERS[msg_id](t, self._ctx, self._counters)]
 
     def _flush_statustexts(self) -> None:

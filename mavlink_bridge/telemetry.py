@@ -39,6 +39,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SIM_STATE: 10.0,  # when the vehicle gives its truth (VehicleTelemetry.truth)
     M.MAVLINK_MSG_ID_FENCE_STATUS: 1.0,  # while the vehicle's fence is enabled
     M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,  # when the vehicle knows its position's accuracy
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,  # when the vehicle has a battery
 }
 
 # REQUEST_DATA_STREAM groups (MAV_DATA_STREAM), following ArduPilot's grouping.
@@ -49,6 +50,7 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
         M.MAVLINK_MSG_ID_MISSION_CURRENT,
         M.MAVLINK_MSG_ID_FENCE_STATUS,
+        M.MAVLINK_MSG_ID_BATTERY_STATUS,
     ),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,),
@@ -245,6 +247,17 @@ def sys_status(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) ->
             enabled |= M.MAV_SYS_STATUS_GEOFENCE
     if fence is None or not (fence.enabled and fence.breached):
         health |= M.MAV_SYS_STATUS_GEOFENCE
+    # The battery: present and enabled when modelled; healthy until its monitor is low.
+    b = t.battery
+    volt_mv, current_ca, remaining = _UINT16_MAX, -1, -1  # unknown: no battery modelled
+    if b is not None:
+        present |= M.MAV_SYS_STATUS_SENSOR_BATTERY
+        enabled |= M.MAV_SYS_STATUS_SENSOR_BATTERY
+        if b.level == 0:
+            health |= M.MAV_SYS_STATUS_SENSOR_BATTERY
+        volt_mv = scaled(b.voltage_v, 1000.0, 0, _UINT16_MAX - 1, _UINT16_MAX)
+        current_ca = scaled(b.current_a, 100.0, 0, 32767, -1)
+        remaining = scaled(b.remaining, 100.0, 0, 100, -1)
     errors = c.bad_datagrams + c.datagrams_over_budget
     drop = 0
     if c.datagrams_received:
@@ -254,9 +267,9 @@ def sys_status(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) ->
         enabled,
         health,
         0,
-        _UINT16_MAX,
-        -1,
-        -1,  # no battery model: voltage, current, remaining unknown
+        volt_mv,
+        current_ca,
+        remaining,
         drop,
         min(errors, _UINT16_MAX),
         0,
@@ -264,6 +277,28 @@ def sys_status(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) ->
         0,
         0,
     )
+
+
+#: BATTERY_STATUS charge states by the monitor's level (ok, low, critical).
+_CHARGE_STATE = (M.MAV_BATTERY_CHARGE_STATE_OK, M.MAV_BATTERY_CHARGE_STATE_LOW,
+                 M.MAV_BATTERY_CHARGE_STATE_CRITICAL)
+_INT16_MAX = 32767
+
+
+def battery_status(t: VehicleTelemetry) -> Any:
+    """BATTERY_STATUS of the vehicle's battery (id 0, all functions, LiPo): each cell's
+    voltage (the pack's shared evenly; up to 10 cells here, 4 more in the extension), the
+    current, the charge and energy used, what is left, the charge state."""
+    b = t.battery
+    assert b is not None
+    cell_mv = scaled(b.voltage_v / b.cells, 1000.0, 0, _UINT16_MAX - 1, _UINT16_MAX)
+    cells = [cell_mv if i < b.cells else _UINT16_MAX for i in range(10)]
+    ext = [cell_mv if 10 + i < b.cells else 0 for i in range(4)]  # 0: not a cell
+    return M.MAVLink_battery_status_message(
+        0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, _INT16_MAX, cells,
+        scaled(b.current_a, 100.0, 0, 32767, -1), scaled(b.consumed_mah, 1.0, 0, 2**31 - 1, -1),
+        scaled(b.energy_j, 0.01, 0, 2**31 - 1, -1), scaled(b.remaining, 100.0, 0, 100, -1),
+        0, _CHARGE_STATE[min(max(b.level, 0), 2)], ext, 0, 0)
 
 
 def system_time(t: VehicleTelemetry, ctx: TelemetryContext, c: BridgeCounters) -> Any:

@@ -141,6 +141,8 @@ class VehicleTelemetry:
     gps_accuracy_m: float | None = None
     #: The position is dead-reckoned (no GPS fix): ESTIMATOR_STATUS without POS_HORIZ_ABS.
     dead_reckoning: bool = False
+    #: The battery (BATTERY_STATUS, SYS_STATUS); None: the vehicle has none modelled.
+    battery: BatteryStatus | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_s) and self.time_s >= 0.0):
@@ -423,6 +425,21 @@ class FenceStatus:
     breach_type: int = 0
     breach_time_s: float = 0.0
     mitigation: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class BatteryStatus:
+    """The battery as BATTERY_STATUS and SYS_STATUS report it: the terminal voltage (V), its
+    cells in series, the current (A), the charge and energy used (mAh, J), what is left of
+    the capacity (0 … 1), and the monitor's failsafe level (0 ok, 1 low, 2 critical)."""
+
+    voltage_v: float
+    cells: int
+    current_a: float
+    consumed_mah: float
+    energy_j: float
+    remaining: float
+    level: int = 0
 
 
 class FenceVehicle(Protocol):

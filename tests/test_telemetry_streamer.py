@@ -208,8 +208,9 @@ def test_streams_due_at_one_tick_share_datagrams_packet_for_packet() -> None:
     got = [m.get_type() for dg in datagrams for m in parser.parse_buffer(dg) or []]
     assert len(got) == len(packets) > len(datagrams)
     # every default stream (SIM_STATE only from a vehicle that gives its truth, FENCE_STATUS
-    # from one with a fence, ESTIMATOR_STATUS from one that knows its accuracy: not this one)
-    given = {"SIM_STATE", "FENCE_STATUS", "ESTIMATOR_STATUS"}
+    # from one with a fence, ESTIMATOR_STATUS from one that knows its accuracy,
+    # BATTERY_STATUS from one with a battery: not this one)
+    given = {"SIM_STATE", "FENCE_STATUS", "ESTIMATOR_STATUS", "BATTERY_STATUS"}
     assert {mavlink.mavlink_map[i].msgname for i in tm.DEFAULT_RATES_HZ} - given \
         <= set(got) and not given & set(got)
     assert [m.get_seq() for m in (mavlink.MAVLink(None).parse_buffer(b"".join(packets))

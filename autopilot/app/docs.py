@@ -11,6 +11,7 @@ from typing import TypeVar
 from autopilot import controllers
 from autopilot.controllers.base import ControllerSpec
 from autopilot.core.parameters import (
+    BATTERY_PARAMS,
     ENVELOPE_PARAMS,
     FAILSAFE_PARAMS,
     NAV_PARAMS,
@@ -53,6 +54,8 @@ def _tables() -> list[tuple[str, ParamTable]]:
             ("Vehicle: the setpoint envelope a ground station may ask for", ENVELOPE_PARAMS),
             ("Navigation: L1 guidance, waypoints, loiter, RTL (docs/navigation.md)", NAV_PARAMS),
             ("Failsafes: the geofence and GPS loss (docs/failsafes.md)", FAILSAFE_PARAMS),
+            ("Battery: the pack and its monitor's failsafes, with a [battery] table "
+             "(docs/battery.md)", BATTERY_PARAMS),
             ("Simulation (`flywing serve`): faults set live, from that moment "
              "(docs/mavlink.md)", SIM_PARAMS)]
 

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Literal, cast
 import autopilot
 from autopilot.core.messages import Command, Measurement
 from autopilot.core.parameters import (
+    BATTERY_PARAMS,
     ENVELOPE_PARAMS,
     FAILSAFE_PARAMS,
     NAV_PARAMS,
@@ -50,6 +51,7 @@ from autopilot.output.ulog import (
     flight_lists,
     flight_ulog,
 )
+from autopilot.tick.battery import B_CAP, B_CELLS, B_ENERGY, B_I, B_LEVEL, B_USED, B_V
 from autopilot.tick.fence import F_BREACHED, TYPE_ALT_MAX, TYPE_ALT_MIN
 from autopilot.world.envelope import FlightEnvelope
 from autopilot.world.failures import Failure, NotModelledError, mission_faults, mission_wind
@@ -57,6 +59,7 @@ from autopilot.world.scenario import Fault, WindTerm
 from autopilot.world.sensors.suite import SensorFault
 from mavlink_bridge import (
     DEFAULT_GCS_TIMEOUT_S,
+    BatteryStatus,
     BridgeConfig,
     FailureRequest,
     FenceStatus,
@@ -185,6 +188,9 @@ class FlightVehicle:
             out += [(p, nav_values[p.name]) for p in NAV_PARAMS]
         fs = self.flight.fence.values
         out += [(p, fs[p.name]) for p in FAILSAFE_PARAMS]
+        if self.flight.battery.enabled:
+            bat = self.flight.battery.values
+            out += [(p, bat[p.name]) for p in BATTERY_PARAMS]
         out += [(p, self._sim_value(p.name)) for p in SIM_PARAMS]
         return out
 
@@ -298,6 +304,16 @@ class FlightVehicle:
         spec = self.flight.spec
         if name in SIM_PARAMS:
             return self._set_sim(name, value)
+        if name in BATTERY_PARAMS:
+            if self.scripted:
+                return Result(False, "a scripted mission is flying: its battery is the "
+                                     "mission file's")
+            try:
+                self.flight.set_battery(self.flight.battery.with_values({name: float(value)}))
+            except ValueError as exc:
+                return Result(False, str(exc))
+            self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
+            return Result(True)
         if name in FAILSAFE_PARAMS:
             if self.scripted:
                 return Result(False, "a scripted mission is flying: its failsafes are the "
@@ -579,7 +595,19 @@ def telemetry(fl: Flight, vehicle: FlightVehicle) -> VehicleTelemetry:
         position_accuracy_m=None if est is None else est.horizontal_accuracy_m,
         gps_accuracy_m=None if est is None else est.gps_sigma_m,
         dead_reckoning=est is not None and est.dead_reckoning,
+        battery=battery_status(fl),
     )
+
+
+def battery_status(fl: Flight) -> BatteryStatus | None:
+    """The flight's battery as BATTERY_STATUS reports it (None: it has none)."""
+    if not fl.battery.enabled:
+        return None
+    bv = fl.batt_vec
+    cap = bv[B_CAP]
+    return BatteryStatus(voltage_v=bv[B_V], cells=int(bv[B_CELLS]), current_a=bv[B_I],
+                         consumed_mah=bv[B_USED] * 1000.0, energy_j=bv[B_ENERGY] * 3600.0,
+                         remaining=max(0.0, 1.0 - bv[B_USED] / cap), level=int(bv[B_LEVEL]))
 
 
 def failed_sensors(fl: Flight) -> tuple[str, ...]:

@@ -255,3 +255,35 @@ FAILSAFE_PARAMS = ParamTable((
           "seconds without a GPS fix (dead reckoning) before RTL; 0: never (flywing's: "
           "ArduPlane dead-reckons without a time limit)", none_value=0.0, group="failsafe"),
 ))
+
+
+#: The battery and its monitor's failsafes (ArduPilot's AP_BattMonitor names and units;
+#: docs/battery.md).  BATT_CAPACITY is the simulated pack's capacity and the monitor's.
+BATTERY_PARAMS = ParamTable((
+    Param("BATT_CAPACITY", "mAh", 100.0, 1_000_000.0, 16000.0,
+          "the pack's capacity (the simulated pack's and the monitor's)", group="battery"),
+    Param("BATT_LOW_VOLT", "V", 0.0, 100.0, 21.6,
+          "below this (for BATT_LOW_TIMER) the battery is low; 0: no voltage check (default "
+          "3.6 V a cell of the 6S pack)", group="battery"),
+    Param("BATT_LOW_MAH", "mAh", 0.0, 1_000_000.0, 3200.0,
+          "less than this left and the battery is low; 0: no capacity check (default 20 % "
+          "of the pack; ArduPilot's: 0)", group="battery"),
+    Param("BATT_CRT_VOLT", "V", 0.0, 100.0, 20.4,
+          "below this (for BATT_LOW_TIMER) the battery is critical; 0: no voltage check "
+          "(default 3.4 V a cell)", group="battery"),
+    Param("BATT_CRT_MAH", "mAh", 0.0, 1_000_000.0, 1600.0,
+          "less than this left and the battery is critical; 0: no capacity check (default "
+          "10 %; ArduPilot's: 0)", group="battery"),
+    Param("BATT_LOW_TIMER", "s", 0.0, 120.0, 10.0,
+          "how long the voltage must stay below a threshold before it counts",
+          group="battery"),
+    Param("BATT_FS_VOLTSRC", "1", 0.0, 1.0, 0.0,
+          "the voltage the thresholds are checked on: 0 the terminal voltage, 1 the "
+          "resting voltage (sag compensated)", group="battery"),
+    Param("BATT_FS_LOW_ACT", "1", 0.0, 1.0, 1.0,
+          "on a low battery: 0 report only, 1 RTL (ArduPlane's 2 Land needs a landing, not "
+          "built yet; its default is 0)", group="battery"),
+    Param("BATT_FS_CRT_ACT", "1", 0.0, 1.0, 1.0,
+          "on a critical battery: 0 report only, 1 RTL (as BATT_FS_LOW_ACT)",
+          group="battery"),
+))

@@ -49,6 +49,16 @@ from autopilot.model.params import params_for
 from autopilot.tick import kernel
 from autopilot.tick import step as burst
 from autopilot.tick import tecs as tecs_tick
+from autopilot.tick.battery import (
+    B_ACTED,
+    B_CAP,
+    B_LEVEL,
+    B_USED,
+    B_V,
+    BATT_CHANGED,
+    LEVEL_CRITICAL,
+    battery_tick,
+)
 from autopilot.tick.estimator import SENSOR_COLUMNS, sensor_row
 from autopilot.tick.fence import F_BREACHED, F_TYPES, FENCE_CHANGED, fence_breaches, fence_tick
 from autopilot.tick.kernel import lateral_law
@@ -58,6 +68,7 @@ from autopilot.tick.row import ROW_HEAD, row_head
 from autopilot.tick.sensors import FAULT_COLS, FRAME
 from autopilot.tick.wind import W_AZ_COS
 from autopilot.world import cxx
+from autopilot.world.battery import Battery
 from autopilot.world.envelope import Envelope, FlightEnvelope
 from autopilot.world.estimation import NavigationFilter
 from autopilot.world.failures import Failure, NotModelledError, ends, faults_for
@@ -206,6 +217,10 @@ class Flight:
         self.fence_breach_count = 0
         self.fence_breach_t_s = math.nan
         self.fence_breach_bits = 0
+        #: The battery (its pack and monitor, BATTERY_PARAMS) and the vector the tick steps
+        #: (autopilot.tick.battery), drawing the power of the plant's propeller law.
+        self.battery: Battery = mission.battery
+        self.batt_vec = self.battery.vector(self.plant_params)
         #: When dead reckoning began (s; None: the estimator has a fix), and whether the
         #: GPS-loss failsafe's RTL was taken in this loss.
         self._reckoning_since_s: float | None = None
@@ -426,6 +441,9 @@ class Flight:
         sim = self.sim
         sim.apply_scenario()
         m_true = sim.state
+        if battery_tick(self.batt_vec, m_true.rho_kgm3, m_true.v_mps, m_true.throttle_pos,
+                        self.dt_s, True) == BATT_CHANGED:
+            self._battery_changed()
         ref = self.ref  # the reference at t (sampled when the state at t was reached)
         if self._ideal_sensors:
             m = m_true
@@ -515,7 +533,8 @@ class Flight:
         n = max(1, min(n, b.ticks_before(sim, self._gps_rtl_due_s())))
         k0 = sim.k
         b.load(self)
-        done = b.fly(n, k0, self.autopilot._lateral_vec, self.fence_vec, log_every)
+        done = b.fly(n, k0, self.autopilot._lateral_vec, self.fence_vec, self.batt_vec,
+                     log_every)
         reason = int(b.counters[burst.C_REASON])
         if done:
             b.store(self, k0, done)
@@ -585,6 +604,33 @@ class Flight:
         else:
             text += ": reported only (FENCE_ACTION 0)"
         self.event(text, "warn")
+
+    def set_battery(self, battery: Battery) -> None:
+        """Fly with ``battery``'s pack and thresholds from the next tick (its charge, its
+        timers and its failsafe level kept)."""
+        self.battery = battery
+        battery.configure(self.batt_vec, self.plant_params)
+
+    def _battery_changed(self) -> None:
+        """The battery monitor's level rose: announce it and act (BATT_FS_LOW_ACT,
+        BATT_FS_CRT_ACT)."""
+        bv = self.batt_vec
+        level = int(bv[B_LEVEL])
+        bv[B_ACTED] = float(level)
+        name = "critical" if level == LEVEL_CRITICAL else "low"
+        act = self.battery.values["BATT_FS_CRT_ACT" if level == LEVEL_CRITICAL
+                                  else "BATT_FS_LOW_ACT"]
+        left_mah = (bv[B_CAP] - bv[B_USED]) * 1000.0
+        text = f"battery {name}: {bv[B_V]:.2f} V, {left_mah:.0f} mAh left"
+        nav = self.navigator
+        if act == 1.0:
+            if nav.mode != "RTL":
+                nav.return_to_launch()
+            text += ": RTL"
+        else:
+            text += f": reported only (BATT_FS_{'CRT' if level == LEVEL_CRITICAL else 'LOW'}" \
+                    "_ACT 0)"
+        self.event(text, "error" if level == LEVEL_CRITICAL else "warn")
 
     def _gps_rtl_due_s(self) -> float:
         """When the GPS-loss failsafe's RTL is due (s; inf: not in this loss)."""
@@ -972,9 +1018,11 @@ class _Burst:
             self.faults = self.suite.fault_table
         fl.navigator.sync()  # (the navigator's vector, flown in place)
 
-    def fly(self, n: int, k0: int, lateral_vec: Any, fence_vec: Any, log_every: int) -> int:
-        """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains' and the fence's
-        vectors, rows at multiples of ``log_every`` (0: none); how many were flown."""
+    def fly(self, n: int, k0: int, lateral_vec: Any, fence_vec: Any, batt_vec: Any,
+            log_every: int) -> int:
+        """Ticks k0 … k0 + n − 1 (burst.fly_burst) with the lateral gains', the fence's and
+        the battery's vectors, rows at multiples of ``log_every`` (0: none); how many were
+        flown."""
         if self.rec.shape[0] < n:
             self.rec = np.zeros((n, burst.REC_COLS))
         if log_every > 0 and self.rows.shape[0] < n // log_every + 1:
@@ -988,7 +1036,7 @@ class _Burst:
             log_every, self.rows, self.pend, self.diag_idx, self.rc,
             self.law, ref.state, ref.sched_h, ref.sched_v, phi_h, g_h, phi_v, g_v,
             self.nav.vec, self.score.vec, self.ss, self.faults, self.fr, self.est,
-            self.mest, self.nz, fence_vec))
+            self.mest, self.nz, fence_vec, batt_vec))
 
     def store(self, fl: Flight, k0: int, done: int) -> None:
         """The arrays back into the flight's objects after ``done`` (≥ 1) ticks flown, as

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 from autopilot.guidance.fence import Fence
 from autopilot.guidance.navigator import RallyPoint
 from autopilot.guidance.reference import ReferenceSpec, Schedule
+from autopilot.world.battery import Battery
 from autopilot.world.envelope import Envelope
 from autopilot.world.scenario import Fault, WindTerm
 from autopilot.world.sensors.base import Noise, Sensors
@@ -117,6 +118,8 @@ class Mission:
     fence: Fence = field(default_factory=Fence)
     #: Rally points ([[rally]]): north, east (m of home), altitude (m MSL; None: RTL_ALTITUDE).
     rally: tuple[RallyPoint, ...] = ()
+    #: The battery: its pack and its monitor's BATTERY_PARAMS ([battery]).
+    battery: Battery = field(default_factory=Battery)
 
     def world(self) -> WorldSpec:
         """The world's part of the mission: what :class:`~autopilot.world.sim.Simulation`
@@ -366,7 +369,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
     _check_keys(p, "top level", raw, {
         "mission", "initial", "reference", "wind", "fault", "noise", "controller", "expect",
         "sensors", "sensor_fault", "nav", "navigation", "aircraft", "failsafe", "fence",
-        "rally",
+        "rally", "battery",
     })
     m = raw.get("mission")
     if not isinstance(m, dict):
@@ -569,7 +572,7 @@ def parse_mission(raw: Mapping[str, Any], p: Path) -> Mission:
 
     fence, rally = _fence_and_rally(p, raw)
     return Mission(
-        nav=nav, nav_params=nav_params, fence=fence, rally=rally,
+        nav=nav, nav_params=nav_params, fence=fence, rally=rally, battery=_battery(p, raw),
         path=p, name=name, description=str(m.get("description", "")), duration_s=duration,
         warnings=tuple(warnings),
         dt_s=dt, drag=drag, prop_area=prop_area, config=config, controllers=tuple(ctrls), seed=seed,
@@ -621,6 +624,30 @@ def _navigation(p: Path, raw: Mapping[str, Any], initial: Mapping[str, float]
     except ValueError as exc:
         raise _err(p, "nav", str(exc)) from None
     return tuple(items), {k: float(v) for k, v in params.items()}
+
+
+def _battery(p: Path, raw: Mapping[str, Any]) -> Battery:
+    """The [battery] table: ``enabled`` (true by default: a table is a battery), the pack's
+    keys (PACK_KEYS) and BATTERY_PARAMS; no table, no battery."""
+    from autopilot.core.parameters import BATTERY_PARAMS
+    from autopilot.world.battery import PACK_KEYS
+
+    if "battery" not in raw:
+        return Battery()
+    t = raw["battery"]
+    if not isinstance(t, dict):
+        raise _err(p, "battery", "must be a table")
+    _check_keys(p, "battery", t, {"enabled", *PACK_KEYS, *BATTERY_PARAMS.names})
+    enabled = t.get("enabled", True)
+    if not isinstance(enabled, bool):
+        raise _err(p, "battery.enabled", f"must be true or false, got {enabled!r}")
+    pack = {k: _num(p, f"battery.{k}", v, *PACK_KEYS[k][:2]) for k, v in t.items()
+            if k in PACK_KEYS}
+    values = {k: _num(p, f"battery.{k}", v) for k, v in t.items() if k in BATTERY_PARAMS}
+    try:
+        return Battery(pack, values, enabled)
+    except ValueError as exc:
+        raise _err(p, "battery", str(exc)) from None
 
 
 #: [[fence]] keys by zone kind (besides ``kind``).

@@ -59,7 +59,7 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("step", "fly_burst", ("i8", "i8[:]", "i8", "i8[:]", "i8[:]", "i8[:]", "i8", "f8")
      + (_A,) * 14 + ("f8[:, :]", "i8", "f8[:, :]", _A, "i8[:]", _A, "i8")
      + (_A,) * 3 + ("f8[:, :]", _A, "f8[:, :]", _A) + (_A,) * 2
-     + (_A, "f8[:, :]", _A, _A, _A, _A, _A)),
+     + (_A, "f8[:, :]", _A, _A, _A, _A, _A, _A)),
     ("tecs", "tecs_law_tick", (_A,) * 3 + _F8 * 11),
     ("plant_terms", "measure_raw", (_A, _A, _A)),
     ("plant_terms", "envelope_code", (_A, _A)),
@@ -71,6 +71,10 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("estimator", "height_model", _F8 * 3 + ("f8[:, :]",) * 2),
     ("estimator", "airspeed_model", _F8 * 3 + ("f8[:, :]",) * 2),
     ("estimator", "sensor_row", (_A,) * 3),
+    ("battery", "cell_ocv", _F8),
+    ("battery", "pack_current", _F8 * 3),
+    ("battery", "disk_power_w", _F8 * 5),
+    ("battery", "battery_tick", (_A,) + _F8 * 4 + ("b1",)),
     ("fence", "inside_polygon", (_A, "i8", "i8", "f8", "f8")),
     ("fence", "fence_breaches", (_A,) + _F8 * 3),
     ("fence", "fence_tick", (_A,) + _F8 * 3),

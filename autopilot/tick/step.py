@@ -23,6 +23,7 @@ from autopilot.core.units import FT_TO_M, M_TO_FT
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
 from autopilot.tick.additive import A_COUNT, additive_tick
+from autopilot.tick.battery import BATT_SAME, battery_tick
 from autopilot.tick.estimator import SENSOR_COLUMNS, estimator_tick, sensor_row
 from autopilot.tick.fence import F_TYPES, FENCE_SAME, fence_tick
 from autopilot.tick.metrics import COUNTERS_SIZE, count_tick
@@ -230,7 +231,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
               diag_idx: Any, rc: Vec, law: int, ref: Vec, sched_h: Vec, sched_v: Vec,
               phi_h: Any, gamma_h: Vec, phi_v: Any, gamma_v: Vec, nav: Vec,
               score: Vec, ss: Vec, faults: Any, fr: Vec, est: Vec,
-              mest: Vec, nz: Vec, fence: Vec) -> int:
+              mest: Vec, nz: Vec, fence: Vec, batt: Vec) -> int:
     """Fly ticks k0 … k0 + n − 1 from the measurement ``m`` at k0 (the scenario of tick k0
     already applied); returns how many were flown, and why it stopped in
     ``counters[C_REASON]``.  Every array is updated as the Python objects would be; ``rec``
@@ -257,7 +258,9 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
     :data:`autopilot.tick.additive.NOISE` and its entries) the laws fly on the truth plus
     its noise, in ``mest`` too.  ``fence`` is the geofence (:data:`autopilot.tick.fence.FENCE`
     and its zones): a change of its breaches leaves the tick to Python, which acts on it.
-    ``save`` holds st, out, nav, score, ss and est (scratch)."""
+    ``batt`` is the battery (:data:`autopilot.tick.battery.BATT`), stepped first on the true
+    state at t: a rise of its failsafe level leaves the tick (the battery untouched) to
+    Python.  ``save`` holds st, out, nav, score, ss and est (scratch)."""
     counters[C_REASON] = DONE
     counters[C_ROWS] = 0.0
     pending = False
@@ -278,6 +281,10 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
         h_ref, hd_ref, hdd_ref, h3_ref, h4_ref = ref[o], ref[o + 1], ref[o + 2], ref[o + 3], \
             ref[o + 4]
         v_ref, vd_ref, vdd_ref, v3_ref = ref[o + 5], ref[o + 6], ref[o + 7], ref[o + 8]
+        # (Flight.step: the battery first, on the true state at t)
+        if battery_tick(batt, m[_MRHO], m[_MV], m[_MTHR], dt, False) != BATT_SAME:
+            _to_python(counters, rows, pend, pending)
+            return i
         save[:ns] = st
         save[ns:no] = out
         mm = m  # what the autopilot flies on: the truth, or the estimate
