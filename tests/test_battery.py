@@ -310,3 +310,23 @@ def test_a_ground_station_sees_the_battery_and_sets_its_thresholds(tmp_path: Pat
         assert rig.srv.flight.battery.values["BATT_FS_LOW_ACT"] == 1.0
     finally:
         rig.close()
+
+
+def test_the_flight_log_carries_the_battery_as_px4s_battery_status(tmp_path: Path) -> None:
+    """`fly --format ulog` of a flight with a battery: its columns in the row, and PX4's
+    battery_status message with the same values (float32), read by pyulog."""
+    pyulog = pytest.importorskip("pyulog")
+    from autopilot.output.runner import fly
+
+    m = replace(_short_pack_mission(), duration_s=16.0)
+    path = tmp_path / "b.ulg"
+    r = fly(m, "ccntsm-hsmo", log_rate_hz=50.0, ulog_path=path)
+    log = pyulog.ULog(str(path))
+    (bs,) = [d for d in log.data_list if d.name == "battery_status"]
+    rows = np.array(r.rows)
+    c = {n: i for i, n in enumerate(r.schema.names)}
+    assert len(bs.data["timestamp"]) == len(rows)
+    assert np.allclose(bs.data["voltage_v"], rows[:, c["batt_v"]], rtol=1e-6)
+    assert np.allclose(bs.data["discharged_mah"], rows[:, c["batt_mah"]], rtol=1e-6)
+    assert bs.data["warning"][0] == 0 and bs.data["warning"][-1] == 1  # low at ~15.5 s
+    assert log.msg_info_dict["unit.battery_status.voltage_v"] == "V"

@@ -19,6 +19,7 @@ from autopilot.core.parameters import (
     ParamTable,
 )
 from autopilot.core.signals import (
+    BATTERY_SIGNALS,
     FLAG_SIGNALS,
     NAV_SIGNALS,
     SENSOR_SIGNALS,
@@ -103,6 +104,9 @@ def signals_doc() -> str:
     parts.append("## Navigation\n\nLogged only by flights that navigate (a mission with "
                  "`[[nav]]` items or `[navigation].file`, or `flywing fly --nav`), last; the "
                  "position is `x_n_m`, `y_e_m` above.\n\n" + markdown_table(NAV_SIGNALS))
+    parts.append("## Battery\n\nLogged only by flights with a `[battery]` (docs/battery.md), "
+                 "last: the pack as the tick that produced the state drew it.\n\n"
+                 + markdown_table(BATTERY_SIGNALS))
     return "\n".join(parts)
 
 

@@ -230,13 +230,26 @@ class Schema:
         return dict(zip(self.names, row, strict=True))
 
 
+#: The battery's columns, in a flight with a [battery] (autopilot.tick.battery): the pack as
+#: the tick that produced the state drew it.
+BATTERY_SIGNALS: tuple[Signal, ...] = (
+    _sig("batt_v", "V", "the battery's terminal voltage", "state", "battery", "V batt"),
+    _sig("batt_a", "A", "the battery's current", "state", "battery", "I batt"),
+    _sig("batt_mah", "mAh", "the charge drawn from the battery so far", "state", "battery",
+         "used"),
+    _sig("batt_level", "1", "the battery monitor's failsafe level: 0 ok, 1 low, 2 critical",
+         "flag", "battery", "level", "flag"),
+)
+
+
 def flight_schema(controller_signals: Sequence[Signal], sensors: bool = False,
-                  nav: bool = False) -> Schema:
+                  nav: bool = False, battery: bool = False) -> Schema:
     """The schema of a flight by a controller that logs ``controller_signals``; with
     ``sensors``, the realistic sensors' and the estimator's columns at the end, then with
-    ``nav`` the navigation columns."""
+    ``nav`` the navigation columns, then with ``battery`` the battery's."""
     return Schema((*STATE_SIGNALS, *controller_signals, *TRUTH_SIGNALS, *FLAG_SIGNALS,
-                   *(SENSOR_SIGNALS if sensors else ()), *(NAV_SIGNALS if nav else ())))
+                   *(SENSOR_SIGNALS if sensors else ()), *(NAV_SIGNALS if nav else ()),
+                   *(BATTERY_SIGNALS if battery else ())))
 
 
 def clean_row(row: tuple[float, ...]) -> tuple[float, ...]:

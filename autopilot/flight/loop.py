@@ -52,6 +52,7 @@ from autopilot.tick import tecs as tecs_tick
 from autopilot.tick.battery import (
     B_ACTED,
     B_CAP,
+    B_I,
     B_LEVEL,
     B_USED,
     B_V,
@@ -237,7 +238,7 @@ class Flight:
         self.nav_score = NavScore(float(mission.expect_for(controller).get(
             "xtrack_capture_s", CAPTURE_S)))
         self.schema: Schema = flight_schema(self.spec.signals, self.estimator is not None,
-                                            self.nav_columns)
+                                            self.nav_columns, self.battery.enabled)
         self._diag_values = self.spec.diag_values
         self.heading_ref_rad: float | None = (
             math.radians(mission.heading_deg) if mission.heading_deg is not None
@@ -733,6 +734,9 @@ class Flight:
             row += self._sensor_values()
         if self.nav_columns:
             row += self._nav_values()
+        if self.battery.enabled:
+            bv = self.batt_vec
+            row += (bv[B_V], bv[B_I], bv[B_USED] * 1000.0, bv[B_LEVEL])
         return row
 
     def _nav_values(self) -> tuple[float, ...]:
@@ -1014,6 +1018,7 @@ class _Burst:
         rc[burst.RC_HAS_NAV] = 1.0 if fl.nav_columns else 0.0
         rc[burst.RC_MODE] = NAV_MODES.index(fl.navigator.mode)
         rc[burst.RC_HAS_SENS] = 1.0 if len(self.ss) else 0.0
+        rc[burst.RC_HAS_BATT] = 1.0 if fl.battery.enabled else 0.0
         if self.suite is not None and len(self.ss):  # (a fault injected live: a new table)
             self.faults = self.suite.fault_table
         fl.navigator.sync()  # (the navigator's vector, flown in place)

@@ -28,7 +28,8 @@ What the file holds (https://docs.px4.io/main/en/dev_log/ulog_file_format.html):
 * three messages named after PX4's uORB topics, with PX4's field names and conventions, for
   the tools that know them: ``vehicle_attitude`` (``q[4]``, Hamilton w-x-y-z, body to
   NED), ``vehicle_local_position`` (``x``, ``y``, ``z`` NED m from home, ``z`` = −height),
-  ``airspeed_validated`` (``true_airspeed_m_s``);
+  ``airspeed_validated`` (``true_airspeed_m_s``), and in a flight with a battery
+  ``battery_status`` (``voltage_v``, ``current_a``, ``discharged_mah``, ``warning``);
 * ``mission_item``: the mission, the geofence and the rally points, one message per item
   (:class:`MissionRow`; ``mission_type`` 0, 1, 2 as MAVLink's MAV_MISSION_TYPE), each list
   whole at t = 0 and again whenever a ground station replaced or cleared it (``serve``); an
@@ -67,7 +68,7 @@ if TYPE_CHECKING:
 MAGIC = b"ULog\x01\x12\x35"
 VERSION = 1
 #: Message ids of the data messages (``A`` subscriptions).
-ROW_ID, ATT_ID, POS_ID, ASPD_ID, MISSION_ID = 0, 1, 2, 3, 4
+ROW_ID, ATT_ID, POS_ID, ASPD_ID, MISSION_ID, BATT_ID = 0, 1, 2, 3, 4, 5
 #: ``mission_item.mission_type``: MAVLink's MAV_MISSION_TYPE of the list an item is of.
 MISSION, FENCE, RALLY = 0, 1, 2
 #: MAV_CMD of each navigation item kind (:data:`autopilot.mission.navfiles.MAV_CMDS`
@@ -212,13 +213,18 @@ class ULogWriter:
         self._pos_fields = [("uint64_t", "timestamp"), ("float", "x"), ("float", "y"),
                             ("float", "z")]
         self._aspd_fields = [("uint64_t", "timestamp"), ("float", "true_airspeed_m_s")]
+        # PX4's battery_status, in a flight with a battery (its columns in the row)
+        self._batt = "batt_v" in self._col
+        batt_fields = [("uint64_t", "timestamp"), ("float", "voltage_v"), ("float", "current_a"),
+                       ("float", "discharged_mah"), ("uint8_t", "warning")]
         mission_fields = [("uint64_t", "timestamp"), ("uint8_t", "mission_type"),
                           ("uint16_t", "seq"), ("uint16_t", "count"),
                           *((t, f) for t, f, _ in MISSION_FIELDS)]
         self._mission_dtype = _data_dtype(mission_fields)
         self._dtypes = {i: _data_dtype(f) for i, f in ((ATT_ID, self._att_fields),
                                                         (POS_ID, self._pos_fields),
-                                                        (ASPD_ID, self._aspd_fields))}
+                                                        (ASPD_ID, self._aspd_fields),
+                                                        (BATT_ID, batt_fields))}
         # the row's doubles as one block of the record (the bytes the format declares field
         # by field): a block of rows goes in with one copy
         self._dtypes[ROW_ID] = _data_dtype([("uint64_t", "timestamp"),
@@ -229,12 +235,17 @@ class ULogWriter:
                 _fmt("vehicle_local_position", self._pos_fields),
                 _fmt("airspeed_validated", self._aspd_fields),
                 _fmt("mission_item", mission_fields),
+                *([_fmt("battery_status", batt_fields)] if self._batt else []),
                 info("sys_name", "flywing"), info("ver_sw", version)]
         head += [info(k, str(v)) for k, v in meta.items()]
         head += [info(f"unit.flywing_row.{s.name}", s.unit) for s in schema.signals]
         head += [info("unit.vehicle_local_position.x", "m"),
                  info("unit.airspeed_validated.true_airspeed_m_s", "m/s")]
         head += [info(f"unit.mission_item.{f}", u) for _, f, u in MISSION_FIELDS]
+        if self._batt:
+            head += [info(f"unit.battery_status.{f}", u) for f, u in (
+                ("voltage_v", "V"), ("current_a", "A"), ("discharged_mah", "mAh"),
+                ("warning", "0 none, 1 low, 2 critical (PX4's BATTERY_WARNING_*)"))]
         head += [parameter(k, float(v)) for k, v in params.items()]
         units = units or {}
         head += [info(f"unit.param.{k}", units[k]) for k in params if k in units]
@@ -242,11 +253,13 @@ class ULogWriter:
                  _subscribe(POS_ID, "vehicle_local_position"),
                  _subscribe(ASPD_ID, "airspeed_validated"),
                  _subscribe(MISSION_ID, "mission_item")]
-        self._tick = np.dtype([("row", self._dtypes[ROW_ID]), ("att", self._dtypes[ATT_ID]),
-                               ("pos", self._dtypes[POS_ID]), ("aspd", self._dtypes[ASPD_ID])])
+        parts = {"row": ROW_ID, "att": ATT_ID, "pos": POS_ID, "aspd": ASPD_ID}
+        if self._batt:
+            head.append(_subscribe(BATT_ID, "battery_status"))
+            parts["batt"] = BATT_ID
+        self._tick = np.dtype([(part, self._dtypes[i]) for part, i in parts.items()])
         tmpl = np.zeros(1, self._tick)
-        for part, msg_id in (("row", ROW_ID), ("att", ATT_ID), ("pos", POS_ID),
-                             ("aspd", ASPD_ID)):
+        for part, msg_id in parts.items():
             tmpl[part]["size"] = self._dtypes[msg_id].itemsize - 3
             tmpl[part]["type"] = ord("D")
             tmpl[part]["msg_id"] = msg_id
@@ -254,14 +267,17 @@ class ULogWriter:
 
         def at(part: str, field: str) -> int:
             """The byte offset of ``field`` of message ``part`` in a row's record."""
-            msg_id = {"row": ROW_ID, "att": ATT_ID, "pos": POS_ID, "aspd": ASPD_ID}[part]
+            msg_id = parts[part]
             outer, inner = self._tick.fields, self._dtypes[msg_id].fields
             assert outer is not None and inner is not None
             return int(outer[part][1] + inner[field][1])
 
-        self._ts_offsets = [at(p, "timestamp") for p in ("row", "att", "pos", "aspd")]
+        self._ts_offsets = [at(p, "timestamp") for p in parts]
         self._offsets = {"values": at("row", "values"), "q": at("att", "q"),
                          "xyz": at("pos", "x"), "tas": at("aspd", "true_airspeed_m_s")}
+        if self._batt:
+            self._offsets["batt"] = at("batt", "voltage_v")  # then current, discharged: floats
+            self._offsets["warning"] = at("batt", "warning")
         #: The timestamp of the last row written to the file (µs; -1: none yet).
         self._last_row_us = -1
         self._fh = self.path.open("wb")
@@ -293,6 +309,11 @@ class ULogWriter:
         buf[:, o["xyz"]:o["xyz"] + 12] = xyz.astype("<f4").view(np.uint8).reshape(n, 12)
         buf[:, o["tas"]:o["tas"] + 4] = (
             rows[:, c["v_mps"]].astype("<f4").view(np.uint8).reshape(n, 4))
+        if self._batt:
+            vam = np.column_stack((rows[:, c["batt_v"]], rows[:, c["batt_a"]],
+                                   rows[:, c["batt_mah"]]))
+            buf[:, o["batt"]:o["batt"] + 12] = vam.astype("<f4").view(np.uint8).reshape(n, 12)
+            buf[:, o["warning"]] = rows[:, c["batt_level"]].astype(np.uint8)
         self._fh.write(buf.data)
         self._last_row_us = int(us[-1])
         self._blocks.give_back(block)

@@ -23,7 +23,7 @@ from autopilot.core.units import FT_TO_M, M_TO_FT
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
 from autopilot.tick.additive import A_COUNT, additive_tick
-from autopilot.tick.battery import BATT_SAME, battery_tick
+from autopilot.tick.battery import B_I, B_LEVEL, B_USED, B_V, BATT_SAME, battery_tick
 from autopilot.tick.estimator import SENSOR_COLUMNS, estimator_tick, sensor_row
 from autopilot.tick.fence import F_TYPES, FENCE_SAME, fence_tick
 from autopilot.tick.metrics import COUNTERS_SIZE, count_tick
@@ -103,10 +103,11 @@ DONE, STOP_PYTHON, STOP_DIVERGED, STOP_JSBSIM = 0, 1, 2, 3
 #: Rows: counters[C_ROWS] rows written into ``rows``; row constants: home latitude and
 #: longitude (rad), the earth radius (m), cos(home latitude), the elevator's and the
 #: throttle's effectiveness, has navigation columns (1/0), the navigation mode's index, has
-#: sensor columns (1/0).
+#: sensor columns (1/0), has battery columns (1/0).
 C_ROWS = 5
 RC_HOME, RC_R, RC_COS, RC_EFF, RC_HAS_NAV, RC_MODE, RC_HAS_SENS = 0, 2, 3, 4, 6, 7, 8
-RC_SIZE = 9
+RC_HAS_BATT = 9
+RC_SIZE = 10
 
 #: The law a burst flies: a paper scheme (kernel.scheme_tick, on the scheme's vectors) or
 #: TECS (:func:`autopilot.tick.tecs.tecs_law_tick`, on the law's vectors: its rows read their
@@ -153,7 +154,7 @@ def _write_wind(t: float, wind: Vec, fns: Any, nodes: Any) -> None:
 
 def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float,
          r: float, out: Vec, diag: Vec, diag_idx: Any, td: Vec, ref: Vec, rc: Vec, nav: Vec,
-         fr: Vec, est: Vec) -> None:
+         fr: Vec, est: Vec, batt: Vec) -> None:
     """The row of the state ``m`` at t1 into ``row``, as Flight.row makes a paper scheme's:
     the reference at t1 (``ref``'s values now), the command of the tick before, its
     diagnostics (``diag``: the scheme's outputs or TECS's state, at ``diag_idx``), the true
@@ -182,6 +183,10 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float
             row[j], row[j + 1], row[j + 2] = nav[N_XT], nav[N_PHI], nav[N_SEQ]
             row[j + 4] = 1.0 if nav[N_PATH] == PATH_LINE else 0.0
         row[j + 3] = rc[RC_MODE]
+        j += 5
+    if rc[RC_HAS_BATT] != 0.0:  # (Flight._battery_values)
+        row[j], row[j + 1], row[j + 2], row[j + 3] = (batt[B_V], batt[B_I],
+                                                      batt[B_USED] * 1000.0, batt[B_LEVEL])
 
 
 def _restore(st: Vec, out: Vec, nav: Vec, score: Vec, ss: Vec, est: Vec, save: Vec,
@@ -388,7 +393,7 @@ def fly_burst(n: int, fns: Any, fdm: int, meas_nodes: Any, cmd_nodes: Any, wind_
             return i + 1
         if log_every > 0 and (k + 1) % log_every == 0 and i < n - 1:
             _row(pend, m, raw, t1, de, dthr, a, r, out, out if law == LAW_SCHEME else st,
-                 diag_idx, td, ref, rc, nav, fr, est)
+                 diag_idx, td, ref, rc, nav, fr, est, batt)
             pending = True
     return n
 
