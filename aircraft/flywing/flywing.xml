@@ -63,15 +63,35 @@
     </location>
   </mass_balance>
 
-  <!-- Airborne only: the paper's scenario starts in flight.  One contact point
-       so JSBSim can rest the model on the ground if asked to. -->
+  <!-- Belly skids, for a wing that rests, slides and stops on the ground (a hand or
+       catapult launch, a belly landing; the paper's scenario starts in flight and never
+       touches them).  Structural frame: x aft, y right, z up, from the CG.  A nose skid
+       and two aft belly skids (a tripod) carry the wing level.  No wingtip contacts: each
+       contact costs JSBSim ~0.25 us a step in the air too, so a tip that touches the
+       ground is for the flight's checks to see, not for JSBSim.  Friction: a composite
+       skid on grass, dynamic 0.35 and static 0.5 (a sledge's range on grass: 0.3-0.4);
+       springs that carry the wing at 1-3 cm, damped at about 0.6 of critical. -->
   <ground_reactions>
-    <contact type="STRUCTURE" name="BELLY">
-      <location unit="M"> <x> 0.0 </x> <y> 0.0 </y> <z> -0.1 </z> </location>
-      <static_friction> 0.8 </static_friction>
-      <dynamic_friction> 0.5 </dynamic_friction>
-      <spring_coeff unit="N/M"> 2000.0 </spring_coeff>
-      <damping_coeff unit="N/M/SEC"> 200.0 </damping_coeff>
+    <contact type="STRUCTURE" name="NOSE_SKID">
+      <location unit="M"> <x> -0.35 </x> <y> 0.0 </y> <z> -0.10 </z> </location>
+      <static_friction> 0.5 </static_friction>
+      <dynamic_friction> 0.35 </dynamic_friction>
+      <spring_coeff unit="N/M"> 2200.0 </spring_coeff>
+      <damping_coeff unit="N/M/SEC"> 170.0 </damping_coeff>
+    </contact>
+    <contact type="STRUCTURE" name="LEFT_AFT_SKID">
+      <location unit="M"> <x> 0.30 </x> <y> -0.30 </y> <z> -0.10 </z> </location>
+      <static_friction> 0.5 </static_friction>
+      <dynamic_friction> 0.35 </dynamic_friction>
+      <spring_coeff unit="N/M"> 2200.0 </spring_coeff>
+      <damping_coeff unit="N/M/SEC"> 170.0 </damping_coeff>
+    </contact>
+    <contact type="STRUCTURE" name="RIGHT_AFT_SKID">
+      <location unit="M"> <x> 0.30 </x> <y> 0.30 </y> <z> -0.10 </z> </location>
+      <static_friction> 0.5 </static_friction>
+      <dynamic_friction> 0.35 </dynamic_friction>
+      <spring_coeff unit="N/M"> 2200.0 </spring_coeff>
+      <damping_coeff unit="N/M/SEC"> 170.0 </damping_coeff>
     </contact>
   </ground_reactions>
 
