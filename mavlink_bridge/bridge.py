@@ -417,6 +417,11 @@ class MavlinkBridge:
     # ------------------------------------------------------------------ public API
 
     @property
+    def config(self) -> BridgeConfig:
+        """The bridge's identity, budgets and conversions (frozen)."""
+        return self._cfg
+
+    @property
     def counters(self) -> BridgeCounters:
         """A snapshot of the traffic counters."""
         return dataclasses.replace(self._counters)

@@ -9,6 +9,7 @@ Rerun recording, and how the whole fleet ends on one Ctrl-C.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import signal
 import socket
@@ -295,6 +296,11 @@ def test_one_ctrl_c_ends_every_vehicle_with_its_files_closed(
         ulog = pyulog.ULog(str(folder / "flight.ulg"))
         (rows,) = [d for d in ulog.data_list if d.name == "flywing_row"]
         assert rows.data["timestamp"][-1] >= 3_000_000  # flew 3 s, written to its end
+        assert ulog.msg_info_dict["sys_id"] == str(sysid)  # a downloaded log says whose
+    plan = json.loads((tmp / "fleet.json").read_text(encoding="utf-8"))
+    assert [v["sysid"] for v in plan["vehicles"]] == [1, 2, 3, 4]
+    assert [v["folder"] for v in plan["vehicles"]] == [str(tmp / f"vehicle{s}") for s in
+                                                       (1, 2, 3, 4)]
 
 
 def test_the_fleet_is_one_recording_with_each_vehicle_at_its_home(

@@ -450,6 +450,21 @@ class _Viewer:
               file=sys.stderr)
 
 
+def write_plan(plans: Sequence[VehiclePlan], path: Path) -> None:
+    """The fleet as flown, for people and scripts: each vehicle's system id, endpoints,
+    home (deg), seed, controller, mission and folder (JSON; a failure to write is said)."""
+    doc = {"vehicles": [{"sysid": p.sysid, "endpoints": list(p.endpoints),
+                         "home_deg": list(p.home_deg), "seed": p.seed,
+                         "controller": p.controller, "config": p.config,
+                         "mission": None if p.mission is None else str(p.mission),
+                         "folder": str(p.folder)} for p in plans]}
+    try:
+        path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    except OSError as exc:
+        print(f"flywing serve: {path}: cannot write the fleet's plan: {exc.strerror or exc}",
+              file=sys.stderr)
+
+
 def _pump(name: str, stream: Any) -> None:
     """Copy a vehicle's output lines to stderr, each prefixed with the vehicle's name."""
     for line in stream:
@@ -484,8 +499,9 @@ def serve_fleet(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"flywing: {exc}", file=sys.stderr)
         return 2
-    print(f"flywing serve: {len(plans)} vehicles, logs in {plans[0].folder.parent}; Ctrl-C "
-          "stops them all", file=sys.stderr)
+    write_plan(plans, plans[0].folder.parent / "fleet.json")
+    print(f"flywing serve: {len(plans)} vehicles, logs in {plans[0].folder.parent} (the plan: "
+          "fleet.json); Ctrl-C stops them all", file=sys.stderr)
     for p in plans:
         print(f"  vehicle {p.sysid}: {p.controller}, MAVLink {', '.join(p.endpoints)}, home "
               f"{p.home_deg[0]:.6f}, {p.home_deg[1]:.6f}, seed {p.seed}", file=sys.stderr)

@@ -789,7 +789,8 @@ class Server:
         fl = self.flight
         self.log = flight_ulog(
             path, fl, {"mission": fl.mission.name, "controller": fl.controller,
-                       "config": fl.spec.config_label(fl.config)},
+                       "config": fl.spec.config_label(fl.config),
+                       "sys_id": str(self.bridge.config.sysid)},
             self.vehicle.served_params(), autopilot.__version__)
         self.log.write(clean_row(fl.row()))
         return self.log
