@@ -22,69 +22,24 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import socket
 import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 from _common import REPO_ROOT, emit, load_average, say
-from pymavlink import mavutil
 
-
-def _port_run(n: int, step: int) -> int:
-    """A port P with P, P+step, … all free on loopback now."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
-        if base + (n - 1) * step > 65535:
-            continue
-        socks = []
-        try:
-            for i in range(n):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", base + i * step))
-            return base
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-    raise RuntimeError("no run of free UDP ports")
-
-
-class _Clock:
-    """The latest simulated time (s) one vehicle reported on its port."""
-
-    def __init__(self, port: int) -> None:
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
-        self.sim_s = -1.0
-        self._stop = False
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        while not self._stop:
-            m = self.conn.recv_match(blocking=True, timeout=0.2)
-            if m is not None and hasattr(m, "time_boot_ms"):
-                self.sim_s = max(self.sim_s, m.time_boot_ms / 1000.0)
-
-    def close(self) -> None:
-        self._stop = True
-        self.thread.join(timeout=2.0)
-        self.conn.close()
+sys.path.insert(0, str(REPO_ROOT / "tests"))  # the tests' loopback helpers
+from bridge_client import Listener, free_port_run
 
 
 def measure(n: int, window_s: float, speed: float) -> dict[str, object]:
     import psutil
 
-    base = _port_run(n, 10)
-    clocks = [_Clock(base + 10 * i) for i in range(n)]
+    base = free_port_run(n, 10)
+    clocks = [Listener(base + 10 * i) for i in range(n)]
     with tempfile.TemporaryDirectory(prefix="bench_fleet") as tmp:
         env = dict(os.environ, PYTHONPATH=str(REPO_ROOT))
         t_start = time.monotonic()
@@ -94,7 +49,7 @@ def measure(n: int, window_s: float, speed: float) -> dict[str, object]:
              str(Path(tmp) / "serve.tlog"), "--fs-timeout", "0"],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp, env=env)
         try:
-            while min(c.sim_s for c in clocks) < 1.0:
+            while min(c.boot_ms for c in clocks) < 1000:
                 if fleet.poll() is not None:
                     raise RuntimeError(f"the fleet of {n} ended with status {fleet.returncode}")
                 if time.monotonic() - t_start > 600:
@@ -104,11 +59,11 @@ def measure(n: int, window_s: float, speed: float) -> dict[str, object]:
             # --count 1 is one plain serve: the process is the vehicle
             kids = psutil.Process(fleet.pid).children() or [psutil.Process(fleet.pid)]
             cpu0 = {k.pid: k.cpu_times() for k in kids}
-            sim0 = [c.sim_s for c in clocks]
+            sim0 = [c.boot_ms / 1000.0 for c in clocks]
             w0 = time.monotonic()
             time.sleep(window_s)
             wall = time.monotonic() - w0
-            sim1 = [c.sim_s for c in clocks]
+            sim1 = [c.boot_ms / 1000.0 for c in clocks]
             cpu = []
             rss = []
             for k in kids:

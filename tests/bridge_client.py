@@ -49,6 +49,61 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def free_port_run(n: int, step: int) -> int:
+    """A port P with P, P+step, … P+(n-1)·step all free on 127.0.0.1 now (UDP)."""
+    for _ in range(200):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            base = int(s.getsockname()[1])
+        if base + (n - 1) * step > 65535:
+            continue
+        socks = []
+        try:
+            for i in range(n):
+                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(t)
+                t.bind(("127.0.0.1", base + i * step))
+            return base
+        except OSError:
+            continue
+        finally:
+            for t in socks:
+                t.close()
+    raise RuntimeError("no run of free UDP ports")
+
+
+class Listener:
+    """A ground station's socket on one vehicle's port: every message's source system id,
+    the vehicle's home and its latest boot time."""
+
+    def __init__(self, port: int) -> None:
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+        self.sysids: set[int] = set()
+        self.home: tuple[float, float] | None = None
+        self.boot_ms = 0
+        self.count = 0
+        self._stop = False
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self._stop:
+            m = self.conn.recv_match(blocking=True, timeout=0.2)
+            if m is None or m.get_type() == "BAD_DATA":
+                continue
+            self.count += 1
+            self.sysids.add(m.get_srcSystem())
+            if m.get_type() == "HOME_POSITION":
+                self.home = (m.latitude * 1e-7, m.longitude * 1e-7)
+            if hasattr(m, "time_boot_ms"):
+                self.boot_ms = max(self.boot_ms, int(m.time_boot_ms))
+
+    def close(self) -> None:
+        self._stop = True
+        self.thread.join(timeout=2.0)
+        self.conn.close()
+
+
 # ----------------------------------------------------------------------------- vehicle
 
 

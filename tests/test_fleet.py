@@ -15,12 +15,12 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from bridge_client import Listener, free_port_run
 from pymavlink import mavutil
 
 from autopilot.app.cli import build_parser
@@ -40,29 +40,6 @@ def haversine_m(a: tuple[float, float], b: tuple[float, float]) -> float:
     h = (math.sin((la2 - la1) / 2) ** 2
          + math.cos(la1) * math.cos(la2) * math.sin((lo2 - lo1) / 2) ** 2)
     return 2 * EARTH_R_M * math.asin(math.sqrt(h))
-
-
-def free_port_run(n: int, step: int) -> int:
-    """A port P with P, P+step, … P+(n-1)·step all free on 127.0.0.1 now (UDP)."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
-        if base + (n - 1) * step > 65535:
-            continue
-        socks = []
-        try:
-            for i in range(n):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", base + i * step))
-            return base
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-    raise RuntimeError("no run of free UDP ports")
 
 
 # ----------------------------------------------------------------------------- the plan
@@ -183,38 +160,6 @@ def test_the_command_refuses_a_bad_fleet_before_any_vehicle_starts(
 
 
 # ----------------------------------------------------------------------------- a real fleet
-
-
-class Listener:
-    """A ground station's socket on one vehicle's port: every message's source system id,
-    the vehicle's home and its latest boot time."""
-
-    def __init__(self, port: int) -> None:
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
-        self.sysids: set[int] = set()
-        self.home: tuple[float, float] | None = None
-        self.boot_ms = 0
-        self.count = 0
-        self._stop = False
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        while not self._stop:
-            m = self.conn.recv_match(blocking=True, timeout=0.2)
-            if m is None or m.get_type() == "BAD_DATA":
-                continue
-            self.count += 1
-            self.sysids.add(m.get_srcSystem())
-            if m.get_type() == "HOME_POSITION":
-                self.home = (m.latitude * 1e-7, m.longitude * 1e-7)
-            if hasattr(m, "time_boot_ms"):
-                self.boot_ms = max(self.boot_ms, int(m.time_boot_ms))
-
-    def close(self) -> None:
-        self._stop = True
-        self.thread.join(timeout=2.0)
-        self.conn.close()
 
 
 def _wait(what: str, cond: object, timeout_s: float) -> None:

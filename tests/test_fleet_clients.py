@@ -20,8 +20,9 @@ import time
 from pathlib import Path
 
 import pytest
+from bridge_client import free_port_run
 from pymavlink import mavutil
-from test_fleet import free_port_run, haversine_m
+from test_fleet import haversine_m
 
 REPO = Path(__file__).resolve().parent.parent
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")

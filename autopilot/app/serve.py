@@ -299,31 +299,35 @@ class FlightVehicle:
             self.changes.append(ParamChange(self.flight.t_s, name, float(value)))
         return answer
 
+    def _set_record(self, name: str, value: float) -> Result:
+        """A BATT_* or failsafe parameter: the flight's battery or fence with it changed, from
+        the next tick, or why not."""
+        fl = self.flight
+        battery = name in BATTERY_PARAMS
+        if self.scripted:
+            return Result(False, "a scripted mission is flying: its "
+                                 f"{'battery is' if battery else 'failsafes are'} the mission "
+                                 "file's")
+        if battery and not fl.battery.enabled:
+            return Result(False, "this flight has no battery (a mission's [battery] table "
+                                 "gives it one)")
+        try:
+            if battery:
+                fl.set_battery(fl.battery.with_values({name: value}))
+            else:
+                fl.set_fence(fl.fence.with_values({name: value}))
+        except ValueError as exc:
+            return Result(False, str(exc))
+        fl.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
+        return Result(True)
+
     def _set_param(self, name: str, value: float) -> Result:
         """Set parameter ``name`` (any of :meth:`served_params`) to ``value``, or why not."""
         spec = self.flight.spec
         if name in SIM_PARAMS:
             return self._set_sim(name, value)
-        if name in BATTERY_PARAMS:
-            if self.scripted:
-                return Result(False, "a scripted mission is flying: its battery is the "
-                                     "mission file's")
-            try:
-                self.flight.set_battery(self.flight.battery.with_values({name: float(value)}))
-            except ValueError as exc:
-                return Result(False, str(exc))
-            self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
-            return Result(True)
-        if name in FAILSAFE_PARAMS:
-            if self.scripted:
-                return Result(False, "a scripted mission is flying: its failsafes are the "
-                                     "mission file's")
-            try:
-                self.flight.set_fence(self.flight.fence.with_values({name: float(value)}))
-            except ValueError as exc:
-                return Result(False, str(exc))
-            self.flight.event(f"parameter {name} = {value:g}", notify=False)  # the bridge says it
-            return Result(True)
+        if name in BATTERY_PARAMS or name in FAILSAFE_PARAMS:
+            return self._set_record(name, float(value))
         if name in ENVELOPE_PARAMS:
             try:
                 env = self.envelope.with_value(name, float(value))
