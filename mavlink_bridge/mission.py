@@ -75,7 +75,7 @@ _RELATIVE = (FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT)
 SUPPORTED_COMMANDS = (
     M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TURNS,
     M.MAV_CMD_NAV_LOITER_TIME, M.MAV_CMD_NAV_LOITER_TO_ALT, M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
-    M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_DO_JUMP,
+    M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_DO_JUMP, M.MAV_CMD_NAV_TAKEOFF,
 )
 _POSITIONED = (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TURNS,
                M.MAV_CMD_NAV_LOITER_TIME, M.MAV_CMD_NAV_LOITER_TO_ALT)
@@ -183,7 +183,19 @@ def convert(it: Item, t: VehicleTelemetry) -> MissionItem | Refusal:
     if c not in SUPPORTED_COMMANDS:
         return Refusal(M.MAV_MISSION_UNSUPPORTED,
                        "not supported (flown: NAV_WAYPOINT, NAV_LOITER_UNLIM/TURNS/TIME/TO_ALT, "
-                       "NAV_RETURN_TO_LAUNCH, DO_CHANGE_SPEED, DO_JUMP)")
+                       "NAV_TAKEOFF, NAV_RETURN_TO_LAUNCH, DO_CHANGE_SPEED, DO_JUMP)")
+    if c == M.MAV_CMD_NAV_TAKEOFF:
+        # ArduPlane's: climb to the altitude from where the vehicle is, along its track; the
+        # pitch (param1) and the position are the autopilot's own
+        if it.frame not in POSITION_FRAMES:
+            return Refusal(M.MAV_MISSION_UNSUPPORTED_FRAME,
+                           f"frame {it.frame}: a takeoff's altitude is MSL or above home "
+                           "(frames 0, 3, 5, 6)")
+        if not math.isfinite(it.z):
+            return Refusal(M.MAV_MISSION_INVALID_PARAM7,
+                           f"altitude {it.z} is not a finite number")
+        return MissionItem("takeoff", None, None,
+                           it.z + (t.home_alt_msl_m if it.frame in _RELATIVE else 0.0))
     if c in _POSITIONED:
         pos = _position(it, t, optional=c != M.MAV_CMD_NAV_WAYPOINT)
         if isinstance(pos, Refusal):

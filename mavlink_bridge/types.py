@@ -24,7 +24,7 @@ MODES: tuple[str, ...] = ("GUIDED", "AUTO", "LOITER", "RTL")
 #: The kinds of mission item the vehicle flies (the names of the autopilot's NavItem kinds).
 MISSION_KINDS: tuple[str, ...] = (
     "waypoint", "loiter_unlim", "loiter_turns", "loiter_time", "loiter_to_alt", "rtl",
-    "change_speed", "jump",
+    "change_speed", "jump", "takeoff",
 )
 
 #: MAVLink limits that the runner's names must respect.

@@ -202,8 +202,8 @@ def _wp(**kw: Any) -> tuple[Any, ...]:
 
 
 BAD = [
-    pytest.param([_wp(cmd=M.MAV_CMD_NAV_TAKEOFF)], M.MAV_MISSION_UNSUPPORTED,
-                 "item 0 (NAV_TAKEOFF) refused: not supported", id="unknown-item"),
+    pytest.param([_wp(cmd=M.MAV_CMD_NAV_LAND)], M.MAV_MISSION_UNSUPPORTED,
+                 "item 0 (NAV_LAND) refused: not supported", id="unknown-item"),
     pytest.param([_wp(), _wp(cmd=M.MAV_CMD_DO_SET_SERVO)], M.MAV_MISSION_UNSUPPORTED,
                  "item 1 (DO_SET_SERVO) refused", id="unknown-do-item"),
     pytest.param([_wp(frame=M.MAV_FRAME_GLOBAL_TERRAIN_ALT)], M.MAV_MISSION_UNSUPPORTED_FRAME,
@@ -525,6 +525,6 @@ def test_no_failsafe_before_a_gcs_was_heard_or_when_off() -> None:
 
 def test_mission_item_rejects_bad_kinds() -> None:
     with pytest.raises(ValueError, match="kind"):
-        MissionItem("takeoff")
+        MissionItem("land")
     with pytest.raises(ValueError, match="together"):
         MissionItem("waypoint", 0.1, None)

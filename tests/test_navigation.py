@@ -456,8 +456,8 @@ def test_wpl_file_skips_home_and_counts_jumps_with_it(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("text", "msg"), [
-    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\t1\n1\t0\t3\t22\t0\t0\t0\t0\t47\t8\t50\t1\n",
-     "MAV_CMD 22 is not supported"),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\t1\n1\t0\t3\t21\t0\t0\t0\t0\t47\t8\t50\t1\n",
+     "MAV_CMD 21 is not supported"),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\t1\n1\t0\t3\t16\t0\t0\t0\t0\tnan\t8\t50\t1\n",
      "latitude: must be a finite number"),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\t1\n1\t0\t3\t16\t0\t0\t0\t0\t47\t8\n",

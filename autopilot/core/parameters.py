@@ -174,7 +174,8 @@ NAV_PARAMS = ParamTable((
           "altitude above home RTL returns at (-1: keep the altitude target)",
           none_value=-1.0, group="navigation"),
     Param("NAV_ALT_TOL", "m", 0.5, 100.0, 5.0,
-          "loiter_to_alt is done within this distance of its altitude", group="navigation"),
+          "loiter_to_alt is done within this distance of its altitude, a takeoff this far "
+          "below it", group="navigation"),
     Param("RALLY_LIMIT_KM", "km", 0.0, 1000.0, 5.0,
           "RTL goes to the nearest rally point only when it is closer than this; else home "
           "(0: any distance)", group="navigation"),

@@ -261,6 +261,9 @@ class Flight:
             self.event(f"[controller] {', '.join(ignored)} not parameters of {controller}: "
                        "ignored", "warn")
         if mission.nav:
+            m0 = self.sim.state  # (where the first item starts from: a takeoff's track)
+            self.navigator.advanced(0.0, *self.sim.position_ne(m0), m0.h_m, m0.vn_mps,
+                                    m0.ve_mps)
             self.navigator.load_mission(mission.nav)
             self.navigator.start_mission(0)
             self._log_nav()
@@ -1071,5 +1074,6 @@ class _Burst:
                              else self.m_prev).tolist())
         n_m, e_m = sim.position_ne(prev)
         if math.isfinite(n_m + e_m + prev.h_m):  # (Navigator.update keeps its last good ones)
-            fl.navigator.advanced((k_end - 1) * dt, n_m, e_m, prev.h_m)
+            fl.navigator.advanced((k_end - 1) * dt, n_m, e_m, prev.h_m, prev.vn_mps,
+                                  prev.ve_mps)
         fl.nav_out = fl.navigator.last

@@ -38,6 +38,7 @@ from autopilot.guidance.l1 import L1Params
 from autopilot.guidance.navitems import LOITER_KINDS, NavItem
 from autopilot.tick.nav import (
     CHECK_ALT,
+    CHECK_CLIMB,
     CHECK_LOITER,
     CHECK_NONE,
     CHECK_TIME,
@@ -75,6 +76,8 @@ from autopilot.tick.nav import (
 from autopilot.world.envelope import FlightEnvelope
 
 NAV_MODES = ("GUIDED", "AUTO", "LOITER", "RTL")
+#: How far ahead a takeoff's line runs (m): the climb ends long before it.
+TAKEOFF_LINE_M = 20_000.0
 #: A rally point: north, east (m of home), altitude (m MSL; None: RTL_ALTITUDE above home).
 RallyPoint = tuple[float, float, float | None]
 #: Most items a mission may hold (ground stations are refused beyond it).
@@ -183,6 +186,7 @@ class Navigator:
         #: ground-station runner drains :meth:`pop_events` instead).
         self.history: list[tuple[float, NavEvent]] = []
         self._pos = (0.0, 0.0)
+        self._track = (0.0, 0.0)  # the ground velocity (north, east m/s) last flown on
         self._h_m = math.nan
         self._t_s = 0.0
         self._path: tuple[object, ...] | None = None  # None: not navigating
@@ -407,6 +411,7 @@ class Navigator:
         if got == NAV_BAD_INPUT:
             return self.last
         self._pos, self._h_m, self._t_s = (north_m, east_m), h_m, t_s
+        self._track = (vn_mps, ve_mps)
         if self._path is None:
             self.last = _IDLE
             return _IDLE
@@ -424,10 +429,13 @@ class Navigator:
         v = self.vec
         return NavOutput(float(v[N_PHI]), float(v[N_XT]), int(v[N_SEQ]), self._path)
 
-    def advanced(self, t_s: float, north_m: float, east_m: float, h_m: float) -> None:
+    def advanced(self, t_s: float, north_m: float, east_m: float, h_m: float,
+                 vn_mps: float = 0.0, ve_mps: float = 0.0) -> None:
         """The vector was advanced in place (a burst) to the tick at t_s, flown from (north,
-        east) m and h_m (m MSL): the last inputs and output as :meth:`update` leaves them."""
+        east) m, h_m (m MSL) and the ground velocity (vn, ve) m/s: the last inputs and output
+        as :meth:`update` leaves them."""
         self._pos, self._h_m, self._t_s = (north_m, east_m), h_m, t_s
+        self._track = (vn_mps, ve_mps)
         self.last = self.output()
 
     def sync(self) -> None:
@@ -469,6 +477,10 @@ class Navigator:
             assert it.alt_msl_m is not None
             v[N_CHECK], v[N_GOAL] = CHECK_ALT, it.alt_msl_m
             v[N_ALT_TOL] = self.params.alt_tolerance_m
+        elif it.kind == "takeoff" and p[0] == "line":
+            assert it.alt_msl_m is not None
+            v[N_CHECK], v[N_GOAL] = CHECK_CLIMB, it.alt_msl_m
+            v[N_ALT_TOL] = self.params.alt_tolerance_m
         elif it.kind in LOITER_KINDS:
             v[N_CHECK] = CHECK_LOITER
 
@@ -482,6 +494,9 @@ class Navigator:
             self.reached_log.append((self.current, self._t_s, float(v[N_DIST]),
                                      HOW_NAMES[int(v[N_HOW])]))
             self._last_point = (float(p[3]), float(p[4]))  # type: ignore[arg-type]
+        elif v[N_CHECK] == CHECK_CLIMB:  # a takeoff: where the climb ended
+            self._text(f"takeoff: {self._h_m:.0f} m reached")
+            self._last_point = self._pos
         else:  # a loiter: about its centre
             self._last_point = (float(p[1]), float(p[2]))  # type: ignore[arg-type]
         self._emit(NavEvent("reached", self.current))
@@ -551,6 +566,15 @@ class Navigator:
                 return
             centre = ((it.north_m, it.east_m) if it.north_m is not None
                       and it.east_m is not None else self._pos)
+            if it.kind == "takeoff":  # wings level along the track flown now, far ahead
+                n0, e0 = self._pos
+                vn, ve = self._track
+                speed = math.hypot(vn, ve)
+                un, ue = (vn / speed, ve / speed) if speed > 1.0 else (1.0, 0.0)
+                self._path = ("line", n0, e0, n0 + TAKEOFF_LINE_M * un,
+                              e0 + TAKEOFF_LINE_M * ue)
+                self._reset_loiter()
+                return
             if it.kind == "waypoint":
                 a = self._last_point or self._pos
                 b = centre

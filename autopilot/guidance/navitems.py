@@ -16,7 +16,7 @@ from typing import Literal, get_args
 from autopilot.core.frames import EARTH_R_M
 
 NavKind = Literal["waypoint", "loiter_unlim", "loiter_turns", "loiter_time",
-                  "loiter_to_alt", "rtl", "change_speed", "jump"]
+                  "loiter_to_alt", "rtl", "change_speed", "jump", "takeoff"]
 #: The item kinds, in the order of :data:`NavKind`.
 NAV_KINDS: tuple[str, ...] = get_args(NavKind)
 #: Kinds that fly to a position (north_m/east_m).
@@ -58,7 +58,8 @@ class NavItem:
     item asks that this vehicle does not fly (a climb or descent speed, a throttle), in
     words, announced when it is reached (the rest of the item is flown);
     jump_to, repeat: jump to item ``jump_to``
-    ``repeat`` more times (-1: forever).
+    ``repeat`` more times (-1: forever).  A takeoff climbs wings level along the track it
+    starts on until ``alt_msl_m`` (less NAV_ALT_TOL), then the next item is flown.
     """
 
     kind: NavKind
@@ -96,8 +97,8 @@ class NavItem:
             raise ValueError("a waypoint needs a position (north_m, east_m)")
         if self.alt_msl_m is not None and self.kind in ("change_speed", "jump"):
             raise ValueError(f"a {self.kind} item has no altitude")
-        if self.kind == "loiter_to_alt" and self.alt_msl_m is None:
-            raise ValueError("a loiter_to_alt item needs its altitude (alt_msl_m)")
+        if self.kind in ("loiter_to_alt", "takeoff") and self.alt_msl_m is None:
+            raise ValueError(f"a {self.kind} item needs its altitude (alt_msl_m)")
         for name in ("acceptance_m", "pass_by_m", "radius_m"):
             if abs(getattr(self, name)) > MAX_RADIUS_M:
                 raise ValueError(f"|{name}| must be ≤ {MAX_RADIUS_M:.0f} m, got "

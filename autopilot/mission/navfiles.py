@@ -14,6 +14,9 @@ NAV_LOITER_UNLIM            17   p3 radius (m, + clockwise)
 NAV_LOITER_TURNS            18   p1 turns, p3 radius
 NAV_LOITER_TIME             19   p1 time (s), p3 radius
 NAV_RETURN_TO_LAUNCH        20   —
+NAV_TAKEOFF                 22   the altitude only: climb wings level along the track
+                                 from where the vehicle is (p1 pitch and the position
+                                 are the autopilot's, as ArduPlane)
 NAV_LOITER_TO_ALT           31   p2 radius
 DO_JUMP                     177  p1 target, p2 repeat count (-1 forever)
 DO_CHANGE_SPEED             178  p1 0 airspeed, 1 min ground speed (2+ refused), p2
@@ -41,7 +44,7 @@ from mavlink_bridge.types import change_speed_fields
 
 #: MAV_CMD numbers of the items the navigator flies.
 MAV_CMDS: dict[int, str] = {16: "waypoint", 17: "loiter_unlim", 18: "loiter_turns",
-                            19: "loiter_time", 20: "rtl", 31: "loiter_to_alt",
+                            19: "loiter_time", 20: "rtl", 22: "takeoff", 31: "loiter_to_alt",
                             177: "jump", 178: "change_speed"}
 #: Frames: MAV_FRAME number → altitude reference ("msl", "home", or "none": no position).
 FRAMES: dict[int, str] = {0: "msl", 3: "home", 5: "msl", 6: "home", 2: "none"}
@@ -91,6 +94,13 @@ def item_from_mavlink(where: str, command: int, frame: int, params: Sequence[Any
         return _make(where, kind="change_speed", **fields)
     if kind == "rtl":
         return _make(where, kind="rtl")
+    if kind == "takeoff":  # (its pitch, p1, and its position are the autopilot's, as ArduPlane)
+        ref = FRAMES.get(frame)
+        if ref is None or ref == "none":
+            raise NavFileError(f"{where}: frame {frame} is not supported for a takeoff's "
+                               "altitude (0, 3, 5 or 6)")
+        alt = _num(f"{where} altitude", p[6])
+        return _make(where, kind="takeoff", alt_msl_m=alt + (home[2] if ref == "home" else 0.0))
     ref = FRAMES.get(frame)
     if ref is None or ref == "none":
         raise NavFileError(f"{where}: frame {frame} is not supported for a position (0, 3, 5 "

@@ -58,9 +58,10 @@ N_HOW, N_DIST = NAV["how"], NAV["dist_m"]
 #: Path kinds.
 PATH_NONE, PATH_LINE, PATH_CIRCLE = 0.0, 1.0, 2.0
 #: Item tests: none (not in AUTO, paused, or no item), a waypoint, the three loiters that
-#: end (turns, time, altitude), a loiter that does not.
-CHECK_NONE, CHECK_WAYPOINT, CHECK_TURNS, CHECK_TIME, CHECK_ALT, CHECK_LOITER = (
-    0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
+#: end (turns, time, altitude), a loiter that does not, a takeoff's climb (done at its
+#: altitude less the tolerance, on its line).
+CHECK_NONE, CHECK_WAYPOINT, CHECK_TURNS, CHECK_TIME, CHECK_ALT, CHECK_LOITER, CHECK_CLIMB = (
+    0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
 #: How a waypoint was reached (HOW_NAMES: the navigator's words).
 HOW_NONE, HOW_RADIUS, HOW_FINISH, HOW_PASS_BY = 0.0, 1.0, 2.0, 3.0
 HOW_NAMES = ("", "radius", "finish line", "pass-by")
@@ -231,6 +232,8 @@ def nav_tick(nav: Vec, t_s: float, north_m: float, east_m: float, h_m: float, vn
         if how != HOW_NONE:
             nav[N_HOW], nav[N_DIST] = how, dist
             done = True
+    elif test == CHECK_CLIMB:
+        done = h_m >= nav[N_GOAL] - nav[N_ALT_TOL]
     elif not math.isnan(nav[N_CAPT]):
         if test == CHECK_TURNS:
             done = nav[N_SWEPT] >= nav[N_GOAL]
