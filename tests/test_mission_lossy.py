@@ -218,10 +218,10 @@ def test_a_late_refused_item_ends_the_upload_and_keeps_the_mission(
         rig: LossyRig, loss: float, seed: int) -> None:
     a = start(rig, loss, seed)
     rig.checks.append(Watch(rig, PREVIOUS))
-    bad = [*NEW[:-1], WireItem(FRAME_REL_INT, M.MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0),
+    bad = [*NEW[:-1], WireItem(FRAME_REL_INT, M.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, 0.0),
                                NEW[-1].x, NEW[-1].y, 100.0)]
     assert upload(rig, a, bad).result == M.MAV_MISSION_UNSUPPORTED
-    assert a.said("item 19 (NAV_TAKEOFF) refused: not supported")
+    assert a.said("item 19 (NAV_LAND) refused: not supported")
     verify(rig, a, PREVIOUS)
 
 
