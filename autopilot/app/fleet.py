@@ -171,6 +171,14 @@ def _pair(where: str, value: Any) -> tuple[float, float]:
     return float(value[0]), float(value[1])
 
 
+def _home(where: str, value: Any) -> tuple[float, float]:
+    lat, lon = _pair(where, value)
+    if not (-85.0 <= lat <= 85.0 and -180.0 <= lon <= 180.0):
+        raise FleetError(f"{where} must be a latitude in [-85, 85] and a longitude in "
+                         f"[-180, 180] degrees, got {lat:g}, {lon:g}")
+    return lat, lon
+
+
 def _mission_home_seed(path: Path | None) -> tuple[tuple[float, float], int]:
     """The home (deg) and seed of a mission file (MissionError names what is wrong)."""
     if path is None:
@@ -249,11 +257,9 @@ def plan_fleet(args: argparse.Namespace, stamp: str | None = None) -> list[Vehic
             own_home, own_seed = _mission_home_seed(mission)
         else:
             own_home, own_seed = home0, seed0
-        home = (_pair(f"{where} home", t["home"]) if "home" in t
-                else offset_home(own_home if mission != mission0 else home0, line[0],
-                                 i * line[1]))
-        seed = (_int(f"{where} seed", t["seed"], 0, 2**63 - 1) if "seed" in t
-                else (own_seed if mission != mission0 else seed0) + i)
+        home = (_home(f"{where} home", t["home"]) if "home" in t
+                else offset_home(own_home, line[0], i * line[1]))
+        seed = _int(f"{where} seed", t["seed"], 0, 2**63 - 1) if "seed" in t else own_seed + i
         if "mavlink" in t:
             urls = t["mavlink"]
             if not isinstance(urls, list) or not urls or not all(isinstance(u, str)
