@@ -131,6 +131,7 @@ mavlink = ["udpout:127.0.0.1:17000"]
     ("[fleet]\ncolour = 1\n", (), "unknown keys"),
     ("[[vehicle]]\n[[vehicle]]\n[[vehicle]]\n", ("--count", "2"), r"3 \[\[vehicle\]\] tables"),
     ("[[vehicle]]\ncontroller = 'pid'\n", (), "unknown controller 'pid'"),
+    ("[[vehicle]]\nconfig = 'fast'\n", (), "unknown config 'fast'"),
     ("[[vehicle]]\nhome = [47.0]\n", (), "home must be two finite numbers"),
     ("[[vehicle]]\nhome = [89.0, 8.0]\n", (), r"latitude in \[-85, 85\]"),
     ("[fleet]\ncount = 2\nport_step = 0\n", ("--mavlink", "udpin:0.0.0.0:15100"),

@@ -235,6 +235,7 @@ def plan_fleet(args: argparse.Namespace, stamp: str | None = None) -> list[Vehic
     folder = _fleet_folder(args, stamp)
 
     from autopilot import controllers as registry
+    from autopilot.mission.mission import CONFIGS
 
     known = registry.names()
     (home0, seed_file0) = _mission_home_seed(mission0)
@@ -253,6 +254,8 @@ def plan_fleet(args: argparse.Namespace, stamp: str | None = None) -> list[Vehic
         if controller not in known:
             raise FleetError(f"{where}: unknown controller {controller!r}; known: {known}")
         config = t.get("config", config0)
+        if config is not None and config not in CONFIGS:
+            raise FleetError(f"{where}: unknown config {config!r}; known: {', '.join(CONFIGS)}")
         if mission != mission0:
             own_home, own_seed = _mission_home_seed(mission)
         else:
