@@ -52,12 +52,13 @@ from autopilot.tick import tecs as tecs_tick
 from autopilot.tick.battery import (
     B_ACTED,
     B_CAP,
-    B_I,
     B_LEVEL,
     B_USED,
     B_V,
     BATT_CHANGED,
+    BATTERY_COLUMNS,
     LEVEL_CRITICAL,
+    battery_row,
     battery_tick,
 )
 from autopilot.tick.estimator import SENSOR_COLUMNS, sensor_row
@@ -222,6 +223,7 @@ class Flight:
         #: (autopilot.tick.battery), drawing the power of the plant's propeller law.
         self.battery: Battery = mission.battery
         self.batt_vec = self.battery.vector(self.plant_params)
+        self._batt_cols = np.zeros(BATTERY_COLUMNS)
         #: When dead reckoning began (s; None: the estimator has a fix), and whether the
         #: GPS-loss failsafe's RTL was taken in this loss.
         self._reckoning_since_s: float | None = None
@@ -738,8 +740,8 @@ class Flight:
         if self.nav_columns:
             row += self._nav_values()
         if self.battery.enabled:
-            bv = self.batt_vec
-            row += (bv[B_V], bv[B_I], bv[B_USED] * 1000.0, bv[B_LEVEL])
+            battery_row(self.batt_vec, self._batt_cols)
+            row += tuple(self._batt_cols.tolist())
         return row
 
     def _nav_values(self) -> tuple[float, ...]:

@@ -66,6 +66,9 @@ B_USED, B_ENERGY, B_V, B_I, B_V_REST, B_P = (BATT["used_ah"], BATT["energy_wh"],
 B_LOW_FOR, B_CRT_FOR, B_LEVEL, B_ACTED, B_ON = (BATT["low_for_s"], BATT["crt_for_s"],
                                                 BATT["level"], BATT["acted"], BATT["on"])
 
+#: The row's battery columns (autopilot.core.signals.BATTERY_SIGNALS): V, A, mAh used, level.
+BATTERY_COLUMNS = 4
+
 #: The monitor's failsafe levels (ArduPilot's AP_BattMonitor: they only ever rise).
 LEVEL_OK, LEVEL_LOW, LEVEL_CRITICAL = 0, 1, 2
 #: What :func:`battery_tick` returns.
@@ -156,3 +159,10 @@ def battery_tick(bv: Vec, rho: float, tas_mps: float, throttle_pos: float, dt: f
     bv[B_ENERGY] += v * i * dt / 3600.0
     bv[B_LOW_FOR], bv[B_CRT_FOR], bv[B_LEVEL] = low_for, crt_for, level
     return BATT_CHANGED if changed else BATT_SAME
+
+
+@_compile
+def battery_row(bv: Vec, out: Vec) -> None:
+    """The battery's row columns (:data:`BATTERY_COLUMNS`) into ``out``: the terminal voltage
+    (V), the current (A), the charge used (mAh) and the monitor's level."""
+    out[0], out[1], out[2], out[3] = bv[B_V], bv[B_I], bv[B_USED] * 1000.0, bv[B_LEVEL]

@@ -75,6 +75,7 @@ EXPORTS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("battery", "pack_current", _F8 * 3),
     ("battery", "disk_power_w", _F8 * 5),
     ("battery", "battery_tick", (_A,) + _F8 * 4 + ("b1",)),
+    ("battery", "battery_row", (_A, _A)),
     ("fence", "inside_polygon", (_A, "i8", "i8", "f8", "f8")),
     ("fence", "fence_breaches", (_A,) + _F8 * 3),
     ("fence", "fence_tick", (_A,) + _F8 * 3),

@@ -23,7 +23,7 @@ from autopilot.core.units import FT_TO_M, M_TO_FT
 from autopilot.tick import kernel
 from autopilot.tick import native as _native
 from autopilot.tick.additive import A_COUNT, additive_tick
-from autopilot.tick.battery import B_I, B_LEVEL, B_USED, B_V, BATT_SAME, battery_tick
+from autopilot.tick.battery import BATT_SAME, BATTERY_COLUMNS, battery_row, battery_tick
 from autopilot.tick.estimator import SENSOR_COLUMNS, estimator_tick, sensor_row
 from autopilot.tick.fence import F_TYPES, FENCE_SAME, fence_tick
 from autopilot.tick.metrics import COUNTERS_SIZE, count_tick
@@ -184,9 +184,8 @@ def _row(row: Vec, m: Vec, raw: Vec, t1: float, de: float, dthr: float, a: float
             row[j + 4] = 1.0 if nav[N_PATH] == PATH_LINE else 0.0
         row[j + 3] = rc[RC_MODE]
         j += 5
-    if rc[RC_HAS_BATT] != 0.0:  # (Flight._battery_values)
-        row[j], row[j + 1], row[j + 2], row[j + 3] = (batt[B_V], batt[B_I],
-                                                      batt[B_USED] * 1000.0, batt[B_LEVEL])
+    if rc[RC_HAS_BATT] != 0.0:  # (Flight.row's battery columns)
+        battery_row(batt, row[j:j + BATTERY_COLUMNS])
 
 
 def _restore(st: Vec, out: Vec, nav: Vec, score: Vec, ss: Vec, est: Vec, save: Vec,
