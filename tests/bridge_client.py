@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import socket
+import subprocess
 import threading
 import time
 from collections import Counter, deque
@@ -102,6 +104,20 @@ class Listener:
         self._stop = True
         self.thread.join(timeout=2.0)
         self.conn.close()
+
+
+def interrupt(proc: subprocess.Popen[str], timeout_s: float) -> tuple[str, bool]:
+    """SIGINT to ``proc`` (as Ctrl-C, unless it has ended), then its output: (output, whether
+    it ended within ``timeout_s``; if not, it is killed)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+        return str(out), True
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+        return str(out), False
 
 
 # ----------------------------------------------------------------------------- vehicle

@@ -13,14 +13,13 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
-import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
-from bridge_client import free_port_run
+from bridge_client import free_port_run, interrupt
 from pymavlink import mavutil
 from test_fleet import haversine_m
 
@@ -41,15 +40,10 @@ def _fleet(tmp: Path, base: int, speed: float, *extra: str) -> subprocess.Popen[
 
 def _stop(fleet: subprocess.Popen[str]) -> str:
     """SIGINT (Ctrl-C) to the fleet; its output, after every vehicle has ended."""
-    if fleet.poll() is None:
-        fleet.send_signal(signal.SIGINT)
-    try:
-        out, _ = fleet.communicate(timeout=120)
-    except subprocess.TimeoutExpired:
-        fleet.kill()
-        out, _ = fleet.communicate()
+    out, ended = interrupt(fleet, 120.0)
+    if not ended:
         pytest.fail(f"the fleet did not stop on SIGINT:\n{out}")
-    return str(out)
+    return out
 
 
 def _commands(tlog: Path) -> list[int]:

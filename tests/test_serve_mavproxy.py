@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from bridge_client import free_udp_port
+from bridge_client import free_udp_port, interrupt
 from pymavlink import mavutil
 from test_bridge_mavproxy import MAVPROXY, Console, pytestmark  # noqa: F401 - same skip rule
 
@@ -33,13 +32,10 @@ def _stop(proxy: subprocess.Popen[str], server: subprocess.Popen[str] | None) ->
         proxy.kill()
     if server is None:
         return ""
-    server.send_signal(signal.SIGINT)
-    try:
-        out, _ = server.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        server.kill()
+    out, ended = interrupt(server, 20.0)
+    if not ended:
         pytest.fail("flywing serve did not stop on SIGINT")
-    return str(out)
+    return out
 
 
 def _mavproxy(tmp_path: Path, port: int
