@@ -138,6 +138,7 @@ mavlink = ["udpout:127.0.0.1:17000"]
      "both listen on port 15100"),
     ("[fleet\n", (), "not TOML"),
     ("", ("--count", "300"), r"--count must be in \[1, 64\]"),
+    ("", ("--count", "2", "--seed", "-1"), r"--seed must be an integer in \[0, "),
     ("[fleet]\ncount = 3\nsysid = 254\n", (), "pass 255"),
 ])
 def test_a_fleet_that_cannot_fly_is_refused_in_words(tmp_path: Path, text: str,

@@ -241,7 +241,8 @@ def plan_fleet(args: argparse.Namespace, stamp: str | None = None) -> list[Vehic
     (home0, seed_file0) = _mission_home_seed(mission0)
     if args.home is not None:
         home0 = args.home
-    seed0 = args.seed if args.seed is not None else seed_file0
+    seed0 = (_int("--seed", args.seed, 0, 2**63 - 1 - count) if args.seed is not None
+             else seed_file0)
     plans: list[VehiclePlan] = []
     for i in range(count):
         t = tables[i] if i < len(tables) else {}
